@@ -1,13 +1,50 @@
-"""``lagr``: LAGR robot learning-by-example experiments."""
+"""``lagr``: LAGR robot learning-by-example experiments (paper B, Roberts, Pippin & Balch)."""
 
 from __future__ import annotations
 
 import click
 
+from cli.common import RunOptions, experiment_command, fail
 
-@click.group(help="LAGR robot learning-by-example experiments; commands arrive with train/eval.")
+
+@click.group(help="LAGR robot learning-by-example experiments.")
 def main() -> None:
     """LAGR robot learning-by-example experiments."""
+
+
+@experiment_command(main, "train", "configs/lagr/train.yaml",
+                    help="Train behaviours with the synthetic trainer; models and Table I.",
+                    default_out="results/lagr-train/")
+@click.option("--behaviour", "behaviours", multiple=True, default=("all",), show_default=True,
+              metavar="NAME", help="slalom, stealth, path, obstacles, general or all. Repeatable.")
+def train(opts: RunOptions, behaviours: tuple[str, ...]) -> None:
+    from experiments.lagr.train import TrainConfig, check_behaviours, run_train
+
+    try:
+        names = check_behaviours(list(behaviours))
+    except ValueError as exc:
+        fail(f"--behaviour: {exc}")
+    cfg, resolved = opts.load(TrainConfig)
+    out = run_train(cfg, resolved, opts.out, behaviours=names, config_file=opts.config,
+                    scale=opts.scale, engine=opts.engine_kwargs(),
+                    manifest_extra=opts.manifest_extra(resolved))
+    click.echo(f"wrote {out}/{{table1.csv,table1.md,model_*.npz,trajectories.png,fig11.png,"
+               f"loo.csv,report.md}}")
+
+
+@main.command("inspect", help="Load a saved model file and summarise it (checks the file).")
+@click.argument("model", type=click.Path(dir_okay=False, path_type=str))
+def inspect(model: str) -> None:
+    from experiments.lagr.model import ModelFileError, load_model
+
+    try:
+        learner, meta, arrays = load_model(model)
+    except ModelFileError as exc:
+        fail(str(exc))
+    counts = [len(m) for m in learner.members_]
+    click.echo(f"{model}: behaviour {meta.get('behaviour')}, {len(arrays['v_m_s'])} instances "
+               f"({meta.get('record_hz')} Hz), {len(arrays['ray_angles_rad'])} rays, "
+               f"{learner.n_components_} components, heading bins {counts}")
 
 
 if __name__ == "__main__":

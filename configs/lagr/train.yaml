@@ -1,0 +1,42 @@
+# lagr train: the synthetic trainer teaches the paper's five behaviours (Table I, Figs 4-7, 11).
+seed: 0
+worlds: configs/lagr/worlds.yaml
+course_setup_s: 300.0     # operator time to set up / rearrange a course (our assumption)
+run_reset_s: 45.0         # operator time to bring the robot back to a start (our assumption)
+demo_run_s: 120.0
+learner: {n_components: 6, n_bins: 8, n_neighbors: 1, use_speed: false, hysteresis: 0.0,
+          control_hz: 8.0}
+behaviours:
+  slalom:
+    record_hz: 3.0
+    target_instances: 682
+    sim: {rays: {n_rays: 70, spread_deg: 210.0, max_range_m: 5.0}}
+  stealth:
+    record_hz: 10.0
+    target_instances: 1240
+    sim: {rays: {n_rays: 60, spread_deg: 180.0, max_range_m: 10.0}, perception: {range_m: 12.0}}
+    trainer: {exposure_weight: 4.0, centre_range_m: 0.8}
+  path:
+    record_hz: 3.0
+    target_instances: 661
+  obstacles:
+    record_hz: 3.0
+    max_session_s: 90.0
+    corrective: {initial_courses: 2, courses: 6, max_attempts: 4, successes: 2, demo_s: 5.0}
+  general:
+    record_hz: 3.0
+    target_instances: 2560
+scales:
+  smoke:
+    demo_run_s: 25.0
+    loo_components: [1, 2, 6]
+    timing_repeats: 2
+    behaviours:
+      slalom: {target_instances: 30, max_session_s: 25.0}
+      stealth: {target_instances: 60, max_session_s: 10.0}
+      path: {target_instances: 30, max_session_s: 25.0}
+      obstacles: {max_session_s: 25.0,
+                  corrective: {initial_courses: 1, courses: 1, starts: 1, max_attempts: 1}}
+      general: {target_instances: 30, max_session_s: 25.0}
+  quick: {}
+  paper: {}

@@ -1,0 +1,113 @@
+"""The saved LAGR model: training data + the config that made it, in one ``.npz`` file.
+
+Format ``lfo-lab/lagr-model`` version 1 (numpy ``.npz``, no pickles):
+
+- ``ranges_m`` (n, n_rays) float64: range rays of each training instance
+- ``goal_heading_rad`` (n,), ``v_m_s`` (n,), ``w_rad_s`` (n,): goal heading and trainer command
+- ``speed_m_s`` (n,): the robot's forward speed at the instance (used only with ``use_speed``)
+- ``session`` (n,) int: training session of each instance
+- ``ray_angles_rad`` (n_rays,): ray directions relative to the heading, right to left
+- ``meta``: a JSON string: format, version, behaviour, learner parameters, ray parameters,
+  record rate, seed, and the full resolved experiment config
+
+Loading refits the learner (PCA + KD-trees) from the stored data, which is deterministic and
+takes milliseconds, so the file never holds fitted objects.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from experiments.engine import atomic_path
+from learn.example_nn import ExampleNN
+
+FORMAT = "lfo-lab/lagr-model"
+VERSION = 1
+ARRAYS = ("ranges_m", "goal_heading_rad", "v_m_s", "w_rad_s", "speed_m_s", "session",
+          "ray_angles_rad")
+LEARNER_KEYS = ("n_components", "n_bins", "n_neighbors", "use_speed", "speed_scale")
+
+
+class ModelFileError(ValueError):
+    """A model file that cannot be used; the message is one line naming the file and key."""
+
+
+def learner_inputs(ranges: np.ndarray, heading: np.ndarray, speed: np.ndarray | None,
+                   use_speed: bool) -> np.ndarray:
+    """The learner's input rows: ranges, (speed), goal heading."""
+    cols = [ranges] + ([np.asarray(speed)[:, None]] if use_speed else []) + [heading[:, None]]
+    return np.hstack(cols)
+
+
+def build_learner(arrays: dict[str, np.ndarray], learner: dict) -> ExampleNN:
+    """Fit the learner on a model's arrays with the given learner parameters."""
+    model = ExampleNN(**{k: learner[k] for k in LEARNER_KEYS})
+    X = learner_inputs(arrays["ranges_m"], arrays["goal_heading_rad"], arrays["speed_m_s"],
+                       bool(learner["use_speed"]))
+    return model.fit(X, np.column_stack([arrays["v_m_s"], arrays["w_rad_s"]]))
+
+
+def save_model(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> None:
+    """Write the model file atomically."""
+    missing = [k for k in ARRAYS if k not in arrays]
+    if missing:
+        raise ValueError(f"model arrays missing: {', '.join(missing)}")
+    full = {"format": FORMAT, "version": VERSION, **meta}
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, meta=np.array(json.dumps(full, sort_keys=True)),
+                 **{k: np.asarray(arrays[k]) for k in ARRAYS})
+
+
+def load_model(path: str | Path) -> tuple[ExampleNN, dict, dict[str, np.ndarray]]:
+    """Read a model file and refit its learner; returns (learner, meta, arrays).
+
+    Raises :class:`ModelFileError` naming the file and the offending key.
+    """
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            contents = {k: data[k] for k in data.files}
+    except FileNotFoundError:
+        raise ModelFileError(f"{path}: file not found") from None
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise ModelFileError(f"{path}: not a model file ({' '.join(str(exc).split())})") from None
+    if "meta" not in contents:
+        raise ModelFileError(f"{path}: meta: missing")
+    try:
+        meta = json.loads(str(contents["meta"]))
+    except json.JSONDecodeError:
+        raise ModelFileError(f"{path}: meta: not valid JSON") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise ModelFileError(f"{path}: meta.format: expected {FORMAT!r}")
+    if meta.get("version") != VERSION:
+        raise ModelFileError(f"{path}: meta.version: {meta.get('version')!r} is not {VERSION}")
+    for key in ARRAYS:
+        if key not in contents:
+            raise ModelFileError(f"{path}: {key}: missing")
+    arrays = {k: contents[k] for k in ARRAYS}
+    n = len(arrays["v_m_s"])
+    ranges = arrays["ranges_m"]
+    if ranges.ndim != 2 or ranges.shape[0] != n or ranges.shape[1] != len(
+            arrays["ray_angles_rad"]):
+        raise ModelFileError(f"{path}: ranges_m: shape {ranges.shape} does not match "
+                             f"{n} instances x {len(arrays['ray_angles_rad'])} rays")
+    for key in ("goal_heading_rad", "w_rad_s", "speed_m_s", "session"):
+        if arrays[key].shape != (n,):
+            raise ModelFileError(f"{path}: {key}: shape {arrays[key].shape}, expected ({n},)")
+    if n == 0:
+        raise ModelFileError(f"{path}: v_m_s: no training instances")
+    for key in ("ranges_m", "goal_heading_rad", "v_m_s", "w_rad_s", "speed_m_s"):
+        if not np.all(np.isfinite(arrays[key])):
+            raise ModelFileError(f"{path}: {key}: non-finite values")
+    learner = meta.get("learner")
+    if not isinstance(learner, dict) or any(k not in learner for k in LEARNER_KEYS):
+        raise ModelFileError(f"{path}: meta.learner: expected keys {', '.join(LEARNER_KEYS)}")
+    try:
+        model = build_learner(arrays, learner)
+    except (ValueError, TypeError) as exc:
+        raise ModelFileError(f"{path}: meta.learner: {' '.join(str(exc).split())}") from None
+    return model, meta, arrays

@@ -1,0 +1,509 @@
+"""``lagr train``: train each behaviour with the synthetic trainer, save models, Table I.
+
+One run-engine unit per behaviour. A unit drives training sessions on freshly generated courses
+(rearranged every session) until the configured amount of training; after every session the
+instances are appended and the learner (PCA + heading-bin KD-trees) is rebuilt on all of them.
+Obstacle fields follow the paper's protocol instead: initial sessions from every start on a few
+courses, then corrective training (autonomous runs; on a collision the robot backs away and the
+trainer demonstrates the way round), moving on after enough successes or attempts per start.
+After training, the final model drives one autonomous run on a fresh course for the
+trajectory figure, beside the trainer on the same course.
+
+The unit's tables are deterministic. Table I's two timing columns (post-training processing,
+online recall) are wall-clock measurements made afterwards in the main process.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from pydantic import Field
+from threadpoolctl import threadpool_limits
+
+from experiments.config import ConfigError, StrictModel, config_hash
+from experiments.engine import Unit, run_units, write_csv_atomic, write_text_atomic
+from experiments.lagr.model import LEARNER_KEYS, build_learner, save_model
+from experiments.lagr.plots import plot_components, plot_loo, plot_runs
+from experiments.paths import resolve_path
+from learn.example_nn import ExampleController, loo_curve
+from sim.lagr.sim import Drive, LagrSim, SimParams, drive
+from sim.lagr.trainer import Trainer, TrainerParams
+from sim.lagr.world import BEHAVIOURS, Course, WorldError, Worlds, make_course
+
+# Paper Table I: instances, record Hz, minutes in training mode, operator h, processing ms.
+PAPER_TABLE1 = {"path": (661, 3, 3.7, 1, 40), "slalom": (682, 3, 3.8, 1, 42),
+                "stealth": (1240, 10, 2.1, 1, 104), "obstacles": (1281, 3, 7.1, 3, 92),
+                "general": (2560, 3, 14.2, 4, 227)}
+
+
+class LearnerConfig(StrictModel):
+    """The learner (the paper: 6 components, 8 bins, 1 neighbour; the rest are extensions)."""
+
+    n_components: int = Field(6, ge=1)
+    n_bins: int = Field(8, ge=1)
+    n_neighbors: int = Field(1, ge=1)
+    use_speed: bool = False
+    speed_scale: float = Field(1.0, gt=0)
+    hysteresis: float = Field(0.0, ge=0)
+    hysteresis_candidates: int = Field(5, ge=1)
+    control_hz: float = Field(8.0, gt=0)
+
+
+class Corrective(StrictModel):
+    """Obstacle-field protocol: initial courses, then corrective training courses."""
+
+    initial_courses: int = Field(2, ge=1)
+    courses: int = Field(6, ge=0)
+    max_attempts: int = Field(4, ge=1)
+    successes: int = Field(2, ge=1)  # move on to the next start after this many clean runs
+    starts: int | None = Field(None, ge=1)  # use only the first N starts (smoke runs)
+    back_away_s: float = Field(1.5, gt=0)
+    back_away_m_s: float = Field(0.4, gt=0)
+    demo_s: float = Field(5.0, gt=0)  # trainer demonstration after each collision
+
+
+class BehaviourConfig(StrictModel):
+    """Training of one behaviour."""
+
+    record_hz: float = Field(3.0, gt=0)
+    target_instances: int = Field(600, ge=1)  # keep adding sessions until at least this many
+    max_session_s: float = Field(180.0, gt=0)
+    sim: SimParams = SimParams()
+    trainer: TrainerParams = TrainerParams()
+    corrective: Corrective | None = None
+
+
+class Behaviours(StrictModel):
+    """One section per behaviour."""
+
+    slalom: BehaviourConfig = BehaviourConfig()
+    stealth: BehaviourConfig = BehaviourConfig()
+    path: BehaviourConfig = BehaviourConfig()
+    obstacles: BehaviourConfig = BehaviourConfig()
+    general: BehaviourConfig = BehaviourConfig()
+
+
+class TrainConfig(StrictModel):
+    """``lagr train``."""
+
+    seed: int = Field(0, ge=0)
+    worlds: str = "configs/lagr/worlds.yaml"
+    behaviours: Behaviours = Behaviours()
+    learner: LearnerConfig = LearnerConfig()
+    course_setup_s: float = Field(300.0, ge=0)  # operator: set up / rearrange a course
+    run_reset_s: float = Field(45.0, ge=0)  # operator: bring the robot back to a start
+    demo_run_s: float = Field(120.0, gt=0)  # cap of the autonomous run for the figure
+    loo_components: list[int] = Field(default_factory=lambda: list(range(1, 13)))
+    timing_repeats: int = Field(20, ge=1)
+
+
+def single_threaded_blas() -> None:
+    """Run BLAS on one thread in this process: the learner's matrices are small (2,560 x 60), and
+    multithreaded OpenBLAS on two shared cores made one PCA fit ~50x slower (`make bench`)."""
+    threadpool_limits(1)
+
+
+def load_worlds(worlds: str, config_file: Path) -> Worlds:
+    """The config's world file, its errors reported as config errors naming the key."""
+    try:
+        return Worlds.load(resolve_path(worlds))
+    except WorldError as exc:
+        raise ConfigError(f"{config_file}: worlds: {exc}") from None
+
+
+# --------------------------------------------------------------------------- one behaviour
+
+
+class _Training:
+    """The growing data set of one behaviour and the learner rebuilt after each session."""
+
+    def __init__(self, cfg: TrainConfig, behaviour: str) -> None:
+        self.cfg, self.behaviour = cfg, behaviour
+        self.bcfg: BehaviourConfig = getattr(cfg.behaviours, behaviour)
+        self.records: list[tuple] = []  # session, t, heading, v, w, speed, ranges
+        self.sessions: list[dict] = []
+        self.model = None
+
+    def add_session(self, kind: str, course: int, start: int, drives: list[Drive],
+                    duration_s: float, operator_s: float, collisions: int,
+                    finished: bool) -> None:
+        """Append a session's instances and rebuild the learner on everything so far."""
+        sid = len(self.sessions)
+        n = 0
+        for d in drives:
+            for rec in d.records:
+                self.records.append((sid, *rec))
+                n += 1
+        self.sessions.append({"session": sid, "kind": kind, "course": course, "start": start,
+                              "duration_s": duration_s, "instances": n,
+                              "collisions": collisions,
+                              "finished": int(finished), "operator_s": operator_s})
+        if n:
+            self.model = build_learner(self.arrays(), self.cfg.learner.model_dump())
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The data set in the model file's layout."""
+        rec = self.records
+        return {"ranges_m": np.array([r[6] for r in rec], float),
+                "goal_heading_rad": np.array([r[2] for r in rec], float),
+                "v_m_s": np.array([r[3] for r in rec], float),
+                "w_rad_s": np.array([r[4] for r in rec], float),
+                "speed_m_s": np.array([r[5] for r in rec], float),
+                "session": np.array([r[0] for r in rec], int),
+                "ray_angles_rad": self.bcfg.sim.rays.angles()}
+
+    def controller(self) -> ExampleController:
+        lc = self.cfg.learner
+        rp = self.bcfg.sim.robot
+        return ExampleController(self.model, lc.hysteresis, lc.hysteresis_candidates,
+                                 (rp.max_v_m_s, rp.max_w_rad_s))
+
+
+def _learner_policy(controller: ExampleController):
+    def policy(sim: LagrSim) -> tuple[float, float]:
+        v, w = controller.act(sim.ranges(), sim.goal_heading(), sim.robot.speed_m_s)
+        return float(v), float(w)
+    return policy
+
+
+def back_away(sim: LagrSim, c: Corrective) -> None:
+    """Reverse straight away from what the bumper hit (not recorded)."""
+    sim.advance(-c.back_away_m_s, 0.0, int(round(c.back_away_s * sim.p.robot.physics_hz)))
+    sim.advance(0.0, 0.0, int(round(0.5 * sim.p.robot.physics_hz)))
+
+
+def autonomous_run(sim: LagrSim, controller: ExampleController, control_hz: float,
+                   until_s: float, c: Corrective) -> tuple[list[Drive], int]:
+    """Learner drives to the finish; after a collision it backs away and carries on."""
+    controller.reset()
+    drives, collisions = [], 0
+    while sim.time_s < until_s:
+        d = drive(sim, _learner_policy(controller), control_hz=control_hz, until_s=until_s)
+        drives.append(d)
+        if not d.bumped:
+            break
+        collisions += 1
+        back_away(sim, c)
+    return drives, collisions
+
+
+def _course(behaviour: str, worlds: Worlds, rng: np.random.Generator) -> Course:
+    return make_course(behaviour, worlds, rng)
+
+
+def _trainer_session(t: _Training, worlds: Worlds, rng: np.random.Generator, course_id: int,
+                     course: Course, start: int, setup: bool) -> None:
+    b = t.bcfg
+    sim = LagrSim(course, b.sim, rng)
+    pose = course.starts[start]
+    sim.reset(pose)
+    d = drive(sim, Trainer(course, b.trainer, rng, pose).command, control_hz=b.trainer.control_hz,
+              until_s=b.max_session_s, record_hz=b.record_hz)
+    operator = sim.time_s + t.cfg.run_reset_s + (t.cfg.course_setup_s if setup else 0.0)
+    t.add_session("trainer", course_id, start, [d], sim.time_s, operator, int(d.bumped),
+                  d.finished)
+
+
+def _corrective_attempt(t: _Training, rng: np.random.Generator, course_id: int, course: Course,
+                        start: int) -> bool:
+    """One autonomous attempt with interruptions; True if it finished without a collision."""
+    b, c, lc = t.bcfg, t.bcfg.corrective, t.cfg.learner
+    assert c is not None
+    sim = LagrSim(course, b.sim, rng)
+    pose = course.starts[start]
+    sim.reset(pose)
+    controller = t.controller()
+    drives: list[Drive] = []
+    recorded: list[Drive] = []
+    collisions = 0
+    trainer = Trainer(course, b.trainer, rng, pose)
+    while sim.time_s < b.max_session_s:
+        d = drive(sim, _learner_policy(controller), control_hz=lc.control_hz,
+                  until_s=b.max_session_s)
+        drives.append(d)
+        if not d.bumped:
+            break
+        collisions += 1
+        back_away(sim, c)
+        demo = drive(sim, trainer.command, control_hz=b.trainer.control_hz,
+                     until_s=min(sim.time_s + c.demo_s, b.max_session_s), record_hz=b.record_hz)
+        recorded.append(demo)
+        controller.reset()
+    finished = drives[-1].finished
+    t.add_session("corrective", course_id, start, recorded, sim.time_s,
+                  sim.time_s + t.cfg.run_reset_s, collisions, finished)
+    return collisions == 0 and finished
+
+
+def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
+    """Unit: the whole training of one behaviour, then one autonomous run for the figure."""
+    single_threaded_blas()
+    cfg = TrainConfig.model_validate(params["config"])
+    behaviour = params["behaviour"]
+    worlds = Worlds.model_validate(params["worlds"])
+    t = _Training(cfg, behaviour)
+    course_seq, session_seq, demo_seq = seedseq.spawn(3)
+    course_rng = np.random.default_rng(course_seq)
+    rng = np.random.default_rng(session_seq)
+    courses = 0
+    c = t.bcfg.corrective
+    if c is None:
+        while len(t.records) < t.bcfg.target_instances:
+            course = _course(behaviour, worlds, course_rng)
+            _trainer_session(t, worlds, rng, courses, course, 0, True)
+            courses += 1
+            if len(t.sessions) > 10 * t.bcfg.target_instances:
+                raise RuntimeError("training sessions record no instances")
+    else:
+        for _ in range(c.initial_courses):
+            course = _course(behaviour, worlds, course_rng)
+            for s in range(c.starts or len(course.starts)):
+                _trainer_session(t, worlds, rng, courses, course, s, s == 0)
+            courses += 1
+        for _ in range(c.courses):
+            course = _course(behaviour, worlds, course_rng)
+            first = len(t.sessions)
+            for s in range(c.starts or len(course.starts)):
+                successes = 0
+                for _attempt in range(c.max_attempts):
+                    successes += _corrective_attempt(t, rng, courses, course, s)
+                    if successes >= c.successes:
+                        break
+            t.sessions[first]["operator_s"] += cfg.course_setup_s
+            courses += 1
+    tables = _tables(t)
+    tables.update(_demo(t, worlds, np.random.default_rng(demo_seq)))
+    return tables
+
+
+def _tables(t: _Training) -> dict[str, pd.DataFrame]:
+    cfg, b = t.cfg, t.bcfg
+    arrays = t.arrays()
+    inst = pd.DataFrame({"session": arrays["session"],
+                         "t_s": [r[1] for r in t.records],
+                         "goal_heading_rad": arrays["goal_heading_rad"],
+                         "v_m_s": arrays["v_m_s"], "w_rad_s": arrays["w_rad_s"],
+                         "speed_m_s": arrays["speed_m_s"]})
+    ranges = pd.DataFrame(arrays["ranges_m"],
+                          columns=[f"range{i:02d}_m" for i in range(arrays["ranges_m"].shape[1])])
+    instances = pd.concat([inst, ranges], axis=1)
+    sessions = pd.DataFrame(t.sessions)
+    loo = pd.DataFrame(loo_curve(arrays["ranges_m"], arrays["goal_heading_rad"],
+                                 np.column_stack([arrays["v_m_s"], arrays["w_rad_s"]]),
+                                 cfg.loo_components, cfg.learner.n_bins))
+    loo = loo.rename(columns={"rmse_0": "rmse_v_m_s", "rmse_1": "rmse_w_rad_s"})
+    recorded = sessions.kind.eq("trainer") | sessions.instances.gt(0)
+    training_s = float(len(instances) / b.record_hz)
+    summary = pd.DataFrame([{
+        "instances": len(instances), "record_hz": b.record_hz,
+        "training_mode_min": training_s / 60,
+        "trainer_driving_min": float(sessions.duration_s[sessions.kind == "trainer"].sum()) / 60,
+        "operator_min": float(sessions.operator_s.sum()) / 60,
+        "courses": int(sessions.course.nunique()), "sessions": len(sessions),
+        "recorded_sessions": int(recorded.sum()),
+        "corrective_runs": int((sessions.kind == "corrective").sum()),
+        "corrective_collisions": int(sessions.collisions[sessions.kind == "corrective"].sum()),
+        "trainer_collisions": int(sessions.collisions[sessions.kind == "trainer"].sum()),
+    }])
+    return {"instances": instances, "sessions": sessions, "loo": loo, "summary": summary}
+
+
+def course_table(course: Course) -> pd.DataFrame:
+    """A course's obstacles as a long table (obstacle, kind, vertex, x_m, y_m)."""
+    return pd.DataFrame([(i, ob.kind, j, float(v[0]), float(v[1]))
+                         for i, ob in enumerate(course.obstacles)
+                         for j, v in enumerate(ob.vertices)],
+                        columns=["obstacle", "kind", "vertex", "x_m", "y_m"])
+
+
+def path_table(run: str, drives: list[Drive]) -> pd.DataFrame:
+    """Control-tick trajectory rows of one run."""
+    rows = [(run, *p) for d in drives for p in d.path]
+    return pd.DataFrame(rows, columns=["run", "t_s", "x_m", "y_m", "heading_rad", "v_m_s",
+                                       "w_rad_s", "bumped"])
+
+
+def _demo(t: _Training, worlds: Worlds, rng: np.random.Generator) -> dict[str, pd.DataFrame]:
+    """The trainer and the final model on one fresh course (the trajectory figure)."""
+    cfg, b = t.cfg, t.bcfg
+    course = _course(t.behaviour, worlds, rng)
+    c = b.corrective or Corrective()
+    paths, runs = [], []
+    for s, pose in enumerate(course.starts):
+        sim = LagrSim(course, b.sim, rng)
+        sim.reset(pose)
+        d = drive(sim, Trainer(course, b.trainer, rng, pose).command,
+                  control_hz=b.trainer.control_hz, until_s=cfg.demo_run_s)
+        paths.append(path_table(f"trainer start {s}", [d]))
+        sim.reset(pose)
+        drives, collisions = autonomous_run(sim, t.controller(), cfg.learner.control_hz,
+                                            cfg.demo_run_s, c)
+        paths.append(path_table(f"learned start {s}", drives))
+        runs.append({"start": s, "time_s": sim.time_s, "collisions": collisions,
+                     "finished": int(drives[-1].finished)})
+    obstacles = course_table(course)
+    obstacles["finish_x_m"] = course.finish_x_m
+    return {"demo_course": obstacles, "demo_paths": pd.concat(paths, ignore_index=True),
+            "demo_runs": pd.DataFrame(runs)}
+
+
+# --------------------------------------------------------------------------- the command
+
+
+def _timings(arrays: dict[str, np.ndarray], learner: dict, repeats: int,
+             rng: np.random.Generator) -> tuple[float, float]:
+    """Median ms of the post-training processing and of one online recall (project + query)."""
+    build = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        model = build_learner(arrays, learner)
+        build.append(time.perf_counter() - start)
+    idx = rng.integers(len(arrays["v_m_s"]), size=500)
+    queries = arrays["ranges_m"][idx] + rng.normal(0, 0.05, (len(idx), arrays["ranges_m"].shape[1]))
+    heads = arrays["goal_heading_rad"][idx]
+    speeds = arrays["speed_m_s"][idx]
+    start = time.perf_counter()
+    for q, h, s in zip(queries, heads, speeds, strict=True):
+        model.predict_one(q, h, s)
+    recall = (time.perf_counter() - start) / len(idx)
+    return float(np.median(build) * 1e3), recall * 1e3
+
+
+def run_train(cfg: TrainConfig, resolved: dict, out: Path, *, behaviours: list[str],
+              config_file: Path, scale: str, engine: dict, manifest_extra: dict) -> Path:
+    """Train (or resume) the chosen behaviours; write models, CSVs, figures and the report."""
+    single_threaded_blas()
+    worlds = load_worlds(cfg.worlds, config_file)
+    units = [Unit(("behaviour", b), {"config": resolved, "behaviour": b,
+                                     "worlds": worlds.model_dump(mode="json")})
+             for b in behaviours]
+    results = run_units(units, train_behaviour, out, seed=cfg.seed,
+                        config_hash=config_hash(resolved), label="lagr train",
+                        manifest_extra=manifest_extra, **engine)
+    learner = cfg.learner.model_dump()
+    rows, comps, loos, panels = [], [], [], []
+    timing_rng = np.random.default_rng(cfg.seed)
+    for b in behaviours:
+        tables = results[("behaviour", b)]
+        bcfg: BehaviourConfig = getattr(cfg.behaviours, b)
+        arrays = arrays_from_instances(tables["instances"], bcfg)
+        save_model(out / f"model_{b}.npz", arrays,
+                   {"behaviour": b, "learner": {k: learner[k] for k in LEARNER_KEYS},
+                    "controller": {k: learner[k] for k in ("hysteresis", "hysteresis_candidates",
+                                                           "control_hz")},
+                    "rays": bcfg.sim.rays.model_dump(), "record_hz": bcfg.record_hz,
+                    "seed": cfg.seed, "config": resolved})
+        for name in ("instances", "sessions", "demo_paths", "demo_runs"):
+            write_csv_atomic(out / b / f"{name}.csv", tables[name])
+        processing_ms, recall_ms = _timings(arrays, learner, cfg.timing_repeats, timing_rng)
+        s = tables["summary"].iloc[0]
+        demo = tables["demo_runs"]
+        rows.append({"behaviour": b, "instances": int(s.instances), "record_hz": s.record_hz,
+                     "training_mode_min": s.training_mode_min, "operator_min": s.operator_min,
+                     "courses": int(s.courses), "sessions": int(s.sessions),
+                     "corrective_collisions": int(s.corrective_collisions),
+                     "processing_ms": processing_ms, "recall_ms": recall_ms,
+                     "demo_finished": int(demo.finished.sum()), "demo_runs": len(demo),
+                     "demo_collisions": int(demo.collisions.sum())})
+        model = build_learner(arrays, learner)
+        angles = np.degrees(arrays["ray_angles_rad"])
+        for k, comp in enumerate(model.components_[:6]):
+            comps.append(pd.DataFrame({"behaviour": b, "component": k, "ray_angle_deg": angles,
+                                       "loading": comp}))
+        loo = tables["loo"].copy()
+        loo.insert(0, "behaviour", b)
+        loos.append(loo)
+        course = tables["demo_course"]
+        runs = [(name, df) for name, df in tables["demo_paths"].groupby("run", sort=False)]
+        panels.append({"behaviour": b, "obstacles": course,
+                       "finish_x_m": float(course.finish_x_m.iloc[0]) if len(course) else None,
+                       "runs": runs[:6]})
+    table1 = pd.DataFrame(rows)
+    components = pd.concat(comps, ignore_index=True)
+    loo = pd.concat(loos, ignore_index=True)
+    write_csv_atomic(out / "table1.csv", table1)
+    write_csv_atomic(out / "fig11_components.csv", components)
+    write_csv_atomic(out / "loo.csv", loo)
+    write_text_atomic(out / "table1.md", table1_markdown(table1))
+    plot_components(components, out / "fig11.png")
+    plot_loo(loo, out / "loo.png")
+    plot_runs(panels, out / "trajectories.png",
+              "Trainer (dashed) and learned behaviour (solid) on a fresh course; x: collisions")
+    write_text_atomic(out / "report.md", train_report(cfg, table1, loo, scale))
+    return out
+
+
+def arrays_from_instances(instances: pd.DataFrame, bcfg: BehaviourConfig) -> dict[str, np.ndarray]:
+    """The model arrays from a stored ``instances`` table."""
+    cols = [c for c in instances.columns if c.startswith("range")]
+    return {"ranges_m": instances[cols].to_numpy(float),
+            "goal_heading_rad": instances.goal_heading_rad.to_numpy(float),
+            "v_m_s": instances.v_m_s.to_numpy(float), "w_rad_s": instances.w_rad_s.to_numpy(float),
+            "speed_m_s": instances.speed_m_s.to_numpy(float),
+            "session": instances.session.to_numpy(int),
+            "ray_angles_rad": bcfg.sim.rays.angles()}
+
+
+def table1_markdown(table1: pd.DataFrame) -> str:
+    """Table I, ours beside the paper's."""
+    lines = ["| behaviour | instances (rate) | training mode (min) | operator time | "
+             "processing (ms) | recall (ms) |", "|---|---|---|---|---|---|"]
+    for r in table1.itertuples():
+        p = PAPER_TABLE1[r.behaviour]
+        lines.append(f"| {r.behaviour} | {r.instances:,} ({r.record_hz:g} Hz) / paper "
+                     f"{p[0]:,} ({p[1]} Hz) | {r.training_mode_min:.1f} / {p[2]} | "
+                     f"{r.operator_min / 60:.1f} h / {p[3]} h | {r.processing_ms:.2f} / {p[4]} | "
+                     f"{r.recall_ms:.3f} / <1 |")
+    return "\n".join(lines) + "\n"
+
+
+def train_report(cfg: TrainConfig, table1: pd.DataFrame, loo: pd.DataFrame, scale: str) -> str:
+    """Markdown report: Table I beside the paper, the LOO curve, the demo runs."""
+    lines = ["# LAGR training (`lagr train`)", "",
+             f"Scale `{scale}`, seed {cfg.seed}. Each cell: ours / paper.", "",
+             table1_markdown(table1), ""]
+    lines.append("Instances and minutes in training mode follow from the configured amount of "
+                 "training (`target_instances`; obstacle fields: the paper's corrective protocol), "
+                 "so they match the paper by construction except for obstacle fields. Operator "
+                 f"time is simulated: driving + {cfg.run_reset_s:g} s per reset + "
+                 f"{cfg.course_setup_s:g} s per course set-up (our assumptions) + corrective "
+                 "runs. Processing and recall are measured on this machine (median of "
+                 f"{cfg.timing_repeats} builds; mean of 500 single queries).")
+    lines.append("")
+    lines.append("## Leave-one-out cross-validation over the number of components")
+    lines.append("")
+    lines.append("Mean normalised MSE (MSE / variance, averaged over v and w) of predicting each "
+                 "training instance from its nearest other instance in its heading bin. The "
+                 "paper chose 6 components this way.")
+    lines.append("")
+    for b, sub in loo.groupby("behaviour", sort=False):
+        best = int(sub.n_components[sub.nmse.idxmin()])
+        curve = ", ".join(f"{int(r.n_components)}: {r.nmse:.3f}" for r in sub.itertuples())
+        lines.append(f"- {b}: best {best} components ({curve})")
+    lines.append("")
+    lines.append("## Autonomous runs on a fresh course")
+    lines.append("")
+    for r in table1.itertuples():
+        lines.append(f"- {r.behaviour}: {r.demo_finished}/{r.demo_runs} runs reached the finish, "
+                     f"{r.demo_collisions} collisions")
+    lines += ["", "![trajectories](trajectories.png)", "", "![fig11](fig11.png)", "",
+              "![loo](loo.png)", ""]
+    return "\n".join(lines)
+
+
+def check_behaviours(names: list[str]) -> list[str]:
+    """Expand ``all`` and reject unknown behaviour names (ValueError, one line)."""
+    out: list[str] = []
+    for name in names:
+        if name == "all":
+            out += [b for b in BEHAVIOURS if b not in out]
+        elif name in BEHAVIOURS:
+            if name not in out:
+                out.append(name)
+        else:
+            raise ValueError(f"unknown behaviour {name!r} (expected one of "
+                             f"{', '.join(BEHAVIOURS)} or all)")
+    return out
