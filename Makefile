@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 SCALE  ?= quick
 
 .DEFAULT_GOAL := help
-.PHONY: help venv test lint bench figures figures-paper demos fig10 observe report clean
+.PHONY: help venv test lint bench figures figures-paper demos fig10 observe lagr-train table1 report clean
 
 help: ## list targets
 	@grep -E '^[a-zA-Z0-9_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-15s %s\n", $$1, $$2}'
@@ -29,6 +29,7 @@ bench: $(STAMP) ## speed measurements (against bare pymunk and the LWPR referenc
 	$(BIN)/python -m bench
 	$(BIN)/python -m bench.lwpr
 	$(BIN)/python -m bench.direct_q
+	$(BIN)/python -m bench.lagr
 
 demos: $(STAMP) ## teacher game database for the default board -> results/maze-demos/
 	$(BIN)/maze demos --scale $(SCALE)
@@ -39,10 +40,16 @@ fig10: demos ## Fig 10: DIRECT Q-learning baseline -> results/maze-direct-q/
 observe: demos ## Figs 3, 5, 7 (LfO): segmentation, wall-rolling error, LfO -> results/maze-observe/
 	$(BIN)/maze observe --scale $(SCALE)
 
+lagr-train: $(STAMP) ## LAGR: train all five behaviours, models + Table I, Fig 11 -> results/lagr-train/
+	$(BIN)/lagr train --behaviour all --scale $(SCALE)
+
+table1: lagr-train ## LAGR Table I (results/lagr-train/table1.csv, table1.md)
+
 figures: $(STAMP) ## regenerate every figure and table at quick scale into results/ (+ REPORT.md)
 	$(MAKE) demos SCALE=$(SCALE)
 	$(MAKE) observe SCALE=$(SCALE)
 	$(MAKE) fig10 SCALE=$(SCALE)
+	$(MAKE) lagr-train SCALE=$(SCALE)
 	$(MAKE) report
 
 report: $(STAMP) ## gather every results/*/report.md into results/REPORT.md

@@ -71,6 +71,10 @@ class BehaviourConfig(StrictModel):
     record_hz: float = Field(3.0, gt=0)
     target_instances: int = Field(600, ge=1)  # keep adding sessions until at least this many
     max_session_s: float = Field(180.0, gt=0)
+    # Trainer sessions start this far (uniformly, +-) from the course's start pose, so the
+    # examples cover more than one line through the state space (the paper's "grooves").
+    start_jitter_m: float = Field(0.5, ge=0)
+    start_jitter_deg: float = Field(15.0, ge=0)
     sim: SimParams = SimParams()
     trainer: TrainerParams = TrainerParams()
     corrective: Corrective | None = None
@@ -198,7 +202,10 @@ def _trainer_session(t: _Training, worlds: Worlds, rng: np.random.Generator, cou
                      course: Course, start: int, setup: bool) -> None:
     b = t.bcfg
     sim = LagrSim(course, b.sim, rng)
-    pose = course.starts[start]
+    x, y, th = course.starts[start]
+    jx, jy, jth = rng.uniform(-1, 1, 3)
+    pose = (x + b.start_jitter_m * jx, y + b.start_jitter_m * jy,
+            th + np.radians(b.start_jitter_deg) * jth)
     sim.reset(pose)
     d = drive(sim, Trainer(course, b.trainer, rng, pose).command, control_hz=b.trainer.control_hz,
               until_s=b.max_session_s, record_hz=b.record_hz)

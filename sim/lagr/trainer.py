@@ -49,6 +49,7 @@ class TrainerParams(Params):
     noise_length_m: float = Field(1.5, gt=0)
     turn_in_place_deg: float = Field(75.0, gt=0)
     slalom_offset_m: float = Field(1.4, gt=0)
+    slalom_lead_m: float = Field(3.5, gt=0)  # start swinging out this far before barrel 1
     slow_clearance_m: float = Field(1.2, gt=0)  # slow down closer than this to an obstacle
 
 
@@ -138,7 +139,13 @@ class SlalomRoute:
         from scipy.interpolate import CubicSpline
 
         side = 1.0 if rng.random() < 0.5 else -1.0
+        first = min(float(o.vertices[:, 0].mean()) for o in course.obstacles)
+        # Straight at the first barrel until it is well in view, then swing out (a human
+        # reacts to the barrel ahead, not to a plan made before seeing it).
         xs, ys = [start[0]], [start[1]]
+        if first - p.slalom_lead_m > start[0] + 1.0:
+            xs.append(first - p.slalom_lead_m)
+            ys.append(start[1])
         for ob in sorted(course.obstacles, key=lambda o: float(o.vertices[:, 0].mean())):
             c = ob.vertices.mean(axis=0)
             xs.append(float(c[0]))
