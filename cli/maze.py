@@ -48,3 +48,31 @@ def observe(opts: RunOptions) -> None:
     from experiments.maze.observe import ObserveConfig, run_observe
 
     _run(opts, ObserveConfig, run_observe, "fig7_observe.csv,fig5.csv,fig3.png,report.md")
+
+
+@experiment_command(main, "practice", "configs/maze/practice.yaml",
+                    help="Fig 7: learning from observation, then practice (tables, LWPR); "
+                         "Fig 10's primitive curves.",
+                    default_out="results/maze-practice/")
+def practice(opts: RunOptions) -> None:
+    from experiments.maze.practice import PracticeConfig, run_practice
+
+    _run(opts, PracticeConfig, run_practice, "fig7.csv,fig7.png,curves.csv,report.md")
+
+
+@experiment_command(main, "sweep", "configs/maze/fig9.yaml",
+                    help="Cartesian parameter sweeps over an experiment config (default: Fig 9, "
+                         "the distance weights).",
+                    default_out="results/maze-sweep/")
+@click.option("--grid", "grids", multiple=True, metavar="KEY=V1,V2,...",
+              help="Sweep KEY over the values (YAML each); several --grid make a cartesian "
+                   "product and replace the sweep config's grids.")
+@click.option("--shard", default=None, metavar="K/N",
+              help="Run only the K-th of N deterministic slices of the units (CI matrix jobs); "
+                   "a later run without --shard aggregates.")
+def sweep(opts: RunOptions, grids: tuple[str, ...], shard: str | None) -> None:
+    from experiments.maze.sweep import parse_grid, parse_shard, run_sweep
+
+    grid = parse_grid(grids) if grids else None
+    shard_kn = parse_shard(shard) if shard else None
+    click.echo(run_sweep(opts, grid, shard_kn))

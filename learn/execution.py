@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from learn.memory import PrimitiveMemory
+from learn.memory import Neighbours, PrimitiveMemory
 
 PRIMITIVES = ("roll_to_corner", "corner", "roll_off_wall", "roll_from_wall", "guide")
 _INDEX = {name: k for k, name in enumerate(PRIMITIVES)}
@@ -38,6 +38,9 @@ class ExecutionParams(BaseModel):
     start_range_scale: float = Field(1.5, gt=0)  # ours: x the largest start-subgoal distance seen
     default_speed_cm_s: float = Field(1.0, gt=0)  # paper: default policy accelerates below this
     default_rate_rad_s: float = Field(0.3, gt=0)  # ours: "tilt slightly" = this rate
+    # Ours: a marble slower than default_speed_cm_s for this long also gets the default
+    # policy (0 disables), since a learned policy may hold a resting marble still forever.
+    stuck_s: float = Field(0.5, ge=0)
     min_activation: float = Field(1e-3, ge=0)  # policy used when its activation exceeds this
     wall_hold: bool = True  # paper: wall rolling holds a constant tilt toward the wall
     hold_lag_s: float = Field(0.1, gt=0)  # ours: how fast the held tilt is restored
@@ -56,6 +59,16 @@ def relative_state(states: np.ndarray, subgoals: np.ndarray) -> np.ndarray:
     rel = np.array(states, dtype=float, copy=True)
     rel[:, 0:2] -= subgoals[:, 0:2]
     return rel
+
+
+class SelectionObserver:
+    """What learning from practice needs to see of the agent (:mod:`learn.practice`)."""
+
+    def selected(self, lanes: np.ndarray, states: np.ndarray, neighbours: Neighbours,
+                 timed_out: np.ndarray) -> None:
+        """New primitives were chosen for *lanes* at *states* from *neighbours*; ``timed_out``
+        says whether each lane's previous primitive was ended by the 4 s rule."""
+        raise NotImplementedError
 
 
 @dataclass
@@ -88,8 +101,10 @@ class PrimitiveAgent:
                  contact_fn: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
                  params: ExecutionParams | None = None,
                  wall_normal: Callable[[np.ndarray], np.ndarray] | None = None,
-                 press_tilt: dict[str, float] | None = None):
+                 press_tilt: dict[str, float] | None = None,
+                 observer: SelectionObserver | None = None):
         self.memory, self.policies, self.dt = memory, policies, dt
+        self.observer = observer
         self.wall_normal = wall_normal  # positions (k, 2) -> unit vectors toward nearest wall
         self.press = np.array([(press_tilt or {}).get(k, 0.0) for k in PRIMITIVES])
         self.p = params or ExecutionParams()
@@ -97,10 +112,13 @@ class PrimitiveAgent:
         self.contact_fn = contact_fn
         self.lanes = LaneState.empty(n_lanes)
         self.prev: np.ndarray | None = None
+        self.timed_out = np.zeros(n_lanes, dtype=bool)  # last primitive ended by the 4 s rule
+        self.slow_s = np.zeros(n_lanes)  # how long each marble has been slower than default
 
     def reset(self, lanes: np.ndarray) -> None:
         """Forget what the given lanes were doing (a new game, a teleport)."""
         self.lanes.kind[lanes] = -1
+        self.slow_s[lanes] = 0.0
         if self.prev is not None:
             self.prev[lanes] = np.nan
 
@@ -126,7 +144,10 @@ class PrimitiveAgent:
         self._terminate(states, contact)
         need = np.flatnonzero(L.kind < 0) if select else np.zeros(0, dtype=int)
         if len(need):
-            names, theta, _ = self.memory.subgoal(states[need])
+            names, theta, nb = self.memory.subgoal(states[need])
+            if self.observer is not None:
+                self.observer.selected(need, states[need], nb, self.timed_out[need])
+            self.timed_out[need] = False
             L.kind[need] = [_INDEX[n] for n in names]
             L.subgoal[need] = theta
             L.start_pos[need] = states[need, 0:2]
@@ -139,12 +160,15 @@ class PrimitiveAgent:
         # Start check on invocation: too far from the subgoal for this type -> zero tilt rate.
         fresh = (L.elapsed_s == 0.0) & (L.kind >= 0)
         failed = fresh & (dist > p.start_range_scale * self.range[L.kind])
+        slow = np.linalg.norm(states[:, 2:4], axis=1) < p.default_speed_cm_s
+        self.slow_s = np.where(slow, self.slow_s + self.dt, 0.0)
+        stuck = (self.slow_s > p.stuck_s) if p.stuck_s > 0 else np.zeros(len(slow), bool)
         for k, name in enumerate(PRIMITIVES):
             lanes = np.flatnonzero((L.kind == k) & ~failed)
             if not len(lanes) or name not in self.policies:
                 continue
             act, activation = self.policies[name].predict_with_activation(rel[lanes])
-            use = activation > p.min_activation
+            use = (activation > p.min_activation) & ~stuck[lanes]
             rates[lanes[use]] = act[use]
             rates[lanes[~use]] = self._default(states[lanes[~use]], L.subgoal[lanes[~use]])
         if self.p.wall_hold and self.wall_normal is not None:
@@ -212,3 +236,4 @@ class PrimitiveAgent:
         timeout = L.elapsed_s >= p.max_duration_s
         end = running & (arrived | reach_next | outside | contact_change | timeout)
         L.kind[end] = -1
+        self.timed_out[end] = timeout[end]

@@ -111,13 +111,16 @@ class PrimitiveMemory(BaseEstimator):
             d = d * self.scale_(Q, idx)
         return d
 
-    def select(self, Q: np.ndarray) -> np.ndarray:
-        """Primitive type (k,) of the nearest stored instance to each query."""
-        return self.kinds_[np.argmin(self.distances(Q), axis=1)]
+    def select(self, Q: np.ndarray, d: np.ndarray | None = None) -> np.ndarray:
+        """Primitive type (k,) of the nearest stored instance to each query (``d``: the
+        queries' :meth:`distances`, when already computed)."""
+        d = self.distances(Q) if d is None else d
+        return self.kinds_[np.argmin(d, axis=1)]
 
-    def neighbours(self, Q: np.ndarray, kinds: np.ndarray) -> Neighbours:
+    def neighbours(self, Q: np.ndarray, kinds: np.ndarray, d: np.ndarray | None = None
+                   ) -> Neighbours:
         """The N nearest instances of each query's type, with normalised kernel weights."""
-        d = self.distances(Q)
+        d = self.distances(Q) if d is None else d
         d = np.where(self.kinds_[None, :] == np.asarray(kinds)[:, None], d, np.inf)
         n = min(self.n_neighbours, d.shape[1])
         idx = np.argpartition(d, n - 1, axis=1)[:, :n]
@@ -135,7 +138,8 @@ class PrimitiveMemory(BaseEstimator):
     def subgoal(self, Q: np.ndarray, kinds: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray, Neighbours]:
         """(types (k,), subgoals (k, 6), neighbours) for each query; types default to select."""
-        kinds = self.select(Q) if kinds is None else np.asarray(kinds)
-        nb = self.neighbours(Q, kinds)
+        d = self.distances(Q)  # once: with practice scale factors this is the costly part
+        kinds = self.select(Q, d) if kinds is None else np.asarray(kinds)
+        nb = self.neighbours(Q, kinds, d)
         theta = np.einsum("kn,knd->kd", nb.weight, self.subgoals_[nb.index])
         return kinds, theta, nb

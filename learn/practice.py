@@ -9,7 +9,7 @@ the experience. The memory's distance to that experience is scaled by
 so experiences that worked well from here come closer and bad ones move away, for primitive
 selection and subgoal generation alike. Q starts at C everywhere (scale factor 1).
 
-Here Q is a sparse table per experience over the 6-D relative state, 5 cells per dimension
+Q is either a sparse table per experience over the 6-D relative state, 5 cells per dimension
 (position boundaries -0.4, -0.1, 0.1, 0.4 cm as in the paper; velocity and board-angle
 boundaries are ours, smaller near the centre), cells created on first update. The update (paper
 eqs. 5-6) for every experience x_m used in a subgoal computation:
@@ -17,7 +17,9 @@ eqs. 5-6) for every experience x_m used in a subgoal computation:
     Q(q_t, x_m) <- Q + a [r + g Q(q', x') - Q],   a = K(d_m) / sum_i K(d_i),  g = 0.8,
 
 with Q(q', x') the kernel-weighted average of Q over the experiences selected at the next state
-(0 for a hole).
+(0 for a hole), or (:class:`QLwpr`) an LWPR model per experience over the same relative state,
+so the discretisation is learned. :class:`PracticeLearner` watches the agent choose primitives
+and turns the game's events into the rewards and updates.
 """
 
 from __future__ import annotations
@@ -42,6 +44,13 @@ class PracticeParams(BaseModel):
     position_edges_cm: tuple[float, float, float, float] = (-0.4, -0.1, 0.1, 0.4)
     velocity_edges_cm_s: tuple[float, float, float, float] = (-4.0, -1.0, 1.0, 4.0)
     angle_edges_rad: tuple[float, float, float, float] = (-0.02, -0.005, 0.005, 0.02)
+    # LWPR representation (ours): relative state divided by these before the model sees it.
+    lwpr_input_scale: tuple[float, ...] = (0.4, 0.4, 4.0, 4.0, 0.02, 0.02)
+    lwpr: dict = Field(default_factory=lambda: {"init_D": 1.0, "w_gen": 0.2,
+                                                "diag_only": True})
+    # Corner arrival (the +30,000 reward): slower than this, touching two walls of a corner.
+    corner_speed_cm_s: float = Field(1.0, gt=0)
+    corner_gap_cm: float = Field(0.3, ge=0)
 
 
 class PrimitiveReward(BaseModel):
@@ -71,7 +80,8 @@ def scale_factor(q: np.ndarray, p: PracticeParams) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if p.version == 1:
         return p.C / q
-    return np.exp((p.C - q) / p.b)
+    # Clipped so a very bad experience moves (e^50 times) away instead of overflowing to inf.
+    return np.exp(np.clip((p.C - q) / p.b, -50.0, 50.0))
 
 
 class RelativeCells:
@@ -131,3 +141,180 @@ class QTables:
     def value(self, Q: np.ndarray, idx: np.ndarray, weight: np.ndarray) -> np.ndarray:
         """Kernel-weighted average Q over the experiences selected for each query (k,)."""
         return (np.atleast_2d(weight) * self.values(Q, idx)).sum(axis=1)
+
+
+class QLwpr:
+    """Q(q, x_i) as one LWPR model per stored experience over the relative state.
+
+    Each model encodes Q - C (so a model, or a query, without nearby data gives Q = C) and is
+    created at the experience's first update. Targets are the tables' update, eq. 5, applied
+    to the model's current prediction.
+    """
+
+    def __init__(self, experiences: np.ndarray, p: PracticeParams | None = None,
+                 seed: int = 0):
+        from learn.lwpr import LWPR
+
+        self.p = p = p or PracticeParams()
+        self.X = np.asarray(experiences, dtype=float)
+        self.models: dict[int, LWPR] = {}
+        self._make = lambda i: LWPR(**{**p.lwpr, "random_state": seed + i,
+                                       "norm_in": np.asarray(p.lwpr_input_scale)})
+
+    def values(self, Q: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """Q (k, n) of experiences idx (k, n) for queries Q (k, 6); C without nearby data."""
+        Q, idx = np.atleast_2d(Q), np.atleast_2d(idx)
+        out = np.full(idx.shape, self.p.C)
+        if not self.models:
+            return out
+        has = np.isin(idx, np.fromiter(self.models, dtype=np.int64))
+        rows, cols = np.nonzero(has)
+        if not len(rows):
+            return out
+        experiences = idx[rows, cols]
+        order = np.argsort(experiences, kind="stable")
+        rows, cols, experiences = rows[order], cols[order], experiences[order]
+        bounds = np.flatnonzero(np.diff(experiences)) + 1
+        for r, c, e in zip(np.split(rows, bounds), np.split(cols, bounds),
+                           np.split(experiences, bounds), strict=True):
+            y, _, _ = self.models[int(e[0])].predict_unchecked(Q[r] - self.X[e[0]])
+            out[r, c] = self.p.C + y
+        return out
+
+    def scale(self, Q: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """The memory's scale hook (see :meth:`learn.memory.PrimitiveMemory.set_scale`)."""
+        return scale_factor(self.values(Q, idx), self.p)
+
+    def update(self, Q: np.ndarray, idx: np.ndarray, weight: np.ndarray, reward: np.ndarray,
+               future: np.ndarray) -> None:
+        """As :meth:`QTables.update`: each model learns its updated value at the query."""
+        Q, idx, weight = np.atleast_2d(Q), np.atleast_2d(idx), np.atleast_2d(weight)
+        v = self.values(Q, idx)
+        target = (np.asarray(reward, float) + self.p.discount * np.asarray(future, float))
+        new = v + weight * (target[:, None] - v)
+        for r, c in zip(*np.nonzero(weight > 0), strict=True):
+            e = int(idx[r, c])
+            if e not in self.models:
+                self.models[e] = self._make(e)
+            self.models[e].partial_fit((Q[r] - self.X[e])[None, :], [new[r, c] - self.p.C])
+
+    def value(self, Q: np.ndarray, idx: np.ndarray, weight: np.ndarray) -> np.ndarray:
+        """Kernel-weighted average Q over the experiences selected for each query (k,)."""
+        return (np.atleast_2d(weight) * self.values(Q, idx)).sum(axis=1)
+
+
+def corner_contact(geometry, states: np.ndarray, p: PracticeParams,
+                   marble_radius_cm: float, corner_dot: float = 0.5) -> np.ndarray:
+    """Per state: resting in a corner, i.e. slower than ``corner_speed_cm_s`` and within
+    ``corner_gap_cm`` of two wall surfaces whose normals differ (dot below corner_dot).
+    Returns the corner's id (the two surfaces, as one int) or -1."""
+    out = np.full(len(states), -1, dtype=np.int64)
+    slow = np.flatnonzero(np.linalg.norm(states[:, 2:4], axis=1) < p.corner_speed_cm_s)
+    if not len(slow):
+        return out
+    pos = states[slow, 0:2]
+    dist, foot = geometry.wall_surfaces(pos)
+    near = dist < marble_radius_cm + p.corner_gap_cm
+    normal = pos[:, None, :] - foot
+    normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
+    n_surf = dist.shape[1]
+    for row in np.flatnonzero(near.sum(1) >= 2):
+        walls = np.flatnonzero(near[row])
+        dots = normal[row, walls] @ normal[row, walls].T
+        a, b = np.unravel_index(np.argmin(dots), dots.shape)
+        if dots[a, b] < corner_dot:
+            lo, hi = sorted((walls[a], walls[b]))
+            out[slow[row]] = lo * n_surf + hi
+    return out
+
+
+class PracticeLearner:
+    """Learning from practice, vectorised across lanes (plugs into the agent as its
+    :class:`learn.execution.SelectionObserver`).
+
+    Each lane's running primitive is remembered with the query and the experiences (and
+    kernel weights) its subgoal came from. Its reward accumulates while it runs (progress
+    along the path, duration); when the lane selects its next primitive the Q values of the
+    experiences used are updated toward reward + discount x the next state's value. Terminal
+    events (hole, no progress, goal, corner arrival) update with a future value of 0 and start
+    a new chain. ``q`` is a :class:`QTables` or :class:`QLwpr`.
+    """
+
+    def __init__(self, q: QTables | QLwpr, reward: PrimitiveReward, n_lanes: int):
+        self.q, self.reward = q, reward
+        self.pending = np.zeros(n_lanes, dtype=bool)
+        self.query = np.zeros((n_lanes, 6))
+        self.idx: np.ndarray | None = None
+        self.weight: np.ndarray | None = None
+        self.progress_cm = np.zeros(n_lanes)
+        self.duration_s = np.zeros(n_lanes)
+        self.corners: list[set[int]] = [set() for _ in range(n_lanes)]
+        self.in_corner = np.full(n_lanes, -1, dtype=np.int64)
+        self.enabled = np.ones(n_lanes, dtype=bool)  # lanes that learn (idle lanes do not)
+        self.n_updates = 0
+
+    def new_game(self, lanes: np.ndarray) -> None:
+        """Lanes start a new game: nothing pending, no corner visited."""
+        for k in np.atleast_1d(lanes):
+            self.corners[int(k)] = set()
+        self.pending[lanes] = False
+        self.in_corner[lanes] = -1
+
+    def selected(self, lanes: np.ndarray, states: np.ndarray, neighbours,
+                 timed_out: np.ndarray) -> None:
+        """The agent chose new primitives: finish the lanes' previous ones, remember these."""
+        on = self.enabled[lanes]
+        lanes, states, timed_out = lanes[on], states[on], np.asarray(timed_out)[on]
+        index, weight = neighbours.index[on], neighbours.weight[on]
+        if self.idx is None:
+            n = index.shape[1]
+            self.idx = np.zeros((len(self.pending), n), dtype=np.int64)
+            self.weight = np.zeros((len(self.pending), n))
+        had = self.pending[lanes]
+        if had.any():
+            future = self.q.value(states[had], index[had], weight[had])
+            self._update(lanes[had], future, timeout=timed_out[had])
+        self.pending[lanes] = True
+        self.query[lanes] = states
+        self.idx[lanes] = index
+        self.weight[lanes] = weight
+        self.progress_cm[lanes] = 0.0
+        self.duration_s[lanes] = 0.0
+
+    def step(self, progress_cm: np.ndarray, dt: float) -> None:
+        """One control step of every lane: accumulate the running primitives' reward terms."""
+        self.progress_cm += progress_cm
+        self.duration_s += dt
+
+    def corner(self, corner_ids: np.ndarray) -> np.ndarray:
+        """Per-lane corner ids this step (-1: not resting in a corner). Arrival in a corner
+        ends the chain, with the corner reward on the game's first visit. Returns the lanes
+        that arrived."""
+        arrived = np.flatnonzero((corner_ids >= 0) & (corner_ids != self.in_corner))
+        self.in_corner = corner_ids.copy()
+        first = np.array([int(corner_ids[k]) not in self.corners[int(k)] for k in arrived],
+                         dtype=bool)
+        for k in arrived:
+            self.corners[int(k)].add(int(corner_ids[k]))
+        self.terminal(arrived, corner_first=first)
+        return arrived
+
+    def terminal(self, lanes: np.ndarray, *, hole: np.ndarray | bool = False,
+                 no_progress: np.ndarray | bool = False, goal: np.ndarray | bool = False,
+                 corner_first: np.ndarray | bool = False) -> None:
+        """A terminal event ends the lanes' primitives (future value 0; a hole's Q is 0)."""
+        lanes = np.atleast_1d(lanes)
+        flags = [np.broadcast_to(np.asarray(f, dtype=bool), lanes.shape)
+                 for f in (hole, no_progress, goal, corner_first)]
+        keep = self.pending[lanes]
+        if keep.any():
+            self._update(lanes[keep], np.zeros(int(keep.sum())),
+                         *(f[keep] for f in flags))
+        self.pending[lanes] = False
+
+    def _update(self, lanes: np.ndarray, future: np.ndarray, hole=False, no_progress=False,
+                goal=False, corner_first=False, timeout=False) -> None:
+        r = self.reward(self.progress_cm[lanes], self.duration_s[lanes], no_progress, timeout,
+                        corner_first, hole, goal)
+        self.q.update(self.query[lanes], self.idx[lanes], self.weight[lanes], r, future)
+        self.n_updates += len(lanes)

@@ -73,3 +73,101 @@ def test_reward_terms() -> None:
     assert r(2.0, 1.0, f, f, t, f, f)[0] == pytest.approx(2 - 10 + 30_000)
     assert r(1.0, 1.0, f, f, f, t, f)[0] == pytest.approx(1 - 10 - 50_000)
     assert r(4.0, 2.0, f, f, f, f, t)[0] == pytest.approx(4 - 20 + 10_000)
+
+
+class _Nb:
+    """Stand-in for learn.memory.Neighbours."""
+
+    def __init__(self, index, weight):
+        self.index, self.weight = np.asarray(index), np.asarray(weight, dtype=float)
+
+
+def test_learner_chains_updates_through_the_next_selection() -> None:
+    from learn.practice import PracticeLearner
+
+    p = PracticeParams(C=100.0, discount=0.5)
+    X = np.zeros((3, 6))
+    q = QTables(X, p)
+    reward = PrimitiveReward()
+    learner = PracticeLearner(q, reward, n_lanes=1)
+    s0, s1 = np.zeros((1, 6)), np.zeros((1, 6))
+    learner.selected(np.array([0]), s0, _Nb([[0, 1]], [[0.75, 0.25]]), np.array([False]))
+    learner.step(np.array([3.0]), 0.5)  # 3 cm toward the goal in 0.5 s
+    # Next selection at s1 from experience 2 (Q = C): the future value is 100.
+    learner.selected(np.array([0]), s1, _Nb([[2, 0]], [[1.0, 0.0]]), np.array([True]))
+    r = 3.0 - 10 * 0.5 - 20_000  # progress, duration, and the 4 s timeout
+    target = r + 0.5 * 100.0
+    got = q.values(s0, np.array([[0, 1]]))[0]
+    assert got == pytest.approx([100 + 0.75 * (target - 100), 100 + 0.25 * (target - 100)])
+    # A hole ends the chain: future value 0, reward -50,000, nothing pending afterwards.
+    learner.step(np.array([-1.0]), 0.1)
+    learner.terminal(np.array([0]), hole=True)
+    assert not learner.pending[0]
+    expect = 100 + 1.0 * ((-1.0 - 1.0 - 50_000) - 100)
+    assert q.values(s1, np.array([[2]]))[0, 0] == pytest.approx(expect)
+    assert learner.n_updates == 2
+
+
+def test_learner_corner_reward_only_on_first_visit_and_idle_lanes_do_not_learn() -> None:
+    from learn.practice import PracticeLearner
+
+    p = PracticeParams(C=1.0, discount=0.8)
+    q = QTables(np.zeros((1, 6)), p)
+    learner = PracticeLearner(q, PrimitiveReward(), n_lanes=2)
+    learner.enabled[1] = False
+    nb = _Nb([[0], [0]], [[1.0], [1.0]])
+    state = np.zeros((2, 6))
+    learner.selected(np.array([0, 1]), state, nb, np.array([False, False]))
+    assert learner.pending.tolist() == [True, False]
+    learner.corner(np.array([7, -1]))  # lane 0 arrives in corner 7
+    assert q.values(state[:1], np.array([[0]]))[0, 0] == pytest.approx(30_000.0)
+    learner.corner(np.array([7, -1]))  # still resting there: no new arrival
+    learner.selected(np.array([0]), state[:1], _Nb([[0]], [[1.0]]), np.array([False]))
+    learner.corner(np.array([-1, -1]))
+    learner.corner(np.array([7, -1]))  # a later visit ends the chain without the bonus
+    assert q.values(state[:1], np.array([[0]]))[0, 0] == pytest.approx(30_000.0 + (0 - 30_000))
+    learner.new_game(np.array([0]))
+    learner.selected(np.array([0]), state[:1], _Nb([[0]], [[1.0]]), np.array([False]))
+    learner.corner(np.array([7, -1]))  # a new game: first visit again
+    assert q.values(state[:1], np.array([[0]]))[0, 0] == pytest.approx(30_000.0)
+
+
+def test_lwpr_q_starts_at_c_and_learns_toward_targets() -> None:
+    from learn.practice import QLwpr
+
+    p = PracticeParams(C=10_000.0)
+    q = QLwpr(np.zeros((2, 6)), p, seed=0)
+    query = np.array([[0.05, 0.0, 0.5, 0.0, 0.0, 0.0]])
+    assert q.values(query, np.array([[0, 1]]))[0] == pytest.approx([10_000.0, 10_000.0])
+    for _ in range(30):
+        q.update(query, np.array([[0, 1]]), np.array([[1.0, 0.0]]), np.array([-40_000.0]),
+                 np.array([0.0]))
+    v = q.values(query, np.array([[0, 1]]))[0]
+    assert v[0] < 0 and v[1] == pytest.approx(10_000.0)  # weight 0: experience 1 untouched
+    assert list(q.models) == [0]
+    far = query + np.array([[50.0, 50.0, 0, 0, 0, 0]])  # no nearby data: back to C
+    assert q.values(far, np.array([[0]]))[0, 0] == pytest.approx(10_000.0)
+
+
+def test_version2_scale_factor_does_not_overflow() -> None:
+    f = scale_factor(np.array([-1e9, 1e9]), PracticeParams(version=2))
+    assert np.isfinite(f).all() and f[0] > 1e20 and f[1] < 1e-20
+
+
+def test_corner_contact_needs_two_walls_and_rest() -> None:
+    from learn.practice import corner_contact
+    from sim.maze.board import Board
+
+    board = Board.load("configs/mazes/labyrinth.yaml")
+    p = PracticeParams()
+    r = board.spec.marble_radius_cm
+    # The board's outer bottom-left corner: inner surfaces at x = 0 and y = 0 or the frame.
+    _, foot = board.nearest_wall_point(np.array([[0.0 + r + 0.05, 10.0]]))
+    x_wall = foot[0, 0]
+    _, foot = board.nearest_wall_point(np.array([[14.0, r + 0.05]]))
+    y_wall = foot[0, 1]
+    corner = np.array([[x_wall + r + 0.05, y_wall + r + 0.05, 0, 0, 0, 0],
+                       [x_wall + r + 0.05, y_wall + r + 0.05, 5.0, 0, 0, 0],  # moving
+                       [x_wall + r + 0.05, 10.0, 0, 0, 0, 0]])  # one wall only
+    ids = corner_contact(board, corner, p, r)
+    assert ids[0] >= 0 and ids[1] == -1 and ids[2] == -1

@@ -5,7 +5,11 @@ demos_dir: results/maze-demos
 n_observed: [1, 2, 3, 4, 5]
 n_trials: 30
 n_test_games: 5
-memory: {weights: [100.0, 10.0, 1.0], n_neighbours: 4, kernel_width: 1.0, shorter_stride: 15}
+learn:  # selection and subgoal memory
+  weights: {position: 100.0, velocity: 10.0, angle: 1.0}
+  n_neighbours: 4
+  kernel_width: 1.0
+  shorter_stride: 15
 policy: {regressor: lwpr}
 rules: {max_game_s: 600.0}
 scales:

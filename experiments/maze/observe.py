@@ -8,6 +8,7 @@ test games under the paper's penalty rules, the test games in lockstep lanes.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Literal
 
@@ -37,10 +38,21 @@ STATE_COLS = ["x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad"]
 FIG7_COLUMNS = ["n_games", "trial", "test_game", "time_s", "falls", "finished"]
 
 
+class WeightsConfig(StrictModel):
+    """The distance weights on marble position, velocity and board angle (paper: 100/10/1)."""
+
+    position: float = Field(100.0, ge=0)
+    velocity: float = Field(10.0, ge=0)
+    angle: float = Field(1.0, ge=0)
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        return (self.position, self.velocity, self.angle)
+
+
 class MemoryConfig(StrictModel):
     """Selection and subgoal generation (paper: weights 100/10/1, N = 4)."""
 
-    weights: tuple[float, float, float] = (100.0, 10.0, 1.0)
+    weights: WeightsConfig = WeightsConfig()
     n_neighbours: int = Field(4, ge=1)
     kernel_width: float = Field(1.0, gt=0)
     shorter_stride: int = Field(15, ge=1)  # steps between the start points of shorter instances
@@ -64,8 +76,9 @@ class Fig5Config(StrictModel):
     max_steps: int = Field(300, ge=1)
 
 
-class ObserveConfig(StrictModel):
-    """``maze observe``: Fig 7's learning-from-observation bars."""
+class LfoConfig(StrictModel):
+    """What every learning-from-observation experiment shares: board, teacher database,
+    memory, policies, execution, physics and game rules, test games."""
 
     seed: int = Field(0, ge=0)
     board: str = "configs/mazes/labyrinth.yaml"
@@ -74,11 +87,16 @@ class ObserveConfig(StrictModel):
     n_trials: int = Field(30, ge=1)
     n_test_games: int = Field(5, ge=1)
     start_noise_cm: float = Field(0.2, ge=0)  # ours: test games start this far from the start
-    memory: MemoryConfig = MemoryConfig()
+    learn: MemoryConfig = MemoryConfig()
     policy: PolicyConfig = PolicyConfig()
     execution: ExecutionParams = ExecutionParams()
     physics: PhysicsParams = PhysicsParams()
     rules: RuleParams = RuleParams()
+
+
+class ObserveConfig(LfoConfig):
+    """``maze observe``: Fig 7's learning-from-observation bars and Fig 5."""
+
     fig5: Fig5Config = Fig5Config()
 
 
@@ -112,21 +130,46 @@ def make_regressor(cfg: PolicyConfig, rng: np.random.Generator):
     return KNeighborsRegressor(n_neighbors=cfg.knn_neighbours, weights="distance")
 
 
-def build_agent(cfg: ObserveConfig, instances: list, board: Board, n_lanes: int,
-                dt: float, rng: np.random.Generator) -> PrimitiveAgent:
-    """Memory, policies and execution for one trial's observed instances."""
-    from learn.segmentation import OnlineContact, expand_instances
+@dataclass
+class LearnedSkills:
+    """What learning from observation produces: the memory and the per-type policies."""
 
-    all_inst = expand_instances(instances, cfg.memory.shorter_stride)
-    memory = PrimitiveMemory(cfg.memory.weights, cfg.memory.n_neighbours,
-                             cfg.memory.kernel_width).fit(
+    memory: PrimitiveMemory
+    policies: dict
+    start_range: dict[str, float]
+    press_tilt: dict[str, float]
+
+
+def learn_from_observation(cfg: LfoConfig, instances: list, board: Board,
+                           rng: np.random.Generator) -> LearnedSkills:
+    """Memory (instances and their shorter versions) and policies from observed instances."""
+    from learn.segmentation import expand_instances
+
+    all_inst = expand_instances(instances, cfg.learn.shorter_stride)
+    memory = PrimitiveMemory(cfg.learn.weights.as_tuple(), cfg.learn.n_neighbours,
+                             cfg.learn.kernel_width).fit(
         np.stack([i.start_state for i in all_inst]), np.array([i.kind for i in all_inst]),
         np.stack([i.subgoal for i in all_inst]))
     policies = fit_policies(instances, lambda: make_regressor(cfg.policy, rng))
-    return PrimitiveAgent(memory, policies, start_ranges(instances), n_lanes, dt,
+    return LearnedSkills(memory, policies, start_ranges(instances), press_tilts(instances, board))
+
+
+def make_agent(cfg: LfoConfig, skills: LearnedSkills, board: Board, n_lanes: int, dt: float,
+               observer=None) -> PrimitiveAgent:
+    """An agent playing n_lanes games with the learned skills (several agents may share them)."""
+    from learn.segmentation import OnlineContact
+
+    return PrimitiveAgent(skills.memory, skills.policies, skills.start_range, n_lanes, dt,
                           OnlineContact(board, n_lanes, dt), cfg.execution,
                           wall_normal=lambda pos: wall_normals(board, pos),
-                          press_tilt=press_tilts(instances, board))
+                          press_tilt=skills.press_tilt, observer=observer)
+
+
+def build_agent(cfg: LfoConfig, instances: list, board: Board, n_lanes: int,
+                dt: float, rng: np.random.Generator) -> PrimitiveAgent:
+    """Memory, policies and execution for one trial's observed instances."""
+    return make_agent(cfg, learn_from_observation(cfg, instances, board, rng), board, n_lanes,
+                      dt)
 
 
 def wall_normals(board: Board, pos: np.ndarray) -> np.ndarray:

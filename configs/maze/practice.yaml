@@ -1,0 +1,27 @@
+# maze practice: learning from observation, then from practice (Fig 7; Fig 10's primitive curves).
+seed: 0
+board: configs/mazes/labyrinth.yaml
+demos_dir: results/maze-demos
+n_observed: [1, 2, 3, 4, 5]
+n_trials: 30
+n_test_games: 5
+methods: [observe, practice_table, practice_lwpr]
+learn:  # selection and subgoal memory (Fig 9 sweeps the weights)
+  weights: {position: 100.0, velocity: 10.0, angle: 1.0}
+  n_neighbours: 4
+  kernel_width: 1.0
+  shorter_stride: 15
+policy: {regressor: lwpr}
+rules: {max_game_s: 600.0}
+practice:
+  n_games: 300       # paper: results after 300 practice games
+  lanes: 10          # ours: practice games played at once, sharing one learner
+  q: {version: 2, C: 10000.0, b: 20000.0, discount: 0.8}
+curves: {n_trials: 30, n_observed: 5, n_games: 300, methods: [primitives, primitives2]}
+scales:
+  smoke: {n_observed: [1], n_trials: 1, n_test_games: 2, policy: {regressor: knn},
+          practice: {n_games: 2, lanes: 2}, curves: {n_trials: 1, n_games: 2, n_observed: 2},
+          rules: {max_game_s: 120.0}}
+  quick: {n_observed: [1, 3, 5], n_trials: 2, n_test_games: 2, practice: {n_games: 20},
+          curves: {n_trials: 2, n_games: 20}}
+  paper: {n_trials: 30, n_test_games: 5}

@@ -1,0 +1,305 @@
+"""``maze sweep``: parameter sweeps over an experiment's validated config (Fig 9 by default).
+
+A sweep config names the experiment and its base config, overrides applied to every point, and
+a list of grids: each grid is a cartesian product of ``key: [values]``, the sweep is their union
+(Fig 9 varies one weight at a time, so it has three one-key grids). ``--grid KEY=V1,V2`` on the
+command line replaces the grids with one cartesian grid. ``--config`` may also be an experiment
+config itself (``configs/maze/practice.yaml``, ``configs/maze/observe.yaml``); then ``--grid``
+is required.
+
+Every point's units run in one engine call, keyed by the point, so the sweep resumes unit by
+unit, runs on a local pool or Dask, and splits into ``--shard K/N`` slices for CI matrix jobs;
+a run without ``--shard`` over a folder holding every shard's unit files only aggregates.
+"""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from experiments.config import ConfigError, StrictModel, config_hash, load_config
+from experiments.engine import Unit, atomic_path, run_units, write_csv_atomic, write_text_atomic
+from experiments.paths import resolve_path
+
+if TYPE_CHECKING:
+    from cli.common import RunOptions
+
+Grid = list[dict[str, list[Any]]]
+
+
+class SweepConfig(StrictModel):
+    """A named sweep: which experiment, its base config, fixed overrides, the grids."""
+
+    experiment: Literal["practice", "observe"] = "practice"
+    base: str = "configs/maze/practice.yaml"
+    figure: Literal["fig9", "none"] = "none"  # fig9: also write fig9.csv/.png
+    set: dict[str, Any] = {}  # dotted key -> value, applied to every point
+    grids: Grid = []
+
+
+# --- parsing ----------------------------------------------------------------------------------
+def _split_values(text: str) -> list[str]:
+    """Split on commas outside brackets, so list values like [1,2] survive."""
+    out, depth, cur = [], 0, ""
+    for ch in text:
+        depth += ch in "[{"
+        depth -= ch in "]}"
+        if ch == "," and depth == 0:
+            out.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    out.append(cur)
+    return [v.strip() for v in out]
+
+
+def parse_grid(specs: tuple[str, ...] | list[str]) -> Grid:
+    """``("a.b=1,2", "c=x,y")`` -> one cartesian grid ``[{"a.b": [1, 2], "c": ["x", "y"]}]``."""
+    grid: dict[str, list[Any]] = {}
+    for spec in specs:
+        key, sep, values = spec.partition("=")
+        key = key.strip()
+        if not sep or not key or not values.strip():
+            raise ConfigError(f"--grid {spec!r}: expected KEY=V1,V2,...")
+        if key in grid:
+            raise ConfigError(f"--grid {spec!r}: key {key} given twice")
+        try:
+            grid[key] = [yaml.safe_load(v) for v in _split_values(values)]
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"--grid {spec!r}: bad value ({exc.__class__.__name__})") from None
+        if any(v is None for v in grid[key]):
+            raise ConfigError(f"--grid {spec!r}: empty value")
+    return [grid]
+
+
+def parse_shard(text: str) -> tuple[int, int]:
+    """``"2/4"`` -> (2, 4): the second of four slices (1-based)."""
+    k, sep, n = text.partition("/")
+    try:
+        k_i, n_i = int(k), int(n)
+    except ValueError:
+        k_i = n_i = 0
+    if not sep or n_i < 1 or not 1 <= k_i <= n_i:
+        raise ConfigError(f"--shard {text!r}: expected K/N with 1 <= K <= N")
+    return k_i, n_i
+
+
+def grid_points(grids: Grid) -> list[dict[str, Any]]:
+    """Every point of the union of cartesian grids, in order, duplicates dropped."""
+    points, seen = [], set()
+    for grid in grids:
+        keys = list(grid)
+        for combo in itertools.product(*(grid[k] for k in keys)):
+            point = dict(zip(keys, combo, strict=True))
+            tag = yaml.safe_dump(point, sort_keys=True)
+            if tag not in seen:
+                seen.add(tag)
+                points.append(point)
+    return points
+
+
+def _override(key: str, value: Any) -> str:
+    text = yaml.safe_dump(value, default_flow_style=True).strip()
+    return f"{key}={text.removesuffix('...').strip()}"
+
+
+def point_label(point: dict[str, Any]) -> str:
+    """``{"a.b": 10}`` -> ``"a.b=10"`` (several keys joined by ``,``)."""
+    return ",".join(f"{k}={v}" for k, v in point.items())
+
+
+# --- experiments ------------------------------------------------------------------------------
+def _experiment(name: str):
+    """(config model, units(cfg, resolved), unit fn, results table, label) per experiment."""
+    if name == "practice":
+        from experiments.maze.practice import PracticeConfig, practice_units, run_unit
+
+        return PracticeConfig, lambda c, r: practice_units(c, r, curves=False), run_unit, "fig7"
+    from experiments.maze.observe import ObserveConfig, run_unit
+
+    def units(cfg, resolved):
+        return [Unit(("n", n, "trial", t), {"config": resolved, "n_games": n, "trial": t})
+                for n in cfg.n_observed for t in range(cfg.n_trials)]
+
+    return ObserveConfig, units, run_unit, "fig7_observe"
+
+
+def _load_sweep(opts: RunOptions, grid: Grid | None) -> tuple[SweepConfig, Path]:
+    """The sweep config, or a synthetic one when --config is an experiment config."""
+    data = yaml.safe_load(Path(opts.config).read_text(encoding="utf-8")) \
+        if Path(opts.config).is_file() else None
+    if isinstance(data, dict) and "experiment" in data:
+        sweep, _ = load_config(opts.config, SweepConfig, scale=opts.scale)
+        if grid is not None:
+            sweep = sweep.model_copy(update={"grids": grid})
+        return sweep, resolve_path(sweep.base)
+    if grid is None:
+        raise ConfigError(f"{opts.config}: not a sweep config (no experiment key); give --grid")
+    for name in ("practice", "observe"):
+        model = _experiment(name)[0]
+        try:
+            load_config(opts.config, model, scale=opts.scale)
+        except ConfigError:
+            continue
+        return SweepConfig(experiment=name, base=str(opts.config), grids=grid), Path(opts.config)
+    raise ConfigError(f"{opts.config}: neither a sweep config nor a practice/observe config")
+
+
+def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None) -> str:
+    """Run (or resume) the sweep's units; without a shard, aggregate; returns a message."""
+    sweep, base = _load_sweep(opts, grid)
+    if not sweep.grids or not any(sweep.grids):
+        raise ConfigError(f"{opts.config}: grids: the sweep has no points")
+    model, make_units, unit_fn, table = _experiment(sweep.experiment)
+    fixed = tuple(_override(k, v) for k, v in sweep.set.items())
+    base_cfg, base_resolved = load_config(base, model, scale=opts.scale,
+                                          overrides=fixed + opts.all_overrides)
+    points = grid_points(sweep.grids)
+    units, per_point = [], []
+    for point in points:  # validate every point before anything runs
+        over = fixed + tuple(_override(k, v) for k, v in point.items()) + opts.all_overrides
+        cfg, resolved = load_config(base, model, scale=opts.scale, overrides=over)
+        label = point_label(point)
+        for u in make_units(cfg, resolved):
+            units.append(Unit(("p", label, *u.key), u.params))
+        per_point.append((point, label))
+    if shard is not None:
+        k, n = shard
+        units = units[k - 1::n]
+    out = opts.out
+    results = run_units(units, unit_fn, out, seed=base_cfg.seed,
+                        config_hash=config_hash(base_resolved), label="maze sweep",
+                        manifest_extra={**opts.manifest_extra(base_resolved),
+                                        "sweep": sweep.model_dump(mode="json"),
+                                        "shard": list(shard) if shard else None},
+                        **opts.engine_kwargs())
+    if shard is not None:
+        return f"shard {shard[0]}/{shard[1]}: {len(units)} units done in {out}"
+    frames = []
+    for point, label in per_point:
+        tabs = [v[table] for key, v in results.items() if key[1] == label and table in v]
+        if not tabs:
+            continue
+        df = pd.concat(tabs, ignore_index=True)
+        for j, (k, v) in enumerate(point.items()):
+            df.insert(j, k, v if not isinstance(v, list | dict) else yaml.safe_dump(v).strip())
+        frames.append(df)
+    df = pd.concat(frames, ignore_index=True)
+    write_csv_atomic(out / "sweep.csv", df)
+    wrote = ["sweep.csv"]
+    report = [f"# Sweep over `{base}` (`maze sweep`)", "",
+              f"Experiment `{sweep.experiment}`, scale `{opts.scale}`, {len(points)} points, "
+              f"{len(units)} units.", "", *_summary(df, points, table), ""]
+    if sweep.figure == "fig9" and sweep.experiment == "practice":
+        fig9 = fig9_frame(df, points)
+        write_csv_atomic(out / "fig9.csv", fig9)
+        teacher = _teacher_mean(base_cfg)
+        plot_fig9(fig9, teacher, out / "fig9.png")
+        report = fig9_report(fig9, base_cfg, teacher, opts.scale)
+        wrote += ["fig9.csv", "fig9.png"]
+    write_text_atomic(out / "report.md", "\n".join(report))
+    return f"wrote {out}/{{{','.join(wrote + ['report.md'])}}}"
+
+
+def _summary(df: pd.DataFrame, points: list[dict], table: str) -> list[str]:
+    keys = list(dict.fromkeys(k for p in points for k in p))
+    by = keys + (["method"] if "method" in df else [])
+    per = df.groupby([*by, "trial"], dropna=False).time_s.mean().reset_index()
+    g = per.groupby(by, dropna=False).time_s
+    rows = [f"| {' | '.join(str(x) for x in (i if isinstance(i, tuple) else (i,)))} | "
+            f"{m:.1f} | {s:.1f} |"
+            for i, m, s in zip(g.mean().index, g.mean(), g.std(ddof=1).fillna(0), strict=True)]
+    head = "| " + " | ".join(by) + " | mean time (s) | std over trials (s) |"
+    return [head, "|" + "---|" * (len(by) + 2), *rows]
+
+
+# --- Fig 9 ------------------------------------------------------------------------------------
+WEIGHT_KEYS = {"learn.weights.position": "position", "learn.weights.velocity": "velocity",
+               "learn.weights.angle": "angle"}
+
+
+def fig9_frame(df: pd.DataFrame, points: list[dict]) -> pd.DataFrame:
+    """fig9.csv: (param, value, method, trial, test_game, time_s, falls, finished), one swept
+    weight per row group."""
+    frames = []
+    for key, param in WEIGHT_KEYS.items():
+        if key not in df:
+            continue
+        others = [k for k in WEIGHT_KEYS if k != key and k in df]
+        sub = df[df[key].notna() & df[others].isna().all(axis=1)] if others else df
+        sub = sub.rename(columns={key: "value"}).assign(param=param)
+        frames.append(sub[["param", "value", "method", "trial", "test_game", "time_s", "falls",
+                           "finished"]])
+    return pd.concat(frames, ignore_index=True)
+
+
+def _teacher_mean(cfg) -> float:
+    path = resolve_path(cfg.demos_dir) / "games_summary.csv"
+    return float(pd.read_csv(path).time_s.mean()) if path.is_file() else float("nan")
+
+
+def plot_fig9(df: pd.DataFrame, teacher_mean_s: float, out_png) -> None:
+    """Three panels (position, velocity, angle weight), three bars per value."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from experiments.maze.practice import plot_bars
+
+    params = [p for p in WEIGHT_KEYS.values() if p in set(df.param)]
+    fig, axes = plt.subplots(1, len(params), figsize=(5 * len(params), 4.2), sharey=True,
+                             squeeze=False)
+    for ax, param in zip(axes[0], params, strict=True):
+        plot_bars(df[df.param == param], "value", teacher_mean_s, ax, f"{param} weight")
+    axes[0][0].set_ylabel("time to goal (s), mean +- std over trials")
+    axes[0][-1].legend(fontsize=7)
+    fig.suptitle("Fig 9: effect of the distance weights (5 observed games)", fontsize=10)
+    fig.tight_layout()
+    with atomic_path(out_png) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+PAPER_FIG9 = ("the position weight matters most for learning from observation; after practice "
+              "performance is relatively independent of the original weights.")
+
+
+def fig9_report(df: pd.DataFrame, cfg, teacher_mean_s: float, scale: str) -> list[str]:
+    """The paper's Fig 9 claims beside ours: spread of the per-value means per weight."""
+    per = df.groupby(["param", "value", "method", "trial"]).time_s.mean().reset_index()
+    means = per.groupby(["param", "value", "method"]).time_s.mean().unstack("method")
+    lines = ["# Fig 9: effect of the distance weights (`maze sweep`)", "",
+             f"Scale `{scale}`: {per.trial.nunique()} trials per bar, "
+             f"{cfg.practice.n_games} practice games, {cfg.n_test_games} test games; "
+             f"observed games {cfg.n_observed}. Teacher mean {teacher_mean_s:.1f} s.", "",
+             f"Paper: {PAPER_FIG9}", "",
+             "| weight | value | " + " | ".join(f"{m} (s)" for m in means.columns) + " |",
+             "|---|---|" + "---|" * len(means.columns)]
+    for (param, value), row in means.iterrows():
+        lines.append(f"| {param} | {value:g} | "
+                     + " | ".join(f"{row[m]:.1f}" for m in means.columns) + " |")
+    lines += ["", "Spread (max - min over the swept values of the mean time, s):", "",
+              "| weight | " + " | ".join(means.columns) + " |",
+              "|---|" + "---|" * len(means.columns)]
+    spread = means.groupby("param").agg(lambda s: s.max() - s.min())
+    for param, row in spread.iterrows():
+        lines.append(f"| {param} | " + " | ".join(f"{row[m]:.1f}" for m in means.columns) + " |")
+    if "observe" in spread and len(spread) > 1:
+        top = spread["observe"].idxmax()
+        lines += ["", f"Learning from observation is most sensitive to the **{top}** weight "
+                  f"(paper: position)."]
+        practice = [m for m in spread.columns if m != "observe"]
+        if practice:
+            lo = float(np.nanmean(spread[practice].to_numpy()))
+            hi = float(np.nanmean(spread["observe"].to_numpy()))
+            lines.append(f"Mean spread after practice {lo:.1f} s vs {hi:.1f} s for observation "
+                         "alone (paper: practice makes performance relatively independent of "
+                         "the weights).")
+    lines += ["", "![fig9](fig9.png)", ""]
+    return lines

@@ -1,0 +1,98 @@
+"""maze practice and maze sweep end to end at smoke scale, and the sweep's grid/shard parsing."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from cli.maze import main
+from experiments.config import ConfigError
+from experiments.maze.sweep import grid_points, parse_grid, parse_shard
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 3-game teacher database (smoke scale), so tests need not play all 50."""
+    out = tmp_path_factory.mktemp("demos")
+    res = CliRunner().invoke(main, ["demos", "--scale", "smoke", "--out", str(out),
+                                    "--workers", "1"], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    return out
+
+
+FAST = ["--set", "rules.max_game_s=20", "--workers", "1"]
+
+
+def test_practice_smoke_writes_fig7_and_curves(tmp_path: Path, demos: Path) -> None:
+    out = tmp_path / "practice"
+    res = CliRunner().invoke(main, ["practice", "--scale", "smoke", "--out", str(out),
+                                    "--set", f"demos_dir={demos}", *FAST],
+                             catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    fig7 = pd.read_csv(out / "fig7.csv")
+    assert list(fig7.columns) == ["n_games", "method", "trial", "test_game", "time_s", "falls",
+                                  "finished"]
+    assert set(fig7.method) == {"observe", "practice_table", "practice_lwpr"}
+    assert len(fig7) == 3 * 2 and (fig7.time_s > 0).all()
+    log = pd.read_csv(out / "practice.csv")
+    assert sorted(log[log.method == "practice_table"].game) == [1, 2]
+    curves = pd.read_csv(out / "curves.csv")
+    assert list(curves.columns) == ["method", "trial", "game", "time_s", "falls"]
+    assert set(curves.method) == {"primitives", "primitives2"}
+    for f in ("fig7.png", "fig6_practice.png", "report.md", "manifest.json"):
+        assert (out / f).exists()
+    report = (out / "report.md").read_text()
+    assert "Paper:" in report and "| 1 | practice_table |" in report
+
+
+def test_grid_parsing() -> None:
+    assert parse_grid(["a.b=1,2.5", "c=[1,2],x"]) == [{"a.b": [1, 2.5], "c": [[1, 2], "x"]}]
+    for bad in (["a.b"], ["=1,2"], ["a=1", "a=2"], ["a=1,,2"]):
+        with pytest.raises(ConfigError):
+            parse_grid(bad)
+    assert parse_shard("2/3") == (2, 3)
+    for bad in ("0/3", "4/3", "x", "1/0"):
+        with pytest.raises(ConfigError):
+            parse_shard(bad)
+    points = grid_points([{"a": [1, 2]}, {"b": [3]}, {"a": [1]}])
+    assert points == [{"a": 1}, {"a": 2}, {"b": 3}]  # union, duplicates dropped
+    assert grid_points([{"a": [1, 2], "b": [3, 4]}]) == [
+        {"a": 1, "b": 3}, {"a": 1, "b": 4}, {"a": 2, "b": 3}, {"a": 2, "b": 4}]
+
+
+def test_sweep_shards_then_aggregates_without_rerunning(tmp_path: Path, demos: Path) -> None:
+    out = tmp_path / "sweep"
+    common = ["sweep", "--config", "configs/maze/practice.yaml", "--scale", "smoke",
+              "--out", str(out), "--grid", "learn.weights.position=10,1000",
+              "--grid", "learn.n_neighbours=1,4", "--set", "methods=[observe]",
+              "--set", f"demos_dir={demos}", *FAST]
+    for k in ("1/2", "2/2"):
+        res = CliRunner().invoke(main, [*common, "--shard", k], catch_exceptions=False)
+        assert res.exit_code == 0, res.output
+        assert f"shard {k}: 2 units done" in res.output
+    assert not (out / "sweep.csv").exists()  # shards only run units
+    res = CliRunner().invoke(main, common, catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    assert "4 units already done" in res.output  # resumed: nothing recomputed
+    df = pd.read_csv(out / "sweep.csv")
+    assert {"learn.weights.position", "learn.n_neighbours"} <= set(df.columns)
+    assert len(df.groupby(["learn.weights.position", "learn.n_neighbours"])) == 4
+    assert (out / "report.md").exists()
+
+
+@pytest.mark.parametrize("args, key", [
+    (["--grid", "learn.weights.bogus=1,2"], "learn.weights.bogus"),
+    (["--grid", "learn.weights.position=1,x"], "learn.weights.position"),
+    (["--grid", "learn.weights.position"], "KEY=V1,V2"),
+    (["--shard", "3/2"], "--shard"),
+])
+def test_sweep_bad_input_exits_2(tmp_path: Path, args: list[str], key: str) -> None:
+    out = tmp_path / "bad"
+    res = CliRunner().invoke(main, ["sweep", "--scale", "smoke", "--out", str(out), *args])
+    assert res.exit_code == 2, res.output
+    assert res.output.startswith("error:") and key in res.output
+    assert len(res.output.strip().splitlines()) == 1
+    assert not out.exists()
