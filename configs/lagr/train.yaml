@@ -11,6 +11,7 @@ behaviours:
     record_hz: 3.0
     target_instances: 682
     sim: {rays: {n_rays: 70, spread_deg: 210.0, max_range_m: 5.0}}
+    trainer: {slalom_offset_m: 1.1, lookahead_m: 1.0}
   stealth:
     record_hz: 10.0
     target_instances: 1240

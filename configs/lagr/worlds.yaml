@@ -2,7 +2,7 @@
 slalom:
   n_barrels: 7
   barrel_radius_m: 0.3
-  spacing_m: [4.0, 5.5]
+  spacing_m: [3.0, 4.5]   # x gap between barrels: the next barrel within the 5 m rays
   lateral_jitter_m: 0.6
   goal_ahead_m: 100.0
 stealth:

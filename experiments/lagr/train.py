@@ -99,7 +99,8 @@ class TrainConfig(StrictModel):
     learner: LearnerConfig = LearnerConfig()
     course_setup_s: float = Field(300.0, ge=0)  # operator: set up / rearrange a course
     run_reset_s: float = Field(45.0, ge=0)  # operator: bring the robot back to a start
-    demo_run_s: float = Field(120.0, gt=0)  # cap of the autonomous run for the figure
+    demo_run_s: float = Field(120.0, gt=0)  # cap of each autonomous run after training
+    demo_courses: int = Field(3, ge=1)  # fresh courses the final model drives (first plotted)
     loo_components: list[int] = Field(default_factory=lambda: list(range(1, 13)))
     timing_repeats: int = Field(20, ge=1)
 
@@ -334,27 +335,32 @@ def path_table(run: str, drives: list[Drive]) -> pd.DataFrame:
 
 
 def _demo(t: _Training, worlds: Worlds, rng: np.random.Generator) -> dict[str, pd.DataFrame]:
-    """The trainer and the final model on one fresh course (the trajectory figure)."""
+    """The trainer and the final model from every start of fresh courses (first one plotted)."""
     cfg, b = t.cfg, t.bcfg
-    course = _course(t.behaviour, worlds, rng)
     c = b.corrective or Corrective()
-    paths, runs = [], []
-    for s, pose in enumerate(course.starts):
-        sim = LagrSim(course, b.sim, rng)
-        sim.reset(pose)
-        d = drive(sim, Trainer(course, b.trainer, rng, pose).command,
-                  control_hz=b.trainer.control_hz, until_s=cfg.demo_run_s)
-        paths.append(path_table(f"trainer start {s}", [d]))
-        sim.reset(pose)
-        drives, collisions = autonomous_run(sim, t.controller(), cfg.learner.control_hz,
-                                            cfg.demo_run_s, c)
-        paths.append(path_table(f"learned start {s}", drives))
-        runs.append({"start": s, "time_s": sim.time_s, "collisions": collisions,
-                     "finished": int(drives[-1].finished)})
-    obstacles = course_table(course)
-    obstacles["finish_x_m"] = course.finish_x_m
-    return {"demo_course": obstacles, "demo_paths": pd.concat(paths, ignore_index=True),
-            "demo_runs": pd.DataFrame(runs)}
+    paths, runs, obstacles = [], [], []
+    for k in range(cfg.demo_courses):
+        course = _course(t.behaviour, worlds, rng)
+        for s, pose in enumerate(course.starts):
+            sim = LagrSim(course, b.sim, rng)
+            sim.reset(pose)
+            d = drive(sim, Trainer(course, b.trainer, rng, pose).command,
+                      control_hz=b.trainer.control_hz, until_s=cfg.demo_run_s)
+            trainer_time = sim.time_s
+            paths.append(path_table(f"trainer course {k} start {s}", [d]))
+            sim.reset(pose)
+            drives, collisions = autonomous_run(sim, t.controller(), cfg.learner.control_hz,
+                                                cfg.demo_run_s, c)
+            paths.append(path_table(f"learned course {k} start {s}", drives))
+            runs.append({"course": k, "start": s, "time_s": sim.time_s,
+                         "collisions": collisions, "finished": int(drives[-1].finished),
+                         "trainer_time_s": trainer_time, "trainer_finished": int(d.finished)})
+        table = course_table(course)
+        table.insert(0, "course", k)
+        table["finish_x_m"] = course.finish_x_m
+        obstacles.append(table)
+    return {"demo_course": pd.concat(obstacles, ignore_index=True),
+            "demo_paths": pd.concat(paths, ignore_index=True), "demo_runs": pd.DataFrame(runs)}
 
 
 # --------------------------------------------------------------------------- the command
@@ -414,7 +420,8 @@ def run_train(cfg: TrainConfig, resolved: dict, out: Path, *, behaviours: list[s
                      "corrective_collisions": int(s.corrective_collisions),
                      "processing_ms": processing_ms, "recall_ms": recall_ms,
                      "demo_finished": int(demo.finished.sum()), "demo_runs": len(demo),
-                     "demo_collisions": int(demo.collisions.sum())})
+                     "demo_collisions": int(demo.collisions.sum()),
+                     "trainer_finished": int(demo.trainer_finished.sum())})
         model = build_learner(arrays, learner)
         angles = np.degrees(arrays["ray_angles_rad"])
         for k, comp in enumerate(model.components_[:6]):
@@ -424,7 +431,10 @@ def run_train(cfg: TrainConfig, resolved: dict, out: Path, *, behaviours: list[s
         loo.insert(0, "behaviour", b)
         loos.append(loo)
         course = tables["demo_course"]
-        runs = [(name, df) for name, df in tables["demo_paths"].groupby("run", sort=False)]
+        course = course[course.course == 0]
+        paths = tables["demo_paths"]
+        runs = [(name.replace(" course 0", ""), df) for name, df in
+                paths[paths.run.str.contains(" course 0 ")].groupby("run", sort=False)]
         panels.append({"behaviour": b, "obstacles": course,
                        "finish_x_m": float(course.finish_x_m.iloc[0]) if len(course) else None,
                        "runs": runs[:6]})
@@ -491,11 +501,17 @@ def train_report(cfg: TrainConfig, table1: pd.DataFrame, loo: pd.DataFrame, scal
         curve = ", ".join(f"{int(r.n_components)}: {r.nmse:.3f}" for r in sub.itertuples())
         lines.append(f"- {b}: best {best} components ({curve})")
     lines.append("")
-    lines.append("## Autonomous runs on a fresh course")
+    lines.append(f"## Autonomous runs on {cfg.demo_courses} fresh courses")
+    lines.append("")
+    lines.append("After training, the final model drives from every start of fresh courses (8 Hz "
+                 "queries; after a collision it backs away and carries on; "
+                 f"{cfg.demo_run_s:g} s cap). Not the paper's evaluation protocol (that is "
+                 "`lagr eval`), a check of what was learned. The figure shows the first course.")
     lines.append("")
     for r in table1.itertuples():
         lines.append(f"- {r.behaviour}: {r.demo_finished}/{r.demo_runs} runs reached the finish, "
-                     f"{r.demo_collisions} collisions")
+                     f"{r.demo_collisions} collisions in all (the trainer: "
+                     f"{r.trainer_finished}/{r.demo_runs} finished)")
     lines += ["", "![trajectories](trajectories.png)", "", "![fig11](fig11.png)", "",
               "![loo](loo.png)", ""]
     return "\n".join(lines)

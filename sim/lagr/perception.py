@@ -52,26 +52,27 @@ class RayParams(Params):
 
 
 def _samples(grid: Grid, x: float, y: float, directions: np.ndarray, max_range: float
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Sample distances and cell indices along rays; ``valid`` marks samples inside the grid."""
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sample distances along rays, flat cell index of each sample, and which are in the grid."""
     step = grid.cell / 2
     r = np.arange(1, int(np.ceil(max_range / step)) + 1) * step
     r[-1] = min(r[-1], max_range)
-    px = x + np.cos(directions)[:, None] * r
-    py = y + np.sin(directions)[:, None] * r
-    i = np.floor((px - grid.x0) / grid.cell).astype(np.intp)
-    j = np.floor((py - grid.y0) / grid.cell).astype(np.intp)
-    valid = (i >= 0) & (i < grid.shape[0]) & (j >= 0) & (j < grid.shape[1])
-    return r, np.where(valid, i, 0), np.where(valid, j, 0), valid
+    # In cell units; truncation equals floor wherever the sample is inside the grid (>= 0).
+    fx = (x - grid.x0) / grid.cell + np.cos(directions)[:, None] * (r / grid.cell)
+    fy = (y - grid.y0) / grid.cell + np.sin(directions)[:, None] * (r / grid.cell)
+    nx, ny = grid.shape
+    valid = (fx >= 0) & (fx < nx) & (fy >= 0) & (fy < ny)
+    flat = fx.astype(np.intp) * ny + fy.astype(np.intp)
+    return r, np.where(valid, flat, 0), valid
 
 
 def first_hits(occ: np.ndarray, grid: Grid, x: float, y: float, directions: np.ndarray,
                max_range: float) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
     """Index of the first occupied sample per ray (n_samples if none), and the sample arrays."""
-    r, i, j, valid = _samples(grid, x, y, directions, max_range)
-    hit = occ[i, j] & valid
+    r, flat, valid = _samples(grid, x, y, directions, max_range)
+    hit = occ.ravel()[flat] & valid
     first = np.where(hit.any(axis=1), hit.argmax(axis=1), len(r))
-    return first, (r, i, j, valid)
+    return first, (r, flat, valid)
 
 
 def cast_rays(occ: np.ndarray, grid: Grid, pose: tuple[float, float, float],
@@ -97,7 +98,7 @@ class ObstacleMap:
         n = max(int(round(params.fov_deg / params.sensor_ray_deg)), 1)
         half = np.radians(params.fov_deg) / 2
         self._rel = (np.arange(n) + 0.5) * (2 * half / n) - half
-        self._pending: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque()
+        self._pending: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
         self._next_frame = 0.0
 
     def reset(self) -> None:
@@ -112,23 +113,22 @@ class ObstacleMap:
             self._next_frame = t + 1.0 / self.p.sensor_hz
             self._pending.append((t, *self._frame(pose)))
         while self._pending and t + 1e-9 >= self._pending[0][0] + self.p.lag_s:
-            _, i, j, value = self._pending.popleft()
-            self.occ[i, j] = value
+            _, flat, value = self._pending.popleft()
+            self.occ.ravel()[flat] = value  # occ is C-contiguous, so ravel() is a view
 
-    def _frame(self, pose: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray,
-                                                                np.ndarray]:
+    def _frame(self, pose: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
         """Cells seen in one frame and what the sensor reports for them."""
         x, y, th = pose
-        first, (r, i, j, valid) = first_hits(self.truth, self.grid, x, y, th + self._rel,
+        first, (r, flat, valid) = first_hits(self.truth, self.grid, x, y, th + self._rel,
                                              self.p.range_m)
         seen = (np.arange(len(r))[None, :] <= first[:, None]) & valid
-        i, j = i[seen], j[seen]
-        value = self.truth[i, j].copy()
+        flat = flat[seen]
+        value = self.truth.ravel()[flat]
         p = self.p
         if p.false_gap_p > 0 or p.false_obstacle_p > 0:
             u = self.rng.random(value.shape)
             value = np.where(value, u >= p.false_gap_p, u < p.false_obstacle_p)
-        return i, j, value
+        return flat, value
 
     def rays(self, pose: tuple[float, float, float], rays: RayParams) -> np.ndarray:
         """The learner's range features at *pose* in the perceived map."""

@@ -86,7 +86,7 @@ class SlalomWorld(Params):
 
     n_barrels: int = Field(7, ge=2)
     barrel_radius_m: float = Field(0.3, gt=0)
-    spacing_m: tuple[float, float] = (4.0, 5.5)  # x gap between barrels, drawn per gap
+    spacing_m: tuple[float, float] = (3.0, 4.5)  # x gap between barrels, drawn per gap
     lateral_jitter_m: float = Field(0.6, ge=0)
     first_x_m: float = 6.0
     run_out_m: float = Field(6.0, gt=0)  # finish line this far past the last barrel
