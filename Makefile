@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 SCALE  ?= quick
 
 .DEFAULT_GOAL := help
-.PHONY: help venv test lint bench figures figures-paper demos fig10 observe lagr-train table1 report clean
+.PHONY: help venv test lint bench figures figures-paper demos fig7 fig9 fig10 observe lagr-train table1 report clean
 
 help: ## list targets
 	@grep -E '^[a-zA-Z0-9_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-15s %s\n", $$1, $$2}'
@@ -29,12 +29,19 @@ bench: $(STAMP) ## speed measurements (against bare pymunk and the LWPR referenc
 	$(BIN)/python -m bench
 	$(BIN)/python -m bench.lwpr
 	$(BIN)/python -m bench.direct_q
+	$(BIN)/python -m bench.practice
 	$(BIN)/python -m bench.lagr
 
 demos: $(STAMP) ## teacher game database for the default board -> results/maze-demos/
 	$(BIN)/maze demos --scale $(SCALE)
 
-fig10: demos ## Fig 10: DIRECT Q-learning baseline -> results/maze-direct-q/
+fig7: demos ## Fig 7: LfO then practice (tables, LWPR), Fig 10's primitive curves -> results/maze-practice/
+	$(BIN)/maze practice --scale $(SCALE)
+
+fig9: demos ## Fig 9: the distance weights swept one at a time -> results/maze-sweep/
+	$(BIN)/maze sweep --scale $(SCALE)
+
+fig10: demos ## Fig 10: DIRECT Q-learning baseline (+ curves from fig7 when present) -> results/maze-direct-q/
 	$(BIN)/maze direct-q --scale $(SCALE)
 
 observe: demos ## Figs 3, 5, 7 (LfO): segmentation, wall-rolling error, LfO -> results/maze-observe/
@@ -48,6 +55,8 @@ table1: lagr-train ## LAGR Table I (results/lagr-train/table1.csv, table1.md)
 figures: $(STAMP) ## regenerate every figure and table at quick scale into results/ (+ REPORT.md)
 	$(MAKE) demos SCALE=$(SCALE)
 	$(MAKE) observe SCALE=$(SCALE)
+	$(MAKE) fig7 SCALE=$(SCALE)
+	$(MAKE) fig9 SCALE=$(SCALE)
 	$(MAKE) fig10 SCALE=$(SCALE)
 	$(MAKE) lagr-train SCALE=$(SCALE)
 	$(MAKE) report

@@ -41,7 +41,9 @@ class ExecutionParams(BaseModel):
     # Ours: a marble slower than default_speed_cm_s for this long also gets the default
     # policy (0 disables), since a learned policy may hold a resting marble still forever.
     stuck_s: float = Field(0.5, ge=0)
-    min_activation: float = Field(1e-3, ge=0)  # policy used when its activation exceeds this
+    # Ours: the policy is used where its activation exceeds this (the paper: "non-zero"; far
+    # from data LWPR's local linear models extrapolate badly).
+    min_activation: float = Field(0.1, ge=0)
     wall_hold: bool = True  # paper: wall rolling holds a constant tilt toward the wall
     hold_lag_s: float = Field(0.1, gt=0)  # ours: how fast the held tilt is restored
 

@@ -377,7 +377,12 @@ def segment_game(states: np.ndarray, dt: float, geometry: Board,
             add("corner", c0 if c0 - cursor >= p.min_roll_steps else cursor, c1)
             cursor = c1
         if release >= n:
-            free_from = n - 1  # contact lasts to the game's end: a gap
+            # Contact lasts to the game's end: the final roll along a wall into the goal.
+            # It ends at the goal rather than a wall's end; without it no instance would
+            # lead into the goal.
+            if n - 1 - cursor >= p.min_roll_steps:
+                add("roll_off_wall", cursor, n - 1)
+            free_from = n - 1
             continue
         rest = release - cursor
         if rest > 0:

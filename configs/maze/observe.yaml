@@ -10,7 +10,10 @@ learn:  # selection and subgoal memory
   n_neighbours: 4
   kernel_width: 1.0
   shorter_stride: 15
-policy: {regressor: lwpr}
+policy:
+  regressor: lwpr
+  lwpr: {init_D: 0.5, w_gen: 0.2, norm_in: [2.0, 2.0, 5.0, 5.0, 0.01, 0.01]}
+execution: {min_activation: 0.1, stuck_s: 0.5}
 rules: {max_game_s: 600.0}
 scales:
   smoke: {n_observed: [1, 2], n_trials: 1, n_test_games: 2, policy: {regressor: knn},

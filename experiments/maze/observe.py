@@ -63,7 +63,10 @@ class PolicyConfig(StrictModel):
 
     regressor: Literal["lwpr", "knn"] = "lwpr"
     knn_neighbours: int = Field(5, ge=1)
-    lwpr: dict = Field(default_factory=lambda: {"init_D": 1.0, "w_gen": 0.2})
+    # Inputs divided by norm_in (cm, cm/s, rad) so every dimension, board angle included,
+    # shapes the receptive fields; init_D 0.5 in those units (ours, see README).
+    lwpr: dict = Field(default_factory=lambda: {
+        "init_D": 0.5, "w_gen": 0.2, "norm_in": [2.0, 2.0, 5.0, 5.0, 0.01, 0.01]})
 
 
 class Fig5Config(StrictModel):

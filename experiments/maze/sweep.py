@@ -108,6 +108,18 @@ def _override(key: str, value: Any) -> str:
     return f"{key}={text.removesuffix('...').strip()}"
 
 
+def _leaves(tree: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """Nested mappings as dotted keys, so ``set: {practice: {n_games: 10}}`` changes only
+    practice.n_games and keeps the base config's other practice values."""
+    out = []
+    for k, v in tree.items():
+        if isinstance(v, dict) and v:
+            out += _leaves(v, f"{prefix}{k}.")
+        else:
+            out.append((f"{prefix}{k}", v))
+    return out
+
+
 def point_label(point: dict[str, Any]) -> str:
     """``{"a.b": 10}`` -> ``"a.b=10"`` (several keys joined by ``,``)."""
     return ",".join(f"{k}={v}" for k, v in point.items())
@@ -156,7 +168,7 @@ def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None
     if not sweep.grids or not any(sweep.grids):
         raise ConfigError(f"{opts.config}: grids: the sweep has no points")
     model, make_units, unit_fn, table = _experiment(sweep.experiment)
-    fixed = tuple(_override(k, v) for k, v in sweep.set.items())
+    fixed = tuple(_override(k, v) for k, v in _leaves(sweep.set))
     base_cfg, base_resolved = load_config(base, model, scale=opts.scale,
                                           overrides=fixed + opts.all_overrides)
     points = grid_points(sweep.grids)
