@@ -89,6 +89,24 @@ def test_fall_moves_forward_with_penalty(board: Board) -> None:
     assert not res.fell[0] and games.falls[0] == 1
 
 
+@pytest.mark.parametrize("forward_from", ["best", "trouble"])
+def test_fall_behind_the_best_progress(board: Board, forward_from: str) -> None:
+    """A player that got far and then fell into a hole it had passed: with forward_from=best
+    it is put down past its best progress, with "trouble" only past the hole."""
+    games = MazeGames(board, 1, rules=RuleParams(forward_from=forward_from))
+    hole = board.holes[0]
+    d_hole = float(games.field(hole))
+    games.best_d[:] = d_hole - 20.0  # it had got 20 cm further
+    games.physics.set_lanes(np.array([0]), hole + (-1.0, 0.0), vel=np.array([30.0, 0.0]))
+    res = games.step(np.zeros((1, 2)))
+    assert res.fell[0]
+    d_new = float(games.field(games.physics.pos[0]))
+    if forward_from == "best":
+        assert d_new < d_hole - 20.0 - games.rules.advance_cm + 0.5
+    else:
+        assert d_hole - 20.0 < d_new < d_hole - games.rules.advance_cm
+
+
 def test_stall_after_15_s_without_progress(board: Board) -> None:
     games = MazeGames(board, 1)
     rules = games.rules

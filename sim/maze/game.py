@@ -9,6 +9,7 @@ path past the trouble and adds a 10 s penalty; a game ends at the goal; game tim
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -27,6 +28,10 @@ class RuleParams(Params):
     advance_cm: float = 2.0  # how far past the trouble the marble is put back on the path
     hole_clearance_cm: float = 0.5  # extra clearance from holes where it is put down
     max_game_s: float = 600.0  # safety cap on game time (simulated + penalties)
+    # Where "forward" is measured from after a fall or stall: past the trouble spot only
+    # ("trouble"), or also past the best progress of the game ("best"), so a player who
+    # wanders back and falls is not put down behind where it already was.
+    forward_from: Literal["trouble", "best"] = "best"
 
 
 @dataclass
@@ -127,6 +132,8 @@ class MazeGames:
             d_trouble = np.where(fell[lanes], self._past_hole_d[np.maximum(hole[lanes], 0)],
                                  d_new[lanes])
             d_trouble = np.minimum(d_trouble, d_new[lanes])
+            if rules.forward_from == "best":
+                d_trouble = np.minimum(d_trouble, self.best_d[lanes])
             self.physics.set_lanes(lanes, self.forward_point(d_trouble), tilt=np.zeros(2))
             self.penalty_s[lanes] += rules.penalty_s
             self.falls[lanes] += fell[lanes]
