@@ -51,3 +51,31 @@ def test_slalom_trainer_zigzags_and_changes_side_between_courses() -> None:
         assert all(a == -b for a, b in zip(signs[:-1], signs[1:], strict=True))  # alternating
         sides.add(signs[0])
     assert sides == {-1.0, 1.0}  # the first barrel is passed on either side
+
+
+def test_stealth_trainer_hugs_cover_and_leaves_only_with_the_goal_aside() -> None:
+    """The paper's stealth: along cover, turning to the goal only when it is >= 90 deg aside."""
+    bc = CFG.behaviours.stealth
+    rng = np.random.default_rng(4)
+    course = make_course("stealth", WORLDS, rng)
+    trainer = Trainer(course, bc.trainer, rng, course.starts[0])
+    route = trainer.route
+    sim = LagrSim(course, bc.sim, rng)
+    sim.reset(course.starts[0])
+    states = []
+
+    def policy(s: LagrSim) -> tuple[float, float]:
+        before = route.hugging
+        cmd = trainer.command(s)
+        x, y, _ = s.robot.pose
+        states.append((before, route.hugging, s.goal_heading(), trainer.planner.clearance_at(x, y)))
+        return cmd
+
+    d = drive(sim, policy, control_hz=bc.trainer.control_hz, until_s=150.0)
+    assert d.finished and not d.bumped
+    hugging = [st for st in states if st[1] is not None]
+    assert len(hugging) > 0.2 * len(states)  # a good part of the run along cover
+    assert all(c < bc.trainer.hug_enter_m + 0.5 for *_, c in hugging)
+    leaves = [st for st in states if st[0] is not None and st[1] is None]
+    assert leaves
+    assert all(abs(h) >= np.radians(90) for _, _, h, _ in leaves)

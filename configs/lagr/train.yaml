@@ -16,7 +16,7 @@ behaviours:
     record_hz: 10.0
     target_instances: 1240
     sim: {rays: {n_rays: 60, spread_deg: 180.0, max_range_m: 10.0}, perception: {range_m: 12.0}}
-    trainer: {exposure_weight: 4.0, centre_range_m: 0.8}
+    trainer: {exposure_weight: 4.0, centre_range_m: 1.0, clearance_m: 0.9}
   path:
     record_hz: 3.0
     target_instances: 661

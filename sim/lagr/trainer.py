@@ -44,6 +44,12 @@ class TrainerParams(Params):
     centre_weight: float = Field(3.0, ge=0)
     centre_range_m: float = Field(2.0, gt=0)  # beyond this clearance no extra cost
     hug_m: float = Field(1.5, gt=0)  # stealth: ground this close to cover counts as hidden
+    stealth_hug: bool = True  # stealth: follow cover edges (else the planner alone)
+    hug_enter_m: float = Field(1.6, gt=0)  # start following an obstacle this close to it
+    follow_m: float = Field(1.2, gt=0)  # distance kept from the obstacle while following
+    follow_gain: float = Field(1.5, ge=0)  # how hard to steer back to follow_m (per m)
+    follow_lookahead_m: float = Field(1.0, gt=0)
+    stealth_leave_deg: float = Field(90.0, gt=0)  # leave cover when the goal is this far aside
     exposure_weight: float = Field(0.0, ge=0)  # stealth: extra cost of open ground
     side_noise: float = Field(0.5, ge=0)
     noise_length_m: float = Field(1.5, gt=0)
@@ -108,7 +114,7 @@ class Planner:
                         min_only=True)
         return dist.reshape(nx, ny)
 
-    def lookahead(self, x: float, y: float) -> np.ndarray:
+    def lookahead(self, x: float, y: float, heading: float = 0.0) -> np.ndarray:
         """The point about ``lookahead_m`` ahead along the steepest descent of the cost-to-go."""
         grid, ctg = self.grid, self.cost_to_go
         i, j = (int(v) for v in grid.index(np.array([x, y])))
@@ -156,10 +162,96 @@ class SlalomRoute:
         self.spline = CubicSpline(xs, ys, bc_type="clamped")
         self.p = p
 
-    def lookahead(self, x: float, y: float) -> np.ndarray:
+    def lookahead(self, x: float, y: float, heading: float = 0.0) -> np.ndarray:
         """The route point one lookahead distance ahead in x."""
         ahead = x + self.p.lookahead_m
         return np.array([ahead, float(self.spline(ahead))])
+
+
+class StealthRoute:
+    """Cover to cover: hug an obstacle until the goal is at least 90 deg to the side.
+
+    Between covers it follows the planner (open ground dear). Once within ``hug_enter_m`` of an
+    obstacle it follows the obstacle's edge at ``follow_m``, going the way that leads toward the
+    goal (either way, at random, when the face is square to the goal direction); it leaves when
+    the goal's bearing reaches ``stealth_leave_deg`` and turns straight to the goal until clear of
+    that cover, then follows the planner again.
+    """
+
+    def __init__(self, course: Course, p: TrainerParams, rng: np.random.Generator,
+                 planner: Planner) -> None:
+        self.p, self.rng, self.planner, self.goal = p, rng, planner, np.array(course.goal)
+        grid = planner.grid
+        occ = planner.clearance == 0
+        self.labels, _ = ndimage.label(occ)
+        _, (self.ni, self.nj) = ndimage.distance_transform_edt(~occ, return_indices=True)
+        self.hugging: int | None = None  # label of the obstacle being followed
+        self.done: set[int] = set()  # obstacles already left
+        self.side = 1.0
+        self.leaving = False  # just left cover: heading for the goal
+        self.grid = grid
+        self._tangent = np.zeros(2)
+
+    def _cell(self, x: float, y: float) -> tuple[int, int]:
+        i, j = (int(v) for v in self.grid.index(np.array([x, y])))
+        return min(max(i, 0), self.grid.shape[0] - 1), min(max(j, 0), self.grid.shape[1] - 1)
+
+    def lookahead(self, x: float, y: float, heading: float = 0.0) -> np.ndarray:
+        """Edge-following point while hugging, else the planner's lookahead point."""
+        p = self.p
+        i, j = self._cell(x, y)
+        ni, nj = int(self.ni[i, j]), int(self.nj[i, j])
+        label = int(self.labels[ni, nj])
+        dist = float(self.planner.clearance[i, j])
+        to_goal = self.goal - (x, y)
+        bearing = float(wrap(np.arctan2(to_goal[1], to_goal[0]) - heading))
+        if self.hugging is None and label and label not in self.done and dist < p.hug_enter_m:
+            self.hugging = label
+            self._normal_tangent(x, y, ni, nj)
+            t = self._tangent
+            along = float(t @ to_goal) / (float(np.hypot(*to_goal)) or 1.0)
+            if abs(along) < 0.2:
+                self.side = 1.0 if self.rng.random() < 0.5 else -1.0
+            else:
+                self.side = float(np.sign(along))
+        n, t = self._normal_tangent(x, y, ni, nj)
+        if self.hugging is not None:
+            goal_dir = to_goal / (float(np.hypot(*to_goal)) or 1.0)
+            # Leave once the goal is far enough aside *and* the way to it is clear of this cover
+            # (on a face square to the goal the bearing is 90 deg at once: follow on first).
+            clear = self.planner.clearance_at(*(np.array([x, y]) + 2.0 * goal_dir)) >= p.follow_m
+            if (abs(bearing) >= np.radians(p.stealth_leave_deg) and clear) \
+                    or label != self.hugging:
+                self.done.add(self.hugging)
+                self.hugging = None
+                self.leaving = True
+            else:
+                direction = self.side * t + p.follow_gain * (p.follow_m - dist) * n
+                return self._safe(x, y, direction)
+        if self.leaving and dist < p.hug_enter_m + 0.5:
+            # Turn to the goal, keeping at least follow_m from the cover just left.
+            goal_dir = to_goal / (float(np.hypot(*to_goal)) or 1.0)
+            return self._safe(x, y, goal_dir + p.follow_gain * max(0.0, p.follow_m - dist) * n)
+        self.leaving = False
+        return self.planner.lookahead(x, y, heading)
+
+    def _safe(self, x: float, y: float, direction: np.ndarray) -> np.ndarray:
+        """A point ``follow_lookahead_m`` along *direction*, or the planner's if that is unsafe."""
+        direction = direction / (np.hypot(*direction) or 1.0)
+        target = np.array([x, y]) + self.p.follow_lookahead_m * direction
+        # Never aim into the forbidden band (corners of small obstacles): plan instead.
+        if self.planner.clearance_at(*target) >= self.p.clearance_m:
+            return target
+        return self.planner.lookahead(x, y)
+
+    def _normal_tangent(self, x: float, y: float, ni: int, nj: int
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        g = self.grid
+        q = np.array([g.x0 + (ni + 0.5) * g.cell, g.y0 + (nj + 0.5) * g.cell])
+        n = np.array([x, y]) - q
+        n /= np.hypot(*n) or 1.0
+        self._tangent = np.array([-n[1], n[0]])  # counter-clockwise around the obstacle
+        return n, self._tangent
 
 
 class Trainer:
@@ -170,13 +262,17 @@ class Trainer:
         self.p = p
         self.cruise = p.cruise_m_s * (1 + p.speed_jitter * rng.uniform(-1, 1))
         self.planner = Planner(course, p, rng)
-        self.route = SlalomRoute(course, p, rng, start) if course.behaviour == "slalom" else None
+        self.route: SlalomRoute | StealthRoute | None = None
+        if course.behaviour == "slalom":
+            self.route = SlalomRoute(course, p, rng, start)
+        elif course.behaviour == "stealth" and p.stealth_hug:
+            self.route = StealthRoute(course, p, rng, self.planner)
 
     def command(self, sim: LagrSim) -> tuple[float, float]:
         """Pure pursuit toward the lookahead point, slowing for sharp turns and near obstacles."""
         p, robot = self.p, sim.robot
         x, y, th = robot.pose
-        target = (self.route or self.planner).lookahead(x, y)
+        target = (self.route or self.planner).lookahead(x, y, th)
         dx, dy = target[0] - x, target[1] - y
         dist = max(float(np.hypot(dx, dy)), 1e-6)
         alpha = float(wrap(np.arctan2(dy, dx) - th))
