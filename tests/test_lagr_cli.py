@@ -125,3 +125,14 @@ def test_inspect_good_model(smoke: Path) -> None:
     result = invoke("inspect", str(smoke / "model_stealth.npz"))
     assert result.exit_code == 0
     assert "behaviour stealth" in result.output and "6 components" in result.output
+
+
+def test_bad_world_file_names_config_and_key(tmp_path: Path) -> None:
+    bad = tmp_path / "worlds.yaml"
+    bad.write_text("slalom:\n  n_barels: 3\n")
+    result = invoke("train", "--scale", "smoke", "--set", f"worlds={bad}",
+                    "--out", str(tmp_path / "x"))
+    assert result.exit_code == 2
+    assert result.output.strip() == (f"error: configs/lagr/train.yaml: worlds: {bad}: "
+                                     "slalom.n_barels: unknown key")
+    assert not (tmp_path / "x").exists()
