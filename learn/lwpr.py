@@ -231,6 +231,10 @@ class LWPRModel:
             views = self._scratch_views[n] = self._views(block)
         return block, views
 
+    def _m_diag(self) -> np.ndarray:
+        """The diagonal of every RF's M (K, d), as a contiguous array."""
+        return np.ascontiguousarray(np.diagonal(self.v.M, axis1=1, axis2=2))
+
     def field(self, name: str) -> np.ndarray:
         """View of one parameter for all RFs, e.g. ``field("M")`` has shape (K, d, d)."""
         return getattr(self.v, name)
@@ -451,7 +455,11 @@ class LWPRModel:
     def _predict_chunk(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`predict` for one chunk of rows."""
         v = self.v
-        mdx = np.einsum("kij,nkj->nki", v.M, X[:, None, :] - v.c[None])
+        dx = X[:, None, :] - v.c[None]
+        if self.diag_only:  # M is diagonal: a product is much cheaper than einsum
+            mdx = dx * self._m_diag()[None]
+        else:
+            mdx = np.einsum("kij,nkj->nki", v.M, dx)
         w = np.exp(-0.5 * np.einsum("nki,nki->nk", mdx, mdx))
         w_max = w.max(axis=1)
         # Only RFs active for some row matter; for few rows that is a small subset.
