@@ -53,7 +53,7 @@ def plot_runs(panels: list[dict], path: Path, title: str) -> None:
         ax.autoscale_view()
         ax.legend(fontsize=7, loc="upper left")
     fig.suptitle(title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.08 / n))  # leave room for the suptitle
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)

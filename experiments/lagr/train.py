@@ -261,7 +261,8 @@ def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, 
     if c is None:
         while len(t.records) < t.bcfg.target_instances:
             course = _course(behaviour, worlds, course_rng)
-            _trainer_session(t, worlds, rng, courses, course, 0, True)
+            # Courses with several starts (general: cul-de-sac mouths) rotate through them.
+            _trainer_session(t, worlds, rng, courses, course, courses % len(course.starts), True)
             courses += 1
             if len(t.sessions) > 10 * t.bcfg.target_instances:
                 raise RuntimeError("training sessions record no instances")

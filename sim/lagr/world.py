@@ -140,6 +140,8 @@ class GeneralWorld(Params):
     group_length_m: float = Field(10.0, gt=0)
     n_culdesacs: int = Field(2, ge=0)
     culdesac_m: tuple[float, float] = (3.0, 2.0)  # inner width, depth (shallow)
+    # Extra starts at each cul-de-sac's mouth, facing in, so training shows the way out.
+    culdesac_starts: bool = True
     brush_radius_m: float = Field(0.25, gt=0)
     brush_spacing_m: float = Field(0.6, gt=0)
     goal_ahead_m: float = Field(30.0, gt=0)
@@ -349,8 +351,11 @@ def general_course(p: GeneralWorld, rng: np.random.Generator) -> Course:
     cx = gx0 + p.group_length_m + 4.0
     inner, depth = p.culdesac_m
     t = 0.4
+    starts = [(0.0, float(rng.uniform(-hw / 2, hw / 2)), 0.0)]
     for _ in range(p.n_culdesacs):
         cy = rng.uniform(-hw + inner, hw - inner)
+        if p.culdesac_starts:
+            starts.append((float(cx - 1.0), float(cy), 0.0))
         # A U open toward the start: back wall across, two side walls pointing back at the robot.
         obstacles.append(Obstacle("wall", rect(cx + depth, cy, t, inner + 2 * t)))
         for s in (-1, 1):
@@ -361,9 +366,8 @@ def general_course(p: GeneralWorld, rng: np.random.Generator) -> Course:
     for x in np.arange(-2.0, finish + 2.0, p.brush_spacing_m * 2):
         for y in (-hw, hw):
             obstacles.append(Obstacle("brush", disc(x, y, p.brush_radius_m, 8)))
-    return Course("general", obstacles, [(0.0, float(rng.uniform(-hw / 2, hw / 2)), 0.0)],
-                  (finish + p.goal_ahead_m, 0.0), finish, (-3.0, -hw - 1.0, finish + 3.0, hw + 1.0),
-                  corridors)
+    return Course("general", obstacles, starts, (finish + p.goal_ahead_m, 0.0), finish,
+                  (-3.0, -hw - 1.0, finish + 3.0, hw + 1.0), corridors)
 
 
 def make_course(behaviour: str, worlds: Worlds, rng: np.random.Generator) -> Course:
