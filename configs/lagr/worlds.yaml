@@ -11,12 +11,12 @@ stealth:
   n_obstacles: 8
   min_gap_m: 2.5
   goal_ahead_m: 100.0
-path:
-  legs: 4
+path:                  # a detour off a straight line, the straight shortcut across it, a dead end
   leg_length_m: [7.0, 11.0]
+  detour_m: [5.0, 8.0]
   turn_deg: [45.0, 100.0]
   width_m: [2.6, 3.4]
-  shortcut_width_m: [1.4, 3.2]
+  shortcut_width_m: [1.1, 3.0]
   brush_missing: 0.1
 obstacles:             # the paper's random obstacle field
   n_bins: 20

@@ -27,7 +27,7 @@ from scipy.sparse.csgraph import dijkstra
 from sim.params import Params
 
 from .sim import LagrSim, wrap
-from .world import Course, Grid, _polyline_distance, rasterise
+from .world import Course, Grid, polyline_distance, rasterise
 
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
@@ -85,7 +85,7 @@ class Planner:
             pts = np.column_stack([gx.ravel(), gy.ravel()])
             inside = np.zeros(len(pts), bool)
             for line, width in course.corridors:
-                inside |= _polyline_distance(pts, line) <= width / 2
+                inside |= polyline_distance(pts, line) <= width / 2
             blocked |= ~inside.reshape(grid.shape)
             goal = np.hypot(gx - course.goal[0], gy - course.goal[1]) < 1.0
         else:

@@ -105,13 +105,19 @@ class StealthWorld(Params):
 
 
 class PathWorld(Params):
-    """A brush-bounded path with sharp turns, a shortcut branch and a dead-end branch."""
+    """A brush-bounded path with sharp turns: a detour, a straight shortcut across it, a dead end.
 
-    legs: int = Field(4, ge=2)
-    leg_length_m: tuple[float, float] = (7.0, 11.0)
-    turn_deg: tuple[float, float] = (45.0, 100.0)  # magnitude of each turn
+    The path runs ahead, turns sharply off to one side, back, and back again to rejoin its first
+    line, then makes a last sharp turn to the goal. A straight side path (the shortcut) joins the
+    two ends of the detour: it heads more directly to the goal and the trainer takes it when it is
+    wide enough for the robot. A dead-end branch leaves the first leg on the other side.
+    """
+
+    leg_length_m: tuple[float, float] = (7.0, 11.0)  # first and last legs
+    detour_m: tuple[float, float] = (5.0, 8.0)  # how far the detour leaves the first line
+    turn_deg: tuple[float, float] = (45.0, 100.0)  # magnitude of each sharp turn
     width_m: tuple[float, float] = (2.6, 3.4)
-    shortcut_width_m: tuple[float, float] = (1.4, 3.2)  # below ~2 m the trainer cannot use it
+    shortcut_width_m: tuple[float, float] = (1.1, 3.0)  # the trainer needs >= 2 x clearance
     brush_radius_m: float = Field(0.25, gt=0)
     brush_spacing_m: float = Field(0.6, gt=0)
     brush_missing: float = Field(0.1, ge=0, lt=1)  # share of brush clumps left out (gaps)
@@ -232,7 +238,7 @@ def stealth_course(p: StealthWorld, rng: np.random.Generator) -> Course:
                   p.length_m, (-3.0, -p.half_width_m, p.length_m + 3.0, p.half_width_m))
 
 
-def _polyline_distance(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+def polyline_distance(points: np.ndarray, line: np.ndarray) -> np.ndarray:
     """Distance of each of *points* (n, 2) to the polyline *line* (m, 2)."""
     a, b = line[:-1], line[1:]
     ab = b - a
@@ -258,7 +264,7 @@ def _brush_along(line: np.ndarray, width: float, corridors: list[tuple[np.ndarra
             pts = a + ts[:, None] * u + side * off * n
             inside = np.zeros(len(pts), bool)
             for cl, cw in corridors:
-                inside |= _polyline_distance(pts, cl) < cw / 2 + radius * 0.5
+                inside |= polyline_distance(pts, cl) < cw / 2 + radius * 0.5
             for pt, bad in zip(pts, inside, strict=True):
                 if not bad and rng.random() >= missing:
                     out.append(Obstacle("brush", disc(pt[0], pt[1], radius, 8)))
@@ -266,38 +272,34 @@ def _brush_along(line: np.ndarray, width: float, corridors: list[tuple[np.ndarra
 
 
 def path_course(p: PathWorld, rng: np.random.Generator) -> Course:
-    """A winding brush-bounded path to the goal, a shortcut branch and a dead-end branch."""
-    heading, pts = 0.0, [np.zeros(2)]
-    sign = 1.0 if rng.random() < 0.5 else -1.0
-    for i in range(p.legs):
-        if i > 0:
-            sign = -sign  # alternate turns so the path keeps heading along +x overall
-            heading = float(np.clip(heading + sign * np.radians(_u(rng, p.turn_deg)),
-                                    -np.radians(100), np.radians(100)))
-        step = _u(rng, p.leg_length_m)
-        pts.append(pts[-1] + step * np.array([np.cos(heading), np.sin(heading)]))
-    main = np.array(pts)
+    """The path with a detour, its shortcut and a dead end (see :class:`PathWorld`)."""
+    side = 1.0 if rng.random() < 0.5 else -1.0
+    a = _u(rng, p.leg_length_m)
+    height = _u(rng, p.detour_m)
+    up = np.radians(float(np.clip(_u(rng, p.turn_deg), 45.0, 90.0)))  # detour legs' slope
+    run = height / np.tan(up) if up < np.radians(89.9) else 0.0
+    top = _u(rng, (4.0, 8.0))
+    p1 = np.array([a, 0.0])
+    p2 = p1 + [run, side * height]
+    p3 = p2 + [top, 0.0]
+    p4 = p3 + [run, -side * height]
+    turn = side * np.radians(_u(rng, p.turn_deg)) * (1.0 if rng.random() < 0.5 else -1.0)
+    p5 = p4 + _u(rng, p.leg_length_m) * np.array([np.cos(turn), np.sin(turn)])
+    main = np.array([[0.0, 0.0], p1, p2, p3, p4, p5])
     width = _u(rng, p.width_m)
-    # Shortcut: from the middle of leg 1 to the middle of the last leg, if it points forward.
-    a = (main[1] + main[2]) / 2
-    b = (main[-2] + main[-1]) / 2
-    corridors = [(main, width)]
-    if b[0] - a[0] > 3.0:
-        corridors.append((np.array([a, b]), _u(rng, p.shortcut_width_m)))
-    # Dead end: a short branch off leg 0 pointing away from the goal side.
-    c = (main[0] + main[1]) / 2
-    side = -1.0 if main[-1][1] >= 0 else 1.0
-    corridors.append((np.array([c, c + [0.0, side * 6.0]]), width))
+    corridors = [(main, width), (np.array([p1, p4]), _u(rng, p.shortcut_width_m))]
+    dead = np.array([a / 2, 0.0])
+    corridors.append((np.array([dead, dead + [0.0, -side * 6.0]]), width))
     obstacles: list[Obstacle] = []
     for line, w in corridors:
         obstacles += _brush_along(line, w, corridors, p.brush_radius_m, p.brush_spacing_m,
                                   p.brush_missing, rng)
-    end_dir = main[-1] - main[-2]
-    goal = main[-1] + 2.0 * end_dir / np.hypot(*end_dir)
+    end_dir = p5 - p4
+    goal = p5 + 2.0 * end_dir / np.hypot(*end_dir)
     allpts = np.vstack([line for line, _ in corridors])
     lo, hi = allpts.min(axis=0) - p.margin_m, allpts.max(axis=0) + p.margin_m
     return Course("path", obstacles, [(0.0, 0.0, 0.0)], (float(goal[0]), float(goal[1])),
-                  float(main[-1][0]), (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
+                  float(p5[0]), (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
                   corridors)
 
 
