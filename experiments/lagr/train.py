@@ -28,7 +28,8 @@ from experiments.engine import Unit, run_units, write_csv_atomic, write_text_ato
 from experiments.lagr.model import LEARNER_KEYS, build_learner, save_model
 from experiments.lagr.plots import plot_components, plot_loo, plot_runs
 from experiments.paths import resolve_path
-from learn.example_nn import ExampleController, loo_curve
+from learn.example_nn import ExampleController, ExampleNN, loo_curve
+from sim.lagr.robot import RobotParams
 from sim.lagr.sim import Drive, LagrSim, SimParams, drive
 from sim.lagr.trainer import Trainer, TrainerParams
 from sim.lagr.world import BEHAVIOURS, Course, WorldError, Worlds, make_course
@@ -161,13 +162,19 @@ class _Training:
                 "ray_angles_rad": self.bcfg.sim.rays.angles()}
 
     def controller(self) -> ExampleController:
-        lc = self.cfg.learner
-        rp = self.bcfg.sim.robot
-        return ExampleController(self.model, lc.hysteresis, lc.hysteresis_candidates,
-                                 (rp.max_v_m_s, rp.max_w_rad_s))
+        return make_controller(self.model, self.cfg.learner, self.bcfg.sim.robot)
 
 
-def _learner_policy(controller: ExampleController):
+def make_controller(model: ExampleNN, learner: LearnerConfig,
+                    robot: RobotParams) -> ExampleController:
+    """The autonomous controller for *model* with the config's hysteresis settings."""
+    return ExampleController(model, learner.hysteresis, learner.hysteresis_candidates,
+                             (robot.max_v_m_s, robot.max_w_rad_s))
+
+
+def learner_policy(controller: ExampleController):
+    """A driving policy for :func:`sim.lagr.sim.drive`: the learner on the robot's perception."""
+
     def policy(sim: LagrSim) -> tuple[float, float]:
         v, w = controller.act(sim.ranges(), sim.goal_heading(), sim.robot.speed_m_s)
         return float(v), float(w)
@@ -186,7 +193,7 @@ def autonomous_run(sim: LagrSim, controller: ExampleController, control_hz: floa
     controller.reset()
     drives, collisions = [], 0
     while sim.time_s < until_s:
-        d = drive(sim, _learner_policy(controller), control_hz=control_hz, until_s=until_s)
+        d = drive(sim, learner_policy(controller), control_hz=control_hz, until_s=until_s)
         drives.append(d)
         if not d.bumped:
             break
@@ -229,7 +236,7 @@ def _corrective_attempt(t: _Training, rng: np.random.Generator, course_id: int, 
     collisions = 0
     trainer = Trainer(course, b.trainer, rng, pose)
     while sim.time_s < b.max_session_s:
-        d = drive(sim, _learner_policy(controller), control_hz=lc.control_hz,
+        d = drive(sim, learner_policy(controller), control_hz=lc.control_hz,
                   until_s=b.max_session_s)
         drives.append(d)
         if not d.bumped:
