@@ -136,3 +136,15 @@ def test_bad_world_file_names_config_and_key(tmp_path: Path) -> None:
     assert result.output.strip() == (f"error: configs/lagr/train.yaml: worlds: {bad}: "
                                      "slalom.n_barels: unknown key")
     assert not (tmp_path / "x").exists()
+
+
+def test_same_tables_with_two_workers(smoke: Path, tmp_path: Path) -> None:
+    """Per-unit seeds: a behaviour trained in a worker process gives byte-identical tables."""
+    out = tmp_path / "w2"
+    result = invoke("train", "--scale", "smoke", "--out", str(out), "--workers", "2",
+                    "--behaviour", "path")
+    assert result.exit_code == 0, result.output
+    for b in ("path",):
+        for name in ("instances", "sessions", "demo_paths", "demo_runs"):
+            assert (out / b / f"{name}.csv").read_bytes() == \
+                (smoke / b / f"{name}.csv").read_bytes(), (b, name)
