@@ -6,8 +6,8 @@ instances are appended and the learner (PCA + heading-bin KD-trees) is rebuilt o
 Obstacle fields follow the paper's protocol instead: initial sessions from every start on a few
 courses, then corrective training (autonomous runs; on a collision the robot backs away and the
 trainer demonstrates the way round), moving on after enough successes or attempts per start.
-After training, the final model drives one autonomous run on a fresh course for the
-trajectory figure, beside the trainer on the same course.
+After training, the final model drives from every start of a few fresh courses, beside the
+trainer on the same courses (the trajectory figure shows the first).
 
 The unit's tables are deterministic. Table I's two timing columns (post-training processing,
 online recall) are wall-clock measurements made afterwards in the main process.
@@ -202,12 +202,9 @@ def autonomous_run(sim: LagrSim, controller: ExampleController, control_hz: floa
     return drives, collisions
 
 
-def _course(behaviour: str, worlds: Worlds, rng: np.random.Generator) -> Course:
-    return make_course(behaviour, worlds, rng)
-
-
-def _trainer_session(t: _Training, worlds: Worlds, rng: np.random.Generator, course_id: int,
-                     course: Course, start: int, setup: bool) -> None:
+def _trainer_session(t: _Training, rng: np.random.Generator, course_id: int, course: Course,
+                     start: int, setup: bool) -> None:
+    """The trainer drives one course from (near) one start, recording instances."""
     b = t.bcfg
     sim = LagrSim(course, b.sim, rng)
     x, y, th = course.starts[start]
@@ -254,7 +251,7 @@ def _corrective_attempt(t: _Training, rng: np.random.Generator, course_id: int, 
 
 
 def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
-    """Unit: the whole training of one behaviour, then one autonomous run for the figure."""
+    """Unit: the whole training of one behaviour, then autonomous runs on fresh courses."""
     single_threaded_blas()
     cfg = TrainConfig.model_validate(params["config"])
     behaviour = params["behaviour"]
@@ -267,20 +264,20 @@ def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, 
     c = t.bcfg.corrective
     if c is None:
         while len(t.records) < t.bcfg.target_instances:
-            course = _course(behaviour, worlds, course_rng)
+            course = make_course(behaviour, worlds, course_rng)
             # Courses with several starts (general: cul-de-sac mouths) rotate through them.
-            _trainer_session(t, worlds, rng, courses, course, courses % len(course.starts), True)
+            _trainer_session(t, rng, courses, course, courses % len(course.starts), True)
             courses += 1
             if len(t.sessions) > 10 * t.bcfg.target_instances:
                 raise RuntimeError("training sessions record no instances")
     else:
         for _ in range(c.initial_courses):
-            course = _course(behaviour, worlds, course_rng)
+            course = make_course(behaviour, worlds, course_rng)
             for s in range(c.starts or len(course.starts)):
-                _trainer_session(t, worlds, rng, courses, course, s, s == 0)
+                _trainer_session(t, rng, courses, course, s, s == 0)
             courses += 1
         for _ in range(c.courses):
-            course = _course(behaviour, worlds, course_rng)
+            course = make_course(behaviour, worlds, course_rng)
             first = len(t.sessions)
             for s in range(c.starts or len(course.starts)):
                 successes = 0
@@ -348,7 +345,7 @@ def _demo(t: _Training, worlds: Worlds, rng: np.random.Generator) -> dict[str, p
     c = b.corrective or Corrective()
     paths, runs, obstacles = [], [], []
     for k in range(cfg.demo_courses):
-        course = _course(t.behaviour, worlds, rng)
+        course = make_course(t.behaviour, worlds, rng)
         for s, pose in enumerate(course.starts):
             sim = LagrSim(course, b.sim, rng)
             sim.reset(pose)
