@@ -46,8 +46,11 @@ class PracticeParams(BaseModel):
     angle_edges_rad: tuple[float, float, float, float] = (-0.02, -0.005, 0.005, 0.02)
     # LWPR representation (ours): relative state divided by these before the model sees it.
     lwpr_input_scale: tuple[float, ...] = (0.4, 0.4, 4.0, 4.0, 0.02, 0.02)
+    # Fixed receptive-field size: the Q targets are non-stationary and span +-50,000, and
+    # adapting the metric to them let fields grow without bound (every model then covers
+    # every query and practice slows ~10x).
     lwpr: dict = Field(default_factory=lambda: {"init_D": 1.0, "w_gen": 0.2,
-                                                "diag_only": True})
+                                                "diag_only": True, "update_D": False})
     # Corner arrival (the +30,000 reward): slower than this, touching two walls of a corner.
     corner_speed_cm_s: float = Field(1.0, gt=0)
     corner_gap_cm: float = Field(0.3, ge=0)
@@ -160,25 +163,60 @@ class QLwpr:
         self.models: dict[int, LWPR] = {}
         self._make = lambda i: LWPR(**{**p.lwpr, "random_state": seed + i,
                                        "norm_in": np.asarray(p.lwpr_input_scale)})
+        # Per model, the absolute-state box outside which none of its receptive fields is
+        # active (LWPR then predicts 0, i.e. Q = C): queries skip models they lie outside of.
+        self._ids = np.zeros(0, dtype=np.int64)
+        self._lo = np.zeros((0, self.X.shape[1]))
+        self._hi = np.zeros((0, self.X.shape[1]))
+
+    @np.errstate(divide="ignore")
+    def _refresh_box(self, e: int) -> None:
+        """Recompute experience e's support box from its model's receptive fields."""
+        from learn.lwpr import ACTIVE_W
+
+        model = self.models[e]
+        norm = model.norm_in_
+        lo, hi = [], []
+        for m in model.models_:
+            if m.n_rf == 0:
+                continue
+            # w = exp(-0.5 dx^T D dx) > ACTIVE_W needs |dx_i| < r sqrt((D^-1)_ii).
+            r2 = -2.0 * np.log(ACTIVE_W)
+            D = m.D
+            if m.diag_only:
+                inv_diag = 1.0 / np.diagonal(D, axis1=1, axis2=2)  # D_ii = 0: unbounded
+            else:
+                try:
+                    inv_diag = np.diagonal(np.linalg.inv(D), axis1=1, axis2=2)
+                except np.linalg.LinAlgError:
+                    inv_diag = np.full(D.shape[:2], np.inf)
+            half = np.sqrt(r2 * inv_diag)
+            lo.append(((m.v.c - half) * norm).min(axis=0))
+            hi.append(((m.v.c + half) * norm).max(axis=0))
+        j = np.searchsorted(self._ids, e)
+        if j == len(self._ids) or self._ids[j] != e:
+            self._ids = np.insert(self._ids, j, e)
+            self._lo = np.insert(self._lo, j, np.inf, axis=0)
+            self._hi = np.insert(self._hi, j, -np.inf, axis=0)
+        if lo:
+            self._lo[j] = self.X[e] + np.min(lo, axis=0)
+            self._hi[j] = self.X[e] + np.max(hi, axis=0)
 
     def values(self, Q: np.ndarray, idx: np.ndarray) -> np.ndarray:
         """Q (k, n) of experiences idx (k, n) for queries Q (k, 6); C without nearby data."""
         Q, idx = np.atleast_2d(Q), np.atleast_2d(idx)
         out = np.full(idx.shape, self.p.C)
-        if not self.models:
+        if not len(self._ids):
             return out
-        has = np.isin(idx, np.fromiter(self.models, dtype=np.int64))
-        rows, cols = np.nonzero(has)
-        if not len(rows):
-            return out
-        experiences = idx[rows, cols]
-        order = np.argsort(experiences, kind="stable")
-        rows, cols, experiences = rows[order], cols[order], experiences[order]
-        bounds = np.flatnonzero(np.diff(experiences)) + 1
-        for r, c, e in zip(np.split(rows, bounds), np.split(cols, bounds),
-                           np.split(experiences, bounds), strict=True):
-            y, _, _ = self.models[int(e[0])].predict_unchecked(Q[r] - self.X[e[0]])
-            out[r, c] = self.p.C + y
+        # (k, models): which models could be active at each query.
+        inside = np.all((Q[:, None, :] >= self._lo[None]) & (Q[:, None, :] <= self._hi[None]),
+                        axis=2)
+        for j in np.flatnonzero(inside.any(axis=0)):
+            e = int(self._ids[j])
+            rows, cols = np.nonzero((idx == e) & inside[:, j:j + 1])
+            if len(rows):
+                y, _, _ = self.models[e].predict_unchecked(Q[rows] - self.X[e])
+                out[rows, cols] = self.p.C + y
         return out
 
     def scale(self, Q: np.ndarray, idx: np.ndarray) -> np.ndarray:
@@ -197,6 +235,7 @@ class QLwpr:
             if e not in self.models:
                 self.models[e] = self._make(e)
             self.models[e].partial_fit((Q[r] - self.X[e])[None, :], [new[r, c] - self.p.C])
+            self._refresh_box(e)
 
     def value(self, Q: np.ndarray, idx: np.ndarray, weight: np.ndarray) -> np.ndarray:
         """Kernel-weighted average Q over the experiences selected for each query (k,)."""

@@ -171,3 +171,25 @@ def test_corner_contact_needs_two_walls_and_rest() -> None:
                        [x_wall + r + 0.05, 10.0, 0, 0, 0, 0]])  # one wall only
     ids = corner_contact(board, corner, p, r)
     assert ids[0] >= 0 and ids[1] == -1 and ids[2] == -1
+
+
+def test_lwpr_q_support_boxes_skip_only_inactive_models() -> None:
+    """Skipping models whose receptive fields cannot be active changes no value."""
+    from learn.practice import QLwpr
+
+    rng = np.random.default_rng(3)
+    p = PracticeParams(C=0.0 + 1.0)
+    X = rng.normal(size=(6, 6)) * [3, 3, 5, 5, 0.02, 0.02]
+    q = QLwpr(X, p, seed=1)
+    for _ in range(40):
+        e = rng.integers(0, 6, size=(1, 3))
+        query = X[e[0, 0]] + rng.normal(size=(1, 6)) * [0.3, 0.3, 3, 3, 0.01, 0.01]
+        q.update(query, e, rng.dirichlet(np.ones(3))[None], rng.normal(size=1) * 1e4,
+                 np.zeros(1))
+    queries = X[rng.integers(0, 6, 200)] + rng.normal(size=(200, 6)) * [1, 1, 8, 8, .03, .03]
+    idx = np.broadcast_to(np.arange(6), (200, 6))
+    brute = np.full((200, 6), p.C)
+    for e, model in q.models.items():
+        brute[:, e] = p.C + model.predict_unchecked(queries - X[e])[0]
+    assert q.values(queries, idx) == pytest.approx(brute, abs=1e-9)
+    assert (brute != p.C).any() and (brute == p.C).any()  # both cases occur

@@ -356,7 +356,9 @@ def practice_report(cfg: PracticeConfig, df: pd.DataFrame, curves: pd.DataFrame 
         lines += ["## Learning curves for Fig 10 (`curves.csv`)", "",
                   f"{cfg.curves.n_trials} trials x {cfg.curves.n_games} practice games after "
                   f"{cfg.curves.n_observed} observed games, Q as `{cfg.curves.representation}`; "
-                  "overlaid on Fig 10 by `maze direct-q`.", "",
+                  "overlaid on Fig 10 by `maze direct-q`. The curves stop there (the paper's "
+                  "run as long as DIRECT's 20,000 games; at our practice speed that is out of "
+                  "reach, see `make bench`).", "",
                   "| method | first 10 games (s) | last 10 games (s) |", "|---|---|---|"]
         for m, g in curves.groupby("method"):
             lines.append(f"| {m} | {g[g.game <= 10].time_s.mean():.1f} | "
