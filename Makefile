@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 SCALE  ?= quick
 
 .DEFAULT_GOAL := help
-.PHONY: help venv test lint bench figures figures-paper demos fig7 fig9 fig10 observe lagr-train table1 report clean
+.PHONY: help venv test lint bench figures figures-paper demos fig7 fig9 fig10 observe lagr-train table1 lagr-eval table2 table3 table4 report clean
 
 help: ## list targets
 	@grep -E '^[a-zA-Z0-9_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-15s %s\n", $$1, $$2}'
@@ -52,6 +52,15 @@ lagr-train: $(STAMP) ## LAGR: train all five behaviours, models + Table I, Fig 1
 
 table1: lagr-train ## LAGR Table I (results/lagr-train/table1.csv, table1.md)
 
+lagr-eval: lagr-train ## LAGR: obstacle fields learned vs hand-coded, fixes, scorecards -> results/lagr-eval/
+	$(BIN)/lagr eval --scale $(SCALE)
+
+table2: lagr-eval ## LAGR Table II: collision-free runs, collisions per run (results/lagr-eval/table2.*)
+
+table3: lagr-eval ## LAGR Table III: mean times, all runs (results/lagr-eval/table3.*)
+
+table4: lagr-eval ## LAGR Table IV: mean times, collision-free runs (results/lagr-eval/table4.*)
+
 figures: $(STAMP) ## regenerate every figure and table at quick scale into results/ (+ REPORT.md)
 	$(MAKE) demos SCALE=$(SCALE)
 	$(MAKE) observe SCALE=$(SCALE)
@@ -59,6 +68,7 @@ figures: $(STAMP) ## regenerate every figure and table at quick scale into resul
 	$(MAKE) fig9 SCALE=$(SCALE)
 	$(MAKE) fig10 SCALE=$(SCALE)
 	$(MAKE) lagr-train SCALE=$(SCALE)
+	$(MAKE) lagr-eval SCALE=$(SCALE)
 	$(MAKE) report
 
 report: $(STAMP) ## gather every results/*/report.md into results/REPORT.md

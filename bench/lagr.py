@@ -5,7 +5,9 @@ Prints (best of several repeats, this machine):
 - processing: PCA + eight KD-trees on 2,560 general-purpose instances (paper Table I: 227 ms;
   our goal <= 10 ms), and one online recall: projection + query (paper < 1 ms; goal <= 0.05 ms);
 - ray casting: the learner's 60 rays in a course's obstacle map (vectorised numpy) against the
-  same rays as pymunk segment queries on the obstacle shapes, and one stereo sensor frame.
+  same rays as pymunk segment queries on the obstacle shapes, and one stereo sensor frame;
+- ``lagr eval`` at paper scale: one learner-variant unit and one hand-coded course timed, and
+  the projected wall time of the whole evaluation on 2 workers (goal: 15 minutes).
 
 The 2,560 instances come from ``results/lagr-train/model_general.npz`` when that file holds at
 least that many; otherwise the synthetic trainer drives general-purpose courses until it has
@@ -155,10 +157,40 @@ def ray_bench() -> None:
           f"(at {sim.p.perception.sensor_hz:g} Hz)")
 
 
+def eval_bench() -> None:
+    """Wall time of ``lagr eval``'s pieces at paper scale, and the projection for 2 cores."""
+    from experiments.lagr.evaluate import (
+        EvalConfig,
+        eval_units,
+        handcoded_unit,
+        variant_unit,
+    )
+
+    cfg, resolved = load_config(ROOT / "configs" / "lagr" / "eval.yaml", EvalConfig,
+                                scale="paper")
+    worlds = Worlds.load(ROOT / "configs" / "lagr" / "worlds.yaml")
+    units = {u.key: u for u in eval_units(cfg, resolved, worlds)}
+    start = time.perf_counter()
+    handcoded_unit(units[("handcoded", 3)].params, np.random.SeedSequence(0))
+    hand_s = time.perf_counter() - start
+    start = time.perf_counter()
+    variant_unit(units[("variant", "paper")].params, np.random.SeedSequence(0))
+    variant_s = time.perf_counter() - start
+    n_courses = len(cfg.course_numbers())
+    n_variants = len(cfg.selected())
+    cpu = n_variants * variant_s + n_courses * hand_s
+    print(f"lagr eval (paper scale: {n_variants} learner variants, {n_courses} measured courses "
+          f"x {cfg.runs_per_start} runs x 5 starts): one variant unit (training + measurement) "
+          f"{variant_s:.0f} s, one hand-coded course {hand_s:.1f} s")
+    print(f"  projection: {cpu:.0f} s of unit time, ~{cpu / 2 / 60:.1f} min on 2 workers "
+          f"(+ scorecards, ~1 min); goal: full eval within 15 min")
+
+
 def main() -> None:
-    """Print the LAGR learner's and perception's costs."""
+    """Print the LAGR learner's and perception's costs, and lagr eval's projection."""
     learner_bench()
     ray_bench()
+    eval_bench()
     print(f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs while timing)")
 
 

@@ -32,6 +32,38 @@ def train(opts: RunOptions, behaviours: tuple[str, ...]) -> None:
                f"loo.csv,report.md}}")
 
 
+@experiment_command(main, "eval", "configs/lagr/eval.yaml",
+                    help="Random obstacle fields: learned vs hand-coded (Tables II-IV, Figs 8-9), "
+                         "the proposed fixes, and scorecards of saved models.",
+                    default_out="results/lagr-eval/")
+@click.option("--models", default="results/lagr-train", show_default=True, metavar="DIR",
+              help="Folder with lagr train's model_<behaviour>.npz files (scorecards).")
+@click.option("--behaviour", "behaviours", multiple=True, default=None, metavar="NAME",
+              help="Scorecard behaviours (slalom, stealth, path, general) [default: config].")
+@click.option("--no-scorecards", is_flag=True, help="Skip the scorecards (no models needed).")
+def eval_(opts: RunOptions, models: str, behaviours: tuple[str, ...],
+          no_scorecards: bool) -> None:
+    from pathlib import Path
+
+    from experiments.lagr.evaluate import SCORECARD_BEHAVIOURS, EvalConfig, run_eval
+    from experiments.lagr.model import ModelFileError
+
+    cfg, resolved = opts.load(EvalConfig)
+    names = list(behaviours) or list(cfg.scorecards.behaviours)
+    for name in names:
+        if name not in SCORECARD_BEHAVIOURS:
+            fail(f"--behaviour: unknown scorecard behaviour {name!r} (expected one of "
+                 f"{', '.join(SCORECARD_BEHAVIOURS)})")
+    try:
+        out = run_eval(cfg, resolved, opts.out, config_file=opts.config, models=Path(models),
+                       scorecards=[] if no_scorecards else names, scale=opts.scale,
+                       engine=opts.engine_kwargs(), manifest_extra=opts.manifest_extra(resolved))
+    except ModelFileError as exc:
+        fail(f"{exc} (train it with: lagr train --behaviour NAME, or pass --models DIR)")
+    click.echo(f"wrote {out}/{{table2,table3,table4}}.{{csv,md}}, fig8.png, fig9.png, fixes.md, "
+               "scorecards.csv, report.md")
+
+
 @main.command("inspect", help="Load a saved model file and summarise it (checks the file).")
 @click.argument("model", type=click.Path(dir_okay=False, path_type=str))
 def inspect(model: str) -> None:

@@ -106,3 +106,69 @@ def plot_loo(loo: pd.DataFrame, path: Path) -> None:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
+
+
+def plot_fig8(per_start: pd.DataFrame, path: Path) -> None:
+    """Paper Fig 8: hand-coded minus learned time per start location, in course order.
+
+    *per_start*: subset ('all' / 'collision_free'), course, start, mean_diff_s.
+    """
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for ax, subset, title in ((axes[0], "all", "all runs"),
+                              (axes[1], "collision_free", "runs where neither collided")):
+        sub = per_start[per_start.subset == subset] if len(per_start) else per_start
+        labels = [f"{int(c)}.{int(s) + 1}" for c, s in zip(sub.course, sub.start, strict=True)]
+        colours = [f"C{int(c) % 10}" for c in sub.course]
+        ax.bar(range(len(sub)), sub.mean_diff_s, color=colours)
+        ax.axhline(0, color="k", lw=0.6)
+        ax.set_ylabel("hand-coded - learned (s)")
+        ax.set_title(title)
+        ax.set_xticks(range(len(sub)), labels, rotation=90, fontsize=7)
+    axes[1].set_xlabel("course.start")
+    fig.suptitle("Time differences per start location (cf. paper Fig 8; > 0: learned faster)")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def plot_fig9(per_course: pd.DataFrame, path: Path, confidence: float) -> None:
+    """Paper Fig 9: per-course mean time difference with bootstrap confidence intervals."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for k, (subset, label) in enumerate((("all", "all runs"),
+                                         ("collision_free", "neither collided"))):
+        sub = per_course[per_course.subset == subset] if len(per_course) else per_course
+        x = sub.course.to_numpy(float) + (k - 0.5) * 0.2
+        m = sub.mean_diff_s.to_numpy()
+        lo = np.nan_to_num(m - sub.ci_low_s.to_numpy())
+        hi = np.nan_to_num(sub.ci_high_s.to_numpy() - m)
+        ax.errorbar(x, m, yerr=[lo, hi], fmt="o", capsize=4, label=label)
+    ax.axhline(0, color="k", lw=0.6)
+    ax.set_xlabel("course")
+    ax.set_ylabel("hand-coded - learned (s)")
+    ax.set_title(f"Mean time difference per course, {confidence:.0%} bootstrap CI (cf. Fig 9)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def plot_fixes(fixes: pd.DataFrame, path: Path, confidence: float) -> None:
+    """Collisions per run and mean time per behaviour with confidence intervals."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    x = np.arange(len(fixes))
+    for ax, col, lo, hi, label in (
+            (axes[0], "collisions_per_run", "collisions_ci_low", "collisions_ci_high",
+             "collisions per run"),
+            (axes[1], "mean_time_s", "time_ci_low_s", "time_ci_high_s", "mean time (s)")):
+        m = fixes[col].to_numpy()
+        err = [np.nan_to_num(m - fixes[lo].to_numpy()), np.nan_to_num(fixes[hi].to_numpy() - m)]
+        ax.bar(x, m, yerr=err, capsize=4, color=[f"C{i}" for i in x])
+        ax.set_xticks(x, fixes.behaviour, rotation=30, fontsize=8)
+        ax.set_ylabel(label)
+    fig.suptitle(f"The paper's proposed fixes on the same courses ({confidence:.0%} CI)")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import pandas as pd
@@ -33,6 +34,8 @@ from sim.lagr.robot import RobotParams
 from sim.lagr.sim import Drive, LagrSim, SimParams, drive
 from sim.lagr.trainer import Trainer, TrainerParams
 from sim.lagr.world import BEHAVIOURS, Course, WorldError, Worlds, make_course
+
+M = TypeVar("M", bound=StrictModel)
 
 # Paper Table I: instances, record Hz, minutes in training mode, operator h, processing ms.
 PAPER_TABLE1 = {"path": (661, 3, 3.7, 1, 40), "slalom": (682, 3, 3.8, 1, 42),
@@ -64,6 +67,9 @@ class Corrective(StrictModel):
     back_away_s: float = Field(1.5, gt=0)
     back_away_m_s: float = Field(0.4, gt=0)
     demo_s: float = Field(5.0, gt=0)  # trainer demonstration after each collision
+    # DAgger-style (beyond the paper): the trainer also labels every state the learner visits
+    # on its autonomous runs (at record_hz), not only the demonstrations after collisions.
+    dagger: bool = False
 
 
 class BehaviourConfig(StrictModel):
@@ -232,9 +238,13 @@ def _corrective_attempt(t: _Training, rng: np.random.Generator, course_id: int, 
     recorded: list[Drive] = []
     collisions = 0
     trainer = Trainer(course, b.trainer, rng, pose)
+    policy = learner_policy(controller)
+    labelled = Drive()
+    if c.dagger:
+        policy = _dagger_policy(policy, trainer, labelled, b.record_hz)
+        recorded.append(labelled)
     while sim.time_s < b.max_session_s:
-        d = drive(sim, learner_policy(controller), control_hz=lc.control_hz,
-                  until_s=b.max_session_s)
+        d = drive(sim, policy, control_hz=lc.control_hz, until_s=b.max_session_s)
         drives.append(d)
         if not d.bumped:
             break
@@ -250,12 +260,52 @@ def _corrective_attempt(t: _Training, rng: np.random.Generator, course_id: int, 
     return collisions == 0 and finished
 
 
+def corrective_course(t: _Training, rng: np.random.Generator, course_id: int, course: Course,
+                      starts: range) -> None:
+    """Corrective training on one course: from each start, autonomous attempts until enough
+    clean runs or the attempt limit; the course set-up goes on the operator's time."""
+    c = t.bcfg.corrective
+    assert c is not None
+    first = len(t.sessions)
+    for s in starts:
+        successes = 0
+        for _attempt in range(c.max_attempts):
+            successes += _corrective_attempt(t, rng, course_id, course, s)
+            if successes >= c.successes:
+                break
+    if len(t.sessions) > first:
+        t.sessions[first]["operator_s"] += t.cfg.course_setup_s
+
+
+def _dagger_policy(policy, trainer: Trainer, into: Drive, record_hz: float):
+    """The learner drives; the trainer's command for each visited state is recorded in *into*.
+
+    The trainer is queried on every control tick (it is stateful: stealth and path routes follow
+    the robot), and its label is kept at the record rate, like the trainer's own sessions.
+    """
+    state = {"next": 0.0}
+
+    def labelling(sim: LagrSim) -> tuple[float, float]:
+        label = trainer.command(sim)
+        t = sim.time_s
+        if t + 1e-9 >= state["next"]:
+            into.records.append((t, sim.goal_heading(), *label, sim.robot.speed_m_s,
+                                 sim.ranges()))
+            state["next"] = t + 1.0 / record_hz
+        return policy(sim)
+    return labelling
+
+
+def unit_inputs(params: dict, config_model: type[M]) -> tuple[M, Worlds]:
+    """A LAGR unit's config and worlds from its params (BLAS set to one thread first)."""
+    single_threaded_blas()
+    return config_model.model_validate(params["config"]), Worlds.model_validate(params["worlds"])
+
+
 def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
     """Unit: the whole training of one behaviour, then autonomous runs on fresh courses."""
-    single_threaded_blas()
-    cfg = TrainConfig.model_validate(params["config"])
+    cfg, worlds = unit_inputs(params, TrainConfig)
     behaviour = params["behaviour"]
-    worlds = Worlds.model_validate(params["worlds"])
     t = _Training(cfg, behaviour)
     course_seq, session_seq, demo_seq = seedseq.spawn(3)
     course_rng = np.random.default_rng(course_seq)
@@ -278,14 +328,7 @@ def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, 
             courses += 1
         for _ in range(c.courses):
             course = make_course(behaviour, worlds, course_rng)
-            first = len(t.sessions)
-            for s in range(c.starts or len(course.starts)):
-                successes = 0
-                for _attempt in range(c.max_attempts):
-                    successes += _corrective_attempt(t, rng, courses, course, s)
-                    if successes >= c.successes:
-                        break
-            t.sessions[first]["operator_s"] += cfg.course_setup_s
+            corrective_course(t, rng, courses, course, range(c.starts or len(course.starts)))
             courses += 1
     tables = _tables(t)
     tables.update(_demo(t, worlds, np.random.default_rng(demo_seq)))

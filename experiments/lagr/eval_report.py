@@ -1,0 +1,149 @@
+"""``lagr eval``'s report.md: the paper's claims beside ours, agreement stated with numbers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from experiments.lagr import tables as tb
+
+# "Comparable" times: the overall mean difference within this share of the hand-coded mean
+# (the paper's per-course differences are at most 1.6 s of ~22 s, about 7%).
+COMPARABLE = 0.10
+
+
+def _paper_means() -> tuple[float, float, float, float]:
+    t2 = np.array(list(tb.PAPER_TABLE2.values()), float)
+    t3 = np.array(list(tb.PAPER_TABLE3.values()), float)
+    return float(t2[:, 2].mean()), float(t2[:, 3].mean()), float(t3[:, 0].mean()), \
+        float(t3[:, 1].mean())
+
+
+def _ci(x: np.ndarray, cfg, seed: int) -> str:
+    m, lo, hi = tb.bootstrap_ci(x, cfg.confidence, cfg.bootstrap_resamples, seed)
+    return f"{m:+.2f} [{lo:+.2f}, {hi:+.2f}]" if lo == lo else f"{m:+.2f} [n/a]"
+
+
+def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.DataFrame,
+                t4: pd.DataFrame, per_course: pd.DataFrame, fixes: pd.DataFrame,
+                scorecards: pd.DataFrame, models: Path) -> str:
+    """Markdown report of ``lagr eval``."""
+    pct = f"{cfg.confidence:.0%}"
+    pairs = tb.paired(runs)
+    free = pairs[pairs.neither_collided]
+    learned = runs[runs.behaviour == tb.LEARNED]
+    hand = runs[runs.behaviour == tb.HANDCODED]
+    p_lc, p_hc, p_lt, p_ht = _paper_means()
+    lines = ["# LAGR evaluation on random obstacle fields (`lagr eval`)", "",
+             f"Scale `{scale}`, seed {cfg.seed}; courses {cfg.course_numbers()} measured "
+             f"(courses 1-2 initial training, 3-{2 + cfg.training_courses} corrective training "
+             f"after their measurement, the rest no further training); "
+             f"{cfg.runs_per_start} run(s) per start from "
+             f"{cfg.starts or 5} start(s). Each table cell: ours / paper. Timing: the timer stops "
+             f"on each collision, the robot backs off {cfg.protocol.back_s:g} s and shifts "
+             f"{cfg.protocol.shift_m:g} m sideways, then robot and timer restart; an unfinished "
+             f"run scores the {cfg.protocol.run_cap_s:g} s cap.", "",
+             "## The paper's claims and ours", ""]
+    d = pairs.collisions_learned - pairs.collisions_handcoded
+    more = d.mean() > 0
+    lines.append(
+        f"1. **Learned collides more often than hand-coded.** Paper: {p_lc:.2f} vs {p_hc:.2f} "
+        f"collisions per run (mean over courses 3-8). Ours: {learned.collisions.mean():.2f} vs "
+        f"{hand.collisions.mean():.2f}; paired difference learned - hand-coded "
+        f"{_ci(d.to_numpy(), cfg, 1)} ({pct} CI). "
+        + ("**Agrees.**" if more else "**Disagrees.**"))
+    diff_all = pairs.diff_s.to_numpy()
+    mean_all = float(diff_all.mean()) if len(diff_all) else float("nan")
+    comparable = abs(mean_all) <= COMPARABLE * float(hand.time_s.mean())
+    lines.append(
+        f"2. **Times comparable over all runs.** Paper: {p_lt:.1f} s learned vs {p_ht:.1f} s "
+        f"hand-coded. Ours: {learned.time_s.mean():.1f} s vs {hand.time_s.mean():.1f} s; "
+        f"hand-coded - learned {_ci(diff_all, cfg, 2)} s. Comparable here means within "
+        f"{COMPARABLE:.0%} of the hand-coded mean: "
+        + ("**agrees.**" if comparable else "**disagrees.**"))
+    by_course = t4.pivot(index="course", columns="behaviour", values="mean_time_s") \
+        if len(t4) else pd.DataFrame(columns=["learned", "handcoded"])
+    faster = int((by_course.learned < by_course.handcoded).sum())
+    paper_faster = sum(v[0] < v[1] for v in tb.PAPER_TABLE4.values())
+    usually = len(by_course) > 0 and faster > len(by_course) / 2
+    lines.append(
+        f"3. **Learned usually faster when neither collides.** Paper: faster on "
+        f"{paper_faster} of 6 courses. Ours: faster on {faster} of {len(by_course)} courses "
+        f"with such runs ({len(free)} pairs); hand-coded - learned "
+        f"{_ci(free.diff_s.to_numpy(), cfg, 3)} s. "
+        + ("**Agrees.**" if usually else "**Disagrees.**"))
+    if len(scorecards) and (scorecards.behaviour == "slalom").any():
+        s = scorecards[(scorecards.behaviour == "slalom") & (scorecards.driver == "learned")]
+        ok = float(s.slalom_success_pct.iloc[0])
+        lines.append(
+            f"4. **Slalom: about 80% of runs finish skipping at most one or two non-consecutive "
+            f"barrels.** Ours: {ok:.0f}% of {int(s.runs.iloc[0])} runs. "
+            + ("**Agrees** (within 15 points)." if abs(ok - 80) <= 15 else "**Disagrees.**"))
+    else:
+        lines.append("4. Slalom: no slalom scorecard in this run.")
+    lines += ["", "## Table II: collision-free runs and collisions per run", "",
+              tb.table2_markdown(t2), "## Table III: mean time on course, all runs", "",
+              tb.time_markdown(t3),
+              "## Table IV: mean time on course, runs where neither behaviour collided", "",
+              tb.time_markdown(t4) if len(t4) else "No run pair without collisions.\n",
+              "## Figures 8 and 9", "",
+              "Hand-coded minus learned time (> 0: learned faster), per start location and per "
+              f"course with {pct} bootstrap intervals.", "", "![fig8](fig8.png)", "",
+              "![fig9](fig9.png)", "", "## Beyond the paper: its proposed fixes, measured", "",
+              "Every learner variant is trained with the same protocol on the same courses "
+              "(its own corrective sessions, since what it collides with depends on it) and "
+              "measured on the same runs (same starts, jitter and perception-noise streams) as "
+              "the paper's learner and the hand-coded behaviour. `vs paper's learner`: paired "
+              "difference in collisions per run (negative: fewer).", "",
+              tb.fixes_markdown(fixes, cfg.confidence), ""]
+    for r in fixes.itertuples():
+        if r.behaviour in (tb.LEARNED, tb.HANDCODED):
+            continue
+        if r.collisions_vs_paper_ci_high < 0:
+            verdict = "helps: fewer collisions than the paper's learner, interval below zero"
+        elif r.collisions_vs_paper_ci_low > 0:
+            verdict = "hurts: more collisions than the paper's learner, interval above zero"
+        else:
+            verdict = "no clear effect: the interval includes zero"
+        lines.append(f"- `{r.behaviour}` ({_variant_text(cfg, r.behaviour)}): {verdict} "
+                     f"({r.collisions_vs_paper:+.2f} collisions per run).")
+    lines += ["", "![fixes](fixes.png)", ""]
+    lines += ["## Behaviour scorecards", ""]
+    if len(scorecards):
+        lines.append(f"Saved models from `{models}` (`lagr train`), driven from every start of "
+                     f"{cfg.scorecards.courses} fresh course(s) each, beside the trainer on the "
+                     "same course; after a collision the learner backs away and carries on.")
+        lines.append("")
+        lines.append(_scorecard_markdown(scorecards))
+    else:
+        lines.append("No scorecards in this run.")
+    return "\n".join(lines) + "\n"
+
+
+def _variant_text(cfg, name: str) -> str:
+    v = cfg.variants[name]
+    parts = [f"{k}={val}" for k, val in v.learner.items()]
+    if v.dagger:
+        parts.append("DAgger corrective training")
+    return ", ".join(parts) or "as the paper"
+
+
+def _scorecard_markdown(s: pd.DataFrame) -> str:
+    lines = ["| behaviour | driver | runs | finished % | collisions/run | headline |",
+             "|---|---|---|---|---|---|"]
+    for r in s.itertuples():
+        if r.behaviour == "slalom":
+            head = (f"{r.slalom_success_pct:.0f}% finish with <= 2 non-consecutive skips "
+                    f"(paper ~80%); {r.mean_skipped_barrels:.1f} skips/run")
+        elif r.behaviour == "stealth":
+            head = f"{r.near_obstacle_pct:.0f}% of time near obstacles"
+        elif r.behaviour == "path":
+            head = f"{r.mean_on_path_s:.1f} s on the path; {r.left_path_pct:.0f}% left it"
+        else:
+            head = (f"cul-de-sac escapes {r.culdesac_escape_pct:.0f}%"
+                    if r.culdesac_escape_pct == r.culdesac_escape_pct else "no cul-de-sac")
+        lines.append(f"| {r.behaviour} | {r.driver} | {r.runs} | {r.finished_pct:.0f} | "
+                     f"{r.collisions_per_run:.2f} | {head} |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,79 @@
+"""The paper's measurement on random obstacle fields: timed runs with a sideways shift on collision.
+
+A run drives from a start until the finish line, the run cap or leaving the mapped area. On every
+collision the timer stops, the robot backs straight off and is shifted sideways (the side whose
+perceived rays are more open, the same rule every time), then robot and timer restart. The run's
+time is the timed driving only; an unfinished run scores the cap (so it can be averaged).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from pydantic import Field
+
+from experiments.config import StrictModel
+from sim.lagr.sim import Drive, LagrSim, Policy, drive
+
+
+class Protocol(StrictModel):
+    """Timing and the collision manoeuvre (our choices where the paper is silent)."""
+
+    control_hz: float = Field(8.0, gt=0)
+    run_cap_s: float = Field(60.0, gt=0)  # timed seconds; an unfinished run scores this
+    max_collisions: int = Field(10, ge=1)  # give up the run after this many
+    back_s: float = Field(1.0, ge=0)  # reverse this long at back_m_s after a collision
+    back_m_s: float = Field(0.4, gt=0)
+    shift_m: float = Field(1.0, ge=0)  # then move this far sideways
+    start_jitter_m: float = Field(0.2, ge=0)  # runs from one start differ by this much (+-)
+
+
+def shift_manoeuvre(sim: LagrSim, p: Protocol) -> str:
+    """Back off, then shift sideways to the more open side (the other side, half as far, if
+    the footprint would overlap an obstacle); returns the side taken ('left', 'right', 'none')."""
+    robot = sim.robot
+    if p.back_s > 0:
+        sim.advance(-p.back_m_s, 0.0, int(round(p.back_s * robot.p.physics_hz)))
+    x, y, th = robot.pose
+    ranges = sim.ranges()
+    angles = sim.p.rays.angles()
+    left_open = ranges[angles > 0].mean() >= ranges[angles < 0].mean()
+    first = 1.0 if left_open else -1.0
+    for side, frac in ((first, 1.0), (-first, 1.0), (first, 0.5), (-first, 0.5)):
+        d = side * frac * p.shift_m
+        robot.reset((x - d * np.sin(th), y + d * np.cos(th), th))
+        if not robot.touching():
+            return "left" if side > 0 else "right"
+    robot.reset((x, y, th))
+    return "none"
+
+
+def timed_run(sim: LagrSim, policy: Policy, p: Protocol,
+              on_restart: Callable[[], None] | None = None) -> tuple[dict, list[Drive]]:
+    """One measured run from the robot's current pose; returns (result row, drives).
+
+    The result has the timed seconds (driving only), collisions, finished, and the untimed
+    seconds spent in manoeuvres. *on_restart* is called after each manoeuvre (controller reset).
+    """
+    timed, collisions, drives = 0.0, 0, []
+    manoeuvre = 0.0
+    while timed < p.run_cap_s - 1e-9:
+        t0 = sim.time_s
+        d = drive(sim, policy, control_hz=p.control_hz, until_s=t0 + p.run_cap_s - timed)
+        timed += sim.time_s - t0
+        drives.append(d)
+        if not d.bumped:
+            break
+        collisions += 1
+        if collisions >= p.max_collisions:
+            break
+        t1 = sim.time_s
+        shift_manoeuvre(sim, p)
+        manoeuvre += sim.time_s - t1
+        if on_restart is not None:
+            on_restart()
+    finished = bool(drives[-1].finished)
+    return {"time_s": timed if finished else p.run_cap_s, "driven_s": timed,
+            "collisions": collisions, "finished": int(finished),
+            "manoeuvre_s": manoeuvre}, drives

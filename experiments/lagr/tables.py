@@ -1,0 +1,180 @@
+"""Tables II-IV, the fixes table and the time differences of Figs 8-9, from a run log.
+
+A run log has one row per measured run: ``behaviour`` (a learner variant or ``handcoded``),
+``course``, ``start``, ``run``, ``time_s`` (timed seconds; an unfinished run scores the cap),
+``collisions`` and ``finished``. Runs with the same (course, start, run) are counterparts (same
+course, start jitter and seed stream) and are paired for differences.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+LEARNED, HANDCODED = "paper", "handcoded"
+KEY = ["course", "start", "run"]
+
+# Paper Table II: course -> (learned collision-free %, hand-coded %, learned / hand-coded
+# collisions per run); Table III / IV: course -> (learned, hand-coded) mean seconds.
+PAPER_TABLE2 = {3: (49, 100, 0.69, 0.00), 4: (33, 72, 1.22, 0.28), 5: (71, 64, 0.57, 0.36),
+                6: (56, 69, 0.56, 0.31), 7: (50, 90, 0.80, 0.10), 8: (30, 70, 0.90, 0.30)}
+PAPER_TABLE3 = {3: (22.5, 22.5), 4: (23.5, 22.8), 5: (23.4, 22.1), 6: (22.5, 21.8),
+                7: (23.0, 21.4), 8: (21.7, 22.3)}
+PAPER_TABLE4 = {3: (20.2, 22.5), 4: (21.8, 22.6), 5: (22.4, 22.6), 6: (20.7, 21.2),
+                7: (23.6, 21.0), 8: (19.0, 20.9)}
+
+
+def bootstrap_ci(x: np.ndarray, confidence: float = 0.9, n_resamples: int = 2000,
+                 seed: int = 0) -> tuple[float, float, float]:
+    """Mean of *x* and its percentile-bootstrap confidence interval (NaN bounds below 2 values)."""
+    x = np.asarray(x, float)
+    if len(x) == 0:
+        return float("nan"), float("nan"), float("nan")
+    mean = float(x.mean())
+    if len(x) < 2 or np.all(x == x[0]):
+        return (mean, float("nan"), float("nan")) if len(x) < 2 else (mean, mean, mean)
+    res = stats.bootstrap((x,), np.mean, confidence_level=confidence, n_resamples=n_resamples,
+                          method="percentile", random_state=np.random.default_rng(seed))
+    return mean, float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def _paper(table: dict, course: int, i: int) -> float:
+    return float(table[course][i]) if course in table else float("nan")
+
+
+def table2(runs: pd.DataFrame, learned: str = LEARNED) -> pd.DataFrame:
+    """Per course and behaviour: collision-free % and collisions per run, with the paper's."""
+    rows = []
+    for (course, beh), g in runs[runs.behaviour.isin([learned, HANDCODED])].groupby(
+            ["course", "behaviour"], sort=True):
+        i = 0 if beh == learned else 1
+        rows.append({"course": int(course), "behaviour": "learned" if beh == learned else beh,
+                     "runs": len(g),
+                     "collision_free_pct": 100 * float((g.collisions == 0).mean()),
+                     "collisions_per_run": float(g.collisions.mean()),
+                     "paper_collision_free_pct": _paper(PAPER_TABLE2, course, i),
+                     "paper_collisions_per_run": _paper(PAPER_TABLE2, course, 2 + i)})
+    return pd.DataFrame(rows)
+
+
+def paired(runs: pd.DataFrame, learned: str = LEARNED) -> pd.DataFrame:
+    """Learned and hand-coded counterparts side by side, one row per (course, start, run)."""
+    cols = KEY + ["time_s", "collisions", "finished"]
+    a = runs.loc[runs.behaviour == learned, cols]
+    b = runs.loc[runs.behaviour == HANDCODED, cols]
+    both = a.merge(b, on=KEY, how="inner", suffixes=("_learned", "_handcoded"))
+    both["diff_s"] = both.time_s_handcoded - both.time_s_learned  # hand-coded minus learned
+    both["neither_collided"] = (both.collisions_learned == 0) & (both.collisions_handcoded == 0)
+    return both.sort_values(KEY).reset_index(drop=True)
+
+
+def time_table(runs: pd.DataFrame, paper: dict, collision_free: bool,
+               learned: str = LEARNED) -> pd.DataFrame:
+    """Table III (all runs) or IV (runs where neither behaviour collided): mean time per course."""
+    pairs = paired(runs, learned)
+    if collision_free:
+        pairs = pairs[pairs.neither_collided]
+    rows = []
+    for course, g in pairs.groupby("course", sort=True):
+        for i, beh in enumerate(("learned", "handcoded")):
+            rows.append({"course": int(course), "behaviour": beh, "runs": len(g),
+                         "mean_time_s": float(g[f"time_s_{beh}"].mean()),
+                         "paper_mean_time_s": _paper(paper, course, i)})
+    return pd.DataFrame(rows, columns=["course", "behaviour", "runs", "mean_time_s",
+                                       "paper_mean_time_s"])
+
+
+def differences(runs: pd.DataFrame, confidence: float, n_resamples: int, seed: int,
+                learned: str = LEARNED) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Figs 8 and 9: hand-coded minus learned time per start and per course (with CIs)."""
+    pairs = paired(runs, learned)
+    per_start, per_course = [], []
+    for subset, sel in (("all", pairs), ("collision_free", pairs[pairs.neither_collided])):
+        for (course, start), g in sel.groupby(["course", "start"], sort=True):
+            per_start.append({"subset": subset, "course": int(course), "start": int(start),
+                              "runs": len(g), "mean_diff_s": float(g.diff_s.mean())})
+        for course, g in sel.groupby("course", sort=True):
+            m, lo, hi = bootstrap_ci(g.diff_s.to_numpy(), confidence, n_resamples,
+                                     seed + int(course))
+            per_course.append({"subset": subset, "course": int(course), "runs": len(g),
+                               "mean_diff_s": m, "ci_low_s": lo, "ci_high_s": hi})
+    return pd.DataFrame(per_start), pd.DataFrame(per_course)
+
+
+def fixes_table(runs: pd.DataFrame, confidence: float, n_resamples: int, seed: int
+                ) -> pd.DataFrame:
+    """Every behaviour on the same runs: collisions per run and times with CIs, and the paired
+    difference in collisions per run against the paper's learner (negative: fewer)."""
+    base = runs[runs.behaviour == LEARNED].set_index(KEY)
+    rows = []
+    for i, (beh, g) in enumerate(runs.groupby("behaviour", sort=False)):
+        c, clo, chi = bootstrap_ci(g.collisions.to_numpy(), confidence, n_resamples, seed + i)
+        t, tlo, thi = bootstrap_ci(g.time_s.to_numpy(), confidence, n_resamples, seed + 100 + i)
+        free = g[g.collisions == 0]
+        d = g.set_index(KEY).collisions.sub(base.collisions).dropna()
+        dm, dlo, dhi = bootstrap_ci(d.to_numpy(), confidence, n_resamples, seed + 200 + i)
+        rows.append({"behaviour": beh, "runs": len(g),
+                     "collision_free_pct": 100 * float((g.collisions == 0).mean()),
+                     "collisions_per_run": c, "collisions_ci_low": clo,
+                     "collisions_ci_high": chi, "finished_pct": 100 * float(g.finished.mean()),
+                     "mean_time_s": t, "time_ci_low_s": tlo, "time_ci_high_s": thi,
+                     "collision_free_mean_time_s": float(free.time_s.mean()) if len(free)
+                     else float("nan"),
+                     "collisions_vs_paper": dm, "collisions_vs_paper_ci_low": dlo,
+                     "collisions_vs_paper_ci_high": dhi})
+    return pd.DataFrame(rows)
+
+
+# --------------------------------------------------------------------------- markdown
+
+
+def _f(x: float, fmt: str) -> str:
+    return "n/a" if x != x else format(x, fmt)
+
+
+def table2_markdown(t2: pd.DataFrame) -> str:
+    """Table II, each cell ours / paper."""
+    lines = ["| course | runs | learned collision-free % | hand-coded collision-free % | "
+             "learned collisions/run | hand-coded collisions/run |", "|---|---|---|---|---|---|"]
+    for course, g in t2.groupby("course", sort=True):
+        r = {row.behaviour: row for row in g.itertuples()}
+        lo, hc = r.get("learned"), r.get("handcoded")
+        cells = []
+        for attr, paper, fmt in (("collision_free_pct", "paper_collision_free_pct", ".0f"),
+                                 ("collisions_per_run", "paper_collisions_per_run", ".2f")):
+            for row in (lo, hc):
+                cells.append("n/a" if row is None else
+                             f"{_f(getattr(row, attr), fmt)} / {_f(getattr(row, paper), fmt)}")
+        runs = "/".join(str(row.runs) for row in (lo, hc) if row is not None)
+        lines.append(f"| {course} | {runs} | {cells[0]} | {cells[1]} | {cells[2]} | {cells[3]} |")
+    return "\n".join(lines) + "\n"
+
+
+def time_markdown(t: pd.DataFrame) -> str:
+    """Table III or IV, each cell ours / paper (seconds)."""
+    lines = ["| course | runs | learned (s) | hand-coded (s) |", "|---|---|---|---|"]
+    for course, g in t.groupby("course", sort=True):
+        r = {row.behaviour: row for row in g.itertuples()}
+        cells = [f"{_f(r[b].mean_time_s, '.1f')} / {_f(r[b].paper_mean_time_s, '.1f')}"
+                 for b in ("learned", "handcoded")]
+        lines.append(f"| {course} | {int(g.runs.iloc[0])} | {cells[0]} | {cells[1]} |")
+    return "\n".join(lines) + "\n"
+
+
+def fixes_markdown(f: pd.DataFrame, confidence: float) -> str:
+    """The fixes table with confidence intervals."""
+    pct = f"{confidence:.0%}"
+    lines = [f"| behaviour | runs | collision-free % | collisions/run [{pct} CI] | "
+             f"vs paper's learner [{pct} CI] | finished % | mean time s [{pct} CI] | "
+             "mean time, collision-free runs (s) |", "|---|---|---|---|---|---|---|---|"]
+    for r in f.itertuples():
+        lines.append(
+            f"| {r.behaviour} | {r.runs} | {r.collision_free_pct:.0f} | "
+            f"{r.collisions_per_run:.2f} [{_f(r.collisions_ci_low, '.2f')}, "
+            f"{_f(r.collisions_ci_high, '.2f')}] | {_f(r.collisions_vs_paper, '+.2f')} "
+            f"[{_f(r.collisions_vs_paper_ci_low, '+.2f')}, "
+            f"{_f(r.collisions_vs_paper_ci_high, '+.2f')}] | {r.finished_pct:.0f} | "
+            f"{r.mean_time_s:.1f} [{_f(r.time_ci_low_s, '.1f')}, {_f(r.time_ci_high_s, '.1f')}]"
+            f" | {_f(r.collision_free_mean_time_s, '.1f')} |")
+    return "\n".join(lines) + "\n"

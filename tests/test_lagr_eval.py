@@ -1,0 +1,276 @@
+"""LAGR part 2: the voting baseline, the timing/collision protocol, Tables II-IV, bootstrap CIs,
+scorecard geometry, and ``lagr eval --scale smoke`` end to end (files, columns, determinism)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from cli.lagr import main
+from experiments.lagr import tables as tb
+from experiments.lagr.protocol import Protocol, timed_run
+from experiments.lagr.scorecards import slalom_skips
+from sim.lagr.sim import LagrSim, SimParams
+from sim.lagr.voting import VotingController, VotingParams
+from sim.lagr.world import Course, Obstacle, Worlds, make_course, rect
+
+NOISELESS = SimParams().model_copy(update={"perception": SimParams().perception.noiseless()})
+VOTING = VotingParams()  # the frozen values (configs/lagr/eval.yaml repeats them)
+
+
+def _course(obstacles: list[np.ndarray]) -> Course:
+    return Course("obstacles", [Obstacle("bin", v) for v in obstacles], [(0.0, 0.0, 0.0)],
+                  (30.0, 0.0), 15.0, (-3.0, -8.0, 18.0, 8.0))
+
+
+def _drive_voting(course: Course, until_s: float) -> tuple[LagrSim, dict]:
+    sim = LagrSim(course, NOISELESS, np.random.default_rng(0))
+    sim.reset(course.starts[0])
+    row, _ = timed_run(sim, VotingController(VOTING).command,
+                       Protocol(run_cap_s=until_s, start_jitter_m=0.0))
+    return sim, row
+
+
+# --------------------------------------------------------------------------- voting baseline
+
+
+def test_voting_picks_goal_direction_in_free_space() -> None:
+    ctl = VotingController(VOTING)
+    angles = np.radians(np.linspace(-88.5, 88.5, 60))
+    for goal_deg in (-60, -20, 0, 35, 70):
+        total, veto = ctl.votes(np.full(60, 5.0), angles, 5.0, np.radians(goal_deg),
+                                np.zeros((0, 2)), 0.375, 0.6)
+        assert not veto.any()
+        best = np.degrees(ctl.directions[int(np.argmax(total))])
+        assert abs(best - goal_deg) <= 180 / 36 / 2 + 1e-9  # the nearest candidate
+
+
+def test_voting_never_picks_a_vetoed_direction() -> None:
+    ctl = VotingController(VOTING)
+    angles = np.radians(np.linspace(-88.5, 88.5, 60))
+    # A wall 0.9 m ahead (0.3 m from the nose) from y = -2 to y = 1: straight and right are
+    # blocked, left is open.
+    wall = np.column_stack([np.full(31, 0.9), np.linspace(-2.0, 1.0, 31)])
+    ranges = np.full(60, 5.0)
+    ranges[np.abs(angles) < np.radians(35)] = 0.9
+    total, veto = ctl.votes(ranges, angles, 5.0, 0.0, wall, 0.375, 0.6)
+    assert veto[len(veto) // 2]  # straight at the goal is vetoed
+    k = int(np.argmax(np.where(veto, -np.inf, total)))
+    assert not veto[k] and ctl.directions[k] > 0
+
+
+def test_voting_heads_to_goal_and_avoids_a_wall() -> None:
+    sim, row = _drive_voting(_course([]), 20.0)
+    assert row["finished"] == 1 and row["collisions"] == 0
+    assert abs(sim.robot.pose[1]) < 0.3  # straight down the goal line
+    sim, row = _drive_voting(_course([rect(4.0, 0.0, 0.6, 5.0)]), 40.0)
+    assert row["finished"] == 1 and row["collisions"] == 0
+
+
+def test_voting_few_collisions_on_seeded_obstacle_fields() -> None:
+    worlds = Worlds.load(Path(__file__).parents[1] / "configs/lagr/worlds.yaml")
+    g = np.random.default_rng(2024)
+    collisions, finished = 0, 0
+    for _ in range(2):
+        course = make_course("obstacles", worlds, g)
+        for pose in course.starts:
+            sim = LagrSim(course, SimParams(), g)
+            sim.reset(pose)
+            row, _ = timed_run(sim, VotingController(VOTING).command, Protocol())
+            collisions += row["collisions"]
+            finished += row["finished"]
+    # The paper's hand-coded behaviour: 0 to 0.36 collisions per run.
+    assert finished >= 9 and collisions <= 3
+
+
+# --------------------------------------------------------------------------- protocol
+
+
+def test_timer_stops_on_collision_and_shift_clears_the_obstacle() -> None:
+    # A short wall just right of the robot's line: driving straight hits it; the left side is
+    # the open one, so the shift goes left and the straight run then finishes.
+    course = _course([rect(4.0, -0.4, 0.4, 1.4)])
+    sim = LagrSim(course, NOISELESS, np.random.default_rng(0))
+    sim.reset((0.0, 0.0, 0.0))
+    restarts = []
+    p = Protocol(back_s=1.0, shift_m=1.0)
+    row, drives = timed_run(sim, lambda s: (1.0, 0.0), p, lambda: restarts.append(s_y(sim)))
+    assert row["collisions"] == 1 and row["finished"] == 1 and len(restarts) == 1
+    assert restarts[0] == pytest.approx(1.0, abs=0.05)  # shifted 1 m to the left
+    # Timed seconds are the driving only: the back-off is not on the clock.
+    assert row["manoeuvre_s"] == pytest.approx(1.0, abs=1e-9)
+    assert row["time_s"] == pytest.approx(sim.time_s - row["manoeuvre_s"])
+    assert drives[0].bumped and not drives[1].bumped
+
+
+def s_y(sim: LagrSim) -> float:
+    return sim.robot.pose[1]
+
+
+def test_unfinished_run_scores_the_cap() -> None:
+    course = _course([rect(3.0, 0.0, 0.4, 12.0)])  # a wall across the whole field
+    sim = LagrSim(course, NOISELESS, np.random.default_rng(0))
+    sim.reset((0.0, 0.0, 0.0))
+    row, _ = timed_run(sim, lambda s: (1.0, 0.0), Protocol(run_cap_s=20.0, max_collisions=3))
+    assert row["finished"] == 0 and row["collisions"] == 3 and row["time_s"] == 20.0
+    assert row["driven_s"] < 20.0
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def _log() -> pd.DataFrame:
+    rows = []
+    # course 3: learned collides in run (0, 0) only; hand-coded never.
+    for beh, data in (("paper", [(0, 0, 25.0, 2, 1), (1, 0, 20.0, 0, 1)]),
+                      ("handcoded", [(0, 0, 22.0, 0, 1), (1, 0, 24.0, 0, 1)])):
+        for start, run, t, c, f in data:
+            rows.append({"behaviour": beh, "course": 3, "start": start, "run": run,
+                         "time_s": t, "collisions": c, "finished": f})
+    # course 7: both collide once in the same run; otherwise clean.
+    for beh, times in (("paper", (30.0, 18.0)), ("handcoded", (26.0, 21.0))):
+        for start, t in enumerate(times):
+            rows.append({"behaviour": beh, "course": 7, "start": start, "run": 0,
+                         "time_s": t, "collisions": int(start == 0), "finished": 1})
+    return pd.DataFrame(rows)
+
+
+def test_tables_from_a_hand_made_log() -> None:
+    runs = _log()
+    t2 = tb.table2(runs).set_index(["course", "behaviour"])
+    assert t2.loc[(3, "learned"), "collision_free_pct"] == 50
+    assert t2.loc[(3, "learned"), "collisions_per_run"] == 1.0
+    assert t2.loc[(3, "handcoded"), "collision_free_pct"] == 100
+    assert t2.loc[(7, "handcoded"), "collisions_per_run"] == 0.5
+    assert t2.loc[(3, "learned"), "paper_collision_free_pct"] == 49
+    t3 = tb.time_table(runs, tb.PAPER_TABLE3, False).set_index(["course", "behaviour"])
+    assert t3.loc[(3, "learned"), "mean_time_s"] == 22.5
+    assert t3.loc[(7, "handcoded"), "mean_time_s"] == 23.5
+    t4 = tb.time_table(runs, tb.PAPER_TABLE4, True).set_index(["course", "behaviour"])
+    # Only the pairs where neither collided: course 3 start 1, course 7 start 1.
+    assert t4.loc[(3, "learned"), "mean_time_s"] == 20.0
+    assert t4.loc[(3, "handcoded"), "mean_time_s"] == 24.0
+    assert t4.loc[(7, "learned"), "runs"] == 1
+    per_start, per_course = tb.differences(runs, 0.9, 200, 0)
+    allc = per_course[per_course.subset == "all"].set_index("course")
+    assert allc.loc[3, "mean_diff_s"] == pytest.approx(((22 - 25) + (24 - 20)) / 2)
+    free = per_start[per_start.subset == "collision_free"]
+    assert list(zip(free.course, free.start, free.mean_diff_s, strict=True)) == [(3, 1, 4.0),
+                                                                                (7, 1, 3.0)]
+    md = tb.table2_markdown(tb.table2(runs))
+    assert "| 3 | 2/2 | 50 / 49 | 100 / 100 | 1.00 / 0.69 | 0.00 / 0.00 |" in md
+    fixes = tb.fixes_table(runs, 0.9, 200, 0).set_index("behaviour")
+    # Paired: hand-coded (0, 0, 1, 0) minus learned (2, 0, 1, 0), averaged.
+    assert fixes.loc["handcoded", "collisions_vs_paper"] == pytest.approx(-0.5)
+
+
+def test_bootstrap_ci_known_case() -> None:
+    x = np.random.default_rng(5).normal(10.0, 2.0, 400)
+    m, lo, hi = tb.bootstrap_ci(x, 0.9, 4000, 1)
+    half = 1.645 * x.std(ddof=1) / np.sqrt(len(x))  # the normal-theory 90% half-width
+    assert m == pytest.approx(x.mean())
+    assert lo < m < hi
+    assert (hi - lo) / 2 == pytest.approx(half, rel=0.15)
+    assert (m - lo) == pytest.approx(hi - m, rel=0.3)
+    assert tb.bootstrap_ci(np.array([3.0, 3.0, 3.0])) == (3.0, 3.0, 3.0)
+    assert np.isnan(tb.bootstrap_ci(np.array([1.0]))[1])
+
+
+def test_slalom_skips() -> None:
+    barrels = np.array([[2.0, 0.0], [4.0, 0.0], [6.0, 0.0], [8.0, 0.0]])
+    xs = np.linspace(0, 10, 101)
+    zigzag = np.column_stack([xs, np.where((xs // 2) % 2 == 0, 1.0, -1.0)])
+    zigzag[:, 1] = np.where(np.isin(np.round(xs, 6), [2, 6]), 1.0, zigzag[:, 1])
+    zigzag[:, 1] = np.where(np.isin(np.round(xs, 6), [4, 8]), -1.0, zigzag[:, 1])
+    assert slalom_skips(zigzag, barrels) == (0, False, 4)
+    straight_left = np.column_stack([xs, np.ones_like(xs)])
+    assert slalom_skips(straight_left, barrels) == (3, True, 4)
+    assert slalom_skips(straight_left[:50], barrels)[2] == 2  # stopped at x = 4.9
+
+
+# --------------------------------------------------------------------------- the command
+
+
+def invoke(*args: str):
+    return CliRunner().invoke(main, list(args))
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("lagr-eval") / "train"
+    result = invoke("train", "--scale", "smoke", "--out", str(out), "--workers", "1",
+                    "--behaviour", "slalom", "--behaviour", "path")
+    assert result.exit_code == 0, result.output
+    return out
+
+
+@pytest.fixture(scope="module")
+def smoke(models: Path) -> Path:
+    out = models.parent / "eval"
+    result = invoke("eval", "--scale", "smoke", "--out", str(out), "--workers", "1",
+                    "--models", str(models))
+    assert result.exit_code == 0, (result.output, result.exception)
+    return out
+
+
+def test_eval_smoke_outputs(smoke: Path) -> None:
+    for name in ("table2.csv", "table2.md", "table3.csv", "table3.md", "table4.csv",
+                 "table4.md", "fig8.png", "fig9.png", "fig8_differences.csv",
+                 "fig9_differences.csv", "fixes.csv", "fixes.md", "fixes.png", "runs.csv",
+                 "scorecards.csv", "scorecard_runs.csv", "report.md", "manifest.json"):
+        assert (smoke / name).is_file() and (smoke / name).stat().st_size > 0, name
+    runs = pd.read_csv(smoke / "runs.csv")
+    assert {"behaviour", "course", "start", "run", "time_s", "driven_s", "collisions",
+            "finished", "manoeuvre_s"} <= set(runs.columns)
+    assert set(runs.behaviour) == {"paper", "dagger", "handcoded"}
+    assert (runs.time_s <= 30.0).all() and (runs.driven_s <= runs.time_s + 1e-9).all()
+    t2 = pd.read_csv(smoke / "table2.csv")
+    assert {"course", "behaviour", "collision_free_pct", "collisions_per_run",
+            "paper_collision_free_pct", "paper_collisions_per_run"} <= set(t2.columns)
+    assert set(t2.behaviour) == {"learned", "handcoded"}
+    cards = pd.read_csv(smoke / "scorecards.csv")
+    assert set(cards.behaviour) == {"slalom", "path"}
+    assert "slalom_success_pct" in cards.columns and "mean_on_path_s" in cards.columns
+    report = (smoke / "report.md").read_text()
+    for text in ("Learned collides more often", "Table II", "Table IV", "fixes", "Slalom"):
+        assert text in report
+    assert "/ 49 |" in (smoke / "table2.md").read_text()  # the paper's value beside ours
+
+
+def test_eval_deterministic_across_worker_counts(smoke: Path) -> None:
+    out = smoke.parent / "eval-2"
+    result = invoke("eval", "--scale", "smoke", "--out", str(out), "--workers", "2",
+                    "--no-scorecards")
+    assert result.exit_code == 0, result.output
+    for name in ("runs.csv", "table2.csv", "table3.csv", "fixes.csv", "training_sessions.csv"):
+        assert (out / name).read_bytes() == (smoke / name).read_bytes(), name
+
+
+@pytest.mark.parametrize("args, words", [
+    (("--models", "no/such/dir"), ["model_slalom.npz", "file not found"]),
+    (("--behaviour", "dance"), ["--behaviour", "dance"]),
+    (("--set", "run_variants=[nope]"), ["run_variants", "nope"]),
+])
+def test_eval_bad_input(tmp_path: Path, args: tuple[str, ...], words: list[str]) -> None:
+    out = tmp_path / "out"
+    result = invoke("eval", "--scale", "smoke", "--out", str(out), *args)
+    assert result.exit_code == 2, result.output
+    line = result.output.strip()
+    assert line.startswith("error:") and "\n" not in line and "Traceback" not in line
+    for w in words:
+        assert w in line
+    assert not out.exists()
+
+
+def test_eval_corrupt_model(models: Path, tmp_path: Path) -> None:
+    bad = tmp_path / "models"
+    bad.mkdir()
+    (bad / "model_slalom.npz").write_bytes(b"not a zip")
+    result = invoke("eval", "--scale", "smoke", "--out", str(tmp_path / "o"), "--models",
+                    str(bad), "--behaviour", "slalom")
+    assert result.exit_code == 2 and "model_slalom.npz" in result.output
+    assert "not a model file" in result.output
