@@ -86,7 +86,8 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
     lines += ["", "## Table II: collision-free runs and collisions per run", "",
               tb.table2_markdown(t2), "## Table III: mean time on course, all runs", "",
               tb.time_markdown(t3),
-              "## Table IV: mean time on course, runs where neither behaviour collided", "",
+              "## Table IV: mean time on course, runs where neither behaviour collided (both "
+              "finished)", "",
               tb.time_markdown(t4) if len(t4) else "No run pair without collisions.\n",
               "## Figures 8 and 9", "",
               "Hand-coded minus learned time (> 0: learned faster), per start location and per "

@@ -113,9 +113,10 @@ def plot_fig8(per_start: pd.DataFrame, path: Path) -> None:
 
     *per_start*: subset ('all' / 'collision_free'), course, start, mean_diff_s.
     """
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6.5))
     for ax, subset, title in ((axes[0], "all", "all runs"),
-                              (axes[1], "collision_free", "runs where neither collided")):
+                              (axes[1], "collision_free",
+                               "runs where neither collided (both finished)")):
         sub = per_start[per_start.subset == subset] if len(per_start) else per_start
         labels = [f"{int(c)}.{int(s) + 1}" for c, s in zip(sub.course, sub.start, strict=True)]
         colours = [f"C{int(c) % 10}" for c in sub.course]
@@ -124,7 +125,7 @@ def plot_fig8(per_start: pd.DataFrame, path: Path) -> None:
         ax.set_ylabel("hand-coded - learned (s)")
         ax.set_title(title)
         ax.set_xticks(range(len(sub)), labels, rotation=90, fontsize=7)
-    axes[1].set_xlabel("course.start")
+        ax.set_xlabel("course.start (start 1-5)")
     fig.suptitle("Time differences per start location (cf. paper Fig 8; > 0: learned faster)")
     fig.tight_layout()
     with atomic_path(path) as tmp:

@@ -65,7 +65,10 @@ def paired(runs: pd.DataFrame, learned: str = LEARNED) -> pd.DataFrame:
     b = runs.loc[runs.behaviour == HANDCODED, cols]
     both = a.merge(b, on=KEY, how="inner", suffixes=("_learned", "_handcoded"))
     both["diff_s"] = both.time_s_handcoded - both.time_s_learned  # hand-coded minus learned
-    both["neither_collided"] = (both.collisions_learned == 0) & (both.collisions_handcoded == 0)
+    # Table IV's runs: neither collided (and both finished: a collision-free run that timed
+    # out, stuck or wandering, scores the cap and says nothing about speed).
+    both["neither_collided"] = ((both.collisions_learned == 0) & (both.collisions_handcoded == 0)
+                                & (both.finished_learned == 1) & (both.finished_handcoded == 1))
     return both.sort_values(KEY).reset_index(drop=True)
 
 
