@@ -117,6 +117,10 @@ def test_unfinished_run_scores_the_cap() -> None:
     sim.reset((0.0, 0.0, 0.0))
     row, _ = timed_run(sim, lambda s: (1.0, 0.0), Protocol(run_cap_s=20.0, max_collisions=3))
     assert row["finished"] == 0 and row["collisions"] == 3 and row["time_s"] == 20.0
+    assert row["driven_s"] < 20.0 and row["left_area"] == 0
+    sim.reset((0.0, 0.0, np.pi / 2))  # straight out of the side of the map
+    row, _ = timed_run(sim, lambda s: (1.0, 0.0), Protocol(run_cap_s=20.0))
+    assert row == {**row, "finished": 0, "collisions": 0, "left_area": 1, "time_s": 20.0}
     assert row["driven_s"] < 20.0
 
 
@@ -155,6 +159,12 @@ def test_tables_from_a_hand_made_log() -> None:
     assert t4.loc[(3, "learned"), "mean_time_s"] == 20.0
     assert t4.loc[(3, "handcoded"), "mean_time_s"] == 24.0
     assert t4.loc[(7, "learned"), "runs"] == 1
+    hit = runs.copy()
+    hit.loc[(hit.course == 7) & (hit.start == 1), "collisions"] = 1
+    t4 = tb.time_table(hit, tb.PAPER_TABLE4, True).set_index(["course", "behaviour"])
+    assert t4.loc[(7, "learned"), "runs"] == 0 and np.isnan(t4.loc[(7, "learned"),
+                                                                   "mean_time_s"])
+    assert "| 7 | 0 | n/a / 23.6 | n/a / 21.0 |" in tb.time_markdown(t4.reset_index())
     per_start, per_course = tb.differences(runs, 0.9, 200, 0)
     allc = per_course[per_course.subset == "all"].set_index("course")
     assert allc.loc[3, "mean_diff_s"] == pytest.approx(((22 - 25) + (24 - 20)) / 2)
@@ -225,7 +235,7 @@ def test_eval_smoke_outputs(smoke: Path) -> None:
         assert (smoke / name).is_file() and (smoke / name).stat().st_size > 0, name
     runs = pd.read_csv(smoke / "runs.csv")
     assert {"behaviour", "course", "start", "run", "time_s", "driven_s", "collisions",
-            "finished", "manoeuvre_s"} <= set(runs.columns)
+            "finished", "left_area", "manoeuvre_s"} <= set(runs.columns)
     assert set(runs.behaviour) == {"paper", "dagger", "handcoded"}
     assert (runs.time_s <= 30.0).all() and (runs.driven_s <= runs.time_s + 1e-9).all()
     t2 = pd.read_csv(smoke / "table2.csv")

@@ -63,8 +63,9 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
         f"hand-coded - learned {_ci(diff_all, cfg, 2)} s. Comparable here means within "
         f"{COMPARABLE:.0%} of the hand-coded mean: "
         + ("**agrees.**" if comparable else "**disagrees.**"))
-    by_course = t4.pivot(index="course", columns="behaviour", values="mean_time_s") \
-        if len(t4) else pd.DataFrame(columns=["learned", "handcoded"])
+    by_course = t4[t4.runs > 0].pivot(index="course", columns="behaviour",
+                                      values="mean_time_s") \
+        if (t4.runs > 0).any() else pd.DataFrame(columns=["learned", "handcoded"])
     faster = int((by_course.learned < by_course.handcoded).sum())
     paper_faster = sum(v[0] < v[1] for v in tb.PAPER_TABLE4.values())
     usually = len(by_course) > 0 and faster > len(by_course) / 2
@@ -88,7 +89,7 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
               tb.time_markdown(t3),
               "## Table IV: mean time on course, runs where neither behaviour collided (both "
               "finished)", "",
-              tb.time_markdown(t4) if len(t4) else "No run pair without collisions.\n",
+              tb.time_markdown(t4),
               "## Figures 8 and 9", "",
               "Hand-coded minus learned time (> 0: learned faster), per start location and per "
               f"course with {pct} bootstrap intervals.", "", "![fig8](fig8.png)", "",

@@ -3,7 +3,8 @@
 A run drives from a start until the finish line, the run cap or leaving the mapped area. On every
 collision the timer stops, the robot backs straight off and is shifted sideways (the side whose
 perceived rays are more open, the same rule every time), then robot and timer restart. The run's
-time is the timed driving only; an unfinished run scores the cap (so it can be averaged).
+time is the timed driving only; an unfinished run scores the cap (so it can be averaged), and
+one that drove out of the mapped area is marked ``left_area``.
 """
 
 from __future__ import annotations
@@ -74,6 +75,8 @@ def timed_run(sim: LagrSim, policy: Policy, p: Protocol,
         if on_restart is not None:
             on_restart()
     finished = bool(drives[-1].finished)
+    # Neither finished, nor stopped by the cap or the collision limit: it left the mapped area.
+    left = not finished and not drives[-1].bumped and timed < p.run_cap_s - 1e-9
     return {"time_s": timed if finished else p.run_cap_s, "driven_s": timed,
-            "collisions": collisions, "finished": int(finished),
+            "collisions": collisions, "finished": int(finished), "left_area": int(left),
             "manoeuvre_s": manoeuvre}, drives

@@ -79,10 +79,12 @@ def time_table(runs: pd.DataFrame, paper: dict, collision_free: bool,
     if collision_free:
         pairs = pairs[pairs.neither_collided]
     rows = []
-    for course, g in pairs.groupby("course", sort=True):
+    for course in sorted(set(runs.course)):  # a course without such pairs: 0 runs, NaN
+        g = pairs[pairs.course == course]
         for i, beh in enumerate(("learned", "handcoded")):
             rows.append({"course": int(course), "behaviour": beh, "runs": len(g),
-                         "mean_time_s": float(g[f"time_s_{beh}"].mean()),
+                         "mean_time_s": float(g[f"time_s_{beh}"].mean()) if len(g)
+                         else float("nan"),
                          "paper_mean_time_s": _paper(paper, course, i)})
     return pd.DataFrame(rows, columns=["course", "behaviour", "runs", "mean_time_s",
                                        "paper_mean_time_s"])
@@ -121,6 +123,8 @@ def fixes_table(runs: pd.DataFrame, confidence: float, n_resamples: int, seed: i
                      "collision_free_pct": 100 * float((g.collisions == 0).mean()),
                      "collisions_per_run": c, "collisions_ci_low": clo,
                      "collisions_ci_high": chi, "finished_pct": 100 * float(g.finished.mean()),
+                     "left_area_pct": 100 * float(g.left_area.mean()) if "left_area" in g
+                     else float("nan"),
                      "mean_time_s": t, "time_ci_low_s": tlo, "time_ci_high_s": thi,
                      "collision_free_mean_time_s": float(free.time_s.mean()) if len(free)
                      else float("nan"),
@@ -169,8 +173,9 @@ def fixes_markdown(f: pd.DataFrame, confidence: float) -> str:
     """The fixes table with confidence intervals."""
     pct = f"{confidence:.0%}"
     lines = [f"| behaviour | runs | collision-free % | collisions/run [{pct} CI] | "
-             f"vs paper's learner [{pct} CI] | finished % | mean time s [{pct} CI] | "
-             "mean time, collision-free runs (s) |", "|---|---|---|---|---|---|---|---|"]
+             f"vs paper's learner [{pct} CI] | finished % | left the area % | "
+             f"mean time s [{pct} CI] | mean time, collision-free runs (s) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in f.itertuples():
         lines.append(
             f"| {r.behaviour} | {r.runs} | {r.collision_free_pct:.0f} | "
@@ -178,6 +183,7 @@ def fixes_markdown(f: pd.DataFrame, confidence: float) -> str:
             f"{_f(r.collisions_ci_high, '.2f')}] | {_f(r.collisions_vs_paper, '+.2f')} "
             f"[{_f(r.collisions_vs_paper_ci_low, '+.2f')}, "
             f"{_f(r.collisions_vs_paper_ci_high, '+.2f')}] | {r.finished_pct:.0f} | "
+            f"{_f(r.left_area_pct, '.0f')} | "
             f"{r.mean_time_s:.1f} [{_f(r.time_ci_low_s, '.1f')}, {_f(r.time_ci_high_s, '.1f')}]"
             f" | {_f(r.collision_free_mean_time_s, '.1f')} |")
     return "\n".join(lines) + "\n"
