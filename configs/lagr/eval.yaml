@@ -8,6 +8,7 @@ runs_per_start: 2       # 5 starts x 2 runs = 10 runs per course (the paper's co
 obstacles:              # as configs/lagr/train.yaml's obstacles section
   record_hz: 3.0
   max_session_s: 90.0
+  # initial_courses / courses are not used here: the course numbering above decides them.
   corrective: {initial_courses: 2, courses: 4, max_attempts: 4, successes: 2, demo_s: 5.0}
 learner: {n_components: 6, n_bins: 8, n_neighbors: 1, use_speed: false, hysteresis: 0.0,
           control_hz: 8.0}
@@ -48,4 +49,5 @@ scales:
     scorecards: {courses: 1, run_cap_s: 25.0, behaviours: [slalom, path]}
   quick:
     runs_per_start: 1
-  paper: {}
+  paper:
+    scorecards: {courses: 10}   # 10 slalom / stealth / path runs, 30 general
