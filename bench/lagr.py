@@ -182,8 +182,9 @@ def eval_bench() -> None:
     print(f"lagr eval (paper scale: {n_variants} learner variants, {n_courses} measured courses "
           f"x {cfg.runs_per_start} runs x 5 starts): one variant unit (training + measurement) "
           f"{variant_s:.0f} s, one hand-coded course {hand_s:.1f} s")
-    print(f"  projection: {cpu:.0f} s of unit time, ~{cpu / 2 / 60:.1f} min on 2 workers "
-          f"(+ scorecards, ~1 min); goal: full eval within 15 min")
+    print(f"  projection (every variant costing as the paper's learner): {cpu:.0f} s of unit "
+          f"time, ~{cpu / 2 / 60:.1f} min on 2 workers (+ scorecards, ~1 min); goal: full eval "
+          "within 15 min")
 
 
 def main() -> None:
