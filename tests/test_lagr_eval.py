@@ -284,3 +284,30 @@ def test_eval_corrupt_model(models: Path, tmp_path: Path) -> None:
                     str(bad), "--behaviour", "slalom")
     assert result.exit_code == 2 and "model_slalom.npz" in result.output
     assert "not a model file" in result.output
+
+
+def test_dagger_labels_every_visited_state() -> None:
+    """With dagger, an autonomous corrective attempt records the trainer's label for the states
+    the learner drove through (at the record rate), not only demonstrations after collisions."""
+    from experiments.lagr.evaluate import EvalConfig, Variant
+    from experiments.lagr.train import _corrective_attempt, _trainer_session, _Training
+
+    worlds = Worlds.load(Path(__file__).parents[1] / "configs/lagr/worlds.yaml")
+    cfg = EvalConfig(obstacles={"max_session_s": 20.0, "record_hz": 3.0,
+                                "corrective": {"max_attempts": 1}})
+    counts = {}
+    for dagger in (False, True):
+        t = _Training(cfg.train_config(Variant(dagger=dagger)), "obstacles")
+        g = np.random.default_rng(3)
+        course = make_course("obstacles", worlds, np.random.default_rng(7))
+        _trainer_session(t, g, 1, course, 2, True)
+        before = len(t.records)
+        _corrective_attempt(t, g, 3, course, 2)
+        session = t.sessions[-1]
+        counts[dagger] = len(t.records) - before
+        if dagger:
+            # About 3 Hz over the attempt's driving (the back-offs after collisions unlabelled).
+            assert counts[dagger] >= 0.6 * session["duration_s"] * 3.0
+            times = [r[1] for r in t.records[before:before + 5]]
+            assert np.allclose(np.diff(times), 1 / 3.0, atol=1 / 8.0 + 1e-9)
+    assert counts[True] > counts[False]
