@@ -231,7 +231,8 @@ def test_eval_smoke_outputs(smoke: Path) -> None:
     for name in ("table2.csv", "table2.md", "table3.csv", "table3.md", "table4.csv",
                  "table4.md", "fig8.png", "fig9.png", "fig8_differences.csv",
                  "fig9_differences.csv", "fixes.csv", "fixes.md", "fixes.png", "runs.csv",
-                 "scorecards.csv", "scorecard_runs.csv", "report.md", "manifest.json"):
+                 "scorecards.csv", "scorecard_runs.csv", "report.md", "manifest.json",
+                 "course_paths.csv", "runs.png"):
         assert (smoke / name).is_file() and (smoke / name).stat().st_size > 0, name
     runs = pd.read_csv(smoke / "runs.csv")
     assert {"behaviour", "course", "start", "run", "time_s", "driven_s", "collisions",
@@ -242,6 +243,9 @@ def test_eval_smoke_outputs(smoke: Path) -> None:
     assert {"course", "behaviour", "collision_free_pct", "collisions_per_run",
             "paper_collision_free_pct", "paper_collisions_per_run"} <= set(t2.columns)
     assert set(t2.behaviour) == {"learned", "handcoded"}
+    paths = pd.read_csv(smoke / "course_paths.csv")
+    assert set(paths.behaviour) == {"paper", "dagger", "handcoded"}
+    assert {"run", "t_s", "x_m", "y_m", "bumped"} <= set(paths.columns)
     cards = pd.read_csv(smoke / "scorecards.csv")
     assert set(cards.behaviour) == {"slalom", "path"}
     assert "slalom_success_pct" in cards.columns and "mean_on_path_s" in cards.columns
@@ -256,7 +260,8 @@ def test_eval_deterministic_across_worker_counts(smoke: Path) -> None:
     result = invoke("eval", "--scale", "smoke", "--out", str(out), "--workers", "2",
                     "--no-scorecards")
     assert result.exit_code == 0, result.output
-    for name in ("runs.csv", "table2.csv", "table3.csv", "fixes.csv", "training_sessions.csv"):
+    for name in ("runs.csv", "table2.csv", "table3.csv", "fixes.csv", "training_sessions.csv",
+                 "course_paths.csv"):
         assert (out / name).read_bytes() == (smoke / name).read_bytes(), name
 
 

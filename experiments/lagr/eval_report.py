@@ -93,7 +93,10 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
               "## Figures 8 and 9", "",
               "Hand-coded minus learned time (> 0: learned faster), per start location and per "
               f"course with {pct} bootstrap intervals.", "", "![fig8](fig8.png)", "",
-              "![fig9](fig9.png)", "", "## Beyond the paper: its proposed fixes, measured", "",
+              "![fig9](fig9.png)", "",
+              f"Every measured run on course {cfg.plot_course()}, per behaviour "
+              "(`course_paths.csv`):", "", "![runs](runs.png)", "",
+              "## Beyond the paper: its proposed fixes, measured", "",
               "Every learner variant is trained with the same protocol on the same courses "
               "(its own corrective sessions, since what it collides with depends on it) and "
               "measured on the same runs (same starts, jitter and perception-noise streams) as "

@@ -36,8 +36,10 @@ from experiments.lagr.train import (
     _trainer_session,
     _Training,
     corrective_course,
+    course_table,
     learner_policy,
     load_worlds,
+    path_table,
     unit_inputs,
 )
 from sim.lagr.sim import LagrSim, SimParams
@@ -119,6 +121,12 @@ class EvalConfig(StrictModel):
         names = self.run_variants or list(self.variants)
         return ["paper"] + [n for n in names if n != "paper"]
 
+    def plot_course(self) -> int:
+        """The course whose runs are plotted: the first without further training, else the
+        last measured."""
+        n = self.course_numbers()
+        return n[min(self.training_courses, len(n) - 1)] if n else FIRST_MEASURED
+
     def course_numbers(self) -> list[int]:
         """Numbers of the measured courses (3, 4, ...)."""
         n = 2 + self.training_courses + self.test_courses
@@ -147,11 +155,12 @@ def _starts(cfg: EvalConfig, course: Course) -> range:
 
 
 def measure(cfg: EvalConfig, course_no: int, course: Course, sim_params: SimParams,
-            make_policy) -> list[dict]:
+            make_policy, paths: list[pd.DataFrame] | None = None) -> list[dict]:
     """Measured runs of one behaviour from every start of one course.
 
     *make_policy()* returns ``(policy, reset)``. Each run's randomness (start jitter, perception
     noise) comes from its own stream keyed (course, start, run), shared by all behaviours.
+    On the plotted course, each run's control-tick path is appended to *paths*.
     """
     rows = []
     for s in _starts(cfg, course):
@@ -164,9 +173,22 @@ def measure(cfg: EvalConfig, course_no: int, course: Course, sim_params: SimPara
             sim.reset(pose)
             policy, reset = make_policy()
             reset()
-            row, _ = timed_run(sim, policy, cfg.protocol, reset)
+            row, drives = timed_run(sim, policy, cfg.protocol, reset)
             rows.append({"course": course_no, "start": s, "run": r, **row})
+            if paths is not None and course_no == cfg.plot_course():
+                paths.append(path_table(f"start {s + 1} run {r}", drives))
     return rows
+
+
+def course_paths(cfg: EvalConfig, worlds: Worlds, behaviour: str, paths: list[pd.DataFrame]
+                 ) -> pd.DataFrame:
+    """The plotted course's runs of one behaviour, with its obstacles for the figure."""
+    if not paths:
+        return pd.DataFrame(columns=["behaviour", "run", "t_s", "x_m", "y_m", "heading_rad",
+                                     "v_m_s", "w_rad_s", "bumped"])
+    out = pd.concat(paths, ignore_index=True)
+    out.insert(0, "behaviour", behaviour)
+    return out
 
 
 def variant_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
@@ -177,7 +199,7 @@ def variant_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.
     t = _Training(tcfg, "obstacles")
     train_rng = np.random.default_rng(seedseq)
     laid = courses(cfg, worlds)
-    rows = []
+    rows, paths = [], []
     for k, course in laid.items():
         starts = _starts(cfg, course)
         if k <= 2:
@@ -188,13 +210,14 @@ def variant_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.
 
         def make_policy(controller=controller):
             return learner_policy(controller), controller.reset
-        for row in measure(cfg, k, course, t.bcfg.sim, make_policy):
+        for row in measure(cfg, k, course, t.bcfg.sim, make_policy, paths):
             rows.append({"behaviour": name, "instances": len(t.records), **row})
         if k <= 2 + cfg.training_courses:
             corrective_course(t, train_rng, k, course, starts)
     sessions = pd.DataFrame(t.sessions)
     sessions.insert(0, "behaviour", name)
-    return {"runs": pd.DataFrame(rows), "sessions": sessions}
+    return {"runs": pd.DataFrame(rows), "sessions": sessions,
+            "paths": course_paths(cfg, worlds, name, paths)}
 
 
 def handcoded_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
@@ -206,9 +229,10 @@ def handcoded_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
     def make_policy():
         ctl = VotingController(cfg.voting)
         return ctl.command, ctl.reset
+    paths: list[pd.DataFrame] = []
     rows = [{"behaviour": "handcoded", "instances": 0, **row}
-            for row in measure(cfg, k, course, cfg.obstacles.sim, make_policy)]
-    return {"runs": pd.DataFrame(rows)}
+            for row in measure(cfg, k, course, cfg.obstacles.sim, make_policy, paths)]
+    return {"runs": pd.DataFrame(rows), "paths": course_paths(cfg, worlds, "handcoded", paths)}
 
 
 def eval_units(cfg: EvalConfig, resolved: dict, worlds: Worlds) -> list[Unit]:
@@ -250,7 +274,7 @@ def run_eval(cfg: EvalConfig, resolved: dict, out: Path, *, config_file: Path, m
     """Run (or resume) ``lagr eval``; write tables, figures, scorecards and the report."""
     from experiments.engine import write_csv_atomic, write_text_atomic
     from experiments.lagr import tables as tb
-    from experiments.lagr.plots import plot_fig8, plot_fig9, plot_fixes
+    from experiments.lagr.plots import plot_fig8, plot_fig9, plot_fixes, plot_runs
     from experiments.lagr.scorecards import scorecard_units, summarise
 
     worlds = load_worlds(cfg.worlds, config_file)
@@ -282,6 +306,17 @@ def run_eval(cfg: EvalConfig, resolved: dict, out: Path, *, config_file: Path, m
     plot_fig8(per_start, out / "fig8.png")
     plot_fig9(per_course, out / "fig9.png", conf)
     plot_fixes(fixes, out / "fixes.png", conf)
+    paths = pd.concat([r["paths"] for key, r in results.items() if key[0] != "scorecard"],
+                      ignore_index=True)
+    write_csv_atomic(out / "course_paths.csv", paths)
+    k = cfg.plot_course()
+    course = courses(cfg, worlds)[k]
+    panels = [{"behaviour": f"{b} (course {k})", "obstacles": course_table(course),
+               "finish_x_m": course.finish_x_m,
+               "runs": list(paths[paths.behaviour == b].groupby("run", sort=False))}
+              for b in dict.fromkeys(paths.behaviour)]
+    plot_runs(panels, out / "runs.png", "Measured runs on one course (x: collisions; each "
+              "collision is followed by the sideways shift)")
     summary = pd.DataFrame()
     if cards:
         card = pd.concat([results[u.key]["scorecard"] for u in cards], ignore_index=True)
