@@ -128,8 +128,13 @@ def test_lanes_equal_a_trial_run_alone() -> None:
 
 
 def test_cli_smoke(tmp_path: Path) -> None:
+    # Practice curves as `maze practice` writes them (games from 1), overlaid on the figure.
+    pd.DataFrame({"method": "primitives", "trial": [0, 0, 1, 1], "game": [1, 2, 1, 2],
+                  "time_s": [90.0, 80.0, 70.0, 60.0], "falls": 0}).to_csv(
+        tmp_path / "curves.csv", index=False)
     args = ["direct-q", "--scale", "smoke", "--out", str(tmp_path / "dq"), "--workers", "1",
-            "--set", "rules.max_game_s=30", "--set", "variants=[direct]"]
+            "--set", "rules.max_game_s=30", "--set", "variants=[direct]",
+            "--set", f"practice_curves={tmp_path / 'curves.csv'}"]
     res = CliRunner().invoke(main, args, catch_exceptions=False)
     assert res.exit_code == 0, res.output
     df = pd.read_csv(tmp_path / "dq" / "fig10.csv")
@@ -137,6 +142,10 @@ def test_cli_smoke(tmp_path: Path) -> None:
     assert len(df) == 4 and set(df.method) == {"direct"}
     for f in ("fig10.png", "report.md", "manifest.json", "memory.csv"):
         assert (tmp_path / "dq" / f).exists()
+    curves = pd.read_csv(tmp_path / "dq" / "fig10_curves.csv")
+    prim = curves[curves.method == "primitives"].set_index("game")
+    assert prim.mean_s[0] == pytest.approx(80.0)  # game 1 = DIRECT's game index 0
+    assert "| primitives |" in (tmp_path / "dq" / "report.md").read_text()
 
 
 def test_cli_rejects_unknown_variant(tmp_path: Path) -> None:

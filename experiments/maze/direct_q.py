@@ -54,6 +54,8 @@ class DirectQConfig(StrictModel):
     physics: PhysicsParams = PhysicsParams()
     rules: RuleParams = RuleParams()
     running_window: int = Field(100, ge=1)  # games in the trailing running average of Fig 10
+    # `maze practice`'s learning curves to overlay ("" for none).
+    practice_curves: str = "results/maze-practice/curves.csv"
 
 
 def trial_streams(seed: int, variant: str, trials: list[int]) -> tuple[np.ndarray, list]:
@@ -245,7 +247,8 @@ def fig10_report(cfg: DirectQConfig, df: pd.DataFrame, curves: pd.DataFrame,
               "|---|" + "---|" * len(marks)]
     for method, c in curves.groupby("method"):
         c = c.set_index("game")
-        cells = [f"{c.mean_s[g - 1]:.0f} +- {c.std_s[g - 1]:.0f} s" for g in marks]
+        cells = [f"{c.mean_s[g - 1]:.0f} +- {c.std_s[g - 1]:.0f} s" if g - 1 in c.index
+                 else "-" for g in marks]
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     lines += ["", "Falls per game (mean over all games): " + ", ".join(
         f"{m} {g.falls.mean():.2f}" for m, g in df.groupby("method")) + ".", ""]
@@ -279,11 +282,12 @@ def run_direct_q(cfg: DirectQConfig, resolved: dict, out: Path, *, config_file: 
     write_csv_atomic(out / "fig10.csv", df)
     write_csv_atomic(out / "memory.csv", memory)
     curves = running_average(df, cfg.running_window)
-    practice_csv = Path("results/maze-practice/curves.csv")
-    practice = pd.read_csv(practice_csv) if practice_csv.exists() else None
+    practice_csv = resolve_path(cfg.practice_curves) if cfg.practice_curves else None
+    practice = pd.read_csv(practice_csv) if practice_csv and practice_csv.exists() else None
     if practice is not None:
-        curves = pd.concat([curves, running_average(practice.assign(falls=0),
-                                                    cfg.running_window)])
+        # Practice games are numbered from 1, DIRECT's from 0.
+        practice = practice.assign(game=practice.game - 1)
+        curves = pd.concat([curves, running_average(practice, cfg.running_window)])
     write_csv_atomic(out / "fig10_curves.csv", curves)
     plot_fig10(curves, out / "fig10.png", practice)
     write_text_atomic(out / "report.md", fig10_report(cfg, df, curves, memory, scale))
