@@ -256,9 +256,24 @@ def fig10_report(cfg: DirectQConfig, df: pd.DataFrame, curves: pd.DataFrame,
         f"{m} {g.visited_states.mean():,.0f} visited states per trial "
         f"({g.table_bytes_per_trial.mean() / 1e6:.1f} MB)"
         for m, g in memory.groupby("method")) + ".", ""]
-    lines += ["Our numbers against the claims: the primitive curves come from `maze practice` "
-              "(not yet available); at this scale the table shows how far DIRECT gets.", "",
-              "![fig10](fig10.png)", ""]
+    first = curves[curves.game == 0].set_index("method").mean_s
+    if {"primitives", "direct"} <= set(first.index):
+        verdict = ("faster" if first["primitives"] < first["direct"] else "**not** faster")
+        claim = (f"in the first game the primitives ({first['primitives']:.0f} s) are {verdict} "
+                 f"than DIRECT ({first['direct']:.0f} s)")
+        if "direct_demo" in first.index:
+            sd = curves[curves.game == 0].set_index("method").std_s
+            helps = ("seems to help" if first["direct_demo"] < first["direct"]
+                     else "does **not** help")
+            claim += (f"; human data {helps} DIRECT start ({first['direct_demo']:.0f} +- "
+                      f"{sd['direct_demo']:.0f} s vs {first['direct']:.0f} +- "
+                      f"{sd['direct']:.0f} s, std across trials)")
+        claim += (f". Whether DIRECT catches up after 1000 games is out of reach at "
+                  f"{cfg.n_games} games.")
+    else:
+        claim = ("the primitive curves come from `maze practice` (run it, then this command, "
+                 "to overlay them); at this scale the table shows how far DIRECT gets.")
+    lines += [f"Our numbers against the claims: {claim}", "", "![fig10](fig10.png)", ""]
     return "\n".join(lines)
 
 
