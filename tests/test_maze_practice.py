@@ -96,3 +96,18 @@ def test_sweep_bad_input_exits_2(tmp_path: Path, args: list[str], key: str) -> N
     assert res.output.startswith("error:") and key in res.output
     assert len(res.output.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_practice_is_byte_identical_across_worker_counts(tmp_path: Path, demos: Path) -> None:
+    outs = []
+    for workers in ("1", "2"):
+        out = tmp_path / f"w{workers}"
+        res = CliRunner().invoke(main, [
+            "practice", "--scale", "smoke", "--out", str(out), "--workers", workers,
+            "--set", f"demos_dir={demos}", "--set", "rules.max_game_s=20",
+            "--set", "methods=[observe,practice_lwpr]", "--set", "curves.n_trials=0"],
+            catch_exceptions=False)
+        assert res.exit_code == 0, res.output
+        outs.append(out)
+    for name in ("fig7.csv", "practice.csv"):
+        assert (outs[0] / name).read_bytes() == (outs[1] / name).read_bytes()
