@@ -111,3 +111,16 @@ def test_practice_is_byte_identical_across_worker_counts(tmp_path: Path, demos: 
         outs.append(out)
     for name in ("fig7.csv", "practice.csv"):
         assert (outs[0] / name).read_bytes() == (outs[1] / name).read_bytes()
+
+
+@pytest.mark.parametrize("text, key", [("experiment: [\n", "line 2"), (None, "not found"),
+                                       ("experiment: practice\nbogus: 1\n", "bogus")])
+def test_sweep_bad_config_file_exits_2(tmp_path: Path, text: str | None, key: str) -> None:
+    cfg = tmp_path / "sweep.yaml"
+    if text is not None:
+        cfg.write_text(text)
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["sweep", "--config", str(cfg), "--out", str(out)])
+    assert res.exit_code == 2, res.output
+    assert res.output.startswith("error:") and key in res.output and str(cfg) in res.output
+    assert len(res.output.strip().splitlines()) == 1 and not out.exists()

@@ -143,8 +143,13 @@ def _experiment(name: str):
 
 def _load_sweep(opts: RunOptions, grid: Grid | None) -> tuple[SweepConfig, Path]:
     """The sweep config, or a synthetic one when --config is an experiment config."""
-    data = yaml.safe_load(Path(opts.config).read_text(encoding="utf-8")) \
-        if Path(opts.config).is_file() else None
+    if not Path(opts.config).is_file():
+        raise ConfigError(f"{opts.config}: config file not found")
+    try:
+        data = yaml.safe_load(Path(opts.config).read_text(encoding="utf-8"))
+    except yaml.YAMLError:
+        data = None  # load_config below names the line of the syntax error
+        load_config(opts.config, SweepConfig, scale=opts.scale)
     if isinstance(data, dict) and "experiment" in data:
         sweep, _ = load_config(opts.config, SweepConfig, scale=opts.scale)
         if grid is not None:
