@@ -15,13 +15,12 @@ import time
 import numpy as np
 
 from experiments.config import load_config
-from experiments.maze.observe import make_agent
+from experiments.maze.observe import make_agent, start_offsets
 from experiments.maze.practice import (
     PracticeConfig,
     make_learner,
     observed_skills,
     practise,
-    start_offsets,
 )
 from experiments.paths import resolve_path
 from sim.maze.board import Board

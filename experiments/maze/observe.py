@@ -168,11 +168,23 @@ def make_agent(cfg: LfoConfig, skills: LearnedSkills, board: Board, n_lanes: int
                           press_tilt=skills.press_tilt, observer=observer)
 
 
-def build_agent(cfg: LfoConfig, instances: list, board: Board, n_lanes: int,
-                dt: float, rng: np.random.Generator) -> PrimitiveAgent:
-    """Memory, policies and execution for one trial's observed instances."""
-    return make_agent(cfg, learn_from_observation(cfg, instances, board, rng), board, n_lanes,
-                      dt)
+def start_offsets(rng: np.random.Generator, n: int, radius_cm: float) -> np.ndarray:
+    """Uniform points in a disc: where games start relative to the board's start (a
+    deterministic agent needs them for its games to differ)."""
+    angle = rng.uniform(0, 2 * np.pi, n)
+    radius = radius_cm * np.sqrt(rng.uniform(0, 1, n))
+    return np.stack([np.cos(angle), np.sin(angle)], axis=1) * radius[:, None]
+
+
+def play_test_games(cfg: LfoConfig, skills: LearnedSkills, board: Board,
+                    rng: np.random.Generator, paths: bool
+                    ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """cfg.n_test_games test games in lanes (no learning), starts jittered by start_noise_cm;
+    with *paths*, the marble paths sampled at 10 Hz (for the Fig 6 picture)."""
+    games = MazeGames(board, cfg.n_test_games, cfg.physics, cfg.rules)
+    agent = make_agent(cfg, skills, board, cfg.n_test_games, games.dt)
+    offsets = start_offsets(rng, cfg.n_test_games, cfg.start_noise_cm)
+    return play_agent(agent, games, cfg.n_test_games, offsets, path_every=6 if paths else 0)
 
 
 def wall_normals(board: Board, pos: np.ndarray) -> np.ndarray:
@@ -249,14 +261,9 @@ def run_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.Dat
     picks = rng.choice(sorted(per_game), size=n, replace=False)
     instances = [i for g in picks for i in per_game[int(g)]]
     board = Board.load(board_file)
-    games = MazeGames(board, cfg.n_test_games, cfg.physics, cfg.rules)
-    agent = build_agent(cfg, instances, board, cfg.n_test_games, games.dt, rng)
-    angle = rng.uniform(0, 2 * np.pi, cfg.n_test_games)
-    radius = cfg.start_noise_cm * np.sqrt(rng.uniform(0, 1, cfg.n_test_games))
-    offsets = np.stack([np.cos(angle), np.sin(angle)], axis=1) * radius[:, None]
-    # Paths only for trial 0 (the Fig 6 picture), sampled at 10 Hz.
-    df, paths = play_agent(agent, games, cfg.n_test_games, offsets,
-                           path_every=6 if trial == 0 else 0)
+    skills = learn_from_observation(cfg, instances, board, rng)
+    # Paths only for trial 0 (the Fig 6 picture).
+    df, paths = play_test_games(cfg, skills, board, rng, paths=trial == 0)
     df.insert(0, "trial", trial)
     df.insert(0, "n_games", n)
     paths.insert(0, "n_games", n)

@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 from pydantic import Field
 
-from experiments.config import StrictModel, config_hash
+from experiments.config import ConfigError, StrictModel, config_hash
 from experiments.engine import (
     Unit,
     atomic_path,
@@ -40,9 +40,10 @@ from experiments.maze.observe import (
     LfoConfig,
     learn_from_observation,
     make_agent,
-    play_agent,
+    play_test_games,
     plot_test_games,
     segmented_database,
+    start_offsets,
 )
 from experiments.paths import resolve_path
 from learn.execution import PrimitiveAgent
@@ -116,14 +117,6 @@ def make_learner(skills: LearnedSkills, representation: str, settings: PracticeS
     return PracticeLearner(q, reward, settings.lanes)
 
 
-def start_offsets(rng: np.random.Generator, n: int, radius_cm: float) -> np.ndarray:
-    """Uniform points in a disc: where games start relative to the board's start (a
-    deterministic agent needs them for its games to differ)."""
-    angle = rng.uniform(0, 2 * np.pi, n)
-    radius = radius_cm * np.sqrt(rng.uniform(0, 1, n))
-    return np.stack([np.cos(angle), np.sin(angle)], axis=1) * radius[:, None]
-
-
 def practise(agent: PrimitiveAgent, learner: PracticeLearner, games: MazeGames,
              n_games: int, q: PracticeParams, offsets: np.ndarray) -> pd.DataFrame:
     """Play n_games practice games, games.n at a time, every lane learning into one learner;
@@ -173,15 +166,6 @@ def practise(agent: PrimitiveAgent, learner: PracticeLearner, games: MazeGames,
     return df.reset_index(drop=True)
 
 
-def test_games(cfg: LfoConfig, skills: LearnedSkills, board: Board,
-               rng: np.random.Generator, paths: bool) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """cfg.n_test_games test games with learning frozen, starts jittered by start_noise_cm."""
-    games = MazeGames(board, cfg.n_test_games, cfg.physics, cfg.rules)
-    agent = make_agent(cfg, skills, board, cfg.n_test_games, games.dt)
-    offsets = start_offsets(rng, cfg.n_test_games, cfg.start_noise_cm)
-    return play_agent(agent, games, cfg.n_test_games, offsets, path_every=6 if paths else 0)
-
-
 def practice_trial(cfg: PracticeConfig, skills: LearnedSkills, board: Board,
                    representation: str, reward: PrimitiveReward, n_games: int,
                    rng: np.random.Generator) -> pd.DataFrame:
@@ -215,7 +199,7 @@ def run_fig7(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.Data
         log.insert(0, "method", method)
         log.insert(0, "n_games", n)
         out["practice"] = log
-    df, paths = test_games(cfg, skills, board, rng, paths=trial == 0)
+    df, paths = play_test_games(cfg, skills, board, rng, paths=trial == 0)
     for col, val in (("trial", trial), ("method", method), ("n_games", n)):
         df.insert(0, col, val)
         paths.insert(0, col, val)
@@ -372,8 +356,6 @@ def practice_report(cfg: PracticeConfig, df: pd.DataFrame, curves: pd.DataFrame 
 
 def check_observed(config_file, cfg: PracticeConfig, n_database: int) -> None:
     """A trial cannot observe more games than the teacher database holds."""
-    from experiments.config import ConfigError
-
     for key, n in (("n_observed", max(cfg.n_observed)), ("curves.n_observed",
                                                          cfg.curves.n_observed)):
         if n > n_database and (key == "n_observed" or cfg.curves.n_trials):
