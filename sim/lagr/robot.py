@@ -38,7 +38,9 @@ class RobotParams(Params):
 
 
 def _approach(current: float, target: float, max_step: float) -> float:
-    return current + float(np.clip(target - current, -max_step, max_step))
+    # Plain min/max, not np.clip: this runs twice per physics tick, where np.clip on a scalar
+    # costs ~10x more (same value for finite floats).
+    return current + min(max(target - current, -max_step), max_step)
 
 
 class Robot:
