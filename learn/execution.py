@@ -172,7 +172,8 @@ class PrimitiveAgent:
             act, activation = self.policies[name].predict_with_activation(rel[lanes])
             use = (activation > p.min_activation) & ~stuck[lanes]
             rates[lanes[use]] = act[use]
-            rates[lanes[~use]] = self._default(states[lanes[~use]], L.subgoal[lanes[~use]])
+            off = lanes[~use]
+            rates[off] = self._default(states[off], L.subgoal[off], slow[off])
         if self.p.wall_hold and self.wall_normal is not None:
             self._hold_wall(states, rates, contact & ~failed)
         L.kind[failed] = -1  # choose again next step
@@ -210,12 +211,12 @@ class PrimitiveAgent:
         out[known] = self.contact_fn(self.prev[lanes[known]], states[known], lanes[known])
         return out
 
-    def _default(self, states: np.ndarray, subgoals: np.ndarray) -> np.ndarray:
-        """Paper's default policy: tilt slightly toward the subgoal when slower than 1 cm/s,
-        otherwise leave the tilt unchanged."""
+    def _default(self, states: np.ndarray, subgoals: np.ndarray, slow: np.ndarray
+                 ) -> np.ndarray:
+        """Paper's default policy: tilt slightly toward the subgoal when slower than 1 cm/s
+        (``slow``), otherwise leave the tilt unchanged."""
         to_goal = subgoals[:, 0:2] - states[:, 0:2]
         unit = to_goal / np.maximum(np.linalg.norm(to_goal, axis=1, keepdims=True), 1e-9)
-        slow = np.linalg.norm(states[:, 2:4], axis=1) < self.p.default_speed_cm_s
         return np.where(slow[:, None], self.p.default_rate_rad_s * unit, 0.0)
 
     def _terminate(self, states: np.ndarray, contact: np.ndarray) -> None:

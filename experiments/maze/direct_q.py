@@ -256,13 +256,13 @@ def fig10_report(cfg: DirectQConfig, df: pd.DataFrame, curves: pd.DataFrame,
         f"{m} {g.visited_states.mean():,.0f} visited states per trial "
         f"({g.table_bytes_per_trial.mean() / 1e6:.1f} MB)"
         for m, g in memory.groupby("method")) + ".", ""]
-    first = curves[curves.game == 0].set_index("method").mean_s
+    game1 = curves[curves.game == 0].set_index("method")
+    first, sd = game1.mean_s, game1.std_s
     if {"primitives", "direct"} <= set(first.index):
         verdict = ("faster" if first["primitives"] < first["direct"] else "**not** faster")
         claim = (f"in the first game the primitives ({first['primitives']:.0f} s) are {verdict} "
                  f"than DIRECT ({first['direct']:.0f} s)")
         if "direct_demo" in first.index:
-            sd = curves[curves.game == 0].set_index("method").std_s
             helps = ("seems to help" if first["direct_demo"] < first["direct"]
                      else "does **not** help")
             claim += (f"; human data {helps} DIRECT start ({first['direct_demo']:.0f} +- "
