@@ -117,8 +117,7 @@ class Planner:
     def lookahead(self, x: float, y: float, heading: float = 0.0) -> np.ndarray:
         """The point about ``lookahead_m`` ahead along the steepest descent of the cost-to-go."""
         grid, ctg = self.grid, self.cost_to_go
-        i, j = (int(v) for v in grid.index(np.array([x, y])))
-        i, j = min(max(i, 0), grid.shape[0] - 1), min(max(j, 0), grid.shape[1] - 1)
+        i, j = self.cell(x, y)
         for _ in range(int(np.ceil(self.p.lookahead_m / grid.cell))):
             best, here = (i, j), ctg[i, j]
             for di, dj in _NEIGHBOURS:
@@ -130,11 +129,14 @@ class Planner:
             i, j = best
         return np.array([grid.x0 + (i + 0.5) * grid.cell, grid.y0 + (j + 0.5) * grid.cell])
 
+    def cell(self, x: float, y: float) -> tuple[int, int]:
+        """The planning-grid cell of (x, y), clamped into the grid."""
+        i, j = (int(v) for v in self.grid.index(np.array([x, y])))
+        return min(max(i, 0), self.grid.shape[0] - 1), min(max(j, 0), self.grid.shape[1] - 1)
+
     def clearance_at(self, x: float, y: float) -> float:
         """Distance from (x, y) to the nearest obstacle (m), on the planning grid."""
-        i, j = (int(v) for v in self.grid.index(np.array([x, y])))
-        i, j = min(max(i, 0), self.grid.shape[0] - 1), min(max(j, 0), self.grid.shape[1] - 1)
-        return float(self.clearance[i, j])
+        return float(self.clearance[self.cell(x, y)])
 
 
 class SlalomRoute:
@@ -192,14 +194,10 @@ class StealthRoute:
         self.grid = grid
         self._tangent = np.zeros(2)
 
-    def _cell(self, x: float, y: float) -> tuple[int, int]:
-        i, j = (int(v) for v in self.grid.index(np.array([x, y])))
-        return min(max(i, 0), self.grid.shape[0] - 1), min(max(j, 0), self.grid.shape[1] - 1)
-
     def lookahead(self, x: float, y: float, heading: float = 0.0) -> np.ndarray:
         """Edge-following point while hugging, else the planner's lookahead point."""
         p = self.p
-        i, j = self._cell(x, y)
+        i, j = self.planner.cell(x, y)
         ni, nj = int(self.ni[i, j]), int(self.nj[i, j])
         label = int(self.labels[ni, nj])
         dist = float(self.planner.clearance[i, j])
