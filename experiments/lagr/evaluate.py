@@ -180,9 +180,8 @@ def measure(cfg: EvalConfig, course_no: int, course: Course, sim_params: SimPara
     return rows
 
 
-def course_paths(cfg: EvalConfig, worlds: Worlds, behaviour: str, paths: list[pd.DataFrame]
-                 ) -> pd.DataFrame:
-    """The plotted course's runs of one behaviour, with its obstacles for the figure."""
+def course_paths(behaviour: str, paths: list[pd.DataFrame]) -> pd.DataFrame:
+    """The plotted course's runs of one behaviour as one table (only the columns if none)."""
     if not paths:
         return pd.DataFrame(columns=["behaviour", "run", "t_s", "x_m", "y_m", "heading_rad",
                                      "v_m_s", "w_rad_s", "bumped"])
@@ -217,7 +216,7 @@ def variant_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.
     sessions = pd.DataFrame(t.sessions)
     sessions.insert(0, "behaviour", name)
     return {"runs": pd.DataFrame(rows), "sessions": sessions,
-            "paths": course_paths(cfg, worlds, name, paths)}
+            "paths": course_paths(name, paths)}
 
 
 def handcoded_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
@@ -232,7 +231,7 @@ def handcoded_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
     paths: list[pd.DataFrame] = []
     rows = [{"behaviour": "handcoded", "instances": 0, **row}
             for row in measure(cfg, k, course, cfg.obstacles.sim, make_policy, paths)]
-    return {"runs": pd.DataFrame(rows), "paths": course_paths(cfg, worlds, "handcoded", paths)}
+    return {"runs": pd.DataFrame(rows), "paths": course_paths("handcoded", paths)}
 
 
 def eval_units(cfg: EvalConfig, resolved: dict, worlds: Worlds) -> list[Unit]:
