@@ -117,9 +117,10 @@ def test_reward_per_step_in_play() -> None:
     assert r == pytest.approx(10 * (d0 - d1) - 1)
 
 
-def test_lanes_equal_a_trial_run_alone() -> None:
+@pytest.mark.parametrize("engine", ["pymunk", "compiled"])
+def test_lanes_equal_a_trial_run_alone(engine: str) -> None:
     cfg = DirectQConfig(n_trials=3, n_games=1, variants=["direct"],
-                        rules={"max_game_s": 40.0})
+                        rules={"max_game_s": 40.0}, physics={"engine": engine})
     together, _ = play_trials(cfg, "direct", [0, 1, 2])
     alone, _ = play_trials(cfg, "direct", [1])
     pd.testing.assert_frame_equal(together[together.trial == 1].reset_index(drop=True),

@@ -36,6 +36,7 @@ from sim.maze.physics import PhysicsParams
 
 VARIANTS = ("direct", "direct_demo")
 FIG10_COLUMNS = ["method", "trial", "game", "time_s", "falls"]
+MEMORY_COLUMNS = ["method", "trial", "visited_states", "table_bytes_per_trial"]
 
 
 class DirectQConfig(StrictModel):
@@ -51,9 +52,15 @@ class DirectQConfig(StrictModel):
     demo_passes: int = Field(20, ge=0)
     demos_dir: str = "results/maze-demos"
     learner: DirectQParams = DirectQParams()
-    physics: PhysicsParams = PhysicsParams()
+    # The compiled engine (the pymunk scene's physics in numba, a whole trial in one compiled
+    # loop) is what makes the paper's scale practical; "pymunk" runs the lockstep lanes.
+    physics: PhysicsParams = PhysicsParams(engine="compiled")
     rules: RuleParams = RuleParams()
     running_window: int = Field(100, ge=1)  # games in the trailing running average of Fig 10
+    # After a no-progress move: "bootstrap" from the state the marble is put down in (the
+    # 15 s of -1 per step are its cost), or "terminal" (no bootstrap; then the stall's Q is ~-1,
+    # far above Q_init, and DIRECT learns to sit still; see README).
+    stall: Literal["bootstrap", "terminal"] = "bootstrap"
     # `maze practice`'s learning curves to overlay ("" for none).
     practice_curves: str = "results/maze-practice/curves.csv"
 
@@ -93,7 +100,7 @@ def replay_demos(q: DirectQ, games: MazeGames, demos: list[list[pd.DataFrame]],
         states = np.zeros((n, length, 6))
         actions = np.zeros((n, length), dtype=np.int64)
         rewards = np.zeros((n, length))
-        valid = np.zeros((n, length), dtype=bool)
+        valid = np.zeros((n, length + 1), dtype=bool)  # a False column closes every game
         for t, s in enumerate(seqs):
             x = s.to_numpy()
             m = len(x)
@@ -106,7 +113,7 @@ def replay_demos(q: DirectQ, games: MazeGames, demos: list[list[pd.DataFrame]],
         prepared.append((states, actions, rewards, valid))
     for _ in range(passes):
         for states, actions, rewards, valid in prepared:
-            for i in range(states.shape[1] - 1):
+            for i in range(states.shape[1]):
                 lanes = np.flatnonzero(valid[:, i])
                 if not len(lanes):
                     break
@@ -117,7 +124,7 @@ def replay_demos(q: DirectQ, games: MazeGames, demos: list[list[pd.DataFrame]],
 
 
 def q_step(q: DirectQ, games: MazeGames, rows: np.ndarray, rates_of: np.ndarray,
-           learning: np.ndarray) -> tuple[np.ndarray, StepResult]:
+           learning: np.ndarray, stall_terminal: bool = False) -> tuple[np.ndarray, StepResult]:
     """One control step of DIRECT in every lane: softmax action, game step, the paper's reward
     (10 x cm along the path - 1, -1000 for a fall, 0 at the goal) and the Q update on the
     *learning* lanes. Returns the next states' table rows and the step result; ended games
@@ -126,8 +133,8 @@ def q_step(q: DirectQ, games: MazeGames, rows: np.ndarray, rates_of: np.ndarray,
     res = games.step(rates_of[a])
     reward = np.where(res.fell, -1000.0, 10.0 * res.progress_cm - 1.0)
     reward = np.where(res.done & ~res.timed_out, 0.0, reward)
-    # Falls and stalls teleport the marble: no bootstrapping across the move.
-    terminal = res.done | res.fell | res.stalled
+    # A fall teleports the marble: no bootstrapping across the move (stalls: cfg.stall).
+    terminal = res.done | res.fell | (res.stalled & stall_terminal)
     next_rows = q.rows(games.state())
     q.learn(rows[learning], a[learning], reward[learning], next_rows[learning],
             terminal[learning])
@@ -155,7 +162,8 @@ def play_trials(cfg: DirectQConfig, variant: str, trials: list[int]
     rows = q.rows(games.state())
     active = np.ones(n, dtype=bool)
     while active.any():
-        next_rows, res = q_step(q, games, rows, rates_of, np.flatnonzero(active))
+        next_rows, res = q_step(q, games, rows, rates_of, np.flatnonzero(active),
+                                cfg.stall == "terminal")
         ended = np.flatnonzero(res.done & active)
         if len(ended):
             records.append(np.stack([ended, played[ended], games.game_time_s[ended],
@@ -172,15 +180,46 @@ def play_trials(cfg: DirectQConfig, variant: str, trials: list[int]
     return df.sort_values(["trial", "game"], kind="stable").reset_index(drop=True), q
 
 
+def play_trials_compiled(cfg: DirectQConfig, variant: str, trials: list[int]
+                         ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The compiled engine: each trial runs alone in one numba loop (``direct_q_compiled``)
+    with the same seeds, demo picks and learner as ``play_trials``. Returns the games and the
+    table sizes."""
+    from experiments.maze.direct_q_compiled import play_trial  # numba compiles on first use
+
+    board = Board.load(resolve_path(cfg.board))
+    games = MazeGames(board, 1, cfg.physics, cfg.rules)
+    q = DirectQ(tuple(board.spec.size_cm), 1, np.zeros(1, dtype=np.uint64), cfg.learner)
+    streams, gens = trial_streams(cfg.seed, variant, trials)
+    db = None
+    if variant == "direct_demo" and cfg.demo_passes > 0:
+        db = _demo_games(str(resolve_path(cfg.demos_dir) / "games.csv"))
+    frames, mem = [], []
+    for trial, stream, gen in zip(trials, streams, gens, strict=True):
+        demos = [db[i] for i in gen.choice(len(db), cfg.demo_games, replace=False)] if db \
+            else None
+        times, falls, visited, nbytes, _ = play_trial(games, q, stream, cfg.n_games, demos,
+                                                   cfg.demo_passes, cfg.stall == "terminal")
+        frames.append(pd.DataFrame({"method": variant, "trial": trial,
+                                    "game": np.arange(cfg.n_games), "time_s": times,
+                                    "falls": falls}))
+        mem.append((trial, visited, nbytes))
+    memory = pd.DataFrame(mem, columns=["trial", "visited_states", "table_bytes_per_trial"])
+    return pd.concat(frames, ignore_index=True), memory.assign(method=variant)
+
+
 def run_block(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
     """Unit: one block of trials of one variant (randomness per trial, see trial_streams)."""
     cfg = DirectQConfig.model_validate(params["config"])
+    if cfg.physics.engine == "compiled":
+        df, mem = play_trials_compiled(cfg, params["variant"], params["trials"])
+        return {"fig10": df, "memory": mem[MEMORY_COLUMNS]}
     df, q = play_trials(cfg, params["variant"], params["trials"])
     visited = q.table.keys_per_prefix(q.grid.n_states, q.n_trials)
     mem = pd.DataFrame({"method": params["variant"], "trial": params["trials"],
                         "visited_states": visited,
                         "table_bytes_per_trial": q.table.nbytes // q.n_trials})
-    return {"fig10": df, "memory": mem}
+    return {"fig10": df, "memory": mem[MEMORY_COLUMNS]}
 
 
 PAPER_CLAIMS = [

@@ -55,7 +55,12 @@ class MazeGames:
                  progress: ProgressParams | None = None):
         self.board = board
         self.rules = rules or RuleParams()
-        self.physics = MarbleLanes(board, n_lanes, physics)
+        if physics is not None and physics.engine == "compiled":
+            from .compiled import CompiledMarbleLanes  # numba compiles on first use
+
+            self.physics = CompiledMarbleLanes(board, n_lanes, physics)
+        else:
+            self.physics = MarbleLanes(board, n_lanes, physics)
         self.field = field or ProgressField(board, progress)
         self.n = n_lanes
         self.dt = self.physics.params.dt

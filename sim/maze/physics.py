@@ -16,6 +16,8 @@ coordinates; the tile offset is internal.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 import pymunk
 import pymunk.batch as pb
@@ -49,6 +51,9 @@ class PhysicsParams(Params):
     iterations: int = 10
     collision_slop_cm: float = 0.01  # pymunk's default 0.1 is a sixth of the marble radius
     tile_lanes: bool = True  # each lane on its own copy of the walls (see module docstring)
+    # "pymunk" (this module) or "compiled" (sim.maze.compiled: the same algorithm in numba,
+    # ~5x faster per lane-step, not bit-identical; capsule walls only).
+    engine: Literal["pymunk", "compiled"] = "pymunk"
 
     @property
     def dt(self) -> float:

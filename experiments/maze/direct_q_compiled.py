@@ -1,0 +1,127 @@
+"""DIRECT trials on the compiled engine: one trial's whole run (demo replay, then every game)
+inside one numba loop. ``maze direct-q`` uses this when ``physics.engine`` is ``compiled``.
+
+The loop is ``direct_q.q_step`` / ``play_trials`` / ``replay_demos`` written for one trial:
+softmax action, game step (``sim.maze.compiled.game_step``: the pymunk scene's physics and the
+game rules), the paper's reward, the Q update. A trial depends only on its own seed, so it gives
+the same games in any block, process or executor.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from numba import njit
+
+from learn.direct_q import DirectQ, discretise_actions
+from learn.direct_q_jit import (
+    Learner,
+    QTable,
+    learner,
+    new_table,
+    q_update,
+    softmax_action,
+    state_key,
+    table_row,
+    uniform,
+)
+from sim.maze.compiled import (
+    G_FALLS,
+    G_PENALTY,
+    G_T,
+    GameArrays,
+    game_arrays,
+    game_step,
+    new_game,
+)
+from sim.maze.game import MazeGames
+
+
+@njit(cache=True)
+def _replay(t: QTable, lr: Learner, states: np.ndarray, actions: np.ndarray,
+            rewards: np.ndarray, lengths: np.ndarray, passes: int) -> QTable:
+    """Q updates along the demo games as if played, ``passes`` times (see ``replay_demos``)."""
+    for _ in range(passes):
+        for k in range(lengths.shape[0]):
+            m = lengths[k]
+            for i in range(m):
+                last = i == m - 1
+                t, row = table_row(t, state_key(states[k, i], lr), lr.q_init)
+                t, nxt = table_row(t, state_key(states[k, i if last else i + 1], lr), lr.q_init)
+                q_update(t.values, row, actions[k, i], rewards[k, i], nxt, last, lr)
+    return t
+
+
+@njit(cache=True)
+def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: int,
+          stall_terminal: bool) -> tuple[QTable, np.ndarray, np.ndarray, int]:
+    """Play and learn n_games games; per game: time (s, with penalties) and falls; and the
+    number of control steps played."""
+    times = np.empty(n_games)
+    falls = np.empty(n_games, dtype=np.int64)
+    n_w = ga.walls.shape[0]
+    state, g = np.zeros(6), np.zeros(7)
+    vbias, jacc = np.zeros(2), np.zeros((n_w, 2))
+    age = np.full(n_w, 1 << 30, dtype=np.int64)
+    work, iwork = np.empty((n_w, 6)), np.empty(n_w, dtype=np.int64)
+    draws = 0
+    new_game(state, g, ga)
+    t, row = table_row(t, state_key(state, lr), lr.q_init)
+    for game in range(n_games):
+        while True:
+            a = softmax_action(t.values[row], uniform(stream, draws), lr.q_init,
+                               lr.temperature)
+            draws += 1
+            progress, fell, stalled, done, timed_out = game_step(
+                state, lr.rates[a, 0], lr.rates[a, 1], g, vbias, jacc, age, work, iwork, ga)
+            reward = -1000.0 if fell else 10.0 * progress - 1.0
+            if done and not timed_out:
+                reward = 0.0
+            # A fall teleports the marble: no bootstrapping across the move (stalls: config).
+            t, nxt = table_row(t, state_key(state, lr), lr.q_init)
+            q_update(t.values, row, a, reward, nxt, done or fell or (stalled and stall_terminal),
+                     lr)
+            row = nxt
+            if done:
+                break
+        times[game] = g[G_T] + g[G_PENALTY]
+        falls[game] = int(g[G_FALLS])
+        new_game(state, g, ga)
+        t, row = table_row(t, state_key(state, lr), lr.q_init)
+    return t, times, falls, draws
+
+
+def demo_arrays(q: DirectQ, games: MazeGames, demos: list[pd.DataFrame]
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One trial's demo games as padded arrays: states, actions, rewards, lengths (as
+    ``replay_demos`` prepares them: teacher tilt rates to the nearest action, the DIRECT
+    reward along the progress field, 0 at the goal)."""
+    length = max(len(s) for s in demos)
+    states = np.zeros((len(demos), length, 6))
+    actions = np.zeros((len(demos), length), dtype=np.int64)
+    rewards = np.zeros((len(demos), length))
+    for k, s in enumerate(demos):
+        x = s.to_numpy()
+        m = len(x)
+        states[k, :m] = x[:, :6]
+        actions[k, :m] = discretise_actions(x[:, 6:8] * games.dt, q.p)
+        d = games.field(x[:, :2])
+        rewards[k, : m - 1] = 10.0 * (d[:-1] - d[1:]) - 1.0
+    return states, actions, rewards, np.array([len(s) for s in demos], dtype=np.int64)
+
+
+def play_trial(games: MazeGames, q: DirectQ, stream: np.uint64, n_games: int,
+               demos: list[pd.DataFrame] | None, passes: int, stall_terminal: bool = False
+               ) -> tuple[np.ndarray, np.ndarray, int, int, int]:
+    """One trial: (time_s per game, falls per game, visited states, table bytes, steps).
+
+    *games* and *q* (one lane each) only supply the board, rules and learner constants.
+    """
+    lr = learner(tuple(games.board.spec.size_cm), q.p, games.dt)
+    t = new_table(q.p.q_init)
+    if demos:
+        t = _replay(t, lr, *demo_arrays(q, games, demos), passes)
+    t, times, falls, steps = _play(t, lr, game_arrays(games), np.uint64(stream), n_games,
+                            stall_terminal)
+    nbytes = t.slot_key.nbytes + t.slot_row.nbytes + t.values.nbytes
+    return times, falls, int(t.n_rows[0]), nbytes, steps

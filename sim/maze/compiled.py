@@ -1,0 +1,398 @@
+"""Compiled marble physics: the pymunk scene of ``physics.py`` re-implemented in numba.
+
+Why: DIRECT (Fig 10) needs ~3e9 lane-steps at paper scale, and pymunk's own step of this scene
+costs ~5 us per lane-step (4 substeps), i.e. ~2 h on 2 cores before any learning. This module
+steps one marble against the board's capsule walls with Chipmunk's algorithm for a single
+dynamic circle against static segments (Chipmunk 7 ``cpSpaceStep``: integrate positions, collide,
+pre-step with slop and bias, integrate velocities, warm start, sequential impulses with
+restitution and Coulomb friction), so it behaves like the pymunk scene; ``tests/test_compiled``
+checks it against pymunk trajectory by trajectory and ``make bench`` against the teacher's games.
+It is not bit-identical: Chipmunk solves arbiters in its broadphase order, we in wall order.
+
+Everything here is per lane (scalar numba code); ``CompiledMarbleLanes`` wraps it behind the
+``MarbleLanes`` interface so ``MazeGames`` can run on either engine (``physics.engine``).
+Rectangular walls (``Board.rects``) are not supported by this engine.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from .board import Board
+from .physics import G_CM_S2, ROLLING, PhysicsParams
+
+# pymunk's default Space.collision_bias, (1 - 0.1f)^60 as Chipmunk computes it in float.
+COLLISION_BIAS = 0.0017970074436457143
+COLLISION_PERSISTENCE = 3  # steps a separated contact keeps its accumulated impulses (Chipmunk)
+
+# Layout of the per-lane physics constants vector (one float64 array, see ``constants``).
+C_DT, C_SUBSTEPS, C_MAX_TILT, C_MAX_RATE, C_MU_RR, C_E, C_U, C_ITER, C_SLOP, C_RADIUS = range(10)
+
+
+def constants(board: Board, p: PhysicsParams) -> np.ndarray:
+    """The physics constants the kernels read, packed in one float64 vector."""
+    if len(board.rects):
+        raise ValueError(f"{board.source}: rects: the compiled engine supports capsule walls "
+                         "only; use physics.engine: pymunk")
+    c = np.zeros(10)
+    c[C_DT], c[C_SUBSTEPS] = p.dt, p.substeps
+    c[C_MAX_TILT], c[C_MAX_RATE], c[C_MU_RR] = p.max_tilt_rad, p.max_tilt_rate_rad_s, \
+        p.rolling_resistance
+    c[C_E] = 1.0 * p.wall_restitution  # pymunk multiplies the two shapes' values
+    c[C_U] = 1.0 * p.wall_friction
+    c[C_ITER], c[C_SLOP] = p.iterations, p.collision_slop_cm
+    c[C_RADIUS] = board.spec.marble_radius_cm
+    return c
+
+
+def wall_table(board: Board) -> np.ndarray:
+    """Per capsule wall: x0, y0, x1 - x0, y1 - y0, radius, 1 / length^2, and the bounding box
+    x_lo, x_hi, y_lo, y_hi within which a marble centre can touch it."""
+    caps = np.asarray(board.capsules, dtype=float)
+    reach = caps[:, 4] + board.spec.marble_radius_cm
+    seg = caps[:, 2:4] - caps[:, 0:2]
+    return np.ascontiguousarray(np.column_stack([
+        caps[:, 0:2], seg, caps[:, 4], 1.0 / (seg * seg).sum(1),
+        np.minimum(caps[:, 0], caps[:, 2]) - reach, np.maximum(caps[:, 0], caps[:, 2]) + reach,
+        np.minimum(caps[:, 1], caps[:, 3]) - reach, np.maximum(caps[:, 1], caps[:, 3]) + reach]))
+
+
+@njit(cache=True)
+def tilt_acc(tilt: float, v: float, mu_rr: float, dt: float) -> float:
+    """One axis of ``physics.tilt_acceleration`` (same formula, same operation order)."""
+    drive = (ROLLING * G_CM_S2) * np.sin(tilt)
+    resist = (ROLLING * G_CM_S2 * mu_rr) * np.cos(tilt)
+    acc = drive - resist * np.sign(v)
+    if abs(drive) <= resist:
+        stop = abs(v) / dt
+        acc = min(max(acc, -stop), stop)
+    return acc
+
+
+@njit(cache=True)
+def lane_step(state: np.ndarray, rate_x: float, rate_y: float, walls: np.ndarray,
+              vbias: np.ndarray, jacc: np.ndarray, age: np.ndarray, c: np.ndarray,
+              work: np.ndarray, iwork: np.ndarray) -> bool:
+    """Advance one marble one control period in place; True if it touched a wall.
+
+    state: [x, y, vx, vy, bx, by] (cm, cm/s, rad); walls (W, 10) from ``wall_table``.
+    Carried between calls like Chipmunk's body and cached arbiters: vbias (2,) the pending
+    bias velocity, jacc (W, 2) accumulated normal / tangent impulse per wall, age (W,) substeps
+    since that wall last touched. work (W, 6) and iwork (W,) are scratch.
+    """
+    dt = c[C_DT]
+    n_sub = int(c[C_SUBSTEPS])
+    r_max, t_max = c[C_MAX_RATE], c[C_MAX_TILT]
+    rx = min(max(rate_x, -r_max), r_max)
+    ry = min(max(rate_y, -r_max), r_max)
+    bx = min(max(state[4] + rx * dt, -t_max), t_max)
+    by = min(max(state[5] + ry * dt, -t_max), t_max)
+    state[4], state[5] = bx, by
+    ax = tilt_acc(bx, state[2], c[C_MU_RR], dt)
+    ay = tilt_acc(by, state[3], c[C_MU_RR], dt)
+    h = dt / n_sub
+    bias_coef = 1.0 - COLLISION_BIAS ** h
+    e, u, slop, r = c[C_E], c[C_U], c[C_SLOP], c[C_RADIUS]
+    n_iter = int(c[C_ITER])
+    n_w = walls.shape[0]
+    x, y, vx, vy = state[0], state[1], state[2], state[3]
+    bvx, bvy = vbias[0], vbias[1]
+    touched = False
+    # This substep's contacts, one row per touching wall (scratch space; no allocation here).
+    cn, cbias, cbounce, cjb = work[:, 0:2], work[:, 2], work[:, 3], work[:, 4]
+    first, idx = work[:, 5], iwork
+    for _ in range(n_sub):
+        # 1. Integrate positions with the bias velocity of the last solve, then drop it.
+        x = x + (vx + bvx) * h
+        y = y + (vy + bvy) * h
+        bvx, bvy = 0.0, 0.0
+        # 2. Collide against every capsule (tiny scene: no broadphase needed).
+        k = 0
+        for w in range(n_w):
+            # Bounding-box reject first (Chipmunk's broadphase does the same job).
+            if x < walls[w, 6] or x > walls[w, 7] or y < walls[w, 8] or y > walls[w, 9]:
+                continue
+            sx, sy = walls[w, 2], walls[w, 3]
+            t = (sx * (x - walls[w, 0]) + sy * (y - walls[w, 1])) * walls[w, 5]
+            t = min(max(t, 0.0), 1.0)
+            dx = walls[w, 0] + sx * t - x
+            dy = walls[w, 1] + sy * t - y
+            mind = r + walls[w, 4]
+            d2 = dx * dx + dy * dy
+            if d2 < mind * mind:
+                d = np.sqrt(d2)
+                if d > 0.0:
+                    nx, ny = dx / d, dy / d
+                else:  # coincident: push along the segment's normal
+                    ln = np.sqrt(sx * sx + sy * sy)
+                    nx, ny = sy / ln, -sx / ln
+                # 3. Pre-step: n points from the marble into the wall.
+                cn[k, 0], cn[k, 1] = nx, ny
+                cbias[k] = -bias_coef * min(0.0, d - mind + slop) / h
+                cbounce[k] = -(vx * nx + vy * ny) * e
+                cjb[k] = 0.0
+                # Not touching in the previous substep: no warm start, but (Chipmunk's cached
+                # arbiter) the accumulated impulses survive COLLISION_PERSISTENCE substeps.
+                first[k] = 1.0 if age[w] > 0 else 0.0
+                if age[w] >= COLLISION_PERSISTENCE:
+                    jacc[w, 0] = 0.0
+                    jacc[w, 1] = 0.0
+                idx[k] = w
+                k += 1
+        for w in range(n_w):
+            age[w] += 1
+        for j in range(k):
+            age[idx[j]] = 0
+        if k:
+            touched = True
+        # 4. Integrate velocities (unit mass: force = tilt acceleration).
+        vx += ax * h
+        vy += ay * h
+        # 5. Warm start with the impulses cached from the last substep.
+        for j in range(k):
+            if first[j] == 0.0:
+                w = idx[j]
+                nx, ny = cn[j, 0], cn[j, 1]
+                jx = nx * jacc[w, 0] - ny * jacc[w, 1]
+                jy = ny * jacc[w, 0] + nx * jacc[w, 1]
+                vx -= jx
+                vy -= jy
+        # 6. Sequential impulses (normal with bias, then friction), unit normal/tangent mass.
+        for _it in range(n_iter):
+            changed = False
+            for j in range(k):
+                w = idx[j]
+                nx, ny = cn[j, 0], cn[j, 1]
+                vbn = -(bvx * nx + bvy * ny)
+                vrn = -(vx * nx + vy * ny)
+                vrt = -(vx * -ny + vy * nx)
+                jbn_old = cjb[j]
+                cjb[j] = max(jbn_old + (cbias[j] - vbn), 0.0)
+                jn_old = jacc[w, 0]
+                jacc[w, 0] = max(jn_old + -(cbounce[j] + vrn), 0.0)
+                jt_max = u * jacc[w, 0]
+                jt_old = jacc[w, 1]
+                jacc[w, 1] = min(max(jt_old + -vrt, -jt_max), jt_max)
+                db = cjb[j] - jbn_old
+                djn, djt = jacc[w, 0] - jn_old, jacc[w, 1] - jt_old
+                if db != 0.0 or djn != 0.0 or djt != 0.0:
+                    changed = True
+                    bvx -= nx * db
+                    bvy -= ny * db
+                    vx -= nx * djn - ny * djt
+                    vy -= ny * djn + nx * djt
+            if not changed:  # a fixed point: the remaining iterations would change nothing
+                break
+    state[0], state[1], state[2], state[3] = x, y, vx, vy
+    vbias[0], vbias[1] = bvx, bvy
+    return touched
+
+
+@njit(cache=True)
+def hole_on_segment(x0: float, y0: float, x1: float, y1: float, holes: np.ndarray,
+                    hole_r: float) -> int:
+    """Index of the first hole the centre passes over moving straight p0 -> p1, or -1
+    (``Board.hole_on_segment`` for one lane)."""
+    dx, dy = x1 - x0, y1 - y0
+    dd = max(dx * dx + dy * dy, 1e-18)
+    r2 = hole_r * hole_r
+    for i in range(holes.shape[0]):
+        rx, ry = holes[i, 0] - x0, holes[i, 1] - y0
+        t = min(max((rx * dx + ry * dy) / dd, 0.0), 1.0)
+        gx, gy = rx - t * dx, ry - t * dy
+        if gx * gx + gy * gy < r2:
+            return i
+    return -1
+
+
+@njit(cache=True)
+def lanes_step(states: np.ndarray, rates: np.ndarray, walls: np.ndarray, vbias: np.ndarray,
+               jacc: np.ndarray, age: np.ndarray, c: np.ndarray, holes: np.ndarray, hole_r: float,
+               applied: np.ndarray, contact: np.ndarray, hole: np.ndarray) -> None:
+    """``lane_step`` for every lane, writing applied rates, contact and hole index per lane."""
+    dt = c[C_DT]
+    work = np.empty((walls.shape[0], 6))
+    iwork = np.empty(walls.shape[0], dtype=np.int64)
+    for i in range(states.shape[0]):
+        x0, y0, b0x, b0y = states[i, 0], states[i, 1], states[i, 4], states[i, 5]
+        contact[i] = lane_step(states[i], rates[i, 0], rates[i, 1], walls, vbias[i], jacc[i],
+                               age[i], c, work, iwork)
+        applied[i, 0] = (states[i, 4] - b0x) / dt
+        applied[i, 1] = (states[i, 5] - b0y) / dt
+        hole[i] = hole_on_segment(x0, y0, states[i, 0], states[i, 1], holes, hole_r)
+
+
+class CompiledMarbleLanes:
+    """``MarbleLanes``' interface (state, set_lanes, step, pos, vel, tilt) on the compiled
+    engine. Lanes are independent arrays, so no tiles or shape filters are needed."""
+
+    def __init__(self, board: Board, n_lanes: int, params: PhysicsParams | None = None):
+        self.board = board
+        self.params = p = params or PhysicsParams()
+        self.n = n_lanes
+        self.consts = constants(board, p)
+        self.walls = wall_table(board)
+        self.holes = np.ascontiguousarray(board.holes, dtype=float).reshape(-1, 2)
+        self._s = np.zeros((n_lanes, 6))
+        self._s[:, 0:2] = board.start
+        n_w = len(self.walls)
+        self._vbias = np.zeros((n_lanes, 2))
+        self._jacc = np.zeros((n_lanes, n_w, 2))
+        self._age = np.full((n_lanes, n_w), 1 << 30, dtype=np.int64)
+
+    @property
+    def pos(self) -> np.ndarray:
+        return self._s[:, 0:2]
+
+    @property
+    def vel(self) -> np.ndarray:
+        return self._s[:, 2:4]
+
+    @property
+    def tilt(self) -> np.ndarray:
+        return self._s[:, 4:6]
+
+    def set_lanes(self, lanes: np.ndarray, pos: np.ndarray, vel: np.ndarray | None = None,
+                  tilt: np.ndarray | None = None) -> None:
+        """Teleport the given lanes (old contacts age out as a moved pymunk body's do)."""
+        lanes = np.atleast_1d(lanes)
+        self._s[lanes, 0:2] = np.broadcast_to(pos, (len(lanes), 2))
+        self._s[lanes, 2:4] = 0.0 if vel is None else np.broadcast_to(vel, (len(lanes), 2))
+        if tilt is not None:
+            self._s[lanes, 4:6] = tilt
+
+    def state(self) -> np.ndarray:
+        """(n, 6) array mx, my, vx, vy, bx, by (cm, cm/s, rad)."""
+        return self._s.copy()
+
+    def step(self, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """As ``MarbleLanes.step``: (applied rates, wall contact, hole index or -1) per lane."""
+        applied = np.empty((self.n, 2))
+        contact = np.empty(self.n, dtype=np.bool_)
+        hole = np.empty(self.n, dtype=np.int64)
+        rates = np.ascontiguousarray(np.broadcast_to(rates, (self.n, 2)), dtype=float)
+        lanes_step(self._s, rates, self.walls, self._vbias, self._jacc, self._age, self.consts,
+                   self.holes,
+                   float(self.board.spec.hole_radius_cm), applied, contact, hole)
+        return applied, contact, hole
+
+
+# --- game rules (``game.MazeGames.step`` for one lane) -------------------------------------------
+
+# Per-lane game record (float64 vector): see ``new_game``.
+G_T, G_PENALTY, G_FALLS, G_STALLS, G_BEST_D, G_LAST_PROGRESS_T, G_D = range(7)
+
+
+class GameArrays(NamedTuple):
+    """Everything ``game_step`` reads about a board, its rules and its physics, taken from a
+    ``MazeGames`` so both engines use the same preprocessed board (field, safe path points)."""
+
+    consts: np.ndarray  # physics, see ``constants``
+    walls: np.ndarray  # see ``wall_table``
+    holes: np.ndarray  # (H, 2)
+    hole_r: float
+    field: np.ndarray  # progress field grid (cm to goal), ``ProgressField.dist``
+    inv_cell: float
+    path: np.ndarray  # (P, 2) path points
+    path_d: np.ndarray  # (P,) field value at each path point
+    safe: np.ndarray  # (P,) bool, a marble may be put down there
+    past_hole_d: np.ndarray  # (H,) field value "past" each hole
+    goal: np.ndarray  # cx, cy, radius
+    rules: np.ndarray  # no_progress_s, penalty_s, progress_eps_cm, advance_cm, max_game_s, best
+    start: np.ndarray  # (2,)
+
+
+def game_arrays(games) -> GameArrays:  # games: MazeGames (import would be circular)
+    """Pack a ``MazeGames``' board, rules and physics for the compiled kernels."""
+    b, r = games.board, games.rules
+    return GameArrays(
+        constants(b, games.physics.params), wall_table(b),
+        np.ascontiguousarray(b.holes, dtype=float).reshape(-1, 2), float(b.spec.hole_radius_cm),
+        np.ascontiguousarray(games.field.dist, dtype=float), 1.0 / games.field.params.cell_cm,
+        np.ascontiguousarray(games.path, dtype=float), np.ascontiguousarray(games.path_d),
+        np.ascontiguousarray(games._safe), np.ascontiguousarray(games._past_hole_d, dtype=float),
+        np.array([*b.goal_center, b.spec.goal.radius], dtype=float),
+        np.array([r.no_progress_s, r.penalty_s, r.progress_eps_cm, r.advance_cm, r.max_game_s,
+                  1.0 if r.forward_from == "best" else 0.0]),
+        np.asarray(b.start, dtype=float).copy())
+
+
+@njit(cache=True)
+def field_at(field: np.ndarray, inv_cell: float, x: float, y: float) -> float:
+    """Bilinear progress-field value at (x, y) cm, clamped at the edges like
+    ``ndimage.map_coordinates(order=1, mode="nearest")`` (equal to ~1e-14 cm)."""
+    nx, ny = field.shape
+    fx = min(max(x * inv_cell, 0.0), nx - 1.0)
+    fy = min(max(y * inv_cell, 0.0), ny - 1.0)
+    i = min(int(np.floor(fx)), nx - 2)
+    j = min(int(np.floor(fy)), ny - 2)
+    wx, wy = fx - i, fy - j
+    return (field[i, j] * (1 - wx) * (1 - wy) + field[i, j + 1] * (1 - wx) * wy
+            + field[i + 1, j] * wx * (1 - wy) + field[i + 1, j + 1] * wx * wy)
+
+
+@njit(cache=True)
+def new_game(state: np.ndarray, g: np.ndarray, ga: GameArrays) -> None:
+    """Start a game: marble at rest at the start, board level, clocks and counters zero."""
+    state[0], state[1] = ga.start[0], ga.start[1]
+    state[2:6] = 0.0
+    g[:] = 0.0
+    d0 = field_at(ga.field, ga.inv_cell, ga.start[0], ga.start[1])
+    g[G_D], g[G_BEST_D] = d0, d0
+
+
+@njit(cache=True)
+def _forward_point(ga: GameArrays, d_trouble: float) -> int:
+    """Index of the first safe path point at least advance_cm closer to the goal."""
+    target = d_trouble - ga.rules[3]
+    for k in range(ga.path.shape[0]):
+        if ga.path_d[k] <= target and ga.safe[k]:
+            return k
+    return ga.path.shape[0] - 1
+
+
+@njit(cache=True)
+def game_step(state: np.ndarray, rate_x: float, rate_y: float, g: np.ndarray,
+              vbias: np.ndarray, jacc: np.ndarray, age: np.ndarray, work: np.ndarray,
+              iwork: np.ndarray, ga: GameArrays) -> tuple[float, bool, bool, bool, bool]:
+    """One control step of one lane's game: physics, then the paper's failure rules.
+
+    Returns (progress cm along the path before any move, fell, stalled, done, timed out), as
+    ``MazeGames.step`` does per lane.
+    """
+    x0, y0 = state[0], state[1]
+    lane_step(state, rate_x, rate_y, ga.walls, vbias, jacc, age, ga.consts, work, iwork)
+    hole = hole_on_segment(x0, y0, state[0], state[1], ga.holes, ga.hole_r)
+    rules = ga.rules
+    g[G_T] += ga.consts[C_DT]
+    d_new = field_at(ga.field, ga.inv_cell, state[0], state[1])
+    progress = g[G_D] - d_new
+    g[G_D] = d_new
+    if d_new < g[G_BEST_D] - rules[2]:
+        g[G_BEST_D] = d_new
+        g[G_LAST_PROGRESS_T] = g[G_T]
+    fell = hole >= 0
+    stalled = (not fell) and (g[G_T] - g[G_LAST_PROGRESS_T] >= rules[0])
+    if fell or stalled:
+        d_trouble = ga.past_hole_d[hole] if fell else d_new
+        d_trouble = min(d_trouble, d_new)
+        if rules[5] > 0.0:
+            d_trouble = min(d_trouble, g[G_BEST_D])
+        k = _forward_point(ga, d_trouble)
+        state[0], state[1] = ga.path[k, 0], ga.path[k, 1]
+        state[2:6] = 0.0
+        g[G_PENALTY] += rules[1]
+        if fell:
+            g[G_FALLS] += 1.0
+        else:
+            g[G_STALLS] += 1.0
+        g[G_D] = field_at(ga.field, ga.inv_cell, state[0], state[1])
+        g[G_BEST_D] = min(g[G_BEST_D], g[G_D])
+        g[G_LAST_PROGRESS_T] = g[G_T]
+    gx, gy = state[0] - ga.goal[0], state[1] - ga.goal[1]
+    in_goal = gx * gx + gy * gy < ga.goal[2] * ga.goal[2]
+    timed_out = (not in_goal) and (g[G_T] + g[G_PENALTY] >= rules[4])
+    return progress, fell, stalled, in_goal or timed_out, timed_out
