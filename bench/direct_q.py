@@ -1,9 +1,11 @@
-"""`make bench`, DIRECT section: Q-learning lanes' cost, table memory, paper-scale projection.
+"""`make bench`, DIRECT section: cost per control step against the bare pymunk step, table
+memory, and the paper-scale projection of Fig 10.
 
-Runs 15 and 30 trials in lockstep for a fixed number of control steps from the start (the
-early, long games that dominate DIRECT's cost), prints lane-steps per second, the sparse
-table's memory per trial, and what the paper's 2 x 30 x 20,000 games would take on this
-machine if games averaged 60 s of simulated time.
+Three measurements of the same scene (the labyrinth, 4 physics substeps per 60 Hz step):
+the bare pymunk step (``space.step`` only, 30 marbles on tiles), DIRECT on the compiled engine
+(one trial in one numba loop: physics, rules, learner), and DIRECT on pymunk lanes (30 trials in
+lockstep, numpy learner). The projection multiplies the compiled cost by the control steps the
+paper's 2 x 30 x 20,000 games take if every game is as long as the measured ones.
 """
 
 from __future__ import annotations
@@ -14,46 +16,75 @@ import time
 import numpy as np
 
 from experiments.maze.direct_q import DirectQConfig, q_step
+from experiments.maze.direct_q_compiled import play_trial
 from experiments.paths import resolve_path
 from learn.direct_q import DirectQ
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
+from sim.maze.physics import MarbleLanes, PhysicsParams
 
 
-def measure(n: int, steps: int) -> tuple[float, float]:
-    """(seconds per lane-step, table bytes per trial) over *steps* steps from the start."""
-    cfg = DirectQConfig()
-    board = Board.load(resolve_path(cfg.board))
-    games = MazeGames(board, n, cfg.physics, cfg.rules)
+def bare_pymunk(board: Board, n: int = 30, steps: int = 600) -> float:
+    """Seconds per lane-step of pymunk's own stepping (no Python per lane), marbles tilted
+    about at random so they roll and hit walls as DIRECT's do."""
+    lanes = MarbleLanes(board, n, PhysicsParams())
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        lanes.step(rng.uniform(-2, 2, (n, 2)))
+    p = lanes.params
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        for _ in range(p.substeps):
+            lanes.space.step(p.dt / p.substeps)
+    return (time.perf_counter() - t0) / (steps * n)
+
+
+def pymunk_lanes(cfg: DirectQConfig, board: Board, n: int = 30, steps: int = 1500) -> float:
+    """Seconds per lane-step of DIRECT on pymunk lanes (the ``physics.engine: pymunk`` path)."""
+    games = MazeGames(board, n, cfg.physics.model_copy(update={"engine": "pymunk"}), cfg.rules)
     q = DirectQ(tuple(board.spec.size_cm), n, np.arange(n, dtype=np.uint64) + 1, cfg.learner)
     rates_of = q.deltas / games.dt
     rows = q.rows(games.state())
-    t0 = time.perf_counter()
     every = np.arange(n)
+    t0 = time.perf_counter()
     for _ in range(steps):
         rows, res = q_step(q, games, rows, rates_of, every)
         ended = np.flatnonzero(res.done)
         if len(ended):
             games.reset(ended)
             rows[ended] = q.rows(games.state()[ended], ended)
-    el = time.perf_counter() - t0
-    return el / (steps * n), q.table.nbytes / n
+    return (time.perf_counter() - t0) / (steps * n)
+
+
+def compiled_trial(cfg: DirectQConfig, board: Board, n_games: int) -> tuple[float, float, int]:
+    """(seconds per control step, control steps per game, table bytes) of one compiled trial."""
+    games = MazeGames(board, 1, cfg.physics, cfg.rules)
+    q = DirectQ(tuple(board.spec.size_cm), 1, np.zeros(1, dtype=np.uint64), cfg.learner)
+    play_trial(games, q, np.uint64(1), 1, None, 0)  # compile outside the timing
+    t0 = time.perf_counter()
+    _, _, _, nbytes, steps = play_trial(games, q, np.uint64(2), n_games, None, 0)
+    return (time.perf_counter() - t0) / steps, steps / n_games, nbytes
 
 
 def main() -> None:
     cores = os.cpu_count() or 1
-    print("DIRECT Q-learning lanes (one process; the paper: 2 variants x 30 trials x 20,000 "
-          "games)")
-    for n in (15, 30):
-        per, mem = measure(n, 3000)
-        print(f"  {n:>2} trials in lockstep: {per * 1e6:6.1f} us per lane-step "
-              f"({1 / per:,.0f} lane-steps/s), table {mem / 1e6:.2f} MB per trial after "
-              f"3,000 steps")
-    steps_60 = 2 * 30 * 20_000 * 60 * 60
-    print(f"  paper scale if games averaged 60 s simulated: {steps_60:.2e} lane-steps -> "
-          f"{steps_60 * per / cores / 3600:,.1f} h on {cores} cores (goal: 1 h)")
-    print("  (early DIRECT games are far longer: 100-2,600 s of game time in `maze direct-q "
-          "--scale quick`; see fig10.csv)")
+    cfg = DirectQConfig()
+    board = Board.load(resolve_path(cfg.board))
+    print("DIRECT Q-learning (the paper: 2 variants x 30 trials x 20,000 games)")
+    bare = bare_pymunk(board)
+    print(f"  bare pymunk step of the scene:   {bare * 1e6:6.2f} us per lane-step")
+    per, steps_game, nbytes = compiled_trial(cfg, board, 1000)
+    print(f"  DIRECT, compiled engine:         {per * 1e6:6.2f} us per step "
+          f"({1 / per:,.0f} steps/s, {per / bare:.2f}x the bare pymunk step; goal <= 3x)")
+    lanes = pymunk_lanes(cfg, board)
+    print(f"  DIRECT, 30 pymunk lanes (numpy): {lanes * 1e6:6.2f} us per lane-step "
+          f"({lanes / bare:.1f}x the bare pymunk step)")
+    print(f"  table after 1,000 games: {nbytes / 1e6:.0f} MB per trial; "
+          f"{steps_game:,.0f} control steps per game (the rest of a game's time is penalties)")
+    total = 2 * 30 * 20_000 * steps_game
+    print(f"  paper scale at that game length: {total:.2e} steps -> "
+          f"{total * per / cores / 60:,.0f} min on {cores} cores (goal: 60 min); "
+          f"bare pymunk alone would take {total * bare / cores / 60:,.0f} min")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ trial of 20,000 games runs inside one compiled loop (``experiments.maze.direct_q
 ``tests/test_direct_q_jit`` checks every function here against its numpy twin.
 
 The sparse table is open addressing with linear probing over int64 state keys; ``QTable`` holds
-its arrays and ``table_row`` returns a (possibly grown) table and the key's row.
+its arrays; ``with_room`` grows it before ``table_row`` inserts.
 """
 
 from __future__ import annotations
@@ -46,21 +46,21 @@ def learner(board_size_cm: tuple[float, float], p: DirectQParams, dt: float) -> 
 
 
 class QTable(NamedTuple):
-    """One trial's sparse table: slot keys and rows (capacity, power of two), values (rows, 9)."""
+    """One trial's sparse table: slots (capacity, 2) of key and row (capacity a power of two;
+    key and row side by side, so a probe touches one cache line), values (rows, 9)."""
 
-    slot_key: np.ndarray
-    slot_row: np.ndarray
+    slots: np.ndarray
     values: np.ndarray
     n_rows: np.ndarray  # (1,) int64, rows in use
 
 
 def new_table(q_init: float, capacity: int = 1 << 16) -> QTable:
     """An empty table."""
-    return QTable(np.full(capacity, _EMPTY, dtype=np.int64), np.full(capacity, -1, np.int64),
+    return QTable(np.full((capacity, 2), _EMPTY, dtype=np.int64),
                   np.full((capacity // 2, 9), q_init), np.zeros(1, dtype=np.int64))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def state_key(s: np.ndarray, lr: Learner) -> int:
     """``StateGrid.index`` for one state (same operations, so the same cell at every edge)."""
     key = 0
@@ -71,7 +71,7 @@ def state_key(s: np.ndarray, lr: Learner) -> int:
     return key
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _home(key: int, capacity: int) -> int:
     bits = np.uint64(64 - int(np.log2(capacity)))
     return np.int64((np.uint64(key) * _GOLDEN) >> bits)
@@ -79,48 +79,52 @@ def _home(key: int, capacity: int) -> int:
 
 @njit(cache=True)
 def _grow(t: QTable, q_init: float) -> QTable:
-    cap = t.slot_key.shape[0] * 2
-    keys = np.full(cap, _EMPTY, dtype=np.int64)
-    rows = np.full(cap, -1, dtype=np.int64)
+    cap = t.slots.shape[0] * 2
+    slots = np.full((cap, 2), _EMPTY, dtype=np.int64)
     mask = cap - 1
-    for s in range(t.slot_key.shape[0]):
-        k = t.slot_key[s]
+    for s in range(t.slots.shape[0]):
+        k = t.slots[s, 0]
         if k != _EMPTY:
             h = _home(k, cap)
-            while keys[h] != _EMPTY:
+            while slots[h, 0] != _EMPTY:
                 h = (h + 1) & mask
-            keys[h], rows[h] = k, t.slot_row[s]
+            slots[h, 0], slots[h, 1] = k, t.slots[s, 1]
     values = np.full((cap // 2, t.values.shape[1]), q_init)
     values[: t.n_rows[0]] = t.values[: t.n_rows[0]]
-    return QTable(keys, rows, values, t.n_rows)
+    return QTable(slots, values, t.n_rows)
 
 
-@njit(cache=True)
-def table_row(t: QTable, key: int, q_init: float) -> tuple[QTable, int]:
-    """The key's row, inserted at Q_init if new; the table may be replaced by a grown one."""
-    cap = t.slot_key.shape[0]
+@njit(cache=True, inline="always")
+def with_room(t: QTable, q_init: float) -> QTable:
+    """The table, or a grown copy if one more row would push the load over one half."""
+    if 2 * (t.n_rows[0] + 1) > t.slots.shape[0]:
+        return _grow(t, q_init)
+    return t
+
+
+@njit(cache=True, inline="always")
+def table_row(t: QTable, key: int) -> int:
+    """The key's row, inserted (values at Q_init) if new; call ``with_room`` first.
+
+    Rows are numbered in insertion order whenever the table grows, as in ``SparseQTable``.
+    """
+    cap = t.slots.shape[0]
     mask = cap - 1
     h = _home(key, cap)
     while True:
-        k = t.slot_key[h]
+        k = t.slots[h, 0]
         if k == key:
-            return t, t.slot_row[h]
+            return t.slots[h, 1]
         if k == _EMPTY:
             break
         h = (h + 1) & mask
-    if 2 * (t.n_rows[0] + 1) > cap:  # keep the load under one half
-        t = _grow(t, q_init)
-        mask = t.slot_key.shape[0] - 1
-        h = _home(key, t.slot_key.shape[0])
-        while t.slot_key[h] != _EMPTY:
-            h = (h + 1) & mask
     row = t.n_rows[0]
-    t.slot_key[h], t.slot_row[h] = key, row
+    t.slots[h, 0], t.slots[h, 1] = key, row
     t.n_rows[0] = row + 1
-    return t, row
+    return row
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def uniform(stream: np.uint64, counter: int) -> float:
     """``learn.direct_q.splitmix_uniform`` for one (stream, counter)."""
     z = stream + (np.uint64(counter) + np.uint64(1)) * _GOLDEN
@@ -130,17 +134,18 @@ def uniform(stream: np.uint64, counter: int) -> float:
     return float(z >> np.uint64(11)) * (1.0 / (1 << 53))
 
 
-@njit(cache=True)
-def softmax_action(q: np.ndarray, u: float, q_init: float, temperature: float) -> int:
-    """``learn.direct_q.softmax_choice`` for one row of Q values."""
-    n = q.shape[0]
+@njit(cache=True, inline="always")
+def softmax_action(values: np.ndarray, row: int, u: float, q_init: float, temperature: float,
+                   cum: np.ndarray) -> int:
+    """``learn.direct_q.softmax_choice`` for one row of Q values (cum: scratch, one per action;
+    row and scratch are passed rather than sliced, as views cost reference counting)."""
+    n = values.shape[1]
     zmax = -np.inf
     for a in range(n):
-        zmax = max(zmax, (q[a] - q_init) / temperature)
-    cum = np.empty(n)
+        zmax = max(zmax, (values[row, a] - q_init) / temperature)
     acc = 0.0
     for a in range(n):
-        acc += np.exp((q[a] - q_init) / temperature - zmax)
+        acc += np.exp((values[row, a] - q_init) / temperature - zmax)
         cum[a] = acc
     threshold = u * cum[n - 1]
     count = 0
@@ -150,7 +155,7 @@ def softmax_action(q: np.ndarray, u: float, q_init: float, temperature: float) -
     return min(count, n - 1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def q_update(values: np.ndarray, row: int, a: int, reward: float, next_row: int,
              terminal: bool, lr: Learner) -> None:
     """Q(s,a) += step * (r + discount * max_a' Q(s',a') - Q(s,a)); no bootstrap if terminal."""

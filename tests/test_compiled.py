@@ -137,7 +137,8 @@ def test_scalar_learner_matches_numpy() -> None:
         list(splitmix_uniform(streams, counters))
     q = rng.normal(-500, 30, (200, 9))
     u = rng.uniform(size=200)
-    assert [jit.softmax_action(q[k], u[k], -500.0, 10.0) for k in range(200)] == \
+    cum = np.empty(9)
+    assert [jit.softmax_action(q, k, u[k], -500.0, 10.0, cum) for k in range(200)] == \
         list(softmax_choice(q, u, -500.0, 10.0))
 
 
@@ -150,8 +151,8 @@ def test_scalar_table_and_update_match_numpy() -> None:
     ref = SparseQTable(9, p.q_init, capacity=1 << 10)
     rows = []
     for k in keys:
-        t, r = jit.table_row(t, int(k), p.q_init)
-        rows.append(r)
+        t = jit.with_room(t, p.q_init)
+        rows.append(jit.table_row(t, int(k)))
     ref_rows = [int(ref.rows(np.array([k]))[0]) for k in keys]
     assert rows == ref_rows and t.n_rows[0] == len(np.unique(keys))
     q = DirectQ((28.0, 23.5), 1, np.zeros(1, dtype=np.uint64), p)

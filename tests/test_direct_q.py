@@ -153,3 +153,13 @@ def test_cli_rejects_unknown_variant(tmp_path: Path) -> None:
     res = CliRunner().invoke(main, ["direct-q", "--scale", "smoke", "--out", str(tmp_path / "x"),
                                     "--set", "variants=[nope]"])
     assert res.exit_code == 2 and "variants" in res.output and not (tmp_path / "x").exists()
+
+
+def test_cli_refuses_rect_walls_on_the_compiled_engine(tmp_path: Path) -> None:
+    board = tmp_path / "board.yaml"
+    board.write_text((Path(__file__).parents[1] / "configs/mazes/labyrinth.yaml").read_text()
+                     + "rects:\n  - [20.0, 1.0, 21.0, 2.0]\n")
+    res = CliRunner().invoke(main, ["direct-q", "--scale", "smoke", "--out", str(tmp_path / "x"),
+                                    "--set", f"board={board}"])
+    assert res.exit_code == 2 and "physics.engine" in res.output
+    assert "Traceback" not in res.output and not (tmp_path / "x").exists()

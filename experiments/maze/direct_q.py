@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 from pydantic import Field
 
-from experiments.config import StrictModel, config_hash
+from experiments.config import ConfigError, StrictModel, config_hash
 from experiments.engine import (
     Unit,
     atomic_path,
@@ -47,7 +47,7 @@ class DirectQConfig(StrictModel):
     variants: list[Literal["direct", "direct_demo"]] = list(VARIANTS)
     n_trials: int = Field(30, ge=1)
     n_games: int = Field(20000, ge=1)
-    trials_per_unit: int = Field(15, ge=1)
+    trials_per_unit: int = Field(1, ge=1)
     demo_games: int = Field(5, ge=1)
     demo_passes: int = Field(20, ge=0)
     demos_dir: str = "results/maze-demos"
@@ -281,7 +281,8 @@ def fig10_report(cfg: DirectQConfig, df: pd.DataFrame, curves: pd.DataFrame,
              "mean and std across trials.", "",
              "The paper's claims:", ""]
     lines += [f"- {c}" for c in PAPER_CLAIMS]
-    marks = [g for g in (1, 10, 100, 1000, 10000, 20000) if g <= cfg.n_games]
+    marks = sorted({g for g in (1, 10, 100, 1000, 10000, 20000) if g <= cfg.n_games}
+                   | {cfg.n_games})
     lines += ["", "| method | " + " | ".join(f"game {g}" for g in marks) + " |",
               "|---|" + "---|" * len(marks)]
     for method, c in curves.groupby("method"):
@@ -295,32 +296,64 @@ def fig10_report(cfg: DirectQConfig, df: pd.DataFrame, curves: pd.DataFrame,
         f"{m} {g.visited_states.mean():,.0f} visited states per trial "
         f"({g.table_bytes_per_trial.mean() / 1e6:.1f} MB)"
         for m, g in memory.groupby("method")) + ".", ""]
-    game1 = curves[curves.game == 0].set_index("method")
-    first, sd = game1.mean_s, game1.std_s
-    if {"primitives", "direct"} <= set(first.index):
-        verdict = ("faster" if first["primitives"] < first["direct"] else "**not** faster")
-        claim = (f"in the first game the primitives ({first['primitives']:.0f} s) are {verdict} "
-                 f"than DIRECT ({first['direct']:.0f} s)")
-        if "direct_demo" in first.index:
-            helps = ("seems to help" if first["direct_demo"] < first["direct"]
-                     else "does **not** help")
-            claim += (f"; human data {helps} DIRECT start ({first['direct_demo']:.0f} +- "
-                      f"{sd['direct_demo']:.0f} s vs {first['direct']:.0f} +- "
-                      f"{sd['direct']:.0f} s, std across trials)")
-        claim += (f". Whether DIRECT catches up after 1000 games is out of reach at "
-                  f"{cfg.n_games} games.")
-    else:
-        claim = ("the primitive curves come from `maze practice` (run it, then this command, "
-                 "to overlay them); at this scale the table shows how far DIRECT gets.")
-    lines += [f"Our numbers against the claims: {claim}", "", "![fig10](fig10.png)", ""]
+    lines += ["Our numbers against the claims:", ""]
+    lines += [f"- {c}" for c in our_claims(cfg, df, curves)]
+    lines += ["", "![fig10](fig10.png)", ""]
     return "\n".join(lines)
+
+
+def _block_mean(df: pd.DataFrame, games: slice) -> tuple[float, float]:
+    """Mean over trials of each trial's mean time over the given games, and its std error."""
+    per_trial = df[(df.game >= games.start) & (df.game < games.stop)].groupby("trial").time_s
+    m = per_trial.mean()
+    return float(m.mean()), float(m.std(ddof=1) / np.sqrt(len(m))) if len(m) > 1 else 0.0
+
+
+def our_claims(cfg: DirectQConfig, df: pd.DataFrame, curves: pd.DataFrame) -> list[str]:
+    """Our verdict on each of the paper's claims, computed from the games."""
+    out = []
+    last = curves.groupby("method").game.max()
+    at = curves.set_index(["method", "game"]).mean_s
+    prim = "primitives" if "primitives" in last.index else None
+    if prim and "direct" in last.index:
+        verdict = "faster" if at[prim, 0] < at["direct", 0] else "**not** faster"
+        out.append(f"Early: in the first game the primitives ({at[prim, 0]:.0f} s) are {verdict} "
+                   f"than DIRECT ({at['direct', 0]:.0f} s).")
+    n = cfg.n_games
+    window = slice(0, min(100, n)), slice(max(n - 100, 0), n)
+    for v in ("direct", "direct_demo"):
+        g = df[df.method == v]
+        if len(g) and n >= 200:
+            (a, sa), (b, sb) = _block_mean(g, window[0]), _block_mean(g, window[1])
+            trend = ("improves" if b < a - 2 * np.hypot(sa, sb) else
+                     "gets **worse**" if b > a + 2 * np.hypot(sa, sb) else "does **not** improve")
+            out.append(f"Learning: `{v}` {trend} over its {n:,} games: {a:.0f} +- {sa:.0f} s over "
+                       f"the first 100 games, {b:.0f} +- {sb:.0f} s over the last 100 (mean and "
+                       "std error across trials).")
+    if prim and "direct" in last.index:
+        p_last = at[prim, last[prim]]
+        d_last = at["direct", last["direct"]]
+        caught = "has caught up with" if d_last <= p_last else "has **not** caught up with"
+        out.append(f"Catching up: after {last['direct'] + 1:,} games DIRECT ({d_last:.0f} s, "
+                   f"running average) {caught} the primitives' {p_last:.0f} s after their "
+                   f"{last[prim] + 1} practice games (their curve ends there).")
+    if {"direct", "direct_demo"} <= set(df.method):
+        k = slice(0, min(10, n))
+        (a, sa), (b, sb) = (_block_mean(df[df.method == m], k) for m in ("direct", "direct_demo"))
+        helps = ("helps" if b < a - 2 * np.hypot(sa, sb) else "does **not** measurably help")
+        out.append(f"Human data {helps} DIRECT start: first {k.stop} games {b:.0f} +- {sb:.0f} s "
+                   f"after the demos vs {a:.0f} +- {sa:.0f} s from scratch.")
+    return out or ["Too few games or methods at this scale to judge the claims."]
 
 
 def run_direct_q(cfg: DirectQConfig, resolved: dict, out: Path, *, config_file: Path,
                  scale: str, engine: dict, manifest_extra: dict) -> Path:
     """Run (or resume) every block of trials and write fig10.csv, fig10.png, report.md."""
 
-    load_board(cfg.board, config_file)  # bad board: a config error before anything is written
+    board = load_board(cfg.board, config_file)  # bad board: a config error before any write
+    if cfg.physics.engine == "compiled" and len(board.rects):
+        raise ConfigError(f"{config_file}: physics.engine: the compiled engine supports capsule "
+                          f"walls only and {cfg.board} has rects; use pymunk")
     if "direct_demo" in cfg.variants:
         load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"))
     units = []

@@ -24,6 +24,7 @@ from learn.direct_q_jit import (
     state_key,
     table_row,
     uniform,
+    with_room,
 )
 from sim.maze.compiled import (
     G_FALLS,
@@ -37,7 +38,7 @@ from sim.maze.compiled import (
 from sim.maze.game import MazeGames
 
 
-@njit(cache=True)
+@njit  # not cached: numba's cache would not see edits to the functions it calls
 def _replay(t: QTable, lr: Learner, states: np.ndarray, actions: np.ndarray,
             rewards: np.ndarray, lengths: np.ndarray, passes: int) -> QTable:
     """Q updates along the demo games as if played, ``passes`` times (see ``replay_demos``)."""
@@ -46,13 +47,15 @@ def _replay(t: QTable, lr: Learner, states: np.ndarray, actions: np.ndarray,
             m = lengths[k]
             for i in range(m):
                 last = i == m - 1
-                t, row = table_row(t, state_key(states[k, i], lr), lr.q_init)
-                t, nxt = table_row(t, state_key(states[k, i if last else i + 1], lr), lr.q_init)
+                t = with_room(t, lr.q_init)
+                row = table_row(t, state_key(states[k, i], lr))
+                t = with_room(t, lr.q_init)
+                nxt = table_row(t, state_key(states[k, i if last else i + 1], lr))
                 q_update(t.values, row, actions[k, i], rewards[k, i], nxt, last, lr)
     return t
 
 
-@njit(cache=True)
+@njit  # not cached (see _replay)
 def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: int,
           stall_terminal: bool) -> tuple[QTable, np.ndarray, np.ndarray, int]:
     """Play and learn n_games games; per game: time (s, with penalties) and falls; and the
@@ -64,13 +67,15 @@ def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: in
     vbias, jacc = np.zeros(2), np.zeros((n_w, 2))
     age = np.full(n_w, 1 << 30, dtype=np.int64)
     work, iwork = np.empty((n_w, 6)), np.empty(n_w, dtype=np.int64)
+    cum = np.empty(lr.rates.shape[0])
     draws = 0
     new_game(state, g, ga)
-    t, row = table_row(t, state_key(state, lr), lr.q_init)
+    t = with_room(t, lr.q_init)
+    row = table_row(t, state_key(state, lr))
     for game in range(n_games):
         while True:
-            a = softmax_action(t.values[row], uniform(stream, draws), lr.q_init,
-                               lr.temperature)
+            a = softmax_action(t.values, row, uniform(stream, draws), lr.q_init, lr.temperature,
+                               cum)
             draws += 1
             progress, fell, stalled, done, timed_out = game_step(
                 state, lr.rates[a, 0], lr.rates[a, 1], g, vbias, jacc, age, work, iwork, ga)
@@ -78,7 +83,8 @@ def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: in
             if done and not timed_out:
                 reward = 0.0
             # A fall teleports the marble: no bootstrapping across the move (stalls: config).
-            t, nxt = table_row(t, state_key(state, lr), lr.q_init)
+            t = with_room(t, lr.q_init)
+            nxt = table_row(t, state_key(state, lr))
             q_update(t.values, row, a, reward, nxt, done or fell or (stalled and stall_terminal),
                      lr)
             row = nxt
@@ -87,7 +93,8 @@ def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: in
         times[game] = g[G_T] + g[G_PENALTY]
         falls[game] = int(g[G_FALLS])
         new_game(state, g, ga)
-        t, row = table_row(t, state_key(state, lr), lr.q_init)
+        t = with_room(t, lr.q_init)
+        row = table_row(t, state_key(state, lr))
     return t, times, falls, draws
 
 
@@ -123,5 +130,5 @@ def play_trial(games: MazeGames, q: DirectQ, stream: np.uint64, n_games: int,
         t = _replay(t, lr, *demo_arrays(q, games, demos), passes)
     t, times, falls, steps = _play(t, lr, game_arrays(games), np.uint64(stream), n_games,
                             stall_terminal)
-    nbytes = t.slot_key.nbytes + t.slot_row.nbytes + t.values.nbytes
+    nbytes = t.slots.nbytes + t.values.nbytes
     return times, falls, int(t.n_rows[0]), nbytes, steps

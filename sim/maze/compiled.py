@@ -29,7 +29,8 @@ COLLISION_BIAS = 0.0017970074436457143
 COLLISION_PERSISTENCE = 3  # steps a separated contact keeps its accumulated impulses (Chipmunk)
 
 # Layout of the per-lane physics constants vector (one float64 array, see ``constants``).
-C_DT, C_SUBSTEPS, C_MAX_TILT, C_MAX_RATE, C_MU_RR, C_E, C_U, C_ITER, C_SLOP, C_RADIUS = range(10)
+(C_DT, C_SUBSTEPS, C_MAX_TILT, C_MAX_RATE, C_MU_RR, C_E, C_U, C_ITER, C_SLOP, C_RADIUS,
+ C_ROLL_G, C_BIAS_COEF, C_HOLE_REACH) = range(13)
 
 
 def constants(board: Board, p: PhysicsParams) -> np.ndarray:
@@ -37,8 +38,13 @@ def constants(board: Board, p: PhysicsParams) -> np.ndarray:
     if len(board.rects):
         raise ValueError(f"{board.source}: rects: the compiled engine supports capsule walls "
                          "only; use physics.engine: pymunk")
-    c = np.zeros(10)
+    # Every constant reaches the kernels through this vector, not as a global: numba would
+    # freeze a global into its on-disk cache and miss a later edit in another file.
+    c = np.zeros(13)
     c[C_DT], c[C_SUBSTEPS] = p.dt, p.substeps
+    c[C_ROLL_G] = ROLLING * G_CM_S2
+    c[C_BIAS_COEF] = 1.0 - COLLISION_BIAS ** (p.dt / p.substeps)
+    c[C_HOLE_REACH] = board._HOLE_REACH_CM
     c[C_MAX_TILT], c[C_MAX_RATE], c[C_MU_RR] = p.max_tilt_rad, p.max_tilt_rate_rad_s, \
         p.rolling_resistance
     c[C_E] = 1.0 * p.wall_restitution  # pymunk multiplies the two shapes' values
@@ -60,11 +66,12 @@ def wall_table(board: Board) -> np.ndarray:
         np.minimum(caps[:, 1], caps[:, 3]) - reach, np.maximum(caps[:, 1], caps[:, 3]) + reach]))
 
 
-@njit(cache=True)
-def tilt_acc(tilt: float, v: float, mu_rr: float, dt: float) -> float:
-    """One axis of ``physics.tilt_acceleration`` (same formula, same operation order)."""
-    drive = (ROLLING * G_CM_S2) * np.sin(tilt)
-    resist = (ROLLING * G_CM_S2 * mu_rr) * np.cos(tilt)
+@njit(cache=True, inline="always")
+def tilt_acc(tilt: float, v: float, roll_g: float, mu_rr: float, dt: float) -> float:
+    """One axis of ``physics.tilt_acceleration`` (same formula, same operation order);
+    roll_g = (5/7) g."""
+    drive = roll_g * np.sin(tilt)
+    resist = (roll_g * mu_rr) * np.cos(tilt)
     acc = drive - resist * np.sign(v)
     if abs(drive) <= resist:
         stop = abs(v) / dt
@@ -72,7 +79,7 @@ def tilt_acc(tilt: float, v: float, mu_rr: float, dt: float) -> float:
     return acc
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def lane_step(state: np.ndarray, rate_x: float, rate_y: float, walls: np.ndarray,
               vbias: np.ndarray, jacc: np.ndarray, age: np.ndarray, c: np.ndarray,
               work: np.ndarray, iwork: np.ndarray) -> bool:
@@ -91,19 +98,19 @@ def lane_step(state: np.ndarray, rate_x: float, rate_y: float, walls: np.ndarray
     bx = min(max(state[4] + rx * dt, -t_max), t_max)
     by = min(max(state[5] + ry * dt, -t_max), t_max)
     state[4], state[5] = bx, by
-    ax = tilt_acc(bx, state[2], c[C_MU_RR], dt)
-    ay = tilt_acc(by, state[3], c[C_MU_RR], dt)
+    ax = tilt_acc(bx, state[2], c[C_ROLL_G], c[C_MU_RR], dt)
+    ay = tilt_acc(by, state[3], c[C_ROLL_G], c[C_MU_RR], dt)
     h = dt / n_sub
-    bias_coef = 1.0 - COLLISION_BIAS ** h
+    bias_coef = c[C_BIAS_COEF]
     e, u, slop, r = c[C_E], c[C_U], c[C_SLOP], c[C_RADIUS]
     n_iter = int(c[C_ITER])
     n_w = walls.shape[0]
     x, y, vx, vy = state[0], state[1], state[2], state[3]
     bvx, bvy = vbias[0], vbias[1]
     touched = False
-    # This substep's contacts, one row per touching wall (scratch space; no allocation here).
-    cn, cbias, cbounce, cjb = work[:, 0:2], work[:, 2], work[:, 3], work[:, 4]
-    first, idx = work[:, 5], iwork
+    # This substep's contacts, one row per touching wall in the scratch space work (columns:
+    # normal x, y, bias, bounce, accumulated bias impulse, first contact) and iwork (the wall).
+    # Indexed directly, not through slices: a view costs reference counting in the hot loop.
     for _ in range(n_sub):
         # 1. Integrate positions with the bias velocity of the last solve, then drop it.
         x = x + (vx + bvx) * h
@@ -130,22 +137,22 @@ def lane_step(state: np.ndarray, rate_x: float, rate_y: float, walls: np.ndarray
                     ln = np.sqrt(sx * sx + sy * sy)
                     nx, ny = sy / ln, -sx / ln
                 # 3. Pre-step: n points from the marble into the wall.
-                cn[k, 0], cn[k, 1] = nx, ny
-                cbias[k] = -bias_coef * min(0.0, d - mind + slop) / h
-                cbounce[k] = -(vx * nx + vy * ny) * e
-                cjb[k] = 0.0
+                work[k, 0], work[k, 1] = nx, ny
+                work[k, 2] = -bias_coef * min(0.0, d - mind + slop) / h
+                work[k, 3] = -(vx * nx + vy * ny) * e
+                work[k, 4] = 0.0
                 # Not touching in the previous substep: no warm start, but (Chipmunk's cached
                 # arbiter) the accumulated impulses survive COLLISION_PERSISTENCE substeps.
-                first[k] = 1.0 if age[w] > 0 else 0.0
+                work[k, 5] = 1.0 if age[w] > 0 else 0.0
                 if age[w] >= COLLISION_PERSISTENCE:
                     jacc[w, 0] = 0.0
                     jacc[w, 1] = 0.0
-                idx[k] = w
+                iwork[k] = w
                 k += 1
         for w in range(n_w):
             age[w] += 1
         for j in range(k):
-            age[idx[j]] = 0
+            age[iwork[j]] = 0
         if k:
             touched = True
         # 4. Integrate velocities (unit mass: force = tilt acceleration).
@@ -153,9 +160,9 @@ def lane_step(state: np.ndarray, rate_x: float, rate_y: float, walls: np.ndarray
         vy += ay * h
         # 5. Warm start with the impulses cached from the last substep.
         for j in range(k):
-            if first[j] == 0.0:
-                w = idx[j]
-                nx, ny = cn[j, 0], cn[j, 1]
+            if work[j, 5] == 0.0:
+                w = iwork[j]
+                nx, ny = work[j, 0], work[j, 1]
                 jx = nx * jacc[w, 0] - ny * jacc[w, 1]
                 jy = ny * jacc[w, 0] + nx * jacc[w, 1]
                 vx -= jx
@@ -164,19 +171,19 @@ def lane_step(state: np.ndarray, rate_x: float, rate_y: float, walls: np.ndarray
         for _it in range(n_iter):
             changed = False
             for j in range(k):
-                w = idx[j]
-                nx, ny = cn[j, 0], cn[j, 1]
+                w = iwork[j]
+                nx, ny = work[j, 0], work[j, 1]
                 vbn = -(bvx * nx + bvy * ny)
                 vrn = -(vx * nx + vy * ny)
                 vrt = -(vx * -ny + vy * nx)
-                jbn_old = cjb[j]
-                cjb[j] = max(jbn_old + (cbias[j] - vbn), 0.0)
+                jbn_old = work[j, 4]
+                work[j, 4] = max(jbn_old + (work[j, 2] - vbn), 0.0)
                 jn_old = jacc[w, 0]
-                jacc[w, 0] = max(jn_old + -(cbounce[j] + vrn), 0.0)
+                jacc[w, 0] = max(jn_old + -(work[j, 3] + vrn), 0.0)
                 jt_max = u * jacc[w, 0]
                 jt_old = jacc[w, 1]
                 jacc[w, 1] = min(max(jt_old + -vrt, -jt_max), jt_max)
-                db = cjb[j] - jbn_old
+                db = work[j, 4] - jbn_old
                 djn, djt = jacc[w, 0] - jn_old, jacc[w, 1] - jt_old
                 if db != 0.0 or djn != 0.0 or djt != 0.0:
                     changed = True
@@ -191,7 +198,7 @@ def lane_step(state: np.ndarray, rate_x: float, rate_y: float, walls: np.ndarray
     return touched
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def hole_on_segment(x0: float, y0: float, x1: float, y1: float, holes: np.ndarray,
                     hole_r: float) -> int:
     """Index of the first hole the centre passes over moving straight p0 -> p1, or -1
@@ -294,6 +301,8 @@ class GameArrays(NamedTuple):
     walls: np.ndarray  # see ``wall_table``
     holes: np.ndarray  # (H, 2)
     hole_r: float
+    hole_near: np.ndarray  # Board._hole_grid: cells a short move can leave having crossed a hole
+    hole_inv_cell: float
     field: np.ndarray  # progress field grid (cm to goal), ``ProgressField.dist``
     inv_cell: float
     path: np.ndarray  # (P, 2) path points
@@ -308,9 +317,11 @@ class GameArrays(NamedTuple):
 def game_arrays(games) -> GameArrays:  # games: MazeGames (import would be circular)
     """Pack a ``MazeGames``' board, rules and physics for the compiled kernels."""
     b, r = games.board, games.rules
+    near, inv_cell, _ = b._hole_grid
     return GameArrays(
         constants(b, games.physics.params), wall_table(b),
         np.ascontiguousarray(b.holes, dtype=float).reshape(-1, 2), float(b.spec.hole_radius_cm),
+        np.ascontiguousarray(near), float(inv_cell),
         np.ascontiguousarray(games.field.dist, dtype=float), 1.0 / games.field.params.cell_cm,
         np.ascontiguousarray(games.path, dtype=float), np.ascontiguousarray(games.path_d),
         np.ascontiguousarray(games._safe), np.ascontiguousarray(games._past_hole_d, dtype=float),
@@ -320,7 +331,7 @@ def game_arrays(games) -> GameArrays:  # games: MazeGames (import would be circu
         np.asarray(b.start, dtype=float).copy())
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def field_at(field: np.ndarray, inv_cell: float, x: float, y: float) -> float:
     """Bilinear progress-field value at (x, y) cm, clamped at the edges like
     ``ndimage.map_coordinates(order=1, mode="nearest")`` (equal to ~1e-14 cm)."""
@@ -344,7 +355,7 @@ def new_game(state: np.ndarray, g: np.ndarray, ga: GameArrays) -> None:
     g[G_D], g[G_BEST_D] = d0, d0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _forward_point(ga: GameArrays, d_trouble: float) -> int:
     """Index of the first safe path point at least advance_cm closer to the goal."""
     target = d_trouble - ga.rules[3]
@@ -354,7 +365,7 @@ def _forward_point(ga: GameArrays, d_trouble: float) -> int:
     return ga.path.shape[0] - 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def game_step(state: np.ndarray, rate_x: float, rate_y: float, g: np.ndarray,
               vbias: np.ndarray, jacc: np.ndarray, age: np.ndarray, work: np.ndarray,
               iwork: np.ndarray, ga: GameArrays) -> tuple[float, bool, bool, bool, bool]:
@@ -365,7 +376,14 @@ def game_step(state: np.ndarray, rate_x: float, rate_y: float, g: np.ndarray,
     """
     x0, y0 = state[0], state[1]
     lane_step(state, rate_x, rate_y, ga.walls, vbias, jacc, age, ga.consts, work, iwork)
-    hole = hole_on_segment(x0, y0, state[0], state[1], ga.holes, ga.hole_r)
+    # As Board.hole_on_segment: the exact test only near holes or after a long move.
+    i = min(max(int(state[0] * ga.hole_inv_cell), 0), ga.hole_near.shape[0] - 1)
+    j = min(max(int(state[1] * ga.hole_inv_cell), 0), ga.hole_near.shape[1] - 1)
+    mx, my = state[0] - x0, state[1] - y0
+    hole = -1
+    reach = ga.consts[C_HOLE_REACH]
+    if ga.hole_near[i, j] or mx * mx + my * my > reach * reach:
+        hole = hole_on_segment(x0, y0, state[0], state[1], ga.holes, ga.hole_r)
     rules = ga.rules
     g[G_T] += ga.consts[C_DT]
     d_new = field_at(ga.field, ga.inv_cell, state[0], state[1])
