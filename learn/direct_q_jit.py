@@ -3,10 +3,11 @@
 The same learner as ``learn.direct_q`` (grid, softmax over Q - Q_init, counter-based uniforms,
 one-step Q-learning), written per trial instead of vectorised across lanes, so that a whole
 trial of 20,000 games runs inside one compiled loop (``experiments.maze.direct_q_compiled``).
-``tests/test_direct_q_jit`` checks every function here against its numpy twin.
+``tests/test_compiled.py`` checks every function here against its numpy twin (equal to the last
+bit, except that numba's exp and numpy's SIMD exp may differ by one ulp).
 
 The sparse table is open addressing with linear probing over int64 state keys; ``QTable`` holds
-its arrays; ``with_room`` grows it before ``table_row`` inserts.
+its arrays; ``table_row`` returns -1 when a new key needs a larger table (``grown``).
 """
 
 from __future__ import annotations
@@ -94,20 +95,17 @@ def _grow(t: QTable, q_init: float) -> QTable:
     return QTable(slots, values, t.n_rows)
 
 
-@njit(cache=True, inline="always")
-def with_room(t: QTable, q_init: float) -> QTable:
-    """The table, or a grown copy if one more row would push the load over one half."""
-    if 2 * (t.n_rows[0] + 1) > t.slots.shape[0]:
-        return _grow(t, q_init)
-    return t
+@njit(cache=True)
+def grown(t: QTable, q_init: float) -> QTable:
+    """A copy of the table with twice the slots (rows keep their numbers)."""
+    return _grow(t, q_init)
 
 
 @njit(cache=True, inline="always")
 def table_row(t: QTable, key: int) -> int:
-    """The key's row, inserted (values at Q_init) if new; call ``with_room`` first.
-
-    Rows are numbered in insertion order whenever the table grows, as in ``SparseQTable``.
-    """
+    """The key's row, inserted (values at Q_init) if new; -1 if the key is new and inserting it
+    would push the load over one half: then retry on ``grown(t)`` (as ``SparseQTable`` grows,
+    only on a miss). Rows are numbered in insertion order."""
     cap = t.slots.shape[0]
     mask = cap - 1
     h = _home(key, cap)
@@ -118,6 +116,8 @@ def table_row(t: QTable, key: int) -> int:
         if k == _EMPTY:
             break
         h = (h + 1) & mask
+    if 2 * (t.n_rows[0] + 1) > cap:
+        return -1
     row = t.n_rows[0]
     t.slots[h, 0], t.slots[h, 1] = key, row
     t.n_rows[0] = row + 1
@@ -127,7 +127,7 @@ def table_row(t: QTable, key: int) -> int:
 @njit(cache=True, inline="always")
 def uniform(stream: np.uint64, counter: int) -> float:
     """``learn.direct_q.splitmix_uniform`` for one (stream, counter)."""
-    z = stream + (np.uint64(counter) + np.uint64(1)) * _GOLDEN
+    z = np.uint64(stream) + (np.uint64(counter) + np.uint64(1)) * _GOLDEN
     z = (z ^ (z >> np.uint64(30))) * _M1
     z = (z ^ (z >> np.uint64(27))) * _M2
     z = z ^ (z >> np.uint64(31))

@@ -92,7 +92,8 @@ def test_rect_walls_are_refused() -> None:
 def test_game_step_matches_maze_games() -> None:
     """The compiled rules give MazeGames' falls, stalls, goal and times on the same physics."""
     n, steps = 6, 1800
-    ref = MazeGames(BOARD, n, COMPILED, RuleParams(no_progress_s=5.0))  # stalls happen
+    # Short stall and game caps, so stalls, time-outs and new games all happen.
+    ref = MazeGames(BOARD, n, COMPILED, RuleParams(no_progress_s=5.0, max_game_s=12.0))
     ga = compiled.game_arrays(ref)
     n_w = len(ga.walls)
     state, g = np.zeros((n, 6)), np.zeros((n, 7))
@@ -101,7 +102,7 @@ def test_game_step_matches_maze_games() -> None:
     work, iwork = np.empty((n_w, 6)), np.empty(n_w, dtype=np.int64)
     for i in range(n):
         compiled.new_game(state[i], g[i], ga)
-    events = 0
+    events, ends = 0, 0
     rng = np.random.default_rng(5)
     for r in _random_rates(rng, n, steps, hold=20) * 0.5:
         res = ref.step(r)
@@ -116,10 +117,36 @@ def test_game_step_matches_maze_games() -> None:
         np.testing.assert_allclose(g[:, compiled.G_T] + g[:, compiled.G_PENALTY],
                                    ref.game_time_s, atol=1e-9)
         ended = np.flatnonzero(res.done)
+        ends += len(ended)
         ref.reset(ended)
         for i in ended:
             compiled.new_game(state[i], g[i], ga)
-    assert events > 0  # the rules were exercised
+    assert events > 0 and ends > 0  # the rules were exercised
+
+
+def test_game_step_reaches_the_goal_like_maze_games() -> None:
+    """Put down just short of the goal and tilted toward it: both end the game there."""
+    ref = MazeGames(BOARD, 1, COMPILED)
+    ga = compiled.game_arrays(ref)
+    goal = BOARD.goal_center
+    start = goal + np.array([0.0, 1.5 + BOARD.spec.goal.radius])
+    ref.physics.set_lanes(np.array([0]), start)
+    ref.d[:] = ref.field(start[None])
+    state, g = np.zeros(6), np.zeros(7)
+    compiled.new_game(state, g, ga)
+    state[0:2] = start
+    g[compiled.G_D] = g[compiled.G_BEST_D] = ref.d[0]
+    n_w = len(ga.walls)
+    scratch = (np.zeros(2), np.zeros((n_w, 2)), np.full(n_w, 1 << 30, dtype=np.int64),
+               np.empty((n_w, 6)), np.empty(n_w, dtype=np.int64))
+    rate = np.array([[0.0, -0.6]])  # tilt toward -y, where the goal is
+    for _ in range(120):
+        res = ref.step(rate)
+        out = compiled.game_step(state, 0.0, -0.6, g, *scratch, ga)
+        assert out[3] == res.done[0] and out[4] == res.timed_out[0]
+        if res.done[0]:
+            break
+    assert res.done[0] and not res.timed_out[0]
 
 
 def test_scalar_learner_matches_numpy() -> None:
@@ -151,10 +178,14 @@ def test_scalar_table_and_update_match_numpy() -> None:
     ref = SparseQTable(9, p.q_init, capacity=1 << 10)
     rows = []
     for k in keys:
-        t = jit.with_room(t, p.q_init)
-        rows.append(jit.table_row(t, int(k)))
+        r = jit.table_row(t, int(k))
+        if r < 0:
+            t = jit.grown(t, p.q_init)
+            r = jit.table_row(t, int(k))
+        rows.append(r)
     ref_rows = [int(ref.rows(np.array([k]))[0]) for k in keys]
     assert rows == ref_rows and t.n_rows[0] == len(np.unique(keys))
+    assert t.slots.shape[0] == ref.capacity  # grown at the same inserts
     q = DirectQ((28.0, 23.5), 1, np.zeros(1, dtype=np.uint64), p)
     for _ in range(3):
         r0, r1 = rng.integers(0, 50, 2)
@@ -181,13 +212,17 @@ def _demo_db(tmp_path) -> str:
     return str(folder)
 
 
-@pytest.mark.parametrize("variant", ["direct", "direct_demo"])
-def test_fused_trial_equals_lockstep_lanes(tmp_path, variant: str) -> None:
-    """A trial in one compiled loop plays exactly the games the numpy lanes play on the same
-    physics, whichever block it runs in."""
-    cfg = DirectQConfig(n_trials=3, n_games=2, demo_games=2, demo_passes=2,
-                        demos_dir=_demo_db(tmp_path), rules={"max_game_s": 60.0})
+@pytest.mark.parametrize(("variant", "stall"), [("direct", "bootstrap"), ("direct", "terminal"),
+                                                ("direct_demo", "bootstrap")])
+def test_fused_trial_equals_lockstep_lanes(tmp_path, variant: str, stall: str) -> None:
+    """A trial in one compiled loop plays the games the numpy lanes play on the same physics
+    (to the last bit here), whichever block it runs in, and visits the same states."""
+    cfg = DirectQConfig(n_trials=3, n_games=2, demo_games=2, demo_passes=2, stall=stall,
+                        demos_dir=_demo_db(tmp_path),
+                        rules={"max_game_s": 60.0, "no_progress_s": 5.0})
     lanes, _ = play_trials(cfg, variant, [0, 1, 2])
     fused, mem = play_trials_compiled(cfg, variant, [1, 2])
-    pd.testing.assert_frame_equal(fused, lanes[lanes.trial > 0].reset_index(drop=True))
-    assert (mem.visited_states > 0).all()
+    pd.testing.assert_frame_equal(fused, lanes[lanes.trial > 0].reset_index(drop=True),
+                                  check_exact=True)
+    _, q_alone = play_trials(cfg, variant, [2])
+    assert mem.visited_states.iloc[1] == q_alone.table.n_rows

@@ -135,7 +135,9 @@ def q_step(q: DirectQ, games: MazeGames, rows: np.ndarray, rates_of: np.ndarray,
     reward = np.where(res.done & ~res.timed_out, 0.0, reward)
     # A fall teleports the marble: no bootstrapping across the move (stalls: cfg.stall).
     terminal = res.done | res.fell | (res.stalled & stall_terminal)
-    next_rows = q.rows(games.state())
+    # Rows only for learning lanes: a finished trial playing on must not grow the table.
+    next_rows = rows.copy()
+    next_rows[learning] = q.rows(games.state()[learning], learning)
     q.learn(rows[learning], a[learning], reward[learning], next_rows[learning],
             terminal[learning])
     return next_rows, res

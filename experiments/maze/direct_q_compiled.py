@@ -1,7 +1,9 @@
 """DIRECT trials on the compiled engine: one trial's whole run (demo replay, then every game)
 inside one numba loop. ``maze direct-q`` uses this when ``physics.engine`` is ``compiled``.
 
-The loop is ``direct_q.q_step`` / ``play_trials`` / ``replay_demos`` written for one trial:
+The loop is ``direct_q.q_step`` / ``play_trials`` / ``replay_demos`` written for one trial
+(on the same physics they play the same games, up to last-bit differences of the progress
+field's interpolation and of exp that could, rarely, flip one action draw):
 softmax action, game step (``sim.maze.compiled.game_step``: the pymunk scene's physics and the
 game rules), the paper's reward, the Q update. A trial depends only on its own seed, so it gives
 the same games in any block, process or executor.
@@ -17,6 +19,7 @@ from learn.direct_q import DirectQ, discretise_actions
 from learn.direct_q_jit import (
     Learner,
     QTable,
+    grown,
     learner,
     new_table,
     q_update,
@@ -24,7 +27,6 @@ from learn.direct_q_jit import (
     state_key,
     table_row,
     uniform,
-    with_room,
 )
 from sim.maze.compiled import (
     G_FALLS,
@@ -38,6 +40,16 @@ from sim.maze.compiled import (
 from sim.maze.game import MazeGames
 
 
+@njit(inline="always")
+def _row(t: QTable, key: int, q_init: float) -> tuple[QTable, int]:
+    """The key's table row, growing the table first when it must (rare)."""
+    row = table_row(t, key)
+    if row < 0:
+        t = grown(t, q_init)
+        row = table_row(t, key)
+    return t, row
+
+
 @njit  # not cached: numba's cache would not see edits to the functions it calls
 def _replay(t: QTable, lr: Learner, states: np.ndarray, actions: np.ndarray,
             rewards: np.ndarray, lengths: np.ndarray, passes: int) -> QTable:
@@ -47,10 +59,8 @@ def _replay(t: QTable, lr: Learner, states: np.ndarray, actions: np.ndarray,
             m = lengths[k]
             for i in range(m):
                 last = i == m - 1
-                t = with_room(t, lr.q_init)
-                row = table_row(t, state_key(states[k, i], lr))
-                t = with_room(t, lr.q_init)
-                nxt = table_row(t, state_key(states[k, i if last else i + 1], lr))
+                t, row = _row(t, state_key(states[k, i], lr), lr.q_init)
+                t, nxt = _row(t, state_key(states[k, i if last else i + 1], lr), lr.q_init)
                 q_update(t.values, row, actions[k, i], rewards[k, i], nxt, last, lr)
     return t
 
@@ -70,8 +80,7 @@ def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: in
     cum = np.empty(lr.rates.shape[0])
     draws = 0
     new_game(state, g, ga)
-    t = with_room(t, lr.q_init)
-    row = table_row(t, state_key(state, lr))
+    t, row = _row(t, state_key(state, lr), lr.q_init)
     for game in range(n_games):
         while True:
             a = softmax_action(t.values, row, uniform(stream, draws), lr.q_init, lr.temperature,
@@ -83,8 +92,7 @@ def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: in
             if done and not timed_out:
                 reward = 0.0
             # A fall teleports the marble: no bootstrapping across the move (stalls: config).
-            t = with_room(t, lr.q_init)
-            nxt = table_row(t, state_key(state, lr))
+            t, nxt = _row(t, state_key(state, lr), lr.q_init)
             q_update(t.values, row, a, reward, nxt, done or fell or (stalled and stall_terminal),
                      lr)
             row = nxt
@@ -93,8 +101,7 @@ def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: in
         times[game] = g[G_T] + g[G_PENALTY]
         falls[game] = int(g[G_FALLS])
         new_game(state, g, ga)
-        t = with_room(t, lr.q_init)
-        row = table_row(t, state_key(state, lr))
+        t, row = _row(t, state_key(state, lr), lr.q_init)
     return t, times, falls, draws
 
 

@@ -6,8 +6,9 @@ steps one marble against the board's capsule walls with Chipmunk's algorithm for
 dynamic circle against static segments (Chipmunk 7 ``cpSpaceStep``: integrate positions, collide,
 pre-step with slop and bias, integrate velocities, warm start, sequential impulses with
 restitution and Coulomb friction), so it behaves like the pymunk scene; ``tests/test_compiled``
-checks it against pymunk trajectory by trajectory and ``make bench`` against the teacher's games.
-It is not bit-identical: Chipmunk solves arbiters in its broadphase order, we in wall order.
+checks it against pymunk trajectory by trajectory (the README also compares the teacher's games
+on both engines). It is not bit-identical: Chipmunk solves arbiters in its broadphase order, we
+in wall order, and pymunk's lanes sit on tiles far from the origin where floats round coarser.
 
 Everything here is per lane (scalar numba code); ``CompiledMarbleLanes`` wraps it behind the
 ``MarbleLanes`` interface so ``MazeGames`` can run on either engine (``physics.engine``).
@@ -141,8 +142,9 @@ def lane_step(state: np.ndarray, rate_x: float, rate_y: float, walls: np.ndarray
                 work[k, 2] = -bias_coef * min(0.0, d - mind + slop) / h
                 work[k, 3] = -(vx * nx + vy * ny) * e
                 work[k, 4] = 0.0
-                # Not touching in the previous substep: no warm start, but (Chipmunk's cached
-                # arbiter) the accumulated impulses survive COLLISION_PERSISTENCE substeps.
+                # Not touching in the previous substep: no warm start; but like Chipmunk's cached
+                # arbiter, the accumulated impulses are kept if the wall touches again within
+                # COLLISION_PERSISTENCE substeps of its last contact.
                 work[k, 5] = 1.0 if age[w] > 0 else 0.0
                 if age[w] >= COLLISION_PERSISTENCE:
                     jacc[w, 0] = 0.0
@@ -250,17 +252,18 @@ class CompiledMarbleLanes:
         self._jacc = np.zeros((n_lanes, n_w, 2))
         self._age = np.full((n_lanes, n_w), 1 << 30, dtype=np.int64)
 
+    # Copies, as MarbleLanes' arrays are replaced (not changed in place) by each step.
     @property
     def pos(self) -> np.ndarray:
-        return self._s[:, 0:2]
+        return self._s[:, 0:2].copy()
 
     @property
     def vel(self) -> np.ndarray:
-        return self._s[:, 2:4]
+        return self._s[:, 2:4].copy()
 
     @property
     def tilt(self) -> np.ndarray:
-        return self._s[:, 4:6]
+        return self._s[:, 4:6].copy()
 
     def set_lanes(self, lanes: np.ndarray, pos: np.ndarray, vel: np.ndarray | None = None,
                   tilt: np.ndarray | None = None) -> None:
@@ -317,7 +320,10 @@ class GameArrays(NamedTuple):
 def game_arrays(games) -> GameArrays:  # games: MazeGames (import would be circular)
     """Pack a ``MazeGames``' board, rules and physics for the compiled kernels."""
     b, r = games.board, games.rules
-    near, inv_cell, _ = b._hole_grid
+    if len(b.holes):
+        near, inv_cell, _ = b._hole_grid
+    else:  # no holes: nothing is ever near one
+        near, inv_cell = np.zeros((1, 1), dtype=bool), 1.0
     return GameArrays(
         constants(b, games.physics.params), wall_table(b),
         np.ascontiguousarray(b.holes, dtype=float).reshape(-1, 2), float(b.spec.hole_radius_cm),

@@ -88,6 +88,9 @@ class MarbleLanes:
         self.space = space = pymunk.Space()
         space.iterations = p.iterations
         space.collision_slop = p.collision_slop_cm
+        # Pinned: a later pymunk may default to a vectorised solver with another contact order,
+        # and sim.maze.compiled follows this one.
+        space.solver_mode = pymunk.SolverMode.BASELINE
         self.offset = self._tile_offsets(n_lanes) if p.tile_lanes else np.zeros((n_lanes, 2))
         for off in np.unique(self.offset, axis=0):
             self._add_walls(space, off)
