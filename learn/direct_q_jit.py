@@ -23,6 +23,7 @@ _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _EMPTY = -1
+KEY_LIMIT = 2**31  # state keys are stored as int32
 
 
 class Learner(NamedTuple):
@@ -48,7 +49,9 @@ def learner(board_size_cm: tuple[float, float], p: DirectQParams, dt: float) -> 
 
 class QTable(NamedTuple):
     """One trial's sparse table: slots (capacity, 2) of key and row (capacity a power of two;
-    key and row side by side, so a probe touches one cache line), values (rows, 9)."""
+    key and row side by side in 32 bits each, so a probe touches one cache line and the slots
+    stay small: the probes are cache misses once the table is large), values (rows, 9).
+    Keys must be below 2^31 (``KEY_LIMIT``; the paper's grid has 52,684,800 states)."""
 
     slots: np.ndarray
     values: np.ndarray
@@ -57,7 +60,7 @@ class QTable(NamedTuple):
 
 def new_table(q_init: float, capacity: int = 1 << 16) -> QTable:
     """An empty table."""
-    return QTable(np.full((capacity, 2), _EMPTY, dtype=np.int64),
+    return QTable(np.full((capacity, 2), _EMPTY, dtype=np.int32),
                   np.full((capacity // 2, 9), q_init), np.zeros(1, dtype=np.int64))
 
 
@@ -81,7 +84,7 @@ def _home(key: int, capacity: int) -> int:
 @njit(cache=True)
 def _grow(t: QTable, q_init: float) -> QTable:
     cap = t.slots.shape[0] * 2
-    slots = np.full((cap, 2), _EMPTY, dtype=np.int64)
+    slots = np.full((cap, 2), _EMPTY, dtype=np.int32)
     mask = cap - 1
     for s in range(t.slots.shape[0]):
         k = t.slots[s, 0]

@@ -163,3 +163,10 @@ def test_cli_refuses_rect_walls_on_the_compiled_engine(tmp_path: Path) -> None:
                                     "--set", f"board={board}"])
     assert res.exit_code == 2 and "physics.engine" in res.output
     assert "Traceback" not in res.output and not (tmp_path / "x").exists()
+
+
+def test_cli_refuses_a_grid_too_fine_for_32_bit_keys(tmp_path: Path) -> None:
+    res = CliRunner().invoke(main, ["direct-q", "--scale", "smoke", "--out", str(tmp_path / "x"),
+                                    "--set", "learner.position_cell_cm=0.01"])
+    assert res.exit_code == 2 and "learner" in res.output and "2^31" in res.output
+    assert not (tmp_path / "x").exists()

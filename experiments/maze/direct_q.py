@@ -29,7 +29,7 @@ from experiments.engine import (
 )
 from experiments.maze.demos import load_board, load_database
 from experiments.paths import resolve_path
-from learn.direct_q import DirectQ, DirectQParams, discretise_actions
+from learn.direct_q import DirectQ, DirectQParams, StateGrid, discretise_actions
 from sim.maze.board import Board
 from sim.maze.game import MazeGames, RuleParams, StepResult
 from sim.maze.physics import PhysicsParams
@@ -356,6 +356,11 @@ def run_direct_q(cfg: DirectQConfig, resolved: dict, out: Path, *, config_file: 
     if cfg.physics.engine == "compiled" and len(board.rects):
         raise ConfigError(f"{config_file}: physics.engine: the compiled engine supports capsule "
                           f"walls only and {cfg.board} has rects; use pymunk")
+    n_states = StateGrid(tuple(board.spec.size_cm), cfg.learner).n_states
+    if cfg.physics.engine == "compiled" and n_states >= 2**31:  # direct_q_jit.KEY_LIMIT
+        raise ConfigError(f"{config_file}: learner: the grid has {n_states:,} states; the "
+                          "compiled engine keys states in 32 bits (< 2^31); use "
+                          "physics.engine: pymunk")
     if "direct_demo" in cfg.variants:
         load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"))
     units = []
