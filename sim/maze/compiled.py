@@ -1,14 +1,15 @@
 """Compiled marble physics: the pymunk scene of ``physics.py`` re-implemented in numba.
 
-Why: DIRECT (Fig 10) needs ~3e9 lane-steps at paper scale, and pymunk's own step of this scene
-costs ~5 us per lane-step (4 substeps), i.e. ~2 h on 2 cores before any learning. This module
-steps one marble against the board's capsule walls with Chipmunk's algorithm for a single
-dynamic circle against static segments (Chipmunk 7 ``cpSpaceStep``: integrate positions, collide,
-pre-step with slop and bias, integrate velocities, warm start, sequential impulses with
-restitution and Coulomb friction), so it behaves like the pymunk scene; ``tests/test_compiled``
-checks it against pymunk trajectory by trajectory (the README also compares the teacher's games
-on both engines). It is not bit-identical: Chipmunk solves arbiters in its broadphase order, we
-in wall order, and pymunk's lanes sit on tiles far from the origin where floats round coarser.
+Why: DIRECT (Fig 10) needs ~4e9 control steps at paper scale, and pymunk's own step of this
+scene costs 3-5 us per lane-step (4 substeps), i.e. 1.5-2 h on 2 cores before any learning.
+This module steps one marble against the board's capsule walls with Chipmunk's algorithm for
+a single dynamic circle against static segments (Chipmunk 7 ``cpSpaceStep``: integrate
+positions, collide, pre-step with slop and bias, integrate velocities, warm start, sequential
+impulses with restitution and Coulomb friction), so it behaves like the pymunk scene;
+``tests/test_compiled.py`` checks it against pymunk trajectory by trajectory (the README also
+compares the teacher's games on both engines). It is not bit-identical: Chipmunk solves
+arbiters in its broadphase order, we in wall order, and pymunk's lanes sit on tiles far from
+the origin where floats round coarser.
 
 Everything here is per lane (scalar numba code); ``CompiledMarbleLanes`` wraps it behind the
 ``MarbleLanes`` interface so ``MazeGames`` can run on either engine (``physics.engine``).
@@ -27,7 +28,7 @@ from .physics import G_CM_S2, ROLLING, PhysicsParams
 
 # pymunk's default Space.collision_bias, (1 - 0.1f)^60 as Chipmunk computes it in float.
 COLLISION_BIAS = 0.0017970074436457143
-COLLISION_PERSISTENCE = 3  # steps a separated contact keeps its accumulated impulses (Chipmunk)
+COLLISION_PERSISTENCE = 3  # pymunk steps (our substeps) a separated contact keeps its impulses
 
 # Layout of the per-lane physics constants vector (one float64 array, see ``constants``).
 (C_DT, C_SUBSTEPS, C_MAX_TILT, C_MAX_RATE, C_MU_RR, C_E, C_U, C_ITER, C_SLOP, C_RADIUS,
