@@ -82,7 +82,8 @@ def _home(key: int, capacity: int) -> int:
 
 
 @njit(cache=True)
-def _grow(t: QTable, q_init: float) -> QTable:
+def grown(t: QTable, q_init: float) -> QTable:
+    """A copy of the table with twice the slots (rows keep their numbers)."""
     cap = t.slots.shape[0] * 2
     slots = np.full((cap, 2), _EMPTY, dtype=np.int32)
     mask = cap - 1
@@ -96,12 +97,6 @@ def _grow(t: QTable, q_init: float) -> QTable:
     values = np.full((cap // 2, t.values.shape[1]), q_init)
     values[: t.n_rows[0]] = t.values[: t.n_rows[0]]
     return QTable(slots, values, t.n_rows)
-
-
-@njit(cache=True)
-def grown(t: QTable, q_init: float) -> QTable:
-    """A copy of the table with twice the slots (rows keep their numbers)."""
-    return _grow(t, q_init)
 
 
 @njit(cache=True, inline="always")
