@@ -201,27 +201,42 @@ def lane_step(state: np.ndarray, rate_x: float, rate_y: float, walls: np.ndarray
     return touched
 
 
+def hole_grid(board: Board) -> tuple[np.ndarray, float]:
+    """``Board._hole_grid`` (cells a short move can leave having crossed a hole) and its inverse
+    cell size; all False on a board without holes."""
+    if not len(board.holes):
+        return np.zeros((1, 1), dtype=bool), 1.0
+    near, inv_cell, _ = board._hole_grid
+    return np.ascontiguousarray(near), float(inv_cell)
+
+
 @njit(cache=True, inline="always")
 def hole_on_segment(x0: float, y0: float, x1: float, y1: float, holes: np.ndarray,
-                    hole_r: float) -> int:
+                    hole_r: float, near: np.ndarray, inv_cell: float, reach: float) -> int:
     """Index of the first hole the centre passes over moving straight p0 -> p1, or -1
-    (``Board.hole_on_segment`` for one lane)."""
+    (``Board.hole_on_segment`` for one lane: the exact test only for a move ending in a cell
+    of the ``hole_grid`` *near*, or longer than *reach*)."""
+    i = min(max(int(x1 * inv_cell), 0), near.shape[0] - 1)
+    j = min(max(int(y1 * inv_cell), 0), near.shape[1] - 1)
     dx, dy = x1 - x0, y1 - y0
+    if not near[i, j] and dx * dx + dy * dy <= reach * reach:
+        return -1
     dd = max(dx * dx + dy * dy, 1e-18)
     r2 = hole_r * hole_r
-    for i in range(holes.shape[0]):
-        rx, ry = holes[i, 0] - x0, holes[i, 1] - y0
+    for k in range(holes.shape[0]):
+        rx, ry = holes[k, 0] - x0, holes[k, 1] - y0
         t = min(max((rx * dx + ry * dy) / dd, 0.0), 1.0)
         gx, gy = rx - t * dx, ry - t * dy
         if gx * gx + gy * gy < r2:
-            return i
+            return k
     return -1
 
 
 @njit(cache=True)
 def lanes_step(states: np.ndarray, rates: np.ndarray, walls: np.ndarray, vbias: np.ndarray,
                jacc: np.ndarray, age: np.ndarray, c: np.ndarray, holes: np.ndarray, hole_r: float,
-               applied: np.ndarray, contact: np.ndarray, hole: np.ndarray) -> None:
+               near: np.ndarray, inv_cell: float, applied: np.ndarray, contact: np.ndarray,
+               hole: np.ndarray) -> None:
     """``lane_step`` for every lane, writing applied rates, contact and hole index per lane."""
     dt = c[C_DT]
     work = np.empty((walls.shape[0], 6))
@@ -232,7 +247,8 @@ def lanes_step(states: np.ndarray, rates: np.ndarray, walls: np.ndarray, vbias: 
                                age[i], c, work, iwork)
         applied[i, 0] = (states[i, 4] - b0x) / dt
         applied[i, 1] = (states[i, 5] - b0y) / dt
-        hole[i] = hole_on_segment(x0, y0, states[i, 0], states[i, 1], holes, hole_r)
+        hole[i] = hole_on_segment(x0, y0, states[i, 0], states[i, 1], holes, hole_r, near,
+                                  inv_cell, c[C_HOLE_REACH])
 
 
 class CompiledMarbleLanes:
@@ -246,6 +262,7 @@ class CompiledMarbleLanes:
         self.consts = constants(board, p)
         self.walls = wall_table(board)
         self.holes = np.ascontiguousarray(board.holes, dtype=float).reshape(-1, 2)
+        self.hole_near, self.hole_inv_cell = hole_grid(board)
         self._s = np.zeros((n_lanes, 6))
         self._s[:, 0:2] = board.start
         n_w = len(self.walls)
@@ -286,8 +303,8 @@ class CompiledMarbleLanes:
         hole = np.empty(self.n, dtype=np.int64)
         rates = np.ascontiguousarray(np.broadcast_to(rates, (self.n, 2)), dtype=float)
         lanes_step(self._s, rates, self.walls, self._vbias, self._jacc, self._age, self.consts,
-                   self.holes,
-                   float(self.board.spec.hole_radius_cm), applied, contact, hole)
+                   self.holes, float(self.board.spec.hole_radius_cm), self.hole_near,
+                   self.hole_inv_cell, applied, contact, hole)
         return applied, contact, hole
 
 
@@ -321,14 +338,11 @@ class GameArrays(NamedTuple):
 def game_arrays(games) -> GameArrays:  # games: MazeGames (import would be circular)
     """Pack a ``MazeGames``' board, rules and physics for the compiled kernels."""
     b, r = games.board, games.rules
-    if len(b.holes):
-        near, inv_cell, _ = b._hole_grid
-    else:  # no holes: nothing is ever near one
-        near, inv_cell = np.zeros((1, 1), dtype=bool), 1.0
+    near, inv_cell = hole_grid(b)
     return GameArrays(
         constants(b, games.physics.params), wall_table(b),
         np.ascontiguousarray(b.holes, dtype=float).reshape(-1, 2), float(b.spec.hole_radius_cm),
-        np.ascontiguousarray(near), float(inv_cell),
+        near, inv_cell,
         np.ascontiguousarray(games.field.dist, dtype=float), 1.0 / games.field.params.cell_cm,
         np.ascontiguousarray(games.path, dtype=float), np.ascontiguousarray(games.path_d),
         np.ascontiguousarray(games._safe), np.ascontiguousarray(games._past_hole_d, dtype=float),
@@ -383,14 +397,8 @@ def game_step(state: np.ndarray, rate_x: float, rate_y: float, g: np.ndarray,
     """
     x0, y0 = state[0], state[1]
     lane_step(state, rate_x, rate_y, ga.walls, vbias, jacc, age, ga.consts, work, iwork)
-    # As Board.hole_on_segment: the exact test only near holes or after a long move.
-    i = min(max(int(state[0] * ga.hole_inv_cell), 0), ga.hole_near.shape[0] - 1)
-    j = min(max(int(state[1] * ga.hole_inv_cell), 0), ga.hole_near.shape[1] - 1)
-    mx, my = state[0] - x0, state[1] - y0
-    hole = -1
-    reach = ga.consts[C_HOLE_REACH]
-    if ga.hole_near[i, j] or mx * mx + my * my > reach * reach:
-        hole = hole_on_segment(x0, y0, state[0], state[1], ga.holes, ga.hole_r)
+    hole = hole_on_segment(x0, y0, state[0], state[1], ga.holes, ga.hole_r, ga.hole_near,
+                           ga.hole_inv_cell, ga.consts[C_HOLE_REACH])
     rules = ga.rules
     g[G_T] += ga.consts[C_DT]
     d_new = field_at(ga.field, ga.inv_cell, state[0], state[1])
