@@ -59,10 +59,9 @@ def pymunk_lanes(cfg: DirectQConfig, board: Board, n: int = 30, steps: int = 150
 def compiled_trial(cfg: DirectQConfig, board: Board, n_games: int) -> tuple[float, float, int]:
     """(seconds per control step, control steps per game, table bytes) of one compiled trial."""
     games = MazeGames(board, 1, cfg.physics, cfg.rules)
-    q = DirectQ(tuple(board.spec.size_cm), 1, np.zeros(1, dtype=np.uint64), cfg.learner)
-    play_trial(games, q, np.uint64(1), 1, None, 0)  # compile outside the timing
+    play_trial(games, cfg.learner, np.uint64(1), 1, None, 0)  # compile outside the timing
     t0 = time.perf_counter()
-    _, _, _, nbytes, steps = play_trial(games, q, np.uint64(2), n_games, None, 0)
+    _, _, _, nbytes, steps = play_trial(games, cfg.learner, np.uint64(2), n_games, None, 0)
     return (time.perf_counter() - t0) / steps, steps / n_games, nbytes
 
 

@@ -83,6 +83,25 @@ def _demo_games(path: str) -> tuple[pd.DataFrame, ...]:
     return tuple(g[cols].reset_index(drop=True) for _, g in games.groupby("game"))
 
 
+def padded_demos(games: MazeGames, p: DirectQParams, seqs: list[pd.DataFrame]
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Demo games as zero-padded arrays for replay: states (n, L, 6), actions (n, L) (the
+    teacher's tilt changes mapped to the nearest of the 9 actions), rewards (n, L) (the DIRECT
+    reward along the progress field, 0 at the goal) and lengths (n,)."""
+    length = max(len(s) for s in seqs)
+    states = np.zeros((len(seqs), length, 6))
+    actions = np.zeros((len(seqs), length), dtype=np.int64)
+    rewards = np.zeros((len(seqs), length))
+    for t, s in enumerate(seqs):
+        x = s.to_numpy()
+        m = len(x)
+        states[t, :m] = x[:, :6]
+        actions[t, :m] = discretise_actions(x[:, 6:8] * games.dt, p)
+        d = games.field(x[:, :2])
+        rewards[t, : m - 1] = 10.0 * (d[:-1] - d[1:]) - 1.0  # the last step reaches the goal: 0
+    return states, actions, rewards, np.array([len(s) for s in seqs], dtype=np.int64)
+
+
 def replay_demos(q: DirectQ, games: MazeGames, demos: list[list[pd.DataFrame]],
                  passes: int) -> None:
     """Q updates along teacher games as if the agent had played them (teacher actions mapped to
@@ -91,25 +110,12 @@ def replay_demos(q: DirectQ, games: MazeGames, demos: list[list[pd.DataFrame]],
     Games are replayed one at a time per trial (vectorised across trials), so two updates of the
     same trial never hit the same table entry at once.
     """
-    p, dt = q.p, games.dt
-    n = q.n_trials
     prepared = []
     for k in range(len(demos[0])):
-        seqs = [demos[t][k] for t in range(n)]
-        length = max(len(s) for s in seqs)
-        states = np.zeros((n, length, 6))
-        actions = np.zeros((n, length), dtype=np.int64)
-        rewards = np.zeros((n, length))
-        valid = np.zeros((n, length + 1), dtype=bool)  # a False column closes every game
-        for t, s in enumerate(seqs):
-            x = s.to_numpy()
-            m = len(x)
-            states[t, :m] = x[:, :6]
-            actions[t, :m] = discretise_actions(x[:, 6:8] * dt, p)
-            d = games.field(x[:, :2])
-            rewards[t, : m - 1] = 10.0 * (d[:-1] - d[1:]) - 1.0
-            rewards[t, m - 1] = 0.0  # the goal
-            valid[t, :m] = True
+        states, actions, rewards, lengths = padded_demos(
+            games, q.p, [demos[t][k] for t in range(q.n_trials)])
+        # valid[t, i]: step i is in trial t's game; the extra False column closes every game.
+        valid = np.arange(states.shape[1] + 1)[None, :] < lengths[:, None]
         prepared.append((states, actions, rewards, valid))
     for _ in range(passes):
         for states, actions, rewards, valid in prepared:
@@ -191,7 +197,6 @@ def play_trials_compiled(cfg: DirectQConfig, variant: str, trials: list[int]
 
     board = Board.load(resolve_path(cfg.board))
     games = MazeGames(board, 1, cfg.physics, cfg.rules)
-    q = DirectQ(tuple(board.spec.size_cm), 1, np.zeros(1, dtype=np.uint64), cfg.learner)
     streams, gens = trial_streams(cfg.seed, variant, trials)
     db = None
     if variant == "direct_demo" and cfg.demo_passes > 0:
@@ -200,8 +205,9 @@ def play_trials_compiled(cfg: DirectQConfig, variant: str, trials: list[int]
     for trial, stream, gen in zip(trials, streams, gens, strict=True):
         demos = [db[i] for i in gen.choice(len(db), cfg.demo_games, replace=False)] if db \
             else None
-        times, falls, visited, nbytes, _ = play_trial(games, q, stream, cfg.n_games, demos,
-                                                   cfg.demo_passes, cfg.stall == "terminal")
+        times, falls, visited, nbytes, _ = play_trial(games, cfg.learner, stream, cfg.n_games,
+                                                   demos, cfg.demo_passes,
+                                                   cfg.stall == "terminal")
         frames.append(pd.DataFrame({"method": variant, "trial": trial,
                                     "game": np.arange(cfg.n_games), "time_s": times,
                                     "falls": falls}))

@@ -15,7 +15,8 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
-from learn.direct_q import DirectQ, discretise_actions
+from experiments.maze.direct_q import padded_demos
+from learn.direct_q import DirectQParams
 from learn.direct_q_jit import (
     Learner,
     QTable,
@@ -105,36 +106,17 @@ def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: in
     return t, times, falls, draws
 
 
-def demo_arrays(q: DirectQ, games: MazeGames, demos: list[pd.DataFrame]
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """One trial's demo games as padded arrays: states, actions, rewards, lengths (as
-    ``replay_demos`` prepares them: teacher tilt rates to the nearest action, the DIRECT
-    reward along the progress field, 0 at the goal)."""
-    length = max(len(s) for s in demos)
-    states = np.zeros((len(demos), length, 6))
-    actions = np.zeros((len(demos), length), dtype=np.int64)
-    rewards = np.zeros((len(demos), length))
-    for k, s in enumerate(demos):
-        x = s.to_numpy()
-        m = len(x)
-        states[k, :m] = x[:, :6]
-        actions[k, :m] = discretise_actions(x[:, 6:8] * games.dt, q.p)
-        d = games.field(x[:, :2])
-        rewards[k, : m - 1] = 10.0 * (d[:-1] - d[1:]) - 1.0
-    return states, actions, rewards, np.array([len(s) for s in demos], dtype=np.int64)
-
-
-def play_trial(games: MazeGames, q: DirectQ, stream: np.uint64, n_games: int,
+def play_trial(games: MazeGames, p: DirectQParams, stream: np.uint64, n_games: int,
                demos: list[pd.DataFrame] | None, passes: int, stall_terminal: bool = False
                ) -> tuple[np.ndarray, np.ndarray, int, int, int]:
     """One trial: (time_s per game, falls per game, visited states, table bytes, steps).
 
-    *games* and *q* (one lane each) only supply the board, rules and learner constants.
+    *games* (one lane) only supplies the board, its progress field, the rules and physics.
     """
-    lr = learner(tuple(games.board.spec.size_cm), q.p, games.dt)
-    t = new_table(q.p.q_init)
+    lr = learner(tuple(games.board.spec.size_cm), p, games.dt)
+    t = new_table(p.q_init)
     if demos:
-        t = _replay(t, lr, *demo_arrays(q, games, demos), passes)
+        t = _replay(t, lr, *padded_demos(games, p, demos), passes)
     t, times, falls, steps = _play(t, lr, game_arrays(games), np.uint64(stream), n_games,
                             stall_terminal)
     nbytes = t.slots.nbytes + t.values.nbytes
