@@ -28,6 +28,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from learn.direct_q import SparseQTable
+from learn.lwpr import ACTIVE_W, LWPR
 
 N_CELLS = 5
 
@@ -156,8 +157,6 @@ class QLwpr:
 
     def __init__(self, experiences: np.ndarray, p: PracticeParams | None = None,
                  seed: int = 0):
-        from learn.lwpr import LWPR
-
         self.p = p = p or PracticeParams()
         self.X = np.asarray(experiences, dtype=float)
         self.models: dict[int, LWPR] = {}
@@ -172,16 +171,14 @@ class QLwpr:
     @np.errstate(divide="ignore")
     def _refresh_box(self, e: int) -> None:
         """Recompute experience e's support box from its model's receptive fields."""
-        from learn.lwpr import ACTIVE_W
-
         model = self.models[e]
         norm = model.norm_in_
         lo, hi = [], []
+        # w = exp(-0.5 dx^T D dx) > ACTIVE_W needs |dx_i| < r sqrt((D^-1)_ii).
+        r2 = -2.0 * np.log(ACTIVE_W)
         for m in model.models_:
             if m.n_rf == 0:
                 continue
-            # w = exp(-0.5 dx^T D dx) > ACTIVE_W needs |dx_i| < r sqrt((D^-1)_ii).
-            r2 = -2.0 * np.log(ACTIVE_W)
             D = m.D
             if m.diag_only:
                 inv_diag = 1.0 / np.diagonal(D, axis1=1, axis2=2)  # D_ii = 0: unbounded
