@@ -51,9 +51,12 @@ class WeightedDistance(BaseEstimator):
     def pairwise(self, Q: np.ndarray, X: np.ndarray) -> np.ndarray:
         """Distances (k, m) from each query row of Q (k, d) to each row of X (m, d)."""
         Q, X = np.atleast_2d(Q), np.atleast_2d(X)
-        # sum_j w_j (q_j - x_j)^2 expanded, so no (k, m, d) temporary is built.
+        # sum_j w_j (q_j - x_j)^2 expanded; the cross term summed in dimension order (not by a
+        # matrix product) so the compiled agent's loop gives the same bits, and near-ties
+        # between experiences fall the same way in both.
         wq = Q * self.w_
-        d = (wq * Q).sum(1)[:, None] - 2.0 * wq @ X.T + ((X * self.w_) * X).sum(1)[None, :]
+        cross = (wq[:, None, :] * X[None, :, :]).sum(-1)
+        d = (wq * Q).sum(1)[:, None] - 2.0 * cross + ((X * self.w_) * X).sum(1)[None, :]
         return np.maximum(d, 0.0)
 
 
@@ -123,10 +126,10 @@ class PrimitiveMemory(BaseEstimator):
         d = self.distances(Q) if d is None else d
         d = np.where(self.kinds_[None, :] == np.asarray(kinds)[:, None], d, np.inf)
         n = min(self.n_neighbours, d.shape[1])
-        idx = np.argpartition(d, n - 1, axis=1)[:, :n]
+        # A stable sort: equal distances (every game starts at the same state) go to the
+        # lower index, so the choice is defined (argpartition's is an accident of its pivots).
+        idx = np.argsort(d, axis=1, kind="stable")[:, :n]
         dist = np.take_along_axis(d, idx, axis=1)
-        order = np.argsort(dist, axis=1, kind="stable")
-        idx, dist = np.take_along_axis(idx, order, 1), np.take_along_axis(dist, order, 1)
         k = np.where(np.isfinite(dist), kernel(np.where(np.isfinite(dist), dist, 0.0),
                                                self.kernel_width), 0.0)
         total = k.sum(axis=1, keepdims=True)

@@ -139,8 +139,16 @@ class QTables:
         target = np.repeat(np.asarray(reward, float) + self.p.discount * np.asarray(future,
                                                                                    float),
                            idx.shape[1])
-        v = self.table.values[rows, 0]
-        self.table.values[rows, 0] = v + weight.ravel() * (target - v)
+        w = weight.ravel()
+        if len(np.unique(rows)) == len(rows):
+            v = self.table.values[rows, 0]
+            self.table.values[rows, 0] = v + w * (target - v)
+            return
+        # Two lanes updating one cell at once: one after the other, in row order (a vectorised
+        # assignment would keep only the last of them).
+        for row, wk, tk in zip(rows, w, target, strict=True):
+            v = self.table.values[row, 0]
+            self.table.values[row, 0] = v + wk * (tk - v)
 
     def value(self, Q: np.ndarray, idx: np.ndarray, weight: np.ndarray) -> np.ndarray:
         """Kernel-weighted average Q over the experiences selected for each query (k,)."""

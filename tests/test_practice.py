@@ -193,3 +193,11 @@ def test_lwpr_q_support_boxes_skip_only_inactive_models() -> None:
         brute[:, e] = p.C + model.predict_unchecked(queries - X[e])[0]
     assert q.values(queries, idx) == pytest.approx(brute, abs=1e-9)
     assert (brute != p.C).any() and (brute == p.C).any()  # both cases occur
+
+
+def test_q_update_of_one_cell_by_two_lanes_applies_both_in_order() -> None:
+    qt = QTables(np.zeros((1, 6)), PracticeParams(C=100.0, discount=0.0))
+    q, idx, w = np.zeros((2, 6)), np.zeros((2, 1), dtype=int), np.full((2, 1), 0.5)
+    qt.update(q, idx, w, reward=np.array([0.0, 40.0]), future=np.zeros(2))
+    first = 100 + 0.5 * (0 - 100)
+    assert qt.values(q[:1], idx[:1])[0, 0] == pytest.approx(first + 0.5 * (40 - first))

@@ -16,13 +16,16 @@ policy:
   lwpr: {init_D: 0.5, w_gen: 0.2, norm_in: [2.0, 2.0, 5.0, 5.0, 0.01, 0.01]}
 execution: {min_activation: 0.1, stuck_s: 0.5}
 rules: {max_game_s: 600.0}
+# compiled: test games and practice with Q tables run in one numba loop per trial (LWPR
+# policies only); practice with LWPR-encoded Q runs the numpy agent on the compiled physics.
+physics: {engine: compiled}
 practice:
   n_games: 300       # paper: results after 300 practice games
   lanes: 10          # ours: practice games played at once, sharing one learner
   q: {version: 2, C: 10000.0, b: 20000.0, discount: 0.8}
 curves: {n_trials: 30, n_observed: 5, n_games: 300, methods: [primitives, primitives2]}
 scales:
-  smoke: {n_observed: [1], n_trials: 1, n_test_games: 2, policy: {regressor: knn},
+  smoke: {n_observed: [1], n_trials: 1, n_test_games: 2,
           practice: {n_games: 2, lanes: 2}, curves: {n_trials: 1, n_games: 2, n_observed: 2},
           rules: {max_game_s: 120.0}}
   quick: {n_observed: [1, 3, 5], n_trials: 2, n_test_games: 2, practice: {n_games: 20},

@@ -177,14 +177,24 @@ def start_offsets(rng: np.random.Generator, n: int, radius_cm: float) -> np.ndar
 
 
 def play_test_games(cfg: LfoConfig, skills: LearnedSkills, board: Board,
-                    rng: np.random.Generator, paths: bool
+                    rng: np.random.Generator, paths: bool, table=None
                     ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """cfg.n_test_games test games in lanes (no learning), starts jittered by start_noise_cm;
-    with *paths*, the marble paths sampled at 10 Hz (for the Fig 6 picture)."""
+    with *paths*, the marble paths sampled at 10 Hz (for the Fig 6 picture).
+
+    On the compiled engine the games run in one compiled loop, using the practice Q table
+    *table* (``practice_compiled.QState``) if given; Q encoded by LWPR (a scale installed on
+    the memory) plays on the numpy agent.
+    """
     games = MazeGames(board, cfg.n_test_games, cfg.physics, cfg.rules)
-    agent = make_agent(cfg, skills, board, cfg.n_test_games, games.dt)
     offsets = start_offsets(rng, cfg.n_test_games, cfg.start_noise_cm)
-    return play_agent(agent, games, cfg.n_test_games, offsets, path_every=6 if paths else 0)
+    every = 6 if paths else 0
+    if cfg.physics.engine == "compiled" and (table is not None or skills.memory.scale_ is None):
+        from experiments.maze.practice_compiled import play_compiled
+
+        return play_compiled(games, skills, cfg, offsets, every, table)
+    agent = make_agent(cfg, skills, board, cfg.n_test_games, games.dt)
+    return play_agent(agent, games, cfg.n_test_games, offsets, path_every=every)
 
 
 def wall_normals(board: Board, pos: np.ndarray) -> np.ndarray:

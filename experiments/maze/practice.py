@@ -168,14 +168,22 @@ def practise(agent: PrimitiveAgent, learner: PracticeLearner, games: MazeGames,
 
 def practice_trial(cfg: PracticeConfig, skills: LearnedSkills, board: Board,
                    representation: str, reward: PrimitiveReward, n_games: int,
-                   rng: np.random.Generator) -> pd.DataFrame:
-    """Practice n_games games from the LfO skills (their memory is reshaped in place)."""
+                   rng: np.random.Generator):
+    """Practice n_games games from the LfO skills. Returns the games' log and, for Q tables
+    on the compiled engine, the learned table (``practice_compiled.QState``, for the test
+    games); otherwise None, the skills' memory having been reshaped in place."""
     s = cfg.practice
-    learner = make_learner(skills, representation, s, reward, int(rng.integers(2**31)))
+    seed = int(rng.integers(2**31))
     games = MazeGames(board, s.lanes, cfg.physics, cfg.rules)
+    if cfg.physics.engine == "compiled" and representation == "table":
+        from experiments.maze.practice_compiled import practise_compiled
+
+        return practise_compiled(games, skills, cfg, reward,
+                                 start_offsets(rng, n_games, cfg.start_noise_cm), s.lanes)
+    learner = make_learner(skills, representation, s, reward, seed)
     agent = make_agent(cfg, skills, board, s.lanes, games.dt, observer=learner)
     return practise(agent, learner, games, n_games, s.q,
-                    start_offsets(rng, n_games, cfg.start_noise_cm))
+                    start_offsets(rng, n_games, cfg.start_noise_cm)), None
 
 
 # --- units ------------------------------------------------------------------------------------
@@ -191,15 +199,15 @@ def run_fig7(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.Data
     board = Board.load(resolve_path(cfg.board))
     skills, _ = observed_skills(cfg, n, trial, board)
     rng = np.random.default_rng(seedseq)
-    out = {}
+    out, learned = {}, None
     if method != "observe":
-        log = practice_trial(cfg, skills, board, method.removeprefix("practice_"),
-                             cfg.practice.reward, cfg.practice.n_games, rng)
+        log, learned = practice_trial(cfg, skills, board, method.removeprefix("practice_"),
+                                      cfg.practice.reward, cfg.practice.n_games, rng)
         log.insert(0, "trial", trial)
         log.insert(0, "method", method)
         log.insert(0, "n_games", n)
         out["practice"] = log
-    df, paths = play_test_games(cfg, skills, board, rng, paths=trial == 0)
+    df, paths = play_test_games(cfg, skills, board, rng, paths=trial == 0, table=learned)
     for col, val in (("trial", trial), ("method", method), ("n_games", n)):
         df.insert(0, col, val)
         paths.insert(0, col, val)
@@ -214,7 +222,7 @@ def run_curve(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.Dat
     skills, _ = observed_skills(cfg, c.n_observed, trial, board)
     rng = np.random.default_rng(seedseq)
     reward = cfg.practice.reward if method == "primitives" else DIRECT_REWARD
-    log = practice_trial(cfg, skills, board, c.representation, reward, c.n_games, rng)
+    log, _ = practice_trial(cfg, skills, board, c.representation, reward, c.n_games, rng)
     log.insert(0, "trial", trial)
     log.insert(0, "method", method)
     return {"curves": log[CURVE_COLUMNS]}

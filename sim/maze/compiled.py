@@ -429,3 +429,12 @@ def game_step(state: np.ndarray, rate_x: float, rate_y: float, g: np.ndarray,
     in_goal = gx * gx + gy * gy < ga.goal[2] * ga.goal[2]
     timed_out = (not in_goal) and (g[G_T] + g[G_PENALTY] >= rules[4])
     return progress, fell, stalled, in_goal or timed_out, timed_out
+
+
+@njit(cache=True)
+def game_step_call(state: np.ndarray, rate_x: float, rate_y: float, g: np.ndarray,
+                   vbias: np.ndarray, jacc: np.ndarray, age: np.ndarray, work: np.ndarray,
+                   iwork: np.ndarray, ga: GameArrays) -> tuple[float, bool, bool, bool, bool]:
+    """``game_step`` as a call rather than inlined: for loops whose own work per step is
+    larger (the primitive agent), where inlining only lengthens their compile by seconds."""
+    return game_step(state, rate_x, rate_y, g, vbias, jacc, age, work, iwork, ga)

@@ -1,0 +1,241 @@
+"""The compiled primitive agent against its numpy twins: LWPR prediction, online contact,
+corners, wall normals, Q tables, memory selection, and whole runs of test and practice games
+(the same rates and primitives, step by step, on the same physics)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from experiments.maze.observe import (
+    LfoConfig,
+    learn_from_observation,
+    make_agent,
+    play_agent,
+    wall_normals,
+)
+from experiments.maze.practice import PracticeSettings, make_learner, practise
+from experiments.maze.practice_compiled import (
+    QState,
+    agent_arrays,
+    new_q_table,
+    q_params,
+    run_games,
+)
+from experiments.paths import resolve_path
+from learn import agent_jit as aj
+from learn.execution import PRIMITIVES
+from learn.lwpr import LWPR
+from learn.lwpr_jit import pack, predict
+from learn.practice import PracticeParams, PrimitiveReward, QTables, corner_contact
+from learn.segmentation import OnlineContact, segment_game
+from sim.maze.board import Board
+from sim.maze.game import MazeGames, RuleParams
+from sim.maze.physics import PhysicsParams
+from sim.maze.teacher import TeacherParams, play_game
+
+BOARD = Board.load(resolve_path("configs/mazes/labyrinth.yaml"))
+COMPILED = PhysicsParams(engine="compiled")
+
+
+@pytest.fixture(scope="module")
+def teacher_games() -> list[np.ndarray]:
+    """Two teacher games on the compiled engine: rows t, state (6), applied rates, contact."""
+    games = MazeGames(BOARD, 1, COMPILED)
+    return [play_game(BOARD, TeacherParams(), np.random.default_rng(s), games=games)["steps"]
+            for s in (1, 2)]
+
+
+@pytest.fixture(scope="module")
+def skills(teacher_games):
+    """Learning from observation on the two games (LWPR policies, as at paper scale)."""
+    instances = [i for g, st in enumerate(teacher_games)
+                 for i in segment_game(st[:, 1:7], 1 / 60, BOARD, actions=st[:, 7:9], game=g)]
+    return learn_from_observation(LfoConfig(), instances, BOARD, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("diag", [True, False])
+def test_lwpr_predict_matches_numpy(diag: bool) -> None:
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(600, 6))
+    y = np.stack([np.sin(X[:, 0]) + X[:, 1] * X[:, 2], np.cos(X[:, 3])], 1)
+    est = LWPR(init_D=0.5, w_gen=0.2, diag_only=diag, norm_in=[2, 2, 5, 5, 0.5, 0.5],
+               norm_out=[1.0, 3.0]).fit(X, y)
+    packed, first = pack([None, est, None], 6)
+    assert first.tolist() == [-1, 0, -1]
+    Q = np.concatenate([rng.normal(size=(100, 6)) * 2.0, rng.normal(size=(5, 6)) + 30.0])
+    want_y, want_w, _ = est.predict_unchecked(Q)
+    z = np.zeros(6)
+    got = np.array([[predict(packed, j, q, z) for j in range(2)] for q in Q])
+    np.testing.assert_allclose(got[..., 0], want_y, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(got[..., 1], want_w, rtol=1e-12, atol=1e-15)
+    assert (want_w[-5:] < 1e-3).all() and (want_y[-5:] == 0).all()  # far from all data
+
+
+def test_online_contact_matches_numpy(teacher_games) -> None:
+    p = aj.ContactParams(0.05, 2.0, 0.0012, 0.1, 0.5, BOARD.spec.marble_radius_cm, 1 / 60)
+    oc = OnlineContact(BOARD, 1, 1 / 60)
+    walls = np.zeros(len(BOARD.capsules), dtype=np.bool_)
+    states = teacher_games[0][:, 1:7]
+    got, want = [], []
+    for k in range(1, len(states)):
+        want.append(bool(oc(states[k - 1:k], states[k:k + 1], np.array([0]))[0]))
+        got.append(aj.online_contact(BOARD.capsules, states[k - 1], states[k], walls, p))
+        assert (walls == oc.state[0]).all()
+    assert got == want and 0.1 < np.mean(got) < 0.9  # contact both made and lost
+
+
+def test_corners_and_wall_normals_match_numpy(teacher_games) -> None:
+    q = PracticeParams()
+    states = np.concatenate([g[:, 1:7] for g in teacher_games])
+    slow = states.copy()
+    slow[:, 2:4] *= 0.01  # many resting states, some of them in corners
+    want = corner_contact(BOARD, slow, q, BOARD.spec.marble_radius_cm)
+    W = len(BOARD.capsules)
+    near, nrm = np.zeros(W, dtype=np.int64), np.zeros((W, 2))
+    got = [aj.corner_id(BOARD.capsules, s, BOARD.spec.marble_radius_cm, q.corner_speed_cm_s,
+                        q.corner_gap_cm, 0.5, near, nrm) for s in slow]
+    assert got == want.tolist() and (want >= 0).sum() > 10
+    assert (corner_contact(BOARD, states, q, 0.6) == -1).sum() > 0.5 * len(states)
+    n = np.array([aj.wall_normal(BOARD.capsules, x, y) for x, y in states[::7, 0:2]])
+    np.testing.assert_allclose(n, wall_normals(BOARD, states[::7, 0:2]), atol=1e-12)
+
+
+def test_q_tables_match_numpy() -> None:
+    rng = np.random.default_rng(1)
+    p = PracticeParams(C=1000.0)
+    X = rng.normal(size=(30, 6)) * [1, 1, 3, 3, 0.01, 0.01]
+    ref = QTables(X, p)
+    t, has = new_q_table(p.C, capacity=8), np.zeros(len(X), dtype=np.bool_)  # will grow
+    qp = q_params(p)
+    for _ in range(300):
+        e = rng.choice(len(X), 4, replace=False)
+        q = X[e[0]] + rng.normal(size=6) * [0.3, 0.3, 2, 2, 0.01, 0.01]
+        w = rng.dirichlet(np.ones(4))
+        r, f = rng.normal() * 100, rng.normal() * 500
+        assert aj.q_value(t, has, q, X, e, w, qp) == pytest.approx(
+            ref.value(q[None], e[None], w[None])[0], rel=1e-12)
+        ref.update(q[None], e[None], w[None], np.array([r]), np.array([f]))
+        t = aj.q_update(t, has, q, X, e, w, r, f, qp)
+    assert t.n_rows[0] == ref.table.n_rows
+    probe = X[3] + np.array([0.2, -0.05, 0.5, -3.0, 0.0, 0.004])
+    assert aj.relative_cell(probe, X, 3, qp.edges) == ref.cells.index(probe - X[3])
+    keys = ref.table.slot_key[ref.table.slot_key >= 0]
+    assert np.flatnonzero(has).tolist() == sorted({int(k) // 5**6 for k in keys})
+
+
+def test_memory_subgoal_with_q_scale_matches_numpy(skills) -> None:
+    rng = np.random.default_rng(2)
+    mem = skills.memory
+    p = PracticeParams()
+    qt = QTables(mem.X_, p)
+    ag = agent_arrays(skills, BOARD, LfoConfig().execution, p, 1 / 60)
+    t, has, qp = new_q_table(p.C), np.zeros(len(mem.X_), dtype=np.bool_), q_params(p)
+    Q = mem.X_[rng.integers(len(mem.X_), size=200)] + rng.normal(size=(200, 6)) * 0.05
+    for q in Q[:100]:  # Q values far from C near half the queries' experiences
+        e = rng.choice(len(mem.X_), 4, replace=False)
+        w = np.full(4, 0.25)
+        r = rng.choice([-50_000.0, 30_000.0])
+        qt.update(q[None], e[None], w[None], np.array([r]), np.zeros(1))
+        t = aj.q_update(t, has, q, mem.X_, e, w, r, 0.0, qp)
+    mem.set_scale(qt.scale)
+    try:
+        kinds, theta, nb = mem.subgoal(Q)
+    finally:
+        mem.set_scale(None)
+    N = mem.n_neighbours
+    d, idx, wt, th = np.empty(len(mem.X_)), np.zeros(N, np.int64), np.zeros(N), np.zeros(6)
+    names = np.array(sorted(set(mem.kinds_)))
+    for k, q in enumerate(Q):
+        kind = aj.subgoal(ag.mem, t, has, qp, True, q, d, idx, wt, th)
+        assert PRIMITIVES[kind] == kinds[k]
+        np.testing.assert_array_equal(idx, nb.index[k])
+        np.testing.assert_allclose(wt, nb.weight[k], rtol=1e-9, atol=1e-300)
+        np.testing.assert_allclose(th, theta[k], rtol=1e-9, atol=1e-12)
+    assert len(names) >= 3
+
+
+def _trace_numpy(agent, games: MazeGames, offsets: np.ndarray, steps: int,
+                 learner=None, q: PracticeParams | None = None) -> np.ndarray:
+    """The numpy agent's rates and primitives per step (as ``run_games``' trace)."""
+    out = np.zeros((steps, games.n, 3))
+    act = agent.act
+
+    def recording(states, select=True):
+        rates = act(states, select)
+        if recording.k < steps:
+            out[recording.k, :, :2], out[recording.k, :, 2] = rates, agent.lanes.kind
+        recording.k += 1
+        return rates
+
+    recording.k = 0
+    agent.act = recording
+    if learner is None:
+        play_agent(agent, games, games.n, offsets)
+    else:
+        practise(agent, learner, games, len(offsets), q, offsets)
+    assert recording.k >= steps
+    return out
+
+
+RULES = RuleParams(max_game_s=15.0)
+
+
+def _agreement(trace: np.ndarray, want: np.ndarray) -> np.ndarray:
+    """Per lane, the number of steps before the first step whose primitive or rates differ
+    (rates by more than 1e-9 rad/s)."""
+    bad = (trace[..., 2] != want[..., 2]) | (np.abs(trace[..., :2] - want[..., :2]).max(-1)
+                                             > 1e-9)
+    return np.where(bad.any(0), bad.argmax(0), len(trace))
+
+
+def test_test_games_follow_the_numpy_agent(skills) -> None:
+    """Observation alone: the same primitives and rates step by step, until last-bit
+    differences (LWPR's sums and exp taken in another order) meet a wall contact, whose
+    solver turns 1e-16 cm into 1e-7 cm; then the games are played to the end."""
+    cfg = LfoConfig()
+    offsets = np.array([[0.1, -0.2], [-0.3, 0.1], [0.0, 0.25]])
+    games = MazeGames(BOARD, 3, COMPILED, RULES)
+    ag = agent_arrays(skills, BOARD, cfg.execution, PracticeParams(), games.dt)
+    trace = np.zeros((200, 3, 3))
+    _, times, falls, finished, updates, path = run_games(games, ag, offsets, n_lanes=3,
+                                                         path_every=6, trace=trace)
+    want = _trace_numpy(make_agent(cfg, skills, BOARD, 3, games.dt), games, offsets, 200)
+    agree = _agreement(trace, want)
+    assert agree.min() >= 60 and agree.max() == 200, agree
+    assert len(np.unique(want[:, agree.argmax(), 2])) >= 2  # primitives ended, were selected
+    assert (times > 0).all() and updates == 0 and len(set(path[:, 0])) == 3
+    assert ((times >= RULES.max_game_s) | finished).all()
+
+
+def test_practice_follows_the_numpy_learner(skills) -> None:
+    """Practice with Q tables: the same rates and primitives while the shared table fills."""
+    cfg = LfoConfig()
+    p = PracticeParams()
+    offsets = np.array([[0.1, -0.2], [-0.3, 0.1], [0.0, 0.25], [0.2, 0.2]])
+    games = MazeGames(BOARD, 2, COMPILED, RULES)
+    ag = agent_arrays(skills, BOARD, cfg.execution, p, games.dt)
+    reward = PrimitiveReward()
+    state = QState(new_q_table(p.C), np.zeros(len(skills.memory.X_), dtype=np.bool_), p)
+    trace = np.zeros((150, 2, 3))
+    table, times, _, _, updates, _ = run_games(
+        games, ag, offsets, table=state.table, has_cells=state.has_cells, q=p, reward=reward,
+        learn=True, n_lanes=2, trace=trace)
+    learner = make_learner(skills, "table", PracticeSettings(lanes=2, q=p), reward, 0)
+    try:
+        want = _trace_numpy(make_agent(cfg, skills, BOARD, 2, games.dt, observer=learner),
+                            games, offsets, 150, learner, p)
+    finally:
+        skills.memory.set_scale(None)
+    agree = _agreement(trace, want)
+    assert agree.min() >= 60 and agree.max() == 150, agree
+    assert updates > 20 and table.n_rows[0] > 20 and len(times) == 4
+
+
+def test_knn_policies_are_refused_by_the_compiled_engine(teacher_games) -> None:
+    cfg = LfoConfig.model_validate({"policy": {"regressor": "knn"}})
+    instances = segment_game(teacher_games[0][:, 1:7], 1 / 60, BOARD,
+                             actions=teacher_games[0][:, 7:9])
+    sk = learn_from_observation(cfg, instances, BOARD, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="policy.regressor: lwpr"):
+        agent_arrays(sk, BOARD, cfg.execution, PracticeParams(), 1 / 60)
