@@ -7,8 +7,10 @@ Each function is the twin of a numpy one, for one state instead of an array of t
   observed states and the wall geometry, with per-wall hysteresis);
 - :func:`corner_id`: ``learn.practice.corner_contact``;
 - :func:`wall_normal`: ``experiments.maze.observe.wall_normals``;
-- :func:`relative_cell`, :func:`q_value`, :func:`q_update`: ``learn.practice.QTables``;
-- :func:`subgoal`: ``learn.memory.PrimitiveMemory.subgoal`` with the Q tables' scale factors.
+- :func:`relative_cell`, :func:`q_at`, :func:`q_update`: ``learn.practice.QTables``;
+- :func:`lwpr_q_at`, :func:`lwpr_q_update`: ``learn.practice.QLwpr`` (``QModels``);
+- :func:`q_value`: the kernel-weighted Q of either;
+- :func:`subgoal`: ``learn.memory.PrimitiveMemory.subgoal`` with either's scale factors.
 
 ``tests/test_agent_jit.py`` checks each against its twin. Walls are capsules (x0, y0, x1, y1,
 radius) rows, as ``Board.capsules``; the learner sees only observed states and the geometry.
@@ -19,9 +21,27 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.typed import List
 
 from .direct_q_jit import QTable, grown, table_row
+from .lwpr import ACTIVE_W, LWPR
+from .lwpr_jit import (
+    F_BETA,
+    F_BETA0,
+    F_C,
+    F_M,
+    F_NREG,
+    F_P,
+    F_UN,
+    F_X0,
+    FitParams,
+    fit_params,
+    fit_supported,
+    layout_of,
+    predict_sparse,
+    update,
+)
 from .segmentation import ROLL_ACC_CM_S2
 
 _EMPTY = -1
@@ -192,10 +212,12 @@ def scale_factor(qv: float, qp: QParams) -> float:
 
 
 @njit(cache=True)
-def q_update(t: QTable, has_cells: np.ndarray, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
-             weight: np.ndarray, reward: float, future: float, qp: QParams) -> QTable:
+def q_update(t: QTable, has_cells: np.ndarray, q_max: np.ndarray, q: np.ndarray,
+             X: np.ndarray, idx: np.ndarray, weight: np.ndarray, reward: float, future: float,
+             qp: QParams) -> QTable:
     """``QTables.update`` for one query: Q += weight (reward + discount future - Q) for the
-    experiences idx (cells created on first update). Returns the (possibly grown) table."""
+    experiences idx (cells created on first update). ``q_max[i]`` keeps the largest Q ever
+    stored for experience i (C at first). Returns the (possibly grown) table."""
     target = reward + qp.discount * future
     for j in range(idx.shape[0]):
         i = idx[j]
@@ -207,16 +229,155 @@ def q_update(t: QTable, has_cells: np.ndarray, q: np.ndarray, X: np.ndarray, idx
         has_cells[i] = True
         v = t.values[row, 0]
         t.values[row, 0] = v + weight[j] * (target - v)
+        q_max[i] = max(q_max[i], t.values[row, 0])
     return t
 
 
+class QModels(NamedTuple):
+    """``QLwpr``: per experience e an LWPR model of Q - C over the relative state, its
+    receptive fields rows ``rf[e][:n_rf[e]]`` (no model while 0), and the absolute-state box
+    ``lo[e]..hi[e]`` outside which none of them is active."""
+
+    rf: List
+    act: List  # per experience (fields, 13): centres, metric diagonals, bound (see below)
+    n_rf: np.ndarray  # (M,) int64
+    y_max: np.ndarray  # (M,) an upper bound of each model's prediction
+    lo: np.ndarray  # (M, 6)
+    hi: np.ndarray  # (M, 6)
+    fp: FitParams
+    layout: np.ndarray  # ``lwpr_jit.LAYOUT_FIELDS`` offsets
+    norm_in: np.ndarray  # (6,) ``PracticeParams.lwpr_input_scale``
+    r2: float  # -2 log(ACTIVE_W): w > ACTIVE_W needs D_ii dx_i^2 < r2
+
+
+def new_q_models(n_experiences: int, lwpr: dict, input_scale) -> QModels:
+    """Empty models with ``QLwpr``'s LWPR settings (a diagonal fixed metric, no pruning)."""
+    est = LWPR(**{**lwpr, "norm_in": np.asarray(input_scale, dtype=float)})
+    est._init_models(6, 1)
+    model = est.models_[0]
+    if not fit_supported(model):
+        raise ValueError("practice.q.lwpr: the compiled engine needs diag_only: true, "
+                         "meta: false and w_prune >= 1")
+    width = model.state.shape[1]
+    rf = List.empty_list(types.Array(types.float64, 2, "C"))
+    act = List.empty_list(types.Array(types.float64, 2, "C"))
+    for _ in range(n_experiences):
+        rf.append(np.zeros((0, width)))
+        act.append(np.zeros((0, 13)))
+    return QModels(rf, act, np.zeros(n_experiences, dtype=np.int64),
+                   np.zeros(n_experiences),
+                   np.full((n_experiences, 6), np.inf), np.full((n_experiences, 6), -np.inf),
+                   fit_params(model), layout_of(model), est.norm_in_.copy(),
+                   float(-2.0 * np.log(ACTIVE_W)))
+
+
 @njit(cache=True)
-def q_value(t: QTable, has_cells: np.ndarray, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
-            weight: np.ndarray, qp: QParams) -> float:
-    """``QTables.value``: the kernel-weighted average Q of the experiences selected at q."""
+def lwpr_q_at(qm: QModels, q: np.ndarray, X: np.ndarray, i: int, C: float, x: np.ndarray,
+              z: np.ndarray) -> float:
+    """``QLwpr.values`` for one query and experience: C + the model's prediction at q - x_i
+    (C without a model or outside its box). x, z: scratch (6,)."""
+    if qm.n_rf[i] == 0:
+        return C
+    for j in range(6):
+        if not (qm.lo[i, j] <= q[j] <= qm.hi[i, j]):
+            return C
+        x[j] = q[j] - X[i, j]
+    return C + predict_sparse(qm.rf[i], qm.act[i], qm.n_rf[i], qm.layout, qm.norm_in, x, z)
+
+
+@njit(cache=True)
+def field_bound(rf: np.ndarray, k: int, lay: np.ndarray, r2: float, g: np.ndarray) -> float:
+    """An upper bound of receptive field k's local model where it is active.
+
+    Its prediction is linear in the (normalised) input, y_k = beta0 + g . (x - x0), and the
+    field takes part only inside the ellipsoid (x - c)^T D (x - c) < r2, so
+    y_k <= beta0 + g . (c - x0) + sqrt(r2 g^T D^-1 g). g comes from the PLS recursion run
+    backwards; a small margin covers rounding. ``g``: scratch (d,)."""
+    d = g.shape[0]
+    g[:] = 0.0
+    for r in range(int(rf[k, lay[F_NREG]]) - 1, -1, -1):  # dy/dz_{r-1} from dy/dz_r
+        un, p = lay[F_UN] + r * d, lay[F_P] + r * d
+        pg = 0.0
+        for i in range(d):
+            pg += rf[k, p + i] * g[i]
+        for i in range(d):
+            g[i] += rf[k, un + i] * (rf[k, lay[F_BETA] + r] - pg)
+    top, spread = rf[k, lay[F_BETA0]], 0.0
+    for i in range(d):
+        m = rf[k, lay[F_M] + i * d + i]
+        top += g[i] * (rf[k, lay[F_C] + i] - rf[k, lay[F_X0] + i])
+        spread += g[i] * g[i] / (m * m) if m != 0 else (np.inf if g[i] != 0 else 0.0)
+    top += np.sqrt((r2 + 1e-6) * spread)
+    return top + 1e-6 + 1e-9 * abs(top)
+
+
+@njit(cache=True)
+def lwpr_q_update(qm: QModels, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
+                  weight: np.ndarray, reward: float, future: float, qp: QParams,
+                  v: np.ndarray, x: np.ndarray, z: np.ndarray) -> None:
+    """``QLwpr.update`` for one query: each experience with weight > 0 learns its updated
+    value v + weight (reward + discount future - v) at q (its model created by the first),
+    then its box is refreshed. v: scratch (N,); x, z: scratch (6,)."""
+    target = reward + qp.discount * future
+    for j in range(idx.shape[0]):
+        v[j] = lwpr_q_at(qm, q, X, idx[j], qp.C, x, z)
+    fp, lay = qm.fp, qm.fp.layout
+    d = 6
+    for j in range(idx.shape[0]):
+        if not weight[j] > 0:
+            continue
+        e = idx[j]
+        for k in range(d):
+            x[k] = (q[k] - X[e, k]) / qm.norm_in[k]
+        n_old = qm.n_rf[e]
+        work = np.zeros((n_old + 2, 2 * d + 1))  # update leaves each field's activation here
+        rf, n = update(qm.rf[e], n_old, x, v[j] + weight[j] * (target - v[j]) - qp.C, fp,
+                       work)
+        qm.rf[e] = rf
+        qm.n_rf[e] = n
+        a = qm.act[e]
+        if a.shape[0] < n:
+            grown_act = np.zeros((rf.shape[0], 2 * d + 1))
+            grown_act[:n_old] = a[:n_old]
+            a = grown_act
+            qm.act[e] = a
+        y_max = 0.0  # no active field: y = 0
+        for r in range(n):
+            if r >= n_old or work[r, 2 * d] > ACTIVE_W:  # only these fields changed
+                for k in range(d):
+                    a[r, k] = rf[r, lay[F_C] + k]
+                    a[r, d + k] = rf[r, lay[F_M] + k * d + k]
+                a[r, 2 * d] = field_bound(rf, r, lay, qm.r2, z)
+            y_max = max(y_max, a[r, 2 * d])
+        qm.y_max[e] = y_max
+        for k in range(d):  # the box: |dx_k| < sqrt(r2 / D_kk) around every field's centre
+            lo, hi = np.inf, -np.inf
+            for r in range(n):
+                m = rf[r, lay[F_M] + k * d + k]  # M's diagonal
+                half = np.sqrt(qm.r2 * (1.0 / (m * m))) if m != 0 else np.inf
+                lo = min(lo, (rf[r, lay[F_C] + k] - half) * qm.norm_in[k])
+                hi = max(hi, (rf[r, lay[F_C] + k] + half) * qm.norm_in[k])
+            qm.lo[e, k], qm.hi[e, k] = X[e, k] + lo, X[e, k] + hi
+
+
+@njit(cache=True, inline="always")
+def q_of(lwpr: bool, t: QTable, has_cells: np.ndarray, qm: QModels, q: np.ndarray,
+         X: np.ndarray, i: int, qp: QParams, x: np.ndarray, z: np.ndarray) -> float:
+    """Q(q, x_i) from the tables, or with *lwpr* from the models."""
+    if lwpr:
+        return lwpr_q_at(qm, q, X, i, qp.C, x, z)
+    return q_at(t, has_cells, q, X, i, qp)
+
+
+@njit(cache=True)
+def q_value(lwpr: bool, t: QTable, has_cells: np.ndarray, qm: QModels, q: np.ndarray,
+            X: np.ndarray, idx: np.ndarray, weight: np.ndarray, qp: QParams, x: np.ndarray,
+            z: np.ndarray) -> float:
+    """``QTables.value`` / ``QLwpr.value``: the kernel-weighted average Q of the experiences
+    selected at q."""
     acc = 0.0
     for j in range(idx.shape[0]):
-        acc += weight[j] * q_at(t, has_cells, q, X, idx[j], qp)
+        acc += weight[j] * q_of(lwpr, t, has_cells, qm, q, X, idx[j], qp, x, z)
     return acc
 
 
@@ -234,36 +395,64 @@ class Memory(NamedTuple):
 
 
 @njit(cache=True)
-def subgoal(mem: Memory, t: QTable, has_cells: np.ndarray, qp: QParams, scaled: bool,
-            q: np.ndarray, d: np.ndarray, idx: np.ndarray, weight: np.ndarray,
-            theta: np.ndarray) -> int:
+def subgoal(mem: Memory, scaled: bool, lwpr: bool, t: QTable, has_cells: np.ndarray,
+            q_max: np.ndarray, qm: QModels, qp: QParams, q: np.ndarray, d: np.ndarray,
+            idx: np.ndarray, weight: np.ndarray, theta: np.ndarray, x: np.ndarray,
+            z: np.ndarray) -> int:
     """Primitive type for query q (nearest experience under the reshaped distance) and the
     kernel-regression subgoal over the N nearest of that type: fills ``idx``, ``weight`` (N,)
-    and ``theta`` (6,); returns the type. ``d`` (M,): scratch. With ``scaled`` the distances
-    are multiplied by the Q tables' scale factors (practice)."""
+    and ``theta`` (6,); returns the type. With ``scaled`` the distances are multiplied by the
+    scale factors of Q from the tables or (*lwpr*) the models. d (3, M), x, z (6,): scratch.
+
+    With scale version 2 only experiences that can matter are looked up: ``q_max[i]`` (tables)
+    or C + ``qm.y_max[i]`` (models) bounds experience i's Q from above, so
+    d_i * exp((C - bound) / b) bounds its reshaped distance from below, and one whose bound
+    exceeds the best found so far is skipped (the same choice as looking all up, ties
+    included)."""
     M = mem.X.shape[0]
+    prune = scaled and qp.version == 2
     wqq = 0.0
     for j in range(6):
         wqq += mem.w[j] * q[j] * q[j]
-    best, kind = np.inf, 0
-    for i in range(M):
+    for i in range(M):  # d[0]: the distance; d[1]: a lower bound of the reshaped one
         cross = 0.0
         for j in range(6):
             cross += mem.w[j] * q[j] * mem.X[i, j]
         di = max(wqq - 2.0 * cross + mem.xwx[i], 0.0)
-        if scaled:
-            di *= scale_factor(q_at(t, has_cells, q, mem.X, i, qp), qp)
-        d[i] = di
-        if di < best:
-            best, kind = di, mem.kinds[i]
+        d[0, i] = di
+        d[2, i] = np.nan  # the reshaped distance, once known
+        if not scaled:
+            d[1, i] = d[2, i] = di
+        elif prune:
+            known = qm.n_rf[i] > 0 if lwpr else has_cells[i]
+            top = qp.C + qm.y_max[i] if lwpr else q_max[i]
+            d[1, i] = di * scale_factor(top, qp) if known else di
+            if not known:
+                d[2, i] = di * scale_factor(qp.C, qp)
+        else:
+            d[1, i] = d[2, i] = di * scale_factor(
+                q_of(lwpr, t, has_cells, qm, q, mem.X, i, qp, x, z), qp)
+    best, arg = np.inf, 0
+    for i in range(M):
+        if d[1, i] > best:
+            continue
+        if np.isnan(d[2, i]):
+            d[2, i] = d[0, i] * scale_factor(
+                q_of(lwpr, t, has_cells, qm, q, mem.X, i, qp, x, z), qp)
+        if d[2, i] < best:
+            best, arg = d[2, i], i
+    kind = mem.kinds[arg]
     n = min(mem.n_neighbours, M)
     # The n nearest of the type, in order of distance (ties: lower index first).
     for j in range(n):
         idx[j], weight[j] = -1, np.inf
     for i in range(M):
-        if mem.kinds[i] != kind:
+        if mem.kinds[i] != kind or d[1, i] > weight[n - 1]:
             continue
-        di = d[i]
+        if np.isnan(d[2, i]):
+            d[2, i] = d[0, i] * scale_factor(
+                q_of(lwpr, t, has_cells, qm, q, mem.X, i, qp, x, z), qp)
+        di = d[2, i]
         if di < weight[n - 1]:
             j = n - 1
             while j > 0 and weight[j - 1] > di:

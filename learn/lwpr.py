@@ -545,6 +545,9 @@ class LWPR(RegressorMixin, BaseEstimator):
         expressed in normalised units.
     norm_out : None, float or array of shape (n_outputs,)
         Outputs are divided by this (None means 1).
+    compiled : bool
+        Learn in one numba loop (:mod:`learn.lwpr_jit`; 10-50x faster, equal to ~1e-12)
+        where the model allows it: a diagonal metric, no meta learning, no pruning.
 
     Attributes
     ----------
@@ -576,6 +579,7 @@ class LWPR(RegressorMixin, BaseEstimator):
         random_state: Any = None,
         norm_in: Any = None,
         norm_out: Any = None,
+        compiled: bool = False,
     ) -> None:
         self.init_D = init_D
         self.init_alpha = init_alpha
@@ -595,6 +599,7 @@ class LWPR(RegressorMixin, BaseEstimator):
         self.random_state = random_state
         self.norm_in = norm_in
         self.norm_out = norm_out
+        self.compiled = compiled
 
     def __sklearn_tags__(self):  # noqa: D105 - sklearn protocol
         tags = super().__sklearn_tags__()
@@ -646,8 +651,13 @@ class LWPR(RegressorMixin, BaseEstimator):
 
     def _learn(self, X: np.ndarray, Y: np.ndarray, order: np.ndarray) -> None:
         """Feed the samples in ``order`` to every output's model."""
+        if self.compiled:
+            from .lwpr_jit import fit_supported, learn
         for j, model in enumerate(self.models_):
             yj = Y[:, j]
+            if self.compiled and fit_supported(model):
+                learn(model, X, yj, order)
+                continue
             for i in order:
                 model.update(X[i], yj[i])
         counts = [m.n_rf for m in self.models_]

@@ -160,16 +160,17 @@ class QLwpr:
 
     Each model encodes Q - C (so a model, or a query, without nearby data gives Q = C) and is
     created at the experience's first update. Targets are the tables' update, eq. 5, applied
-    to the model's current prediction.
+    to the model's current prediction. *compiled*: the models learn in numba.
     """
 
     def __init__(self, experiences: np.ndarray, p: PracticeParams | None = None,
-                 seed: int = 0):
+                 seed: int = 0, compiled: bool = False):
         self.p = p = p or PracticeParams()
         self.X = np.asarray(experiences, dtype=float)
         self.models: dict[int, LWPR] = {}
         self._make = lambda i: LWPR(**{**p.lwpr, "random_state": seed + i,
-                                       "norm_in": np.asarray(p.lwpr_input_scale)})
+                                       "norm_in": np.asarray(p.lwpr_input_scale),
+                                       "compiled": compiled})
         # Per model, the absolute-state box outside which none of its receptive fields is
         # active (LWPR then predicts 0, i.e. Q = C): queries skip models they lie outside of.
         self._ids = np.zeros(0, dtype=np.int64)
@@ -230,17 +231,20 @@ class QLwpr:
 
     def update(self, Q: np.ndarray, idx: np.ndarray, weight: np.ndarray, reward: np.ndarray,
                future: np.ndarray) -> None:
-        """As :meth:`QTables.update`: each model learns its updated value at the query."""
+        """As :meth:`QTables.update`: each model learns its updated value at the query (query
+        rows one after the other, as the tables do)."""
         Q, idx, weight = np.atleast_2d(Q), np.atleast_2d(idx), np.atleast_2d(weight)
-        v = self.values(Q, idx)
-        target = (np.asarray(reward, float) + self.p.discount * np.asarray(future, float))
-        new = v + weight * (target[:, None] - v)
-        for r, c in zip(*np.nonzero(weight > 0), strict=True):
-            e = int(idx[r, c])
-            if e not in self.models:
-                self.models[e] = self._make(e)
-            self.models[e].partial_fit((Q[r] - self.X[e])[None, :], [new[r, c] - self.p.C])
-            self._refresh_box(e)
+        target = np.broadcast_to(np.asarray(reward, float)
+                                 + self.p.discount * np.asarray(future, float), len(Q))
+        for r in range(len(Q)):
+            v = self.values(Q[r:r + 1], idx[r:r + 1])[0]
+            new = v + weight[r] * (target[r] - v)
+            for c in np.flatnonzero(weight[r] > 0):
+                e = int(idx[r, c])
+                if e not in self.models:
+                    self.models[e] = self._make(e)
+                self.models[e].partial_fit((Q[r] - self.X[e])[None, :], [new[c] - self.p.C])
+                self._refresh_box(e)
 
     def value(self, Q: np.ndarray, idx: np.ndarray, weight: np.ndarray) -> np.ndarray:
         """Kernel-weighted average Q over the experiences selected for each query (k,)."""

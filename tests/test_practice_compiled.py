@@ -27,7 +27,7 @@ from learn import agent_jit as aj
 from learn.execution import PRIMITIVES
 from learn.lwpr import LWPR
 from learn.lwpr_jit import pack, predict
-from learn.practice import PracticeParams, PrimitiveReward, QTables, corner_contact
+from learn.practice import PracticeParams, PrimitiveReward, QLwpr, QTables, corner_contact
 from learn.segmentation import OnlineContact, segment_game
 from sim.maze.board import Board
 from sim.maze.game import MazeGames, RuleParams
@@ -36,6 +36,7 @@ from sim.maze.teacher import TeacherParams, play_game
 
 BOARD = Board.load(resolve_path("configs/mazes/labyrinth.yaml"))
 COMPILED = PhysicsParams(engine="compiled")
+NO_MODELS = aj.new_q_models(0, PracticeParams().lwpr, PracticeParams().lwpr_input_scale)
 
 
 @pytest.fixture(scope="module")
@@ -107,21 +108,25 @@ def test_q_tables_match_numpy() -> None:
     X = rng.normal(size=(30, 6)) * [1, 1, 3, 3, 0.01, 0.01]
     ref = QTables(X, p)
     t, has = new_q_table(p.C, capacity=8), np.zeros(len(X), dtype=np.bool_)  # will grow
+    q_max = np.full(len(X), p.C)
     qp = q_params(p)
+    x, z = np.zeros(6), np.zeros(6)
     for _ in range(300):
         e = rng.choice(len(X), 4, replace=False)
         q = X[e[0]] + rng.normal(size=6) * [0.3, 0.3, 2, 2, 0.01, 0.01]
         w = rng.dirichlet(np.ones(4))
         r, f = rng.normal() * 100, rng.normal() * 500
-        assert aj.q_value(t, has, q, X, e, w, qp) == pytest.approx(
+        assert aj.q_value(False, t, has, NO_MODELS, q, X, e, w, qp, x, z) == pytest.approx(
             ref.value(q[None], e[None], w[None])[0], rel=1e-12)
         ref.update(q[None], e[None], w[None], np.array([r]), np.array([f]))
-        t = aj.q_update(t, has, q, X, e, w, r, f, qp)
+        t = aj.q_update(t, has, q_max, q, X, e, w, r, f, qp)
     assert t.n_rows[0] == ref.table.n_rows
     probe = X[3] + np.array([0.2, -0.05, 0.5, -3.0, 0.0, 0.004])
     assert aj.relative_cell(probe, X, 3, qp.edges) == ref.cells.index(probe - X[3])
     keys = ref.table.slot_key[ref.table.slot_key >= 0]
     assert np.flatnonzero(has).tolist() == sorted({int(k) // 5**6 for k in keys})
+    rows = ref.table.slot_row[ref.table.slot_key >= 0]
+    assert (ref.table.values[rows, 0] <= q_max[keys // 5**6]).all()  # the pruning bound
 
 
 def test_memory_subgoal_with_q_scale_matches_numpy(skills) -> None:
@@ -131,23 +136,26 @@ def test_memory_subgoal_with_q_scale_matches_numpy(skills) -> None:
     qt = QTables(mem.X_, p)
     ag = agent_arrays(skills, BOARD, LfoConfig().execution, p, 1 / 60)
     t, has, qp = new_q_table(p.C), np.zeros(len(mem.X_), dtype=np.bool_), q_params(p)
+    q_max = np.full(len(mem.X_), p.C)
     Q = mem.X_[rng.integers(len(mem.X_), size=200)] + rng.normal(size=(200, 6)) * 0.05
     for q in Q[:100]:  # Q values far from C near half the queries' experiences
         e = rng.choice(len(mem.X_), 4, replace=False)
         w = np.full(4, 0.25)
         r = rng.choice([-50_000.0, 30_000.0])
         qt.update(q[None], e[None], w[None], np.array([r]), np.zeros(1))
-        t = aj.q_update(t, has, q, mem.X_, e, w, r, 0.0, qp)
+        t = aj.q_update(t, has, q_max, q, mem.X_, e, w, r, 0.0, qp)
     mem.set_scale(qt.scale)
     try:
         kinds, theta, nb = mem.subgoal(Q)
     finally:
         mem.set_scale(None)
     N = mem.n_neighbours
-    d, idx, wt, th = np.empty(len(mem.X_)), np.zeros(N, np.int64), np.zeros(N), np.zeros(6)
+    d, idx, wt, th = np.empty((3, len(mem.X_))), np.zeros(N, np.int64), np.zeros(N), np.zeros(6)
+    x, z = np.zeros(6), np.zeros(6)
     names = np.array(sorted(set(mem.kinds_)))
     for k, q in enumerate(Q):
-        kind = aj.subgoal(ag.mem, t, has, qp, True, q, d, idx, wt, th)
+        kind = aj.subgoal(ag.mem, True, False, t, has, q_max, NO_MODELS, qp, q, d, idx, wt, th,
+                          x, z)
         assert PRIMITIVES[kind] == kinds[k]
         np.testing.assert_array_equal(idx, nb.index[k])
         np.testing.assert_allclose(wt, nb.weight[k], rtol=1e-9, atol=1e-300)
@@ -198,8 +206,8 @@ def test_test_games_follow_the_numpy_agent(skills) -> None:
     games = MazeGames(BOARD, 3, COMPILED, RULES)
     ag = agent_arrays(skills, BOARD, cfg.execution, PracticeParams(), games.dt)
     trace = np.zeros((200, 3, 3))
-    _, times, falls, finished, updates, path = run_games(games, ag, offsets, n_lanes=3,
-                                                         path_every=6, trace=trace)
+    times, falls, finished, updates, path = run_games(games, ag, offsets, n_lanes=3,
+                                                      path_every=6, trace=trace)
     want = _trace_numpy(make_agent(cfg, skills, BOARD, 3, games.dt), games, offsets, 200)
     agree = _agreement(trace, want)
     assert agree.min() >= 60 and agree.max() == 200, agree
@@ -208,20 +216,20 @@ def test_test_games_follow_the_numpy_agent(skills) -> None:
     assert ((times >= RULES.max_game_s) | finished).all()
 
 
-def test_practice_follows_the_numpy_learner(skills) -> None:
-    """Practice with Q tables: the same rates and primitives while the shared table fills."""
+@pytest.mark.parametrize("representation", ["table", "lwpr"])
+def test_practice_follows_the_numpy_learner(skills, representation: str) -> None:
+    """Practice: the same rates and primitives while the shared Q fills."""
     cfg = LfoConfig()
     p = PracticeParams()
     offsets = np.array([[0.1, -0.2], [-0.3, 0.1], [0.0, 0.25], [0.2, 0.2]])
     games = MazeGames(BOARD, 2, COMPILED, RULES)
     ag = agent_arrays(skills, BOARD, cfg.execution, p, games.dt)
     reward = PrimitiveReward()
-    state = QState(new_q_table(p.C), np.zeros(len(skills.memory.X_), dtype=np.bool_), p)
+    state = QState.new(representation, len(skills.memory.X_), p)
     trace = np.zeros((150, 2, 3))
-    table, times, _, _, updates, _ = run_games(
-        games, ag, offsets, table=state.table, has_cells=state.has_cells, q=p, reward=reward,
-        learn=True, n_lanes=2, trace=trace)
-    learner = make_learner(skills, "table", PracticeSettings(lanes=2, q=p), reward, 0)
+    times, _, _, updates, _ = run_games(games, ag, offsets, learned=state, reward=reward,
+                                        learn=True, n_lanes=2, trace=trace)
+    learner = make_learner(skills, representation, PracticeSettings(lanes=2, q=p), reward, 0)
     try:
         want = _trace_numpy(make_agent(cfg, skills, BOARD, 2, games.dt, observer=learner),
                             games, offsets, 150, learner, p)
@@ -229,7 +237,40 @@ def test_practice_follows_the_numpy_learner(skills) -> None:
         skills.memory.set_scale(None)
     agree = _agreement(trace, want)
     assert agree.min() >= 60 and agree.max() == 150, agree
-    assert updates > 20 and table.n_rows[0] > 20 and len(times) == 4
+    assert updates > 20 and state.size > 10 and len(times) == 4
+
+
+def test_lwpr_q_matches_numpy() -> None:
+    rng = np.random.default_rng(5)
+    p = PracticeParams(C=1000.0)
+    X = rng.normal(size=(20, 6)) * [1, 1, 3, 3, 0.01, 0.01]
+    ref, qm, qp = QLwpr(X, p), aj.new_q_models(len(X), p.lwpr, p.lwpr_input_scale), q_params(p)
+    v, x, z = np.zeros(4), np.zeros(6), np.zeros(6)
+    probes = []
+    for _ in range(200):
+        e = rng.choice(len(X), 4, replace=False)
+        q = X[e[0]] + rng.normal(size=6) * [0.3, 0.3, 2, 2, 0.01, 0.01]
+        w = rng.dirichlet(np.ones(4)) * (rng.random(4) > 0.2)  # some weights 0
+        r, f = rng.normal() * 3000, rng.normal() * 3000
+        ref.update(q[None], e[None], w[None], np.array([r]), np.array([f]))
+        aj.lwpr_q_update(qm, q, X, e, w, r, f, qp, v, x, z)
+        probes.append((q, e))
+    for q, e in probes:
+        want = ref.values(q[None], e[None])[0]
+        got = [aj.lwpr_q_at(qm, q, X, i, p.C, x, z) for i in e]
+        np.testing.assert_allclose(got, want, rtol=1e-9)
+    assert {int(i) for i in np.flatnonzero(qm.n_rf)} == set(ref.models)
+    assert all(qm.n_rf[i] == ref.models[i].n_receptive_fields_ for i in ref.models)
+    j = np.searchsorted(ref._ids, list(ref.models))
+    np.testing.assert_allclose(qm.lo[ref._ids[j]], ref._lo[j], rtol=1e-12)
+    assert max(ref.models[i].n_receptive_fields_ for i in ref.models) > 1
+    # y_max bounds every prediction (the selection's pruning relies on it), and not loosely.
+    for q, e in probes:
+        for i in e:
+            assert aj.lwpr_q_at(qm, q, X, i, p.C, x, z) - p.C <= qm.y_max[i]
+    tight = [max(aj.lwpr_q_at(qm, q, X, i, p.C, x, z) for q, _ in probes) - p.C
+             for i in ref.models]
+    assert np.median(np.array(tight) / qm.y_max[list(ref.models)]) > 0.1
 
 
 def test_knn_policies_are_refused_by_the_compiled_engine(teacher_games) -> None:

@@ -121,13 +121,14 @@ def segmented_database(games_csv: str, board_file: str) -> tuple[pd.DataFrame, d
     return games.drop(columns=["contact"]), per_game
 
 
-def make_regressor(cfg: PolicyConfig, rng: np.random.Generator):
+def make_regressor(cfg: PolicyConfig, rng: np.random.Generator, compiled: bool = False):
     """A fresh, unfitted regressor for one primitive's policy (LWPR's data order seeded from
-    the trial's generator, so trials are reproducible)."""
+    the trial's generator, so trials are reproducible; *compiled*: LWPR learns in numba)."""
     if cfg.regressor == "lwpr":
         from learn.lwpr import LWPR
 
-        return LWPR(**{**cfg.lwpr, "random_state": int(rng.integers(2**31))})
+        return LWPR(**{**cfg.lwpr, "random_state": int(rng.integers(2**31)),
+                       "compiled": compiled})
     from sklearn.neighbors import KNeighborsRegressor
 
     return KNeighborsRegressor(n_neighbors=cfg.knn_neighbours, weights="distance")
@@ -153,7 +154,8 @@ def learn_from_observation(cfg: LfoConfig, instances: list, board: Board,
                              cfg.learn.kernel_width).fit(
         np.stack([i.start_state for i in all_inst]), np.array([i.kind for i in all_inst]),
         np.stack([i.subgoal for i in all_inst]))
-    policies = fit_policies(instances, lambda: make_regressor(cfg.policy, rng))
+    compiled = cfg.physics.engine == "compiled"
+    policies = fit_policies(instances, lambda: make_regressor(cfg.policy, rng, compiled))
     return LearnedSkills(memory, policies, start_ranges(instances), press_tilts(instances, board))
 
 
@@ -182,14 +184,13 @@ def play_test_games(cfg: LfoConfig, skills: LearnedSkills, board: Board,
     """cfg.n_test_games test games in lanes (no learning), starts jittered by start_noise_cm;
     with *paths*, the marble paths sampled at 10 Hz (for the Fig 6 picture).
 
-    On the compiled engine the games run in one compiled loop, using the practice Q table
-    *table* (``practice_compiled.QState``) if given; Q encoded by LWPR (a scale installed on
-    the memory) plays on the numpy agent.
+    On the compiled engine the games run in one compiled loop, using what practice learned,
+    *table* (``practice_compiled.QState``), if given.
     """
     games = MazeGames(board, cfg.n_test_games, cfg.physics, cfg.rules)
     offsets = start_offsets(rng, cfg.n_test_games, cfg.start_noise_cm)
     every = 6 if paths else 0
-    if cfg.physics.engine == "compiled" and (table is not None or skills.memory.scale_ is None):
+    if cfg.physics.engine == "compiled":
         from experiments.maze.practice_compiled import play_compiled
 
         return play_compiled(games, skills, cfg, offsets, every, table)
@@ -306,7 +307,8 @@ def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
         policies = {}
         if n_train > 0:
             X, y = training_pairs(train[:n_train])
-            policies[f5.kind] = RegressorPolicy(make_regressor(cfg.policy, rng)).fit(X, y)
+            policies[f5.kind] = RegressorPolicy(make_regressor(
+                cfg.policy, rng, cfg.physics.engine == "compiled")).fit(X, y)
         games = MazeGames(board, n, cfg.physics, cfg.rules)
         memory = PrimitiveMemory().fit(starts, np.array([f5.kind] * n), goals)
         agent = PrimitiveAgent(memory, policies, {f5.kind: 1e9}, n, games.dt,

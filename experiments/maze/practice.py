@@ -108,11 +108,13 @@ def observed_skills(cfg: LfoConfig, n: int, trial: int, board: Board
 
 
 def make_learner(skills: LearnedSkills, representation: str, settings: PracticeSettings,
-                 reward: PrimitiveReward, seed: int) -> PracticeLearner:
+                 reward: PrimitiveReward, seed: int, compiled: bool = False
+                 ) -> PracticeLearner:
     """A practice learner whose Q values reshape the skills' memory (for selection and
-    subgoals alike)."""
+    subgoals alike); *compiled*: LWPR-encoded Q learns in numba."""
     X = skills.memory.X_
-    q = QTables(X, settings.q) if representation == "table" else QLwpr(X, settings.q, seed)
+    q = QTables(X, settings.q) if representation == "table" else \
+        QLwpr(X, settings.q, seed, compiled)
     skills.memory.set_scale(q.scale)
     return PracticeLearner(q, reward, settings.lanes)
 
@@ -169,18 +171,19 @@ def practise(agent: PrimitiveAgent, learner: PracticeLearner, games: MazeGames,
 def practice_trial(cfg: PracticeConfig, skills: LearnedSkills, board: Board,
                    representation: str, reward: PrimitiveReward, n_games: int,
                    rng: np.random.Generator):
-    """Practice n_games games from the LfO skills. Returns the games' log and, for Q tables
-    on the compiled engine, the learned table (``practice_compiled.QState``, for the test
-    games); otherwise None, the skills' memory having been reshaped in place."""
+    """Practice n_games games from the LfO skills. Returns the games' log and, on the
+    compiled engine, what was learned (``practice_compiled.QState``, for the test games);
+    otherwise None, the skills' memory having been reshaped in place."""
     s = cfg.practice
     seed = int(rng.integers(2**31))
     games = MazeGames(board, s.lanes, cfg.physics, cfg.rules)
-    if cfg.physics.engine == "compiled" and representation == "table":
+    if cfg.physics.engine == "compiled":
         from experiments.maze.practice_compiled import practise_compiled
 
-        return practise_compiled(games, skills, cfg, reward,
+        return practise_compiled(games, skills, cfg, representation, reward,
                                  start_offsets(rng, n_games, cfg.start_noise_cm), s.lanes)
-    learner = make_learner(skills, representation, s, reward, seed)
+    learner = make_learner(skills, representation, s, reward, seed,
+                           cfg.physics.engine == "compiled")
     agent = make_agent(cfg, skills, board, s.lanes, games.dt, observer=learner)
     return practise(agent, learner, games, n_games, s.q,
                     start_offsets(rng, n_games, cfg.start_noise_cm)), None

@@ -23,8 +23,11 @@ from numba import njit
 from learn.agent_jit import (
     ContactParams,
     Memory,
+    QModels,
     QParams,
     corner_id,
+    lwpr_q_update,
+    new_q_models,
     online_contact,
     q_update,
     q_value,
@@ -117,17 +120,31 @@ def _reward(rw: np.ndarray, progress: float, duration: float, no_progress: bool,
             + rw[4] * corner_first + rw[5] * hole + rw[6] * goal)
 
 
+@njit(inline="always")
+def _learn_q(lwpr: bool, t: QTable, has_cells: np.ndarray, q_max: np.ndarray, qm: QModels,
+             q: np.ndarray,
+             X: np.ndarray, idx: np.ndarray, wt: np.ndarray, reward: float, future: float,
+             qp: QParams, v: np.ndarray, x: np.ndarray, z: np.ndarray) -> QTable:
+    """One update of the experiences a primitive's subgoal came from (tables or models)."""
+    if lwpr:
+        lwpr_q_update(qm, q, X, idx, wt, reward, future, qp, v, x, z)
+        return t
+    return q_update(t, has_cells, q_max, q, X, idx, wt, reward, future, qp)
+
+
 @njit  # not cached: numba's cache would not see edits to the functions it calls
 def _run(ga: GameArrays, ag: AgentArrays, qp: QParams, t: QTable, has_cells: np.ndarray,
-         rw: np.ndarray, learn: bool, scaled: bool, n_lanes: int, offsets: np.ndarray,
-         path_every: int, trace: np.ndarray):
+         q_max: np.ndarray, qm: QModels, lwpr: bool, rw: np.ndarray, learn: bool,
+         scaled: bool, n_lanes: int, offsets: np.ndarray, path_every: int, trace: np.ndarray):
     """Play len(offsets) games, n_lanes at a time (a lane whose game ends starts the next);
-    with *learn*, every lane updates the one Q table. Returns the table, per game time s
+    with *learn*, every lane updates the one Q: the table, or with *lwpr* the models ``qm``
+    (both are read when *scaled*). Returns the table, per game time s
     (with penalties), falls and finished, the number of updates and, with path_every > 0, the
     sampled path rows (game, t_s, x, y, fell). ``trace`` (K, L, 3) receives each lane's rates and
     primitive over the first K steps (for tests; K may be 0)."""
     n_games = offsets.shape[0]
     L, M, N = n_lanes, ag.mem.X.shape[0], ag.mem.n_neighbours
+    X = ag.mem.X
     n_w = ga.walls.shape[0]
     W = ag.caps.shape[0]
     ex, dt = ag.ex, ag.contact.dt
@@ -159,13 +176,14 @@ def _run(ga: GameArrays, ag: AgentArrays, qp: QParams, t: QTable, has_cells: np.
     n_corners = np.zeros(L, dtype=np.int64)
     in_corner = np.full(L, -1, dtype=np.int64)
     # --- scratch ---
-    d = np.empty(M)
+    d = np.empty((3, M))
     new_idx, new_wt = np.zeros((L, N), dtype=np.int64), np.zeros((L, N))
     theta = np.zeros((L, 6))
     need = np.zeros(L, dtype=np.bool_)
     future = np.zeros(L)
     rates = np.zeros((L, 2))
     z, x = np.zeros(6), np.zeros(6)
+    qx, qz, qv = np.zeros(6), np.zeros(6), np.zeros(N)
     near, nrm = np.zeros(W, dtype=np.int64), np.zeros((W, 2))
     res_p, res_f = np.zeros(L), np.zeros(L, dtype=np.bool_)
     res_s, res_d = np.zeros(L, dtype=np.bool_), np.zeros(L, dtype=np.bool_)
@@ -218,22 +236,22 @@ def _run(ga: GameArrays, ag: AgentArrays, qp: QParams, t: QTable, has_cells: np.
         for i in range(L):
             need[i] = lane_game[i] >= 0 and kind[i] < 0
             if need[i]:
-                kind[i] = subgoal(ag.mem, t, has_cells, qp, scaled, state[i], d, new_idx[i],
-                                  new_wt[i], theta[i])
+                kind[i] = subgoal(ag.mem, scaled, lwpr, t, has_cells, q_max, qm, qp, state[i],
+                                  d, new_idx[i], new_wt[i], theta[i], qx, qz)
         # --- the learner: finish the lanes' previous primitives, remember the new ones ---
         if learn:
             for i in range(L):
                 if need[i] and pending[i]:
-                    future[i] = q_value(t, has_cells, state[i], ag.mem.X, new_idx[i],
-                                        new_wt[i], qp)
+                    future[i] = q_value(lwpr, t, has_cells, qm, state[i], ag.mem.X,
+                                        new_idx[i], new_wt[i], qp, qx, qz)
             for i in range(L):
                 if not need[i]:
                     continue
                 if pending[i]:
                     r = _reward(rw, progress_cm[i], duration_s[i], False, timed_out[i], False,
                                 False, False)
-                    t = q_update(t, has_cells, query[i], ag.mem.X, idx[i], wt[i], r,
-                                 future[i], qp)
+                    t = _learn_q(lwpr, t, has_cells, q_max, qm, query[i], X, idx[i], wt[i], r,
+                                 future[i], qp, qv, qx, qz)
                     n_updates += 1
                 pending[i] = True
                 query[i] = state[i]
@@ -312,7 +330,8 @@ def _run(ga: GameArrays, ag: AgentArrays, qp: QParams, t: QTable, has_cells: np.
                 if learn and pending[i]:
                     r = _reward(rw, progress_cm[i], duration_s[i], res_s[i], False, False,
                                 res_f[i], False)
-                    t = q_update(t, has_cells, query[i], ag.mem.X, idx[i], wt[i], r, 0.0, qp)
+                    t = _learn_q(lwpr, t, has_cells, q_max, qm, query[i], X, idx[i], wt[i], r,
+                                 0.0, qp, qv, qx, qz)
                     n_updates += 1
                 pending[i] = False
                 kind[i], slow_s[i], known[i] = -1, 0.0, False
@@ -321,7 +340,8 @@ def _run(ga: GameArrays, ag: AgentArrays, qp: QParams, t: QTable, has_cells: np.
                 if learn and pending[i]:
                     r = _reward(rw, progress_cm[i], duration_s[i], False, False, False, False,
                                 True)
-                    t = q_update(t, has_cells, query[i], ag.mem.X, idx[i], wt[i], r, 0.0, qp)
+                    t = _learn_q(lwpr, t, has_cells, q_max, qm, query[i], X, idx[i], wt[i], r,
+                                 0.0, qp, qv, qx, qz)
                     n_updates += 1
                 pending[i] = False
         for i in range(L):
@@ -339,7 +359,8 @@ def _run(ga: GameArrays, ag: AgentArrays, qp: QParams, t: QTable, has_cells: np.
                 if pending[i]:
                     r = _reward(rw, progress_cm[i], duration_s[i], False, False, first,
                                 False, False)
-                    t = q_update(t, has_cells, query[i], ag.mem.X, idx[i], wt[i], r, 0.0, qp)
+                    t = _learn_q(lwpr, t, has_cells, q_max, qm, query[i], X, idx[i], wt[i], r,
+                                 0.0, qp, qv, qx, qz)
                     n_updates += 1
                 pending[i] = False
             in_corner[i] = cid
@@ -365,31 +386,57 @@ def _run(ga: GameArrays, ag: AgentArrays, qp: QParams, t: QTable, has_cells: np.
     return t, times, falls, finished, n_updates, path[:n_path]
 
 
+@dataclass
+class QState:
+    """What practice learned: Q as tables (``table``, ``has_cells`` per experience) or as
+    LWPR models per experience (``models``)."""
+
+    q: PracticeParams
+    table: QTable
+    has_cells: np.ndarray
+    q_max: np.ndarray  # per experience, the largest Q its table cells ever held
+    models: QModels | None = None
+
+    @classmethod
+    def new(cls, representation: str, n_experiences: int, q: PracticeParams) -> QState:
+        """Nothing learned yet (Q = C everywhere)."""
+        models = new_q_models(n_experiences, q.lwpr, q.lwpr_input_scale) \
+            if representation == "lwpr" else None
+        return cls(q, new_q_table(q.C), np.zeros(n_experiences, dtype=np.bool_),
+                   np.full(n_experiences, q.C), models)
+
+    @property
+    def size(self) -> int:
+        """Table cells, or LWPR models."""
+        if self.models is not None:
+            return int((self.models.n_rf > 0).sum())
+        return int(self.table.n_rows[0])
+
+
 def run_games(games: MazeGames, agent: AgentArrays, offsets: np.ndarray, *,
-              table: QTable | None = None, has_cells: np.ndarray | None = None,
-              q: PracticeParams | None = None, reward: PrimitiveReward | None = None,
+              learned: QState | None = None, reward: PrimitiveReward | None = None,
               learn: bool = False, n_lanes: int = 1, path_every: int = 0,
               trace: np.ndarray | None = None):
     """Play len(offsets) games from the board's start moved by each offset, n_lanes at a time.
 
-    With *learn*, practice: every lane updates ``table`` (a ``QTable`` of one column,
-    ``has_cells`` per experience) with *reward*. With a table and ``learn=False``, the games
-    use what it learned (test games after practice); without one, observation alone.
-    Returns (table, times s, falls, finished, updates, path rows).
+    With *learn*, practice: every lane updates *learned* (tables or models, in place) with
+    *reward*. With ``learn=False`` and *learned*, the games use what it learned (test games
+    after practice); without it, observation alone. Returns (times s, falls, finished,
+    updates, path rows); ``trace`` (K, n_lanes, 3), if given, receives the first K steps'
+    rates and primitives.
     """
-    from learn.direct_q_jit import new_table
-
-    q = q or PracticeParams()
-    scaled = table is not None
-    if table is None:
-        table = new_table(q.C, capacity=16)
-        table = QTable(table.slots, table.values[:, :1].copy(), table.n_rows)
-    if has_cells is None:
-        has_cells = np.zeros(len(agent.mem.X), dtype=np.bool_)
-    rw = reward_vector(reward or PrimitiveReward())
-    return _run(game_arrays(games), agent, q_params(q), table, has_cells, rw, learn,
-                scaled or learn, n_lanes, np.ascontiguousarray(offsets, dtype=float),
-                path_every, np.zeros((0, n_lanes, 3)) if trace is None else trace)
+    q = learned.q if learned is not None else PracticeParams()
+    state = learned if learned is not None else QState.new("table", len(agent.mem.X), q)
+    lwpr = state.models is not None
+    models = state.models if lwpr else QState.new("lwpr", 0, q).models
+    table, times, falls, finished, updates, path = _run(
+        game_arrays(games), agent, q_params(q), state.table, state.has_cells, state.q_max,
+        models, lwpr,
+        reward_vector(reward or PrimitiveReward()), learn, learned is not None, n_lanes,
+        np.ascontiguousarray(offsets, dtype=float), path_every,
+        np.zeros((0, n_lanes, 3)) if trace is None else trace)
+    state.table = table
+    return times, falls, finished, updates, path
 
 
 def new_q_table(C: float, capacity: int = 1 << 12) -> QTable:
@@ -398,31 +445,17 @@ def new_q_table(C: float, capacity: int = 1 << 12) -> QTable:
                   np.zeros(1, dtype=np.int64))
 
 
-@dataclass
-class QState:
-    """What practice with Q tables learned: the table and which experiences have cells."""
-
-    table: QTable
-    has_cells: np.ndarray
-    q: PracticeParams
-
-    @property
-    def n_cells(self) -> int:
-        return int(self.table.n_rows[0])
-
-
-def practise_compiled(games: MazeGames, skills, cfg, reward: PrimitiveReward,
-                      offsets: np.ndarray, lanes: int) -> tuple[pd.DataFrame, QState]:
-    """``practice.practise`` with Q tables on the compiled engine: len(offsets) practice
-    games, *lanes* at a time sharing one table. Returns (game, time_s, falls) per game and
-    the learned table."""
+def practise_compiled(games: MazeGames, skills, cfg, representation: str,
+                      reward: PrimitiveReward, offsets: np.ndarray, lanes: int
+                      ) -> tuple[pd.DataFrame, QState]:
+    """``practice.practise`` on the compiled engine: len(offsets) practice games, *lanes* at a
+    time sharing one Q (``representation``: table or lwpr). Returns (game, time_s, falls) per
+    game and what was learned."""
     q = cfg.practice.q
     ag = agent_arrays(skills, games.board, cfg.execution, q, games.dt)
-    state = QState(new_q_table(q.C), np.zeros(len(ag.mem.X), dtype=np.bool_), q)
-    table, times, falls, _, _, _ = run_games(
-        games, ag, offsets, table=state.table, has_cells=state.has_cells, q=q, reward=reward,
-        learn=True, n_lanes=lanes)
-    state.table = table
+    state = QState.new(representation, len(ag.mem.X), q)
+    times, falls, _, _, _ = run_games(games, ag, offsets, learned=state, reward=reward,
+                                      learn=True, n_lanes=lanes)
     log = pd.DataFrame({"game": np.arange(1, len(times) + 1), "time_s": times,
                         "falls": falls.astype(int)})
     return log, state
@@ -431,13 +464,11 @@ def practise_compiled(games: MazeGames, skills, cfg, reward: PrimitiveReward,
 def play_compiled(games: MazeGames, skills, cfg, offsets: np.ndarray, path_every: int,
                   learned: QState | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """``observe.play_agent`` on the compiled engine: one test game per lane (learning off),
-    with the practice table *learned* if given. Returns the games and the sampled path."""
+    with what practice *learned* if given. Returns the games and the sampled path."""
     q = learned.q if learned is not None else PracticeParams()
     ag = agent_arrays(skills, games.board, cfg.execution, q, games.dt)
-    _, times, falls, finished, _, path = run_games(
-        games, ag, offsets, table=None if learned is None else learned.table,
-        has_cells=None if learned is None else learned.has_cells, q=q,
-        n_lanes=len(offsets), path_every=path_every)
+    times, falls, finished, _, path = run_games(games, ag, offsets, learned=learned,
+                                                n_lanes=len(offsets), path_every=path_every)
     return (pd.DataFrame({"test_game": np.arange(len(offsets)), "time_s": times,
                           "falls": falls.astype(int), "finished": finished.astype(int)}),
             pd.DataFrame({"test_game": path[:, 0].astype(int), "t_s": path[:, 1],
