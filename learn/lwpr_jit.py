@@ -80,6 +80,27 @@ def pack(estimators: Sequence[LWPR | None], n_in: int) -> tuple[Packed, np.ndarr
             np.array(first, dtype=np.int64))
 
 
+@njit(cache=True, inline="always")
+def local_model(rf: np.ndarray, k: int, lay: np.ndarray, xn: np.ndarray, z: np.ndarray
+                ) -> float:
+    """Receptive field k's local linear (PLS) prediction at the normalised input xn (z:
+    scratch of the same length; it may be xn itself, which is then overwritten)."""
+    d = xn.shape[0]
+    x0, b0, nreg = lay[L_X0], lay[L_BETA0], lay[L_NREG]
+    un, beta, pp = lay[L_UN], lay[L_BETA], lay[L_P]
+    for i in range(d):
+        z[i] = xn[i] - rf[k, x0 + i]
+    yk = rf[k, b0]
+    for r in range(int(rf[k, nreg])):
+        s = 0.0
+        for i in range(d):
+            s += z[i] * rf[k, un + r * d + i]
+        yk += s * rf[k, beta + r]
+        for i in range(d):
+            z[i] -= s * rf[k, pp + r * d + i]
+    return yk
+
+
 @njit(cache=True)
 def predict_rows(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
                  norm_in: np.ndarray, x: np.ndarray, z: np.ndarray) -> tuple[float, float]:
@@ -87,8 +108,7 @@ def predict_rows(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
     input x (d,) before normalisation by norm_in (``LWPRModel.predict`` for one row); y is 0
     where no receptive field is active. ``lay``: offsets of LAYOUT_FIELDS; z: scratch (d,)."""
     d = x.shape[0]
-    c, mm, x0, b0, nreg = lay[L_C], lay[L_M], lay[L_X0], lay[L_BETA0], lay[L_NREG]
-    un, beta, pp = lay[L_UN], lay[L_BETA], lay[L_P]
+    c, mm = lay[L_C], lay[L_M]
     w_max, sw, swy = 0.0, 0.0, 0.0
     for k in range(k0, k1):
         q = 0.0
@@ -105,17 +125,9 @@ def predict_rows(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
         if w <= ACTIVE_W:
             continue
         for i in range(d):
-            z[i] = x[i] / norm_in[i] - rf[k, x0 + i]
-        yk = rf[k, b0]
-        for r in range(int(rf[k, nreg])):
-            s = 0.0
-            for i in range(d):
-                s += z[i] * rf[k, un + r * d + i]
-            yk += s * rf[k, beta + r]
-            for i in range(d):
-                z[i] -= s * rf[k, pp + r * d + i]
+            z[i] = x[i] / norm_in[i]
         sw += w
-        swy += w * yk
+        swy += w * local_model(rf, k, lay, z, z)
     if sw <= 0.0:
         return 0.0, w_max
     return swy / sw, w_max
@@ -129,8 +141,6 @@ def predict_sparse(rf: np.ndarray, act: np.ndarray, n: int, lay: np.ndarray,
     those, and stops a field's sum once its activation is surely below ACTIVE_W (the same y:
     such fields take no part)."""
     d = x.shape[0]
-    x0, b0, nreg = lay[L_X0], lay[L_BETA0], lay[L_NREG]
-    un, beta, pp = lay[L_UN], lay[L_BETA], lay[L_P]
     cut = -2.0 * np.log(ACTIVE_W) + 1e-6  # q above this: w < ACTIVE_W, whatever the rounding
     sw, swy = 0.0, 0.0
     xn = np.empty(d)  # the normalised input (the same divisions as per field)
@@ -148,18 +158,8 @@ def predict_sparse(rf: np.ndarray, act: np.ndarray, n: int, lay: np.ndarray,
         w = np.exp(-0.5 * q)
         if w <= ACTIVE_W:
             continue
-        for i in range(d):
-            z[i] = xn[i] - rf[k, x0 + i]
-        yk = rf[k, b0]
-        for r in range(int(rf[k, nreg])):
-            s = 0.0
-            for i in range(d):
-                s += z[i] * rf[k, un + r * d + i]
-            yk += s * rf[k, beta + r]
-            for i in range(d):
-                z[i] -= s * rf[k, pp + r * d + i]
         sw += w
-        swy += w * yk
+        swy += w * local_model(rf, k, lay, xn, z)
     return swy / sw if sw > 0.0 else 0.0
 
 
@@ -174,8 +174,6 @@ def predict(p: Packed, m: int, x: np.ndarray, z: np.ndarray) -> tuple[float, flo
     # Diagonal metric: activations from the compact centres and diagonals; exp only for
     # fields that can be active, the largest activation from the smallest distance.
     d, rf, lay, act, nin = p.n_in, p.rf, p.layout, p.act, p.norm_in[m]
-    x0, b0, nreg = lay[L_X0], lay[L_BETA0], lay[L_NREG]
-    un, beta, pp = lay[L_UN], lay[L_BETA], lay[L_P]
     cut = -2.0 * np.log(ACTIVE_W) + 1e-6
     w_max, sw, swy = 0.0, 0.0, 0.0
     xn = np.empty(d)  # the normalised input (the same divisions as per field)
@@ -194,18 +192,8 @@ def predict(p: Packed, m: int, x: np.ndarray, z: np.ndarray) -> tuple[float, flo
         w_max = max(w_max, w)
         if w <= ACTIVE_W:
             continue
-        for i in range(d):
-            z[i] = xn[i] - rf[k, x0 + i]
-        yk = rf[k, b0]
-        for r in range(int(rf[k, nreg])):
-            s = 0.0
-            for i in range(d):
-                s += z[i] * rf[k, un + r * d + i]
-            yk += s * rf[k, beta + r]
-            for i in range(d):
-                z[i] -= s * rf[k, pp + r * d + i]
         sw += w
-        swy += w * yk
+        swy += w * local_model(rf, k, lay, xn, z)
     if w_max == 0.0:  # no field near: the largest activation is the nearest field's
         q_min = np.inf
         for k in range(p.start[m], p.start[m + 1]):
