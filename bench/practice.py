@@ -1,10 +1,13 @@
 """`make bench`, practice section: simulated game-seconds per CPU-second while practising with
-Q tables and with LWPR-encoded Q, and the projected paper-scale wall time of Figs 7 and 9.
+Q tables and with LWPR-encoded Q (compiled engine, the paper-scale config), the cost of each
+kind of unit, and the projected paper-scale wall time of Figs 7 and 9 on this machine.
 
-One trial (5 observed games, LfO skills built once) practises for a fixed number of control
-steps in its lanes; the projection multiplies by the paper's protocol (Fig 7: 5 n x 30 trials
-x 2 practice methods x 300 games; Fig 9: 15 weight values x 30 trials x 2 methods x 300 games)
-at the mean game time measured here, spread over this machine's cores.
+One trial (5 observed games) practises 300 games, as a paper-scale unit does; its test games
+and the learning from observation are timed too. The projection counts the units of the
+paper's protocol (Fig 7: 5 n x 30 trials x (observe, tables, LWPR), plus 2 x 30 learning-curve
+units of 300 games with tables; Fig 9: 15 weight values x 30 trials x the same 3 methods) at
+these unit costs, spread over this machine's cores. The unit cost varies with how the games
+go (5 observed games here; fewer give longer games), so the projection is a guide.
 """
 
 from __future__ import annotations
@@ -15,51 +18,54 @@ import time
 import numpy as np
 
 from experiments.config import load_config
-from experiments.maze.observe import make_agent, start_offsets
-from experiments.maze.practice import (
-    PracticeConfig,
-    make_learner,
-    observed_skills,
-    practise,
-)
+from experiments.maze.observe import play_test_games
+from experiments.maze.practice import PracticeConfig, observed_skills, practice_trial
 from experiments.paths import resolve_path
 from sim.maze.board import Board
-from sim.maze.game import MazeGames
-
-
-def measure(representation: str, n_games: int) -> tuple[float, float, int]:
-    """(game-seconds per CPU-second, mean game time s, Q models or cells) for one trial."""
-    cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
-                         scale="paper")
-    board = Board.load(resolve_path(cfg.board))
-    skills, _ = observed_skills(cfg, 5, 0, board)
-    s = cfg.practice
-    learner = make_learner(skills, representation, s, s.reward, 0)
-    games = MazeGames(board, s.lanes, cfg.physics, cfg.rules)
-    agent = make_agent(cfg, skills, board, s.lanes, games.dt, observer=learner)
-    t0 = time.process_time()
-    log = practise(agent, learner, games, n_games, s.q,
-                   start_offsets(np.random.default_rng(0), n_games, cfg.start_noise_cm))
-    cpu = time.process_time() - t0
-    size = len(learner.q.models) if representation == "lwpr" else learner.q.table.n_rows
-    return float(log.time_s.sum()) / cpu, float(log.time_s.mean()), size
 
 
 def main() -> None:
     cores = os.cpu_count() or 1
-    print("Learning from practice (one trial, 5 observed games, 10 games in lanes)")
-    rates = {}
+    cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
+                         scale="paper")
+    board = Board.load(resolve_path(cfg.board))
+    n_games = cfg.practice.n_games
+    print(f"Learning from practice (compiled engine; one trial, 5 observed games, {n_games} "
+          f"games, {cfg.practice.lanes} in lanes)")
+    t0 = time.process_time()
+    observed_skills(cfg, 5, 0, board)  # the teacher database is segmented once per process
+    first = time.process_time() - t0
+    t0 = time.process_time()
+    skills, _ = observed_skills(cfg, 5, 1, board)
+    lfo = time.process_time() - t0
+    print(f"  learning from observation: {lfo:.2f} CPU-s per unit (and {first:.1f} s once per "
+          "process: segmenting the teacher games, compiling)")
+    rng = np.random.default_rng(0)
+    play_test_games(cfg, skills, board, rng, paths=False)  # compile
+    t0 = time.process_time()
+    play_test_games(cfg, skills, board, rng, paths=False)
+    test = time.process_time() - t0
+    unit = {"observe": lfo + test}
+    practice_trial(cfg, skills, board, "table", cfg.practice.reward, 2, rng)  # compile
     for rep in ("table", "lwpr"):
-        rate, mean_s, size = measure(rep, 10)
-        rates[rep] = (rate, mean_s)
+        t0 = time.process_time()
+        log, learned = practice_trial(cfg, skills, board, rep, cfg.practice.reward, n_games,
+                                      np.random.default_rng(1))
+        cpu = time.process_time() - t0
+        unit[rep] = lfo + cpu + test
         what = "LWPR models" if rep == "lwpr" else "table cells"
-        print(f"  Q as {rep:5s}: {rate:6.1f} game-s per CPU-s, mean game {mean_s:5.1f} s, "
-              f"{size} {what} after 10 games")
-    for fig, values in (("Fig 7", 5), ("Fig 9", 15)):
-        cpu = sum(values * 30 * 300 * mean_s / rate for rate, mean_s in rates.values())
-        print(f"  {fig} at paper scale ({values} x 30 trials x 300 games x 2 methods) at these "
-              f"game times: {cpu / cores / 3600:,.1f} h on {cores} cores (goal: Figs 7 + 9 "
-              "within 1 h)")
+        print(f"  Q as {rep:5s}: {log.time_s.sum() / cpu:7.0f} game-s per CPU-s, mean game "
+              f"{log.time_s.mean():5.1f} s, {cpu:5.1f} CPU-s per {n_games} games, "
+              f"{learned.size} {what}")
+    print(f"  test games ({cfg.n_test_games}): {test:.2f} CPU-s per unit")
+    fig7 = 5 * 30 * (unit["observe"] + unit["table"] + unit["lwpr"]) + 2 * 30 * unit["table"]
+    fig9 = 15 * 30 * (unit["observe"] + unit["table"] + unit["lwpr"])
+    for name, cpu in (("Fig 7 (+ curves)", fig7), ("Fig 9", fig9), ("Figs 7 + 9", fig7 + fig9)):
+        print(f"  {name} at paper scale: {cpu / 3600:5.2f} CPU-h, {cpu / cores / 60:5.0f} min "
+              f"on {cores} cores (goal: Figs 7 + 9 within 60 min)")
+    share, total = 15 * 30 + 5 * 30, fig7 + fig9
+    print(f"  where it goes: LWPR-encoded Q {share * (unit['lwpr'] - lfo - test) / total:.0%}, "
+          f"Q tables {(share + 60) * (unit['table'] - lfo - test) / total:.0%}")
 
 
 if __name__ == "__main__":
