@@ -28,6 +28,6 @@ scales:
   smoke: {n_observed: [1], n_trials: 1, n_test_games: 2,
           practice: {n_games: 2, lanes: 2}, curves: {n_trials: 1, n_games: 2, n_observed: 2},
           rules: {max_game_s: 120.0}}
-  quick: {n_observed: [1, 3, 5], n_trials: 2, n_test_games: 2, practice: {n_games: 20},
-          curves: {n_trials: 2, n_games: 20}}
+  quick: {n_observed: [1, 3, 5], n_trials: 5, n_test_games: 5, practice: {n_games: 300},
+          curves: {n_trials: 5, n_games: 300}}
   paper: {n_trials: 30, n_test_games: 5}
