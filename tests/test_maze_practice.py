@@ -124,3 +124,13 @@ def test_sweep_bad_config_file_exits_2(tmp_path: Path, text: str | None, key: st
     assert res.exit_code == 2, res.output
     assert res.output.startswith("error:") and key in res.output and str(cfg) in res.output
     assert len(res.output.strip().splitlines()) == 1 and not out.exists()
+
+
+@pytest.mark.parametrize("command", ["practice", "sweep"])
+def test_knn_policies_on_the_compiled_engine_exit_2(tmp_path: Path, command: str) -> None:
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, [command, "--scale", "smoke", "--out", str(out),
+                                    "--set", "policy.regressor=knn"])
+    assert res.exit_code == 2, res.output
+    assert res.output.startswith("error:") and "policy.regressor" in res.output
+    assert len(res.output.strip().splitlines()) == 1 and not out.exists()

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 from pydantic import Field
 
-from experiments.config import StrictModel, config_hash
+from experiments.config import ConfigError, StrictModel, config_hash
 from experiments.engine import (
     Unit,
     atomic_path,
@@ -449,11 +449,19 @@ def observe_report(cfg: ObserveConfig, df: pd.DataFrame, teacher: pd.DataFrame,
         "style), falls circled:", "", "![fig6](fig6_observe.png)", ""])
 
 
+def check_engine(config_file, cfg: LfoConfig) -> None:
+    """The compiled engine runs LWPR policies only: anything else is a config error."""
+    if cfg.physics.engine == "compiled" and cfg.policy.regressor != "lwpr":
+        raise ConfigError(f"{config_file}: policy.regressor: {cfg.policy.regressor} needs "
+                          "physics.engine: pymunk (the compiled engine runs LWPR policies)")
+
+
 def run_observe(cfg: ObserveConfig, resolved: dict, out, *, config_file, scale: str,
                 engine: dict, manifest_extra: dict):
     """Run (or resume) every trial; write fig7_observe.csv/.png and report.md."""
 
     load_board(cfg.board, config_file)  # bad board: a config error before anything is written
+    check_engine(config_file, cfg)
     _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"))
     units = [Unit(("n", n, "trial", t), {"config": resolved, "n_games": n, "trial": t})
              for n in cfg.n_observed for t in range(cfg.n_trials)]

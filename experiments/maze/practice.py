@@ -38,6 +38,7 @@ from experiments.maze.demos import load_board, load_database
 from experiments.maze.observe import (
     LearnedSkills,
     LfoConfig,
+    check_engine,
     learn_from_observation,
     make_agent,
     play_test_games,
@@ -390,6 +391,7 @@ def run_practice(cfg: PracticeConfig, resolved: dict, out, *, config_file, scale
     load_board(cfg.board, config_file)  # bad board: a config error before anything is written
     _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"))
     check_observed(config_file, cfg, len(teacher))
+    check_engine(config_file, cfg)
     results = run_units(practice_units(cfg, resolved), run_unit, out, seed=cfg.seed,
                         config_hash=config_hash(resolved), label="maze practice",
                         manifest_extra=manifest_extra, **engine)

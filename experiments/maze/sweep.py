@@ -24,6 +24,7 @@ import yaml
 
 from experiments.config import ConfigError, StrictModel, config_hash, load_config
 from experiments.engine import Unit, atomic_path, run_units, write_csv_atomic, write_text_atomic
+from experiments.maze.observe import check_engine
 from experiments.paths import resolve_path
 
 if TYPE_CHECKING:
@@ -181,6 +182,7 @@ def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None
     for point in points:  # validate every point before anything runs
         over = fixed + tuple(_override(k, v) for k, v in point.items()) + opts.all_overrides
         cfg, resolved = load_config(base, model, scale=opts.scale, overrides=over)
+        check_engine(base, cfg)
         label = point_label(point)
         for u in make_units(cfg, resolved):
             units.append(Unit(("p", label, *u.key), u.params))
