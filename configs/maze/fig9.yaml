@@ -11,7 +11,7 @@ scales:
   smoke:
     grids: [{learn.weights.position: [10.0, 1000.0]}, {learn.weights.velocity: [1.0]}]
   quick:
-    set: {n_observed: [5], curves: {n_trials: 0}, n_trials: 3, practice: {n_games: 300}}
+    set: {n_observed: [5], curves: {n_trials: 0}, n_trials: 2, practice: {n_games: 30}}
     grids:
       - {learn.weights.position: [1.0, 100.0, 10000.0]}
       - {learn.weights.velocity: [0.1, 10.0, 1000.0]}
