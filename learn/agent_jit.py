@@ -39,7 +39,8 @@ from .lwpr_jit import (
     fit_params,
     fit_supported,
     layout_of,
-    predict_sparse,
+    local_model,
+    surely_inactive,
     update,
 )
 from .segmentation import ROLL_ACC_CM_S2
@@ -281,8 +282,25 @@ def lwpr_q_at(qm: QModels, q: np.ndarray, X: np.ndarray, i: int, C: float, x: np
     for j in range(6):
         if not (qm.lo[i, j] <= q[j] <= qm.hi[i, j]):
             return C
-        x[j] = q[j] - X[i, j]
-    return C + predict_sparse(qm.rf[i], qm.act[i], qm.n_rf[i], qm.layout, qm.norm_in, x, z)
+        x[j] = (q[j] - X[i, j]) / qm.norm_in[j]  # as LWPR normalises: (q - x_i) / norm_in
+    # The fields' activations from the compact centres and diagonals; the full rows only for
+    # fields that take part (the model's rows are fetched once one does).
+    act = qm.act[i]
+    sw, swy = 0.0, 0.0
+    rf = act  # replaced by the model's rows at the first active field
+    have_rows = False
+    for k in range(qm.n_rf[i]):
+        off, qk = surely_inactive(act, k, x)
+        if off:
+            continue
+        w = np.exp(-0.5 * qk)
+        if w <= ACTIVE_W:
+            continue
+        if not have_rows:
+            rf, have_rows = qm.rf[i], True
+        sw += w
+        swy += w * local_model(rf, k, qm.layout, x, z)
+    return C + (swy / sw if sw > 0.0 else 0.0)
 
 
 @njit(cache=True)

@@ -17,6 +17,8 @@ from numba import njit
 
 from .lwpr import ACTIVE_W, LWPR
 
+# w = exp(-q / 2) is below ACTIVE_W for q above this, whatever the rounding of exp.
+INACTIVE_Q = float(-2.0 * np.log(ACTIVE_W) + 1e-6)
 # Column offsets of the fields prediction reads, in the order of ``LAYOUT_FIELDS``.
 LAYOUT_FIELDS = ("c", "M", "x0", "beta0", "n_reg", "Un", "beta", "P")
 L_C, L_M, L_X0, L_BETA0, L_NREG, L_UN, L_BETA, L_P = range(len(LAYOUT_FIELDS))
@@ -133,34 +135,19 @@ def predict_rows(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
     return swy / sw, w_max
 
 
-@njit(cache=True)
-def predict_sparse(rf: np.ndarray, act: np.ndarray, n: int, lay: np.ndarray,
-                   norm_in: np.ndarray, x: np.ndarray, z: np.ndarray) -> float:
-    """:func:`predict_rows`' y for a diagonal-metric model whose fields' centres and metric
-    diagonals are also kept compact in ``act`` (n, 2 d): the activation pass reads only
-    those, and stops a field's sum once its activation is surely below ACTIVE_W (the same y:
-    such fields take no part)."""
-    d = x.shape[0]
-    cut = -2.0 * np.log(ACTIVE_W) + 1e-6  # q above this: w < ACTIVE_W, whatever the rounding
-    sw, swy = 0.0, 0.0
-    xn = np.empty(d)  # the normalised input (the same divisions as per field)
+@njit(cache=True, inline="always")
+def surely_inactive(act: np.ndarray, k: int, xn: np.ndarray) -> tuple[bool, float]:
+    """For a diagonal-metric field k whose centre and metric diagonal are row k of ``act``
+    (2 d columns): (whether its activation at the normalised input xn is surely below
+    ACTIVE_W, the exponent q of w = exp(-q / 2)); the sum stops once that is sure."""
+    d = xn.shape[0]
+    q = 0.0
     for i in range(d):
-        xn[i] = x[i] / norm_in[i]
-    for k in range(n):
-        q = 0.0
-        for i in range(d):
-            md = (xn[i] - act[k, i]) * act[k, d + i]
-            q += md * md
-            if q > cut:
-                break
-        if q > cut:
-            continue
-        w = np.exp(-0.5 * q)
-        if w <= ACTIVE_W:
-            continue
-        sw += w
-        swy += w * local_model(rf, k, lay, xn, z)
-    return swy / sw if sw > 0.0 else 0.0
+        md = (xn[i] - act[k, i]) * act[k, d + i]
+        q += md * md
+        if q > INACTIVE_Q:
+            return True, q
+    return False, q
 
 
 @njit(cache=True)
@@ -174,7 +161,7 @@ def predict(p: Packed, m: int, x: np.ndarray, z: np.ndarray) -> tuple[float, flo
     # Diagonal metric: activations from the compact centres and diagonals; exp only for
     # fields that can be active, the largest activation from the smallest distance.
     d, rf, lay, act, nin = p.n_in, p.rf, p.layout, p.act, p.norm_in[m]
-    cut = -2.0 * np.log(ACTIVE_W) + 1e-6
+    cut = INACTIVE_Q
     w_max, sw, swy = 0.0, 0.0, 0.0
     xn = np.empty(d)  # the normalised input (the same divisions as per field)
     for i in range(d):
