@@ -353,8 +353,8 @@ def practice_report(cfg: PracticeConfig, df: pd.DataFrame, curves: pd.DataFrame 
                   f"{cfg.curves.n_trials} trials x {cfg.curves.n_games} practice games after "
                   f"{cfg.curves.n_observed} observed games, Q as `{cfg.curves.representation}`; "
                   "overlaid on Fig 10 by `maze direct-q`. The curves stop there (the paper's "
-                  "run as long as DIRECT's 20,000 games; at our practice speed that is out of "
-                  "reach, see `make bench`).", "",
+                  "run as long as DIRECT's 20,000 games: `--set curves.n_games=20000`, about "
+                  "70x a 300-game unit's cost, see `make bench`).", "",
                   "| method | first 10 games (s) | last 10 games (s) |", "|---|---|---|"]
         for m, g in curves.groupby("method"):
             lines.append(f"| {m} | {g[g.game <= 10].time_s.mean():.1f} | "
