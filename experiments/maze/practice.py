@@ -389,9 +389,9 @@ def run_practice(cfg: PracticeConfig, resolved: dict, out, *, config_file, scale
                  engine: dict, manifest_extra: dict):
     """Run (or resume) every unit; write fig7.csv/.png, practice.csv, curves.csv, report.md."""
     load_board(cfg.board, config_file)  # bad board: a config error before anything is written
+    check_engine(config_file, cfg)
     _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"))
     check_observed(config_file, cfg, len(teacher))
-    check_engine(config_file, cfg)
     results = run_units(practice_units(cfg, resolved), run_unit, out, seed=cfg.seed,
                         config_hash=config_hash(resolved), label="maze practice",
                         manifest_extra=manifest_extra, **engine)
