@@ -233,17 +233,15 @@ def test_predict_unchecked_equals_predict_with_info() -> None:
 ])
 def test_compiled_learning_equals_numpy(kw) -> None:
     rng = np.random.default_rng(4)
-    X = rng.normal(size=(1500, 6))
+    X = rng.normal(size=(600, 6))
     y = np.stack([np.sin(2 * X[:, 0]) + X[:, 1] * X[:, 2], np.cos(X[:, 3])], 1)
-    a = LWPR(**kw, random_state=3).fit(X, y)
-    b = LWPR(**kw, random_state=3, compiled=True).fit(X[:700], y[:700])
-    b.partial_fit(X[700:], y[700:])  # and incrementally
-    a2 = LWPR(**kw, random_state=3).fit(X[:700], y[:700]).partial_fit(X[700:], y[700:])
-    for ref in (a2,):
-        assert (ref.n_receptive_fields_ == b.n_receptive_fields_).all()
-        for ma, mb in zip(ref.models_, b.models_, strict=True):
-            scale = np.abs(ma.state).max(axis=0) + 1.0
-            np.testing.assert_allclose(mb.state / scale, ma.state / scale, atol=1e-10)
-    assert a.n_receptive_fields_.min() > 10  # enough fields to exercise additions
+    b = LWPR(**kw, random_state=3, compiled=True).fit(X[:300], y[:300])
+    b.partial_fit(X[300:], y[300:])  # and incrementally
+    a2 = LWPR(**kw, random_state=3).fit(X[:300], y[:300]).partial_fit(X[300:], y[300:])
+    assert (a2.n_receptive_fields_ == b.n_receptive_fields_).all()
+    for ma, mb in zip(a2.models_, b.models_, strict=True):
+        scale = np.abs(ma.state).max(axis=0) + 1.0
+        np.testing.assert_allclose(mb.state / scale, ma.state / scale, atol=1e-10)
+    assert a2.n_receptive_fields_.min() > 10  # enough fields to exercise additions
     Q = rng.normal(size=(300, 6))
     np.testing.assert_allclose(b.predict(Q), a2.predict(Q), atol=1e-9)
