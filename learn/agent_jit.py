@@ -12,8 +12,9 @@ Each function is the twin of a numpy one, for one state instead of an array of t
 - :func:`q_value`: the kernel-weighted Q of either;
 - :func:`subgoal`: ``learn.memory.PrimitiveMemory.subgoal`` with either's scale factors.
 
-``tests/test_agent_jit.py`` checks each against its twin. Walls are capsules (x0, y0, x1, y1,
-radius) rows, as ``Board.capsules``; the learner sees only observed states and the geometry.
+``tests/test_practice_compiled.py`` checks each against its twin. Walls are capsules (x0, y0,
+x1, y1, radius) rows, as ``Board.capsules``; the learner sees only observed states and the
+geometry.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import numpy as np
 from numba import njit, types
 from numba.typed import List
 
-from .direct_q_jit import QTable, grown, table_row
+from .direct_q_jit import QTable, grown, table_find, table_row
 from .lwpr import ACTIVE_W, LWPR
 from .lwpr_jit import (
     F_BETA,
@@ -45,7 +46,6 @@ from .lwpr_jit import (
 )
 from .segmentation import ROLL_ACC_CM_S2
 
-_EMPTY = -1
 N_CELLS = 5
 N_CELLS_6 = N_CELLS**6
 
@@ -175,22 +175,6 @@ def relative_cell(q: np.ndarray, X: np.ndarray, i: int, edges: np.ndarray) -> in
                 c += 1
         cell = cell * N_CELLS + c
     return cell
-
-
-@njit(cache=True, inline="always")
-def table_find(t: QTable, key: int) -> int:
-    """The key's row, or -1 if the key was never inserted (no insertion)."""
-    cap = t.slots.shape[0]
-    mask = cap - 1
-    bits = np.uint64(64 - int(np.log2(cap)))
-    h = np.int64((np.uint64(key) * np.uint64(0x9E3779B97F4A7C15)) >> bits)
-    while True:
-        k = t.slots[h, 0]
-        if k == key:
-            return t.slots[h, 1]
-        if k == _EMPTY:
-            return -1
-        h = (h + 1) & mask
 
 
 @njit(cache=True, inline="always")

@@ -58,10 +58,10 @@ class QTable(NamedTuple):
     n_rows: np.ndarray  # (1,) int64, rows in use
 
 
-def new_table(q_init: float, capacity: int = 1 << 16) -> QTable:
-    """An empty table."""
+def new_table(q_init: float, capacity: int = 1 << 16, n_values: int = 9) -> QTable:
+    """An empty table with n_values values per row (DIRECT: one per action)."""
     return QTable(np.full((capacity, 2), _EMPTY, dtype=np.int32),
-                  np.full((capacity // 2, 9), q_init), np.zeros(1, dtype=np.int64))
+                  np.full((capacity // 2, n_values), q_init), np.zeros(1, dtype=np.int64))
 
 
 @njit(cache=True, inline="always")
@@ -120,6 +120,20 @@ def table_row(t: QTable, key: int) -> int:
     t.slots[h, 0], t.slots[h, 1] = key, row
     t.n_rows[0] = row + 1
     return row
+
+
+@njit(cache=True, inline="always")
+def table_find(t: QTable, key: int) -> int:
+    """The key's row, or -1 if it was never inserted (a lookup that inserts nothing)."""
+    mask = t.slots.shape[0] - 1
+    h = _home(key, t.slots.shape[0])
+    while True:
+        k = t.slots[h, 0]
+        if k == key:
+            return t.slots[h, 1]
+        if k == _EMPTY:
+            return -1
+        h = (h + 1) & mask
 
 
 @njit(cache=True, inline="always")

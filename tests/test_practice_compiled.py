@@ -18,12 +18,12 @@ from experiments.maze.practice import PracticeSettings, make_learner, practise
 from experiments.maze.practice_compiled import (
     QState,
     agent_arrays,
-    new_q_table,
     q_params,
     run_games,
 )
 from experiments.paths import resolve_path
 from learn import agent_jit as aj
+from learn.direct_q_jit import new_table
 from learn.execution import PRIMITIVES
 from learn.lwpr import LWPR
 from learn.lwpr_jit import pack, predict
@@ -107,7 +107,7 @@ def test_q_tables_match_numpy() -> None:
     p = PracticeParams(C=1000.0)
     X = rng.normal(size=(30, 6)) * [1, 1, 3, 3, 0.01, 0.01]
     ref = QTables(X, p)
-    t, has = new_q_table(p.C, capacity=8), np.zeros(len(X), dtype=np.bool_)  # will grow
+    t, has = new_table(p.C, capacity=8, n_values=1), np.zeros(len(X), dtype=np.bool_)  # will grow
     q_max = np.full(len(X), p.C)
     qp = q_params(p)
     x, z = np.zeros(6), np.zeros(6)
@@ -135,7 +135,7 @@ def test_memory_subgoal_with_q_scale_matches_numpy(skills) -> None:
     p = PracticeParams()
     qt = QTables(mem.X_, p)
     ag = agent_arrays(skills, BOARD, LfoConfig().execution, p, 1 / 60)
-    t, has, qp = new_q_table(p.C), np.zeros(len(mem.X_), dtype=np.bool_), q_params(p)
+    t, has, qp = new_table(p.C, n_values=1), np.zeros(len(mem.X_), dtype=np.bool_), q_params(p)
     q_max = np.full(len(mem.X_), p.C)
     Q = mem.X_[rng.integers(len(mem.X_), size=200)] + rng.normal(size=(200, 6)) * 0.05
     for q in Q[:100]:  # Q values far from C near half the queries' experiences

@@ -34,7 +34,7 @@ from learn.agent_jit import (
     subgoal,
     wall_normal,
 )
-from learn.direct_q_jit import QTable
+from learn.direct_q_jit import QTable, new_table
 from learn.execution import PRIMITIVES, WALL_KINDS, ExecutionParams
 from learn.lwpr_jit import Packed, pack, predict
 from learn.practice import PracticeParams, PrimitiveReward
@@ -402,7 +402,8 @@ class QState:
         """Nothing learned yet (Q = C everywhere)."""
         models = new_q_models(n_experiences, q.lwpr, q.lwpr_input_scale) \
             if representation == "lwpr" else None
-        return cls(q, new_q_table(q.C), np.zeros(n_experiences, dtype=np.bool_),
+        return cls(q, new_table(q.C, 1 << 12, n_values=1),
+                   np.zeros(n_experiences, dtype=np.bool_),
                    np.full(n_experiences, q.C), models)
 
     @property
@@ -437,12 +438,6 @@ def run_games(games: MazeGames, agent: AgentArrays, offsets: np.ndarray, *,
         np.zeros((0, n_lanes, 3)) if trace is None else trace)
     state.table = table
     return times, falls, finished, updates, path
-
-
-def new_q_table(C: float, capacity: int = 1 << 12) -> QTable:
-    """An empty practice Q table (one value per cell, C where new)."""
-    return QTable(np.full((capacity, 2), -1, dtype=np.int32), np.full((capacity // 2, 1), C),
-                  np.zeros(1, dtype=np.int64))
 
 
 def practise_compiled(games: MazeGames, skills, cfg, representation: str,
