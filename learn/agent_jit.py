@@ -28,6 +28,7 @@ from numba.typed import List
 from .direct_q_jit import QTable, grown, table_find, table_row
 from .lwpr import ACTIVE_W, LWPR
 from .lwpr_jit import (
+    ACTIVE_R2,
     F_BETA,
     F_BETA0,
     F_C,
@@ -39,7 +40,6 @@ from .lwpr_jit import (
     FitParams,
     fit_params,
     fit_supported,
-    layout_of,
     local_model,
     surely_inactive,
     update,
@@ -230,9 +230,7 @@ class QModels(NamedTuple):
     lo: np.ndarray  # (M, 6)
     hi: np.ndarray  # (M, 6)
     fp: FitParams
-    layout: np.ndarray  # ``lwpr_jit.LAYOUT_FIELDS`` offsets
     norm_in: np.ndarray  # (6,) ``PracticeParams.lwpr_input_scale``
-    r2: float  # -2 log(ACTIVE_W): w > ACTIVE_W needs D_ii dx_i^2 < r2
 
 
 def new_q_models(n_experiences: int, lwpr: dict, input_scale) -> QModels:
@@ -252,8 +250,7 @@ def new_q_models(n_experiences: int, lwpr: dict, input_scale) -> QModels:
     return QModels(rf, act, np.zeros(n_experiences, dtype=np.int64),
                    np.zeros(n_experiences),
                    np.full((n_experiences, 6), np.inf), np.full((n_experiences, 6), -np.inf),
-                   fit_params(model), layout_of(model), est.norm_in_.copy(),
-                   float(-2.0 * np.log(ACTIVE_W)))
+                   fit_params(model), est.norm_in_.copy())
 
 
 @njit(cache=True)
@@ -283,7 +280,7 @@ def lwpr_q_at(qm: QModels, q: np.ndarray, X: np.ndarray, i: int, C: float, x: np
         if not have_rows:
             rf, have_rows = qm.rf[i], True
         sw += w
-        swy += w * local_model(rf, k, qm.layout, x, z)
+        swy += w * local_model(rf, k, qm.fp.layout, x, z)
     return C + (swy / sw if sw > 0.0 else 0.0)
 
 
@@ -344,22 +341,24 @@ def lwpr_q_update(qm: QModels, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
             a = grown_act
             qm.act[e] = a
         y_max = 0.0  # no active field: y = 0
+        qm.lo[e, :] = np.inf
+        qm.hi[e, :] = -np.inf
         for r in range(n):
             if r >= n_old or work[r, 2 * d] > ACTIVE_W:  # only these fields changed
                 for k in range(d):
                     a[r, k] = rf[r, lay[F_C] + k]
                     a[r, d + k] = rf[r, lay[F_M] + k * d + k]
-                a[r, 2 * d] = field_bound(rf, r, lay, qm.r2, z)
+                a[r, 2 * d] = field_bound(rf, r, lay, ACTIVE_R2, z)
             y_max = max(y_max, a[r, 2 * d])
+            for k in range(d):  # the box: |dx_k| < sqrt(r2 / D_kk) around every centre
+                m = a[r, d + k]
+                half = np.sqrt(ACTIVE_R2 * (1.0 / (m * m))) if m != 0 else np.inf
+                qm.lo[e, k] = min(qm.lo[e, k], (a[r, k] - half) * qm.norm_in[k])
+                qm.hi[e, k] = max(qm.hi[e, k], (a[r, k] + half) * qm.norm_in[k])
         qm.y_max[e] = y_max
-        for k in range(d):  # the box: |dx_k| < sqrt(r2 / D_kk) around every field's centre
-            lo, hi = np.inf, -np.inf
-            for r in range(n):
-                m = rf[r, lay[F_M] + k * d + k]  # M's diagonal
-                half = np.sqrt(qm.r2 * (1.0 / (m * m))) if m != 0 else np.inf
-                lo = min(lo, (rf[r, lay[F_C] + k] - half) * qm.norm_in[k])
-                hi = max(hi, (rf[r, lay[F_C] + k] + half) * qm.norm_in[k])
-            qm.lo[e, k], qm.hi[e, k] = X[e, k] + lo, X[e, k] + hi
+        for k in range(d):  # relative to the experience -> absolute state
+            qm.lo[e, k] += X[e, k]
+            qm.hi[e, k] += X[e, k]
 
 
 @njit(cache=True, inline="always")

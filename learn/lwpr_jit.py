@@ -1,5 +1,5 @@
-"""LWPR prediction as scalar numba code, for agents that run a whole trial in one compiled loop
-(``experiments.maze.practice_compiled``).
+"""LWPR prediction and learning as scalar numba code, for agents that run a whole trial in one
+compiled loop (``experiments.maze.practice_compiled``) and for ``LWPR(compiled=True)``.
 
 Every fitted ``learn.lwpr.LWPR`` is one ``LWPRModel`` per output, each a float array with one
 row per receptive field and a fixed column layout. :func:`pack` stacks the rows of many models
@@ -15,13 +15,18 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from .lwpr import ACTIVE_W, LWPR
+from .lwpr import _TINY, ACTIVE_W, LWPR, METRIC_MIN_MEMORY
 
-# w = exp(-q / 2) is below ACTIVE_W for q above this, whatever the rounding of exp.
-INACTIVE_Q = float(-2.0 * np.log(ACTIVE_W) + 1e-6)
-# Column offsets of the fields prediction reads, in the order of ``LAYOUT_FIELDS``.
-LAYOUT_FIELDS = ("c", "M", "x0", "beta0", "n_reg", "Un", "beta", "P")
-L_C, L_M, L_X0, L_BETA0, L_NREG, L_UN, L_BETA, L_P = range(len(LAYOUT_FIELDS))
+# A field takes part (w = exp(-q / 2) > ACTIVE_W) only where q < ACTIVE_R2; above INACTIVE_Q
+# it surely does not, whatever the rounding of exp.
+ACTIVE_R2 = float(-2.0 * np.log(ACTIVE_W))
+INACTIVE_Q = ACTIVE_R2 + 1e-6
+# Column offsets of the fields of an ``LWPRModel`` row (``layout_of``), in this order.
+FIELDS = ("c", "M", "alpha", "lam", "x0", "beta0", "E", "sum_e2", "n_reg", "stats", "beta",
+          "H", "Rs", "U", "Un", "P", "SZ")
+(F_C, F_M, F_ALPHA, F_LAM, F_X0, F_BETA0, F_E, F_SUM_E2, F_NREG, F_STATS, F_BETA, F_H, F_RS,
+ F_U, F_UN, F_P, F_SZ) = range(len(FIELDS))
+S_SS, S_SR, S_MSE, S_W, S_N = range(5)  # the columns of a projection's ``stats``
 
 
 class Packed(NamedTuple):
@@ -29,7 +34,7 @@ class Packed(NamedTuple):
 
     Model m owns rows ``start[m]:start[m + 1]`` of ``rf``; its inputs are divided by
     ``norm_in[m]`` and its output multiplied by ``norm_out[m]``. ``layout`` holds the column
-    offsets of ``LAYOUT_FIELDS``; ``diag`` whether each model's metric is diagonal.
+    offsets of ``FIELDS``; ``diag`` whether each model's metric is diagonal.
     """
 
     rf: np.ndarray  # (rows, fields)
@@ -38,14 +43,14 @@ class Packed(NamedTuple):
     norm_in: np.ndarray  # (models, d)
     norm_out: np.ndarray  # (models,)
     diag: np.ndarray  # (models,) bool
-    layout: np.ndarray  # (len(LAYOUT_FIELDS),) int64
+    layout: np.ndarray  # (len(FIELDS),) int64
     n_in: int
 
 
 def layout_of(model) -> np.ndarray:
-    """Column offsets of the fields prediction needs, from an ``LWPRModel``'s layout."""
+    """Column offsets of ``FIELDS`` in an ``LWPRModel``'s rows."""
     where = {name: a for name, a, _, _ in model._layout}
-    return np.array([where[f] for f in LAYOUT_FIELDS], dtype=np.int64)
+    return np.array([where[f] for f in FIELDS], dtype=np.int64)
 
 
 def pack(estimators: Sequence[LWPR | None], n_in: int) -> tuple[Packed, np.ndarray]:
@@ -73,7 +78,7 @@ def pack(estimators: Sequence[LWPR | None], n_in: int) -> tuple[Packed, np.ndarr
         width = rows[0].shape[1]
     rf = np.concatenate(rows) if rows else np.zeros((0, width))
     d = n_in
-    c, m = layout[L_C], layout[L_M]
+    c, m = layout[F_C], layout[F_M]
     act = np.concatenate([rf[:, c:c + d], rf[:, m:m + d * d:d + 1]], axis=1)
     return (Packed(np.ascontiguousarray(rf), np.ascontiguousarray(act),
                    np.array(start, dtype=np.int64),
@@ -88,8 +93,8 @@ def local_model(rf: np.ndarray, k: int, lay: np.ndarray, xn: np.ndarray, z: np.n
     """Receptive field k's local linear (PLS) prediction at the normalised input xn (z:
     scratch of the same length; it may be xn itself, which is then overwritten)."""
     d = xn.shape[0]
-    x0, b0, nreg = lay[L_X0], lay[L_BETA0], lay[L_NREG]
-    un, beta, pp = lay[L_UN], lay[L_BETA], lay[L_P]
+    x0, b0, nreg = lay[F_X0], lay[F_BETA0], lay[F_NREG]
+    un, beta, pp = lay[F_UN], lay[F_BETA], lay[F_P]
     for i in range(d):
         z[i] = xn[i] - rf[k, x0 + i]
     yk = rf[k, b0]
@@ -108,9 +113,9 @@ def predict_rows(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
                  norm_in: np.ndarray, x: np.ndarray, z: np.ndarray) -> tuple[float, float]:
     """(y, largest activation) of the model whose receptive fields are rows k0:k1 of rf, at
     input x (d,) before normalisation by norm_in (``LWPRModel.predict`` for one row); y is 0
-    where no receptive field is active. ``lay``: offsets of LAYOUT_FIELDS; z: scratch (d,)."""
+    where no receptive field is active. ``lay``: offsets of FIELDS; z: scratch (d,)."""
     d = x.shape[0]
-    c, mm = lay[L_C], lay[L_M]
+    c, mm = lay[F_C], lay[F_M]
     w_max, sw, swy = 0.0, 0.0, 0.0
     for k in range(k0, k1):
         q = 0.0
@@ -161,19 +166,13 @@ def predict(p: Packed, m: int, x: np.ndarray, z: np.ndarray) -> tuple[float, flo
     # Diagonal metric: activations from the compact centres and diagonals; exp only for
     # fields that can be active, the largest activation from the smallest distance.
     d, rf, lay, act, nin = p.n_in, p.rf, p.layout, p.act, p.norm_in[m]
-    cut = INACTIVE_Q
     w_max, sw, swy = 0.0, 0.0, 0.0
     xn = np.empty(d)  # the normalised input (the same divisions as per field)
     for i in range(d):
         xn[i] = x[i] / nin[i]
     for k in range(p.start[m], p.start[m + 1]):
-        q = 0.0
-        for i in range(d):
-            md = (xn[i] - act[k, i]) * act[k, d + i]
-            q += md * md
-            if q > cut:  # surely inactive
-                break
-        if q > cut:
+        off, q = surely_inactive(act, k, xn)
+        if off:
             continue
         w = np.exp(-0.5 * q)
         w_max = max(w_max, w)
@@ -196,12 +195,6 @@ def predict(p: Packed, m: int, x: np.ndarray, z: np.ndarray) -> tuple[float, flo
 
 
 # --- learning ---------------------------------------------------------------------------------
-# Column offsets of every field of an ``LWPRModel`` row, in the order of ``FIT_FIELDS``.
-FIT_FIELDS = ("c", "M", "alpha", "lam", "x0", "beta0", "E", "sum_e2", "n_reg", "stats", "beta",
-              "H", "Rs", "U", "Un", "P", "SZ")
-(F_C, F_M, F_ALPHA, F_LAM, F_X0, F_BETA0, F_E, F_SUM_E2, F_NREG, F_STATS, F_BETA, F_H, F_RS,
- F_U, F_UN, F_P, F_SZ) = range(len(FIT_FIELDS))
-S_SS, S_SR, S_MSE, S_W, S_N = range(5)  # the columns of a projection's ``stats``
 
 
 class FitParams(NamedTuple):
@@ -219,8 +212,7 @@ class FitParams(NamedTuple):
     add_threshold: float
     init_M: np.ndarray  # (d, d)
     init_alpha: np.ndarray  # (d, d)
-    layout: np.ndarray  # offsets of FIT_FIELDS
-    width: int  # columns of a row
+    layout: np.ndarray  # offsets of FIELDS
 
 
 def fit_supported(model) -> bool:
@@ -230,13 +222,10 @@ def fit_supported(model) -> bool:
 
 def fit_params(model) -> FitParams:
     """An ``LWPRModel``'s constants for :func:`update`."""
-    where = {name: a for name, a, _, _ in model._layout}
     return FitParams(model.n_in, model.init_reg, model.w_gen, model.penalty, model.update_D,
                      model.init_lambda, model.final_lambda, model.tau_lambda,
                      model.add_threshold, np.ascontiguousarray(model.init_M, dtype=float),
-                     np.ascontiguousarray(model.init_alpha, dtype=float),
-                     np.array([where[f] for f in FIT_FIELDS], dtype=np.int64),
-                     int(model.state.shape[1]))
+                     np.ascontiguousarray(model.init_alpha, dtype=float), layout_of(model))
 
 
 @njit(cache=True)
@@ -266,8 +255,6 @@ def _add_rf(rf: np.ndarray, n: int, x: np.ndarray, template: int, fp: FitParams
     return rf
 
 
-_TINY = 1e-10
-_METRIC_MIN_MEMORY = 0.02  # learn.lwpr.METRIC_MIN_MEMORY
 
 
 @njit(cache=True)
@@ -321,13 +308,13 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
     e_cv = ecv_all[n_reg - 1]
     rf[k, lay[F_SUM_E2]] = lam * rf[k, lay[F_SUM_E2]] + w * (res * res)
     rf[k, lay[F_E]] = lam * rf[k, lay[F_E]] + w * (e_cv * e_cv)
-    if not fp.update_D or not rf[k, st + S_N] * (1.0 - lam) > _METRIC_MIN_MEMORY:
+    if not fp.update_D or not rf[k, st + S_N] * (1.0 - lam) > METRIC_MIN_MEMORY:
         return
     # --- metric: gradient step on the diagonal of M (see LWPRModel._update_metric)
     dj1dw = 0.0
     for r in range(n_reg):
         o = st + r * 5
-        if not rf[k, o + S_N] * (1.0 - lam) > _METRIC_MIN_MEMORY:
+        if not rf[k, o + S_N] * (1.0 - lam) > METRIC_MIN_MEMORY:
             continue
         ps = s_all[r] / rf[k, o + S_SS]
         inv_w = 1.0 / rf[k, o + S_W]
@@ -352,7 +339,7 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
             rf[k, mi] = m - delta
     for r in range(n_reg):
         o = st + r * 5
-        if not rf[k, o + S_N] * (1.0 - lam) > _METRIC_MIN_MEMORY:
+        if not rf[k, o + S_N] * (1.0 - lam) > METRIC_MIN_MEMORY:
             continue
         ps = s_all[r] / rf[k, o + S_SS]
         h = min(w * s_all[r] * ps, 0.99)
