@@ -160,17 +160,16 @@ class QLwpr:
 
     Each model encodes Q - C (so a model, or a query, without nearby data gives Q = C) and is
     created at the experience's first update. Targets are the tables' update, eq. 5, applied
-    to the model's current prediction. *compiled*: the models learn in numba.
+    to the model's current prediction.
     """
 
     def __init__(self, experiences: np.ndarray, p: PracticeParams | None = None,
-                 seed: int = 0, compiled: bool = False):
+                 seed: int = 0):
         self.p = p = p or PracticeParams()
         self.X = np.asarray(experiences, dtype=float)
         self.models: dict[int, LWPR] = {}
         self._make = lambda i: LWPR(**{**p.lwpr, "random_state": seed + i,
-                                       "norm_in": np.asarray(p.lwpr_input_scale),
-                                       "compiled": compiled})
+                                       "norm_in": np.asarray(p.lwpr_input_scale)})
         # Per model, the absolute-state box outside which none of its receptive fields is
         # active (LWPR then predicts 0, i.e. Q = C): queries skip models they lie outside of.
         self._ids = np.zeros(0, dtype=np.int64)

@@ -179,13 +179,13 @@ def start_offsets(rng: np.random.Generator, n: int, radius_cm: float) -> np.ndar
 
 
 def play_test_games(cfg: LfoConfig, skills: LearnedSkills, board: Board,
-                    rng: np.random.Generator, paths: bool, table=None
+                    rng: np.random.Generator, paths: bool, learned=None
                     ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """cfg.n_test_games test games in lanes (no learning), starts jittered by start_noise_cm;
     with *paths*, the marble paths sampled at 10 Hz (for the Fig 6 picture).
 
     On the compiled engine the games run in one compiled loop, using what practice learned,
-    *table* (``practice_compiled.QState``), if given.
+    *learned* (``practice_compiled.QState``), if given.
     """
     games = MazeGames(board, cfg.n_test_games, cfg.physics, cfg.rules)
     offsets = start_offsets(rng, cfg.n_test_games, cfg.start_noise_cm)
@@ -193,7 +193,7 @@ def play_test_games(cfg: LfoConfig, skills: LearnedSkills, board: Board,
     if cfg.physics.engine == "compiled":
         from experiments.maze.practice_compiled import play_compiled
 
-        return play_compiled(games, skills, cfg, offsets, every, table)
+        return play_compiled(games, skills, cfg, offsets, every, learned)
     agent = make_agent(cfg, skills, board, cfg.n_test_games, games.dt)
     return play_agent(agent, games, cfg.n_test_games, offsets, path_every=every)
 

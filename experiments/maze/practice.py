@@ -109,13 +109,11 @@ def observed_skills(cfg: LfoConfig, n: int, trial: int, board: Board
 
 
 def make_learner(skills: LearnedSkills, representation: str, settings: PracticeSettings,
-                 reward: PrimitiveReward, seed: int, compiled: bool = False
-                 ) -> PracticeLearner:
+                 reward: PrimitiveReward, seed: int) -> PracticeLearner:
     """A practice learner whose Q values reshape the skills' memory (for selection and
-    subgoals alike); *compiled*: LWPR-encoded Q learns in numba."""
+    subgoals alike)."""
     X = skills.memory.X_
-    q = QTables(X, settings.q) if representation == "table" else \
-        QLwpr(X, settings.q, seed, compiled)
+    q = QTables(X, settings.q) if representation == "table" else QLwpr(X, settings.q, seed)
     skills.memory.set_scale(q.scale)
     return PracticeLearner(q, reward, settings.lanes)
 
@@ -176,15 +174,14 @@ def practice_trial(cfg: PracticeConfig, skills: LearnedSkills, board: Board,
     compiled engine, what was learned (``practice_compiled.QState``, for the test games);
     otherwise None, the skills' memory having been reshaped in place."""
     s = cfg.practice
-    seed = int(rng.integers(2**31))
+    seed = int(rng.integers(2**31))  # drawn on both engines, so the start offsets are the same
     games = MazeGames(board, s.lanes, cfg.physics, cfg.rules)
     if cfg.physics.engine == "compiled":
         from experiments.maze.practice_compiled import practise_compiled
 
         return practise_compiled(games, skills, cfg, representation, reward,
                                  start_offsets(rng, n_games, cfg.start_noise_cm), s.lanes)
-    learner = make_learner(skills, representation, s, reward, seed,
-                           cfg.physics.engine == "compiled")
+    learner = make_learner(skills, representation, s, reward, seed)
     agent = make_agent(cfg, skills, board, s.lanes, games.dt, observer=learner)
     return practise(agent, learner, games, n_games, s.q,
                     start_offsets(rng, n_games, cfg.start_noise_cm)), None
@@ -211,7 +208,7 @@ def run_fig7(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.Data
         log.insert(0, "method", method)
         log.insert(0, "n_games", n)
         out["practice"] = log
-    df, paths = play_test_games(cfg, skills, board, rng, paths=trial == 0, table=learned)
+    df, paths = play_test_games(cfg, skills, board, rng, paths=trial == 0, learned=learned)
     for col, val in (("trial", trial), ("method", method), ("n_games", n)):
         df.insert(0, col, val)
         paths.insert(0, col, val)

@@ -66,7 +66,7 @@ class AgentArrays(NamedTuple):
     caps: np.ndarray  # (W, 5) capsule walls
     ex: np.ndarray  # execution constants, E_*
     contact: ContactParams
-    corner: np.ndarray  # speed cm/s, gap cm, dot, marble radius cm
+    corner: np.ndarray  # resting corner arrival: speed cm/s, gap cm, normals' dot
 
 
 def agent_arrays(skills, board, execution: ExecutionParams, q: PracticeParams,
@@ -98,7 +98,7 @@ def agent_arrays(skills, board, execution: ExecutionParams, q: PracticeParams,
         np.ascontiguousarray(board.capsules, dtype=float), ex,
         ContactParams(sp.near_tol_cm, sp.res_tol_cm_s2, sp.mu_rr, sp.sep_speed_cm_s,
                       sp.jump_cm, radius, dt),
-        np.array([q.corner_speed_cm_s, q.corner_gap_cm, 0.5, radius]))
+        np.array([q.corner_speed_cm_s, q.corner_gap_cm, 0.5]))
 
 
 def q_params(q: PracticeParams) -> QParams:
@@ -347,8 +347,8 @@ def _run(ga: GameArrays, ag: AgentArrays, qp: QParams, t: QTable, has_cells: np.
         for i in range(L):
             cid = -1
             if lane_game[i] >= 0 and not res_d[i] and learn:
-                cid = corner_id(ag.caps, state[i], ag.corner[3], ag.corner[0], ag.corner[1],
-                                ag.corner[2], near, nrm)
+                cid = corner_id(ag.caps, state[i], ag.contact.marble_radius_cm, ag.corner[0],
+                                ag.corner[1], ag.corner[2], near, nrm)
             if cid >= 0 and cid != in_corner[i]:
                 first = True
                 for j in range(n_corners[i]):
