@@ -254,34 +254,47 @@ def new_q_models(n_experiences: int, lwpr: dict, input_scale) -> QModels:
 
 
 @njit(cache=True)
-def lwpr_q_at(qm: QModels, q: np.ndarray, X: np.ndarray, i: int, C: float, x: np.ndarray,
-              z: np.ndarray) -> float:
-    """``QLwpr.values`` for one query and experience: C + the model's prediction at q - x_i
-    (C without a model or outside its box). x, z: scratch (6,)."""
-    if qm.n_rf[i] == 0:
-        return C
+def model_q(act: np.ndarray, rf: np.ndarray, n_rf: int, lay: np.ndarray, norm_in: np.ndarray,
+            q: np.ndarray, X: np.ndarray, i: int, C: float, x: np.ndarray, z: np.ndarray
+            ) -> float:
+    """C + experience i's model prediction at q - x_i, its fields' compact rows ``act`` and
+    full rows ``rf`` (n_rf of them; q inside the model's box). Arrays, not ``QModels``: a
+    call with the tuple of typed Lists costs ~0.3 us of reference counting, many times the
+    work when the query is far from the model. x, z: scratch (6,)."""
     for j in range(6):
-        if not (qm.lo[i, j] <= q[j] <= qm.hi[i, j]):
-            return C
-        x[j] = (q[j] - X[i, j]) / qm.norm_in[j]  # as LWPR normalises: (q - x_i) / norm_in
+        x[j] = (q[j] - X[i, j]) / norm_in[j]  # as LWPR normalises: (q - x_i) / norm_in
     # The fields' activations from the compact centres and diagonals; the full rows only for
-    # fields that take part (the model's rows are fetched once one does).
-    act = qm.act[i]
+    # fields that take part.
     sw, swy = 0.0, 0.0
-    rf = act  # replaced by the model's rows at the first active field
-    have_rows = False
-    for k in range(qm.n_rf[i]):
+    for k in range(n_rf):
         off, qk = surely_inactive(act, k, x)
         if off:
             continue
         w = np.exp(-0.5 * qk)
         if w <= ACTIVE_W:
             continue
-        if not have_rows:
-            rf, have_rows = qm.rf[i], True
         sw += w
-        swy += w * local_model(rf, k, qm.fp.layout, x, z)
+        swy += w * local_model(rf, k, lay, x, z)
     return C + (swy / sw if sw > 0.0 else 0.0)
+
+
+@njit(cache=True, inline="always")
+def in_box(lo: np.ndarray, hi: np.ndarray, i: int, q: np.ndarray) -> bool:
+    """Whether q lies in experience i's box (outside it no field of its model is active)."""
+    for j in range(6):
+        if not (lo[i, j] <= q[j] <= hi[i, j]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def lwpr_q_at(qm: QModels, q: np.ndarray, X: np.ndarray, i: int, C: float, x: np.ndarray,
+              z: np.ndarray) -> float:
+    """``QLwpr.values`` for one query and experience: C + the model's prediction at q - x_i
+    (C without a model or outside its box). x, z: scratch (6,)."""
+    if qm.n_rf[i] == 0 or not in_box(qm.lo, qm.hi, i, q):
+        return C
+    return model_q(qm.act[i], qm.rf[i], qm.n_rf[i], qm.fp.layout, qm.norm_in, q, X, i, C, x, z)
 
 
 @njit(cache=True)
@@ -395,6 +408,20 @@ class Memory(NamedTuple):
     kernel_width: float
 
 
+@njit(cache=True, inline="always")
+def _reshaped(lwpr: bool, t: QTable, has_cells: np.ndarray, acts: List, rfs: List,
+              n_rf: np.ndarray, lo: np.ndarray, hi: np.ndarray, lay: np.ndarray,
+              norm_in: np.ndarray, qp: QParams, q: np.ndarray, X: np.ndarray, i: int,
+              di: float, x: np.ndarray, z: np.ndarray) -> float:
+    """Distance di to experience i reshaped by its Q at q (``subgoal``'s one lookup)."""
+    if not lwpr:
+        return di * scale_factor(q_at(t, has_cells, q, X, i, qp), qp)
+    if n_rf[i] == 0 or not in_box(lo, hi, i, q):
+        return di * scale_factor(qp.C, qp)
+    return di * scale_factor(
+        model_q(acts[i], rfs[i], n_rf[i], lay, norm_in, q, X, i, qp.C, x, z), qp)
+
+
 @njit(cache=True)
 def subgoal(mem: Memory, scaled: bool, lwpr: bool, t: QTable, has_cells: np.ndarray,
             q_max: np.ndarray, qm: QModels, qp: QParams, q: np.ndarray, d: np.ndarray,
@@ -409,9 +436,12 @@ def subgoal(mem: Memory, scaled: bool, lwpr: bool, t: QTable, has_cells: np.ndar
     or C + ``qm.y_max[i]`` (models) bounds experience i's Q from above, so
     d_i * exp((C - bound) / b) bounds its reshaped distance from below, and one whose bound
     exceeds the best found so far is skipped (the same choice as looking all up, ties
-    included)."""
+    included). A query outside a model's box needs no bound: its Q is C."""
     M = mem.X.shape[0]
     prune = scaled and qp.version == 2
+    # The models' arrays once, not per lookup (see ``model_q``).
+    acts, rfs, n_rf, lo, hi = qm.act, qm.rf, qm.n_rf, qm.lo, qm.hi
+    lay, norm_in, y_max = qm.fp.layout, qm.norm_in, qm.y_max
     wqq = 0.0
     for j in range(6):
         wqq += mem.w[j] * q[j] * q[j]
@@ -425,21 +455,24 @@ def subgoal(mem: Memory, scaled: bool, lwpr: bool, t: QTable, has_cells: np.ndar
         if not scaled:
             d[1, i] = d[2, i] = di
         elif prune:
-            known = qm.n_rf[i] > 0 if lwpr else has_cells[i]
-            top = qp.C + qm.y_max[i] if lwpr else q_max[i]
-            d[1, i] = di * scale_factor(top, qp) if known else di
+            if lwpr:
+                known = n_rf[i] > 0 and in_box(lo, hi, i, q)
+                top = qp.C + y_max[i]
+            else:
+                known, top = has_cells[i], q_max[i]
+            d[1, i] = di * scale_factor(top, qp) if known else di * scale_factor(qp.C, qp)
             if not known:
-                d[2, i] = di * scale_factor(qp.C, qp)
+                d[2, i] = d[1, i]
         else:
-            d[1, i] = d[2, i] = di * scale_factor(
-                q_of(lwpr, t, has_cells, qm, q, mem.X, i, qp, x, z), qp)
+            d[1, i] = d[2, i] = _reshaped(lwpr, t, has_cells, acts, rfs, n_rf, lo, hi, lay,
+                                          norm_in, qp, q, mem.X, i, di, x, z)
     best, arg = np.inf, 0
     for i in range(M):
         if d[1, i] > best:
             continue
         if np.isnan(d[2, i]):
-            d[2, i] = d[0, i] * scale_factor(
-                q_of(lwpr, t, has_cells, qm, q, mem.X, i, qp, x, z), qp)
+            d[2, i] = _reshaped(lwpr, t, has_cells, acts, rfs, n_rf, lo, hi, lay, norm_in, qp,
+                                q, mem.X, i, d[0, i], x, z)
         if d[2, i] < best:
             best, arg = d[2, i], i
     kind = mem.kinds[arg]
@@ -451,8 +484,8 @@ def subgoal(mem: Memory, scaled: bool, lwpr: bool, t: QTable, has_cells: np.ndar
         if mem.kinds[i] != kind or d[1, i] > weight[n - 1]:
             continue
         if np.isnan(d[2, i]):
-            d[2, i] = d[0, i] * scale_factor(
-                q_of(lwpr, t, has_cells, qm, q, mem.X, i, qp, x, z), qp)
+            d[2, i] = _reshaped(lwpr, t, has_cells, acts, rfs, n_rf, lo, hi, lay, norm_in, qp,
+                                q, mem.X, i, d[0, i], x, z)
         di = d[2, i]
         if di < weight[n - 1]:
             j = n - 1
