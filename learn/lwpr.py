@@ -158,6 +158,7 @@ class LWPRModel:
         final_lambda: float,
         tau_lambda: float,
         add_threshold: float,
+        init_S2: float = _TINY,
     ) -> None:
         """Create an empty model for ``n_in`` inputs; matrices are (n_in, n_in)."""
         d = n_in
@@ -168,6 +169,7 @@ class LWPRModel:
         self.meta, self.meta_rate = bool(meta), float(meta_rate)
         self.init_lambda, self.final_lambda = float(init_lambda), float(final_lambda)
         self.tau_lambda, self.add_threshold = float(tau_lambda), float(add_threshold)
+        self.init_S2 = float(init_S2)
         # Elements of M that are free parameters: the upper triangle, or the diagonal.
         self.free = np.eye(d) if diag_only else np.triu(np.ones((d, d)))
         if diag_only:
@@ -270,7 +272,7 @@ class LWPRModel:
             # The neighbour's adapted metric is a better guess than init_D (reference).
             new.M[0], new.alpha[0] = old.M[template], old.alpha[template]
         new.lam[0] = self.init_lambda
-        new.SS[0] = _TINY
+        new.SS[0] = self.init_S2
         new.n_reg[0] = self.init_reg
         self._set_state(np.concatenate([self.state, row]))
 
@@ -533,6 +535,11 @@ class LWPR(RegressorMixin, BaseEstimator):
     add_threshold : float
         Add a PLS projection when the last projection's MSE is below this times the
         previous one's.
+    init_S2 : float
+        Initial sum of squared projected inputs per projection (the reference library's
+        ``init_S2``, 1e-10 there): a ridge on the projections' regressions, forgotten as
+        data comes in. A larger value keeps a field whose inputs barely spread from fitting
+        an enormous slope to targets that vary (practice's Q values do).
     n_epochs : int
         Passes over the data in :meth:`fit`.
     shuffle : bool
@@ -574,6 +581,7 @@ class LWPR(RegressorMixin, BaseEstimator):
         final_lambda: float = 0.99999,
         tau_lambda: float = 0.9999,
         add_threshold: float = 0.5,
+        init_S2: float = _TINY,
         n_epochs: int = 1,
         shuffle: bool = True,
         random_state: Any = None,
@@ -594,6 +602,7 @@ class LWPR(RegressorMixin, BaseEstimator):
         self.final_lambda = final_lambda
         self.tau_lambda = tau_lambda
         self.add_threshold = add_threshold
+        self.init_S2 = init_S2
         self.n_epochs = n_epochs
         self.shuffle = shuffle
         self.random_state = random_state
@@ -621,6 +630,8 @@ class LWPR(RegressorMixin, BaseEstimator):
         init_alpha = _as_matrix(self.init_alpha, d, "init_alpha", np.ones((d, d)))
         if int(self.n_epochs) < 1:
             raise ValueError("n_epochs must be >= 1")
+        if not float(self.init_S2) > 0:
+            raise ValueError("init_S2 must be > 0")
         self.norm_in_ = _as_norm(self.norm_in, d, "norm_in")
         self.norm_out_ = _as_norm(self.norm_out, n_outputs, "norm_out")
         self.n_outputs_ = n_outputs
@@ -631,6 +642,7 @@ class LWPR(RegressorMixin, BaseEstimator):
                 update_D=self.update_D, meta=self.meta, meta_rate=self.meta_rate,
                 init_lambda=self.init_lambda, final_lambda=self.final_lambda,
                 tau_lambda=self.tau_lambda, add_threshold=self.add_threshold,
+                init_S2=self.init_S2,
             )
             for _ in range(n_outputs)
         ]

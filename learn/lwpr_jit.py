@@ -210,6 +210,7 @@ class FitParams(NamedTuple):
     final_lambda: float
     tau_lambda: float
     add_threshold: float
+    init_S2: float
     init_M: np.ndarray  # (d, d)
     init_alpha: np.ndarray  # (d, d)
     layout: np.ndarray  # offsets of FIELDS
@@ -224,7 +225,8 @@ def fit_params(model) -> FitParams:
     """An ``LWPRModel``'s constants for :func:`update`."""
     return FitParams(model.n_in, model.init_reg, model.w_gen, model.penalty, model.update_D,
                      model.init_lambda, model.final_lambda, model.tau_lambda,
-                     model.add_threshold, np.ascontiguousarray(model.init_M, dtype=float),
+                     model.add_threshold, model.init_S2,
+                     np.ascontiguousarray(model.init_M, dtype=float),
                      np.ascontiguousarray(model.init_alpha, dtype=float), layout_of(model))
 
 
@@ -250,7 +252,7 @@ def _add_rf(rf: np.ndarray, n: int, x: np.ndarray, template: int, fp: FitParams
                 rf[n, lay[F_ALPHA] + i * d + j] = rf[template, lay[F_ALPHA] + i * d + j]
     rf[n, lay[F_LAM]] = fp.init_lambda
     for r in range(d):
-        rf[n, lay[F_STATS] + r * 5 + S_SS] = _TINY
+        rf[n, lay[F_STATS] + r * 5 + S_SS] = fp.init_S2
     rf[n, lay[F_NREG]] = fp.init_reg
     return rf
 

@@ -49,9 +49,13 @@ class PracticeParams(BaseModel):
     lwpr_input_scale: tuple[float, ...] = (0.4, 0.4, 4.0, 4.0, 0.02, 0.02)
     # Fixed receptive-field size: the Q targets are non-stationary and span +-50,000, and
     # adapting the metric to them let fields grow without bound (every model then covers
-    # every query and practice slows ~10x).
+    # every query and practice slows ~10x). init_S2 = 1 (a ridge of one sample's spread over
+    # a field's width; LWPR's own 1e-10 is none): a field is updated at nearly the same
+    # relative state again and again with targets that move, and without it the slopes it
+    # fits predicted Q - C of +-1e9 a field's width away (the targets span +-6e4).
     lwpr: dict = Field(default_factory=lambda: {"init_D": 1.0, "w_gen": 0.2,
-                                                "diag_only": True, "update_D": False})
+                                                "diag_only": True, "update_D": False,
+                                                "init_S2": 1.0})
     # Corner arrival (the +30,000 reward): slower than this, touching two walls of a corner.
     corner_speed_cm_s: float = Field(1.0, gt=0)
     corner_gap_cm: float = Field(0.3, ge=0)

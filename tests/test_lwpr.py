@@ -190,6 +190,25 @@ def test_invalid_params_raise_in_fit():
         LWPR(init_D=-1.0).fit(X, y)
     with pytest.raises(ValueError):
         LWPR(norm_in=0.0).fit(X, y)
+    with pytest.raises(ValueError):
+        LWPR(init_S2=0.0).fit(X, y)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_init_s2_keeps_slopes_of_clustered_inputs_bounded(compiled):
+    # Practice's case: one field updated again and again at nearly the same input while its
+    # target moves. Without a ridge the regression slope follows the noise over the tiny
+    # spread; a field's width away it predicts far outside every target seen.
+    rng = np.random.default_rng(0)
+    X = 0.3 + rng.normal(scale=1e-3, size=(300, 2))
+    y = rng.uniform(-1.0, 1.0, size=300)
+    kw = {"init_D": 1.0, "update_D": False, "n_epochs": 1, "shuffle": False,
+          "compiled": compiled}
+    far = np.array([[1.3, 1.3], [-0.7, 0.3]])
+    wild = LWPR(**kw).fit(X, y).predict(far)
+    tame = LWPR(**kw, init_S2=1.0).fit(X, y).predict(far)
+    assert np.abs(wild).max() > 50.0
+    assert np.abs(tame).max() < 1.0
 
 
 def test_pickle_round_trip():
@@ -228,7 +247,7 @@ def test_predict_unchecked_equals_predict_with_info() -> None:
 
 @pytest.mark.parametrize("kw", [
     {"init_D": 0.5, "w_gen": 0.2, "norm_in": [2, 2, 5, 5, 0.5, 0.5]},  # metric learned
-    {"init_D": 1.0, "w_gen": 0.2, "update_D": False},  # fixed metric, as practice's Q
+    {"init_D": 1.0, "w_gen": 0.2, "update_D": False, "init_S2": 1.0},  # as practice's Q
     {"init_D": 25.0, "diag_only": False},  # not supported: the numpy loop
 ])
 def test_compiled_learning_equals_numpy(kw) -> None:
