@@ -218,13 +218,20 @@ def q_update(t: QTable, has_cells: np.ndarray, q_max: np.ndarray, q: np.ndarray,
     return t
 
 
+# Columns of ``QModels.act`` after the 6 centres and 6 metric diagonals: the field's bound of
+# its local model (``field_bound``), and its box (normalised offsets times norm_in).
+A_BOUND = 12
+A_LO, A_HI = 13, 19
+ACT_COLS = 25
+
+
 class QModels(NamedTuple):
     """``QLwpr``: per experience e an LWPR model of Q - C over the relative state, its
     receptive fields rows ``rf[e][:n_rf[e]]`` (no model while 0), and the absolute-state box
     ``lo[e]..hi[e]`` outside which none of them is active."""
 
     rf: List
-    act: List  # per experience (fields, 13): centres, metric diagonals, bound (see below)
+    act: List  # per experience (fields, ACT_COLS): centres, metric diagonals, bound, box
     n_rf: np.ndarray  # (M,) int64
     y_max: np.ndarray  # (M,) an upper bound of each model's prediction
     lo: np.ndarray  # (M, 6)
@@ -246,7 +253,7 @@ def new_q_models(n_experiences: int, lwpr: dict, input_scale) -> QModels:
     act = List.empty_list(types.Array(types.float64, 2, "C"))
     for _ in range(n_experiences):
         rf.append(np.zeros((0, width)))
-        act.append(np.zeros((0, 13)))
+        act.append(np.zeros((0, ACT_COLS)))
     return QModels(rf, act, np.zeros(n_experiences, dtype=np.int64),
                    np.zeros(n_experiences),
                    np.full((n_experiences, 6), np.inf), np.full((n_experiences, 6), -np.inf),
@@ -349,7 +356,7 @@ def lwpr_q_update(qm: QModels, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
         qm.n_rf[e] = n
         a = qm.act[e]
         if a.shape[0] < n:
-            grown_act = np.zeros((rf.shape[0], 2 * d + 1))
+            grown_act = np.zeros((rf.shape[0], ACT_COLS))
             grown_act[:n_old] = a[:n_old]
             a = grown_act
             qm.act[e] = a
@@ -360,14 +367,16 @@ def lwpr_q_update(qm: QModels, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
             if r >= n_old or work[r, 2 * d] > ACTIVE_W:  # only these fields changed
                 for k in range(d):
                     a[r, k] = rf[r, lay[F_C] + k]
-                    a[r, d + k] = rf[r, lay[F_M] + k * d + k]
-                a[r, 2 * d] = field_bound(rf, r, lay, ACTIVE_R2, z)
-            y_max = max(y_max, a[r, 2 * d])
-            for k in range(d):  # the box: |dx_k| < sqrt(r2 / D_kk) around every centre
-                m = a[r, d + k]
-                half = np.sqrt(ACTIVE_R2 * (1.0 / (m * m))) if m != 0 else np.inf
-                qm.lo[e, k] = min(qm.lo[e, k], (a[r, k] - half) * qm.norm_in[k])
-                qm.hi[e, k] = max(qm.hi[e, k], (a[r, k] + half) * qm.norm_in[k])
+                    m = a[r, d + k] = rf[r, lay[F_M] + k * d + k]
+                    # Its box: |dx_k| < sqrt(r2 / D_kk) around the centre.
+                    half = np.sqrt(ACTIVE_R2 * (1.0 / (m * m))) if m != 0 else np.inf
+                    a[r, A_LO + k] = (a[r, k] - half) * qm.norm_in[k]
+                    a[r, A_HI + k] = (a[r, k] + half) * qm.norm_in[k]
+                a[r, A_BOUND] = field_bound(rf, r, lay, ACTIVE_R2, z)
+            y_max = max(y_max, a[r, A_BOUND])
+            for k in range(d):
+                qm.lo[e, k] = min(qm.lo[e, k], a[r, A_LO + k])
+                qm.hi[e, k] = max(qm.hi[e, k], a[r, A_HI + k])
         qm.y_max[e] = y_max
         for k in range(d):  # relative to the experience -> absolute state
             qm.lo[e, k] += X[e, k]
@@ -442,6 +451,7 @@ def subgoal(mem: Memory, scaled: bool, lwpr: bool, t: QTable, has_cells: np.ndar
     # The models' arrays once, not per lookup (see ``model_q``).
     acts, rfs, n_rf, lo, hi = qm.act, qm.rf, qm.n_rf, qm.lo, qm.hi
     lay, norm_in, y_max = qm.fp.layout, qm.norm_in, qm.y_max
+    s_c = scale_factor(qp.C, qp)  # the scale where nothing was learned
     wqq = 0.0
     for j in range(6):
         wqq += mem.w[j] * q[j] * q[j]
@@ -460,7 +470,7 @@ def subgoal(mem: Memory, scaled: bool, lwpr: bool, t: QTable, has_cells: np.ndar
                 top = qp.C + y_max[i]
             else:
                 known, top = has_cells[i], q_max[i]
-            d[1, i] = di * scale_factor(top, qp) if known else di * scale_factor(qp.C, qp)
+            d[1, i] = di * scale_factor(top, qp) if known else di * s_c
             if not known:
                 d[2, i] = d[1, i]
         else:

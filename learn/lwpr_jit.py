@@ -363,16 +363,21 @@ def update(rf: np.ndarray, n: int, x: np.ndarray, y: float, fp: FitParams, work:
     if n == 0:
         rf = _add_rf(rf, 0, x, -1, fp)
         n = 1
-    w_max, arg = -1.0, 0
+    # Activations; exp only where a field can take part (w > ACTIVE_W), 0 elsewhere: the
+    # largest activation comes from the smallest q, and only its value matters beyond that.
+    q_min, arg = np.inf, 0
     for k in range(n):
         q = 0.0
         for i in range(d):
             work[k, i] = x[i] - rf[k, lay[F_C] + i]  # dx
             work[k, d + i] = work[k, i] * rf[k, lay[F_M] + i * d + i]  # mdx
             q += work[k, d + i] * work[k, d + i]
-        work[k, 2 * d] = np.exp(-0.5 * q)
-        if work[k, 2 * d] > w_max:
-            w_max, arg = work[k, 2 * d], k
+        work[k, 2 * d] = np.exp(-0.5 * q) if q < INACTIVE_Q else 0.0
+        if q < q_min:
+            q_min, arg = q, k
+    w_max = np.exp(-0.5 * q_min)
+    if w_max == 0.0:  # every activation underflows: argmax picks the first (as numpy)
+        arg = 0
     if w_max < fp.w_gen:
         rf = _add_rf(rf, n, x, arg, fp)
         work[n, :] = 0.0
