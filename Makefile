@@ -78,4 +78,4 @@ figures-paper: ## regenerate every figure and table at paper scale
 	$(MAKE) figures SCALE=paper
 
 clean: ## remove the venv and caches (results stay)
-	rm -rf $(VENV) .pytest_cache .ruff_cache *.egg-info
+	rm -rf $(VENV) .pytest_cache .ruff_cache .numba_cache *.egg-info

@@ -15,6 +15,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from . import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
 from .lwpr import _TINY, ACTIVE_W, LWPR, METRIC_MIN_MEMORY
 
 # A field takes part (w = exp(-q / 2) > ACTIVE_W) only where q < ACTIVE_R2; above INACTIVE_Q

@@ -16,8 +16,8 @@ policy:
   lwpr: {init_D: 0.5, w_gen: 0.2, norm_in: [2.0, 2.0, 5.0, 5.0, 0.01, 0.01]}
 execution: {min_activation: 0.1, stuck_s: 0.5}
 rules: {max_game_s: 600.0}
-# compiled: test games and practice with Q tables run in one numba loop per trial (LWPR
-# policies only); practice with LWPR-encoded Q runs the numpy agent on the compiled physics.
+# compiled: test games and practice (Q tables or LWPR-encoded Q) run in one numba loop per
+# trial (LWPR policies only); pymunk: the numpy agent on pymunk physics.
 physics: {engine: compiled}
 practice:
   n_games: 300       # paper: results after 300 practice games

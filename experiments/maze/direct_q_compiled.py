@@ -51,7 +51,7 @@ def _row(t: QTable, key: int, q_init: float) -> tuple[QTable, int]:
     return t, row
 
 
-@njit  # not cached: numba's cache would not see edits to the functions it calls
+@njit(cache=True)  # the cache is keyed by all the project's source (learn.jit_cache)
 def _replay(t: QTable, lr: Learner, states: np.ndarray, actions: np.ndarray,
             rewards: np.ndarray, lengths: np.ndarray, passes: int) -> QTable:
     """Q updates along the demo games as if played, ``passes`` times (see ``replay_demos``)."""
@@ -66,7 +66,7 @@ def _replay(t: QTable, lr: Learner, states: np.ndarray, actions: np.ndarray,
     return t
 
 
-@njit  # not cached (see _replay)
+@njit(cache=True)  # (see _replay)
 def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: int,
           stall_terminal: bool) -> tuple[QTable, np.ndarray, np.ndarray, int]:
     """Play and learn n_games games; per game: time (s, with penalties) and falls; and the
