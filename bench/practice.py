@@ -8,10 +8,14 @@ paper's protocol (Fig 7: 5 n x 30 trials x (observe, tables, LWPR), plus 2 x 30 
 units of 300 games with tables; Fig 9: 15 weight values x 30 trials x the same 3 methods) at
 these unit costs, spread over this machine's cores. The unit cost varies with how the games
 go (5 observed games here; fewer give longer games), so the projection is a guide.
+
+``python -m bench.practice --set learn.weights.position=1`` measures another regime (any
+config key, as ``maze practice --set``), e.g. a Fig 9 point.
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import time
 
@@ -25,13 +29,17 @@ from sim.maze.board import Board
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config value (repeatable)")
+    args = parser.parse_args()
     cores = os.cpu_count() or 1
     cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
-                         scale="paper")
+                         scale="paper", overrides=args.set)
     board = Board.load(resolve_path(cfg.board))
     n_games = cfg.practice.n_games
     print(f"Learning from practice (compiled engine; one trial, 5 observed games, {n_games} "
-          f"games, {cfg.practice.lanes} in lanes)")
+          f"games, {cfg.practice.lanes} in lanes{'; ' + ', '.join(args.set) if args.set else ''})")
     t0 = time.process_time()
     observed_skills(cfg, 5, 0, board)  # the teacher database is segmented once per process
     first = time.process_time() - t0
