@@ -19,8 +19,8 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP) ## create .venv and install the project with dev tools
 
-test: $(STAMP) ## run the test suite (the README's test command), one worker per core
-	$(BIN)/pytest -n auto --dist loadfile
+test: $(STAMP) ## run the test suite (the README's test command)
+	$(BIN)/pytest
 
 lint: $(STAMP) ## ruff
 	$(BIN)/ruff check .
