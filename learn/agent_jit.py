@@ -295,14 +295,23 @@ def in_box(lo: np.ndarray, hi: np.ndarray, i: int, q: np.ndarray) -> bool:
     return True
 
 
+@njit(cache=True, inline="always")
+def models_q(acts: List, rfs: List, n_rf: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+             lay: np.ndarray, norm_in: np.ndarray, q: np.ndarray, X: np.ndarray, i: int,
+             C: float, x: np.ndarray, z: np.ndarray) -> float:
+    """``QLwpr.values`` for one query and experience from ``QModels``' arrays: C + the
+    model's prediction at q - x_i (C without a model or outside its box)."""
+    if n_rf[i] == 0 or not in_box(lo, hi, i, q):
+        return C
+    return model_q(acts[i], rfs[i], n_rf[i], lay, norm_in, q, X, i, C, x, z)
+
+
 @njit(cache=True)
 def lwpr_q_at(qm: QModels, q: np.ndarray, X: np.ndarray, i: int, C: float, x: np.ndarray,
               z: np.ndarray) -> float:
-    """``QLwpr.values`` for one query and experience: C + the model's prediction at q - x_i
-    (C without a model or outside its box). x, z: scratch (6,)."""
-    if qm.n_rf[i] == 0 or not in_box(qm.lo, qm.hi, i, q):
-        return C
-    return model_q(qm.act[i], qm.rf[i], qm.n_rf[i], qm.fp.layout, qm.norm_in, q, X, i, C, x, z)
+    """:func:`models_q` from the models themselves. x, z: scratch (6,)."""
+    return models_q(qm.act, qm.rf, qm.n_rf, qm.lo, qm.hi, qm.fp.layout, qm.norm_in, q, X, i,
+                    C, x, z)
 
 
 @njit(cache=True)
@@ -424,12 +433,9 @@ def _reshaped(lwpr: bool, t: QTable, has_cells: np.ndarray, acts: List, rfs: Lis
               norm_in: np.ndarray, qp: QParams, q: np.ndarray, X: np.ndarray, i: int,
               di: float, x: np.ndarray, z: np.ndarray) -> float:
     """Distance di to experience i reshaped by its Q at q (``subgoal``'s one lookup)."""
-    if not lwpr:
-        return di * scale_factor(q_at(t, has_cells, q, X, i, qp), qp)
-    if n_rf[i] == 0 or not in_box(lo, hi, i, q):
-        return di * scale_factor(qp.C, qp)
-    return di * scale_factor(
-        model_q(acts[i], rfs[i], n_rf[i], lay, norm_in, q, X, i, qp.C, x, z), qp)
+    qv = models_q(acts, rfs, n_rf, lo, hi, lay, norm_in, q, X, i, qp.C, x, z) if lwpr \
+        else q_at(t, has_cells, q, X, i, qp)
+    return di * scale_factor(qv, qp)
 
 
 @njit(cache=True)

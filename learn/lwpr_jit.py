@@ -258,8 +258,6 @@ def _add_rf(rf: np.ndarray, n: int, x: np.ndarray, template: int, fp: FitParams
     return rf
 
 
-
-
 @njit(cache=True)
 def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np.ndarray,
                mdx: np.ndarray, fp: FitParams, z: np.ndarray, s_all: np.ndarray,
