@@ -137,3 +137,22 @@ def test_knn_policies_on_the_compiled_engine_exit_2(tmp_path: Path, command: str
     assert res.exit_code == 2, res.output
     assert res.output.startswith("error:") and "policy.regressor" in res.output
     assert len(res.output.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_fall_blame_records_every_update_without_changing_practice(demos: Path) -> None:
+    from experiments.config import load_config
+    from experiments.maze.fall_blame import blame_falls, summary
+    from experiments.maze.practice import PracticeConfig
+    from experiments.paths import resolve_path
+
+    cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
+                         scale="smoke", overrides=[f"demos_dir={demos}", "physics.engine=pymunk",
+                                                   "rules.max_game_s=20"])
+    falls, log = blame_falls(cfg, 1, 0, "table", 2)
+    _, plain = blame_falls(cfg, 1, 0, "table", 2, record=False)
+    pd.testing.assert_frame_equal(log, plain)
+    # A fall while no primitive is pending (e.g. just after a corner) teaches nothing.
+    assert 0 < len(falls) <= log.falls.sum()
+    assert (falls.min_q <= falls.value + 1e-9).all() and (falls.max_weight <= 1 + 1e-12).all()
+    assert (falls.warned == (falls.min_q < 0)).all()
+    assert "falls" in summary(falls, log)

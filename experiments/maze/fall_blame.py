@@ -1,0 +1,114 @@
+"""Which experiences does practice blame for a fall, and had it blamed them there before?
+
+A diagnostic of learning from practice (``maze practice``), for the question why practice
+gains so little: it runs one trial's practice with the numpy learner on pymunk lanes (slow,
+but every event is visible) and records each hole event the learner turns into a -50,000
+update: the running primitive, how long it had run, where it was selected, the largest
+normalised kernel weight among the experiences used, and their Q values at that query just
+before the update. ``warned`` means at least one of them had a negative Q there: only a
+penalty (hole, no progress, the 4 s limit), received there or discounted from a later state,
+takes Q below 0, since the other reward terms are tens per primitive against C = 10,000. An
+unwarned fall is one the learner had learned nothing against at that query.
+
+    python -m experiments.maze.fall_blame --games 200 --out results/maze-fall-blame
+
+writes ``falls.csv`` (one row per fall) and prints a summary. ``--set`` takes the keys of
+``configs/maze/practice.yaml`` (``physics.engine`` is always ``pymunk`` here).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from experiments.config import load_config
+from experiments.engine.atomic import write_csv_atomic
+from experiments.maze.observe import make_agent, start_offsets
+from experiments.maze.practice import PracticeConfig, make_learner, observed_skills, practise
+from experiments.paths import resolve_path
+from sim.maze.board import Board
+from sim.maze.game import MazeGames
+
+COLUMNS = ["fall", "kind", "running_s", "x_cm", "y_cm", "max_weight", "value", "min_q",
+           "warned"]
+
+
+def blame_falls(cfg: PracticeConfig, n_observed: int, trial: int, representation: str,
+                n_games: int, seed: int = 1, record: bool = True
+                ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Practise n_games after LfO on n_observed games of *trial*; returns (falls, games).
+    ``record=False`` plays the same practice without looking (recording must change nothing)."""
+    board = Board.load(resolve_path(cfg.board))
+    skills, _ = observed_skills(cfg, n_observed, trial, board)
+    s = cfg.practice
+    games = MazeGames(board, s.lanes, cfg.physics, cfg.rules)
+    learner = make_learner(skills, representation, s, s.reward, seed)
+    kinds = np.asarray(skills.memory.kinds_)
+    rows: list[tuple] = []
+    terminal = learner.terminal
+
+    def recording_terminal(lanes, *, hole=False, **flags):
+        lanes = np.atleast_1d(lanes)
+        fell = np.broadcast_to(np.asarray(hole, dtype=bool), lanes.shape)
+        for k in lanes[fell & learner.pending[lanes]]:
+            q = learner.q.values(learner.query[k][None], learner.idx[k][None])[0]
+            used = learner.weight[k] > 0
+            rows.append((len(rows), str(kinds[learner.idx[k, 0]]), learner.duration_s[k],
+                         learner.query[k, 0], learner.query[k, 1], learner.weight[k].max(),
+                         float(learner.weight[k] @ q), q[used].min(), bool(q[used].min() < 0)))
+        return terminal(lanes, hole=hole, **flags)
+
+    if record:
+        learner.terminal = recording_terminal  # the learner's own update runs unchanged
+    agent = make_agent(cfg, skills, board, s.lanes, games.dt, observer=learner)
+    log = practise(agent, learner, games, n_games, s.q,
+                   start_offsets(np.random.default_rng(seed), n_games, cfg.start_noise_cm))
+    return pd.DataFrame(rows, columns=COLUMNS), log
+
+
+def summary(falls: pd.DataFrame, log: pd.DataFrame) -> str:
+    """Plain-text summary: where falls happen, under which primitive, how many were warned."""
+    if falls.empty:
+        return f"{len(log)} games, no falls"
+    q = len(falls) // 4 or 1
+    first, last = falls.iloc[:q], falls.iloc[-q:]
+    cells = Counter(zip((falls.x_cm // 2 * 2).astype(int), (falls.y_cm // 2 * 2).astype(int),
+                        strict=True))
+    kinds = falls.kind.value_counts(normalize=True)
+    return "\n".join([
+        f"{len(log)} practice games, mean {log.time_s.mean():.1f} s, {len(falls)} falls "
+        f"({len(falls) / len(log):.2f} per game)",
+        "running primitive: " + ", ".join(f"{k} {v:.0%}" for k, v in kinds.items()),
+        "time it had run (s), quartiles: "
+        + " / ".join(f"{v:.2f}" for v in falls.running_s.quantile([0.25, 0.5, 0.75])),
+        f"warned (an experience used had Q < 0 there): first quarter of falls "
+        f"{first.warned.mean():.0%}, last quarter {last.warned.mean():.0%}; the learner's "
+        f"value there (median): {first.value.median():.0f} / {last.value.median():.0f}",
+        "most falls selected in (2 cm cells, x, y): "
+        + ", ".join(f"({x}, {y}) {n}" for (x, y), n in cells.most_common(5)),
+    ])
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--games", type=int, default=200, help="practice games")
+    parser.add_argument("--observed", type=int, default=5, help="observed teacher games")
+    parser.add_argument("--trial", type=int, default=0)
+    parser.add_argument("--q", choices=["table", "lwpr"], default="table")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--out", type=Path, default=Path("results/maze-fall-blame"))
+    args = parser.parse_args(argv)
+    cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
+                         scale="paper", overrides=[*args.set, "physics.engine=pymunk"])
+    falls, log = blame_falls(cfg, args.observed, args.trial, args.q, args.games)
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_csv_atomic(args.out / "falls.csv", falls)
+    print(summary(falls, log))
+
+
+if __name__ == "__main__":
+    main()
