@@ -156,3 +156,16 @@ def test_fall_blame_records_every_update_without_changing_practice(demos: Path) 
     assert (falls.min_q <= falls.value + 1e-9).all() and (falls.max_weight <= 1 + 1e-12).all()
     assert (falls.warned == (falls.min_q < 0)).all()
     assert "falls" in summary(falls, log)
+
+
+def test_sweep_of_the_fig9_config_over_other_keys_skips_fig9(tmp_path: Path, demos: Path) -> None:
+    # The Fig 9 config's --grid may sweep anything; without a weight there is no Fig 9 to draw.
+    out = tmp_path / "sweep"
+    res = CliRunner().invoke(main, ["sweep", "--scale", "smoke", "--out", str(out),
+                                    "--grid", "learn.n_neighbours=1,4", "--set", "n_observed=[1]",
+                                    "--set", "methods=[observe]", "--set", f"demos_dir={demos}",
+                                    *FAST], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    df = pd.read_csv(out / "sweep.csv")
+    assert sorted(df["learn.n_neighbours"].unique()) == [1, 4]
+    assert not (out / "fig9.csv").exists() and (out / "report.md").exists()

@@ -214,8 +214,10 @@ def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None
     report = [f"# Sweep over `{base}` (`maze sweep`)", "",
               f"Experiment `{sweep.experiment}`, scale `{opts.scale}`, {len(points)} points, "
               f"{len(units)} units.", "", *_summary(df, points, table), ""]
-    if sweep.figure == "fig9" and sweep.experiment == "practice":
-        fig9 = fig9_frame(df, points)
+    swept = list(dict.fromkeys(k for p in points for k in p))
+    fig9 = fig9_frame(df, swept) if sweep.figure == "fig9" and sweep.experiment == "practice" \
+        else None
+    if fig9 is not None and len(fig9):  # a --grid without the weights has no Fig 9 to draw
         write_csv_atomic(out / "fig9.csv", fig9)
         teacher = _teacher_mean(base_cfg)
         plot_fig9(fig9, teacher, out / "fig9.png")
@@ -242,19 +244,22 @@ WEIGHT_KEYS = {"learn.weights.position": "position", "learn.weights.velocity": "
                "learn.weights.angle": "angle"}
 
 
-def fig9_frame(df: pd.DataFrame, points: list[dict]) -> pd.DataFrame:
-    """fig9.csv: (param, value, method, trial, test_game, time_s, falls, finished), one swept
-    weight per row group."""
+FIG9_COLUMNS = ["param", "value", "method", "trial", "test_game", "time_s", "falls",
+                "finished"]
+
+
+def fig9_frame(df: pd.DataFrame, swept: list[str]) -> pd.DataFrame:
+    """fig9.csv: (param, value, method, trial, test_game, time_s, falls, finished) from the
+    points that vary one weight and no other swept key (none: no rows)."""
     frames = []
     for key, param in WEIGHT_KEYS.items():
         if key not in df:
             continue
-        others = [k for k in WEIGHT_KEYS if k != key and k in df]
+        others = [k for k in swept if k != key and k in df]
         sub = df[df[key].notna() & df[others].isna().all(axis=1)] if others else df
         sub = sub.rename(columns={key: "value"}).assign(param=param)
-        frames.append(sub[["param", "value", "method", "trial", "test_game", "time_s", "falls",
-                           "finished"]])
-    return pd.concat(frames, ignore_index=True)
+        frames.append(sub[FIG9_COLUMNS])
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=FIG9_COLUMNS)
 
 
 def _teacher_mean(cfg) -> float:
