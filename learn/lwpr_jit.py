@@ -40,6 +40,7 @@ class Packed(NamedTuple):
 
     rf: np.ndarray  # (rows, fields)
     act: np.ndarray  # (rows, 2 d): each field's centre and metric diagonal, compact
+    local: np.ndarray  # (rows, d + 2 + R (2 d + 1)): each field's local model, compact
     start: np.ndarray  # (models + 1,) int64
     norm_in: np.ndarray  # (models, d)
     norm_out: np.ndarray  # (models,)
@@ -82,10 +83,48 @@ def pack(estimators: Sequence[LWPR | None], n_in: int) -> tuple[Packed, np.ndarr
     c, m = layout[F_C], layout[F_M]
     act = np.concatenate([rf[:, c:c + d], rf[:, m:m + d * d:d + 1]], axis=1)
     return (Packed(np.ascontiguousarray(rf), np.ascontiguousarray(act),
+                   compact_local(rf, layout, d),
                    np.array(start, dtype=np.int64),
                    np.array(nin, dtype=float).reshape(-1, n_in), np.array(nout, dtype=float),
                    np.array(diag, dtype=np.bool_), layout, n_in),
             np.array(first, dtype=np.int64))
+
+
+def compact_local(rf: np.ndarray, layout: np.ndarray, d: int) -> np.ndarray:
+    """Each field's local model in the order :func:`local_prediction` reads it: x0 (d), beta0,
+    the number of projections R, then per projection u (d), beta, p (d). Prediction reads
+    ~40 contiguous numbers per field instead of four runs scattered over a 317-column row."""
+    n_reg = rf[:, layout[F_NREG]].astype(np.int64)
+    R = max(int(n_reg.max()) if len(rf) else 0, 1)
+    out = np.zeros((len(rf), d + 2 + R * (2 * d + 1)))
+    out[:, :d] = rf[:, layout[F_X0]:layout[F_X0] + d]
+    out[:, d], out[:, d + 1] = rf[:, layout[F_BETA0]], n_reg
+    for r in range(R):
+        o = d + 2 + r * (2 * d + 1)
+        out[:, o:o + d] = rf[:, layout[F_UN] + r * d:layout[F_UN] + (r + 1) * d]
+        out[:, o + d] = rf[:, layout[F_BETA] + r]
+        out[:, o + d + 1:o + 2 * d + 1] = rf[:, layout[F_P] + r * d:layout[F_P] + (r + 1) * d]
+    return out
+
+
+@njit(cache=True, inline="always")
+def local_prediction(local: np.ndarray, k: int, xn: np.ndarray, z: np.ndarray) -> float:
+    """:func:`local_model` from the compact rows of :func:`compact_local` (the same sums in
+    the same order, so the same value to the last bit)."""
+    d = xn.shape[0]
+    for i in range(d):
+        z[i] = xn[i] - local[k, i]
+    yk = local[k, d]
+    o = d + 2
+    for _ in range(int(local[k, d + 1])):
+        s = 0.0
+        for i in range(d):
+            s += z[i] * local[k, o + i]
+        yk += s * local[k, o + d]
+        for i in range(d):
+            z[i] -= s * local[k, o + d + 1 + i]
+        o += 2 * d + 1
+    return yk
 
 
 @njit(cache=True, inline="always")
@@ -166,7 +205,7 @@ def predict(p: Packed, m: int, x: np.ndarray, z: np.ndarray) -> tuple[float, flo
         return y * p.norm_out[m], w
     # Diagonal metric: activations from the compact centres and diagonals; exp only for
     # fields that can be active, the largest activation from the smallest distance.
-    d, rf, lay, act, nin = p.n_in, p.rf, p.layout, p.act, p.norm_in[m]
+    d, act, local, nin = p.n_in, p.act, p.local, p.norm_in[m]
     w_max, sw, swy = 0.0, 0.0, 0.0
     xn = np.empty(d)  # the normalised input (the same divisions as per field)
     for i in range(d):
@@ -180,7 +219,7 @@ def predict(p: Packed, m: int, x: np.ndarray, z: np.ndarray) -> tuple[float, flo
         if w <= ACTIVE_W:
             continue
         sw += w
-        swy += w * local_model(rf, k, lay, xn, z)
+        swy += w * local_prediction(local, k, xn, z)
     if w_max == 0.0:  # no field near: the largest activation is the nearest field's
         q_min = np.inf
         for k in range(p.start[m], p.start[m + 1]):

@@ -26,7 +26,7 @@ from learn import agent_jit as aj
 from learn.direct_q_jit import new_table
 from learn.execution import PRIMITIVES
 from learn.lwpr import LWPR
-from learn.lwpr_jit import pack, predict
+from learn.lwpr_jit import F_NREG, local_model, local_prediction, pack, predict
 from learn.practice import PracticeParams, PrimitiveReward, QLwpr, QTables, corner_contact
 from learn.segmentation import OnlineContact, segment_game
 from sim.maze.board import Board
@@ -71,6 +71,18 @@ def test_lwpr_predict_matches_numpy(diag: bool) -> None:
     np.testing.assert_allclose(got[..., 0], want_y, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(got[..., 1], want_w, rtol=1e-12, atol=1e-15)
     assert (want_w[-5:] < 1e-3).all() and (want_y[-5:] == 0).all()  # far from all data
+
+
+def test_compact_local_models_give_the_same_bits() -> None:
+    rng = np.random.default_rng(1)
+    X = rng.normal(size=(400, 6))
+    est = LWPR(init_D=0.5, w_gen=0.2, diag_only=True).fit(X, X[:, 0] * X[:, 1] + X[:, 2])
+    p, _ = pack([est], 6)
+    assert p.rf[:, p.layout[F_NREG]].max() >= 2  # fields with more than one projection
+    z1, z2 = np.zeros(6), np.zeros(6)
+    for k in range(len(p.rf)):
+        xn = rng.normal(size=6)
+        assert local_prediction(p.local, k, xn, z1) == local_model(p.rf, k, p.layout, xn, z2)
 
 
 def test_online_contact_matches_numpy(teacher_games) -> None:
