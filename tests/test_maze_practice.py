@@ -147,7 +147,7 @@ def test_fall_blame_records_every_update_without_changing_practice(demos: Path) 
 
     cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
                          scale="smoke", overrides=[f"demos_dir={demos}", "physics.engine=pymunk",
-                                                   "rules.max_game_s=20"])
+                                                   "policy.regressor=knn", "rules.max_game_s=20"])
     falls, log = blame_falls(cfg, 1, 0, "table", 2)
     _, plain = blame_falls(cfg, 1, 0, "table", 2, record=False)
     pd.testing.assert_frame_equal(log, plain)
