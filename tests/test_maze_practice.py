@@ -169,3 +169,13 @@ def test_sweep_of_the_fig9_config_over_other_keys_skips_fig9(tmp_path: Path, dem
     df = pd.read_csv(out / "sweep.csv")
     assert sorted(df["learn.n_neighbours"].unique()) == [1, 4]
     assert not (out / "fig9.csv").exists() and (out / "report.md").exists()
+
+
+def test_fall_blame_bad_set_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
+    from experiments.maze.fall_blame import main as fall_blame
+
+    with pytest.raises(SystemExit) as exc:
+        fall_blame(["--set", "learn.bogus=1", "--out", "/nonexistent/never-written"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and err.startswith("error:") and "learn.bogus" in err
+    assert len(err.strip().splitlines()) == 1

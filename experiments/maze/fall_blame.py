@@ -19,13 +19,14 @@ writes ``falls.csv`` (one row per fall) and prints a summary. ``--set`` takes th
 from __future__ import annotations
 
 import argparse
+import sys
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from experiments.config import load_config
+from experiments.config import ConfigError, load_config
 from experiments.engine.atomic import write_csv_atomic
 from experiments.maze.observe import make_agent, start_offsets
 from experiments.maze.practice import PracticeConfig, make_learner, observed_skills, practise
@@ -102,8 +103,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--out", type=Path, default=Path("results/maze-fall-blame"))
     args = parser.parse_args(argv)
-    cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
-                         scale="paper", overrides=[*args.set, "physics.engine=pymunk"])
+    try:
+        cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
+                             scale="paper", overrides=[*args.set, "physics.engine=pymunk"])
+    except ConfigError as exc:  # one line, exit 2, as the CLI does
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
     falls, log = blame_falls(cfg, args.observed, args.trial, args.q, args.games)
     args.out.mkdir(parents=True, exist_ok=True)
     write_csv_atomic(args.out / "falls.csv", falls)
