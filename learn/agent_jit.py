@@ -41,9 +41,10 @@ from .lwpr_jit import (
     FitParams,
     fit_params,
     fit_supported,
-    local_model,
+    local_prediction,
     surely_inactive,
     update,
+    write_local,
 )
 from .segmentation import ROLL_ACC_CM_S2
 
@@ -220,10 +221,12 @@ def q_update(t: QTable, has_cells: np.ndarray, q_max: np.ndarray, q: np.ndarray,
 
 
 # Columns of ``QModels.act`` after the 6 centres and 6 metric diagonals: the field's bound of
-# its local model (``field_bound``), and its box (normalised offsets times norm_in).
+# its local model (``field_bound``), its box (normalised offsets times norm_in), and its local
+# model, compact (``lwpr_jit.write_local``, room for all 6 projections).
 A_BOUND = 12
 A_LO, A_HI = 13, 19
-ACT_COLS = 25
+A_LOCAL = 25
+ACT_COLS = A_LOCAL + 6 + 2 + 6 * 13
 
 
 class QModels(NamedTuple):
@@ -232,7 +235,8 @@ class QModels(NamedTuple):
     ``lo[e]..hi[e]`` outside which none of them is active."""
 
     rf: List
-    act: List  # per experience (fields, ACT_COLS): centres, metric diagonals, bound, box
+    act: List  # per experience (fields, ACT_COLS): centres, metric diagonals, bound, box,
+    # local model
     n_rf: np.ndarray  # (M,) int64
     y_max: np.ndarray  # (M,) an upper bound of each model's prediction
     lo: np.ndarray  # (M, 6)
@@ -262,17 +266,16 @@ def new_q_models(n_experiences: int, lwpr: dict, input_scale) -> QModels:
 
 
 @njit(cache=True)
-def model_q(act: np.ndarray, rf: np.ndarray, n_rf: int, lay: np.ndarray, norm_in: np.ndarray,
-            q: np.ndarray, X: np.ndarray, i: int, C: float, x: np.ndarray, z: np.ndarray
-            ) -> float:
-    """C + experience i's model prediction at q - x_i, its fields' compact rows ``act`` and
-    full rows ``rf`` (n_rf of them; q inside the model's box). Arrays, not ``QModels``: a
-    call with the tuple of typed Lists costs ~0.3 us of reference counting, many times the
-    work when the query is far from the model. x, z: scratch (6,)."""
+def model_q(act: np.ndarray, n_rf: int, norm_in: np.ndarray, q: np.ndarray, X: np.ndarray,
+            i: int, C: float, x: np.ndarray, z: np.ndarray) -> float:
+    """C + experience i's model prediction at q - x_i from its fields' compact rows ``act``
+    (n_rf of them; q inside the model's box). Arrays, not ``QModels``: a call with the tuple
+    of typed Lists costs ~0.3 us of reference counting, many times the work when the query
+    is far from the model. x, z: scratch (6,)."""
     for j in range(6):
         x[j] = (q[j] - X[i, j]) / norm_in[j]  # as LWPR normalises: (q - x_i) / norm_in
-    # The fields' activations from the compact centres and diagonals; the full rows only for
-    # fields that take part.
+    # The fields' activations from the compact centres and diagonals, then the local models
+    # of those that take part.
     sw, swy = 0.0, 0.0
     for k in range(n_rf):
         off, qk = surely_inactive(act, k, x)
@@ -282,7 +285,7 @@ def model_q(act: np.ndarray, rf: np.ndarray, n_rf: int, lay: np.ndarray, norm_in
         if w <= ACTIVE_W:
             continue
         sw += w
-        swy += w * local_model(rf, k, lay, x, z)
+        swy += w * local_prediction(act, k, A_LOCAL, x, z)
     return C + (swy / sw if sw > 0.0 else 0.0)
 
 
@@ -296,22 +299,21 @@ def in_box(lo: np.ndarray, hi: np.ndarray, i: int, q: np.ndarray) -> bool:
 
 
 @njit(cache=True, inline="always")
-def models_q(acts: List, rfs: List, n_rf: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-             lay: np.ndarray, norm_in: np.ndarray, q: np.ndarray, X: np.ndarray, i: int,
-             C: float, x: np.ndarray, z: np.ndarray) -> float:
+def models_q(acts: List, n_rf: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+             norm_in: np.ndarray, q: np.ndarray, X: np.ndarray, i: int, C: float,
+             x: np.ndarray, z: np.ndarray) -> float:
     """``QLwpr.values`` for one query and experience from ``QModels``' arrays: C + the
     model's prediction at q - x_i (C without a model or outside its box)."""
     if n_rf[i] == 0 or not in_box(lo, hi, i, q):
         return C
-    return model_q(acts[i], rfs[i], n_rf[i], lay, norm_in, q, X, i, C, x, z)
+    return model_q(acts[i], n_rf[i], norm_in, q, X, i, C, x, z)
 
 
 @njit(cache=True)
 def lwpr_q_at(qm: QModels, q: np.ndarray, X: np.ndarray, i: int, C: float, x: np.ndarray,
               z: np.ndarray) -> float:
     """:func:`models_q` from the models themselves. x, z: scratch (6,)."""
-    return models_q(qm.act, qm.rf, qm.n_rf, qm.lo, qm.hi, qm.fp.layout, qm.norm_in, q, X, i,
-                    C, x, z)
+    return models_q(qm.act, qm.n_rf, qm.lo, qm.hi, qm.norm_in, q, X, i, C, x, z)
 
 
 @njit(cache=True)
@@ -383,6 +385,7 @@ def lwpr_q_update(qm: QModels, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
                     a[r, A_LO + k] = (a[r, k] - half) * qm.norm_in[k]
                     a[r, A_HI + k] = (a[r, k] + half) * qm.norm_in[k]
                 a[r, A_BOUND] = field_bound(rf, r, lay, ACTIVE_R2, z)
+                write_local(rf, r, lay, d, a, A_LOCAL)
             y_max = max(y_max, a[r, A_BOUND])
             for k in range(d):
                 qm.lo[e, k] = min(qm.lo[e, k], a[r, A_LO + k])
@@ -428,12 +431,11 @@ class Memory(NamedTuple):
 
 
 @njit(cache=True, inline="always")
-def _reshaped(lwpr: bool, t: QTable, has_cells: np.ndarray, acts: List, rfs: List,
-              n_rf: np.ndarray, lo: np.ndarray, hi: np.ndarray, lay: np.ndarray,
-              norm_in: np.ndarray, qp: QParams, q: np.ndarray, X: np.ndarray, i: int,
-              di: float, x: np.ndarray, z: np.ndarray) -> float:
+def _reshaped(lwpr: bool, t: QTable, has_cells: np.ndarray, acts: List, n_rf: np.ndarray,
+              lo: np.ndarray, hi: np.ndarray, norm_in: np.ndarray, qp: QParams, q: np.ndarray,
+              X: np.ndarray, i: int, di: float, x: np.ndarray, z: np.ndarray) -> float:
     """Distance di to experience i reshaped by its Q at q (``subgoal``'s one lookup)."""
-    qv = models_q(acts, rfs, n_rf, lo, hi, lay, norm_in, q, X, i, qp.C, x, z) if lwpr \
+    qv = models_q(acts, n_rf, lo, hi, norm_in, q, X, i, qp.C, x, z) if lwpr \
         else q_at(t, has_cells, q, X, i, qp)
     return di * scale_factor(qv, qp)
 
@@ -456,8 +458,8 @@ def subgoal(mem: Memory, scaled: bool, lwpr: bool, t: QTable, has_cells: np.ndar
     M = mem.X.shape[0]
     prune = scaled and qp.version == 2
     # The models' arrays once, not per lookup (see ``model_q``).
-    acts, rfs, n_rf, lo, hi = qm.act, qm.rf, qm.n_rf, qm.lo, qm.hi
-    lay, norm_in, y_max = qm.fp.layout, qm.norm_in, qm.y_max
+    acts, n_rf, lo, hi = qm.act, qm.n_rf, qm.lo, qm.hi
+    norm_in, y_max = qm.norm_in, qm.y_max
     s_c = scale_factor(qp.C, qp)  # the scale where nothing was learned
     wqq = 0.0
     for j in range(6):
@@ -481,15 +483,15 @@ def subgoal(mem: Memory, scaled: bool, lwpr: bool, t: QTable, has_cells: np.ndar
             if not known:
                 d[2, i] = d[1, i]
         else:
-            d[1, i] = d[2, i] = _reshaped(lwpr, t, has_cells, acts, rfs, n_rf, lo, hi, lay,
-                                          norm_in, qp, q, mem.X, i, di, x, z)
+            d[1, i] = d[2, i] = _reshaped(lwpr, t, has_cells, acts, n_rf, lo, hi, norm_in, qp,
+                                          q, mem.X, i, di, x, z)
     best, arg = np.inf, 0
     for i in range(M):
         if d[1, i] > best:
             continue
         if np.isnan(d[2, i]):
-            d[2, i] = _reshaped(lwpr, t, has_cells, acts, rfs, n_rf, lo, hi, lay, norm_in, qp,
-                                q, mem.X, i, d[0, i], x, z)
+            d[2, i] = _reshaped(lwpr, t, has_cells, acts, n_rf, lo, hi, norm_in, qp, q, mem.X,
+                                i, d[0, i], x, z)
         if d[2, i] < best:
             best, arg = d[2, i], i
     kind = mem.kinds[arg]
@@ -501,8 +503,8 @@ def subgoal(mem: Memory, scaled: bool, lwpr: bool, t: QTable, has_cells: np.ndar
         if mem.kinds[i] != kind or d[1, i] > weight[n - 1]:
             continue
         if np.isnan(d[2, i]):
-            d[2, i] = _reshaped(lwpr, t, has_cells, acts, rfs, n_rf, lo, hi, lay, norm_in, qp,
-                                q, mem.X, i, d[0, i], x, z)
+            d[2, i] = _reshaped(lwpr, t, has_cells, acts, n_rf, lo, hi, norm_in, qp, q, mem.X,
+                                i, d[0, i], x, z)
         di = d[2, i]
         if di < weight[n - 1]:
             j = n - 1

@@ -107,16 +107,34 @@ def compact_local(rf: np.ndarray, layout: np.ndarray, d: int) -> np.ndarray:
     return out
 
 
+@njit(cache=True)
+def write_local(rf: np.ndarray, k: int, lay: np.ndarray, d: int, out: np.ndarray, o0: int
+                ) -> None:
+    """Field k's local model (d inputs) into row k of *out* from column o0 on, as
+    :func:`compact_local` lays it out (the row must have room for its projections)."""
+    for i in range(d):
+        out[k, o0 + i] = rf[k, lay[F_X0] + i]
+    out[k, o0 + d], out[k, o0 + d + 1] = rf[k, lay[F_BETA0]], rf[k, lay[F_NREG]]
+    for r in range(int(rf[k, lay[F_NREG]])):
+        o = o0 + d + 2 + r * (2 * d + 1)
+        for i in range(d):
+            out[k, o + i] = rf[k, lay[F_UN] + r * d + i]
+            out[k, o + d + 1 + i] = rf[k, lay[F_P] + r * d + i]
+        out[k, o + d] = rf[k, lay[F_BETA] + r]
+
+
 @njit(cache=True, inline="always")
-def local_prediction(local: np.ndarray, k: int, xn: np.ndarray, z: np.ndarray) -> float:
-    """:func:`local_model` from the compact rows of :func:`compact_local` (the same sums in
-    the same order, so the same value to the last bit)."""
+def local_prediction(local: np.ndarray, k: int, o0: int, xn: np.ndarray, z: np.ndarray
+                     ) -> float:
+    """:func:`local_model` from the compact row k of *local* (columns from o0 on, as
+    :func:`compact_local` lays them out): the same sums in the same order, so the same value
+    to the last bit."""
     d = xn.shape[0]
     for i in range(d):
-        z[i] = xn[i] - local[k, i]
-    yk = local[k, d]
-    o = d + 2
-    for _ in range(int(local[k, d + 1])):
+        z[i] = xn[i] - local[k, o0 + i]
+    yk = local[k, o0 + d]
+    o = o0 + d + 2
+    for _ in range(int(local[k, o0 + d + 1])):
         s = 0.0
         for i in range(d):
             s += z[i] * local[k, o + i]
@@ -219,7 +237,7 @@ def predict(p: Packed, m: int, x: np.ndarray, z: np.ndarray) -> tuple[float, flo
         if w <= ACTIVE_W:
             continue
         sw += w
-        swy += w * local_prediction(local, k, xn, z)
+        swy += w * local_prediction(local, k, 0, xn, z)
     if w_max == 0.0:  # no field near: the largest activation is the nearest field's
         q_min = np.inf
         for k in range(p.start[m], p.start[m + 1]):

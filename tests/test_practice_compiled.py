@@ -26,7 +26,14 @@ from learn import agent_jit as aj
 from learn.direct_q_jit import new_table
 from learn.execution import PRIMITIVES
 from learn.lwpr import LWPR
-from learn.lwpr_jit import F_NREG, local_model, local_prediction, pack, predict
+from learn.lwpr_jit import (
+    F_NREG,
+    local_model,
+    local_prediction,
+    pack,
+    predict,
+    write_local,
+)
 from learn.practice import PracticeParams, PrimitiveReward, QLwpr, QTables, corner_contact
 from learn.segmentation import OnlineContact, segment_game
 from sim.maze.board import Board
@@ -80,9 +87,14 @@ def test_compact_local_models_give_the_same_bits() -> None:
     p, _ = pack([est], 6)
     assert p.rf[:, p.layout[F_NREG]].max() >= 2  # fields with more than one projection
     z1, z2 = np.zeros(6), np.zeros(6)
+    rows = np.zeros((len(p.rf), 3 + p.local.shape[1]))  # the Q models' way: at an offset
     for k in range(len(p.rf)):
         xn = rng.normal(size=6)
-        assert local_prediction(p.local, k, xn, z1) == local_model(p.rf, k, p.layout, xn, z2)
+        want = local_model(p.rf, k, p.layout, xn, z2)
+        assert local_prediction(p.local, k, 0, xn, z1) == want
+        write_local(p.rf, k, p.layout, 6, rows, 3)
+        assert (rows[k, 3:] == p.local[k]).all()
+        assert local_prediction(rows, k, 3, xn, z1) == want
 
 
 def test_online_contact_matches_numpy(teacher_games) -> None:
