@@ -42,6 +42,7 @@ from .lwpr_jit import (
     fit_params,
     fit_supported,
     local_prediction,
+    local_width,
     surely_inactive,
     update,
     write_local,
@@ -226,7 +227,7 @@ def q_update(t: QTable, has_cells: np.ndarray, q_max: np.ndarray, q: np.ndarray,
 A_BOUND = 12
 A_LO, A_HI = 13, 19
 A_LOCAL = 25
-ACT_COLS = A_LOCAL + 6 + 2 + 6 * 13
+ACT_COLS = A_LOCAL + local_width(6, 6)
 
 
 class QModels(NamedTuple):

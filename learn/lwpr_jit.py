@@ -90,28 +90,28 @@ def pack(estimators: Sequence[LWPR | None], n_in: int) -> tuple[Packed, np.ndarr
             np.array(first, dtype=np.int64))
 
 
+def local_width(d: int, n_proj: int) -> int:
+    """Columns of a compact local model (:func:`write_local`) with room for n_proj projections."""
+    return d + 2 + n_proj * (2 * d + 1)
+
+
 def compact_local(rf: np.ndarray, layout: np.ndarray, d: int) -> np.ndarray:
-    """Each field's local model in the order :func:`local_prediction` reads it: x0 (d), beta0,
-    the number of projections R, then per projection u (d), beta, p (d). Prediction reads
-    ~40 contiguous numbers per field instead of four runs scattered over a 317-column row."""
-    n_reg = rf[:, layout[F_NREG]].astype(np.int64)
-    R = max(int(n_reg.max()) if len(rf) else 0, 1)
-    out = np.zeros((len(rf), d + 2 + R * (2 * d + 1)))
-    out[:, :d] = rf[:, layout[F_X0]:layout[F_X0] + d]
-    out[:, d], out[:, d + 1] = rf[:, layout[F_BETA0]], n_reg
-    for r in range(R):
-        o = d + 2 + r * (2 * d + 1)
-        out[:, o:o + d] = rf[:, layout[F_UN] + r * d:layout[F_UN] + (r + 1) * d]
-        out[:, o + d] = rf[:, layout[F_BETA] + r]
-        out[:, o + d + 1:o + 2 * d + 1] = rf[:, layout[F_P] + r * d:layout[F_P] + (r + 1) * d]
+    """Each field's local model in the order :func:`local_prediction` reads it (see
+    :func:`write_local`). Prediction reads ~40 contiguous numbers per field instead of four
+    runs scattered over a 317-column row."""
+    n_reg = rf[:, layout[F_NREG]]
+    out = np.zeros((len(rf), local_width(d, max(int(n_reg.max()) if len(rf) else 0, 1))))
+    for k in range(len(rf)):
+        write_local(rf, k, layout, d, out, 0)
     return out
 
 
 @njit(cache=True)
 def write_local(rf: np.ndarray, k: int, lay: np.ndarray, d: int, out: np.ndarray, o0: int
                 ) -> None:
-    """Field k's local model (d inputs) into row k of *out* from column o0 on, as
-    :func:`compact_local` lays it out (the row must have room for its projections)."""
+    """Field k's local model (d inputs) into row k of *out* from column o0 on: x0 (d), beta0,
+    the number of projections R, then per projection u (d), beta, p (d) (the row must have
+    room for them, :func:`local_width`)."""
     for i in range(d):
         out[k, o0 + i] = rf[k, lay[F_X0] + i]
     out[k, o0 + d], out[k, o0 + d + 1] = rf[k, lay[F_BETA0]], rf[k, lay[F_NREG]]
@@ -127,7 +127,7 @@ def write_local(rf: np.ndarray, k: int, lay: np.ndarray, d: int, out: np.ndarray
 def local_prediction(local: np.ndarray, k: int, o0: int, xn: np.ndarray, z: np.ndarray
                      ) -> float:
     """:func:`local_model` from the compact row k of *local* (columns from o0 on, as
-    :func:`compact_local` lays them out): the same sums in the same order, so the same value
+    :func:`write_local` lays them out): the same sums in the same order, so the same value
     to the last bit."""
     d = xn.shape[0]
     for i in range(d):

@@ -57,10 +57,10 @@ def blame_falls(cfg: PracticeConfig, n_observed: int, trial: int, representation
         fell = np.broadcast_to(np.asarray(hole, dtype=bool), lanes.shape)
         for k in lanes[fell & learner.pending[lanes]]:
             q = learner.q.values(learner.query[k][None], learner.idx[k][None])[0]
-            used = learner.weight[k] > 0
+            q_min = q[learner.weight[k] > 0].min()
             rows.append((len(rows), str(kinds[learner.idx[k, 0]]), learner.duration_s[k],
                          learner.query[k, 0], learner.query[k, 1], learner.weight[k].max(),
-                         float(learner.weight[k] @ q), q[used].min(), bool(q[used].min() < 0)))
+                         float(learner.weight[k] @ q), q_min, bool(q_min < 0)))
         return terminal(lanes, hole=hole, **flags)
 
     if record:

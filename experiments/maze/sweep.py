@@ -214,10 +214,9 @@ def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None
     report = [f"# Sweep over `{base}` (`maze sweep`)", "",
               f"Experiment `{sweep.experiment}`, scale `{opts.scale}`, {len(points)} points, "
               f"{len(units)} units.", "", *_summary(df, points, table), ""]
-    swept = list(dict.fromkeys(k for p in points for k in p))
-    fig9 = fig9_frame(df, swept) if sweep.figure == "fig9" and sweep.experiment == "practice" \
-        else None
-    if fig9 is not None and len(fig9):  # a --grid without the weights has no Fig 9 to draw
+    is_fig9 = sweep.figure == "fig9" and sweep.experiment == "practice"
+    fig9 = fig9_frame(df, swept_keys(points)) if is_fig9 else pd.DataFrame()
+    if len(fig9):  # a --grid without the weights has no Fig 9 to draw
         write_csv_atomic(out / "fig9.csv", fig9)
         teacher = _teacher_mean(base_cfg)
         plot_fig9(fig9, teacher, out / "fig9.png")
@@ -227,8 +226,13 @@ def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None
     return f"wrote {out}/{{{','.join(wrote + ['report.md'])}}}"
 
 
+def swept_keys(points: list[dict]) -> list[str]:
+    """Every key some point sets, in first-seen order."""
+    return list(dict.fromkeys(k for p in points for k in p))
+
+
 def _summary(df: pd.DataFrame, points: list[dict], table: str) -> list[str]:
-    keys = list(dict.fromkeys(k for p in points for k in p))
+    keys = swept_keys(points)
     by = keys + (["method"] if "method" in df else [])
     per = df.groupby([*by, "trial"], dropna=False).time_s.mean().reset_index()
     g = per.groupby(by, dropna=False).time_s
