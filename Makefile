@@ -4,20 +4,29 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 SCALE  ?= quick
+# PIN=1 (default) installs the versions in requirements.lock; PIN=0 whatever pyproject.toml allows.
+PIN    ?= 1
+ifeq ($(PIN),1)
+CONSTRAINTS := -c requirements.lock
+endif
 
 .DEFAULT_GOAL := help
-.PHONY: help venv test lint bench figures figures-paper demos fig7 fig9 fig10 observe lagr-train table1 lagr-eval table2 table3 table4 report clean
+.PHONY: help venv lock test lint bench figures figures-paper demos fig7 fig9 fig10 observe lagr-train table1 lagr-eval table2 table3 table4 report clean
 
 help: ## list targets
 	@grep -E '^[a-zA-Z0-9_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-15s %s\n", $$1, $$2}'
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml requirements.lock
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev]'
+	$(BIN)/pip install --quiet -e '.[dev]' $(CONSTRAINTS)
 	touch $(STAMP)
 
-venv: $(STAMP) ## create .venv and install the project with dev tools
+venv: $(STAMP) ## create .venv and install the project with dev tools (PIN=0: unpinned)
+
+lock: $(STAMP) ## rewrite requirements.lock from the installed versions
+	{ sed -n '1,2p' requirements.lock; $(BIN)/pip freeze --exclude-editable; } > requirements.lock.tmp
+	mv requirements.lock.tmp requirements.lock
 
 test: $(STAMP) ## run the test suite (the README's test command)
 	$(BIN)/pytest

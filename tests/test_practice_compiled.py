@@ -224,7 +224,12 @@ def _agreement(trace: np.ndarray, want: np.ndarray) -> np.ndarray:
 def test_test_games_follow_the_numpy_agent(skills) -> None:
     """Observation alone: the same primitives and rates step by step, until last-bit
     differences (LWPR's sums and exp taken in another order) meet a wall contact, whose
-    solver turns 1e-16 cm into 1e-7 cm; then the games are played to the end."""
+    solver turns 1e-16 cm into 1e-7 cm; then the games are played to the end.
+
+    Only a lower bound on the agreement holds everywhere: numpy picks its exp/log kernels by
+    CPU (AVX-512 or AVX2 or none), so which last bits differ, and so the step where a lane
+    parts, depends on the machine (an AMD EPYC with AVX2 parts the practice lanes at 108 and
+    139 of 150 steps, an AVX-512 machine at 150). A wiring difference parts them at once."""
     cfg = LfoConfig()
     offsets = np.array([[0.1, -0.2], [-0.3, 0.1], [0.0, 0.25]])
     games = MazeGames(BOARD, 3, COMPILED, RULES)
@@ -234,7 +239,7 @@ def test_test_games_follow_the_numpy_agent(skills) -> None:
                                                       path_every=6, trace=trace)
     want = _trace_numpy(make_agent(cfg, skills, BOARD, 3, games.dt), games, offsets, 200)
     agree = _agreement(trace, want)
-    assert agree.min() >= 60 and agree.max() == 200, agree
+    assert agree.min() >= 60, agree
     assert len(np.unique(want[:, agree.argmax(), 2])) >= 2  # primitives ended, were selected
     assert (times > 0).all() and updates == 0 and len(set(path[:, 0])) == 3
     assert ((times >= RULES.max_game_s) | finished).all()
@@ -242,7 +247,8 @@ def test_test_games_follow_the_numpy_agent(skills) -> None:
 
 @pytest.mark.parametrize("representation", ["table", "lwpr"])
 def test_practice_follows_the_numpy_learner(skills, representation: str) -> None:
-    """Practice: the same rates and primitives while the shared Q fills."""
+    """Practice: the same rates and primitives while the shared Q fills, for at least the
+    first second of every lane (see the test above for why not longer on every CPU)."""
     cfg = LfoConfig()
     p = PracticeParams()
     offsets = np.array([[0.1, -0.2], [-0.3, 0.1], [0.0, 0.25], [0.2, 0.2]])
@@ -260,7 +266,7 @@ def test_practice_follows_the_numpy_learner(skills, representation: str) -> None
     finally:
         skills.memory.set_scale(None)
     agree = _agreement(trace, want)
-    assert agree.min() >= 60 and agree.max() == 150, agree
+    assert agree.min() >= 60, agree  # not == 150: when they part depends on the CPU (above)
     assert updates > 20 and state.size > 10 and len(times) == 4
 
 
