@@ -27,7 +27,7 @@ from typing import IO, Any, TypeVar
 import click
 import pydantic
 
-from experiments.config import SCALES, ConfigError, load_config
+from experiments.config import SCALES, ConfigError, Override, load_config
 from experiments.paths import resolve_path
 
 M = TypeVar("M", bound=pydantic.BaseModel)
@@ -72,8 +72,10 @@ class RunOptions:
 
     @property
     def all_overrides(self) -> tuple[str, ...]:
-        """``--set`` values, then ``--seed`` as ``seed=<n>`` (so it wins)."""
-        return self.overrides + ((f"seed={self.seed}",) if self.seed is not None else ())
+        """``--set`` values, then ``--seed`` as ``seed=<n>`` (so it wins; a bad one blames
+        ``--seed``)."""
+        seed = (Override(f"seed={self.seed}", "--seed"),) if self.seed is not None else ()
+        return self.overrides + seed
 
     def load(self, model: type[M]) -> tuple[M, dict]:
         """Load and validate the config with *model* (raises ConfigError)."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import math
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
@@ -35,9 +36,26 @@ class ConfigError(Exception):
 
 
 class StrictModel(pydantic.BaseModel):
-    """Base for experiment configs: unknown keys are errors, instances are immutable."""
+    """Base for experiment configs: unknown keys are errors, instances are immutable, and
+    numbers are finite (an inf weight or NaN time would run and give nonsense)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class Override(str):
+    """A ``KEY=VALUE`` override that knows which option or file to blame for a bad value.
+
+    A plain ``str`` override is blamed on ``--set <key>``; ``Override("seed=-1", "--seed")``
+    on ``--seed``, ``Override("a.b=2", "--grid a.b")`` on ``--grid a.b``. Being a ``str``, it
+    goes wherever override texts go (tuples of them are concatenated by callers).
+    """
+
+    blame: str | None
+
+    def __new__(cls, text: str, blame: str | None = None) -> Override:
+        obj = super().__new__(cls, text)
+        obj.blame = blame
+        return obj
 
 
 def _dotted(path: Iterable[Any]) -> str:
@@ -117,38 +135,60 @@ def _mark(value: Any, source: _Source, prov: dict[Path_, _Source], path: Path_) 
             _mark(item, source, prov, (*path, str(i)))
 
 
+def _blame(text: str, key: str) -> str:
+    """Who supplied an override: its own blame, else ``--set <key>``."""
+    blame = getattr(text, "blame", None)
+    return blame if blame is not None else f"--set {key}"
+
+
 def _parse_override(text: str) -> tuple[list[str], Any]:
     key, sep, raw = text.partition("=")
     key = key.strip()
     if not sep:
-        raise ConfigError(f"--set {text}: expected KEY=VALUE")
+        raise ConfigError(f"{_blame(text, text)}: expected KEY=VALUE")
     parts = key.split(".")
     if not key or any(not p for p in parts):
-        raise ConfigError(f"--set {text}: bad key {key!r}")
+        raise ConfigError(f"{_blame(text, text)}: bad key {key!r}")
     try:
         value = yaml.safe_load(raw)
     except yaml.YAMLError as exc:
         problem = getattr(exc, "problem", None) or "invalid YAML value"
-        raise ConfigError(f"--set {key}: cannot parse value {raw!r}: {problem}") from None
+        raise ConfigError(f"{_blame(text, key)}: cannot parse value {raw!r}: {problem}") from None
     return parts, value
 
 
 def _apply_override(data: dict, text: str, prov: dict[Path_, _Source]) -> dict:
     parts, value = _parse_override(text)
+    blame = _blame(text, ".".join(parts))
+    source: _Source = ("set", blame)
     data = copy.deepcopy(data)
     node = data
     for i, part in enumerate(parts[:-1]):
         child = node.get(part)
         if child is None:
             child = node[part] = {}
+            # A mapping the override created is the override's: an unknown key there
+            # (``--set foo.bar=1``: "foo" unknown) must blame it, not the config file.
+            _mark({}, source, prov, tuple(parts[: i + 1]))
         elif not isinstance(child, dict):
-            raise ConfigError(
-                f"--set {'.'.join(parts)}: {'.'.join(parts[: i + 1])} is not a mapping"
-            )
+            raise ConfigError(f"{blame}: {'.'.join(parts[: i + 1])} is not a mapping")
         node = child
     node[parts[-1]] = copy.deepcopy(value)
-    _mark(value, ("set", ".".join(parts)), prov, tuple(parts))
+    _mark(value, source, prov, tuple(parts))
     return data
+
+
+def _non_finite(data: Any, path: Path_ = ()) -> list[dict[str, Any]]:
+    """pydantic-style errors for every inf/NaN number in *data* (e.g. YAML ``.inf``), so
+    also models this package does not define (learner constants) get only finite values."""
+    if isinstance(data, float) and not math.isfinite(data):
+        return [{"loc": path, "msg": f"must be a finite number, got {data}",
+                 "type": "finite_number"}]
+    if isinstance(data, Mapping):
+        return [e for k, v in data.items() for e in _non_finite(v, (*path, str(k)))]
+    if isinstance(data, list | tuple):
+        return [e for i, v in enumerate(data) for e in _non_finite(v, (*path, str(i)))]
+    return []
 
 
 def _error_message(err: Mapping[str, Any], label: str, prov: dict[Path_, _Source],
@@ -166,7 +206,10 @@ def _error_message(err: Mapping[str, Any], label: str, prov: dict[Path_, _Source
     dotted = _dotted(loc) or "(top level)"
     kind, name = source
     if kind == "set":
-        return f"--set {dotted}: {msg}"
+        # A plain --set names the failing key itself (it may lie below the one set).
+        if name is None or name.startswith("--set "):
+            return f"--set {dotted}: {msg}"
+        return f"{name}: {msg}"
     full = ("scales", name, *loc) if kind == "scale" else loc
     shown = _dotted(full) or "(top level)"
     line = lines.get(full) if exact else None
@@ -176,30 +219,38 @@ def _error_message(err: Mapping[str, Any], label: str, prov: dict[Path_, _Source
 
 def _validate(model: type[M], data: dict, label: str, prov: dict[Path_, _Source],
               lines: dict[Path_, int]) -> M:
+    errors: list[Mapping[str, Any]] = list(_non_finite(data))
+    instance = None
     try:
-        return model.model_validate(data)
+        instance = model.model_validate(data)
     except pydantic.ValidationError as exc:
-        errors = exc.errors()
+        errors += exc.errors()
+    if errors:
         first = _error_message(errors[0], label, prov, lines)
         more = f" (+{len(errors) - 1} more)" if len(errors) > 1 else ""
         raise ConfigError(first + more) from None
+    assert instance is not None
+    return instance
 
 
 def load_config(
     path: str | Path,
     model: type[M],
     *,
-    scale: str = "quick",
+    scale: str | None = None,
     overrides: Iterable[str] = (),
 ) -> tuple[M, dict]:
     """Load *path*, merge the *scale* preset and ``KEY=VALUE`` overrides, validate with *model*.
 
-    Returns the validated model and its resolved JSON-able dict. Every preset in the file is
-    validated (not only *scale*) so a typo in an unused preset is still caught.
+    Returns the validated model and its resolved JSON-able dict. *scale* must be a preset the
+    file defines (``None``: the file's base values, no preset). The base values alone and
+    every preset in the file are validated too (not only *scale*), so a typo in an unused
+    preset, or a bad base value every preset overrides, is still caught. An override may be
+    an :class:`Override` naming the option to blame.
     """
     path = Path(path)
     label = str(path)
-    if scale not in SCALES:
+    if scale is not None and scale not in SCALES:
         raise ConfigError(f"unknown scale {scale!r} (expected one of {', '.join(SCALES)})")
     overrides = tuple(overrides)
     for text in overrides:  # Fail on malformed --set before reading anything.
@@ -220,18 +271,26 @@ def load_config(
             raise ConfigError(f"{label}: {where}: unknown scale (expected {', '.join(SCALES)})")
         if preset is not None and not isinstance(preset, dict):
             raise ConfigError(f"{label}: {where}: must be a mapping")
+    if scale is not None and scale not in presets:
+        # Running the base values under the name of a preset would mislabel every result.
+        defined = ", ".join(str(n) for n in presets) or "none"
+        raise ConfigError(f"{label}: scales: no {scale!r} preset (the file defines: {defined}; "
+                          f"add scales: {{{scale}: {{}}}} to run its base values as {scale})")
 
-    def resolve(name: str) -> tuple[dict, dict[Path_, _Source]]:
+    def resolve(name: str | None) -> tuple[dict, dict[Path_, _Source]]:
         prov: dict[Path_, _Source] = {}
         merged = _merge({}, base, ("file", None), prov)
-        merged = _merge(merged, presets.get(name) or {}, ("scale", name), prov)
+        if name is not None:
+            merged = _merge(merged, presets.get(name) or {}, ("scale", name), prov)
         for text in overrides:
             merged = _apply_override(merged, text, prov)
         return merged, prov
 
-    # The chosen scale first, so the error most relevant to this run is the one reported.
+    # The chosen scale first, so the error most relevant to this run is the one reported;
+    # then the other presets and the base values alone (None).
     chosen: M | None = None
-    for name in (scale, *(s for s in SCALES if s in presets and s != scale)):
+    others = [s for s in SCALES if s in presets and s != scale]
+    for name in (scale, *others, *([None] if scale is not None else [])):
         merged, prov = resolve(name)
         instance = _validate(model, merged, label, prov, lines)
         if name == scale:

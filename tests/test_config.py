@@ -156,3 +156,43 @@ def test_set_fixes_bad_file_value(tmp_path: Path) -> None:
 def test_relative_paths_left_alone(tmp_path: Path) -> None:
     cfg, resolved = load_config(write(tmp_path, BASE), Toy, overrides=["tags=[../maze.yaml]"])
     assert cfg.tags == ["../maze.yaml"] and resolved["tags"] == ["../maze.yaml"]
+
+
+def test_set_of_unknown_nested_key_blames_the_set(tmp_path: Path) -> None:
+    msg = error_of(write(tmp_path, BASE), overrides=["foo.bar=1"])
+    assert msg == "--set foo: unknown key", msg
+
+
+def test_override_names_its_own_option(tmp_path: Path) -> None:
+    from experiments.config import Override
+
+    msg = error_of(write(tmp_path, BASE), overrides=[Override("n_games=0", "--grid n_games")])
+    assert msg == "--grid n_games: Input should be greater than 0", msg
+    msg = error_of(write(tmp_path, BASE), overrides=[Override("seed=x", "--seed")])
+    assert msg.startswith("--seed: "), msg
+
+
+def test_scale_the_file_does_not_define(tmp_path: Path) -> None:
+    assert "scales: no 'quick' preset" in error_of(write(tmp_path, BASE), scale="quick")
+    bare = write(tmp_path, "n_games: 3\nteacher: {delay_s: 0.5}\n", "bare.yaml")
+    msg = error_of(bare, scale="smoke")
+    assert msg.startswith(f"{bare}: scales: no 'smoke' preset (the file defines: none"), msg
+    cfg, _ = load_config(bare, Toy)  # no scale asked: the base values
+    assert cfg.n_games == 3
+
+
+def test_bad_base_value_every_preset_overrides(tmp_path: Path) -> None:
+    text = BASE.replace("n_games: 10\n", "n_games: -10\n", 1).replace(
+        "  smoke:\n    n_games: 2", "  smoke:\n    n_games: 2\n  quick:\n    n_games: 3")
+    path = write(tmp_path, text)
+    assert error_of(path, scale="smoke") == \
+        f"{path}: n_games (line 2): Input should be greater than 0"
+
+
+@pytest.mark.parametrize("value", [".inf", "-.inf", ".nan"])
+def test_non_finite_numbers_rejected(tmp_path: Path, value: str) -> None:
+    msg = error_of(write(tmp_path, BASE), overrides=[f"teacher.delay_s={value}"])
+    assert msg.startswith("--set teacher.delay_s: must be a finite number"), msg
+    path = write(tmp_path, BASE.replace("delay_s: 0.5", f"delay_s: {value}"))
+    assert error_of(path).startswith(f"{path}: teacher.delay_s (line 4): must be a finite"), \
+        error_of(path)

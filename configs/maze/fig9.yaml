@@ -16,3 +16,4 @@ scales:
       - {learn.weights.position: [1.0, 100.0, 10000.0]}
       - {learn.weights.velocity: [0.1, 10.0, 1000.0]}
       - {learn.weights.angle: [0.01, 1.0, 100.0]}
+  paper: {}  # the grids above
