@@ -8,6 +8,7 @@ inside one.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -15,7 +16,7 @@ from typing import Literal
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError
 
 Point = tuple[float, float]
 
@@ -25,7 +26,8 @@ class BoardError(ValueError):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # Finite numbers only: an inf or NaN coordinate makes every geometry query NaN.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class GoalSpec(_Strict):
@@ -50,7 +52,7 @@ class BoardSpec(_Strict):
     """The YAML schema of a board."""
 
     name: str
-    size_cm: Point = (28.0, 23.5)
+    size_cm: tuple[PositiveFloat, PositiveFloat] = (28.0, 23.5)
     wall_thickness_cm: float = Field(0.5, gt=0)
     marble_radius_cm: float = Field(0.6, gt=0)
     hole_radius_cm: float = Field(0.75, gt=0)
@@ -65,14 +67,100 @@ class BoardSpec(_Strict):
     goal: GoalSpec
     path: list[Point] | None = None
     teacher_route: list[RouteStep] | None = None
+    # The window of playing times (s) a teacher game needs to enter the database on this
+    # board (``maze demos``); None: relative to the teacher's own median time here.
+    teacher_window_s: tuple[float, float] | None = None
 
-    @model_validator(mode="after")
-    def _inside(self) -> BoardSpec:
-        w, h = self.size_cm
-        for name, (x, y) in [("start", self.start), ("goal.center", self.goal.center)]:
-            if not (0 < x < w and 0 < y < h):
-                raise ValueError(f"{name} {x, y} lies outside the {w} x {h} cm field")
-        return self
+
+_GRID_CM = 0.25  # reachability grid: the cell of sim.maze.progress.ProgressField
+
+
+def _fmt(p: Iterable[float]) -> str:
+    return "(" + ", ".join(f"{v:g}" for v in p) + ")"
+
+
+def board_problem(board: Board) -> tuple[str, str] | None:
+    """The first reason *board* cannot be played, as (key path, what), or None.
+
+    Checked at load time so a bad board fails before any game runs: every coordinate inside
+    the field, holes apart, the start and the goal clear of walls and holes, and the goal
+    reachable from the start for the marble (a flood fill on a grid of free space).
+    """
+    s = board.spec
+    w, h = s.size_cm
+    r_m, r_h = s.marble_radius_cm, s.hole_radius_cm
+
+    def inside(p: Iterable[float], closed: bool) -> bool:
+        x, y = p
+        return (0 <= x <= w and 0 <= y <= h) if closed else (0 < x < w and 0 < y < h)
+
+    field = f"the {w:g} x {h:g} cm field"
+    for key, (x, y) in [("start", s.start), ("goal.center", s.goal.center)]:
+        if not inside((x, y), closed=False):
+            return key, f"{_fmt((x, y))} lies outside {field}"
+    for kind, items in (("walls", s.walls), ("rects", s.rects)):
+        for i, (x0, y0, x1, y1) in enumerate(items):
+            for end in ((x0, y0), (x1, y1)):
+                if not inside(end, closed=True):
+                    return f"{kind}.{i}", f"end {_fmt(end)} lies outside {field}"
+            if kind == "rects" and (x0 == x1 or y0 == y1):
+                return f"{kind}.{i}", "has zero width or height"
+    for i, (x0, y0, x1, y1) in enumerate(s.walls):
+        if x0 == x1 and y0 == y1:
+            return f"walls.{i}", "has zero length (both ends at the same point)"
+    for i, p in enumerate(s.holes):
+        if not inside(p, closed=False):
+            return f"holes.{i}", f"{_fmt(p)} lies outside {field}"
+    holes = board.holes
+    if len(holes) > 1:
+        d = np.linalg.norm(holes[:, None] - holes[None], axis=-1)
+        d[np.tril_indices(len(holes))] = np.inf
+        i, j = np.unravel_index(np.argmin(d), d.shape)
+        if d[i, j] < 2 * r_h:
+            return f"holes.{j}", (f"overlaps holes.{i} (centres {d[i, j]:.2f} cm apart, "
+                                  f"hole radius {r_h:g} cm)")
+    for key, p in (("start", board.start), ("goal.center", board.goal_center)):
+        clear = float(board.wall_distance(p[None])[0])
+        if clear < r_m:
+            return key, (f"{_fmt(p)} is inside or against a wall ({clear:.2f} cm from it; "
+                         f"the marble's radius is {r_m:g} cm)")
+        hole = int(board.hole_index(p[None])[0])
+        if hole >= 0:
+            return key, f"{_fmt(p)} is in holes.{hole} {_fmt(s.holes[hole])}"
+    for kind, pts in (("path", s.path or []),
+                      ("teacher_route", [st.at for st in s.teacher_route or []])):
+        for i, p in enumerate(pts):
+            if not inside(p, closed=True):
+                return f"{kind}.{i}", f"{_fmt(p)} lies outside {field}"
+    lo, hi = s.teacher_window_s or (0.0, 1.0)
+    if not 0 <= lo < hi:
+        return "teacher_window_s", f"expected 0 <= min < max, got {_fmt((lo, hi))}"
+    if not _reachable(board):
+        return "goal", (f"not reachable from the start for a {r_m:g} cm marble (walls and "
+                        "holes close every way)")
+    return None
+
+
+def _reachable(board: Board) -> bool:
+    """Whether some free grid cell in the goal disc connects to the start's cell.
+
+    Free: the marble's centre at least its radius from every wall surface and outside every
+    hole; cells 8-connected, as the progress field's graph.
+    """
+    from scipy import ndimage
+
+    w, h = board.spec.size_cm
+    nx, ny = int(round(w / _GRID_CM)) + 1, int(round(h / _GRID_CM)) + 1
+    gx, gy = np.meshgrid(np.arange(nx) * _GRID_CM, np.arange(ny) * _GRID_CM, indexing="ij")
+    pts = np.stack([gx.ravel(), gy.ravel()], axis=-1)
+    free = (board.wall_distance(pts) > board.spec.marble_radius_cm) & (board.hole_index(pts) < 0)
+    labels, _ = ndimage.label(free.reshape(nx, ny), structure=np.ones((3, 3)))
+    # The start's cell, or a free neighbour (a start just clear of a wall may round onto one).
+    i, j = np.clip(np.round(board.start / _GRID_CM).astype(int), 0, [nx - 1, ny - 1])
+    near = labels[max(i - 1, 0): i + 2, max(j - 1, 0): j + 2]
+    starts = set(near[near > 0].tolist())
+    in_goal = board.in_goal(pts).reshape(nx, ny)
+    return bool(starts & set(labels[in_goal & (labels > 0)].tolist()))
 
 
 @dataclass(frozen=True)
@@ -88,9 +176,13 @@ class Board:
         """Read and validate a board YAML file; raises BoardError with file and key."""
         path = Path(path)
         try:
-            raw = yaml.safe_load(path.read_text())
+            raw = yaml.safe_load(path.read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise BoardError(f"{path}: board file not found") from None
+        except IsADirectoryError:
+            raise BoardError(f"{path}: is a directory, not a board file") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise BoardError(f"{path}: cannot read: {' '.join(str(exc).split())}") from None
         except yaml.YAMLError as exc:
             mark = getattr(exc, "problem_mark", None)
             line = f"line {mark.line + 1}: " if mark else ""
@@ -99,9 +191,14 @@ class Board:
             spec = BoardSpec.model_validate(raw)
         except ValidationError as exc:
             err = exc.errors()[0]
-            key = ".".join(str(p) for p in err["loc"]) or "<top>"
-            raise BoardError(f"{path}: {key}: {err['msg']}") from None
-        return cls(spec, str(path))
+            key = ".".join(str(p) for p in err["loc"]) or "(top level)"
+            msg = "unknown key" if err.get("type") == "extra_forbidden" else err["msg"]
+            raise BoardError(f"{path}: {key}: {msg}") from None
+        board = cls(spec, str(path))
+        problem = board_problem(board)
+        if problem is not None:
+            raise BoardError(f"{path}: {problem[0]}: {problem[1]}")
+        return board
 
     # --- geometry --------------------------------------------------------------------------
     @property

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from pydantic import Field
 
 from ..params import Params
 from .board import Board
@@ -22,12 +23,13 @@ from .progress import ProgressField, ProgressParams
 class RuleParams(Params):
     """Paper's failure rule and our choices where it is silent (see README)."""
 
-    no_progress_s: float = 15.0
-    penalty_s: float = 10.0
-    progress_eps_cm: float = 0.5  # a new best distance-to-goal by this much counts as progress
-    advance_cm: float = 2.0  # how far past the trouble the marble is put back on the path
-    hole_clearance_cm: float = 0.5  # extra clearance from holes where it is put down
-    max_game_s: float = 600.0  # safety cap on game time (simulated + penalties)
+    no_progress_s: float = Field(15.0, gt=0)
+    penalty_s: float = Field(10.0, ge=0)
+    # A new best distance-to-goal by this much counts as progress.
+    progress_eps_cm: float = Field(0.5, ge=0)
+    advance_cm: float = Field(2.0, ge=0)  # how far past the trouble the marble is put back
+    hole_clearance_cm: float = Field(0.5, ge=0)  # extra clearance from holes where put down
+    max_game_s: float = Field(600.0, gt=0)  # safety cap on game time (simulated + penalties)
     # Where "forward" is measured from after a fall or stall: past the trouble spot only
     # ("trouble"), or also past the best progress of the game ("best"), so a player who
     # wanders back and falls is not put down behind where it already was.

@@ -21,6 +21,7 @@ from typing import Literal
 import numpy as np
 import pymunk
 import pymunk.batch as pb
+from pydantic import Field
 
 from ..params import Params
 from .board import Board
@@ -41,15 +42,17 @@ _ARB = (pb.ArbiterFields.BODY_A_ID | pb.ArbiterFields.BODY_B_ID
 class PhysicsParams(Params):
     """Physical constants (stand-ins from measured BRIO boards, see README)."""
 
-    control_hz: float = 60.0
-    substeps: int = 4
-    max_tilt_rad: float = 0.14
-    max_tilt_rate_rad_s: float = 2.0  # board actuator limit
-    rolling_resistance: float = 0.0012  # mu_rr
-    wall_restitution: float = 0.11
-    wall_friction: float = 0.002
-    iterations: int = 10
-    collision_slop_cm: float = 0.01  # pymunk's default 0.1 is a sixth of the marble radius
+    # Bounds: what the step arithmetic needs (dt = 1 / control_hz, dt / substeps) and what is
+    # physical; a tilt limit above 90 degrees is not a board.
+    control_hz: float = Field(60.0, gt=0)
+    substeps: int = Field(4, ge=1)
+    max_tilt_rad: float = Field(0.14, gt=0, lt=np.pi / 2)
+    max_tilt_rate_rad_s: float = Field(2.0, gt=0)  # board actuator limit
+    rolling_resistance: float = Field(0.0012, ge=0)  # mu_rr
+    wall_restitution: float = Field(0.11, ge=0, le=1)
+    wall_friction: float = Field(0.002, ge=0)
+    iterations: int = Field(10, ge=1)
+    collision_slop_cm: float = Field(0.01, ge=0)  # pymunk's 0.1 is a sixth of the marble radius
     tile_lanes: bool = True  # each lane on its own copy of the walls (see module docstring)
     # "pymunk" (this module) or "compiled" (sim.maze.compiled: the same algorithm in numba,
     # ~5x faster per lane-step, not bit-identical; capsule walls only).

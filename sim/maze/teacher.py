@@ -14,6 +14,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import field_validator
 
 from ..params import Params
 from .board import Board
@@ -40,6 +41,18 @@ class TeacherParams(Params):
     wall_reach_cm: float = 0.8  # a wall leg presses only once the marble is this close to a wall
     settle_speed_cm_s: float = 1.0  # corner: marble counts as still below this speed ...
     settle_s: float = 0.2  # ... for this long
+
+    @field_validator("*")
+    @classmethod
+    def _range(cls, value: float | tuple[float, float]) -> float | tuple[float, float]:
+        # Every trait is a non-negative amount and a range is (low, high): uniform(high, low)
+        # would silently draw from the swapped range.
+        values = value if isinstance(value, tuple) else (value,)
+        if any(v < 0 for v in values):
+            raise ValueError(f"must not be negative, got {value}")
+        if isinstance(value, tuple) and value[0] > value[1]:
+            raise ValueError(f"the range's low {value[0]:g} is above its high {value[1]:g}")
+        return value
 
 
 @dataclass(frozen=True)
