@@ -217,6 +217,31 @@ def _error_message(err: Mapping[str, Any], label: str, prov: dict[Path_, _Source
     return f"{label}: {shown}{where}: {msg}"
 
 
+def _data_loc(data: Any, loc: Iterable[Any]) -> Path_:
+    """*loc* without pydantic's union-member tags (``init_D.constrained-float``): only the
+    keys and indices that exist in *data*, plus a final key that does not (a missing one)."""
+    out: list[str] = []
+    node = data
+    parts = [str(p) for p in loc]
+    for i, part in enumerate(parts):
+        if isinstance(node, Mapping):
+            if part in node:
+                node = node[part]
+            elif i == len(parts) - 1 or not any(p in node for p in parts[i + 1:]):
+                out.append(part)  # a missing key (or an unknown one): name it and stop
+                break
+            else:
+                continue  # a tag between two keys
+        elif isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+        else:
+            if isinstance(node, list | Mapping):
+                continue
+            break  # below a scalar: only tags
+        out.append(part)
+    return tuple(out)
+
+
 def _validate(model: type[M], data: dict, label: str, prov: dict[Path_, _Source],
               lines: dict[Path_, int]) -> M:
     errors: list[Mapping[str, Any]] = list(_non_finite(data))
@@ -224,9 +249,13 @@ def _validate(model: type[M], data: dict, label: str, prov: dict[Path_, _Source]
     try:
         instance = model.model_validate(data)
     except pydantic.ValidationError as exc:
-        errors += exc.errors()
+        errors += [{**e, "loc": _data_loc(data, e["loc"])} for e in exc.errors()]
     if errors:
-        first = _error_message(errors[0], label, prov, lines)
+        # For a value that matches no member of a union (a number or a list), the error
+        # deepest inside it says most ("norm_in.1: greater than 0", not "a valid number").
+        head = tuple(errors[0]["loc"])
+        same = [e for e in errors if tuple(e["loc"])[: len(head)] == head]
+        first = _error_message(max(same, key=lambda e: len(e["loc"])), label, prov, lines)
         more = f" (+{len(errors) - 1} more)" if len(errors) > 1 else ""
         raise ConfigError(first + more) from None
     assert instance is not None

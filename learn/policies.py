@@ -12,9 +12,63 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, field_validator
 from scipy.spatial import cKDTree
 
 from learn.execution import relative_state
+
+N_IN, N_OUT = 6, 2  # the policy's relative state and its two tilt rates
+
+
+class LwprParams(BaseModel):
+    """The LWPR constants a policy config may set (:class:`learn.lwpr.LWPR`'s, its defaults
+    where not given), checked when the config loads rather than when the first policy is
+    fitted inside a worker. ``random_state`` and ``compiled`` are the experiment's to set."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    init_D: PositiveFloat | list[list[float]] = 25.0  # scalar: x identity; else 6 x 6, SPD
+    init_alpha: PositiveFloat | list[list[float]] = 50.0  # scalar or 6 x 6, positive
+    w_gen: float = Field(0.1, gt=0, lt=1)
+    w_prune: float = Field(1.0, gt=0, le=1)
+    penalty: float = Field(1e-6, ge=0)
+    diag_only: bool = True
+    update_D: bool = True
+    meta: bool = False
+    meta_rate: float = Field(250.0, gt=0)
+    init_lambda: float = Field(0.999, gt=0, le=1)
+    final_lambda: float = Field(0.99999, gt=0, le=1)
+    tau_lambda: float = Field(0.9999, ge=0, le=1)
+    add_threshold: float = Field(0.5, gt=0, le=1)
+    init_S2: float = Field(1e-10, gt=0)
+    n_epochs: int = Field(1, ge=1)
+    shuffle: bool = True
+    norm_in: PositiveFloat | list[PositiveFloat] | None = None  # scalar or one per input
+    norm_out: PositiveFloat | list[PositiveFloat] | None = None  # scalar or one per output
+
+    @field_validator("init_D", "init_alpha")
+    @classmethod
+    def _matrix(cls, value: float | list[list[float]], info: Any) -> float | list[list[float]]:
+        if isinstance(value, float):
+            return value
+        m = np.asarray(value, dtype=float)
+        if m.shape != (N_IN, N_IN):
+            raise ValueError(f"expected a positive number or a {N_IN} x {N_IN} matrix, "
+                             f"got shape {m.shape}")
+        if info.field_name == "init_D" and (not np.allclose(m, m.T)
+                                            or np.linalg.eigvalsh(m).min() <= 0):
+            raise ValueError("the matrix must be symmetric positive definite")
+        if info.field_name == "init_alpha" and m.min() <= 0:
+            raise ValueError("every rate must be positive")
+        return value
+
+    @field_validator("norm_in", "norm_out")
+    @classmethod
+    def _norm(cls, value: float | list[float] | None, info: Any) -> float | list[float] | None:
+        size = N_IN if info.field_name == "norm_in" else N_OUT
+        if isinstance(value, list) and len(value) != size:
+            raise ValueError(f"expected one number or {size}, got {len(value)}")
+        return value
 
 
 def training_pairs(instances: Sequence[Any]) -> tuple[np.ndarray, np.ndarray]:

@@ -29,7 +29,7 @@ from experiments.maze.demos import load_board, load_database
 from experiments.paths import resolve_path
 from learn.execution import ExecutionParams, PrimitiveAgent
 from learn.memory import PrimitiveMemory
-from learn.policies import fit_policies, start_ranges
+from learn.policies import LwprParams, fit_policies, start_ranges
 from sim.maze.board import Board
 from sim.maze.game import MazeGames, RuleParams
 from sim.maze.physics import PhysicsParams
@@ -65,8 +65,7 @@ class PolicyConfig(StrictModel):
     knn_neighbours: int = Field(5, ge=1)
     # Inputs divided by norm_in (cm, cm/s, rad) so every dimension, board angle included,
     # shapes the receptive fields; init_D 0.5 in those units (ours, see README).
-    lwpr: dict = Field(default_factory=lambda: {
-        "init_D": 0.5, "w_gen": 0.2, "norm_in": [2.0, 2.0, 5.0, 5.0, 0.01, 0.01]})
+    lwpr: LwprParams = LwprParams(init_D=0.5, w_gen=0.2, norm_in=[2.0, 2.0, 5.0, 5.0, 0.01, 0.01])
 
 
 class Fig5Config(StrictModel):
@@ -127,8 +126,8 @@ def make_regressor(cfg: PolicyConfig, rng: np.random.Generator, compiled: bool =
     if cfg.regressor == "lwpr":
         from learn.lwpr import LWPR
 
-        return LWPR(**{**cfg.lwpr, "random_state": int(rng.integers(2**31)),
-                       "compiled": compiled})
+        return LWPR(**cfg.lwpr.model_dump(), random_state=int(rng.integers(2**31)),
+                    compiled=compiled)
     from sklearn.neighbors import KNeighborsRegressor
 
     return KNeighborsRegressor(n_neighbors=cfg.knn_neighbours, weights="distance")
