@@ -3,7 +3,10 @@ seed: 0
 board: configs/mazes/labyrinth.yaml
 n_games: 50
 max_attempts: 10
-accept: {max_falls: 0, min_time_s: 20.0, max_time_s: 26.0}
+# Playing times (s) a game needs: the board's teacher_window_s (the labyrinth: the paper's
+# 20-26 s), else relative x the teacher's median over pilot games there; or set
+# accept.min_time_s and accept.max_time_s for every board.
+accept: {max_falls: 0, relative: [0.9, 1.2], pilot_games: 9}
 gif_game: 0
 scales:
   smoke: {n_games: 3}

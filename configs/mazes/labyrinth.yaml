@@ -33,6 +33,7 @@ holes:
   - [22.5, 5.8]
   - [27.0, 6.7]
 start: [2.0, 21.5]
+teacher_window_s: [20.0, 26.0]  # maze demos accepts teacher games of 20-26 s (the paper's)
 goal: {center: [25.5, 1.6], radius: 1.2}
 teacher_route:
   - {at: [7.8, 22.9], mode: wall}      # up to the top wall, roll right along it

@@ -8,12 +8,16 @@ replays with its next attempt seed until a game qualifies; every attempt is logg
 
 from __future__ import annotations
 
+import hashlib
+import io
+import json
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
-from pydantic import Field
+from pydantic import Field, NonNegativeFloat, PositiveFloat, model_validator
 
 from experiments.config import ConfigError, StrictModel
 from experiments.paths import resolve_path
@@ -24,14 +28,43 @@ from sim.maze.teacher import TeacherParams, play_game
 
 GAME_COLUMNS = ["game", "t_s", "x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad",
                 "dbx_rad_s", "dby_rad_s", "contact"]
+SUMMARY_COLUMNS = ["game", "time_s", "falls", "attempts"]
+# The teacher database's files, their columns, and the record of what maze demos wrote.
+DATABASE_FILES = {"games.csv": GAME_COLUMNS, "games_summary.csv": SUMMARY_COLUMNS}
+META_FILE = "games.meta.json"
+META_FORMAT = "lfo-lab/maze-games"
+META_VERSION = 1
+
+
+class DatabaseError(ConfigError):
+    """A teacher database that cannot be used (one line naming the file): exit status 2."""
 
 
 class Acceptance(StrictModel):
-    """Which teacher games enter the database (the paper: no failures, 20-26 s)."""
+    """Which teacher games enter the database (the paper: no failures, 20-26 s).
+
+    The window of playing times scales with the board: ``min_time_s``/``max_time_s`` if
+    given, else the board's ``teacher_window_s`` (the labyrinth: the paper's 20-26 s), else
+    ``relative`` times the teacher's own median time over ``pilot_games`` games there.
+    """
 
     max_falls: int = Field(0, ge=0)
-    min_time_s: float = Field(20.0, ge=0)
-    max_time_s: float = Field(26.0, gt=0)
+    min_time_s: float | None = Field(None, ge=0)
+    max_time_s: float | None = Field(None, gt=0)
+    relative: tuple[NonNegativeFloat, PositiveFloat] = (0.9, 1.2)  # labyrinth: ~20-26 s
+    pilot_games: int = Field(9, ge=1)
+
+    @model_validator(mode="after")
+    def _window(self) -> Acceptance:
+        if (self.min_time_s is None) != (self.max_time_s is None):
+            raise ValueError("give both min_time_s and max_time_s, or neither")
+        if self.min_time_s is not None and self.min_time_s >= self.max_time_s:  # type: ignore
+            raise ValueError(f"min_time_s {self.min_time_s:g} is not below max_time_s "
+                             f"{self.max_time_s:g}")
+        if self.relative[0] >= self.relative[1]:
+            raise ValueError(f"relative: {self.relative[0]:g} is not below "
+                             f"{self.relative[1]:g}")
+        return self
 
 
 class DemosConfig(StrictModel):
@@ -70,11 +103,12 @@ def play_demo_slot(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
     games = _games(str(resolve_path(cfg.board)), cfg.physics.model_dump_json(),
                    cfg.rules.model_dump_json())
     teacher = cfg.teacher
+    lo, hi = params["window"]
     attempts = []
     for attempt, child in enumerate(seedseq.spawn(cfg.max_attempts)):
         out = play_game(games.board, teacher, np.random.default_rng(child), games=games)
         ok = (out["falls"] <= cfg.accept.max_falls and out["finished"]
-              and cfg.accept.min_time_s <= out["time_s"] <= cfg.accept.max_time_s)
+              and lo <= out["time_s"] <= hi)
         attempts.append({"game": game, "attempt": attempt, "time_s": out["time_s"],
                          "falls": out["falls"], "stalls": out["stalls"],
                          "finished": int(out["finished"]), "accepted": int(ok)})
@@ -103,15 +137,16 @@ def run_demos(cfg: DemosConfig, resolved: dict, out: Path, *, config_file: Path,
     from experiments.maze.plots import animate_game, plot_games
 
     board = load_board(cfg.board, config_file)
-    units = [Unit(("game", i), {"config": resolved, "game": i}) for i in range(cfg.n_games)]
+    window = acceptance_window(cfg, board, config_file)
+    units = [Unit(("game", i), {"config": resolved, "game": i, "window": list(window[:2])})
+             for i in range(cfg.n_games)]
     results = run_units(units, play_demo_slot, out, seed=cfg.seed,
                         config_hash=config_hash(resolved),
                         label="maze demos", manifest_extra=manifest_extra, **engine)
     games = concat_tables(results, "games")
     summary = concat_tables(results, "summary")
     attempts = concat_tables(results, "attempts")
-    write_csv_atomic(out / "games.csv", games[GAME_COLUMNS])
-    write_csv_atomic(out / "games_summary.csv", summary)
+    write_database(out, games[GAME_COLUMNS], summary[SUMMARY_COLUMNS], board=cfg.board)
     write_csv_atomic(out / "attempts.csv", attempts)
 
     mg = MazeGames(board, 1, cfg.physics, cfg.rules)
@@ -122,16 +157,48 @@ def run_demos(cfg: DemosConfig, resolved: dict, out: Path, *, config_file: Path,
     steps = games[games.game == gif_game][["x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad",
                                             "by_rad"]].to_numpy()
     animate_game(board, steps, out / "game.gif", control_hz=cfg.physics.control_hz)
-    write_text_atomic(out / "report.md", demos_report(cfg, games, summary, attempts, scale))
+    write_text_atomic(out / "report.md", demos_report(cfg, games, summary, attempts, scale,
+                                                      window))
     return out
 
 
+def acceptance_window(cfg: DemosConfig, board: Board, config_file: Path
+                      ) -> tuple[float, float, str]:
+    """(min, max) playing time (s) a game needs to enter the database, and where it comes
+    from: the config, the board, or the teacher's median over pilot games on the board (an
+    absolute window made for one board accepts no game on a smaller one)."""
+    a = cfg.accept
+    if a.min_time_s is not None and a.max_time_s is not None:
+        return a.min_time_s, a.max_time_s, "the config's accept.min_time_s/max_time_s"
+    if board.spec.teacher_window_s is not None:
+        lo, hi = board.spec.teacher_window_s
+        return lo, hi, f"the board's teacher_window_s ({board.spec.name})"
+    from experiments.engine import seed_sequence
+
+    games = MazeGames(board, 1, cfg.physics, cfg.rules)
+    times = []
+    for child in seed_sequence(cfg.seed, ("pilot",)).spawn(a.pilot_games):
+        out = play_game(board, cfg.teacher, np.random.default_rng(child), games=games)
+        if out["finished"] and out["falls"] <= a.max_falls:
+            times.append(out["time_s"])
+    if not times:
+        raise ConfigError(f"{config_file}: board: the teacher finished none of its "
+                          f"{a.pilot_games} pilot games on {cfg.board} with at most "
+                          f"{a.max_falls} falls, so it cannot make a database there")
+    median = float(np.median(times))
+    return (a.relative[0] * median, a.relative[1] * median,
+            f"{a.relative[0]:g}-{a.relative[1]:g} x the teacher's median {median:.1f} s over "
+            f"{len(times)} of {a.pilot_games} pilot games")
+
+
 def demos_report(cfg: DemosConfig, games: pd.DataFrame, summary: pd.DataFrame,
-                 attempts: pd.DataFrame, scale: str) -> str:
+                 attempts: pd.DataFrame, scale: str,
+                 window: tuple[float, float, str] = (20.0, 26.0, "")) -> str:
     """Markdown report: the database against the paper's description of its human games."""
     t = summary.time_s
+    lo, hi, source = window
     rejected = attempts[attempts.accepted == 0]
-    within = ((t >= 20) & (t <= 26)).mean() * 100
+    within = ((t >= lo) & (t <= hi)).mean() * 100
     contact = games.contact.mean() * 100
     lines = [
         "# Teacher game database (`maze demos`)",
@@ -144,18 +211,20 @@ def demos_report(cfg: DemosConfig, games: pd.DataFrame, summary: pd.DataFrame,
         f"| falls in database | 0 | {int(summary.falls.sum())} |",
         f"| time to goal (s) | 20-26 | {t.min():.1f}-{t.max():.1f} (mean {t.mean():.1f}, "
         f"sd {t.std(ddof=1) if len(t) > 1 else 0:.1f}) |",
-        f"| share within 20-26 s | 100% | {within:.0f}% |",
+        f"| share within {lo:g}-{hi:g} s | 100% | {within:.0f}% |",
         "",
         f"Selection: like the paper's database (games *with no failures*), a game enters only "
         f"if it "
-        f"has at most {cfg.accept.max_falls} falls and takes {cfg.accept.min_time_s:g}-"
-        f"{cfg.accept.max_time_s:g} s. The teacher played {len(attempts)} games for "
+        f"has at most {cfg.accept.max_falls} falls and takes {lo:g}-"
+        f"{hi:g} s. The teacher played {len(attempts)} games for "
         f"{len(summary)} slots; {len(rejected)} were rejected "
         f"({int((rejected.falls > 0).sum())} with a fall, "
-        f"{int(((rejected.falls == 0) & (rejected.time_s < cfg.accept.min_time_s)).sum())} "
+        f"{int(((rejected.falls == 0) & (rejected.time_s < lo)).sum())} "
         f"too fast, "
-        f"{int(((rejected.falls == 0) & (rejected.time_s > cfg.accept.max_time_s)).sum())} "
+        f"{int(((rejected.falls == 0) & (rejected.time_s > hi)).sum())} "
         f"too slow). Every attempt is in `attempts.csv`.",
+        *([f"The window is {source}."] if source and not source.startswith("the board's")
+          else []),
         "",
         f"Wall contact (ground truth from pymunk, for scoring segmentation later): "
         f"{contact:.0f}% of control steps.",
@@ -172,9 +241,103 @@ DEFAULT_DEMOS_DIR = Path("results/maze-demos")
 DEFAULT_DEMOS_CONFIG = "configs/maze/demos.yaml"
 
 
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def write_database(out: Path, games: pd.DataFrame, summary: pd.DataFrame, *,
+                   board: str) -> None:
+    """games.csv, games_summary.csv and games.meta.json (their columns, rows and sha256),
+    so every reader can tell a damaged or cut-short database from the one maze demos wrote.
+    The meta file is written last: a run killed before it leaves no valid-looking record."""
+    from experiments.engine import write_bytes_atomic, write_json_atomic
+    from experiments.engine.atomic import csv_bytes
+
+    files: dict[str, Any] = {}
+    for name, df in (("games.csv", games), ("games_summary.csv", summary)):
+        data = csv_bytes(df)
+        write_bytes_atomic(out / name, data)
+        files[name] = {"columns": list(df.columns), "rows": len(df), "sha256": _sha256(data)}
+    write_json_atomic(out / META_FILE, {"format": META_FORMAT, "version": META_VERSION,
+                                        "board": board, "n_games": int(summary.game.nunique()),
+                                        "files": files})
+
+
+def check_database(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Read and check a teacher database: the meta record, every file's columns, numbers
+    (finite), row count and sha256; the games the summary lists are the games played.
+
+    Raises :class:`DatabaseError` (one line naming the file) on the first problem.
+    """
+    meta_path = folder / META_FILE
+    rerun = f"rerun: maze demos --out {folder}"
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise DatabaseError(f"{meta_path}: missing: the teacher database has no record of "
+                            f"its files' checksums (made by an older maze demos?); "
+                            f"{rerun}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DatabaseError(f"{meta_path}: not a database record "
+                            f"({' '.join(str(exc).split())}); {rerun}") from None
+    if not isinstance(meta, dict) or meta.get("format") != META_FORMAT:
+        raise DatabaseError(f"{meta_path}: format: expected {META_FORMAT!r}; {rerun}")
+    if meta.get("version") != META_VERSION:
+        raise DatabaseError(f"{meta_path}: version: {meta.get('version')!r} is not "
+                            f"{META_VERSION}; {rerun}")
+    frames = []
+    for name, columns in DATABASE_FILES.items():
+        record = (meta.get("files") or {}).get(name)
+        if not isinstance(record, dict) or not {"rows", "sha256"} <= set(record):
+            raise DatabaseError(f"{meta_path}: files.{name}: missing rows or sha256; {rerun}")
+        frames.append(_check_table(folder / name, columns, record, rerun))
+    games, summary = frames
+    played, listed = set(games.game.unique()), set(summary.game)
+    if played != listed or summary.game.duplicated().any():
+        raise DatabaseError(f"{folder / 'games_summary.csv'}: game: lists games "
+                            f"{sorted(listed)[:5]}..., games.csv holds {sorted(played)[:5]}...")
+    return games, summary
+
+
+def _check_table(path: Path, columns: list[str], record: dict, rerun: str) -> pd.DataFrame:
+    """One database file: parsed, the expected columns, finite numbers, rows and checksum."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise DatabaseError(f"{path}: missing; {rerun}") from None
+    except OSError as exc:
+        raise DatabaseError(f"{path}: cannot read: {' '.join(str(exc).split())}") from None
+    try:
+        df = pd.read_csv(io.BytesIO(data))
+    except (ValueError, UnicodeDecodeError, pd.errors.ParserError,
+            pd.errors.EmptyDataError) as exc:
+        raise DatabaseError(f"{path}: not a CSV table ({' '.join(str(exc).split())[:120]}); "
+                            f"{rerun}") from None
+    missing = [c for c in columns if c not in df.columns]
+    if missing:
+        raise DatabaseError(f"{path}: missing column {', '.join(missing)} (expected "
+                            f"{', '.join(columns)}); {rerun}")
+    for col in columns:
+        values = pd.to_numeric(df[col], errors="coerce").to_numpy(dtype=float)
+        bad = ~np.isfinite(values)
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0])
+            raise DatabaseError(f"{path}: {col}: {int(bad.sum())} values are not finite "
+                                f"numbers (first at data row {row + 1}: "
+                                f"{df[col].iloc[row]!r}); {rerun}")
+    if len(df) != record["rows"]:
+        raise DatabaseError(f"{path}: {len(df)} rows, but {META_FILE} records "
+                            f"{record['rows']} (cut short or appended to?); {rerun}")
+    if _sha256(data) != record["sha256"]:
+        raise DatabaseError(f"{path}: sha256 differs from the one in {META_FILE} (the file "
+                            f"changed after maze demos wrote it); {rerun}")
+    return df
+
+
 def load_database(folder: Path = DEFAULT_DEMOS_DIR, *, scale: str = "quick",
                   workers: int | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """The teacher's games (games.csv, games_summary.csv), generated first if missing.
+    """The teacher's games (games.csv, games_summary.csv), generated first if missing, and
+    checked against their record (:func:`check_database`, a :class:`DatabaseError` if bad).
 
     Learners must not read the ``contact`` column (ground truth kept for scoring only).
     """
@@ -187,4 +350,4 @@ def load_database(folder: Path = DEFAULT_DEMOS_DIR, *, scale: str = "quick",
                   engine={"workers": workers},
                   manifest_extra={"config": resolved, "config_path": str(cfg_path),
                                   "scale": scale, "command": "load_database"})
-    return pd.read_csv(folder / "games.csv"), pd.read_csv(folder / "games_summary.csv")
+    return check_database(folder)

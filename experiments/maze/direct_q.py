@@ -44,7 +44,7 @@ class DirectQConfig(StrictModel):
 
     seed: int = Field(0, ge=0)
     board: str = "configs/mazes/labyrinth.yaml"
-    variants: list[Literal["direct", "direct_demo"]] = list(VARIANTS)
+    variants: list[Literal["direct", "direct_demo"]] = Field(list(VARIANTS), min_length=1)
     n_trials: int = Field(30, ge=1)
     n_games: int = Field(20000, ge=1)
     trials_per_unit: int = Field(1, ge=1)
@@ -367,8 +367,11 @@ def run_direct_q(cfg: DirectQConfig, resolved: dict, out: Path, *, config_file: 
         raise ConfigError(f"{config_file}: learner: the grid has {n_states:,} states; the "
                           "compiled engine keys states in 32 bits (< 2^31); use "
                           "physics.engine: pymunk")
-    if "direct_demo" in cfg.variants:
-        load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"))
+    if "direct_demo" in cfg.variants and cfg.demo_passes > 0:
+        _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"))
+        if cfg.demo_games > len(teacher):  # each trial draws demo_games distinct games
+            raise ConfigError(f"{config_file}: demo_games: {cfg.demo_games}, but the teacher "
+                              f"database {cfg.demos_dir} has {len(teacher)} games")
     units = []
     for variant in cfg.variants:
         for start in range(0, cfg.n_trials, cfg.trials_per_unit):

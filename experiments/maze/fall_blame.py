@@ -28,6 +28,7 @@ import pandas as pd
 
 from experiments.config import ConfigError, load_config
 from experiments.engine.atomic import write_csv_atomic
+from experiments.maze.demos import load_board, load_database
 from experiments.maze.observe import make_agent, start_offsets
 from experiments.maze.practice import PracticeConfig, make_learner, observed_skills, practise
 from experiments.paths import resolve_path
@@ -106,6 +107,8 @@ def main(argv: list[str] | None = None) -> None:
     try:
         cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
                              scale="paper", overrides=[*args.set, "physics.engine=pymunk"])
+        load_board(cfg.board, resolve_path("configs/maze/practice.yaml"))
+        load_database(resolve_path(cfg.demos_dir), workers=1)  # checked before it is read
     except ConfigError as exc:  # one line, exit 2, as the CLI does
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)

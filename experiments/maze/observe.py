@@ -14,7 +14,7 @@ from typing import Literal
 
 import numpy as np
 import pandas as pd
-from pydantic import Field
+from pydantic import Field, NonNegativeInt, PositiveInt
 
 from experiments.config import ConfigError, StrictModel, config_hash
 from experiments.engine import (
@@ -72,7 +72,8 @@ class Fig5Config(StrictModel):
     """Fig 5: velocity error at the end of rolling along a wall vs amount of training data."""
 
     kind: Literal["roll_off_wall", "roll_to_corner"] = "roll_off_wall"
-    n_train: list[int] = [0, 1, 2, 5, 10, 20, 40]  # 0 = the default policy
+    n_train: list[NonNegativeInt] = Field([0, 1, 2, 5, 10, 20, 40],
+                                          min_length=1)  # 0 = the default policy
     n_trials: int = Field(10, ge=0)
     n_test: int = Field(10, ge=1)  # held-out teacher instances giving starts and subgoals
     max_steps: int = Field(300, ge=1)
@@ -85,7 +86,7 @@ class LfoConfig(StrictModel):
     seed: int = Field(0, ge=0)
     board: str = "configs/mazes/labyrinth.yaml"
     demos_dir: str = "results/maze-demos"
-    n_observed: list[int] = [1, 2, 3, 4, 5]
+    n_observed: list[PositiveInt] = Field([1, 2, 3, 4, 5], min_length=1)
     n_trials: int = Field(30, ge=1)
     n_test_games: int = Field(5, ge=1)
     start_noise_cm: float = Field(0.2, ge=0)  # ours: test games start this far from the start
@@ -448,6 +449,13 @@ def observe_report(cfg: ObserveConfig, df: pd.DataFrame, teacher: pd.DataFrame,
         "style), falls circled:", "", "![fig6](fig6_observe.png)", ""])
 
 
+def check_n_observed(config_file, cfg: LfoConfig, n_database: int) -> None:
+    """A trial cannot observe more games than the teacher database holds."""
+    if max(cfg.n_observed) > n_database:
+        raise ConfigError(f"{config_file}: n_observed: {max(cfg.n_observed)} observed games, "
+                          f"but the teacher database {cfg.demos_dir} has {n_database}")
+
+
 def check_engine(config_file, cfg: LfoConfig) -> None:
     """The compiled engine runs LWPR policies only: anything else is a config error."""
     if cfg.physics.engine == "compiled" and cfg.policy.regressor != "lwpr":
@@ -462,6 +470,7 @@ def run_observe(cfg: ObserveConfig, resolved: dict, out, *, config_file, scale: 
     load_board(cfg.board, config_file)  # bad board: a config error before anything is written
     check_engine(config_file, cfg)
     _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"))
+    check_n_observed(config_file, cfg, len(teacher))
     units = [Unit(("n", n, "trial", t), {"config": resolved, "n_games": n, "trial": t})
              for n in cfg.n_observed for t in range(cfg.n_trials)]
     units += [Unit(("fig5", t), {"config": resolved, "trial": t})

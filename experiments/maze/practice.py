@@ -90,7 +90,8 @@ class CurvesConfig(StrictModel):
 class PracticeConfig(LfoConfig):
     """``maze practice``: Fig 7 (LfO, practice with tables, practice with LWPR), curves."""
 
-    methods: list[Literal["observe", "practice_table", "practice_lwpr"]] = list(METHODS)
+    methods: list[Literal["observe", "practice_table", "practice_lwpr"]] = Field(
+        list(METHODS), min_length=1)
     practice: PracticeSettings = PracticeSettings()
     curves: CurvesConfig = CurvesConfig()
 

@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from experiments.config import ConfigError, StrictModel, config_hash, load_config
+from experiments.config import ConfigError, Override, StrictModel, config_hash, load_config
 from experiments.engine import Unit, atomic_path, run_units, write_csv_atomic, write_text_atomic
 from experiments.maze.observe import check_engine
 from experiments.paths import resolve_path
@@ -158,14 +158,30 @@ def _load_sweep(opts: RunOptions, grid: Grid | None) -> tuple[SweepConfig, Path]
         return sweep, resolve_path(sweep.base)
     if grid is None:
         raise ConfigError(f"{opts.config}: not a sweep config (no experiment key); give --grid")
+    errors = {}
     for name in ("practice", "observe"):
         model = _experiment(name)[0]
         try:
             load_config(opts.config, model, scale=opts.scale)
-        except ConfigError:
+        except ConfigError as exc:
+            errors[name] = exc
             continue
         return SweepConfig(experiment=name, base=str(opts.config), grids=grid), Path(opts.config)
-    raise ConfigError(f"{opts.config}: neither a sweep config nor a practice/observe config")
+    # Neither loads: report what is wrong with it as the experiment it most looks like.
+    if isinstance(data, dict) and ("fig5" in data or "methods" in data):
+        raise errors["observe" if "fig5" in data else "practice"]
+    raise ConfigError(f"{opts.config}: neither a sweep config nor a practice/observe config "
+                      f"(as a practice config: {errors['practice']})")
+
+
+def check_inputs(config_file: Path, cfg: Any, workers: int | None) -> None:
+    """The board and the teacher database a point's units read (one line, exit 2 if bad)."""
+    from experiments.maze.demos import load_board, load_database
+    from experiments.maze.observe import check_n_observed
+
+    load_board(cfg.board, config_file)
+    _, teacher = load_database(resolve_path(cfg.demos_dir), workers=workers)
+    check_n_observed(config_file, cfg, len(teacher))
 
 
 def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None) -> str:
@@ -174,15 +190,23 @@ def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None
     if not sweep.grids or not any(sweep.grids):
         raise ConfigError(f"{opts.config}: grids: the sweep has no points")
     model, make_units, unit_fn, table = _experiment(sweep.experiment)
-    fixed = tuple(_override(k, v) for k, v in _leaves(sweep.set))
+    fixed = tuple(Override(_override(k, v), f"{opts.config}: set.{k}")
+                  for k, v in _leaves(sweep.set))
     base_cfg, base_resolved = load_config(base, model, scale=opts.scale,
                                           overrides=fixed + opts.all_overrides)
     points = grid_points(sweep.grids)
     units, per_point = [], []
+    checked: set[tuple[str, str]] = set()
     for point in points:  # validate every point before anything runs
-        over = fixed + tuple(_override(k, v) for k, v in point.items()) + opts.all_overrides
+        # A bad grid value blames where it came from: --grid, or the sweep file's grids.
+        where = "--grid {}" if grid is not None else f"{opts.config}: grids: {{}}"
+        over = fixed + tuple(Override(_override(k, v), where.format(k))
+                             for k, v in point.items()) + opts.all_overrides
         cfg, resolved = load_config(base, model, scale=opts.scale, overrides=over)
         check_engine(base, cfg)
+        if (cfg.board, cfg.demos_dir) not in checked:  # the inputs the units will read
+            checked.add((cfg.board, cfg.demos_dir))
+            check_inputs(base, cfg, opts.engine_kwargs().get("workers"))
         label = point_label(point)
         for u in make_units(cfg, resolved):
             units.append(Unit(("p", label, *u.key), u.params))
