@@ -35,6 +35,7 @@ from sim.maze.game import MazeGames, RuleParams
 from sim.maze.physics import PhysicsParams
 
 STATE_COLS = ["x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad"]
+FIG5_COLUMNS = ["n_train", "trial", "test", "velocity_error_cm_s"]
 FIG7_COLUMNS = ["n_games", "trial", "test_game", "time_s", "falls", "finished"]
 
 
@@ -298,12 +299,16 @@ def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
     order = rng.permutation(len(pool))
     test = [pool[k] for k in order[: f5.n_test]]
     train = [pool[k] for k in order[f5.n_test:]]
+    if not test:  # no such primitive in the teacher's games on this board: nothing to test
+        return {"fig5": pd.DataFrame(columns=FIG5_COLUMNS)}
     board = Board.load(board_file)
     n = len(test)
     starts = np.stack([i.start_state for i in test])
     goals = np.stack([i.subgoal for i in test])
     rows = []
     for n_train in f5.n_train:
+        if n_train > 0 and not train:  # nothing to train on: no bar (the report says so)
+            continue
         policies = {}
         if n_train > 0:
             X, y = training_pairs(train[:n_train])
@@ -331,7 +336,7 @@ def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
         err = np.linalg.norm(end[:, 2:4], axis=1) - np.linalg.norm(goals[:, 2:4], axis=1)
         rows += [{"n_train": n_train, "trial": params["trial"], "test": k,
                   "velocity_error_cm_s": float(e)} for k, e in enumerate(err)]
-    return {"fig5": pd.DataFrame(rows)}
+    return {"fig5": pd.DataFrame(rows, columns=FIG5_COLUMNS)}
 
 
 def plot_fig5(df: pd.DataFrame, out_png) -> None:
@@ -356,7 +361,16 @@ def plot_fig5(df: pd.DataFrame, out_png) -> None:
     plt.close(fig)
 
 
-def fig5_report(df: pd.DataFrame, kind: str) -> str:
+def fig5_report(df: pd.DataFrame, kind: str, cfg: ObserveConfig | None = None) -> str:
+    if df.empty:  # e.g. a board where the teacher never rolls along a wall
+        board = f" on `{cfg.board}`" if cfg is not None else ""
+        return "\n".join([
+            "## Fig 5: velocity error at the end of rolling along a wall", "",
+            f"Not drawn: the teacher's games{board} hold no `{kind}` instance to test on "
+            f"(`fig5.kind` picks the primitive).", ""])
+    missing = sorted(set(cfg.fig5.n_train) - set(df.n_train)) if cfg is not None else []
+    note = ([f"No bars for {', '.join(map(str, missing))} training instances: the teacher's "
+             "games hold no instance beyond the test ones.", ""] if missing else [])
     g = df.groupby("n_train").velocity_error_cm_s
     rows = [f"| {'default' if n == 0 else n} | {g.mean()[n]:+.2f} | {g.std(ddof=1)[n]:.2f} |"
             for n in g.mean().index]
@@ -366,7 +380,7 @@ def fig5_report(df: pd.DataFrame, kind: str) -> str:
         "negative (the marble ends slower than desired); the first bar is the default policy.",
         "", f"Ours (`{kind}`, held-out teacher starts and subgoals):", "",
         "| training instances | mean error (cm/s) | std (cm/s) |", "|---|---|---|", *rows, "",
-        "![fig5](fig5.png)", ""])
+        *note, "![fig5](fig5.png)", ""])
 
 
 PAPER_FIG7 = ("Learning from observation alone (paper Fig 7, LfO bars): with 1-5 observed games "
@@ -492,8 +506,9 @@ def run_observe(cfg: ObserveConfig, resolved: dict, out, *, config_file, scale: 
     if cfg.fig5.n_trials:
         f5 = concat_tables({k: v for k, v in results.items() if k[0] == "fig5"}, "fig5")
         write_csv_atomic(out / "fig5.csv", f5)
-        plot_fig5(f5, out / "fig5.png")
-        extra = fig5_report(f5, cfg.fig5.kind)
+        if len(f5):
+            plot_fig5(f5, out / "fig5.png")
+        extra = fig5_report(f5, cfg.fig5.kind, cfg)
     plot_fig7_observe(df, float(teacher.time_s.mean()), out / "fig7_observe.png")
     seg = write_segmentation(cfg, out)
     write_text_atomic(out / "report.md",
