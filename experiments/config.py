@@ -196,6 +196,7 @@ def _error_message(err: Mapping[str, Any], label: str, prov: dict[Path_, _Source
     """One line for one pydantic error, attributed to the file body, a preset or ``--set``."""
     loc: Path_ = tuple(str(p) for p in err.get("loc", ()))
     msg = "unknown key" if err.get("type") == "extra_forbidden" else str(err.get("msg", "invalid"))
+    msg = msg.removeprefix("Value error, ")  # pydantic's wrapping of a validator's message
     # The longest recorded prefix of the error location says who supplied the value.
     source: _Source = ("file", None)
     exact = False
@@ -205,6 +206,12 @@ def _error_message(err: Mapping[str, Any], label: str, prov: dict[Path_, _Source
             break
     dotted = _dotted(loc) or "(top level)"
     kind, name = source
+    if kind != "set" and loc:
+        # A check of a whole section (both ends of a window) failing after an override
+        # inside it: the override made it fail, so it is the one to name.
+        below = [s for p, s in prov.items() if p[: len(loc)] == loc and s[0] == "set"]
+        if below:
+            return f"{below[-1][1]}: {msg}"
     if kind == "set":
         # A plain --set names the failing key itself (it may lie below the one set).
         if name is None or name.startswith("--set "):
@@ -256,7 +263,9 @@ def _validate(model: type[M], data: dict, label: str, prov: dict[Path_, _Source]
         head = tuple(errors[0]["loc"])
         same = [e for e in errors if tuple(e["loc"])[: len(head)] == head]
         first = _error_message(max(same, key=lambda e: len(e["loc"])), label, prov, lines)
-        more = f" (+{len(errors) - 1} more)" if len(errors) > 1 else ""
+        # Count the other places with errors, not each union member's complaint about one.
+        others = {tuple(e["loc"]) for e in errors} - {tuple(e["loc"]) for e in same}
+        more = f" (+{len(others)} more)" if others else ""
         raise ConfigError(first + more) from None
     assert instance is not None
     return instance

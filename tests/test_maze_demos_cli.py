@@ -16,8 +16,8 @@ from cli.maze import main
 
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = ["demos", "--scale", "smoke"]
-OUTPUTS = ["games.csv", "games_summary.csv", "attempts.csv", "games.png", "game.gif",
-           "report.md", "manifest.json"]
+OUTPUTS = ["games.csv", "games_summary.csv", "games.meta.json", "attempts.csv", "games.png",
+           "game.gif", "report.md", "manifest.json"]
 DETERMINISTIC = ["games.csv", "games_summary.csv", "attempts.csv", "report.md"]
 GAME_COLUMNS = ["game", "t_s", "x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad",
                 "dbx_rad_s", "dby_rad_s", "contact"]
@@ -168,3 +168,40 @@ def test_load_database_generates_when_missing(tmp_path: Path) -> None:
     assert len(summary) == 3 and set(games.game) == {0, 1, 2}
     again, _ = load_database(folder, scale="smoke", workers=1)  # now read from disk
     assert again.equals(games)
+
+
+def test_database_record_and_check(serial: Path, tmp_path: Path) -> None:
+    """maze demos records each file's rows and sha256; readers refuse a damaged copy."""
+    import hashlib
+
+    from experiments.maze.demos import DatabaseError, check_database
+
+    meta = json.loads((serial / "games.meta.json").read_text())
+    data = (serial / "games.csv").read_bytes()
+    assert meta["files"]["games.csv"]["sha256"] == hashlib.sha256(data).hexdigest()
+    assert meta["files"]["games.csv"]["rows"] == len(pd.read_csv(serial / "games.csv"))
+    games, summary = check_database(serial)
+    assert list(games.columns) == GAME_COLUMNS and len(summary) == 3
+    cut = tmp_path / "cut"
+    shutil.copytree(serial, cut)
+    (cut / "games.csv").write_bytes(data[: len(data) // 2])  # the issue's "cut in half"
+    with pytest.raises(DatabaseError, match="games.csv: .* rows, but games.meta.json records"):
+        check_database(cut)
+
+
+def test_acceptance_window_scales_with_the_board(tmp_path: Path) -> None:
+    """The labyrinth keeps the paper's 20-26 s; a smaller board gets a window around the
+    teacher's own median time there, so its games qualify (an absolute 20-26 s took none)."""
+    from experiments.config import load_config
+    from experiments.maze.demos import DemosConfig, acceptance_window, load_board
+
+    cfg_path = REPO / "configs/maze/demos.yaml"
+    cfg, _ = load_config(cfg_path, DemosConfig, scale="smoke")
+    lo, hi, source = acceptance_window(cfg, load_board(cfg.board, cfg_path), cfg_path)
+    assert (lo, hi) == (20.0, 26.0) and "teacher_window_s" in source
+    out = tmp_path / "easy"
+    demos(out, "--workers", "1", "--set", "board=configs/mazes/easy.yaml",
+          "--set", "accept.pilot_games=3")
+    summary = pd.read_csv(out / "games_summary.csv")
+    assert len(summary) == 3 and summary.time_s.max() < 20  # shorter than the labyrinth's
+    assert "pilot games" in (out / "report.md").read_text()

@@ -62,6 +62,30 @@ def save_model(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> None:
                  **{k: np.asarray(arrays[k]) for k in ARRAYS})
 
 
+def _check_learner(path: Path, learner: dict, n: int, n_rays: int) -> None:
+    """The learner parameters against the arrays: types, ranges, and n_components no more
+    than the ranges it projects (the learner would quietly cap it and report the cap)."""
+    for key in ("n_components", "n_bins", "n_neighbors"):
+        value = learner[key]
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ModelFileError(f"{path}: meta.learner.{key}: {value!r} is not a positive "
+                                 "integer")
+    if learner["n_components"] > n_rays:
+        raise ModelFileError(f"{path}: meta.learner.n_components: {learner['n_components']} is "
+                             f"more than the {n_rays} range rays it projects (ranges_m)")
+    if learner["n_neighbors"] > n:
+        raise ModelFileError(f"{path}: meta.learner.n_neighbors: {learner['n_neighbors']} is "
+                             f"more than the {n} training instances")
+    if not isinstance(learner["use_speed"], bool):
+        raise ModelFileError(f"{path}: meta.learner.use_speed: {learner['use_speed']!r} is not "
+                             "true or false")
+    scale = learner["speed_scale"]
+    if isinstance(scale, bool) or not isinstance(scale, int | float) or not (
+            np.isfinite(scale) and scale > 0):
+        raise ModelFileError(f"{path}: meta.learner.speed_scale: {scale!r} is not a positive "
+                             "number")
+
+
 def load_model(path: str | Path) -> tuple[ExampleNN, dict, dict[str, np.ndarray]]:
     """Read a model file and refit its learner; returns (learner, meta, arrays).
 
@@ -89,6 +113,16 @@ def load_model(path: str | Path) -> tuple[ExampleNN, dict, dict[str, np.ndarray]
         if key not in contents:
             raise ModelFileError(f"{path}: {key}: missing")
     arrays = {k: contents[k] for k in ARRAYS}
+    for key, arr in arrays.items():
+        # Numbers only ("iu": session numbers, "f": the rest); a string or bool array would
+        # fit or compare without an error and give nonsense.
+        kinds = "iu" if key == "session" else "iuf"
+        if arr.dtype.kind not in kinds:
+            raise ModelFileError(f"{path}: {key}: dtype {arr.dtype} is not "
+                                 f"{'an integer' if key == 'session' else 'a numeric'} type")
+        if arr.ndim != (2 if key == "ranges_m" else 1):
+            raise ModelFileError(f"{path}: {key}: {arr.ndim}-D, expected "
+                                 f"{2 if key == 'ranges_m' else 1}-D")
     n = len(arrays["v_m_s"])
     ranges = arrays["ranges_m"]
     if ranges.ndim != 2 or ranges.shape[0] != n or ranges.shape[1] != len(
@@ -100,12 +134,18 @@ def load_model(path: str | Path) -> tuple[ExampleNN, dict, dict[str, np.ndarray]
             raise ModelFileError(f"{path}: {key}: shape {arrays[key].shape}, expected ({n},)")
     if n == 0:
         raise ModelFileError(f"{path}: v_m_s: no training instances")
-    for key in ("ranges_m", "goal_heading_rad", "v_m_s", "w_rad_s", "speed_m_s"):
+    if ranges.shape[1] == 0:
+        raise ModelFileError(f"{path}: ray_angles_rad: no rays")
+    for key in ("ranges_m", "goal_heading_rad", "v_m_s", "w_rad_s", "speed_m_s",
+                "ray_angles_rad"):
         if not np.all(np.isfinite(arrays[key])):
             raise ModelFileError(f"{path}: {key}: non-finite values")
+    if np.any(ranges < 0):
+        raise ModelFileError(f"{path}: ranges_m: negative ranges")
     learner = meta.get("learner")
     if not isinstance(learner, dict) or any(k not in learner for k in LEARNER_KEYS):
         raise ModelFileError(f"{path}: meta.learner: expected keys {', '.join(LEARNER_KEYS)}")
+    _check_learner(path, learner, n, ranges.shape[1])
     try:
         model = build_learner(arrays, learner)
     except (ValueError, TypeError) as exc:

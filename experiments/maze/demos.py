@@ -292,10 +292,11 @@ def check_database(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
             raise DatabaseError(f"{meta_path}: files.{name}: missing rows or sha256; {rerun}")
         frames.append(_check_table(folder / name, columns, record, rerun))
     games, summary = frames
-    played, listed = set(games.game.unique()), set(summary.game)
-    if played != listed or summary.game.duplicated().any():
+    played = sorted(int(g) for g in games.game.unique())
+    listed = sorted(int(g) for g in summary.game)
+    if played != listed:
         raise DatabaseError(f"{folder / 'games_summary.csv'}: game: lists games "
-                            f"{sorted(listed)[:5]}..., games.csv holds {sorted(played)[:5]}...")
+                            f"{listed[:5]}..., games.csv holds {played[:5]}...; {rerun}")
     return games, summary
 
 
@@ -317,20 +318,22 @@ def _check_table(path: Path, columns: list[str], record: dict, rerun: str) -> pd
     if missing:
         raise DatabaseError(f"{path}: missing column {', '.join(missing)} (expected "
                             f"{', '.join(columns)}); {rerun}")
-    for col in columns:
-        values = pd.to_numeric(df[col], errors="coerce").to_numpy(dtype=float)
-        bad = ~np.isfinite(values)
-        if bad.any():
-            row = int(np.flatnonzero(bad)[0])
-            raise DatabaseError(f"{path}: {col}: {int(bad.sum())} values are not finite "
-                                f"numbers (first at data row {row + 1}: "
-                                f"{df[col].iloc[row]!r}); {rerun}")
+    # Rows and checksum before the values: a file cut mid-line ends in a half row, and
+    # "cut short" says more than the NaN that half row reads as.
     if len(df) != record["rows"]:
         raise DatabaseError(f"{path}: {len(df)} rows, but {META_FILE} records "
                             f"{record['rows']} (cut short or appended to?); {rerun}")
     if _sha256(data) != record["sha256"]:
         raise DatabaseError(f"{path}: sha256 differs from the one in {META_FILE} (the file "
                             f"changed after maze demos wrote it); {rerun}")
+    for col in columns:  # also what a faulty writer recorded faithfully
+        values = pd.to_numeric(df[col], errors="coerce").to_numpy(dtype=float)
+        bad = ~np.isfinite(values)
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0])
+            raise DatabaseError(f"{path}: {col}: {int(bad.sum())} values are not finite "
+                                f"numbers (first at data row {row + 1}: "
+                                f"{df[col].iloc[row]}); {rerun}")
     return df
 
 
