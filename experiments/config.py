@@ -309,12 +309,6 @@ def load_config(
             raise ConfigError(f"{label}: {where}: unknown scale (expected {', '.join(SCALES)})")
         if preset is not None and not isinstance(preset, dict):
             raise ConfigError(f"{label}: {where}: must be a mapping")
-    if scale is not None and scale not in presets:
-        # Running the base values under the name of a preset would mislabel every result.
-        defined = ", ".join(str(n) for n in presets) or "none"
-        raise ConfigError(f"{label}: scales: no {scale!r} preset (the file defines: {defined}; "
-                          f"add scales: {{{scale}: {{}}}} to run its base values as {scale})")
-
     def resolve(name: str | None) -> tuple[dict, dict[Path_, _Source]]:
         prov: dict[Path_, _Source] = {}
         merged = _merge({}, base, ("file", None), prov)
@@ -323,6 +317,15 @@ def load_config(
         for text in overrides:
             merged = _apply_override(merged, text, prov)
         return merged, prov
+
+    if scale is not None and scale not in presets:
+        # Running the base values under the name of a preset would mislabel every result.
+        # A wrong key in the file is the more basic error: reported first.
+        merged, prov = resolve(None)
+        _validate(model, merged, label, prov, lines)
+        defined = ", ".join(str(n) for n in presets) or "none"
+        raise ConfigError(f"{label}: scales: no {scale!r} preset (the file defines: {defined}; "
+                          f"add scales: {{{scale}: {{}}}} to run its base values as {scale})")
 
     # The chosen scale first, so the error most relevant to this run is the one reported;
     # then the other presets and the base values alone (None).

@@ -365,3 +365,20 @@ def test_bad_input(case: tuple, inputs: dict[str, Path], tmp_path: Path) -> None
         assert not out.exists(), sorted(p.name for p in out.rglob("*"))
     else:
         assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_fig5_without_the_primitive_says_so(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A board where the teacher never rolls along a wall: the Fig 5 unit returns no rows
+    (it crashed: "need at least one array to stack") and the report says why."""
+    from types import SimpleNamespace
+
+    from experiments.maze import observe
+
+    guides = {g: [SimpleNamespace(kind="guide")] for g in range(3)}
+    monkeypatch.setattr(observe, "segmented_database", lambda *_: (None, guides))
+    cfg = observe.ObserveConfig(board="configs/mazes/easy.yaml")
+    params = {"config": cfg.model_dump(mode="json"), "trial": 0}
+    f5 = observe.run_unit(params, np.random.SeedSequence(0))["fig5"]
+    assert f5.empty and list(f5.columns) == observe.FIG5_COLUMNS
+    text = observe.fig5_report(f5, cfg.fig5.kind, cfg)
+    assert "Not drawn" in text and "easy.yaml" in text and "roll_off_wall" in text

@@ -196,7 +196,7 @@ def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None
                                           overrides=fixed + opts.all_overrides)
     points = grid_points(sweep.grids)
     units, per_point = [], []
-    checked: set[tuple[str, str]] = set()
+    inputs: dict[tuple[str, str], Any] = {}
     for point in points:  # validate every point before anything runs
         # A bad grid value blames where it came from: --grid, or the sweep file's grids.
         where = "--grid {}" if grid is not None else f"{opts.config}: grids: {{}}"
@@ -204,13 +204,13 @@ def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None
                              for k, v in point.items()) + opts.all_overrides
         cfg, resolved = load_config(base, model, scale=opts.scale, overrides=over)
         check_engine(base, cfg)
-        if (cfg.board, cfg.demos_dir) not in checked:  # the inputs the units will read
-            checked.add((cfg.board, cfg.demos_dir))
-            check_inputs(base, cfg, opts.engine_kwargs().get("workers"))
+        inputs.setdefault((cfg.board, cfg.demos_dir), cfg)
         label = point_label(point)
         for u in make_units(cfg, resolved):
             units.append(Unit(("p", label, *u.key), u.params))
         per_point.append((point, label))
+    for cfg in inputs.values():  # then the files the units will read, once each
+        check_inputs(base, cfg, opts.engine_kwargs().get("workers"))
     if shard is not None:
         k, n = shard
         units = units[k - 1::n]
