@@ -19,6 +19,9 @@ import yaml
 from pydantic import ConfigDict
 
 SCALES: tuple[str, ...] = ("smoke", "quick", "paper")
+# The CLI's default scale: a config without a ``scales:`` section runs its base values under
+# it (a small hand-written config need not define presets); any other scale must be defined.
+DEFAULT_SCALE = "quick"
 
 Path_ = tuple[str, ...]
 M = TypeVar("M", bound=pydantic.BaseModel)
@@ -281,7 +284,8 @@ def load_config(
     """Load *path*, merge the *scale* preset and ``KEY=VALUE`` overrides, validate with *model*.
 
     Returns the validated model and its resolved JSON-able dict. *scale* must be a preset the
-    file defines (``None``: the file's base values, no preset). The base values alone and
+    file defines (``None``: the file's base values, no preset; a file without ``scales:``
+    also runs them under DEFAULT_SCALE). The base values alone and
     every preset in the file are validated too (not only *scale*), so a typo in an unused
     preset, or a bad base value every preset overrides, is still caught. An override may be
     an :class:`Override` naming the option to blame.
@@ -318,7 +322,7 @@ def load_config(
             merged = _apply_override(merged, text, prov)
         return merged, prov
 
-    if scale is not None and scale not in presets:
+    if scale is not None and scale not in presets and (presets or scale != DEFAULT_SCALE):
         # Running the base values under the name of a preset would mislabel every result.
         # A wrong key in the file is the more basic error: reported first.
         merged, prov = resolve(None)
@@ -332,7 +336,7 @@ def load_config(
     chosen: M | None = None
     others = [s for s in SCALES if s in presets and s != scale]
     for name in (scale, *others, *([None] if scale is not None else [])):
-        merged, prov = resolve(name)
+        merged, prov = resolve(name if name in presets else None)
         instance = _validate(model, merged, label, prov, lines)
         if name == scale:
             chosen = instance

@@ -179,6 +179,8 @@ def test_scale_the_file_does_not_define(tmp_path: Path) -> None:
     assert msg.startswith(f"{bare}: scales: no 'smoke' preset (the file defines: none"), msg
     cfg, _ = load_config(bare, Toy)  # no scale asked: the base values
     assert cfg.n_games == 3
+    cfg, _ = load_config(bare, Toy, scale="quick")  # the CLI's default: the base values too
+    assert cfg.n_games == 3
 
 
 def test_bad_base_value_every_preset_overrides(tmp_path: Path) -> None:
