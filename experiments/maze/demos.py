@@ -43,9 +43,10 @@ class DatabaseError(ConfigError):
 class Acceptance(StrictModel):
     """Which teacher games enter the database (the paper: no failures, 20-26 s).
 
-    The window of playing times scales with the board: ``min_time_s``/``max_time_s`` if
-    given, else the board's ``teacher_window_s`` (the labyrinth: the paper's 20-26 s), else
-    ``relative`` times the teacher's own median time over ``pilot_games`` games there.
+    The window of playing times scales with the board: each end is ``min_time_s`` or
+    ``max_time_s`` if given, else the board's ``teacher_window_s`` (the labyrinth: the paper's
+    20-26 s), else ``relative`` times the teacher's own median time over ``pilot_games``
+    games there.
     """
 
     max_falls: int = Field(0, ge=0)
@@ -56,9 +57,8 @@ class Acceptance(StrictModel):
 
     @model_validator(mode="after")
     def _window(self) -> Acceptance:
-        if (self.min_time_s is None) != (self.max_time_s is None):
-            raise ValueError("give both min_time_s and max_time_s, or neither")
-        if self.min_time_s is not None and self.min_time_s >= self.max_time_s:  # type: ignore
+        if self.min_time_s is not None and self.max_time_s is not None and \
+                self.min_time_s >= self.max_time_s:
             raise ValueError(f"min_time_s {self.min_time_s:g} is not below max_time_s "
                              f"{self.max_time_s:g}")
         if self.relative[0] >= self.relative[1]:
@@ -172,9 +172,26 @@ def acceptance_window(cfg: DemosConfig, board: Board, config_file: Path
         return a.min_time_s, a.max_time_s, "the config's accept.min_time_s/max_time_s"
     if board.spec.teacher_window_s is not None:
         lo, hi = board.spec.teacher_window_s
-        return lo, hi, f"the board's teacher_window_s ({board.spec.name})"
+        source = f"the board's teacher_window_s ({board.spec.name})"
+    else:
+        lo, hi, source = _pilot_window(cfg, board, config_file)
+    if a.min_time_s is not None or a.max_time_s is not None:  # one end from the config
+        lo = a.min_time_s if a.min_time_s is not None else lo
+        hi = a.max_time_s if a.max_time_s is not None else hi
+        source = f"{source}, one end from the config's accept"
+        if lo >= hi:
+            key = "min_time_s" if a.min_time_s is not None else "max_time_s"
+            raise ConfigError(f"{config_file}: accept.{key}: the window {lo:g}-{hi:g} s is "
+                              "empty (the other end comes from the board)")
+    return lo, hi, source
+
+
+def _pilot_window(cfg: DemosConfig, board: Board, config_file: Path
+                  ) -> tuple[float, float, str]:
+    """``relative`` x the teacher's median time over pilot games without too many falls."""
     from experiments.engine import seed_sequence
 
+    a = cfg.accept
     games = MazeGames(board, 1, cfg.physics, cfg.rules)
     times = []
     for child in seed_sequence(cfg.seed, ("pilot",)).spawn(a.pilot_games):
@@ -223,8 +240,9 @@ def demos_report(cfg: DemosConfig, games: pd.DataFrame, summary: pd.DataFrame,
         f"too fast, "
         f"{int(((rejected.falls == 0) & (rejected.time_s > hi)).sum())} "
         f"too slow). Every attempt is in `attempts.csv`.",
-        *([f"The window is {source}."] if source and not source.startswith("the board's")
-          else []),
+        # The board's own window needs no note (the labyrinth's is the paper's 20-26 s).
+        *([f"The window is {source}."] if source and (not source.startswith("the board's")
+                                                      or "config" in source) else []),
         "",
         f"Wall contact (ground truth from pymunk, for scoring segmentation later): "
         f"{contact:.0f}% of control steps.",
