@@ -25,7 +25,7 @@ and turns the game's events into the rewards and updates.
 from __future__ import annotations
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from learn.direct_q import SparseQTable
 from learn.lwpr import ACTIVE_W, LWPR
@@ -58,6 +58,27 @@ class PracticeParams(BaseModel):
                                                 "init_S2": 1.0})
     # Corner arrival (the +30,000 reward): slower than this, touching two walls of a corner.
     corner_speed_cm_s: float = Field(1.0, gt=0)
+
+    @field_validator("lwpr")
+    @classmethod
+    def _lwpr(cls, value: dict) -> dict:
+        # Checked as LWPR constants when the config loads (unknown keys, ranges); kept a dict
+        # so the models are made exactly as before. norm_in is lwpr_input_scale's.
+        from pydantic import ValidationError
+
+        from learn.policies import LwprParams
+
+        try:
+            LwprParams.model_validate(value)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            key = ".".join(str(p) for p in err["loc"] if not str(p).startswith(("constrained",
+                                                                                   "list[")))
+            msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"]
+            raise ValueError(f"{key}: {msg.removeprefix('Value error, ')}") from None
+        if "norm_in" in value:
+            raise ValueError("norm_in: set by lwpr_input_scale")
+        return value
     corner_gap_cm: float = Field(0.3, ge=0)
 
 

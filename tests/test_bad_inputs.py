@@ -14,6 +14,7 @@ file; ``{cfg:NAME}`` a bad config; ``{models:NAME}`` a folder holding a bad
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -154,6 +155,10 @@ CASES: list[tuple] = [
     ("practice-max-game-neg", [*PRACTICE, "--set", "rules.max_game_s=-5"], "max_game_s"),
     ("practice-observed-many", [*PRACTICE, "--set", "n_observed=[6]"], "teacher database"),
     ("practice-curves-many", [*PRACTICE, "--set", "curves.n_observed=99"], "curves.n_observed"),
+    ("practice-q-lwpr-unknown", [*PRACTICE, "--set", "practice.q.lwpr.bogus=1"],
+     "--set practice.q.lwpr: bogus: unknown key"),
+    ("practice-q-lwpr-compiled", [*PRACTICE, "--set", "practice.q.lwpr={diag_only: false}"],
+     "the compiled engine needs diag_only"),
     ("practice-db-cut", [*PRACTICE, "--set", "demos_dir={db:cut}"], "cut short"),
     ("practice-db-nan", [*PRACTICE, "--set", "demos_dir={db:nan}"], "not finite"),
     # --- maze direct-q ---------------------------------------------------------------------
@@ -329,7 +334,7 @@ def _fill(arg: str, inputs: dict[str, Path], out: Path) -> str:
     arg = arg.replace("{out}", str(out))
     for key, path in inputs.items():
         arg = arg.replace("{" + key + "}", str(path))
-    assert "{" not in arg or "[" in arg, arg  # every placeholder known
+    assert not re.search(r"\{(out|db|board|cfg|models?)\b", arg), arg  # all replaced
     return arg
 
 
