@@ -178,11 +178,11 @@ def acceptance_window(cfg: DemosConfig, board: Board, config_file: Path
     if a.min_time_s is not None or a.max_time_s is not None:  # one end from the config
         lo = a.min_time_s if a.min_time_s is not None else lo
         hi = a.max_time_s if a.max_time_s is not None else hi
-        source = f"{source}, one end from the config's accept"
         if lo >= hi:
             key = "min_time_s" if a.min_time_s is not None else "max_time_s"
             raise ConfigError(f"{config_file}: accept.{key}: the window {lo:g}-{hi:g} s is "
-                              "empty (the other end comes from the board)")
+                              f"empty (the other end is {source})")
+        source = f"{source}, one end from the config's accept"
     return lo, hi, source
 
 
