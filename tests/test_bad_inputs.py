@@ -178,6 +178,7 @@ CASES: list[tuple] = [
     ("sweep-shard", [*SWEEP, "--shard", "3/2"], "--shard"),
     ("sweep-seed-negative", [*SWEEP, "--seed", "-1"], "error: --seed: "),
     ("sweep-set-unknown", [*SWEEP, "--set", "foo.bar=1"], "error: --set foo: unknown key"),
+    ("sweep-grid-observed", [*SWEEP, "--grid", "n_observed=[1],[9]"], "n_observed: 9"),
     ("sweep-db-cut", [*SWEEP], "cut short"),  # {db} replaced by a damaged copy below
     ("sweep-board-overlap", [*SWEEP, "--set", "board={board:holes_overlap}"], "overlaps"),
     ("sweep-no-scales", [E, "sweep", "--config", "{cfg:sweep_no_scales}", *SMOKE],

@@ -98,7 +98,9 @@ def load_model(path: str | Path) -> tuple[ExampleNN, dict, dict[str, np.ndarray]
     except FileNotFoundError:
         raise ModelFileError(f"{path}: file not found") from None
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise ModelFileError(f"{path}: not a model file ({' '.join(str(exc).split())})") from None
+        # np.load takes anything that is not an .npz or .npy for a pickle, which it refuses.
+        why = "not a numpy .npz archive" if "pickle" in str(exc) else " ".join(str(exc).split())
+        raise ModelFileError(f"{path}: not a model file ({why})") from None
     if "meta" not in contents:
         raise ModelFileError(f"{path}: meta: missing")
     try:

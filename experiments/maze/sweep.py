@@ -174,14 +174,16 @@ def _load_sweep(opts: RunOptions, grid: Grid | None) -> tuple[SweepConfig, Path]
                       f"(as a practice config: {errors['practice']})")
 
 
-def check_inputs(config_file: Path, cfg: Any, workers: int | None) -> None:
-    """The board and the teacher database a point's units read (one line, exit 2 if bad)."""
+def check_inputs(config_file: Path, cfgs: list[Any], workers: int | None) -> None:
+    """The board and the teacher database that points sharing them read (one line, exit 2
+    if bad), and each point's observed games against the database's size."""
     from experiments.maze.demos import load_board, load_database
     from experiments.maze.observe import check_n_observed
 
-    load_board(cfg.board, config_file)
-    _, teacher = load_database(resolve_path(cfg.demos_dir), workers=workers)
-    check_n_observed(config_file, cfg, len(teacher))
+    load_board(cfgs[0].board, config_file)
+    _, teacher = load_database(resolve_path(cfgs[0].demos_dir), workers=workers)
+    for cfg in cfgs:
+        check_n_observed(config_file, cfg, len(teacher))
 
 
 def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None) -> str:
@@ -196,7 +198,7 @@ def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None
                                           overrides=fixed + opts.all_overrides)
     points = grid_points(sweep.grids)
     units, per_point = [], []
-    inputs: dict[tuple[str, str], Any] = {}
+    inputs: dict[tuple[str, str], list[Any]] = {}
     for point in points:  # validate every point before anything runs
         # A bad grid value blames where it came from: --grid, or the sweep file's grids.
         where = "--grid {}" if grid is not None else f"{opts.config}: grids: {{}}"
@@ -204,13 +206,13 @@ def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None
                              for k, v in point.items()) + opts.all_overrides
         cfg, resolved = load_config(base, model, scale=opts.scale, overrides=over)
         check_engine(base, cfg)
-        inputs.setdefault((cfg.board, cfg.demos_dir), cfg)
+        inputs.setdefault((cfg.board, cfg.demos_dir), []).append(cfg)
         label = point_label(point)
         for u in make_units(cfg, resolved):
             units.append(Unit(("p", label, *u.key), u.params))
         per_point.append((point, label))
-    for cfg in inputs.values():  # then the files the units will read, once each
-        check_inputs(base, cfg, opts.engine_kwargs().get("workers"))
+    for cfgs in inputs.values():  # then the files the units will read, once each
+        check_inputs(base, cfgs, opts.engine_kwargs().get("workers"))
     if shard is not None:
         k, n = shard
         units = units[k - 1::n]
