@@ -134,8 +134,6 @@ def run_demos(cfg: DemosConfig, resolved: dict, out: Path, *, config_file: Path,
         write_csv_atomic,
         write_text_atomic,
     )
-    from experiments.maze.plots import animate_game, plot_games
-
     board = load_board(cfg.board, config_file)
     window = acceptance_window(cfg, board, config_file)
     units = [Unit(("game", i), {"config": resolved, "game": i, "window": list(window[:2])})
@@ -148,6 +146,8 @@ def run_demos(cfg: DemosConfig, resolved: dict, out: Path, *, config_file: Path,
     attempts = concat_tables(results, "attempts")
     write_database(out, games[GAME_COLUMNS], summary[SUMMARY_COLUMNS], board=cfg.board)
     write_csv_atomic(out / "attempts.csv", attempts)
+
+    from experiments.maze.plots import animate_game, plot_games  # matplotlib: only now
 
     mg = MazeGames(board, 1, cfg.physics, cfg.rules)
     per_game = {g: df[["x_cm", "y_cm", "contact"]].to_numpy() for g, df in games.groupby("game")}
