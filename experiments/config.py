@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import math
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
@@ -18,6 +19,9 @@ import yaml
 from pydantic import ConfigDict
 
 SCALES: tuple[str, ...] = ("smoke", "quick", "paper")
+# The CLI's default scale: a config without a ``scales:`` section runs its base values under
+# it (a small hand-written config need not define presets); any other scale must be defined.
+DEFAULT_SCALE = "quick"
 
 Path_ = tuple[str, ...]
 M = TypeVar("M", bound=pydantic.BaseModel)
@@ -35,9 +39,26 @@ class ConfigError(Exception):
 
 
 class StrictModel(pydantic.BaseModel):
-    """Base for experiment configs: unknown keys are errors, instances are immutable."""
+    """Base for experiment configs: unknown keys are errors, instances are immutable, and
+    numbers are finite (an inf weight or NaN time would run and give nonsense)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class Override(str):
+    """A ``KEY=VALUE`` override that knows which option or file to blame for a bad value.
+
+    A plain ``str`` override is blamed on ``--set <key>``; ``Override("seed=-1", "--seed")``
+    on ``--seed``, ``Override("a.b=2", "--grid a.b")`` on ``--grid a.b``. Being a ``str``, it
+    goes wherever override texts go (tuples of them are concatenated by callers).
+    """
+
+    blame: str | None
+
+    def __new__(cls, text: str, blame: str | None = None) -> Override:
+        obj = super().__new__(cls, text)
+        obj.blame = blame
+        return obj
 
 
 def _dotted(path: Iterable[Any]) -> str:
@@ -117,38 +138,60 @@ def _mark(value: Any, source: _Source, prov: dict[Path_, _Source], path: Path_) 
             _mark(item, source, prov, (*path, str(i)))
 
 
+def _blame(text: str, key: str) -> str:
+    """Who supplied an override: its own blame, else ``--set <key>``."""
+    blame = getattr(text, "blame", None)
+    return blame if blame is not None else f"--set {key}"
+
+
 def _parse_override(text: str) -> tuple[list[str], Any]:
     key, sep, raw = text.partition("=")
     key = key.strip()
     if not sep:
-        raise ConfigError(f"--set {text}: expected KEY=VALUE")
+        raise ConfigError(f"{_blame(text, text)}: expected KEY=VALUE")
     parts = key.split(".")
     if not key or any(not p for p in parts):
-        raise ConfigError(f"--set {text}: bad key {key!r}")
+        raise ConfigError(f"{_blame(text, text)}: bad key {key!r}")
     try:
         value = yaml.safe_load(raw)
     except yaml.YAMLError as exc:
         problem = getattr(exc, "problem", None) or "invalid YAML value"
-        raise ConfigError(f"--set {key}: cannot parse value {raw!r}: {problem}") from None
+        raise ConfigError(f"{_blame(text, key)}: cannot parse value {raw!r}: {problem}") from None
     return parts, value
 
 
 def _apply_override(data: dict, text: str, prov: dict[Path_, _Source]) -> dict:
     parts, value = _parse_override(text)
+    blame = _blame(text, ".".join(parts))
+    source: _Source = ("set", blame)
     data = copy.deepcopy(data)
     node = data
     for i, part in enumerate(parts[:-1]):
         child = node.get(part)
         if child is None:
             child = node[part] = {}
+            # A mapping the override created is the override's: an unknown key there
+            # (``--set foo.bar=1``: "foo" unknown) must blame it, not the config file.
+            _mark({}, source, prov, tuple(parts[: i + 1]))
         elif not isinstance(child, dict):
-            raise ConfigError(
-                f"--set {'.'.join(parts)}: {'.'.join(parts[: i + 1])} is not a mapping"
-            )
+            raise ConfigError(f"{blame}: {'.'.join(parts[: i + 1])} is not a mapping")
         node = child
     node[parts[-1]] = copy.deepcopy(value)
-    _mark(value, ("set", ".".join(parts)), prov, tuple(parts))
+    _mark(value, source, prov, tuple(parts))
     return data
+
+
+def _non_finite(data: Any, path: Path_ = ()) -> list[dict[str, Any]]:
+    """pydantic-style errors for every inf/NaN number in *data* (e.g. YAML ``.inf``), so
+    also models this package does not define (learner constants) get only finite values."""
+    if isinstance(data, float) and not math.isfinite(data):
+        return [{"loc": path, "msg": f"must be a finite number, got {data}",
+                 "type": "finite_number"}]
+    if isinstance(data, Mapping):
+        return [e for k, v in data.items() for e in _non_finite(v, (*path, str(k)))]
+    if isinstance(data, list | tuple):
+        return [e for i, v in enumerate(data) for e in _non_finite(v, (*path, str(i)))]
+    return []
 
 
 def _error_message(err: Mapping[str, Any], label: str, prov: dict[Path_, _Source],
@@ -156,6 +199,7 @@ def _error_message(err: Mapping[str, Any], label: str, prov: dict[Path_, _Source
     """One line for one pydantic error, attributed to the file body, a preset or ``--set``."""
     loc: Path_ = tuple(str(p) for p in err.get("loc", ()))
     msg = "unknown key" if err.get("type") == "extra_forbidden" else str(err.get("msg", "invalid"))
+    msg = msg.removeprefix("Value error, ")  # pydantic's wrapping of a validator's message
     # The longest recorded prefix of the error location says who supplied the value.
     source: _Source = ("file", None)
     exact = False
@@ -165,8 +209,17 @@ def _error_message(err: Mapping[str, Any], label: str, prov: dict[Path_, _Source
             break
     dotted = _dotted(loc) or "(top level)"
     kind, name = source
+    if kind != "set" and loc:
+        # A check of a whole section (both ends of a window) failing after an override
+        # inside it: the override made it fail, so it is the one to name.
+        below = [s for p, s in prov.items() if p[: len(loc)] == loc and s[0] == "set"]
+        if below:
+            return f"{below[-1][1]}: {msg}"
     if kind == "set":
-        return f"--set {dotted}: {msg}"
+        # A plain --set names the failing key itself (it may lie below the one set).
+        if name is None or name.startswith("--set "):
+            return f"--set {dotted}: {msg}"
+        return f"{name}: {msg}"
     full = ("scales", name, *loc) if kind == "scale" else loc
     shown = _dotted(full) or "(top level)"
     line = lines.get(full) if exact else None
@@ -174,32 +227,72 @@ def _error_message(err: Mapping[str, Any], label: str, prov: dict[Path_, _Source
     return f"{label}: {shown}{where}: {msg}"
 
 
+def _data_loc(data: Any, loc: Iterable[Any]) -> Path_:
+    """*loc* without pydantic's union-member tags (``init_D.constrained-float``): only the
+    keys and indices that exist in *data*, plus a final key that does not (a missing one)."""
+    out: list[str] = []
+    node = data
+    parts = [str(p) for p in loc]
+    for i, part in enumerate(parts):
+        if isinstance(node, Mapping):
+            if part in node:
+                node = node[part]
+            elif i == len(parts) - 1 or not any(p in node for p in parts[i + 1:]):
+                out.append(part)  # a missing key (or an unknown one): name it and stop
+                break
+            else:
+                continue  # a tag between two keys
+        elif isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+        else:
+            if isinstance(node, list | Mapping):
+                continue
+            break  # below a scalar: only tags
+        out.append(part)
+    return tuple(out)
+
+
 def _validate(model: type[M], data: dict, label: str, prov: dict[Path_, _Source],
               lines: dict[Path_, int]) -> M:
+    errors: list[Mapping[str, Any]] = list(_non_finite(data))
+    instance = None
     try:
-        return model.model_validate(data)
+        instance = model.model_validate(data)
     except pydantic.ValidationError as exc:
-        errors = exc.errors()
-        first = _error_message(errors[0], label, prov, lines)
-        more = f" (+{len(errors) - 1} more)" if len(errors) > 1 else ""
+        errors += [{**e, "loc": _data_loc(data, e["loc"])} for e in exc.errors()]
+    if errors:
+        # For a value that matches no member of a union (a number or a list), the error
+        # deepest inside it says most ("norm_in.1: greater than 0", not "a valid number").
+        head = tuple(errors[0]["loc"])
+        same = [e for e in errors if tuple(e["loc"])[: len(head)] == head]
+        first = _error_message(max(same, key=lambda e: len(e["loc"])), label, prov, lines)
+        # Count the other places with errors, not each union member's complaint about one.
+        others = {tuple(e["loc"]) for e in errors} - {tuple(e["loc"]) for e in same}
+        more = f" (+{len(others)} more)" if others else ""
         raise ConfigError(first + more) from None
+    assert instance is not None
+    return instance
 
 
 def load_config(
     path: str | Path,
     model: type[M],
     *,
-    scale: str = "quick",
+    scale: str | None = None,
     overrides: Iterable[str] = (),
 ) -> tuple[M, dict]:
     """Load *path*, merge the *scale* preset and ``KEY=VALUE`` overrides, validate with *model*.
 
-    Returns the validated model and its resolved JSON-able dict. Every preset in the file is
-    validated (not only *scale*) so a typo in an unused preset is still caught.
+    Returns the validated model and its resolved JSON-able dict. *scale* must be a preset the
+    file defines (``None``: the file's base values, no preset; a file without ``scales:``
+    also runs them under DEFAULT_SCALE). The base values alone and
+    every preset in the file are validated too (not only *scale*), so a typo in an unused
+    preset, or a bad base value every preset overrides, is still caught. An override may be
+    an :class:`Override` naming the option to blame.
     """
     path = Path(path)
     label = str(path)
-    if scale not in SCALES:
+    if scale is not None and scale not in SCALES:
         raise ConfigError(f"unknown scale {scale!r} (expected one of {', '.join(SCALES)})")
     overrides = tuple(overrides)
     for text in overrides:  # Fail on malformed --set before reading anything.
@@ -220,19 +313,30 @@ def load_config(
             raise ConfigError(f"{label}: {where}: unknown scale (expected {', '.join(SCALES)})")
         if preset is not None and not isinstance(preset, dict):
             raise ConfigError(f"{label}: {where}: must be a mapping")
-
-    def resolve(name: str) -> tuple[dict, dict[Path_, _Source]]:
+    def resolve(name: str | None) -> tuple[dict, dict[Path_, _Source]]:
         prov: dict[Path_, _Source] = {}
         merged = _merge({}, base, ("file", None), prov)
-        merged = _merge(merged, presets.get(name) or {}, ("scale", name), prov)
+        if name is not None:
+            merged = _merge(merged, presets.get(name) or {}, ("scale", name), prov)
         for text in overrides:
             merged = _apply_override(merged, text, prov)
         return merged, prov
 
-    # The chosen scale first, so the error most relevant to this run is the one reported.
+    if scale is not None and scale not in presets and (presets or scale != DEFAULT_SCALE):
+        # Running the base values under the name of a preset would mislabel every result.
+        # A wrong key in the file is the more basic error: reported first.
+        merged, prov = resolve(None)
+        _validate(model, merged, label, prov, lines)
+        defined = ", ".join(str(n) for n in presets) or "none"
+        raise ConfigError(f"{label}: scales: no {scale!r} preset (the file defines: {defined}; "
+                          f"add scales: {{{scale}: {{}}}} to run its base values as {scale})")
+
+    # The chosen scale first, so the error most relevant to this run is the one reported;
+    # then the other presets and the base values alone (None).
     chosen: M | None = None
-    for name in (scale, *(s for s in SCALES if s in presets and s != scale)):
-        merged, prov = resolve(name)
+    others = [s for s in SCALES if s in presets and s != scale]
+    for name in (scale, *others, *([None] if scale is not None else [])):
+        merged, prov = resolve(name if name in presets else None)
         instance = _validate(model, merged, label, prov, lines)
         if name == scale:
             chosen = instance

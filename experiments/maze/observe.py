@@ -14,7 +14,7 @@ from typing import Literal
 
 import numpy as np
 import pandas as pd
-from pydantic import Field
+from pydantic import Field, NonNegativeInt, PositiveInt
 
 from experiments.config import ConfigError, StrictModel, config_hash
 from experiments.engine import (
@@ -29,12 +29,13 @@ from experiments.maze.demos import load_board, load_database
 from experiments.paths import resolve_path
 from learn.execution import ExecutionParams, PrimitiveAgent
 from learn.memory import PrimitiveMemory
-from learn.policies import fit_policies, start_ranges
+from learn.policies import LwprParams, fit_policies, start_ranges
 from sim.maze.board import Board
 from sim.maze.game import MazeGames, RuleParams
 from sim.maze.physics import PhysicsParams
 
 STATE_COLS = ["x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad"]
+FIG5_COLUMNS = ["n_train", "trial", "test", "velocity_error_cm_s"]
 FIG7_COLUMNS = ["n_games", "trial", "test_game", "time_s", "falls", "finished"]
 
 
@@ -65,15 +66,15 @@ class PolicyConfig(StrictModel):
     knn_neighbours: int = Field(5, ge=1)
     # Inputs divided by norm_in (cm, cm/s, rad) so every dimension, board angle included,
     # shapes the receptive fields; init_D 0.5 in those units (ours, see README).
-    lwpr: dict = Field(default_factory=lambda: {
-        "init_D": 0.5, "w_gen": 0.2, "norm_in": [2.0, 2.0, 5.0, 5.0, 0.01, 0.01]})
+    lwpr: LwprParams = LwprParams(init_D=0.5, w_gen=0.2, norm_in=[2.0, 2.0, 5.0, 5.0, 0.01, 0.01])
 
 
 class Fig5Config(StrictModel):
     """Fig 5: velocity error at the end of rolling along a wall vs amount of training data."""
 
     kind: Literal["roll_off_wall", "roll_to_corner"] = "roll_off_wall"
-    n_train: list[int] = [0, 1, 2, 5, 10, 20, 40]  # 0 = the default policy
+    n_train: list[NonNegativeInt] = Field([0, 1, 2, 5, 10, 20, 40],
+                                          min_length=1)  # 0 = the default policy
     n_trials: int = Field(10, ge=0)
     n_test: int = Field(10, ge=1)  # held-out teacher instances giving starts and subgoals
     max_steps: int = Field(300, ge=1)
@@ -86,7 +87,7 @@ class LfoConfig(StrictModel):
     seed: int = Field(0, ge=0)
     board: str = "configs/mazes/labyrinth.yaml"
     demos_dir: str = "results/maze-demos"
-    n_observed: list[int] = [1, 2, 3, 4, 5]
+    n_observed: list[PositiveInt] = Field([1, 2, 3, 4, 5], min_length=1)
     n_trials: int = Field(30, ge=1)
     n_test_games: int = Field(5, ge=1)
     start_noise_cm: float = Field(0.2, ge=0)  # ours: test games start this far from the start
@@ -127,8 +128,8 @@ def make_regressor(cfg: PolicyConfig, rng: np.random.Generator, compiled: bool =
     if cfg.regressor == "lwpr":
         from learn.lwpr import LWPR
 
-        return LWPR(**{**cfg.lwpr, "random_state": int(rng.integers(2**31)),
-                       "compiled": compiled})
+        return LWPR(**cfg.lwpr.model_dump(), random_state=int(rng.integers(2**31)),
+                    compiled=compiled)
     from sklearn.neighbors import KNeighborsRegressor
 
     return KNeighborsRegressor(n_neighbors=cfg.knn_neighbours, weights="distance")
@@ -298,12 +299,16 @@ def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
     order = rng.permutation(len(pool))
     test = [pool[k] for k in order[: f5.n_test]]
     train = [pool[k] for k in order[f5.n_test:]]
+    if not test:  # no such primitive in the teacher's games on this board: nothing to test
+        return {"fig5": pd.DataFrame(columns=FIG5_COLUMNS)}
     board = Board.load(board_file)
     n = len(test)
     starts = np.stack([i.start_state for i in test])
     goals = np.stack([i.subgoal for i in test])
     rows = []
     for n_train in f5.n_train:
+        if n_train > 0 and not train:  # nothing to train on: no bar (the report says so)
+            continue
         policies = {}
         if n_train > 0:
             X, y = training_pairs(train[:n_train])
@@ -331,7 +336,7 @@ def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
         err = np.linalg.norm(end[:, 2:4], axis=1) - np.linalg.norm(goals[:, 2:4], axis=1)
         rows += [{"n_train": n_train, "trial": params["trial"], "test": k,
                   "velocity_error_cm_s": float(e)} for k, e in enumerate(err)]
-    return {"fig5": pd.DataFrame(rows)}
+    return {"fig5": pd.DataFrame(rows, columns=FIG5_COLUMNS)}
 
 
 def plot_fig5(df: pd.DataFrame, out_png) -> None:
@@ -356,7 +361,16 @@ def plot_fig5(df: pd.DataFrame, out_png) -> None:
     plt.close(fig)
 
 
-def fig5_report(df: pd.DataFrame, kind: str) -> str:
+def fig5_report(df: pd.DataFrame, kind: str, cfg: ObserveConfig | None = None) -> str:
+    if df.empty:  # e.g. a board where the teacher never rolls along a wall
+        board = f" on `{cfg.board}`" if cfg is not None else ""
+        return "\n".join([
+            "## Fig 5: velocity error at the end of rolling along a wall", "",
+            f"Not drawn: the teacher's games{board} hold no `{kind}` instance to test on "
+            f"(`fig5.kind` picks the primitive).", ""])
+    missing = sorted(set(cfg.fig5.n_train) - set(df.n_train)) if cfg is not None else []
+    note = ([f"No bars for {', '.join(map(str, missing))} training instances: the teacher's "
+             "games hold no instance beyond the test ones.", ""] if missing else [])
     g = df.groupby("n_train").velocity_error_cm_s
     rows = [f"| {'default' if n == 0 else n} | {g.mean()[n]:+.2f} | {g.std(ddof=1)[n]:.2f} |"
             for n in g.mean().index]
@@ -366,7 +380,7 @@ def fig5_report(df: pd.DataFrame, kind: str) -> str:
         "negative (the marble ends slower than desired); the first bar is the default policy.",
         "", f"Ours (`{kind}`, held-out teacher starts and subgoals):", "",
         "| training instances | mean error (cm/s) | std (cm/s) |", "|---|---|---|", *rows, "",
-        "![fig5](fig5.png)", ""])
+        *note, "![fig5](fig5.png)", ""])
 
 
 PAPER_FIG7 = ("Learning from observation alone (paper Fig 7, LfO bars): with 1-5 observed games "
@@ -449,11 +463,28 @@ def observe_report(cfg: ObserveConfig, df: pd.DataFrame, teacher: pd.DataFrame,
         "style), falls circled:", "", "![fig6](fig6_observe.png)", ""])
 
 
+def check_n_observed(config_file, cfg: LfoConfig, n_database: int) -> None:
+    """A trial cannot observe more games than the teacher database holds."""
+    if max(cfg.n_observed) > n_database:
+        raise ConfigError(f"{config_file}: n_observed: {max(cfg.n_observed)} observed games, "
+                          f"but the teacher database {cfg.demos_dir} has {n_database}")
+
+
 def check_engine(config_file, cfg: LfoConfig) -> None:
     """The compiled engine runs LWPR policies only: anything else is a config error."""
     if cfg.physics.engine == "compiled" and cfg.policy.regressor != "lwpr":
         raise ConfigError(f"{config_file}: policy.regressor: {cfg.policy.regressor} needs "
                           "physics.engine: pymunk (the compiled engine runs LWPR policies)")
+    practice = getattr(cfg, "practice", None)  # maze practice's LWPR-encoded Q, if used
+    uses_q_lwpr = practice is not None and (
+        "practice_lwpr" in getattr(cfg, "methods", ())
+        or getattr(getattr(cfg, "curves", None), "representation", "") == "lwpr")
+    if cfg.physics.engine == "compiled" and uses_q_lwpr:
+        q = LwprParams.model_validate(practice.q.lwpr)
+        if not (q.diag_only and not q.meta and q.w_prune >= 1.0):  # lwpr_jit.fit_supported
+            raise ConfigError(f"{config_file}: practice.q.lwpr: the compiled engine needs "
+                              "diag_only: true, meta: false and w_prune >= 1 (or use "
+                              "physics.engine: pymunk)")
 
 
 def run_observe(cfg: ObserveConfig, resolved: dict, out, *, config_file, scale: str,
@@ -463,6 +494,7 @@ def run_observe(cfg: ObserveConfig, resolved: dict, out, *, config_file, scale: 
     load_board(cfg.board, config_file)  # bad board: a config error before anything is written
     check_engine(config_file, cfg)
     _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"))
+    check_n_observed(config_file, cfg, len(teacher))
     units = [Unit(("n", n, "trial", t), {"config": resolved, "n_games": n, "trial": t})
              for n in cfg.n_observed for t in range(cfg.n_trials)]
     units += [Unit(("fig5", t), {"config": resolved, "trial": t})
@@ -484,8 +516,9 @@ def run_observe(cfg: ObserveConfig, resolved: dict, out, *, config_file, scale: 
     if cfg.fig5.n_trials:
         f5 = concat_tables({k: v for k, v in results.items() if k[0] == "fig5"}, "fig5")
         write_csv_atomic(out / "fig5.csv", f5)
-        plot_fig5(f5, out / "fig5.png")
-        extra = fig5_report(f5, cfg.fig5.kind)
+        if len(f5):
+            plot_fig5(f5, out / "fig5.png")
+        extra = fig5_report(f5, cfg.fig5.kind, cfg)
     plot_fig7_observe(df, float(teacher.time_s.mean()), out / "fig7_observe.png")
     seg = write_segmentation(cfg, out)
     write_text_atomic(out / "report.md",
