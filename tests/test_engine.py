@@ -225,7 +225,7 @@ KILL_SCRIPT = textwrap.dedent("""
     sys.path.insert(0, {tests!r})
     from engine_toy import toy_unit
     from experiments.engine import Unit, run_units
-    units = [Unit(("game", i), {{"i": i, "n": 50, "sleep": 0.2}}) for i in range(12)]
+    units = [Unit(("game", i), {{"i": i, "n": 50, "sleep": 0.1}}) for i in range(12)]
     run_units(units, toy_unit, sys.argv[1], seed=9, config_hash={hash!r}, workers=1)
 """)
 
@@ -254,7 +254,7 @@ def test_sigkill_midway_then_rerun_completes(tmp_path: Path) -> None:
     (out / ".units" / "game-0011").mkdir(exist_ok=True)
     (out / ".units" / "game-0011" / ".steps.csv.0badf00d.tmp.csv").write_text("i,t\n1,")
 
-    units = [Unit(("game", i), {"i": i, "n": 50, "sleep": 0.2}) for i in range(12)]
+    units = [Unit(("game", i), {"i": i, "n": 50, "sleep": 0.1}) for i in range(12)]
     rerun = run_units(units, toy_unit, out, seed=9, config_hash=HASH, workers=1)
     counts = manifest(out)["counts"]
     assert counts["resumed"] >= done_before and counts["resumed"] + counts["done"] == 12

@@ -1,9 +1,57 @@
 """Resumable execution of independent work units, serially, in processes or on dask.
 
-Each unit's tables are stored as CSVs under ``out_dir/.units/<name>/`` followed by a
-``done.json`` completion record; a rerun skips units whose record matches the config hash
-and file checksums. Results are always read back from the stored CSVs, so a resumed run
-returns exactly what a fresh run returns.
+**Storage and resume.** Each unit's tables are stored as CSVs under ``out_dir/.units/<name>/``
+followed, last, by a ``done.json`` completion record. A rerun skips a unit whose record
+matches the config hash, the unit's key and parameters, the code key (below) and the files'
+checksums; anything else (a damaged file, another config, other code) is recomputed. Results
+are always read back from the stored CSVs, so a resumed run returns exactly what a fresh run
+returns, and the same config and seed give byte-identical files whatever the executor.
+
+**Code keys.** ``done.json`` also records a hash of the project's Python sources
+(:func:`~experiments.engine.code_key.current_code_key`) and the git commit that made the unit.
+A unit stored by other code is recomputed, never reused silently; the manifest lists, for the
+units it reused, the commit that made them (``units[].made_by`` and ``reused``).
+
+**Locking.** A run locks ``out_dir/.lock`` (flock, dropped by the kernel if the process dies)
+before it changes anything in the folder: before clearing stale temp files, before the
+manifest. A second run on a folder in use raises :class:`OutDirInUse` and touches nothing.
+Inside :func:`~experiments.engine.session.run_session` (every CLI command) the lock is held
+until the command ends, so it also covers the CSVs and figures written after the units.
+
+**Manifest and run record.** ``manifest.json`` describes the folder's results. It is updated
+atomically as each unit finishes, so a killed run leaves ``"status": "running"`` with every
+finished unit listed. A run never replaces a *finished* result's manifest with one that did
+not finish: when ``manifest.json`` already says ``complete``, the run keeps its live record in
+``run.json`` and moves it onto ``manifest.json`` only when it completes; a failed, interrupted
+or killed run leaves the old manifest (and the old CSVs) as they were and its own status in
+``run.json``. A run that finds no finished result owns ``manifest.json`` from the start and
+records its failure there. For the output folder of a
+:func:`~experiments.engine.session.run_session` (the CLI command's ``--out``), ``complete`` is
+written only when the command has written its last file (``"phase": "outputs"`` until then).
+
+**Failures and logs.** A unit that raises is recorded as ``failed`` (with its traceback in the
+record) and the other units still run and are stored; then :class:`UnitFailed` is raised, with
+a one-line message naming the failed units. The CLI prints that line, writes the full
+tracebacks to ``out_dir/error.log`` (on screen with ``--debug``) and exits with status 1.
+Errors the user can fix (:class:`~experiments.engine.errors.RunRefused`: an unwritable
+``out_dir``, a folder in use, a malformed scheduler address) are raised before anything is
+created in ``out_dir``; the CLI exits with status 2.
+
+**Workers.** ``workers=1`` runs in this process; otherwise a spawn-context process pool whose
+workers die with the main process (see :mod:`~experiments.engine.workers`). If a worker dies
+(the pool breaks), the pool is recreated and the units not yet done are resubmitted, at most
+*worker_restarts* times; after that the remaining units fail with one line.
+
+**Dask.** With *scheduler* the units run on a dask cluster. The connection is made before the
+folder is touched and gives up after *connect_timeout_s*; a scheduler without workers is
+waited for *worker_wait_s* (also when every worker leaves mid-run), then the run fails with a
+message (:class:`~experiments.engine.errors.EngineError`). Dask retries units of lost workers
+itself.
+
+**Determinism.** Every unit draws from ``SeedSequence([seed, *key])`` and its tables go
+through one CSV writer, so results are byte-identical for the same config, seed and code on
+the same machine, whatever the executor or worker count. Across CPUs (numpy picks SIMD
+kernels by CPU) or code versions only statistical agreement is promised.
 """
 
 from __future__ import annotations
@@ -13,17 +61,16 @@ import contextlib
 import hashlib
 import io
 import json
-import multiprocessing
 import os
 import platform
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from importlib import metadata
@@ -33,25 +80,37 @@ from typing import Any
 import pandas as pd
 
 from .atomic import csv_bytes, remove_stale_temps, write_bytes_atomic, write_json_atomic
+from .code_key import current_code_key
+from .errors import EngineError, OutDirError
 from .seeds import KeyPart, seed_sequence
-
-try:  # POSIX only; elsewhere concurrent runs on one out_dir are simply not detected.
-    import fcntl
-except ImportError:  # pragma: no cover
-    fcntl = None  # type: ignore[assignment]
+from .session import current_session, hold_out_dir
+from .workers import (
+    check_scheduler_address,
+    connect,
+    hard_stop,
+    make_pool,
+    no_workers_message,
+    worker_count,
+)
 
 Key = tuple[KeyPart, ...]
 UnitFn = Callable[[dict, Any], Mapping[str, pd.DataFrame]]
 
 DONE_FILE = "done.json"
 MANIFEST_FILE = "manifest.json"
+RUN_FILE = "run.json"
+ERROR_LOG = "error.log"
 UNITS_DIR = ".units"
+CONNECT_TIMEOUT_S = 10.0
+WORKER_WAIT_S = 60.0
+WORKER_RESTARTS = 3
 _TABLE_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
 # pandas >= 3.1 always parses floats exactly and deprecates the switch; older pandas needs it.
 _PD_VERSION = tuple(int(p) for p in re.findall(r"\d+", pd.__version__)[:2])
 _READ_CSV_KW: dict[str, Any] = {} if _PD_VERSION >= (3, 1) else {"float_precision": "round_trip"}
 _VERSIONED = ("numpy", "scipy", "pymunk", "scikit-learn", "pandas", "pydantic", "gymnasium",
               "dask", "distributed", "click", "lfo-lab")
+_POLL_S = 1.0  # how often a dask run checks that the scheduler still has workers
 
 
 @dataclass(frozen=True)
@@ -65,10 +124,12 @@ class Unit:
 class UnitFailed(RuntimeError):
     """Raised after a run in which some units failed; the other units were stored."""
 
-    def __init__(self, message: str, failures: dict[str, str], results: dict) -> None:
+    def __init__(self, message: str, failures: dict[str, str], results: dict,
+                 tracebacks: dict[str, str] | None = None) -> None:
         super().__init__(message)
         self.failures = failures  # unit name -> one-line error
         self.results = results  # key -> tables, for the units that succeeded
+        self.tracebacks = tracebacks or {}  # unit name -> the unit's full traceback
 
 
 def unit_name(key: Key) -> str:
@@ -102,11 +163,6 @@ def _one_line(text: str, limit: int = 300) -> str:
 # --------------------------------------------------------------------------- worker side
 
 
-def _worker_init() -> None:
-    # Ctrl-C goes to the whole process group; only the parent should react to it.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def _execute(fn: UnitFn, params: dict, seed: int, key: Key) -> dict[str, Any]:
     """Run one unit; return CSV bytes per table, or the error (exceptions may not pickle)."""
     start = time.perf_counter()
@@ -133,12 +189,22 @@ def _execute(fn: UnitFn, params: dict, seed: int, key: Key) -> dict[str, Any]:
 
 
 def _params_hash(params: dict) -> str:
-    # Guards against a changed unit list under an unchanged config (e.g. new code).
+    # Guards against a changed unit list under an unchanged config.
     text = json.dumps(params, sort_keys=True, separators=(",", ":"), default=str)
     return _sha256(text.encode("utf-8"))[:16]
 
 
-def _store(unit_dir: Path, unit: Unit, chash: str, tables: Mapping[str, bytes]) -> None:
+@dataclass(frozen=True)
+class _Maker:
+    """What made a stored unit: the code key and the repository state."""
+
+    code_key: str
+    commit: str | None
+    dirty: bool | None
+
+
+def _store(unit_dir: Path, unit: Unit, chash: str, tables: Mapping[str, bytes],
+           maker: _Maker) -> None:
     """Write the tables then, last, the completion record."""
     # Invalidate first: a crash below must not leave an old record beside new files.
     with contextlib.suppress(FileNotFoundError):
@@ -151,28 +217,47 @@ def _store(unit_dir: Path, unit: Unit, chash: str, tables: Mapping[str, bytes]) 
         fname = f"{name}.csv"
         write_bytes_atomic(unit_dir / fname, data)
         files[fname] = _sha256(data)
+    # No timestamps: the record, like the tables, must not depend on when or where it ran.
     record = {"config_hash": chash, "key": list(unit.key), "params_hash": _params_hash(unit.params),
-              "tables": list(tables), "files": files}
+              "tables": list(tables), "files": files, "code_key": maker.code_key,
+              "commit": maker.commit, "dirty": maker.dirty}
     write_json_atomic(unit_dir / DONE_FILE, record)
 
 
-def _load_done(unit_dir: Path, unit: Unit, chash: str) -> dict[str, bytes] | None:
-    """The stored tables' bytes if the unit is validly complete, else None."""
+@dataclass
+class _Stored:
+    """A look at a unit's folder: its tables if reusable, else why not."""
+
+    tables: dict[str, bytes] | None
+    reason: str  # "" if reusable
+    record: dict | None = None
+
+
+def _load_done(unit_dir: Path, unit: Unit, chash: str, code_key: str) -> _Stored:
+    """The stored tables' bytes if the unit is validly complete, else the reason it is not."""
     try:
-        record = json.loads((unit_dir / DONE_FILE).read_text(encoding="utf-8"))
+        text = (unit_dir / DONE_FILE).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return _Stored(None, "not stored")
+    except OSError:
+        return _Stored(None, "damaged record")
+    try:
+        record = json.loads(text)
         if (record["config_hash"] != chash or record["key"] != list(unit.key)
                 or record["params_hash"] != _params_hash(unit.params)):
-            return None
+            return _Stored(None, "other config", record)
+        if record.get("code_key") != code_key:
+            return _Stored(None, "other code", record)
         out = {}
         for name in record["tables"]:
             fname = f"{name}.csv"
             data = (unit_dir / fname).read_bytes()
             if _sha256(data) != record["files"][fname]:
-                return None
+                return _Stored(None, "damaged files", record)
             out[name] = data
-        return out
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
+        return _Stored(out, "", record)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return _Stored(None, "damaged record")
 
 
 def _parse_tables(tables: Mapping[str, bytes]) -> dict[str, pd.DataFrame]:
@@ -185,12 +270,13 @@ def _parse_tables(tables: Mapping[str, bytes]) -> dict[str, pd.DataFrame]:
     return out
 
 
-def _read_back(unit_dir: Path, unit: Unit, chash: str) -> dict[str, pd.DataFrame]:
-    data = _load_done(unit_dir, unit, chash)
-    if data is None:
-        raise RuntimeError(f"stored results of unit {unit_dir.name} vanished or changed "
-                           "during the run")
-    return _parse_tables(data)
+def _read_back(unit_dir: Path, unit: Unit, chash: str, code_key: str
+               ) -> dict[str, pd.DataFrame]:
+    stored = _load_done(unit_dir, unit, chash, code_key)
+    if stored.tables is None:
+        raise EngineError(f"stored results of unit {unit_dir.name} vanished or changed "
+                          f"during the run ({stored.reason})")
+    return _parse_tables(stored.tables)
 
 
 # --------------------------------------------------------------------------- manifest
@@ -228,21 +314,58 @@ def _versions() -> dict[str, str | None]:
     return out
 
 
-@contextlib.contextmanager
-def _lock(out_dir: Path) -> Iterator[None]:
-    """Refuse a second concurrent run on the same out_dir (the lock dies with the process)."""
-    if fcntl is None:  # pragma: no cover
-        yield
-        return
-    with open(out_dir / ".lock", "a") as fh:
-        try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            raise RuntimeError(f"{out_dir} is in use by another run") from None
-        try:
-            yield
-        finally:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+class _Record:
+    """This run's status file: ``manifest.json`` if the run owns it, else ``run.json``.
+
+    See "Manifest and run record" in the module docstring.
+    """
+
+    def __init__(self, out_dir: Path, data: dict[str, Any],
+                 status: dict[str, dict[str, Any]]) -> None:
+        self.out_dir = out_dir
+        self.data = data
+        self.status = status
+        previous = _read_json(out_dir / MANIFEST_FILE)
+        self.owns = not (isinstance(previous, dict) and previous.get("status") == "complete")
+        self.path = out_dir / (MANIFEST_FILE if self.owns else RUN_FILE)
+        self.final: str | None = None
+
+    def write(self, state: str, error: str | None = None, **fields: Any) -> None:
+        data = self.data
+        data.update(fields)
+        data["status"] = state
+        data["units"] = [{"name": n, **s} for n, s in self.status.items()]
+        counts: dict[str, int] = {}
+        for s in self.status.values():
+            counts[s["status"]] = counts.get(s["status"], 0) + 1
+        data["counts"] = counts
+        if state != "running":
+            data["ended"] = _now()
+        if error is not None:
+            data["error"] = error
+        write_json_atomic(self.path, data)
+
+    def finish(self, state: str, error: str | None = None) -> None:
+        """Write the final state once; a completed run becomes the folder's manifest."""
+        if self.final is not None:
+            return
+        self.final = state
+        if state == "complete":
+            self.path = self.out_dir / MANIFEST_FILE
+            self.write(state, phase="done")
+            # What a failed earlier attempt left is no longer the folder's story.
+            for stale in (RUN_FILE, ERROR_LOG):
+                with contextlib.suppress(FileNotFoundError):
+                    (self.out_dir / stale).unlink()
+        else:
+            self.write(state, error)
 
 
 # --------------------------------------------------------------------------- progress
@@ -257,14 +380,14 @@ class _Progress:
         self.count = already
         self.bar = None
         if already:
-            self._log(f"{already} units already done, skipped")
+            self.log(f"{already} units already done, skipped")
         if pending and sys.stderr.isatty():
             from tqdm import tqdm
 
             self.bar = tqdm(total=total, initial=already, desc=self.label, file=sys.stderr,
                             unit="unit", dynamic_ncols=True)
 
-    def _log(self, text: str) -> None:
+    def log(self, text: str) -> None:
         if self.bar is not None:
             self.bar.write(f"[{self.label}] {text}", file=sys.stderr)
         else:
@@ -273,10 +396,10 @@ class _Progress:
     def finished(self, name: str, duration: float, error: str | None) -> None:
         self.count += 1
         if error is not None:
-            self._log(f"{name} FAILED after {duration:.1f} s ({self.count}/{self.total}): "
-                      f"{error}")
+            self.log(f"{name} FAILED after {duration:.1f} s ({self.count}/{self.total}): "
+                     f"{error}")
         elif self.bar is None:
-            self._log(f"{name} done in {duration:.1f} s ({self.count}/{self.total})")
+            self.log(f"{name} done in {duration:.1f} s ({self.count}/{self.total})")
         if self.bar is not None:
             self.bar.update(1)
 
@@ -287,46 +410,100 @@ class _Progress:
 
 # --------------------------------------------------------------------------- executors
 
+Finish = Callable[[Unit, dict[str, Any]], None]
 
-@contextlib.contextmanager
-def _executor(workers: int | None, scheduler: str | None
-              ) -> Iterator[tuple[cf.Executor | None, str, int, Callable[[], None]]]:
-    """Yield (executor or None for in-process, kind, worker count, hard-stop callback)."""
-    if scheduler is not None:
-        from distributed import Client
 
-        client = Client(scheduler)
-        try:
-            nthreads = sum(w.get("nthreads", 1)
-                           for w in client.scheduler_info().get("workers", {}).values())
-            # pure=False: never let dask merge two submissions that look identical.
-            ex = client.get_executor(pure=False)
-            yield ex, "distributed", nthreads, lambda: ex.shutdown(wait=False)
-        finally:
-            client.close()
-        return
-    if workers == 1:
-        yield None, "serial", 1, lambda: None
-        return
-    n = workers or os.cpu_count() or 1
-    # No fork: the parent may hold threads (dask, BLAS) and forking those can deadlock.
-    # spawn rather than forkserver: each worker gets the parent's *current* sys.path, while a
-    # forkserver keeps the sys.path it started with.
-    ctx = multiprocessing.get_context("spawn")
-    pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init)
-
-    def hard_stop() -> None:
-        pool.shutdown(wait=False, cancel_futures=True)
-        # Running units would otherwise finish before the interpreter can exit; _processes
-        # is private but the only handle on the workers.
-        for proc in list((getattr(pool, "_processes", None) or {}).values()):
-            with contextlib.suppress(Exception):
-                proc.terminate()
-
+def _future_outcome(fut: cf.Future) -> dict[str, Any]:
     try:
-        yield pool, "processes", n, hard_stop
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        return fut.result()
+    except Exception as exc:  # unpicklable fn, a unit lost by dask, ...
+        return {"error": _one_line(f"{type(exc).__name__}: {exc}"),
+                "traceback": "".join(traceback.format_exception(exc))}
+
+
+def _run_serial(pending: list[Unit], fn: UnitFn, seed: int, finish: Finish) -> None:
+    for unit in pending:
+        finish(unit, _execute(fn, unit.params, seed, unit.key))
+
+
+def _run_pool(pending: list[Unit], fn: UnitFn, seed: int, finish: Finish, workers: int,
+              restarts_allowed: int, on_restart: Callable[[int, str], None]) -> None:
+    """Run on process pools: a dead worker breaks the pool, so make a new one and resubmit."""
+    remaining = list(pending)
+    restarts = 0
+    finished: set[str] = set()
+
+    def take(fut: cf.Future, unit: Unit) -> None:
+        finish(unit, _future_outcome(fut))
+        finished.add(unit_name(unit.key))
+
+    while remaining:
+        pool = make_pool(min(workers, len(remaining)))
+        futures: dict[cf.Future, Unit] = {}
+        broken: BaseException | None = None
+        try:
+            try:
+                for unit in remaining:
+                    futures[pool.submit(_execute, fn, unit.params, seed, unit.key)] = unit
+            except BrokenProcessPool as exc:  # a worker died while we were still submitting
+                broken = exc
+            if broken is None:
+                for fut in cf.as_completed(futures):
+                    exc = None if fut.cancelled() else fut.exception()
+                    if isinstance(exc, BrokenProcessPool):
+                        broken = exc
+                        break
+                    take(fut, futures[fut])
+        except BaseException:
+            hard_stop(pool)
+            raise
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+        if broken is not None:
+            # Units that finished before the pool broke are good; keep them.
+            for fut, unit in futures.items():
+                if (unit_name(unit.key) not in finished and fut.done() and not fut.cancelled()
+                        and not isinstance(fut.exception(), BrokenProcessPool)):
+                    take(fut, unit)
+        remaining = [u for u in remaining if unit_name(u.key) not in finished]
+        if not remaining:
+            return
+        reason = _one_line(f"{type(broken).__name__}: {broken}")
+        if restarts >= restarts_allowed:
+            error = (f"a worker process died {restarts + 1} time(s), giving up after "
+                     f"{restarts_allowed} pool restart(s) ({reason})")
+            for unit in remaining:
+                finish(unit, {"error": error, "traceback": error + "\n"})
+            return
+        restarts += 1
+        on_restart(restarts, f"{reason}; {len(remaining)} units to redo")
+
+
+def _run_dask(pending: list[Unit], fn: UnitFn, seed: int, finish: Finish, client: Any,
+              address: str, worker_wait_s: float) -> None:
+    """Run on dask; fail (EngineError) if the scheduler has no workers for worker_wait_s."""
+    # pure=False: never let dask merge two submissions that look identical.
+    ex = client.get_executor(pure=False)
+    futures = {ex.submit(_execute, fn, u.params, seed, u.key): u for u in pending}
+    waiting = set(futures)
+    idle_since: float | None = None
+    try:
+        while waiting:
+            done, waiting = cf.wait(waiting, timeout=_POLL_S, return_when=cf.FIRST_COMPLETED)
+            for fut in done:
+                finish(futures[fut], _future_outcome(fut))
+            if done or worker_count(client) > 0:
+                idle_since = None
+            elif idle_since is None:
+                idle_since = time.monotonic()
+            elif time.monotonic() - idle_since > worker_wait_s:
+                raise EngineError(f"{no_workers_message(address, worker_wait_s)}; "
+                                  f"{len(waiting)} units not done")
+    except BaseException:
+        for fut in futures:
+            fut.cancel()
+        ex.shutdown(wait=False)
+        raise
 
 
 # --------------------------------------------------------------------------- run_units
@@ -344,17 +521,29 @@ def run_units(
     force: bool = False,
     label: str = "",
     manifest_extra: Mapping[str, Any] | None = None,
+    code_key: str | None = None,
+    connect_timeout_s: float = CONNECT_TIMEOUT_S,
+    worker_wait_s: float = WORKER_WAIT_S,
+    worker_restarts: int = WORKER_RESTARTS,
 ) -> dict[Key, dict[str, pd.DataFrame]]:
     """Run ``fn(unit.params, seed_sequence(seed, unit.key))`` for every unit not already done.
 
     Returns ``{unit.key: {table: DataFrame}}`` in *units* order, read back from the stored
     CSVs. ``workers=1`` without *scheduler* runs in this process; otherwise a process pool
     (``workers`` processes, default all cores) or the dask scheduler at *scheduler*.
-    Raises :class:`UnitFailed` after storing the others if any unit raised.
+    *code_key* (default: a hash of the project's sources) decides which stored units are
+    reusable. Raises :class:`UnitFailed` after storing the others if any unit raised,
+    :class:`~experiments.engine.errors.RunRefused` (before touching *out_dir*) for a bad
+    *out_dir* or *scheduler*, :class:`~experiments.engine.errors.EngineError` if the run as a
+    whole cannot go on. See the module docstring for the files it writes.
     """
     units = list(units)
     if workers is not None and workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    if worker_restarts < 0:
+        raise ValueError(f"worker_restarts must be >= 0, got {worker_restarts}")
+    if not connect_timeout_s > 0 or not worker_wait_s > 0:
+        raise ValueError("connect_timeout_s and worker_wait_s must be > 0")
     names: dict[str, Unit] = {}
     for unit in units:
         name = unit_name(unit.key)
@@ -362,69 +551,109 @@ def run_units(
             raise ValueError(f"units {names[name].key!r} and {unit.key!r} share the name {name}")
         names[name] = unit
     seed_sequence(seed, ())  # validate the seed before touching the disk
+    if scheduler is not None:
+        check_scheduler_address(scheduler)
+    code = code_key if code_key is not None else current_code_key()
 
     out_dir = Path(out_dir)
+    # Connect first: an unreachable scheduler must leave nothing behind in out_dir.
+    client = connect(scheduler, connect_timeout_s, worker_wait_s) if scheduler else None
+    try:
+        _make_out_dir(out_dir)
+        with hold_out_dir(out_dir):
+            return _run_locked(units, fn, out_dir, seed=seed, chash=config_hash, code=code,
+                               workers=workers, scheduler=scheduler, client=client,
+                               force=force, label=label, extra=dict(manifest_extra or {}),
+                               worker_wait_s=worker_wait_s, worker_restarts=worker_restarts)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _make_out_dir(out_dir: Path) -> None:
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutDirError(out_dir, "exists and is not a folder")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutDirError(out_dir, f"cannot create it ({exc.strerror or exc})") from None
+
+
+def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, *, seed: int, chash: str,
+                code: str, workers: int | None, scheduler: str | None, client: Any,
+                force: bool, label: str, extra: dict[str, Any], worker_wait_s: float,
+                worker_restarts: int) -> dict[Key, dict[str, pd.DataFrame]]:
     units_dir = out_dir / UNITS_DIR
-    units_dir.mkdir(parents=True, exist_ok=True)
-    with _lock(out_dir):
-        return _run_locked(units, fn, out_dir, units_dir, seed=seed, chash=config_hash,
-                           workers=workers, scheduler=scheduler, force=force, label=label,
-                           extra=dict(manifest_extra or {}))
-
-
-def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, units_dir: Path, *, seed: int,
-                chash: str, workers: int | None, scheduler: str | None, force: bool,
-                label: str, extra: dict[str, Any]) -> dict[Key, dict[str, pd.DataFrame]]:
-    # Temp files left by a killed run are garbage; clear them so nothing mistakes them later.
+    try:
+        units_dir.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise OutDirError(out_dir, f"cannot write in it ({exc.strerror or exc})") from None
+    # Temp files left by a killed run are garbage (we hold the lock: no live writer owns them).
     remove_stale_temps(out_dir)
     for sub in units_dir.iterdir():
         if sub.is_dir():
             remove_stale_temps(sub)
 
+    git = _git_info()
+    maker = _Maker(code, git["commit"], git["dirty"])
     status: dict[str, dict[str, Any]] = {}
     pending: list[Unit] = []
+    reasons: dict[str, int] = {}
+    reused_commits: set[str] = set()
     for unit in units:
         name = unit_name(unit.key)
-        done = None if force else _load_done(units_dir / name, unit, chash)
-        if done is not None:
-            status[name] = {"key": list(unit.key), "status": "resumed", "duration_s": None}
-        else:
-            status[name] = {"key": list(unit.key), "status": "pending", "duration_s": None}
-            pending.append(unit)
+        stored = _Stored(None, "forced") if force else _load_done(units_dir / name, unit,
+                                                                    chash, code)
+        if stored.tables is not None:
+            rec = stored.record or {}
+            status[name] = {"key": list(unit.key), "status": "resumed", "duration_s": None,
+                            "made_by": {"commit": rec.get("commit"), "dirty": rec.get("dirty"),
+                                        "code_key": rec.get("code_key")}}
+            reused_commits.add(str(rec.get("commit")))
+            continue
+        status[name] = {"key": list(unit.key), "status": "pending", "duration_s": None}
+        if stored.reason not in ("not stored", "forced"):
+            status[name]["recomputed"] = stored.reason
+            reasons[stored.reason] = reasons.get(stored.reason, 0) + 1
+        pending.append(unit)
 
-    manifest: dict[str, Any] = {
+    if client is not None:
+        kind, nworkers = "distributed", worker_count(client)
+    elif workers == 1:
+        kind, nworkers = "serial", 1
+    else:
+        kind, nworkers = "processes", workers or os.cpu_count() or 1
+    data: dict[str, Any] = {
         **extra,
         "label": label,
         "status": "running",
+        "phase": "units",
         "config": extra.get("config"),
         "config_hash": chash,
         "seed": seed,
         "scale": extra.get("scale"),
         "command": extra.get("command"),
-        "git": _git_info(),
+        "git": git,
+        "code_key": code,
         "versions": _versions(),
         "python": sys.version.split()[0],
         "host": {"name": platform.node(), "cpus": os.cpu_count()},
+        "pid": os.getpid(),
         "started": _now(),
         "ended": None,
         "force": force,
+        "executor": {"kind": kind, "workers": nworkers, "scheduler": scheduler},
+        "worker_restarts": 0,
+        "reused": {"units": len(units) - len(pending), "commits": sorted(reused_commits)},
     }
-
-    def write_manifest(state: str, error: str | None = None) -> None:
-        manifest["status"] = state
-        manifest["units"] = [{"name": n, **s} for n, s in status.items()]
-        counts: dict[str, int] = {}
-        for s in status.values():
-            counts[s["status"]] = counts.get(s["status"], 0) + 1
-        manifest["counts"] = counts
-        if state != "running":
-            manifest["ended"] = _now()
-        if error is not None:
-            manifest["error"] = error
-        write_json_atomic(out_dir / MANIFEST_FILE, manifest)
+    record = _Record(out_dir, data, status)
+    record.write("running")
 
     failures: dict[str, str] = {}
+    tracebacks: dict[str, str] = {}
     progress = _Progress(label, len(units), len(units) - len(pending), len(pending))
+    for reason, count in sorted(reasons.items()):
+        progress.log(f"{count} stored units recomputed ({reason})")
 
     def finish(unit: Unit, outcome: dict[str, Any]) -> None:
         name = unit_name(unit.key)
@@ -434,51 +663,53 @@ def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, units_dir: Path, *
             entry.update(status="failed", error=outcome["error"],
                          traceback=outcome.get("traceback"))
             failures[name] = outcome["error"]
+            tracebacks[name] = outcome.get("traceback") or outcome["error"]
         else:
-            _store(units_dir / name, unit, chash, outcome["tables"])
+            _store(units_dir / name, unit, chash, outcome["tables"], maker)
             entry["status"] = "done"
         progress.finished(name, entry["duration_s"], outcome.get("error"))
+        record.write("running")  # a killed run's record is right up to here
+
+    def restarted(count: int, why: str) -> None:
+        data["worker_restarts"] = count
+        progress.log(f"a worker process died; new pool ({count}/{worker_restarts}): {why}")
+        record.write("running")
 
     try:
-        with _executor(workers, scheduler) as (ex, kind, nworkers, hard_stop):
-            manifest["executor"] = {"kind": kind, "workers": nworkers, "scheduler": scheduler}
-            write_manifest("running")
-            if ex is None or not pending:
-                for unit in pending:
-                    finish(unit, _execute(fn, unit.params, seed, unit.key))
-            else:
-                futures = {ex.submit(_execute, fn, u.params, seed, u.key): u for u in pending}
-                try:
-                    for fut in cf.as_completed(futures):
-                        try:
-                            outcome = fut.result()
-                        except Exception as exc:  # worker died, unpicklable fn, lost worker
-                            outcome = {"error": _one_line(f"{type(exc).__name__}: {exc}"),
-                                       "traceback": traceback.format_exc()}
-                        finish(futures[fut], outcome)
-                except BaseException:
-                    for fut in futures:
-                        fut.cancel()
-                    hard_stop()
-                    raise
+        if not pending:
+            pass
+        elif client is not None:
+            _run_dask(pending, fn, seed, finish, client, str(scheduler), worker_wait_s)
+        elif workers == 1:
+            _run_serial(pending, fn, seed, finish)
+        else:
+            _run_pool(pending, fn, seed, finish, nworkers, worker_restarts, restarted)
+        results = {u.key: _read_back(units_dir / unit_name(u.key), u, chash, code)
+                   for u in units if unit_name(u.key) not in failures}
     except KeyboardInterrupt:
         progress.close()
-        write_manifest("interrupted")
+        record.finish("interrupted", "KeyboardInterrupt")
         raise
     except BaseException as exc:
         progress.close()
-        write_manifest("failed", error=_one_line(f"{type(exc).__name__}: {exc}"))
+        record.finish("failed", _one_line(f"{type(exc).__name__}: {exc}"))
         raise
     progress.close()
 
-    results = {u.key: _read_back(units_dir / unit_name(u.key), u, chash)
-               for u in units if unit_name(u.key) not in failures}
-    write_manifest("failed" if failures else "complete")
     if failures:
         shown = "; ".join(f"{n}: {e}" for n, e in list(failures.items())[:3])
         more = f"; +{len(failures) - 3} more" if len(failures) > 3 else ""
-        raise UnitFailed(f"{len(failures)} of {len(units)} units failed ({shown}{more}); "
-                         f"see {out_dir / MANIFEST_FILE}", failures, results)
+        message = (f"{len(failures)} of {len(units)} units failed ({shown}{more}); "
+                   f"see {record.path}")
+        record.finish("failed", message)
+        raise UnitFailed(message, failures, results, tracebacks)
+    session = current_session()
+    if session is not None and session.is_output(out_dir):
+        # The command still writes its outputs; the session marks it complete at the end.
+        record.write("running", phase="outputs")
+        session.on_close(out_dir, record.finish)
+    else:
+        record.finish("complete")
     return results
 
 

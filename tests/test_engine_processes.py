@@ -1,0 +1,146 @@
+"""The engine across processes: workers dying with the main, pool restarts."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pandas as pd
+import psutil
+import pytest
+from engine_toy import toy_unit
+
+from experiments.engine import Unit, UnitFailed, run_units
+
+TESTS_DIR = Path(__file__).resolve().parent
+REPO = TESTS_DIR.parent
+HASH = "cafe0123cafe0123"
+
+
+def wait_for(condition, what: str, proc: subprocess.Popen | None = None,
+              timeout: float = 60) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert proc is None or proc.poll() is None, f"process ended before {what}"
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.05)
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def unit_files(out: Path) -> dict[str, bytes]:
+    return {k: v for k, v in snapshot(out).items() if k.startswith(".units")}
+
+
+# ---------------------------------------------------------------------------- SIGKILL
+
+
+KILL_POOL_SCRIPT = textwrap.dedent("""
+    import sys
+    sys.path.insert(0, {tests!r})
+    from engine_toy import toy_unit
+    from experiments.engine import Unit, run_units
+    units = [Unit(("game", i), {{"i": i, "n": 5, "sleep": 0.3 if i < 2 else 60}})
+             for i in range(6)]
+    run_units(units, toy_unit, sys.argv[1], seed=9, config_hash={hash!r}, workers=2)
+""")
+
+
+def manifest_done(out: Path) -> int:
+    try:
+        m = json.loads((out / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return 0
+    return m["counts"].get("done", 0)
+
+
+def _alive(procs: list[psutil.Process]) -> list[psutil.Process]:
+    out = []
+    for p in procs:
+        try:
+            if p.is_running() and p.status() != psutil.STATUS_ZOMBIE:
+                out.append(p)
+        except psutil.NoSuchProcess:
+            pass
+    return out
+
+
+def test_sigkill_of_main_leaves_no_process_and_a_correct_manifest(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    script = KILL_POOL_SCRIPT.format(tests=str(TESTS_DIR), hash=HASH)
+    main = subprocess.Popen([sys.executable, "-c", script, str(out)], cwd=REPO,
+                            stderr=subprocess.DEVNULL)
+    children: list[psutil.Process] = []
+    try:
+        # Two quick units stored means both workers are up and busy with the 60 s ones.
+        wait_for(lambda: len(list(out.glob(".units/*/done.json"))) >= 2, "two units", main)
+        # The manifest follows each unit (a kill between done.json and it would lose one).
+        with contextlib.suppress(AssertionError):
+            wait_for(lambda: manifest_done(out) >= 2, "the manifest", main, timeout=10)
+        children = psutil.Process(main.pid).children(recursive=True)
+        workers = [p for p in children if "resource_tracker" not in " ".join(p.cmdline())]
+        assert len(workers) >= 2, [p.cmdline() for p in children]
+        os.kill(main.pid, signal.SIGKILL)
+        main.wait(10)
+        deadline = time.monotonic() + 20
+        while _alive(children) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        left = _alive(children)
+        assert not left, [p.cmdline() for p in left]
+    finally:
+        if main.poll() is None:
+            main.kill()
+            main.wait(10)
+        for p in _alive(children):
+            p.kill()
+    m = json.loads((out / "manifest.json").read_text())
+    done = sorted(p.parent.name for p in out.glob(".units/*/done.json"))
+    assert m["status"] == "running"
+    assert sorted(u["name"] for u in m["units"] if u["status"] == "done") == done
+    assert m["counts"] == {"done": len(done), "pending": 6 - len(done)}
+
+
+# ---------------------------------------------------------------------------- worker death
+
+
+def test_dead_worker_is_replaced_and_results_unchanged(tmp_path: Path) -> None:
+    marker = tmp_path / "died-once"
+    units = [Unit(("game", i), {"i": i, "n": 4 + i}) for i in range(5)]
+    dying = [Unit(u.key, {**u.params, "die_once": str(marker)} if u.key[1] == 1 else u.params)
+             for u in units]
+    serial = run_units(units, toy_unit, tmp_path / "serial", seed=3, config_hash=HASH,
+                       workers=1, code_key="k")
+    pooled = run_units(dying, toy_unit, tmp_path / "pool", seed=3, config_hash=HASH,
+                       workers=2, code_key="k")
+    assert marker.exists()  # the worker really died once
+    m = json.loads((tmp_path / "pool" / "manifest.json").read_text())
+    assert m["status"] == "complete" and m["worker_restarts"] == 1
+    assert {u["status"] for u in m["units"]} == {"done"}
+    for key in serial:
+        pd.testing.assert_frame_equal(serial[key]["steps"], pooled[key]["steps"])
+    # Same tables; only unit 1's params (its die_once marker) differ, so compare the CSVs.
+    csvs = {k: v for k, v in unit_files(tmp_path / "serial").items() if k.endswith(".csv")}
+    assert {k: v for k, v in unit_files(tmp_path / "pool").items() if k.endswith(".csv")} == csvs
+
+
+def test_worker_that_keeps_dying_fails_with_one_line(tmp_path: Path) -> None:
+    units = [Unit(("game", i), {"i": i, "n": 4, "die_always": i == 1}) for i in range(3)]
+    with pytest.raises(UnitFailed) as info:
+        run_units(units, toy_unit, tmp_path, seed=3, config_hash=HASH, workers=2,
+                  worker_restarts=1, code_key="k")
+    msg = str(info.value)
+    assert "\n" not in msg and "game-0001" in msg and "worker process died 2 time(s)" in msg
+    m = json.loads((tmp_path / "manifest.json").read_text())
+    assert m["status"] == "failed" and m["worker_restarts"] == 1
+    by_name = {u["name"]: u for u in m["units"]}
+    assert by_name["game-0001"]["status"] == "failed"
