@@ -10,8 +10,14 @@ Usage::
         run_units(units, fn, opts.out, seed=cfg.seed, config_hash=config_hash(resolved),
                   manifest_extra=opts.manifest_extra(resolved), **opts.engine_kwargs())
 
-A :class:`~experiments.config.ConfigError` raised by the command prints ``error: <line>``
-and exits with status 2, no traceback. Nothing is created under ``--out`` by this module.
+Exit statuses: 0 done; 2 for anything the user can fix -- a click usage error, a
+:class:`~experiments.config.ConfigError`, a :class:`~experiments.engine.RunRefused` (``--out``
+unwritable or in use by another run, a malformed ``--scheduler``) -- printed as one
+``error: <line>`` with nothing created or changed under ``--out``; 1 for a runtime failure (a
+failed unit, an unreachable scheduler, any other exception): one ``error: <line>`` naming the
+failed units, the full traceback in ``<out>/error.log`` (and on screen with ``--debug``).
+The command runs inside :func:`~experiments.engine.run_session`, so ``--out`` stays locked
+until the command has written its last file.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ from __future__ import annotations
 import functools
 import shlex
 import sys
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,10 +35,25 @@ import click
 import pydantic
 
 from experiments.config import SCALES, ConfigError, load_config
+from experiments.engine import (
+    ERROR_LOG,
+    EngineError,
+    OutDirError,
+    OutDirInUse,
+    RunRefused,
+    SchedulerAddressError,
+    UnitFailed,
+    run_session,
+    write_text_atomic,
+)
+from experiments.engine.runner import CONNECT_TIMEOUT_S, WORKER_RESTARTS, WORKER_WAIT_S
+from experiments.engine.session import RunSession
+from experiments.engine.workers import check_scheduler_address
 from experiments.paths import resolve_path
 
 M = TypeVar("M", bound=pydantic.BaseModel)
-_OPTION_NAMES = ("config", "scale", "overrides", "seed", "out", "workers", "scheduler", "force")
+_OPTION_NAMES = ("config", "scale", "overrides", "seed", "out", "workers", "scheduler", "force",
+                 "debug", "connect_timeout", "worker_wait", "worker_restarts")
 
 
 class CliError(click.ClickException):
@@ -44,6 +66,72 @@ class CliError(click.ClickException):
 
     def show(self, file: IO[Any] | None = None) -> None:
         click.echo(f"error: {self.format_message()}", err=True, file=file)
+
+
+class RunFailed(click.ClickException):
+    """A runtime failure: prints ``error: <message>`` to stderr and exits with status 1."""
+
+    exit_code = 1
+
+    def __init__(self, message: str) -> None:
+        super().__init__(" ".join(str(message).split()))
+
+    def show(self, file: IO[Any] | None = None) -> None:
+        click.echo(f"error: {self.format_message()}", err=True, file=file)
+
+
+class OneLineUsageError(click.UsageError):
+    """A click usage error shown as one ``error:`` line instead of click's usage block."""
+
+    def __init__(self, message: str, ctx: click.Context | None = None,
+                 command_path: str | None = None) -> None:
+        super().__init__(message, ctx)
+        self.command_path = ctx.command_path if ctx is not None else command_path
+
+    def show(self, file: IO[Any] | None = None) -> None:
+        hint = f" (see: {self.command_path} --help)" if self.command_path else ""
+        click.echo(f"error: {' '.join(self.format_message().split())}{hint}", err=True,
+                   file=file)
+
+
+def _one_line_usage(exc: click.UsageError, info_name: str | None = None,
+                    parent: click.Context | None = None) -> click.UsageError:
+    if isinstance(exc, OneLineUsageError | click.exceptions.NoArgsIsHelpError):
+        return exc  # NoArgsIsHelpError prints the help, which is what a bare group wants
+    # Some parser errors carry no context; name the command from what make_context knew.
+    path = " ".join(p for p in (parent.command_path if parent else None, info_name) if p)
+    return OneLineUsageError(exc.format_message(), ctx=exc.ctx, command_path=path or None)
+
+
+class OneLineCommand(click.Command):
+    """A command whose usage errors print one line (exit status 2)."""
+
+    def make_context(self, info_name: str | None, args: list[str],
+                     parent: click.Context | None = None, **extra: Any) -> click.Context:
+        try:
+            return super().make_context(info_name, args, parent, **extra)
+        except click.UsageError as exc:
+            raise _one_line_usage(exc, info_name, parent) from None
+
+
+class OneLineGroup(click.Group):
+    """A group whose usage errors, and its commands', print one line (exit status 2)."""
+
+    command_class = OneLineCommand
+
+    def make_context(self, info_name: str | None, args: list[str],
+                     parent: click.Context | None = None, **extra: Any) -> click.Context:
+        try:
+            return super().make_context(info_name, args, parent, **extra)
+        except click.UsageError as exc:
+            raise _one_line_usage(exc, info_name, parent) from None
+
+    def resolve_command(self, ctx: click.Context, args: list[str]
+                        ) -> tuple[str | None, click.Command | None, list[str]]:
+        try:
+            return super().resolve_command(ctx, args)
+        except click.UsageError as exc:  # "No such command"
+            raise _one_line_usage(exc) from None
 
 
 def fail(msg: str) -> None:
@@ -69,6 +157,10 @@ class RunOptions:
     workers: int | None
     scheduler: str | None
     force: bool
+    debug: bool = False
+    connect_timeout_s: float = CONNECT_TIMEOUT_S
+    worker_wait_s: float = WORKER_WAIT_S
+    worker_restarts: int = WORKER_RESTARTS
 
     @property
     def all_overrides(self) -> tuple[str, ...]:
@@ -80,8 +172,10 @@ class RunOptions:
         return load_config(self.config, model, scale=self.scale, overrides=self.all_overrides)
 
     def engine_kwargs(self) -> dict[str, Any]:
-        """``workers``, ``scheduler`` and ``force`` for :func:`experiments.engine.run_units`."""
-        return {"workers": self.workers, "scheduler": self.scheduler, "force": self.force}
+        """The executor options for :func:`experiments.engine.run_units` (pass as ``**``)."""
+        return {"workers": self.workers, "scheduler": self.scheduler, "force": self.force,
+                "connect_timeout_s": self.connect_timeout_s, "worker_wait_s": self.worker_wait_s,
+                "worker_restarts": self.worker_restarts}
 
     def manifest_extra(self, resolved: dict) -> dict[str, Any]:
         """What the manifest records about this invocation."""
@@ -91,6 +185,49 @@ class RunOptions:
 
 def _command_line() -> str:
     return shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
+
+
+def _check_scheduler(ctx: click.Context, param: click.Parameter, value: str | None
+                     ) -> str | None:
+    # Checked while parsing, so a malformed address is refused before anything runs.
+    if value is not None:
+        try:
+            check_scheduler_address(value)
+        except SchedulerAddressError as exc:
+            raise click.BadParameter(str(exc), ctx=ctx, param=param) from None
+    return value
+
+
+def _user_error(exc: Exception, opts: RunOptions) -> CliError:
+    if isinstance(exc, OutDirError | OutDirInUse) and exc.path == opts.out:
+        return CliError(f"--out {opts.out}: {exc.reason}")
+    return CliError(str(exc))
+
+
+def _runtime_failure(exc: Exception, opts: RunOptions, session: RunSession) -> RunFailed:
+    """One line for the screen; the whole story in ``<out>/error.log`` (and with --debug)."""
+    text = "".join(traceback.format_exception(exc))
+    if isinstance(exc, UnitFailed):
+        for name, tb in exc.tracebacks.items():
+            text += f"\n--- unit {name} ---\n{tb}"
+    if opts.debug:
+        click.echo(text, err=True, nl=False)
+    if isinstance(exc, UnitFailed | EngineError):
+        line = str(exc)
+    else:
+        line = f"{type(exc).__name__}: {exc}"
+    line = " ".join(line.split())
+    # Only into a folder this run holds: never into one another run is using.
+    log = opts.out / ERROR_LOG
+    try:
+        if not session.try_lock(opts.out):
+            raise OSError
+        write_text_atomic(log, text)
+    except OSError:
+        # An EngineError's message is the whole story; for anything else, say where the rest is.
+        plain = opts.debug or isinstance(exc, EngineError)
+        return RunFailed(line if plain else f"{line} (rerun with --debug for the traceback)")
+    return RunFailed(f"{line} (traceback in {log})")
 
 
 def experiment_options(default_config: str, default_out: str | None = None
@@ -118,11 +255,21 @@ def experiment_options(default_config: str, default_out: str | None = None
                 workers=common["workers"],
                 scheduler=common["scheduler"],
                 force=common["force"],
+                debug=common["debug"],
+                connect_timeout_s=common["connect_timeout"],
+                worker_wait_s=common["worker_wait"],
+                worker_restarts=common["worker_restarts"],
             )
-            try:
-                return func(opts, **kwargs)
-            except ConfigError as exc:
-                raise CliError(str(exc)) from None
+            # The session keeps --out locked until the command has written its last file.
+            with run_session(opts.out) as session:
+                try:
+                    return func(opts, **kwargs)
+                except click.ClickException:
+                    raise
+                except (ConfigError, RunRefused) as exc:
+                    raise _user_error(exc, opts) from None
+                except Exception as exc:
+                    raise _runtime_failure(exc, opts, session) from None
 
         # A copy, so adding our options does not mutate func's own parameter list.
         callback.__click_params__ = list(getattr(func, "__click_params__", []))  # type: ignore
@@ -142,8 +289,21 @@ def experiment_options(default_config: str, default_out: str | None = None
             click.option("--workers", type=click.IntRange(min=1), default=None, metavar="N",
                          help="Worker processes [default: all cores]; 1 = in-process."),
             click.option("--scheduler", default=None, metavar="ADDRESS",
+                         callback=_check_scheduler,
                          help="dask scheduler address, e.g. tcp://127.0.0.1:8786."),
+            click.option("--connect-timeout", "connect_timeout", default=CONNECT_TIMEOUT_S,
+                         type=click.FloatRange(min=0, min_open=True), metavar="SECONDS",
+                         show_default=True, help="Give up connecting to --scheduler after this."),
+            click.option("--worker-wait", "worker_wait", default=WORKER_WAIT_S,
+                         type=click.FloatRange(min=0, min_open=True), metavar="SECONDS",
+                         show_default=True,
+                         help="Fail if --scheduler has had no workers for this long."),
+            click.option("--worker-restarts", "worker_restarts", default=WORKER_RESTARTS,
+                         type=click.IntRange(min=0), metavar="N", show_default=True,
+                         help="Times a dead worker process is replaced before the run fails."),
             click.option("--force", is_flag=True, help="Recompute units already done."),
+            click.option("--debug", is_flag=True,
+                         help="Also print the full traceback of a failure on screen."),
         ]
         for option in reversed(options):
             callback = option(callback)
@@ -162,6 +322,6 @@ def experiment_command(group: click.Group, name: str, default_config: str, help:
 
     def decorator(func: Callable[..., Any]) -> click.Command:
         wrapped = experiment_options(default_config, default_out or f"results/{name}/")(func)
-        return group.command(name, help=help)(wrapped)
+        return group.command(name, help=help, cls=OneLineCommand)(wrapped)
 
     return decorator

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import click
 
-from cli.common import RunOptions, experiment_command, fail
+from cli.common import OneLineGroup, RunOptions, experiment_command, fail
 
 
-@click.group(help="LAGR robot learning-by-example experiments.")
+@click.group(cls=OneLineGroup, help="LAGR robot learning-by-example experiments.")
 def main() -> None:
     """LAGR robot learning-by-example experiments."""
 

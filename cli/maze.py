@@ -7,10 +7,10 @@ from pathlib import Path
 
 import click
 
-from cli.common import RunOptions, experiment_command
+from cli.common import OneLineGroup, RunOptions, experiment_command
 
 
-@click.group()
+@click.group(cls=OneLineGroup)
 def main() -> None:
     """Marble-maze experiments: learning from observation and practice with primitives."""
 

@@ -1,4 +1,4 @@
-"""Module-level unit functions for the engine tests (importable by workers)."""
+"""Module-level unit functions and a toy CLI for the engine tests (importable by workers)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,11 @@ import os
 import time
 from pathlib import Path
 
+import click
 import numpy as np
 import pandas as pd
+
+from cli.common import OneLineGroup, RunOptions, experiment_command
 
 
 def toy_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
@@ -43,3 +46,47 @@ def peek_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.Dat
     done = sorted(u["name"] for u in manifest["units"] if u["status"] == "done")
     return {"seen": pd.DataFrame({"i": [params["i"]], "done": [" ".join(done)],
                                   "status": [manifest["status"]]})}
+
+
+# ---------------------------------------------------------------------------- a toy CLI
+
+
+@click.group(cls=OneLineGroup)
+def toy_cli() -> None:
+    """A toy experiment CLI built like maze and lagr."""
+
+
+@experiment_command(toy_cli, "run", "tests/toy.yaml", help="Run toy units, write summary.csv.")
+def toy_run(opts: RunOptions) -> None:
+    from experiments.config import StrictModel, config_hash
+    from experiments.engine import Unit, atomic_path, concat_tables, run_units
+
+    class ToyConfig(StrictModel):
+        seed: int = 0
+        n_units: int = 4
+        sleep: float = 0.0
+        fail: list[int] = []
+        crash: bool = False  # raise in the main process after the units
+        hold: str | None = None  # while writing summary.csv: touch <hold>.ready, wait for it
+
+    cfg, resolved = opts.load(ToyConfig)
+    units = [Unit(("game", i), {"i": i, "n": 4 + i, "sleep": cfg.sleep, "fail": i in cfg.fail})
+             for i in range(cfg.n_units)]
+    results = run_units(units, toy_unit, opts.out, seed=cfg.seed,
+                        config_hash=config_hash(resolved), label="toy",
+                        manifest_extra=opts.manifest_extra(resolved), **opts.engine_kwargs())
+    if cfg.crash:
+        print(1 / 0)
+    summary = concat_tables(results, "summary")
+    with atomic_path(opts.out / "summary.csv") as tmp:
+        tmp.write_text(summary.to_csv(index=False))
+        if cfg.hold:
+            Path(cfg.hold + ".ready").touch()
+            deadline = time.monotonic() + 60
+            while not Path(cfg.hold).exists() and time.monotonic() < deadline:
+                time.sleep(0.05)
+    click.echo(f"wrote {opts.out}/summary.csv")
+
+
+if __name__ == "__main__":
+    toy_cli()

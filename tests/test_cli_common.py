@@ -85,10 +85,26 @@ def test_bad_input_exits_2_with_one_line(tmp_path: Path, runner: CliRunner, args
 
 
 def test_usage_errors_exit_2(tmp_path: Path, runner: CliRunner) -> None:
-    main, _ = build(tmp_path)
-    for args in (["--workers", "0"], ["--scale", "huge"]):
+    main, _ = build(tmp_path)  # a plain click.Group: experiment_command still gives one line
+    for args in (["--workers", "0"], ["--scale", "huge"], ["--seed", "x"], ["--scheduler", "x"],
+                 ["--worker-wait", "0"]):
         result = runner.invoke(main, ["toy", *args])
         assert result.exit_code == 2
+        lines = result.stderr.splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: ") and args[0] in lines[0], lines
+        assert lines[0].endswith("(see: main toy --help)")
+
+
+def test_engine_kwargs_carry_the_executor_options(tmp_path: Path, runner: CliRunner) -> None:
+    main, seen = build(tmp_path)
+    (tmp_path / "cfg.yaml").write_text("n: 3\n")
+    result = runner.invoke(main, ["toy", "--config", "cfg.yaml", "--connect-timeout", "2.5",
+                                  "--worker-wait", "7", "--worker-restarts", "0", "--debug"])
+    assert result.exit_code == 0, result.stderr
+    assert seen[0].engine_kwargs() == {"workers": None, "scheduler": None, "force": False,
+                                       "connect_timeout_s": 2.5, "worker_wait_s": 7.0,
+                                       "worker_restarts": 0}
+    assert seen[0].debug
 
 
 def test_default_config_falls_back_to_repo_root(tmp_path: Path, runner: CliRunner) -> None:

@@ -1,4 +1,4 @@
-"""The engine across processes: workers dying with the main, pool restarts."""
+"""The engine across processes: the folder lock, workers dying with the main, pool restarts."""
 
 from __future__ import annotations
 
@@ -22,6 +22,9 @@ from experiments.engine import Unit, UnitFailed, run_units
 TESTS_DIR = Path(__file__).resolve().parent
 REPO = TESTS_DIR.parent
 HASH = "cafe0123cafe0123"
+TOY_CLI = [sys.executable, "-c",
+           f"import sys; sys.path.insert(0, {str(TESTS_DIR)!r}); "
+           "from engine_toy import toy_cli; toy_cli()"]
 
 
 def wait_for(condition, what: str, proc: subprocess.Popen | None = None,
@@ -40,6 +43,43 @@ def snapshot(folder: Path) -> dict[str, bytes]:
 
 def unit_files(out: Path) -> dict[str, bytes]:
     return {k: v for k, v in snapshot(out).items() if k.startswith(".units")}
+
+
+# ---------------------------------------------------------------------------- the lock
+
+
+def test_second_run_refused_before_touching_anything(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    hold = tmp_path / "go"
+    (tmp_path / "first.yaml").write_text(f"n_units: 3\nhold: {str(hold)!r}\n")
+    (tmp_path / "second.yaml").write_text("n_units: 3\n")
+    first = subprocess.Popen([*TOY_CLI, "run", "--config", str(tmp_path / "first.yaml"),
+                              "--out", str(out), "--workers", "1"], cwd=REPO,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        # The first run is past its units, writing summary.csv through a temp file.
+        wait_for(lambda: Path(f"{hold}.ready").exists(), "the first run's outputs", first)
+        before = snapshot(out)
+        assert any(".summary.csv." in name for name in before)  # the first run's temp file
+        second = subprocess.run([*TOY_CLI, "run", "--config", str(tmp_path / "second.yaml"),
+                                 "--out", str(out), "--workers", "1"], cwd=REPO,
+                                capture_output=True, text=True, timeout=120, check=False)
+        assert second.returncode == 2, second.stderr
+        lines = second.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"error: --out {out}: in use by "
+                                                       f"another run (pid {first.pid})"), lines
+        assert snapshot(out) == before  # no temp file removed, no manifest written
+        hold.touch()
+        stdout, stderr = first.communicate(timeout=60)
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait(10)
+    assert first.returncode == 0, stderr
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["status"] == "complete" and m["pid"] == first.pid
+    assert (out / "summary.csv").exists()
+    assert not [p for p in out.rglob("*") if ".tmp" in p.name]
 
 
 # ---------------------------------------------------------------------------- SIGKILL
