@@ -184,3 +184,26 @@ def test_worker_that_keeps_dying_fails_with_one_line(tmp_path: Path) -> None:
     assert m["status"] == "failed" and m["worker_restarts"] == 1
     by_name = {u["name"]: u for u in m["units"]}
     assert by_name["game-0001"]["status"] == "failed"
+
+
+def test_dask_workers_gone_mid_run_fails_after_the_wait(tmp_path: Path) -> None:
+    import threading
+
+    from distributed import LocalCluster
+
+    from experiments.engine import EngineError
+
+    units = [Unit(("game", i), {"i": i, "sleep": 0.2 if i == 0 else 3}) for i in range(3)]
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster:
+        def remove_workers() -> None:
+            wait_for(lambda: (tmp_path / ".units" / "game-0000" / "done.json").exists(),
+                     "the first unit")
+            cluster.scale(0)
+
+        threading.Thread(target=remove_workers, daemon=True).start()
+        with pytest.raises(EngineError, match="has had no workers for 0.5 s"):
+            run_units(units, toy_unit, tmp_path, seed=1, config_hash=HASH,
+                      scheduler=cluster.scheduler_address, worker_wait_s=0.5)
+    m = json.loads((tmp_path / "manifest.json").read_text())
+    assert m["status"] == "failed" and m["counts"] == {"done": 1, "pending": 2}
