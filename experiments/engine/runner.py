@@ -14,7 +14,8 @@ units it reused, the commit that made them (``units[].made_by`` and ``reused``).
 
 **Locking.** A run locks ``out_dir/.lock`` (flock, dropped by the kernel if the process dies)
 before it changes anything in the folder: before clearing stale temp files, before the
-manifest. A second run on a folder in use raises :class:`OutDirInUse` and touches nothing.
+manifest. A second run on a folder in use raises
+:class:`~experiments.engine.errors.OutDirInUse` and touches nothing.
 Inside :func:`~experiments.engine.session.run_session` (every CLI command) the lock is held
 until the command ends, so it also covers the CSVs and figures written after the units.
 
