@@ -94,3 +94,27 @@ def test_manifest_updated_as_each_unit_finishes(tmp_path: Path) -> None:
     # Unit i started after units 0..i-1 had finished and been recorded.
     assert [str(s["done"]) if isinstance(s["done"], str) else "" for s in seen] == [
         "", "peek-0000", "peek-0000 peek-0001", "peek-0000 peek-0001 peek-0002"]
+
+
+def test_hand_damaged_unit_entries_are_recomputed(tmp_path: Path) -> None:
+    units = make_units(4)
+    run_units(units, toy_unit, tmp_path, seed=1, config_hash=HASH, workers=1)
+    reference = {p.relative_to(tmp_path): p.read_bytes()
+                 for p in (tmp_path / ".units").rglob("*.csv")}
+    units_dir = tmp_path / ".units"
+    outside = tmp_path.parent / f"{tmp_path.name}-outside"
+    outside.mkdir()
+    (outside / "keep.txt").write_text("not ours\n")
+    for name in ("game-0000", "game-0001", "game-0002"):
+        for f in (units_dir / name).iterdir():
+            f.unlink()
+        (units_dir / name).rmdir()
+    (units_dir / "game-0000").write_text("a file where a folder was\n")
+    (units_dir / "game-0001").symlink_to(outside, target_is_directory=True)
+    (units_dir / "game-0002").mkdir()
+    (units_dir / "game-0002" / "done.json").write_text("[1, 2]\n")  # JSON, wrong shape
+    run_units(units, toy_unit, tmp_path, seed=1, config_hash=HASH, workers=1)
+    assert [u["status"] for u in manifest(tmp_path)["units"]] == ["done"] * 3 + ["resumed"]
+    assert {p.relative_to(tmp_path): p.read_bytes()
+            for p in (tmp_path / ".units").rglob("*.csv")} == reference
+    assert (outside / "keep.txt").read_text() == "not ours\n"  # the link was not followed

@@ -208,9 +208,11 @@ def _store(unit_dir: Path, unit: Unit, chash: str, tables: Mapping[str, bytes],
            maker: _Maker) -> None:
     """Write the tables then, last, the completion record."""
     # Invalidate first: a crash below must not leave an old record beside new files.
-    with contextlib.suppress(FileNotFoundError):
+    with contextlib.suppress(FileNotFoundError, NotADirectoryError):
         (unit_dir / DONE_FILE).unlink()
-    if unit_dir.exists():
+    if unit_dir.is_symlink() or unit_dir.is_file():  # hand-made damage: never follow it
+        unit_dir.unlink()
+    elif unit_dir.exists():
         shutil.rmtree(unit_dir)
     unit_dir.mkdir(parents=True)
     files = {}
@@ -585,6 +587,8 @@ def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, *, seed: int, chas
                 force: bool, label: str, extra: dict[str, Any], worker_wait_s: float,
                 worker_restarts: int) -> dict[Key, dict[str, pd.DataFrame]]:
     units_dir = out_dir / UNITS_DIR
+    if units_dir.is_symlink() or (units_dir.exists() and not units_dir.is_dir()):
+        raise OutDirError(out_dir, f"{UNITS_DIR} is not a folder (remove it to start afresh)")
     try:
         units_dir.mkdir(exist_ok=True)
     except OSError as exc:
@@ -592,7 +596,7 @@ def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, *, seed: int, chas
     # Temp files left by a killed run are garbage (we hold the lock: no live writer owns them).
     remove_stale_temps(out_dir)
     for sub in units_dir.iterdir():
-        if sub.is_dir():
+        if sub.is_dir() and not sub.is_symlink():
             remove_stale_temps(sub)
 
     git = _git_info()
@@ -689,11 +693,13 @@ def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, *, seed: int, chas
                    for u in units if unit_name(u.key) not in failures}
     except KeyboardInterrupt:
         progress.close()
-        record.finish("interrupted", "KeyboardInterrupt")
+        with contextlib.suppress(OSError):  # e.g. a full disk: keep the original error
+            record.finish("interrupted", "KeyboardInterrupt")
         raise
     except BaseException as exc:
         progress.close()
-        record.finish("failed", _one_line(f"{type(exc).__name__}: {exc}"))
+        with contextlib.suppress(OSError):
+            record.finish("failed", _one_line(f"{type(exc).__name__}: {exc}"))
         raise
     progress.close()
 

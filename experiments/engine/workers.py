@@ -38,6 +38,8 @@ def worker_init(parent_pid: int, interval: float = PARENT_POLL_S) -> None:
     # Ctrl-C goes to the whole process group; only the parent should react to it.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
+        # The signal follows the *thread* that spawned us: the pool spawns from the thread
+        # that calls submit (run_units'), which outlives the pool.
         with contextlib.suppress(OSError, AttributeError):
             libc = ctypes.CDLL(None, use_errno=True)
             libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
