@@ -266,3 +266,16 @@ def test_sigkill_midway_then_rerun_completes(tmp_path: Path) -> None:
     for key in clean:
         for name in clean[key]:
             pd.testing.assert_frame_equal(clean[key][name], rerun[key][name])
+
+
+def test_many_failures_one_line_first_error_then_names(tmp_path: Path) -> None:
+    units = [Unit(("game", i), {"i": i, "fail": i != 3}) for i in range(9)]
+    with pytest.raises(UnitFailed) as info:
+        run_units(units, toy_unit, tmp_path, seed=1, config_hash=HASH, workers=1)
+    msg = str(info.value)
+    assert "\n" not in msg
+    assert msg.startswith("8 of 9 units failed: game-0000: ValueError: boom in unit 0; also "
+                          "game-0001, game-0002, game-0004, game-0005, game-0006 and 2 more; "
+                          "see ")
+    assert set(info.value.tracebacks) == set(info.value.failures)
+    assert "raise ValueError" in info.value.tracebacks["game-0008"]

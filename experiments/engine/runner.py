@@ -704,10 +704,14 @@ def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, *, seed: int, chas
     progress.close()
 
     if failures:
-        shown = "; ".join(f"{n}: {e}" for n, e in list(failures.items())[:3])
-        more = f"; +{len(failures) - 3} more" if len(failures) > 3 else ""
-        message = (f"{len(failures)} of {len(units)} units failed ({shown}{more}); "
-                   f"see {record.path}")
+        # One line: the first error in full, the other failed units by name.
+        first, *others = failures
+        also = ""
+        if others:
+            also = f"; also {', '.join(others[:5])}" + (
+                f" and {len(others) - 5} more" if len(others) > 5 else "")
+        message = (f"{len(failures)} of {len(units)} units failed: {first}: "
+                   f"{failures[first]}{also}; see {record.path}")
         record.finish("failed", message)
         raise UnitFailed(message, failures, results, tracebacks)
     session = current_session()
