@@ -207,3 +207,29 @@ def test_dask_workers_gone_mid_run_fails_after_the_wait(tmp_path: Path) -> None:
                       scheduler=cluster.scheduler_address, worker_wait_s=0.5)
     m = json.loads((tmp_path / "manifest.json").read_text())
     assert m["status"] == "failed" and m["counts"] == {"done": 1, "pending": 2}
+
+
+def test_lost_scheduler_is_one_run_error_not_unit_failures(tmp_path: Path) -> None:
+    import threading
+
+    from distributed import LocalCluster
+
+    from experiments.engine import EngineError
+
+    units = [Unit(("game", i), {"i": i, "sleep": 0.2 if i == 0 else 3}) for i in range(3)]
+    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                           dashboard_address=None)
+    try:
+        def lose_scheduler() -> None:
+            wait_for(lambda: (tmp_path / ".units" / "game-0000" / "done.json").exists(),
+                     "the first unit")
+            cluster.close()
+
+        threading.Thread(target=lose_scheduler, daemon=True).start()
+        with pytest.raises(EngineError, match="lost the connection to the dask scheduler"):
+            run_units(units, toy_unit, tmp_path, seed=1, config_hash=HASH,
+                      scheduler=cluster.scheduler_address, worker_wait_s=30)
+    finally:
+        cluster.close()
+    m = json.loads((tmp_path / "manifest.json").read_text())
+    assert m["status"] == "failed" and m["counts"] == {"done": 1, "pending": 2}

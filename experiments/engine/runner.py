@@ -62,6 +62,7 @@ import contextlib
 import hashlib
 import io
 import json
+import logging
 import os
 import platform
 import re
@@ -70,7 +71,7 @@ import subprocess
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -489,12 +490,18 @@ def _run_dask(pending: list[Unit], fn: UnitFn, seed: int, finish: Finish, client
     ex = client.get_executor(pure=False)
     futures = {ex.submit(_execute, fn, u.params, seed, u.key): u for u in pending}
     waiting = set(futures)
+    left = len(futures)
     idle_since: float | None = None
     try:
         while waiting:
             done, waiting = cf.wait(waiting, timeout=_POLL_S, return_when=cf.FIRST_COMPLETED)
             for fut in done:
+                # A lost scheduler cancels every future; that is not the units' fault.
+                if fut.cancelled() and getattr(client, "status", "running") != "running":
+                    raise EngineError(f"lost the connection to the dask scheduler at {address}; "
+                                      f"{left} units not done (the finished ones are stored)")
                 finish(futures[fut], _future_outcome(fut))
+                left -= 1
             if done or worker_count(client) > 0:
                 idle_since = None
             elif idle_since is None:
@@ -559,18 +566,34 @@ def run_units(
     code = code_key if code_key is not None else current_code_key()
 
     out_dir = Path(out_dir)
-    # Connect first: an unreachable scheduler must leave nothing behind in out_dir.
-    client = connect(scheduler, connect_timeout_s, worker_wait_s) if scheduler else None
-    try:
+    with contextlib.ExitStack() as stack:
+        client = None
+        if scheduler:
+            import distributed  # noqa: F401 -- its import sets the log levels we override
+
+            # The client logs a lost scheduler as tracebacks on stderr; our one line says it.
+            stack.enter_context(_quiet_logger("distributed.client"))
+            # Connect first: an unreachable scheduler must leave nothing behind in out_dir.
+            client = connect(scheduler, connect_timeout_s, worker_wait_s)
+            stack.callback(client.close)
         _make_out_dir(out_dir)
         with hold_out_dir(out_dir):
             return _run_locked(units, fn, out_dir, seed=seed, chash=config_hash, code=code,
                                workers=workers, scheduler=scheduler, client=client,
                                force=force, label=label, extra=dict(manifest_extra or {}),
                                worker_wait_s=worker_wait_s, worker_restarts=worker_restarts)
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+@contextlib.contextmanager
+def _quiet_logger(name: str) -> Iterator[None]:
+    logger = logging.getLogger(name)
+    level = logger.level
+    logger.setLevel(logging.CRITICAL)
+    try:
+        yield
     finally:
-        if client is not None:
-            client.close()
+        logger.setLevel(level)
 
 
 def _make_out_dir(out_dir: Path) -> None:
