@@ -47,7 +47,7 @@ workers die with the main process (see :mod:`~experiments.engine.workers`). If a
 folder is touched and gives up after *connect_timeout_s*; a scheduler without workers is
 waited for *worker_wait_s* (also when every worker leaves mid-run), then the run fails with a
 message (:class:`~experiments.engine.errors.EngineError`). Dask retries units of lost workers
-itself.
+itself; a lost scheduler is an EngineError too (not a failure of every unit left).
 
 **Determinism.** Every unit draws from ``SeedSequence([seed, *key])`` and its tables go
 through one CSV writer, so results are byte-identical for the same config, seed and code on
