@@ -260,16 +260,23 @@ def experiment_options(default_config: str, default_out: str | None = None
                 worker_wait_s=common["worker_wait"],
                 worker_restarts=common["worker_restarts"],
             )
+            done: click.exceptions.Exit | None = None
             # The session keeps --out locked until the command has written its last file.
             with run_session(opts.out) as session:
                 try:
                     return func(opts, **kwargs)
-                except click.ClickException:
+                except click.exceptions.Exit as exc:  # ctx.exit(): not a failure if 0
+                    if exc.exit_code != 0:
+                        raise
+                    done = exc
+                except (click.ClickException, click.Abort):
                     raise
                 except (ConfigError, RunRefused) as exc:
                     raise _user_error(exc, opts) from None
                 except Exception as exc:
                     raise _runtime_failure(exc, opts, session) from None
+            assert done is not None  # the body returned or raised otherwise
+            raise done  # the session has marked the run complete
 
         # A copy, so adding our options does not mutate func's own parameter list.
         callback.__click_params__ = list(getattr(func, "__click_params__", []))  # type: ignore

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import click
@@ -121,3 +122,17 @@ def test_default_config_falls_back_to_repo_root(tmp_path: Path, runner: CliRunne
     (tmp_path / "pyproject.toml").write_text("")
     assert runner.invoke(cmd, ["--out", "x"]).exit_code == 0
     assert seen[1].config == Path("pyproject.toml") and seen[1].out == Path("x")
+
+
+def test_ctx_exit_0_is_a_complete_run(tmp_path: Path, runner: CliRunner) -> None:
+    from engine_toy import toy_unit
+
+    @click.command()
+    @experiment_options("pyproject.toml")
+    def cmd(opts: RunOptions) -> None:
+        run_units([Unit(("u", 0), {})], toy_unit, opts.out, seed=0, config_hash="h", workers=1)
+        click.get_current_context().exit(0)
+
+    result = runner.invoke(cmd, ["--out", "out"])
+    assert result.exit_code == 0, result.stderr
+    assert json.loads((tmp_path / "out" / "manifest.json").read_text())["status"] == "complete"
