@@ -193,7 +193,7 @@ def test_dask_workers_gone_mid_run_fails_after_the_wait(tmp_path: Path) -> None:
 
     from experiments.engine import EngineError
 
-    units = [Unit(("game", i), {"i": i, "sleep": 0.2 if i == 0 else 3}) for i in range(3)]
+    units = [Unit(("game", i), {"i": i, "sleep": 0.2 if i == 0 else 2}) for i in range(3)]
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                       dashboard_address=None) as cluster:
         def remove_workers() -> None:
@@ -216,7 +216,7 @@ def test_lost_scheduler_is_one_run_error_not_unit_failures(tmp_path: Path) -> No
 
     from experiments.engine import EngineError
 
-    units = [Unit(("game", i), {"i": i, "sleep": 0.2 if i == 0 else 3}) for i in range(3)]
+    units = [Unit(("game", i), {"i": i, "sleep": 0.2 if i == 0 else 2}) for i in range(3)]
     cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                            dashboard_address=None)
     try:
