@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import traceback
+
 import click
 
-from cli.common import OneLineGroup, RunOptions, experiment_command, fail
+from cli.common import OneLineGroup, RunFailed, RunOptions, experiment_command, fail
 
 
 @click.group(cls=OneLineGroup, help="LAGR robot learning-by-example experiments.")
@@ -66,17 +68,24 @@ def eval_(opts: RunOptions, models: str, behaviours: tuple[str, ...],
 
 @main.command("inspect", help="Load a saved model file and summarise it (checks the file).")
 @click.argument("model", type=click.Path(dir_okay=False, path_type=str))
-def inspect(model: str) -> None:
+@click.option("--debug", is_flag=True, help="Also print the full traceback of a failure.")
+def inspect(model: str, debug: bool) -> None:
     from experiments.lagr.model import ModelFileError, load_model
 
     try:
         learner, meta, arrays = load_model(model)
+        counts = [len(m) for m in learner.members_]
+        summary = (f"{model}: behaviour {meta.get('behaviour')}, {len(arrays['v_m_s'])} "
+                   f"instances ({meta.get('record_hz')} Hz), {len(arrays['ray_angles_rad'])} "
+                   f"rays, {learner.n_components_} components, heading bins {counts}")
     except ModelFileError as exc:
         fail(str(exc))
-    counts = [len(m) for m in learner.members_]
-    click.echo(f"{model}: behaviour {meta.get('behaviour')}, {len(arrays['v_m_s'])} instances "
-               f"({meta.get('record_hz')} Hz), {len(arrays['ray_angles_rad'])} rays, "
-               f"{learner.n_components_} components, heading bins {counts}")
+    except Exception as exc:  # whatever the file checks missed: still one line, exit 1
+        if debug:
+            click.echo("".join(traceback.format_exception(exc)), err=True, nl=False)
+        hint = "" if debug else " (rerun with --debug for the traceback)"
+        raise RunFailed(f"{model}: {type(exc).__name__}: {exc}{hint}") from None
+    click.echo(summary)
 
 
 if __name__ == "__main__":

@@ -204,3 +204,20 @@ def test_session_finalizes_only_its_own_folder(tmp_path: Path) -> None:
     assert not holds(own) and not holds(other)
     assert manifest(other)["status"] == "complete"
     assert manifest(own)["status"] == "failed" and "ZeroDivisionError" in manifest(own)["error"]
+
+
+def test_inspect_unexpected_error_is_one_line_exit_1(tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    import experiments.lagr.model as model
+
+    def broken(path: str):
+        raise ZeroDivisionError("a check the loader missed")
+
+    monkeypatch.setattr(model, "load_model", broken)
+    target = tmp_path / "m.npz"
+    target.write_bytes(b"")
+    result = CliRunner().invoke(lagr_main, ["inspect", str(target)])
+    assert_one_error_line(result, 1, str(target), "ZeroDivisionError: a check the loader missed",
+                          "--debug")
+    debug = CliRunner().invoke(lagr_main, ["inspect", str(target), "--debug"])
+    assert debug.exit_code == 1 and "Traceback" in debug.stderr and error_lines(debug)
