@@ -23,7 +23,7 @@ _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 
 
 class DirectQParams(BaseModel):
-    """The paper's constants for the DIRECT learner (paper A, the direct mapping baseline: Fig 10 and its text)."""
+    """The paper's constants for the DIRECT learner (paper A's direct mapping baseline)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
