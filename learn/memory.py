@@ -130,6 +130,9 @@ class PrimitiveMemory(BaseEstimator):
         # lower index, so the choice is defined (argpartition's is an accident of its pivots).
         idx = np.argsort(d, axis=1, kind="stable")[:, :n]
         dist = np.take_along_axis(d, idx, axis=1)
+        # Fewer instances of the type than N: the empty places repeat the nearest, at weight 0
+        # (as the compiled agent does), rather than naming an instance of another type.
+        idx = np.where(np.isfinite(dist), idx, idx[:, :1])
         k = np.where(np.isfinite(dist), kernel(np.where(np.isfinite(dist), dist, 0.0),
                                                self.kernel_width), 0.0)
         total = k.sum(axis=1, keepdims=True)

@@ -5,11 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
 from sim.maze.teacher import TeacherParams, play_game
+
+RATE_COLS = ["dbx_rad_s", "dby_rad_s"]
 
 BOARDS = Path(__file__).resolve().parents[1] / "configs" / "mazes"
 SEEDS = range(10)
@@ -54,7 +57,8 @@ def test_steps_table(played: dict, games: MazeGames) -> None:
     steps = played[0]["steps"]
     assert steps.shape[1] == 10
     assert np.allclose(np.diff(steps[:, T]), games.dt)
-    assert steps[0, T] == 0.0 and np.array_equal(steps[0, X:Y + 1], games.board.start)
+    assert steps[0, T] == 0.0
+    assert np.linalg.norm(steps[0, X:Y + 1] - games.board.start) <= TeacherParams().start_noise_cm
     assert set(np.unique(steps[:, CONTACT])) <= {0.0, 1.0}
     assert np.all(np.abs(steps[:, BX:BY + 1]) <= 0.14 + 1e-12)
     assert np.all(np.abs(steps[:, DBX:DBY + 1]) <= 2.0 + 1e-9)
@@ -96,6 +100,38 @@ def test_all_five_behaviours_occur(played: dict, games: MazeGames) -> None:
         assert any((speed[a:b] > 2.0).sum() >= long_steps for a, b in f_runs), seed
     share = np.mean([g["steps"][:, CONTACT].mean() for g in played.values()])
     assert 0.05 < share < 0.6
+
+
+def test_games_start_apart_and_follow_their_own_lines(played: dict, board: Board) -> None:
+    """A human never starts two games from the same spot or rolls the same line twice."""
+    starts = np.array([g["steps"][0, X:Y + 1] for g in played.values()])
+    assert len(np.unique(starts.round(6), axis=0)) == len(starts)
+    assert np.linalg.norm(starts - board.start, axis=1).max() > 0.1
+    # the same moment of two games: apart by more than the start offsets alone would explain
+    at = min(len(g["steps"]) for g in played.values()) // 2
+    mid = np.array([g["steps"][at, X:Y + 1] for g in played.values()])
+    assert np.linalg.norm(mid - mid.mean(0), axis=1).mean() > 0.3
+
+
+def test_the_feedback_law_shows_in_the_games(board: Board, games: MazeGames,
+                                             played: dict) -> None:
+    """The teacher's rates are learnable from the paper's policy input: with the hand erring
+    on the executed motion (and the eye correcting it), a linear fit predicts held-out games'
+    Guide rates far better than for the stiff servo that errs on its target."""
+    from experiments.maze.learnability import STATE_COLS, linear_r2, policy_data
+
+    def guide_r2(results: list[dict]) -> float:
+        frames = []
+        for k, g in enumerate(results):
+            f = pd.DataFrame(g["steps"][:, X:DBY + 1], columns=STATE_COLS + RATE_COLS)
+            frames.append(f.assign(game=k))
+        X_, y, groups = policy_data(pd.concat(frames), board)["guide"]
+        return linear_r2(X_, y, groups)
+
+    target = [play_game(board, TeacherParams(hand_error="target"), np.random.default_rng(s),
+                        games=games) for s in SEEDS]
+    motion, stiff = guide_r2(list(played.values())), guide_r2(target)
+    assert motion > stiff + 0.05 and motion > 0.08, (motion, stiff)
 
 
 def test_teacher_finishes_easy_board() -> None:

@@ -79,6 +79,8 @@ class DemosConfig(StrictModel):
     rules: RuleParams = RuleParams()
     teacher: TeacherParams = TeacherParams()
     gif_game: int = Field(0, ge=0)
+    # learnability report: rows of each primitive the held-out fits use (0: no report)
+    learnability_rows: int = Field(8000, ge=0)
 
 
 def load_board(board: str, config_file: Path) -> Board:
@@ -157,8 +159,17 @@ def run_demos(cfg: DemosConfig, resolved: dict, out: Path, *, config_file: Path,
     steps = games[games.game == gif_game][["x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad",
                                             "by_rad"]].to_numpy()
     animate_game(board, steps, out / "game.gif", control_hz=cfg.physics.control_hz)
+    learn_table = None
+    if cfg.learnability_rows:
+        from experiments.maze.learnability import learnability, linear_gains
+
+        rows = learnability(games, board, seed=cfg.seed, max_rows=cfg.learnability_rows)
+        gains = linear_gains(games, board)
+        write_csv_atomic(out / "learnability.csv", rows)
+        write_csv_atomic(out / "learnability_gains.csv", gains)
+        learn_table = (rows, gains)
     write_text_atomic(out / "report.md", demos_report(cfg, games, summary, attempts, scale,
-                                                      window))
+                                                      window, learn_table))
     return out
 
 
@@ -210,8 +221,10 @@ def _pilot_window(cfg: DemosConfig, board: Board, config_file: Path
 
 def demos_report(cfg: DemosConfig, games: pd.DataFrame, summary: pd.DataFrame,
                  attempts: pd.DataFrame, scale: str,
-                 window: tuple[float, float, str] = (20.0, 26.0, "")) -> str:
-    """Markdown report: the database against the paper's description of its human games."""
+                 window: tuple[float, float, str] = (20.0, 26.0, ""),
+                 learn_table: tuple[pd.DataFrame, pd.DataFrame] | None = None) -> str:
+    """Markdown report: the database against the paper's description of its human games,
+    and how learnable its actions are from the paper's policy input."""
     t = summary.time_s
     lo, hi, source = window
     rejected = attempts[attempts.accepted == 0]
@@ -252,6 +265,32 @@ def demos_report(cfg: DemosConfig, games: pd.DataFrame, summary: pd.DataFrame,
         "One game animated: `game.gif`.",
         "",
     ]
+    if learn_table is not None:
+        rows, gains = learn_table
+        lines += [
+            "## Learnability (`learnability.csv`, `learnability_gains.csv`)",
+            "",
+            "Held-out R^2 of the teacher's tilt rates from the paper's policy input (state with "
+            "the subgoal position subtracted), per primitive as segmented from the games, whole "
+            "games held out (5 folds); a linear fit and gradient boosting (the data's ceiling). "
+            f"The teacher's hand errs on `{cfg.teacher.hand_error}`.",
+            "",
+            "| primitive | rows used | games | R^2 linear | R^2 boosting |",
+            "|---|---|---|---|---|",
+            *[f"| {r.primitive} | {r.rows_used} | {r.games} | {r.r2_linear:.3f} | "
+              f"{r.r2_boosting:.3f} |" for r in rows.itertuples()],
+            "",
+            "A linear fit of each rate on the policy input (all primitives pooled) recovers "
+            "these gains; the teacher's own servo has d(rate)/d(tilt) = -1/lag "
+            f"(lag {cfg.teacher.hand_lag_s[0]:g}-{cfg.teacher.hand_lag_s[1]:g} s) on its "
+            "believed tilt, with the wanted tilt a nonlinear function of speed error and route:",
+            "",
+            "| rate | d rate / d tilt (1/s) | d rate / d velocity (rad/cm) |",
+            "|---|---|---|",
+            *[f"| {g.rate} | {g.d_rate_d_tilt_per_s:.3f} | "
+              f"{g.d_rate_d_velocity_rad_per_cm:.4f} |" for g in gains.itertuples()],
+            "",
+        ]
     return "\n".join(lines)
 
 

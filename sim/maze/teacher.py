@@ -4,14 +4,26 @@ It knows the board (privileged knowledge, as a human who has played it does): a 
 waypoints, each reached by rolling freely (``guide``), held against a wall (``wall``) or into a
 corner where it waits for the marble to settle (``corner``). Human-like limits: it sees the board
 with a reaction delay of 0.1-0.2 s and some position noise, compensates the delay by predicting
-the marble forward with its own recent tilts (people do), turns the board at a limited rate with a
-slightly shaky hand, and plays at a pace that varies from game to game.
+the marble forward with the tilt rates it meant to apply since (people do), turns the board at a
+limited rate, and plays at a pace that varies from game to game.
+
+Its feedback law is what a learner has to recover from its games, so it must show in them
+(``hand_error: motion``, the default): the hand turns the board at a rate proportional to the
+difference between the tilt it wants (from the marble's speed error) and the tilt it believes
+the board has (the delayed view of the board plus what it meant to do since), with a time
+constant of 0.12-0.22 s; the hand errs on the executed rate (a per-game gain error and a
+correlated tremor), and the eye then sees the board off and corrects it. Games start a little
+apart (``start_noise_cm``) and guide waypoints vary from game to game (``route_noise_cm``).
+``hand_error: target`` keeps the earlier teacher (a stiff 0.06 s servo with the tremor added to
+the wanted tilt, every game from the same start), whose games hold the tilt at its target and
+show almost no error -> correction pairs (``experiments.maze.learnability``).
 """
 
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Literal
 
 import numpy as np
 from pydantic import field_validator
@@ -41,12 +53,21 @@ class TeacherParams(Params):
     wall_reach_cm: float = 0.8  # a wall leg presses only once the marble is this close to a wall
     settle_speed_cm_s: float = 1.0  # corner: marble counts as still below this speed ...
     settle_s: float = 0.2  # ... for this long
+    hand_error: Literal["motion", "target"] = "motion"  # where the hand errs (module doc)
+    hand_lag_s: tuple[float, float] = (0.12, 0.22)  # motion: time constant of the tilt servo
+    hand_gain_error: float = 0.15  # motion: executed/intended rate - 1, per game, up to +-
+    tremor_rad_s: tuple[float, float] = (0.01, 0.03)  # motion: executed-rate tremor (std)
+    tremor_s: float = 0.15  # motion: correlation time of the tremor
+    start_noise_cm: float = 0.3  # motion: games start up to this far from the board's start
+    route_noise_cm: float = 0.25  # motion: guide waypoints moved up to this far, per game
 
     @field_validator("*")
     @classmethod
     def _range(cls, value: float | tuple[float, float]) -> float | tuple[float, float]:
         # Every trait is a non-negative amount and a range is (low, high): uniform(high, low)
         # would silently draw from the swapped range.
+        if isinstance(value, str):
+            return value
         values = value if isinstance(value, tuple) else (value,)
         if any(v < 0 for v in values):
             raise ValueError(f"must not be negative, got {value}")
@@ -121,14 +142,24 @@ class Teacher:
         self.rng = rng
         self.reach_cm = games.board.spec.marble_radius_cm + p.wall_reach_cm
         self.route = plan_route(games.board, games)
+        self.motion = p.hand_error == "motion"
+        if self.motion:
+            self.lag = u(*p.hand_lag_s)
+            self.gain = 1.0 + u(-p.hand_gain_error, p.hand_gain_error)
+            self.tremor = u(*p.tremor_rad_s)
+            self.route = [replace(w, at=w.at + _in_disc(rng, p.route_noise_cm))
+                          if w.mode == "guide" and k < len(self.route) - 1 else w
+                          for k, w in enumerate(self.route)]
         self.route_d = games.field(np.stack([w.at for w in self.route]))
         self.leg = 0
-        self.leg_start = games.board.start.copy()
+        self.leg_start = games.state()[0, 0:2].copy()  # where this game starts
         self.settled = 0.0
         self.tilt = np.zeros(2)  # what the hand currently holds (it knows its own hand)
         self.shake = np.zeros(2)
         self.seen: deque[np.ndarray] = deque(maxlen=self.delay + 1)
         self.tilts: deque[np.ndarray] = deque(maxlen=self.delay)
+        self.meant: deque[np.ndarray] = deque(maxlen=self.delay)  # intended rates since `seen`
+        self.err = np.zeros(2)  # the hand's tremor on the executed rate
 
     def _predict(self, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Roll the delayed observation forward with the tilts applied since (no walls)."""
@@ -195,12 +226,22 @@ class Teacher:
                 self._next_leg(pos)
 
         want_tilt = np.arcsin(np.clip(acc / g_eff, -np.sin(p.max_tilt_rad), np.sin(p.max_tilt_rad)))
-        self.shake = 0.9 * self.shake + self.rng.normal(0.0, self.hand_noise, 2)
-        rate = (want_tilt + self.shake - self.tilt) / p.tilt_lag_s
-        rate = np.clip(rate, -self.rate, self.rate)
-        self.tilt = self.tilt + rate * self.dt
+        if not self.motion:
+            self.shake = 0.9 * self.shake + self.rng.normal(0.0, self.hand_noise, 2)
+            rate = (want_tilt + self.shake - self.tilt) / p.tilt_lag_s
+            rate = np.clip(rate, -self.rate, self.rate)
+            self.tilt = self.tilt + rate * self.dt
+            self.tilts.append(self.tilt.copy())
+            return rate
+        # The tilt it believes: the board as seen `delay` steps ago, plus what it meant since.
+        believed = seen[4:6] + sum(self.meant, np.zeros(2)) * self.dt
+        meant = np.clip((want_tilt - believed) / self.lag, -self.rate, self.rate)
+        a = np.exp(-self.dt / p.tremor_s)
+        self.err = a * self.err + self.rng.normal(0.0, self.tremor * np.sqrt(1 - a * a), 2)
+        self.meant.append(meant)
+        self.tilt = believed + meant * self.dt
         self.tilts.append(self.tilt.copy())
-        return rate
+        return self.gain * meant + self.err
 
     def _wall_normal(self, pos: np.ndarray, along: np.ndarray) -> np.ndarray | None:
         """Unit vector toward the wall to roll along: of the walls within reach, the one most
@@ -236,11 +277,19 @@ class Teacher:
             self.settled = 0.0
 
 
+def _in_disc(rng: np.random.Generator, radius: float) -> np.ndarray:
+    """A uniform point in a disc of *radius* around 0."""
+    angle, r = rng.uniform(0, 2 * np.pi), radius * np.sqrt(rng.uniform())
+    return r * np.array([np.cos(angle), np.sin(angle)])
+
+
 def play_game(board: Board, params: TeacherParams, rng: np.random.Generator,
               games: MazeGames | None = None, max_steps: int | None = None) -> dict:
     """Play one teacher game; returns per-step arrays and the summary (time_s, falls)."""
     games = games or MazeGames(board, 1)
     games.reset()
+    if params.hand_error == "motion" and params.start_noise_cm > 0:
+        games.physics.set_lanes(np.arange(1), board.start + _in_disc(rng, params.start_noise_cm))
     teacher = Teacher(games, params, rng)
     max_steps = max_steps or int(games.rules.max_game_s / games.dt) + 1
     rows = []

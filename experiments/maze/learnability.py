@@ -1,0 +1,118 @@
+"""How learnable the teacher's games are (issue: a feedback law visible in the data).
+
+A learner of paper A maps the policy input (the state with the subgoal position subtracted,
+``learn.execution.relative_state``) to the teacher's tilt rates, one regressor per primitive.
+If the teacher's rates are not a function of that input (a stiff servo that holds the tilt
+at a target moving in time, noise on the target rather than on the motion), no regressor can
+learn them. This module measures it on a database of games:
+
+- per primitive, the held-out R^2 of the rates from the policy input, with whole games held out
+  (5-fold grouped cross-validation), for a linear fit and for scikit-learn's
+  HistGradientBoostingRegressor (a strong off-the-shelf learner: the ceiling of what the data
+  hold);
+- the linear fit's gains d(rate)/d(tilt) and d(rate)/d(velocity) on all primitives pooled,
+  to set beside the teacher's own law.
+
+``python -m experiments.maze.learnability results/maze-demos`` prints both tables.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from sklearn.ensemble import HistGradientBoostingRegressor
+from sklearn.linear_model import LinearRegression
+from sklearn.model_selection import GroupKFold
+
+from learn.execution import relative_state
+from learn.segmentation import segment_game
+from sim.maze.board import Board
+
+STATE_COLS = ["x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad"]
+RATE_COLS = ["dbx_rad_s", "dby_rad_s"]
+INPUT_NAMES = ["dx_cm", "dy_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad"]
+
+
+def policy_data(games: pd.DataFrame, board: Board, dt: float = 1 / 60
+                ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per primitive: (policy inputs (n, 6), rates (n, 2), game of each row), from the games
+    segmented as the learner segments them (no ground-truth contact)."""
+    out: dict[str, list] = {}
+    for g, df in games.groupby("game"):
+        states, rates = df[STATE_COLS].to_numpy(), df[RATE_COLS].to_numpy()
+        for inst in segment_game(states, dt, board, actions=rates, game=int(g)):
+            s = np.asarray(inst.states)
+            x = relative_state(s, np.broadcast_to(inst.subgoal, s.shape))
+            out.setdefault(inst.kind, []).append((x, np.asarray(inst.actions),
+                                                  np.full(len(s), int(g))))
+    return {k: tuple(np.concatenate(c) for c in zip(*v, strict=True))
+            for k, v in sorted(out.items())}
+
+
+def _held_out_r2(model, X: np.ndarray, y: np.ndarray, groups: np.ndarray) -> float:
+    """R^2 of both rates together (pooled residuals over the two outputs), games held out."""
+    folds = min(5, len(np.unique(groups)))
+    if folds < 2:
+        return float("nan")
+    pred = np.zeros_like(y)
+    for train, test in GroupKFold(folds).split(X, y, groups):
+        for j in range(y.shape[1]):
+            pred[test, j] = model.fit(X[train], y[train, j]).predict(X[test])
+    ss_res = ((y - pred) ** 2).sum()
+    ss_tot = ((y - y.mean(0)) ** 2).sum()
+    return float(1 - ss_res / ss_tot) if ss_tot > 0 else float("nan")
+
+
+def linear_r2(X: np.ndarray, y: np.ndarray, groups: np.ndarray) -> float:
+    """Held-out R^2 of a linear fit, whole games held out."""
+    return _held_out_r2(LinearRegression(), X, y, groups)
+
+
+def learnability(games: pd.DataFrame, board: Board, seed: int = 0,
+                 max_rows: int = 8000) -> pd.DataFrame:
+    """Per primitive: rows, games, held-out R^2 (linear, gradient boosting), on at most
+    *max_rows* rows of each primitive (a seeded sample: the boosting is the slow part)."""
+    rows = []
+    rng = np.random.default_rng(seed)
+    for kind, (X, y, g) in policy_data(games, board).items():
+        if len(X) > max_rows:
+            keep = np.sort(rng.choice(len(X), max_rows, replace=False))
+            X, y, g = X[keep], y[keep], g[keep]
+        hgb = HistGradientBoostingRegressor(max_iter=200, random_state=seed)
+        rows.append({"primitive": kind, "rows_used": len(X), "games": len(np.unique(g)),
+                     "r2_linear": _held_out_r2(LinearRegression(), X, y, g),
+                     "r2_boosting": _held_out_r2(hgb, X, y, g)})
+    return pd.DataFrame(rows)
+
+
+def linear_gains(games: pd.DataFrame, board: Board) -> pd.DataFrame:
+    """A linear fit of each rate on the policy input, all primitives pooled: the recovered
+    gains (1/s for the tilt, rad/cm for the velocity), own axis and cross axis."""
+    data = policy_data(games, board)
+    X = np.concatenate([v[0] for v in data.values()])
+    y = np.concatenate([v[1] for v in data.values()])
+    rows = []
+    for j, axis in enumerate("xy"):
+        coef = LinearRegression().fit(X, y[:, j]).coef_
+        rows.append({"rate": f"db{axis}", "d_rate_d_tilt_per_s": coef[4 + j],
+                     "d_rate_d_velocity_rad_per_cm": coef[2 + j],
+                     "d_rate_d_position_rad_per_cm_s": coef[j]})
+    return pd.DataFrame(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    folder = Path(argv[0] if argv else "results/maze-demos")
+    board_file = argv[1] if len(argv) > 1 else "configs/mazes/labyrinth.yaml"
+    games = pd.read_csv(folder / "games.csv")
+    board = Board.load(board_file)
+    print(learnability(games, board).to_string(index=False, float_format="%.3f"))
+    print(linear_gains(games, board).to_string(index=False, float_format="%.4f"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
