@@ -5,7 +5,9 @@ Implements the incremental algorithm of
     S. Vijayakumar, A. D'Souza and S. Schaal, "Incremental Online Learning in High
     Dimensions", Neural Computation 17(12):2602-2634, 2005.
 
-written from the published equations (no code of the LGPL reference library is used).
+written from the published equations; where they leave a step open, it follows the steps of
+the reference library (LWPR 1.2 by Klanke, Vijayakumar & Schaal), re-expressed here (none of
+its LGPL code is copied). ``docs/lwpr.md`` lists what still differs.
 
 Model
 -----
@@ -18,56 +20,65 @@ are modelled by a locally linear model fitted with incremental partial least squ
 
 Update for one sample (x, y), for every RF with activation w > 0.001
 --------------------------------------------------------------------
-Forgetting factor: ``lam <- tau_lambda lam + final_lambda (1 - tau_lambda)``, starting
-at ``init_lambda``.
+The steps, their order and the statistics follow the paper and, where it is silent, the
+reference library (``lwpr_aux_update_one`` of Klanke & Vijayakumar's LWPR 1.2; see
+``docs/lwpr.md``). Each projection r has its own forgetting factor ``lam_r``, which starts
+at ``init_lambda`` and moves, after each update of the RF, as
+``lam_r <- tau_lambda lam_r + final_lambda (1 - tau_lambda)``; counts and factors are
+those from before the current sample until the RF's update is complete.
 
-Means (W is the forgetting-weighted sum of activations)::
+Means (W the forgetting-weighted sum of activations of projection 1)::
 
-    W'  = lam W + w
-    x0' = (lam W x0 + w x) / W'         beta0' = (lam W beta0 + w y) / W'
+    x0' = (lam_1 W x0 + w x) / (lam_1 W + w)     beta0' likewise with y
+    z = x - x0',  res = y - beta0'
 
-Incremental PLS, with z_0 = x - x0', res_0 = y - beta0', for r = 1..R::
+Projected inputs ``s_r`` and input residuals ``z_r`` from the projections u_r and input
+reductions p_r *before* the update; the leave-one-out errors use the old regressions::
 
-    u_r  <- lam u_r + w z_{r-1} res_{r-1}          (projection direction)
-    s_r   = z_{r-1}^T u_r / |u_r|                  (projected input)
-    SS_r <- lam SS_r + w s_r^2
-    SR_r <- lam SR_r + w s_r res_{r-1}
-    SZ_r <- lam SZ_r + w s_r z_{r-1}
-    e_cv,r = res_{r-1} - s_r beta_r                 (error with the *old* beta_r: the
-                                                    stochastic leave-one-out error)
-    beta_r = SR_r / SS_r,   p_r = SZ_r / SS_r
-    res_r  = res_{r-1} - s_r beta_r,   z_r = z_{r-1} - s_r p_r
-    MSE_r <- lam MSE_r + w e_cv,r^2               (used to decide on adding projections)
+    e_cv,r = res - sum_{j<=r} beta_j s_j          (target of projection r: e_cv,r-1)
 
-A projection is added when ``MSE_R / W_R < add_threshold * MSE_{R-1} / W_{R-1}`` (with
-the default 0.5: the last projection still halved the error) and the last projection has
-seen enough data. An RF predicts ``y_k = beta0 + sum_r beta_r s_r`` with s_r from the same
-recursion on z (without updating anything).
+Sufficient statistics (per projection; ``t_r`` its target)::
 
-Distance metric (gradient descent on the penalised leave-one-out cost, summed over the
-projections as in the paper)::
+    u_r  <- (0.9 + 0.1 lam_r) u_r + w t_r z_r     (direction, normalised)
+    SS_r <- lam_r SS_r + w s_r^2      SR_r <- lam_r SR_r + w s_r t_r
+    SZ_r <- lam_r SZ_r + w s_r z_r    W_r  <- lam_r W_r + w
+    beta_r = SR_r / SS_r,  p_r = SZ_r / SS_r
 
-    J = 1/W sum_i sum_r w_i e_cv,r,i^2 + penalty/d sum_ij D_ij^2
+The error after the update ``e`` uses the new projections; the last projection takes part
+(there and in the leave-one-out error e_cv used below) only once it has learned from more
+than 2 d samples. Once ``n_1 (1 - lam_1) > 0.1`` (the RF has seen 10% of its memory
+length; earlier errors of a fresh RF say nothing about its width)::
 
-With E_r = MSE_r (above), ``P_r = s_r / SS_r``, h_r = w s_r P_r, the residuals e_r after
-and e_cv,r before the update, and the paper's sufficient statistics H_r and R_r::
+    MSE_r <- lam_r MSE_r + w e_cv,r^2      sum_e2 <- lam_R sum_e2 + w e^2
 
-    dJ1/dw = sum_r [ -E_r/W_r^2 + (e_cv,r^2 - 2 P_r e_r H_r - 2 P_r^2 R_r) / W_r ]
+and E is the MSE of the last trusted projection.
+
+Distance metric, once ``n_1 (1 - lam_1) > 0.1``: gradient descent on the penalised
+leave-one-out cost ``J = 1/W sum_i w_i e_cv,i^2 + penalty/d sum_ij D_ij^2``; with
+``P_r = s_r / SS_r`` over the projections with ``n_r (1 - lam_1) > 0.1``,
+``h = w sum_r s_r P_r``::
+
+    dJ1/dw = (-E/W + e_cv^2 - sum_r (2 P_r e H_r + 2 P_r^2 R_r)) / W
     dw/dM  = -w (M (x - c)) (x - c)^T               (only the upper triangle is free)
     dJ2/dM = 4 penalty/d M D
-    M     <- M - alpha * (dJ1/dw dw/dM + w/W dJ2/dM)      (elementwise rates alpha)
-    H_r   <- lam H_r + w s_r e_cv,r / (1 - h_r)
-    R_r   <- lam R_r + w^2 s_r^2 e_cv,r^2 / (1 - h_r)
+    M     <- M - alpha t (dJ1/dw dw/dM + w/W dJ2/dM)
+    H_r   <- lam_r H_r + t w s_r e_cv / (1 - h)
+    R_r   <- lam_r R_r + t w^2 s_r^2 e_cv^2 / (1 - h)
 
-The step is scaled by the transient multiplier ``min(1, (sum w e^2 / E)^4)``, E being
-the summed e_cv^2 of the last projection (it damps steps while e_cv is unreliable, e.g.
-just after a projection was added), and an element whose step would exceed 10% of
-``max|M|`` is not moved but has its learning rate halved.
+with the transient multiplier ``t = min(1, (sum_e2 / E)^4)``. An element whose step would
+*shrink* it by more than 10% of ``max|M|`` (widen the RF) is not moved and has its learning
+rate halved.
 
-Receptive fields are added (centred at x, with the metric and rates of the most active
-RF, or ``init_D``/``init_alpha`` for the first one) when no RF is activated above
-``w_gen``; when two RFs are both activated above ``w_prune`` the one with the larger
-error ``E / W`` is removed.
+A projection is added when ``MSE_R / W_R < add_threshold * MSE_{R-1} / W_{R-1}`` and the
+last projection has seen enough data (``n_R > 0.99 n_1``, ``n_R (1 - lam_R) > 0.5``); then
+the counts ``n_r <- lam_r n_r + 1`` and the factors move.
+
+Receptive fields: when no RF is activated above ``w_gen``, one is added at x after the
+others learned (it does not learn from this sample; the very first sample only creates the
+first RF). It copies the metric, rates and number of projections of the most active RF when
+that RF is activated above ``w_gen / 10`` and has learned from more than 2 d samples, and
+starts from ``init_D``/``init_alpha`` otherwise. When two RFs are both activated above
+``w_prune`` the one with the larger error ``E / W`` is removed.
 
 Implementation notes (choices that are ours, not the paper's)
 -------------------------------------------------------------
@@ -75,10 +86,9 @@ Implementation notes (choices that are ours, not the paper's)
   (activation > 0.001) with one indexing operation, updates them together with
   vectorised numpy code, and writes them back. Activations of all RFs are one numpy
   expression.
-* One forgetting factor per RF (shared by its projections).
-* Metric gradients of projection r are only used once ``n_data_r (1 - lam) > 0.02``
-  (about 20 updates at the initial lambda; with fewer the leave-one-out statistics are
-  too noisy to follow).
+* Prediction uses every RF above the cutoff; the reference skips RFs that have learned
+  from 2 d samples or fewer (after training they are rare: none on the benchmarks).
+* Pruning removes the RF with the larger error; the reference compares traces of D.
 * ``meta=True`` uses a simplified incremental delta-bar-delta (Sutton, 1992) on
   ``log(alpha)``, not the paper's second-order meta learning; it is off by default.
 * Confidence: each RF's predictive variance ``sigma_k^2 (1 + sum_r s_r^2 / SS_r)`` with
@@ -102,11 +112,6 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 # RFs with an activation below this take no part in updates or predictions (as the
 # reference does); it keeps the cost of far-away RFs out of the statistics.
 ACTIVE_W = 0.001
-# A projection's statistics drive the metric gradient once its forgetting-weighted count
-# of updates reaches this fraction of the memory length 1/(1 - lambda), i.e. about 20
-# updates at init_lambda = 0.999. Chosen on the cross benchmark: 0.1 adapts D too late
-# (nMSE 0.022-0.030 over seeds 0-2), 0.01 follows too-noisy statistics on some seeds.
-METRIC_MIN_MEMORY = 0.02
 # Guards against division by zero in fresh statistics.
 _TINY = 1e-10
 
@@ -188,7 +193,7 @@ class LWPRModel:
         # statistics, beta_r, H_r, R_r, the direction u_r (raw and normalised), p_r, SZ_r.
         shapes: dict[str, tuple[int, ...]] = {
             "c": (d,), "M": (d, d), "alpha": (d, d), "meta_h": (d, d),
-            "lam": (), "x0": (d,), "beta0": (), "E": (), "sum_e2": (), "n_reg": (),
+            "lam": (r,), "x0": (d,), "beta0": (), "E": (), "sum_e2": (), "n_reg": (),
             # Per projection: SS, SR, MSE, W (sum of weights), n_data, packed together
             # so one update touches all five at once.
             "stats": (r, 5), "beta": (r,), "H": (r,), "Rs": (r,),
@@ -261,7 +266,7 @@ class LWPRModel:
         m = self.field("M")
         return np.einsum("kji,kjl->kil", m, m)
 
-    def _add_rf(self, x: np.ndarray, template: int | None) -> None:
+    def _add_rf(self, x: np.ndarray, y: float, template: int | None) -> None:
         """Append an empty RF centred at ``x`` (metric copied from ``template`` if any)."""
         row = np.zeros((1, self.state.shape[1]))
         new, old = self._views(row), self.v
@@ -271,9 +276,17 @@ class LWPRModel:
         else:
             # The neighbour's adapted metric is a better guess than init_D (reference).
             new.M[0], new.alpha[0] = old.M[template], old.alpha[template]
+        # As the reference: means at the sample (its first update overwrites them anyway,
+        # since W starts at ~0), projections and input reductions along the axes (they are
+        # used, before they are first updated, to compute the projected input).
+        new.x0[0], new.beta0[0] = x, y
         new.lam[0] = self.init_lambda
         new.SS[0] = self.init_S2
-        new.n_reg[0] = self.init_reg
+        new.W[0] = new.n_data[0] = _TINY
+        eye = np.eye(self.n_in, self.n_proj).T
+        new.Un[0], new.P[0] = eye, eye
+        # A copy also takes the template's number of projections (reference).
+        new.n_reg[0] = self.init_reg if template is None else old.n_reg[template]
         self._set_state(np.concatenate([self.state, row]))
 
     def _remove_rf(self, k: int) -> None:
@@ -284,7 +297,9 @@ class LWPRModel:
     def update(self, x: np.ndarray, y: float) -> None:
         """Learn from one (normalised) sample: update, add or prune RFs."""
         if self.n_rf == 0:
-            self._add_rf(x, None)
+            # The reference's first sample only creates the first RF.
+            self._add_rf(x, float(y), None)
+            return
         v = self.v
         dx = x - v.c
         if self.diag_only:  # M is diagonal: a product is much cheaper than einsum
@@ -292,120 +307,172 @@ class LWPRModel:
         else:
             mdx = np.einsum("kij,kj->ki", v.M, dx)
         w = np.exp(-0.5 * np.einsum("ki,ki->k", mdx, mdx))
-        if w.max() < self.w_gen:
-            # No RF covers x well: recruit one here; it takes part in this update with
-            # w = 1 (its centre is x), which initialises its means to (x, y).
-            self._add_rf(x, int(np.argmax(w)))
-            w = np.append(w, 1.0)
-            dx = np.vstack([dx, np.zeros_like(x)])
-            mdx = np.vstack([mdx, np.zeros_like(x)])
         idx = np.flatnonzero(w > ACTIVE_W)
-        block, views = self._gather(idx)
-        self._update_block(views, x, float(y), w[idx], dx[idx], mdx[idx])
-        self.state[idx] = block
-        if self.init_reg < self.n_proj:
-            self._maybe_add_projections(idx)
-        self._maybe_prune(w)
+        if idx.size:
+            block, views = self._gather(idx)
+            self._update_block(views, x, float(y), w[idx], dx[idx], mdx[idx])
+            self.state[idx] = block
+        nearest = int(np.argmax(w))
+        if w[nearest] <= self.w_gen:
+            # No RF covers x well: recruit one here, after the others learned from (x, y)
+            # and without learning from it itself (reference). It copies the nearest RF's
+            # metric only when that RF is near (w > w_gen / 10) and trustworthy.
+            near = w[nearest] > 0.1 * self.w_gen and self._trustworthy(nearest)
+            self._add_rf(x, float(y), nearest if near else None)
+        else:
+            self._maybe_prune(w)
+
+    def _trustworthy(self, k: int) -> bool:
+        """The reference's trust in RF k: it has learned from more than 2 d samples."""
+        return bool(self.v.n_data[k, 0] > 2 * self.n_in)
 
     def _update_block(
         self, v: SimpleNamespace, x: np.ndarray, y: float, w: np.ndarray,
         dx: np.ndarray, mdx: np.ndarray,
     ) -> None:
-        """Update the RFs whose state views are ``v`` (in place) with activations w."""
-        v.lam *= self.tau_lambda
-        v.lam += self.final_lambda * (1 - self.tau_lambda)
-        lam = v.lam.copy()
+        """Update the RFs whose state views are ``v`` (in place) with activations w.
 
-        # --- means
-        w_old = lam * v.W[:, 0]
+        The order and the statistics are the reference library's (lwpr_aux_update_one):
+        means, regression, metric, projection addition, then the data counts and the
+        forgetting factors (so each step uses the counts and factors before this sample).
+        """
+        n, d = len(w), self.n_in
+        lam = v.lam  # (n, R): one forgetting factor per projection
+        n_reg = v.n_reg.astype(int)
+        on = self._proj_index < n_reg[:, None]  # projections in use
+        onf = on.astype(float)
+        rows = np.arange(n)
+
+        # --- means, with the count and factor of the first projection
+        w_old = lam[:, 0] * v.W[:, 0]
         w_new = w_old + w
         v.x0[:] = (w_old[:, None] * v.x0 + w[:, None] * x) / w_new[:, None]
         v.beta0[:] = (w_old * v.beta0 + w * y) / w_new
+        xmz = x - v.x0
+        ymz = y - v.beta0
 
-        # --- incremental PLS, one projection at a time for all active RFs together
-        z = x - v.x0
-        res = y - v.beta0
-        n = len(w)
-        s_all = np.zeros((n, self.n_proj))
-        ecv_all = np.zeros((n, self.n_proj))   # leave-one-out-like errors e_cv,r
-        e_all = np.zeros((n, self.n_proj))     # residuals after the update, e_r
-        n_reg = v.n_reg
-        for r in range(int(n_reg.max())):
-            on = r < n_reg
-            if on.all():
-                wr, lr = w, lam
-            else:  # RFs with fewer projections: weight 0, no forgetting, s = 0
-                wr, lr = w * on, np.where(on, lam, 1.0)
-            u = v.U[:, r]
-            u *= lr[:, None]
-            u += (wr * res)[:, None] * z
-            un = v.Un[:, r] = u / (np.sqrt(np.einsum("ki,ki->k", u, u)) + _TINY)[:, None]
-            s = np.einsum("ki,ki->k", un, z)
-            s *= on
-            ws = wr * s
-            ecv = res - s * v.beta[:, r]  # with the old beta_r: leave-one-out-like
-            st = v.stats[:, r]            # SS, SR, MSE, W, n_data
-            st *= lr[:, None]
-            st += np.stack((ws * s, ws * res, wr * ecv**2, wr, on), axis=1)
-            ss = st[:, 0]
-            sz = v.SZ[:, r]
-            sz *= lr[:, None]
-            sz += ws[:, None] * z
-            beta = v.beta[:, r] = st[:, 1] / ss
-            p = v.P[:, r] = sz / ss[:, None]
-            res = res - s * beta
-            z = z - s[:, None] * p
-            s_all[:, r], ecv_all[:, r], e_all[:, r] = s, ecv, res
+        # --- projected inputs and leave-one-out errors with the *old* projections and
+        # regressions (lwpr_aux_compute_projection_r)
+        R = int(n_reg.max())
+        xres = np.zeros((n, R, d))
+        s_old = np.zeros((n, R))
+        z = xmz.copy()
+        for r in range(R):
+            xres[:, r] = z
+            s_old[:, r] = np.einsum("ki,ki->k", v.Un[:, r], z) * onf[:, r]
+            z = z - s_old[:, r, None] * v.P[:, r]
+        e_cv = ymz[:, None] - np.cumsum(v.beta[:, :R] * s_old, axis=1)
+        ytarget = np.concatenate([ymz[:, None], e_cv[:, :-1]], axis=1)
 
-        last = (n_reg - 1).astype(int)
-        e_cv = ecv_all[np.arange(n), last]
-        v.sum_e2[:] = lam * v.sum_e2 + w * res**2
-        v.E[:] = lam * v.E + w * e_cv**2
+        # --- sufficient statistics (projections not in use keep theirs: weight 0, factor 1)
+        lr = np.where(on[:, :R], lam[:, :R], 1.0)
+        wr = w[:, None] * onf[:, :R]
+        # The projection directions forget more slowly (reference: 0.9 + 0.1 lambda).
+        slow = np.where(on[:, :R], 0.9 + 0.1 * lam[:, :R], 1.0)
+        u = v.U[:, :R]
+        u *= slow[:, :, None]
+        u += (wr * ytarget)[:, :, None] * xres
+        unorm2 = np.einsum("kri,kri->kr", u, u)
+        renorm = (unorm2 > 1e-24) & on[:, :R]  # else keep the old direction (reference)
+        un = v.Un[:, :R]
+        un[renorm] = u[renorm] / np.sqrt(unorm2[renorm])[:, None]
+        ws = wr * s_old
+        st = v.stats[:, :R]  # SS, SR, MSE, W, n_data
+        st[:, :, 0] = lr * st[:, :, 0] + ws * s_old
+        st[:, :, 1] = lr * st[:, :, 1] + ws * ytarget
+        st[:, :, 3] = lr * st[:, :, 3] + wr
+        sz = v.SZ[:, :R]
+        sz *= lr[:, :, None]
+        sz += ws[:, :, None] * xres
+        ss = st[:, :, 0]
+        v.beta[:, :R] = np.where(on[:, :R], st[:, :, 1] / ss, v.beta[:, :R])
+        v.P[:, :R] = np.where(on[:, :R, None], sz / ss[:, :, None], v.P[:, :R])
+
+        # --- projected inputs with the new projections; the last projection counts only
+        # once it has learned from more than 2 d samples (reference)
+        s_new = np.zeros((n, R))
+        z = xmz.copy()
+        for r in range(R):
+            s_new[:, r] = np.einsum("ki,ki->k", v.Un[:, r], z) * onf[:, r]
+            z = z - s_new[:, r, None] * v.P[:, r]
+        last = n_reg - 1
+        last_ok = v.n_data[rows, last] > 2 * d
+        use = on[:, :R] & ~((self._proj_index[:R] == last[:, None]) & ~last_ok[:, None])
+        e = ymz - np.sum(v.beta[:, :R] * s_new * use, axis=1)
+        r_cv = np.where(last_ok, last, np.maximum(last - 1, 0))
+        e_cv_r = e_cv[rows, r_cv]
+
+        # --- error sums, once the RF has learned from 10% of its memory length (reference)
+        grown = v.n_data[:, 0] * (1.0 - lam[:, 0]) > 0.1
+        g = grown[:, None] & on[:, :R]
+        st[:, :, 2] = np.where(g, lam[:, :R] * st[:, :, 2] + w[:, None] * e_cv**2, st[:, :, 2])
+        v.sum_e2[:] = np.where(grown, lam[rows, last] * v.sum_e2 + w * e**2, v.sum_e2)
+        # E: the leave-one-out error sum of the last trusted projection.
+        v.E[:] = v.mse[rows, r_cv]
         if self.update_D:
-            self._update_metric(v, w, lam, dx, mdx, s_all, ecv_all, e_all)
+            self._update_metric(v, w, dx, mdx, s_new[:, :R], e_cv_r, e)
+        if self.init_reg < self.n_proj:
+            self._maybe_add_projections(v)
+        # --- counts and forgetting factors of the projections in use (after an addition)
+        on = self._proj_index < v.n_reg[:, None]
+        v.n_data[:] = np.where(on, v.n_data * lam + 1.0, v.n_data)
+        lam[:] = np.where(on, self.tau_lambda * lam + self.final_lambda * (1 - self.tau_lambda),
+                          lam)
 
     def _update_metric(
-        self, v: SimpleNamespace, w: np.ndarray, lam: np.ndarray, dx: np.ndarray,
-        mdx: np.ndarray, s: np.ndarray, e_cv: np.ndarray, e: np.ndarray,
+        self, v: SimpleNamespace, w: np.ndarray, dx: np.ndarray, mdx: np.ndarray,
+        s: np.ndarray, e_cv: np.ndarray, e: np.ndarray,
     ) -> None:
-        """Gradient step on M for RFs whose statistics are trustworthy (see docstring)."""
-        # Per projection: the statistics cover enough of the forgetting memory.
-        ok = ((v.n_data * (1.0 - lam)[:, None] > METRIC_MIN_MEMORY)
-              & (self._proj_index < v.n_reg[:, None]))
+        """Gradient step on M (lwpr_aux_update_distance_metric; see the docstring).
+
+        ``s``: projected inputs with the updated projections (n, R); ``e_cv``: the
+        leave-one-out error of the last trusted projection; ``e``: the error after the
+        update.
+        """
+        R = s.shape[1]
+        lam0 = v.lam[:, 0]
+        # Projections whose statistics cover 10% of the memory length (reference).
+        ok = ((v.n_data[:, :R] * (1.0 - lam0)[:, None] > 0.1)
+              & (self._proj_index[:R] < v.n_reg[:, None]))
         upd = ok[:, 0]
         if not upd.any():
             return
-        ps = np.where(ok, s / v.SS, 0.0)
-        h = np.minimum(w[:, None] * s * ps, 0.99)  # keeps 1/(1-h) finite
-        inv_w = 1.0 / np.where(ok, v.W, 1.0)  # unused projections may have W = 0
-        # -E_r/W_r^2 + (e_cv,r^2 - 2 P_r e_r H_r - 2 P_r^2 R_r) / W_r, per projection
-        terms = (e_cv**2 - 2 * ps * (e * v.H + ps * v.Rs) - v.mse * inv_w) * inv_w
-        dj1dw = np.where(ok, terms, 0.0).sum(axis=1)
+        ss = v.SS[:, :R]
+        ps = np.where(ok, s / ss, 0.0)
+        h = w * np.sum(ps * s, axis=1)
+        W = v.W[:, 0]
+        E = v.E
+        # dJ1/dw = (-E/W + e_cv^2 - sum_r (2 P_r e H_r + 2 P_r^2 R_r)) / W
+        dj1dw = (-E / W + e_cv**2
+                 - np.sum(2 * ps * e[:, None] * v.H[:, :R] + 2 * ps**2 * v.Rs[:, :R], axis=1)
+                 ) / W
         dwdm = -w[:, None, None] * mdx[:, :, None] * dx[:, None, :]
         m = v.M
         # d/dM of sum_ij D_ij^2 is 4 M D (= 4 M^3 elementwise for a diagonal M).
         mdm = m**3 if self.diag_only else np.matmul(m, np.matmul(m.transpose(0, 2, 1), m))
         dj2dm = (4.0 * self.penalty / self.n_in) * mdm
-        djdm = dwdm * dj1dw[:, None, None] + (w / v.W[:, 0])[:, None, None] * dj2dm
+        djdm = dwdm * dj1dw[:, None, None] + (w / W)[:, None, None] * dj2dm
         # Damps steps while a newly added projection makes e_cv temporarily large.
-        trans = np.minimum(1.0, (v.sum_e2 / (v.E + _TINY)) ** 4) * upd
+        trans = np.minimum(1.0, (v.sum_e2 / (E + 1e-10)) ** 4) * upd
         grad = djdm * (self.free * trans[:, None, None])
         if self.meta:
             self._meta_step(v, grad)
         delta = v.alpha * grad
-        too_big = np.abs(delta) > 0.1 * np.abs(m).max(axis=(1, 2))[:, None, None]
+        # A step that would shrink M (widen the RF) by more than 10% of max|M| means the
+        # rate is too high for this RF: halve it and skip the step (reference; steps that
+        # narrow the RF are not limited).
+        too_big = delta > 0.1 * np.abs(m).max(axis=(1, 2))[:, None, None]
         if too_big.any():
-            # A step this large means the rate is too high for this RF: halve, skip.
             v.alpha[too_big] *= 0.5
             delta[too_big] = 0.0
         m -= delta
 
-        tr = ok * trans[:, None]
-        keep = np.where(tr > 0, lam[:, None], 1.0)
-        wes = w[:, None] * e_cv * s
-        a = wes * (tr / (1 - h))        # w s e_cv / (1 - h), gated
-        v.H[:] = keep * v.H + a
-        v.Rs[:] = keep * v.Rs + a * wes  # w^2 s^2 e_cv^2 / (1 - h), gated
+        # H and R: forgetting sums, conditioned on enough data for the projection.
+        lr = v.lam[:, :R]
+        c = (trans / (1 - h))[:, None]
+        v.H[:, :R] = np.where(ok, lr * v.H[:, :R] + c * (w * e_cv)[:, None] * s, v.H[:, :R])
+        v.Rs[:, :R] = np.where(ok, lr * v.Rs[:, :R] + c * (w * e_cv)[:, None] ** 2 * s**2,
+                               v.Rs[:, :R])
 
     def _meta_step(self, v: SimpleNamespace, grad: np.ndarray) -> None:
         """Simplified IDBD (Sutton 1992) on log(alpha), elementwise; see module docstring."""
@@ -413,17 +480,17 @@ class LWPRModel:
         v.alpha *= np.exp(step) * self.free
         v.meta_h[:] = v.meta_h * np.clip(1.0 - v.alpha * grad**2, 0.0, 1.0) - v.alpha * grad
 
-    def _maybe_add_projections(self, idx: np.ndarray) -> None:
-        """Add a PLS projection where the last one still reduced the error enough."""
-        v = self.v
-        k = idx[v.n_reg[idx] < self.n_proj]
+    def _maybe_add_projections(self, v: SimpleNamespace) -> None:
+        """Add a PLS projection where the last one still reduced the error enough
+        (lwpr_aux_check_add_projection)."""
+        k = np.flatnonzero(v.n_reg < self.n_proj)
         if k.size == 0:
             return
         r = v.n_reg[k].astype(int) - 1
-        mse_last = v.mse[k, r] / (v.W[k, r] + _TINY)
-        mse_prev = v.mse[k, r - 1] / (v.W[k, r - 1] + _TINY)
-        enough = ((v.n_data[k, r] / (v.n_data[k, 0] + _TINY) > 0.99)
-                  & (v.n_data[k, r] * (1.0 - v.lam[k]) > 0.5))
+        mse_last = v.mse[k, r] / v.W[k, r] + 1e-10
+        mse_prev = v.mse[k, r - 1] / v.W[k, r - 1] + 1e-10
+        enough = ((v.n_data[k, r] > 0.99 * v.n_data[k, 0])
+                  & (v.n_data[k, r] * (1.0 - v.lam[k, r]) > 0.5))
         v.n_reg[k[(mse_last < self.add_threshold * mse_prev) & enough]] += 1
 
     def _maybe_prune(self, w: np.ndarray) -> None:
@@ -498,7 +565,7 @@ class LWPRModel:
                 "c": v.c[k].copy(), "D": dist[k], "n_reg": nr, "x0": v.x0[k].copy(),
                 "beta0": float(v.beta0[k]), "U": v.Un[k, :nr].copy(),
                 "P": v.P[k, :nr].copy(), "beta": v.beta[k, :nr].copy(),
-                "lambda": float(v.lam[k]), "n_data": float(v.n_data[k, 0]),
+                "lambda": float(v.lam[k, 0]), "n_data": float(v.n_data[k, 0]),
             })
         return out
 

@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from . import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
-from .lwpr import _TINY, ACTIVE_W, LWPR, METRIC_MIN_MEMORY
+from .lwpr import _TINY, ACTIVE_W, LWPR
 
 # A field takes part (w = exp(-q / 2) > ACTIVE_W) only where q < ACTIVE_R2; above INACTIVE_Q
 # it surely does not, whatever the rounding of exp.
@@ -289,7 +289,7 @@ def fit_params(model) -> FitParams:
 
 
 @njit(cache=True)
-def _add_rf(rf: np.ndarray, n: int, x: np.ndarray, template: int, fp: FitParams
+def _add_rf(rf: np.ndarray, n: int, x: np.ndarray, y: float, template: int, fp: FitParams
             ) -> np.ndarray:
     """Append an empty receptive field centred at x as row n (``LWPRModel._add_rf``), growing
     the array when full; its metric and rates come from row ``template`` (-1: the initial)."""
@@ -298,9 +298,11 @@ def _add_rf(rf: np.ndarray, n: int, x: np.ndarray, template: int, fp: FitParams
         bigger[:n] = rf[:n]
         rf = bigger
     lay, d = fp.layout, fp.d
+    st = lay[F_STATS]
     rf[n, :] = 0.0
     for i in range(d):
         rf[n, lay[F_C] + i] = x[i]
+        rf[n, lay[F_X0] + i] = x[i]
         for j in range(d):
             if template < 0:
                 rf[n, lay[F_M] + i * d + j] = fp.init_M[i, j]
@@ -308,79 +310,148 @@ def _add_rf(rf: np.ndarray, n: int, x: np.ndarray, template: int, fp: FitParams
             else:
                 rf[n, lay[F_M] + i * d + j] = rf[template, lay[F_M] + i * d + j]
                 rf[n, lay[F_ALPHA] + i * d + j] = rf[template, lay[F_ALPHA] + i * d + j]
-    rf[n, lay[F_LAM]] = fp.init_lambda
+    rf[n, lay[F_BETA0]] = y
     for r in range(d):
-        rf[n, lay[F_STATS] + r * 5 + S_SS] = fp.init_S2
-    rf[n, lay[F_NREG]] = fp.init_reg
+        rf[n, lay[F_LAM] + r] = fp.init_lambda
+        rf[n, st + r * 5 + S_SS] = fp.init_S2
+        rf[n, st + r * 5 + S_W] = _TINY
+        rf[n, st + r * 5 + S_N] = _TINY
+        rf[n, lay[F_UN] + r * d + r] = 1.0
+        rf[n, lay[F_P] + r * d + r] = 1.0
+    # A copy also takes the template's number of projections (as LWPRModel._add_rf).
+    rf[n, lay[F_NREG]] = fp.init_reg if template < 0 else rf[template, lay[F_NREG]]
     return rf
 
 
 @njit(cache=True)
 def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np.ndarray,
-               mdx: np.ndarray, fp: FitParams, z: np.ndarray, s_all: np.ndarray,
-               ecv_all: np.ndarray, e_all: np.ndarray) -> None:
-    """``LWPRModel._update_block`` and ``_update_metric`` for receptive field k (a diagonal
-    metric). z, s_all, ecv_all, e_all: scratch of length d."""
+               mdx: np.ndarray, fp: FitParams, tmp: np.ndarray) -> None:
+    """``LWPRModel._update_block`` (and ``_update_metric``, ``_maybe_add_projections``) for
+    receptive field k (a diagonal metric). tmp: scratch of at least d (d + 5)."""
     lay, d = fp.layout, fp.d
-    st = lay[F_STATS]
-    lam = rf[k, lay[F_LAM]] * fp.tau_lambda + fp.final_lambda * (1 - fp.tau_lambda)
-    rf[k, lay[F_LAM]] = lam
-    w_old = lam * rf[k, st + S_W]
+    st, lm = lay[F_STATS], lay[F_LAM]
+    n_reg = int(rf[k, lay[F_NREG]])
+    # scratch: xres (R d), s_old, e_cv, ytarget, s_new (R each), xmz / z (d)
+    xres = tmp[0:d * d]
+    s_old, e_cv = tmp[d * d:d * d + d], tmp[d * d + d:d * d + 2 * d]
+    ytarget, s_new = tmp[d * d + 2 * d:d * d + 3 * d], tmp[d * d + 3 * d:d * d + 4 * d]
+    z = tmp[d * d + 4 * d:d * d + 5 * d]
+    # --- means
+    lam0 = rf[k, lm]
+    w_old = lam0 * rf[k, st + S_W]
     w_new = w_old + w
     for i in range(d):
         o = lay[F_X0] + i
         rf[k, o] = (w_old * rf[k, o] + w * x[i]) / w_new
     b0 = lay[F_BETA0]
     rf[k, b0] = (w_old * rf[k, b0] + w * y) / w_new
+    ymz = y - rf[k, b0]
+    # --- old projections and leave-one-out errors
     for i in range(d):
         z[i] = x[i] - rf[k, lay[F_X0] + i]
-    res = y - rf[k, b0]
-    n_reg = int(rf[k, lay[F_NREG]])
-    for r in range(n_reg):  # projections beyond n_reg hold zeros and stay so
-        u, un, sz, p = lay[F_U] + r * d, lay[F_UN] + r * d, lay[F_SZ] + r * d, lay[F_P] + r * d
-        norm = 0.0
-        for i in range(d):
-            rf[k, u + i] = rf[k, u + i] * lam + (w * res) * z[i]
-            norm += rf[k, u + i] * rf[k, u + i]
-        norm = np.sqrt(norm) + _TINY
+    cum = 0.0
+    for r in range(n_reg):
+        un, p = lay[F_UN] + r * d, lay[F_P] + r * d
         s = 0.0
         for i in range(d):
-            rf[k, un + i] = rf[k, u + i] / norm
+            xres[r * d + i] = z[i]
             s += rf[k, un + i] * z[i]
-        ws = w * s
-        ecv = res - s * rf[k, lay[F_BETA] + r]
-        o = st + r * 5
-        rf[k, o + S_SS] = rf[k, o + S_SS] * lam + ws * s
-        rf[k, o + S_SR] = rf[k, o + S_SR] * lam + ws * res
-        rf[k, o + S_MSE] = rf[k, o + S_MSE] * lam + w * (ecv * ecv)
-        rf[k, o + S_W] = rf[k, o + S_W] * lam + w
-        rf[k, o + S_N] = rf[k, o + S_N] * lam + 1.0
-        ss = rf[k, o + S_SS]
-        beta = rf[k, lay[F_BETA] + r] = rf[k, o + S_SR] / ss
-        res = res - s * beta
         for i in range(d):
-            rf[k, sz + i] = rf[k, sz + i] * lam + ws * z[i]
-            rf[k, p + i] = rf[k, sz + i] / ss
             z[i] = z[i] - s * rf[k, p + i]
-        s_all[r], ecv_all[r], e_all[r] = s, ecv, res
-    e_cv = ecv_all[n_reg - 1]
-    rf[k, lay[F_SUM_E2]] = lam * rf[k, lay[F_SUM_E2]] + w * (res * res)
-    rf[k, lay[F_E]] = lam * rf[k, lay[F_E]] + w * (e_cv * e_cv)
-    if not fp.update_D or not rf[k, st + S_N] * (1.0 - lam) > METRIC_MIN_MEMORY:
-        return
-    # --- metric: gradient step on the diagonal of M (see LWPRModel._update_metric)
-    dj1dw = 0.0
+        s_old[r] = s
+        cum += rf[k, lay[F_BETA] + r] * s
+        e_cv[r] = ymz - cum
+        ytarget[r] = ymz if r == 0 else e_cv[r - 1]
+    # --- sufficient statistics
+    for r in range(n_reg):
+        lam = rf[k, lm + r]
+        slow = 0.9 + 0.1 * lam
+        u, un, sz, p = lay[F_U] + r * d, lay[F_UN] + r * d, lay[F_SZ] + r * d, lay[F_P] + r * d
+        wyt = w * ytarget[r]
+        norm2 = 0.0
+        for i in range(d):
+            rf[k, u + i] = rf[k, u + i] * slow + wyt * xres[r * d + i]
+            norm2 += rf[k, u + i] * rf[k, u + i]
+        if norm2 > 1e-24:
+            norm = np.sqrt(norm2)
+            for i in range(d):
+                rf[k, un + i] = rf[k, u + i] / norm
+        ws = w * s_old[r]
+        o = st + r * 5
+        rf[k, o + S_SS] = lam * rf[k, o + S_SS] + ws * s_old[r]
+        rf[k, o + S_SR] = lam * rf[k, o + S_SR] + ws * ytarget[r]
+        rf[k, o + S_W] = lam * rf[k, o + S_W] + w
+        ss = rf[k, o + S_SS]
+        for i in range(d):
+            rf[k, sz + i] = rf[k, sz + i] * lam + ws * xres[r * d + i]
+            rf[k, p + i] = rf[k, sz + i] / ss
+        rf[k, lay[F_BETA] + r] = rf[k, o + S_SR] / ss
+    # --- new projections; the last one counts once trusted
+    for i in range(d):
+        z[i] = x[i] - rf[k, lay[F_X0] + i]
+    last = n_reg - 1
+    last_ok = rf[k, st + last * 5 + S_N] > 2 * d
+    e = ymz
+    for r in range(n_reg):
+        un, p = lay[F_UN] + r * d, lay[F_P] + r * d
+        s = 0.0
+        for i in range(d):
+            s += rf[k, un + i] * z[i]
+        for i in range(d):
+            z[i] = z[i] - s * rf[k, p + i]
+        s_new[r] = s
+        if r < last or last_ok:
+            e -= rf[k, lay[F_BETA] + r] * s
+    r_cv = last if last_ok else max(last - 1, 0)
+    e_cv_r = e_cv[r_cv]
+    # --- error sums
+    if rf[k, st + S_N] * (1.0 - lam0) > 0.1:
+        for r in range(n_reg):
+            o = st + r * 5
+            rf[k, o + S_MSE] = rf[k, lm + r] * rf[k, o + S_MSE] + w * (e_cv[r] * e_cv[r])
+        rf[k, lay[F_SUM_E2]] = rf[k, lm + last] * rf[k, lay[F_SUM_E2]] + w * (e * e)
+    E = rf[k, lay[F_E]] = rf[k, st + r_cv * 5 + S_MSE]
+    if fp.update_D and rf[k, st + S_N] * (1.0 - lam0) > 0.1:
+        _update_metric(rf, k, w, dx, mdx, fp, s_new, e_cv_r, e, E, n_reg, lam0)
+    # --- a projection is added where the last one still reduced the error enough
+    if fp.init_reg < d and n_reg < d:
+        r = n_reg - 1
+        o, o1 = st + r * 5, st + (r - 1) * 5
+        mse_last = rf[k, o + S_MSE] / rf[k, o + S_W] + 1e-10
+        mse_prev = rf[k, o1 + S_MSE] / rf[k, o1 + S_W] + 1e-10
+        enough = (rf[k, o + S_N] > 0.99 * rf[k, st + S_N]
+                  and rf[k, o + S_N] * (1.0 - rf[k, lm + r]) > 0.5)
+        if mse_last < fp.add_threshold * mse_prev and enough:
+            n_reg += 1
+            rf[k, lay[F_NREG]] = n_reg
+    # --- counts and forgetting factors
     for r in range(n_reg):
         o = st + r * 5
-        if not rf[k, o + S_N] * (1.0 - lam) > METRIC_MIN_MEMORY:
-            continue
-        ps = s_all[r] / rf[k, o + S_SS]
-        inv_w = 1.0 / rf[k, o + S_W]
-        dj1dw += (ecv_all[r] ** 2 - 2 * ps * (e_all[r] * rf[k, lay[F_H] + r]
-                                              + ps * rf[k, lay[F_RS] + r])
-                  - rf[k, o + S_MSE] * inv_w) * inv_w
-    trans = min(1.0, (rf[k, lay[F_SUM_E2]] / (rf[k, lay[F_E]] + _TINY)) ** 4)
-    w_w = w / rf[k, st + S_W]
+        lam = rf[k, lm + r]
+        rf[k, o + S_N] = rf[k, o + S_N] * lam + 1.0
+        rf[k, lm + r] = fp.tau_lambda * lam + fp.final_lambda * (1 - fp.tau_lambda)
+
+
+@njit(cache=True)
+def _update_metric(rf: np.ndarray, k: int, w: float, dx: np.ndarray, mdx: np.ndarray,
+                   fp: FitParams, s: np.ndarray, e_cv: float, e: float, E: float, n_reg: int,
+                   lam0: float) -> None:
+    """``LWPRModel._update_metric`` for receptive field k (a diagonal metric), which has
+    learned from enough data (its first projection's derivatives are usable)."""
+    lay, d = fp.layout, fp.d
+    st = lay[F_STATS]
+    h, acc = 0.0, 0.0
+    for r in range(n_reg):
+        o = st + r * 5
+        if rf[k, o + S_N] * (1.0 - lam0) > 0.1:
+            ps = s[r] / rf[k, o + S_SS]
+            h += ps * s[r]
+            acc += 2 * ps * e * rf[k, lay[F_H] + r] + 2 * ps * ps * rf[k, lay[F_RS] + r]
+    h *= w
+    W = rf[k, st + S_W]
+    dj1dw = (-E / W + e_cv * e_cv - acc) / W
+    trans = min(1.0, (rf[k, lay[F_SUM_E2]] / (E + 1e-10)) ** 4)
+    w_w = w / W
     m_max = 0.0
     for i in range(d):
         for j in range(d):
@@ -391,22 +462,18 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
         djdm = (-w * mdx[i] * dx[i]) * dj1dw + w_w * ((4.0 * fp.penalty / d) * m ** 3)
         ai = lay[F_ALPHA] + i * d + i
         delta = rf[k, ai] * (djdm * trans)
-        if abs(delta) > 0.1 * m_max:  # too large a step for this rate: halve it, skip
+        if delta > 0.1 * m_max:  # too large a widening step for this rate: halve it, skip
             rf[k, ai] *= 0.5
         else:
             rf[k, mi] = m - delta
+    c = trans / (1 - h)
+    we = w * e_cv
     for r in range(n_reg):
         o = st + r * 5
-        if not rf[k, o + S_N] * (1.0 - lam) > METRIC_MIN_MEMORY:
-            continue
-        ps = s_all[r] / rf[k, o + S_SS]
-        h = min(w * s_all[r] * ps, 0.99)
-        tr = trans
-        keep = lam if tr > 0 else 1.0
-        wes = w * ecv_all[r] * s_all[r]
-        a = wes * (tr / (1 - h))
-        rf[k, lay[F_H] + r] = keep * rf[k, lay[F_H] + r] + a
-        rf[k, lay[F_RS] + r] = keep * rf[k, lay[F_RS] + r] + a * wes
+        if rf[k, o + S_N] * (1.0 - lam0) > 0.1:
+            lam = rf[k, lay[F_LAM] + r]
+            rf[k, lay[F_H] + r] = lam * rf[k, lay[F_H] + r] + c * we * s[r]
+            rf[k, lay[F_RS] + r] = lam * rf[k, lay[F_RS] + r] + c * (we * we) * (s[r] * s[r])
 
 
 @njit(cache=True)
@@ -414,11 +481,11 @@ def update(rf: np.ndarray, n: int, x: np.ndarray, y: float, fp: FitParams, work:
            ) -> tuple[np.ndarray, int]:
     """``LWPRModel.update`` for one normalised sample on rows rf[:n] (diagonal metric, no
     pruning). Returns the rows (reallocated when a field was added to a full array) and their
-    number. ``work``: scratch of at least (n + 1, 2 d + 1)."""
+    number. ``work``: scratch of at least (n + 1, 2 d + 1); row k holds field k's dx, M dx and
+    activation (0 where it took no part) afterwards."""
     lay, d = fp.layout, fp.d
-    if n == 0:
-        rf = _add_rf(rf, 0, x, -1, fp)
-        n = 1
+    if n == 0:  # the first sample only creates the first field
+        return _add_rf(rf, 0, x, y, -1, fp), 1
     # Activations; exp only where a field can take part (w > ACTIVE_W), 0 elsewhere: the
     # largest activation comes from the smallest q, and only its value matters beyond that.
     q_min, arg = np.inf, 0
@@ -434,31 +501,16 @@ def update(rf: np.ndarray, n: int, x: np.ndarray, y: float, fp: FitParams, work:
     w_max = np.exp(-0.5 * q_min)
     if w_max == 0.0:  # every activation underflows: argmax picks the first (as numpy)
         arg = 0
-    if w_max < fp.w_gen:
-        rf = _add_rf(rf, n, x, arg, fp)
-        work[n, :] = 0.0
-        work[n, 2 * d] = 1.0
-        n += 1
-    z, s_all = np.zeros(d), np.zeros(d)
-    ecv_all, e_all = np.zeros(d), np.zeros(d)
-    st = lay[F_STATS]
+    tmp = np.zeros(d * (d + 5))
     for k in range(n):
         w = work[k, 2 * d]
-        if not w > ACTIVE_W:
-            continue
-        _update_rf(rf, k, x, y, w, work[k, 0:d], work[k, d:2 * d], fp, z, s_all, ecv_all,
-                   e_all)
-        # A projection is added where the last one still reduced the error enough.
-        n_reg = int(rf[k, lay[F_NREG]])
-        if fp.init_reg < d and n_reg < d:
-            r = n_reg - 1
-            o, o1 = st + r * 5, st + (r - 1) * 5
-            mse_last = rf[k, o + S_MSE] / (rf[k, o + S_W] + _TINY)
-            mse_prev = rf[k, o1 + S_MSE] / (rf[k, o1 + S_W] + _TINY)
-            enough = (rf[k, o + S_N] / (rf[k, st + S_N] + _TINY) > 0.99
-                      and rf[k, o + S_N] * (1.0 - rf[k, lay[F_LAM]]) > 0.5)
-            if mse_last < fp.add_threshold * mse_prev and enough:
-                rf[k, lay[F_NREG]] = n_reg + 1
+        if w > ACTIVE_W:
+            _update_rf(rf, k, x, y, w, work[k, 0:d], work[k, d:2 * d], fp, tmp)
+    if w_max <= fp.w_gen:  # a new field, which does not learn from this sample
+        near = w_max > 0.1 * fp.w_gen and rf[arg, lay[F_STATS] + S_N] > 2 * d
+        rf = _add_rf(rf, n, x, y, arg if near else -1, fp)
+        work[n, :] = 0.0
+        n += 1
     return rf, n
 
 

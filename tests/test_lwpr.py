@@ -34,23 +34,28 @@ def test_sklearn_estimator_checks(estimator, check):
     check(estimator)
 
 
-def test_cross_accuracy():
-    """The paper's protocol: 1000 noisy samples, 20 epochs, nMSE on a 41 x 41 grid.
-
-    The reference C library reports nMSE 0.021-0.024 with 53-61 RFs.
-    """
-    rng = np.random.default_rng(0)
+def _cross_nmse(seed: int) -> tuple[float, int]:
+    """The paper's cross protocol (1000 noisy samples shown 20 times), nMSE on a 41 x 41 grid."""
+    rng = np.random.default_rng(seed)
     X = rng.uniform(-1, 1, (1000, 2))
     y = cross(X) + rng.uniform(-0.05, 0.05, 1000)
-    model = LWPR(init_D=50.0, init_alpha=250.0, w_gen=0.2, n_epochs=20, random_state=0)
+    model = LWPR(init_D=50.0, init_alpha=250.0, w_gen=0.2, n_epochs=20, random_state=seed,
+                 compiled=True)  # equal to the numpy loop: test_compiled_learning_equals_numpy
     model.fit(X, y)
     g = np.linspace(-1, 1, 41)
     grid = np.array(np.meshgrid(g, g)).reshape(2, -1).T
     truth = cross(grid)
-    nmse = np.mean((model.predict(grid) - truth) ** 2) / np.var(truth)
-    print(f"cross: nMSE={nmse:.4f} with {model.n_receptive_fields_} RFs")
-    assert nmse <= 0.025
-    assert 30 <= model.n_receptive_fields_ <= 100
+    return float(np.mean((model.predict(grid) - truth) ** 2) / np.var(truth)), \
+        model.n_receptive_fields_
+
+
+def test_cross_accuracy():
+    """The reference C library on this protocol: median nMSE 0.025 (0.023-0.027 over 5
+    seeds) with 50-54 RFs (../shared/REFERENCE.md)."""
+    res = [_cross_nmse(seed) for seed in range(5)]
+    print("cross:", res)
+    assert np.median([e for e, _ in res]) <= 0.027
+    assert all(40 <= k <= 70 for _, k in res)
 
 
 def test_sine_activation_and_accuracy():
@@ -207,7 +212,7 @@ def test_init_s2_keeps_slopes_of_clustered_inputs_bounded(compiled):
     far = np.array([[1.3, 1.3], [-0.7, 0.3]])
     wild = LWPR(**kw).fit(X, y).predict(far)
     tame = LWPR(**kw, init_S2=1.0).fit(X, y).predict(far)
-    assert np.abs(wild).max() > 50.0
+    assert np.abs(wild).max() > 5.0  # targets lie in [-1, 1]
     assert np.abs(tame).max() < 1.0
 
 
@@ -223,7 +228,9 @@ def test_projections_are_added_when_they_help():
     rng = np.random.RandomState(0)
     X = rng.uniform(-1, 1, size=(1000, 4)) * [1, 0.3, 0.1, 0.05]
     y = X @ [1, 10, 30, 60]
-    kw = dict(init_D=1.0, n_epochs=2, random_state=0)
+    # A fixed metric keeps the one wide RF: with two projections the metric gradient
+    # (correctly) narrows the RFs on this function instead, which splits the data.
+    kw = dict(init_D=1.0, n_epochs=2, random_state=0, update_D=False)
     never = LWPR(add_threshold=0.0, **kw).fit(X, y)
     grows = LWPR(add_threshold=0.9, **kw).fit(X, y)
     assert [rf["n_reg"] for rf in never.receptive_fields_[0]] == [2]

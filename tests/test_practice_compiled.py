@@ -292,9 +292,11 @@ def test_lwpr_q_matches_numpy() -> None:
     for q, e in probes:
         for i in e:
             assert aj.lwpr_q_at(qm, q, X, i, p.C, x, z) - p.C <= qm.y_max[i]
-    tight = [max(aj.lwpr_q_at(qm, q, X, i, p.C, x, z) for q, _ in probes) - p.C
-             for i in ref.models]
-    assert np.median(np.array(tight) / qm.y_max[list(ref.models)]) > 0.1
+    tight = np.array([max(aj.lwpr_q_at(qm, q, X, i, p.C, x, z) for q, _ in probes) - p.C
+                      for i in ref.models])
+    bound = qm.y_max[list(ref.models)]
+    pos = bound > 0  # a model that predicts only negative values has the bound 0 (y = 0 outside)
+    assert np.median(tight[pos] / bound[pos]) > 0.1
 
 
 def test_knn_policies_are_refused_by_the_compiled_engine(teacher_games) -> None:
