@@ -58,6 +58,39 @@ def test_cross_accuracy():
     assert all(40 <= k <= 70 for _, k in res)
 
 
+def _hetero(x: np.ndarray) -> np.ndarray:
+    """The reference library's 1-D test function (its test_lwpr_1D), x in [0, 10]."""
+    return 5 + 10 * np.sin(7.8 * np.log1p(x)) / (1 + 0.1 * x**2)
+
+
+def _hetero_nmse(seed: int) -> tuple[float, int]:
+    """20 epochs of 500 fresh samples with noise N(0, (0.1 x)^2); nMSE against the noise-free
+    function on a 500-point grid."""
+    rng = np.random.default_rng(seed)
+    model = LWPR(init_D=20.0, init_alpha=40.0, penalty=1e-4, compiled=True)
+    for _ in range(20):
+        X = rng.uniform(0, 10, (500, 1))
+        model.partial_fit(X, _hetero(X[:, 0]) + 0.1 * X[:, 0] * rng.normal(size=500))
+    grid = np.linspace(0, 10, 500)[:, None]
+    truth = _hetero(grid[:, 0])
+    return float(np.mean((model.predict(grid) - truth) ** 2) / np.var(truth)), \
+        model.n_receptive_fields_
+
+
+def test_heteroscedastic_1d_matches_reference():
+    """The reference C library: median nMSE 0.0075 (0.005-0.023 over 5 seeds) with 20-23
+    RFs (../shared/REFERENCE.md). Over 20 seeds ours now gives median 0.009, 80th percentile
+    0.012, 18-23 RFs; before the update followed the reference's (error sums only from 10%
+    of the memory length on, only widening steps limited, ...) it gave 0.014, 0.047 (seeds
+    up to 0.08) with 17-20 RFs. 20 seeds: a median of 5 varies too much between streams."""
+    res = [_hetero_nmse(seed) for seed in range(20)]
+    err = np.array([e for e, _ in res])
+    print("heteroscedastic:", np.round(np.sort(err), 4), [k for _, k in res])
+    assert np.median(err) <= 0.012
+    assert np.percentile(err, 80) <= 0.02  # the reference's 5 seeds reach up to 0.023
+    assert 19 <= np.median([k for _, k in res]) <= 25
+
+
 def test_sine_activation_and_accuracy():
     X, y = _sine_data()
     model = LWPR(init_D=50.0, n_epochs=5, random_state=0).fit(X, y)
