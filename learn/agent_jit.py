@@ -34,7 +34,6 @@ from .lwpr_jit import (
     F_BETA0,
     F_C,
     F_M,
-    F_NREG,
     F_P,
     F_UN,
     F_X0,
@@ -43,6 +42,7 @@ from .lwpr_jit import (
     fit_supported,
     local_prediction,
     local_width,
+    n_predict,
     surely_inactive,
     update,
     write_local,
@@ -283,7 +283,7 @@ def model_q(act: np.ndarray, n_rf: int, norm_in: np.ndarray, q: np.ndarray, X: n
         if off:
             continue
         w = np.exp(-0.5 * qk)
-        if w <= ACTIVE_W:
+        if w <= ACTIVE_W or act[k, A_LOCAL + 7] < 0:  # inactive or not trusted (R < 0)
             continue
         sw += w
         swy += w * local_prediction(act, k, A_LOCAL, x, z)
@@ -324,10 +324,14 @@ def field_bound(rf: np.ndarray, k: int, lay: np.ndarray, r2: float, g: np.ndarra
     Its prediction is linear in the (normalised) input, y_k = beta0 + g . (x - x0), and the
     field takes part only inside the ellipsoid (x - c)^T D (x - c) < r2, so
     y_k <= beta0 + g . (c - x0) + sqrt(r2 g^T D^-1 g). g comes from the PLS recursion run
-    backwards; a small margin covers rounding. ``g``: scratch (d,)."""
+    backwards; a small margin covers rounding; -inf for a field that does not predict yet
+    (``lwpr_jit.n_predict``). ``g``: scratch (d,)."""
     d = g.shape[0]
+    n_use = n_predict(rf, k, lay, d)
+    if n_use < 0:  # the field does not predict yet
+        return -np.inf
     g[:] = 0.0
-    for r in range(int(rf[k, lay[F_NREG]]) - 1, -1, -1):  # dy/dz_{r-1} from dy/dz_r
+    for r in range(n_use - 1, -1, -1):  # dy/dz_{r-1} from dy/dz_r
         un, p = lay[F_UN] + r * d, lay[F_P] + r * d
         pg = 0.0
         for i in range(d):

@@ -16,7 +16,9 @@ distance metric ``D_k = M_k^T M_k`` (``M_k`` upper triangular, its Cholesky fact
 Gaussian activation ``w_k = exp(-0.5 (x - c_k)^T D_k (x - c_k))``. Inside an RF the data
 are modelled by a locally linear model fitted with incremental partial least squares
 (PLS) in ``R_k`` projection directions. The prediction is the activation-weighted mean
-``y = sum_k w_k y_k / sum_k w_k`` over RFs with ``w_k > 0.001``.
+``y = sum_k w_k y_k / sum_k w_k`` over RFs with ``w_k > 0.001`` that have learned from
+more than 2 d samples (as the reference; a last projection with that few samples is left
+out of y_k too).
 
 Update for one sample (x, y), for every RF with activation w > 0.001
 --------------------------------------------------------------------
@@ -86,8 +88,6 @@ Implementation notes (choices that are ours, not the paper's)
   (activation > 0.001) with one indexing operation, updates them together with
   vectorised numpy code, and writes them back. Activations of all RFs are one numpy
   expression.
-* Prediction uses every RF above the cutoff; the reference skips RFs that have learned
-  from 2 d samples or fewer (after training they are rare: none on the benchmarks).
 * Pruning removes the RF with the larger error; the reference compares traces of D.
 * ``meta=True`` uses a simplified incremental delta-bar-delta (Sutton, 1992) on
   ``log(alpha)``, not the paper's second-order meta learning; it is off by default.
@@ -326,6 +326,17 @@ class LWPRModel:
         """The reference's trust in RF k: it has learned from more than 2 d samples."""
         return bool(self.v.n_data[k, 0] > 2 * self.n_in)
 
+    def n_predict(self, v: SimpleNamespace | None = None) -> np.ndarray:
+        """Per RF (of the views ``v``, default all), the number of projections its
+        prediction uses: all but a last one that has learned from 2 d samples or fewer, and
+        -1 for an RF that has itself learned from 2 d samples or fewer, which does not predict
+        (both as the reference)."""
+        v = self.v if v is None else v
+        n_reg = v.n_reg.astype(int)
+        lim = 2 * self.n_in
+        last_new = v.n_data[np.arange(len(n_reg)), n_reg - 1] <= lim
+        return np.where(v.n_data[:, 0] > lim, n_reg - last_new, -1)
+
     def _update_block(
         self, v: SimpleNamespace, x: np.ndarray, y: float, w: np.ndarray,
         dx: np.ndarray, mdx: np.ndarray,
@@ -507,7 +518,7 @@ class LWPRModel:
     def predict(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Predict normalised outputs for rows of ``X``.
 
-        Returns ``(y, max_activation, std)``; ``y = 0`` and ``std = inf`` where no RF is
+        Returns ``(y, max_activation, std)``; ``y = 0`` and ``std = inf`` where no trusted RF is
         active (activation <= 0.001).
         """
         n = X.shape[0]
@@ -531,22 +542,27 @@ class LWPRModel:
             mdx = np.einsum("kij,nkj->nki", v.M, dx)
         w = np.exp(-0.5 * np.einsum("nki,nki->nk", mdx, mdx))
         w_max = w.max(axis=1)
-        # Only RFs active for some row matter; for few rows that is a small subset.
-        keep = np.flatnonzero((w > ACTIVE_W).any(axis=0))
+        # Only trusted RFs active for some row predict (the reference: more than 2 d
+        # samples learned; the largest activation counts them all); for few rows that is
+        # a small subset.
+        act = (w > ACTIVE_W) & (self.n_predict() >= 0)[None]
+        keep = np.flatnonzero(act.any(axis=0))
         if keep.size == 0:
             return np.zeros(len(X)), w_max, np.full(len(X), np.inf)
         if keep.size < self.n_rf:
             v = self._gather(keep)[1]
+            act = act[:, keep]
             w = w[:, keep]
+        n_use = self.n_predict(v)
         z = X[:, None, :] - v.x0[None]
         yk = np.repeat(v.beta0[None], len(X), axis=0)
         lev = np.zeros_like(w)
-        for r in range(int(v.n_reg.max())):
-            s = np.einsum("nki,ki->nk", z, v.Un[:, r]) * (r < v.n_reg)
+        for r in range(int(n_use.max())):
+            s = np.einsum("nki,ki->nk", z, v.Un[:, r]) * (r < n_use)
             yk += s * v.beta[:, r]
             lev += s**2 / v.SS[:, r]
             z -= s[:, :, None] * v.P[None, :, r]
-        wa = np.where(w > ACTIVE_W, w, 0.0)
+        wa = np.where(act, w, 0.0)
         sw = wa.sum(axis=1)
         has = sw > 0
         sw_safe = np.where(has, sw, 1.0)

@@ -106,16 +106,29 @@ def compact_local(rf: np.ndarray, layout: np.ndarray, d: int) -> np.ndarray:
     return out
 
 
+@njit(cache=True, inline="always")
+def n_predict(rf: np.ndarray, k: int, lay: np.ndarray, d: int) -> int:
+    """The number of projections field k's prediction uses, -1 if it does not predict
+    (``LWPRModel.n_predict``)."""
+    st = lay[F_STATS]
+    if not rf[k, st + S_N] > 2 * d:
+        return -1
+    n_reg = int(rf[k, lay[F_NREG]])
+    return n_reg if rf[k, st + (n_reg - 1) * 5 + S_N] > 2 * d else n_reg - 1
+
+
 @njit(cache=True)
 def write_local(rf: np.ndarray, k: int, lay: np.ndarray, d: int, out: np.ndarray, o0: int
                 ) -> None:
     """Field k's local model (d inputs) into row k of *out* from column o0 on: x0 (d), beta0,
-    the number of projections R, then per projection u (d), beta, p (d) (the row must have
-    room for them, :func:`local_width`)."""
+    the number of projections R its prediction uses (:func:`n_predict`; -1: the field does
+    not predict), then per projection u (d), beta, p (d) (the row must have room for them,
+    :func:`local_width`)."""
     for i in range(d):
         out[k, o0 + i] = rf[k, lay[F_X0] + i]
-    out[k, o0 + d], out[k, o0 + d + 1] = rf[k, lay[F_BETA0]], rf[k, lay[F_NREG]]
-    for r in range(int(rf[k, lay[F_NREG]])):
+    n_use = n_predict(rf, k, lay, d)
+    out[k, o0 + d], out[k, o0 + d + 1] = rf[k, lay[F_BETA0]], n_use
+    for r in range(n_use):
         o = o0 + d + 2 + r * (2 * d + 1)
         for i in range(d):
             out[k, o + i] = rf[k, lay[F_UN] + r * d + i]
@@ -151,12 +164,12 @@ def local_model(rf: np.ndarray, k: int, lay: np.ndarray, xn: np.ndarray, z: np.n
     """Receptive field k's local linear (PLS) prediction at the normalised input xn (z:
     scratch of the same length; it may be xn itself, which is then overwritten)."""
     d = xn.shape[0]
-    x0, b0, nreg = lay[F_X0], lay[F_BETA0], lay[F_NREG]
+    x0, b0 = lay[F_X0], lay[F_BETA0]
     un, beta, pp = lay[F_UN], lay[F_BETA], lay[F_P]
     for i in range(d):
         z[i] = xn[i] - rf[k, x0 + i]
     yk = rf[k, b0]
-    for r in range(int(rf[k, nreg])):
+    for r in range(n_predict(rf, k, lay, d)):
         s = 0.0
         for i in range(d):
             s += z[i] * rf[k, un + r * d + i]
@@ -171,7 +184,7 @@ def predict_rows(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
                  norm_in: np.ndarray, x: np.ndarray, z: np.ndarray) -> tuple[float, float]:
     """(y, largest activation) of the model whose receptive fields are rows k0:k1 of rf, at
     input x (d,) before normalisation by norm_in (``LWPRModel.predict`` for one row); y is 0
-    where no receptive field is active. ``lay``: offsets of FIELDS; z: scratch (d,)."""
+    where no trusted receptive field is active. ``lay``: offsets of FIELDS; z: scratch (d,)."""
     d = x.shape[0]
     c, mm = lay[F_C], lay[F_M]
     w_max, sw, swy = 0.0, 0.0, 0.0
@@ -187,7 +200,7 @@ def predict_rows(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
             q += md * md
         w = np.exp(-0.5 * q)
         w_max = max(w_max, w)
-        if w <= ACTIVE_W:
+        if w <= ACTIVE_W or n_predict(rf, k, lay, d) < 0:  # inactive or not trusted yet
             continue
         for i in range(d):
             z[i] = x[i] / norm_in[i]
@@ -234,7 +247,7 @@ def predict(p: Packed, m: int, x: np.ndarray, z: np.ndarray) -> tuple[float, flo
             continue
         w = np.exp(-0.5 * q)
         w_max = max(w_max, w)
-        if w <= ACTIVE_W:
+        if w <= ACTIVE_W or local[k, d + 1] < 0:  # inactive or not trusted yet
             continue
         sw += w
         swy += w * local_prediction(local, k, 0, xn, z)

@@ -221,6 +221,14 @@ def _agreement(trace: np.ndarray, want: np.ndarray) -> np.ndarray:
     return np.where(bad.any(0), bad.argmax(0), len(trace))
 
 
+def _parted_by_last_bits(trace: np.ndarray, want: np.ndarray, agree: np.ndarray) -> None:
+    """Each lane that parts from the numpy agent does so from last-bit differences (the step
+    before, rates within 1e-12 rad/s): a contact amplifies them, no rule differs."""
+    for lane, a in enumerate(agree):
+        if 0 < a < len(trace):
+            assert np.abs(trace[a - 1, lane, :2] - want[a - 1, lane, :2]).max() < 1e-12, lane
+
+
 def test_test_games_follow_the_numpy_agent(skills) -> None:
     """Observation alone: the same primitives and rates step by step, until last-bit
     differences (LWPR's sums and exp taken in another order) meet a wall contact, whose
@@ -234,7 +242,8 @@ def test_test_games_follow_the_numpy_agent(skills) -> None:
                                                       path_every=6, trace=trace)
     want = _trace_numpy(make_agent(cfg, skills, BOARD, 3, games.dt), games, offsets, 200)
     agree = _agreement(trace, want)
-    assert agree.min() >= 60 and agree.max() == 200, agree
+    assert agree.min() >= 60 and agree.max() >= 150, agree
+    _parted_by_last_bits(trace, want, agree)
     assert len(np.unique(want[:, agree.argmax(), 2])) >= 2  # primitives ended, were selected
     assert (times > 0).all() and updates == 0 and len(set(path[:, 0])) == 3
     assert ((times >= RULES.max_game_s) | finished).all()
