@@ -89,8 +89,8 @@ Implementation notes (choices that are ours, not the paper's)
   vectorised numpy code, and writes them back. Activations of all RFs are one numpy
   expression.
 * Pruning removes the RF with the larger error; the reference compares traces of D.
-* ``meta=True`` uses a simplified incremental delta-bar-delta (Sutton, 1992) on
-  ``log(alpha)``, not the paper's second-order meta learning; it is off by default.
+* ``meta=True`` (off by default): the reference's incremental delta-bar-delta (Sutton,
+  1992) on ``b = log(alpha)`` with the second derivatives of J; numpy only.
 * Confidence: each RF's predictive variance ``sigma_k^2 (1 + sum_r s_r^2 / SS_r)`` with
   ``sigma_k^2 = E_k / W_k`` (its leave-one-out MSE) is combined across RFs with the law of
   total variance, ``var = sum_k w_k (sigma_k^2 (1 + lev_k) + (y_k - y)^2) / sum_k w_k``;
@@ -187,12 +187,13 @@ class LWPRModel:
         self.init_reg = 1 if d == 1 else 2
         self._proj_index = np.arange(r)
         # Per-RF fields: centre c; M, the Cholesky factor of D; elementwise rates alpha
-        # and the IDBD trace meta_h; forgetting factor lam; means x0, beta0; E and
-        # sum_e2, the forgetting sums of w e_cv^2 and w e^2 of the last projection;
+        # and, for meta learning, their logarithms meta_b and the traces meta_h;
+        # forgetting factors lam (per projection); means x0, beta0; E, the leave-one-out
+        # error sum of the last trusted projection, and sum_e2, the forgetting sum of w e^2;
         # n_reg, the number of projections in use. Per projection r: sufficient
         # statistics, beta_r, H_r, R_r, the direction u_r (raw and normalised), p_r, SZ_r.
         shapes: dict[str, tuple[int, ...]] = {
-            "c": (d,), "M": (d, d), "alpha": (d, d), "meta_h": (d, d),
+            "c": (d,), "M": (d, d), "alpha": (d, d), "meta_h": (d, d), "meta_b": (d, d),
             "lam": (r,), "x0": (d,), "beta0": (), "E": (), "sum_e2": (), "n_reg": (),
             # Per projection: SS, SR, MSE, W (sum of weights), n_data, packed together
             # so one update touches all five at once.
@@ -276,6 +277,8 @@ class LWPRModel:
         else:
             # The neighbour's adapted metric is a better guess than init_D (reference).
             new.M[0], new.alpha[0] = old.M[template], old.alpha[template]
+        # Meta learning adapts log rates, starting from the rates the RF starts with.
+        new.meta_b[0] = np.log(new.alpha[0] + 1e-10) * self.free
         # As the reference: means at the sample (its first update overwrites them anyway,
         # since W starts at ~0), projections and input reductions along the axes (they are
         # used, before they are first updated, to compute the projected input).
@@ -467,7 +470,7 @@ class LWPRModel:
         trans = np.minimum(1.0, (v.sum_e2 / (E + 1e-10)) ** 4) * upd
         grad = djdm * (self.free * trans[:, None, None])
         if self.meta:
-            self._meta_step(v, grad)
+            self._meta_step(v, upd, w, dx, mdx, s, ps, h, e_cv, e, W, E, dj1dw, djdm, trans)
         delta = v.alpha * grad
         # A step that would shrink M (widen the RF) by more than 10% of max|M| means the
         # rate is too high for this RF: halve it and skip the step (reference; steps that
@@ -485,11 +488,45 @@ class LWPRModel:
         v.Rs[:, :R] = np.where(ok, lr * v.Rs[:, :R] + c * (w * e_cv)[:, None] ** 2 * s**2,
                                v.Rs[:, :R])
 
-    def _meta_step(self, v: SimpleNamespace, grad: np.ndarray) -> None:
-        """Simplified IDBD (Sutton 1992) on log(alpha), elementwise; see module docstring."""
-        step = np.clip(-self.meta_rate * grad * v.meta_h, -0.5, 0.5)
-        v.alpha *= np.exp(step) * self.free
-        v.meta_h[:] = v.meta_h * np.clip(1.0 - v.alpha * grad**2, 0.0, 1.0) - v.alpha * grad
+    def _meta_step(
+        self, v: SimpleNamespace, upd: np.ndarray, w: np.ndarray, dx: np.ndarray,
+        mdx: np.ndarray, s: np.ndarray, ps: np.ndarray, h: np.ndarray, e_cv: np.ndarray,
+        e: np.ndarray, W: np.ndarray, E: np.ndarray, dj1dw: np.ndarray, djdm: np.ndarray,
+        trans: np.ndarray,
+    ) -> None:
+        """Incremental delta-bar-delta (Sutton 1992) on b = log(alpha) with the second
+        derivatives of J, as the reference; only RFs ``upd`` whose derivatives are usable.
+        Arguments as in :meth:`_update_metric` (djdm: the gradient before the transient
+        multiplier; v.H before its update)."""
+        k = np.flatnonzero(upd)
+        w, W, E, t = w[k], W[k], E[k], trans[k]
+        pse = e[k, None] * ps[k]
+        spse = np.sum(s[k] * pse, axis=1)
+        # d2J1/dw2
+        dd1 = (2.0 * (e[k]**2 * h[k] / w - e_cv[k]**2 / W) + E / W**2
+               + np.sum(4.0 * (pse / W[:, None] + ps[k] * spse[:, None]) * v.H[k, :ps.shape[1]],
+                        axis=1)) / W
+        # d2w/dM2 from q = |M dx|^2: dq/dM_nm = 2 (M dx)_n dx_m, dw/dq = -w/2, d2w/dq2 = w/4.
+        dqdm = 2.0 * mdx[k, :, None] * dx[k, None, :]
+        ddw = 0.25 * w[:, None, None] * dqdm**2 - w[:, None, None] * dx[k, None, :]**2
+        # d2J2/dM2 of penalty/d sum D_ij^2: 4 penalty/d (D_mm + sum_i M_ni^2 + M_nm^2).
+        m = v.M[k]
+        m2 = m**2
+        d_mm = np.einsum("kim,kim->km", m, m)  # diagonal of D = M^T M
+        ddj2 = (4.0 * self.penalty / self.n_in) * (d_mm[:, None, :] + m2.sum(2)[:, :, None]
+                                                    + m2)
+        dwdm = -0.5 * w[:, None, None] * dqdm
+        ddjdm = ((w / W)[:, None, None] * ddj2 + ddw * dj1dw[k, None, None]
+                 + dwdm**2 * dd1[:, None, None])
+        g = djdm[k] * self.free
+        tt = t[:, None, None]
+        aux = np.clip(self.meta_rate * tt * g * v.meta_h[k], -0.1, 0.1)
+        b = np.clip(v.meta_b[k] - aux, -10.0, 10.0) * self.free
+        alpha = np.exp(b) * self.free
+        keep = np.maximum(1.0 - alpha * ddjdm * tt, 0.0)
+        v.meta_b[k] = b
+        v.alpha[k] = alpha
+        v.meta_h[k] = (v.meta_h[k] * keep - alpha * tt * g) * self.free
 
     def _maybe_add_projections(self, v: SimpleNamespace) -> None:
         """Add a PLS projection where the last one still reduced the error enough
@@ -610,7 +647,7 @@ class LWPR(RegressorMixin, BaseEstimator):
     update_D : bool
         Learn the distance metric (otherwise D stays at its initial value).
     meta : bool
-        Adapt the learning rates with a simplified IDBD (see module docstring).
+        Adapt the learning rates with incremental delta-bar-delta (see module docstring).
     meta_rate : float
         IDBD step size.
     init_lambda, final_lambda, tau_lambda : float

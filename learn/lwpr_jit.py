@@ -24,9 +24,9 @@ ACTIVE_R2 = float(-2.0 * np.log(ACTIVE_W))
 INACTIVE_Q = ACTIVE_R2 + 1e-6
 # Column offsets of the fields of an ``LWPRModel`` row (``layout_of``), in this order.
 FIELDS = ("c", "M", "alpha", "lam", "x0", "beta0", "E", "sum_e2", "n_reg", "stats", "beta",
-          "H", "Rs", "U", "Un", "P", "SZ")
+          "H", "Rs", "U", "Un", "P", "SZ", "meta_b")
 (F_C, F_M, F_ALPHA, F_LAM, F_X0, F_BETA0, F_E, F_SUM_E2, F_NREG, F_STATS, F_BETA, F_H, F_RS,
- F_U, F_UN, F_P, F_SZ) = range(len(FIELDS))
+ F_U, F_UN, F_P, F_SZ, F_META_B) = range(len(FIELDS))
 S_SS, S_SR, S_MSE, S_W, S_N = range(5)  # the columns of a projection's ``stats``
 
 
@@ -324,6 +324,8 @@ def _add_rf(rf: np.ndarray, n: int, x: np.ndarray, y: float, template: int, fp: 
                 rf[n, lay[F_M] + i * d + j] = rf[template, lay[F_M] + i * d + j]
                 rf[n, lay[F_ALPHA] + i * d + j] = rf[template, lay[F_ALPHA] + i * d + j]
     rf[n, lay[F_BETA0]] = y
+    for i in range(d):  # log rates (only meta learning uses them; the metric is diagonal)
+        rf[n, lay[F_META_B] + i * d + i] = np.log(rf[n, lay[F_ALPHA] + i * d + i] + 1e-10)
     for r in range(d):
         rf[n, lay[F_LAM] + r] = fp.init_lambda
         rf[n, st + r * 5 + S_SS] = fp.init_S2
