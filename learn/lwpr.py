@@ -91,10 +91,10 @@ Implementation notes (choices that are ours, not the paper's)
 * Pruning removes the RF with the larger error; the reference compares traces of D.
 * ``meta=True`` (off by default): the reference's incremental delta-bar-delta (Sutton,
   1992) on ``b = log(alpha)`` with the second derivatives of J; numpy only.
-* Confidence: each RF's predictive variance ``sigma_k^2 (1 + sum_r s_r^2 / SS_r)`` with
-  ``sigma_k^2 = E_k / W_k`` (its leave-one-out MSE) is combined across RFs with the law of
-  total variance, ``var = sum_k w_k (sigma_k^2 (1 + lev_k) + (y_k - y)^2) / sum_k w_k``;
-  the returned confidence is the standard deviation ``sqrt(var)``.
+* Confidence (the reference's bounds): RF k's variance ``sigma_k^2 = MSE_R / (W_R - SSp)
+  (1 + w_k sum_r s_r^2 / SS_r)`` (R its last predicting projection, SSp the forgetting sum
+  of ``sum_r (w s_r)^2 / SS_r``), combined as
+  ``sqrt(sum_k w_k (sigma_k^2 + (y_k - y)^2)) / sum_k w_k``.
 * Normalisation: inputs and outputs are divided by ``norm_in``/``norm_out`` (default 1,
   like the reference) before learning; init_D is in normalised units.
 """
@@ -195,6 +195,7 @@ class LWPRModel:
         shapes: dict[str, tuple[int, ...]] = {
             "c": (d,), "M": (d, d), "alpha": (d, d), "meta_h": (d, d), "meta_b": (d, d),
             "lam": (r,), "x0": (d,), "beta0": (), "E": (), "sum_e2": (), "n_reg": (),
+            "SSp": (),
             # Per projection: SS, SR, MSE, W (sum of weights), n_data, packed together
             # so one update touches all five at once.
             "stats": (r, 5), "beta": (r,), "H": (r,), "Rs": (r,),
@@ -402,6 +403,9 @@ class LWPRModel:
         v.beta[:, :R] = np.where(on[:, :R], st[:, :, 1] / ss, v.beta[:, :R])
         v.P[:, :R] = np.where(on[:, :R, None], sz / ss[:, :, None], v.P[:, :R])
 
+        # SSp: forgetting sum of sum_r (w s_r)^2 / SS_r, for the confidence bounds.
+        v.SSp[:] = lam[rows, n_reg - 1] * v.SSp + np.sum(ws**2 / ss, axis=1)
+
         # --- projected inputs with the new projections; the last projection counts only
         # once it has learned from more than 2 d samples (reference)
         s_new = np.zeros((n, R))
@@ -539,7 +543,9 @@ class LWPRModel:
         mse_prev = v.mse[k, r - 1] / v.W[k, r - 1] + 1e-10
         enough = ((v.n_data[k, r] > 0.99 * v.n_data[k, 0])
                   & (v.n_data[k, r] * (1.0 - v.lam[k, r]) > 0.5))
-        v.n_reg[k[(mse_last < self.add_threshold * mse_prev) & enough]] += 1
+        add = k[(mse_last < self.add_threshold * mse_prev) & enough]
+        v.n_reg[add] += 1
+        v.SSp[add] = 0.0  # restarts with the new projection (reference)
 
     def _maybe_prune(self, w: np.ndarray) -> None:
         """If two RFs overlap above w_prune, remove the one with the larger error."""
@@ -604,9 +610,15 @@ class LWPRModel:
         has = sw > 0
         sw_safe = np.where(has, sw, 1.0)
         y = np.einsum("nk,nk->n", wa, yk) / sw_safe
-        sigma2 = v.E / (v.W[:, 0] + _TINY)
-        var = np.einsum("nk,nk->n", wa, sigma2 * (1 + lev) + (yk - y[:, None]) ** 2)
-        return y, w_max, np.where(has, np.sqrt(var / sw_safe), np.inf)
+        # The reference's bounds: per RF sigma^2 = MSE / (W - SSp) (1 + w sum s^2 / SS) of
+        # its last predicting projection, combined as sqrt(sum w (sigma^2 + (y_k - y)^2))
+        # / sum w.
+        last = np.arange(len(n_use)), np.maximum(n_use - 1, 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gamma = np.where(n_use >= 0, v.mse[last] / (v.W[last] - v.SSp), 0.0)
+        sigma2 = gamma * (1 + wa * lev)
+        var = np.einsum("nk,nk->n", wa, sigma2 + (yk - y[:, None]) ** 2)
+        return y, w_max, np.where(has, np.sqrt(np.abs(var)) / sw_safe, np.inf)
 
     def receptive_fields(self) -> list[dict[str, Any]]:
         """A per-RF view (copies) of the main parameters, for inspection."""

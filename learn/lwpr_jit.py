@@ -24,9 +24,9 @@ ACTIVE_R2 = float(-2.0 * np.log(ACTIVE_W))
 INACTIVE_Q = ACTIVE_R2 + 1e-6
 # Column offsets of the fields of an ``LWPRModel`` row (``layout_of``), in this order.
 FIELDS = ("c", "M", "alpha", "lam", "x0", "beta0", "E", "sum_e2", "n_reg", "stats", "beta",
-          "H", "Rs", "U", "Un", "P", "SZ", "meta_b")
+          "H", "Rs", "U", "Un", "P", "SZ", "meta_b", "SSp")
 (F_C, F_M, F_ALPHA, F_LAM, F_X0, F_BETA0, F_E, F_SUM_E2, F_NREG, F_STATS, F_BETA, F_H, F_RS,
- F_U, F_UN, F_P, F_SZ, F_META_B) = range(len(FIELDS))
+ F_U, F_UN, F_P, F_SZ, F_META_B, F_SSP) = range(len(FIELDS))
 S_SS, S_SR, S_MSE, S_W, S_N = range(5)  # the columns of a projection's ``stats``
 
 
@@ -378,6 +378,7 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
         e_cv[r] = ymz - cum
         ytarget[r] = ymz if r == 0 else e_cv[r - 1]
     # --- sufficient statistics
+    ssp = 0.0
     for r in range(n_reg):
         lam = rf[k, lm + r]
         slow = 0.9 + 0.1 * lam
@@ -401,6 +402,8 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
             rf[k, sz + i] = rf[k, sz + i] * lam + ws * xres[r * d + i]
             rf[k, p + i] = rf[k, sz + i] / ss
         rf[k, lay[F_BETA] + r] = rf[k, o + S_SR] / ss
+        ssp += ws * ws / ss
+    rf[k, lay[F_SSP]] = rf[k, lm + n_reg - 1] * rf[k, lay[F_SSP]] + ssp
     # --- new projections; the last one counts once trusted
     for i in range(d):
         z[i] = x[i] - rf[k, lay[F_X0] + i]
@@ -439,6 +442,7 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
         if mse_last < fp.add_threshold * mse_prev and enough:
             n_reg += 1
             rf[k, lay[F_NREG]] = n_reg
+            rf[k, lay[F_SSP]] = 0.0
     # --- counts and forgetting factors
     for r in range(n_reg):
         o = st + r * 5
