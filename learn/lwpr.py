@@ -195,7 +195,7 @@ class LWPRModel:
         shapes: dict[str, tuple[int, ...]] = {
             "c": (d,), "M": (d, d), "alpha": (d, d), "meta_h": (d, d), "meta_b": (d, d),
             "lam": (r,), "x0": (d,), "beta0": (), "E": (), "sum_e2": (), "n_reg": (),
-            "SSp": (),
+            "SSp": (), "trust": (),
             # Per projection: SS, SR, MSE, W (sum of weights), n_data, packed together
             # so one update touches all five at once.
             "stats": (r, 5), "beta": (r,), "H": (r,), "Rs": (r,),
@@ -327,19 +327,20 @@ class LWPRModel:
             self._maybe_prune(w)
 
     def _trustworthy(self, k: int) -> bool:
-        """The reference's trust in RF k: it has learned from more than 2 d samples."""
-        return bool(self.v.n_data[k, 0] > 2 * self.n_in)
+        """The reference's trust in RF k: it had learned from more than 2 d samples before
+        one of its updates."""
+        return bool(self.v.trust[k] > 0)
 
     def n_predict(self, v: SimpleNamespace | None = None) -> np.ndarray:
         """Per RF (of the views ``v``, default all), the number of projections its
         prediction uses: all but a last one that has learned from 2 d samples or fewer, and
-        -1 for an RF that has itself learned from 2 d samples or fewer, which does not predict
-        (both as the reference)."""
+        -1 for an RF not trusted yet (:meth:`_trustworthy`), which does not predict (both as
+        the reference)."""
         v = self.v if v is None else v
         n_reg = v.n_reg.astype(int)
         lim = 2 * self.n_in
         last_new = v.n_data[np.arange(len(n_reg)), n_reg - 1] <= lim
-        return np.where(v.n_data[:, 0] > lim, n_reg - last_new, -1)
+        return np.where(v.trust > 0, n_reg - last_new, -1)
 
     def _update_block(
         self, v: SimpleNamespace, x: np.ndarray, y: float, w: np.ndarray,
@@ -425,6 +426,8 @@ class LWPRModel:
         g = grown[:, None] & on[:, :R]
         st[:, :, 2] = np.where(g, lam[:, :R] * st[:, :, 2] + w[:, None] * e_cv**2, st[:, :, 2])
         v.sum_e2[:] = np.where(grown, lam[rows, last] * v.sum_e2 + w * e**2, v.sum_e2)
+        # Trusted (for good) once it had learned from more than 2 d samples before this one.
+        v.trust[:] = np.maximum(v.trust, v.n_data[:, 0] > 2 * d)
         # E: the leave-one-out error sum of the last trusted projection.
         v.E[:] = v.mse[rows, r_cv]
         if self.update_D:

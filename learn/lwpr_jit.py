@@ -24,9 +24,9 @@ ACTIVE_R2 = float(-2.0 * np.log(ACTIVE_W))
 INACTIVE_Q = ACTIVE_R2 + 1e-6
 # Column offsets of the fields of an ``LWPRModel`` row (``layout_of``), in this order.
 FIELDS = ("c", "M", "alpha", "lam", "x0", "beta0", "E", "sum_e2", "n_reg", "stats", "beta",
-          "H", "Rs", "U", "Un", "P", "SZ", "meta_b", "SSp")
+          "H", "Rs", "U", "Un", "P", "SZ", "meta_b", "SSp", "trust")
 (F_C, F_M, F_ALPHA, F_LAM, F_X0, F_BETA0, F_E, F_SUM_E2, F_NREG, F_STATS, F_BETA, F_H, F_RS,
- F_U, F_UN, F_P, F_SZ, F_META_B, F_SSP) = range(len(FIELDS))
+ F_U, F_UN, F_P, F_SZ, F_META_B, F_SSP, F_TRUST) = range(len(FIELDS))
 S_SS, S_SR, S_MSE, S_W, S_N = range(5)  # the columns of a projection's ``stats``
 
 
@@ -111,7 +111,7 @@ def n_predict(rf: np.ndarray, k: int, lay: np.ndarray, d: int) -> int:
     """The number of projections field k's prediction uses, -1 if it does not predict
     (``LWPRModel.n_predict``)."""
     st = lay[F_STATS]
-    if not rf[k, st + S_N] > 2 * d:
+    if not rf[k, lay[F_TRUST]] > 0:
         return -1
     n_reg = int(rf[k, lay[F_NREG]])
     return n_reg if rf[k, st + (n_reg - 1) * 5 + S_N] > 2 * d else n_reg - 1
@@ -428,6 +428,8 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
             o = st + r * 5
             rf[k, o + S_MSE] = rf[k, lm + r] * rf[k, o + S_MSE] + w * (e_cv[r] * e_cv[r])
         rf[k, lay[F_SUM_E2]] = rf[k, lm + last] * rf[k, lay[F_SUM_E2]] + w * (e * e)
+    if rf[k, st + S_N] > 2 * d:  # trusted for good
+        rf[k, lay[F_TRUST]] = 1.0
     E = rf[k, lay[F_E]] = rf[k, st + r_cv * 5 + S_MSE]
     if fp.update_D and rf[k, st + S_N] * (1.0 - lam0) > 0.1:
         _update_metric(rf, k, w, dx, mdx, fp, s_new, e_cv_r, e, E, n_reg, lam0)
@@ -526,7 +528,7 @@ def update(rf: np.ndarray, n: int, x: np.ndarray, y: float, fp: FitParams, work:
         if w > ACTIVE_W:
             _update_rf(rf, k, x, y, w, work[k, 0:d], work[k, d:2 * d], fp, tmp)
     if w_max <= fp.w_gen:  # a new field, which does not learn from this sample
-        near = w_max > 0.1 * fp.w_gen and rf[arg, lay[F_STATS] + S_N] > 2 * d
+        near = w_max > 0.1 * fp.w_gen and rf[arg, lay[F_TRUST]] > 0
         rf = _add_rf(rf, n, x, y, arg if near else -1, fp)
         work[n, :] = 0.0
         n += 1
