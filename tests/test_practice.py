@@ -181,7 +181,7 @@ def test_lwpr_q_support_boxes_skip_only_inactive_models() -> None:
     p = PracticeParams(C=0.0 + 1.0)
     X = rng.normal(size=(6, 6)) * [3, 3, 5, 5, 0.02, 0.02]
     q = QLwpr(X, p, seed=1)
-    for _ in range(40):
+    for _ in range(400):  # fields predict once trusted: > 12 updates each
         e = rng.integers(0, 6, size=(1, 3))
         query = X[e[0, 0]] + rng.normal(size=(1, 6)) * [0.3, 0.3, 3, 3, 0.01, 0.01]
         q.update(query, e, rng.dirichlet(np.ones(3))[None], rng.normal(size=1) * 1e4,
