@@ -121,7 +121,7 @@ def _ref_text(ref: tuple[float, float, float, int, int] | None) -> str:
 def print_battery(seeds: int = 5) -> None:
     """Ours beside the reference's figures, per function and protocol."""
     print(f"LWPR accuracy, median nMSE over {seeds} seeds (range), receptive fields")
-    print(f"{'function':<36s}{'data':<7s}{'ours':<34s}reference C library")
+    print(f"{'function':<36s}{'data':<7s}{'ours':<38s}reference C library")
     for case in BATTERY:
         for fresh, ref in ((True, case.fresh), (False, case.fixed)):
             if ref is None and not (case.fresh is None and case.fixed is None):
@@ -131,7 +131,7 @@ def print_battery(seeds: int = 5) -> None:
             k = [n for _, n in res]
             ours = (f"{np.median(err):.4f} ({min(err):.3f}-{max(err):.3f}), "
                     f"{min(k)}-{max(k)} RFs")
-            print(f"{case.name:<36s}{'fresh' if fresh else 'fixed':<7s}{ours:<34s}"
+            print(f"{case.name:<36s}{'fresh' if fresh else 'fixed':<7s}{ours:<38s}"
                   f"{_ref_text(ref)}", flush=True)
 
 
