@@ -221,6 +221,14 @@ def _agreement(trace: np.ndarray, want: np.ndarray) -> np.ndarray:
     return np.where(bad.any(0), bad.argmax(0), len(trace))
 
 
+def _parted_by_last_bits(trace: np.ndarray, want: np.ndarray, agree: np.ndarray) -> None:
+    """Each lane that parts from the numpy agent does so from last-bit differences (the step
+    before, rates within 1e-12 rad/s): a contact amplifies them, no rule differs."""
+    for lane, a in enumerate(agree):
+        if 0 < a < len(trace):
+            assert np.abs(trace[a - 1, lane, :2] - want[a - 1, lane, :2]).max() < 1e-12, lane
+
+
 def test_test_games_follow_the_numpy_agent(skills) -> None:
     """Observation alone: the same primitives and rates step by step, until last-bit
     differences (LWPR's sums and exp taken in another order) meet a wall contact, whose
@@ -240,6 +248,7 @@ def test_test_games_follow_the_numpy_agent(skills) -> None:
     want = _trace_numpy(make_agent(cfg, skills, BOARD, 3, games.dt), games, offsets, 200)
     agree = _agreement(trace, want)
     assert agree.min() >= 60, agree
+    _parted_by_last_bits(trace, want, agree)
     assert len(np.unique(want[:, agree.argmax(), 2])) >= 2  # primitives ended, were selected
     assert (times > 0).all() and updates == 0 and len(set(path[:, 0])) == 3
     assert ((times >= RULES.max_game_s) | finished).all()
@@ -298,9 +307,11 @@ def test_lwpr_q_matches_numpy() -> None:
     for q, e in probes:
         for i in e:
             assert aj.lwpr_q_at(qm, q, X, i, p.C, x, z) - p.C <= qm.y_max[i]
-    tight = [max(aj.lwpr_q_at(qm, q, X, i, p.C, x, z) for q, _ in probes) - p.C
-             for i in ref.models]
-    assert np.median(np.array(tight) / qm.y_max[list(ref.models)]) > 0.1
+    tight = np.array([max(aj.lwpr_q_at(qm, q, X, i, p.C, x, z) for q, _ in probes) - p.C
+                      for i in ref.models])
+    bound = qm.y_max[list(ref.models)]
+    pos = bound > 0  # a model that predicts only negative values has the bound 0 (y = 0 outside)
+    assert np.median(tight[pos] / bound[pos]) > 0.1
 
 
 def test_knn_policies_are_refused_by_the_compiled_engine(teacher_games) -> None:
