@@ -79,9 +79,22 @@ def action_deltas(p: DirectQParams) -> np.ndarray:
     return np.stack(np.meshgrid(steps, steps, indexing="ij"), -1).reshape(9, 2)
 
 
-def discretise_actions(tilt_change_rad: np.ndarray, p: DirectQParams) -> np.ndarray:
-    """Nearest of the 9 actions for observed per-step tilt changes (n, 2) (teacher demos)."""
-    k = np.clip(np.rint(tilt_change_rad / p.angle_step_rad), -1, 1).astype(np.int64) + 1
+def replay_actions(tilts_rad: np.ndarray, p: DirectQParams) -> np.ndarray:
+    """The 9-action sequence that follows an observed tilt path (n + 1, 2), one action per step
+    (teacher demos). A teacher turns the board by far less than one step per 60 Hz step, so
+    mapping each step's change to the nearest action on its own rounds 96-98% of them to "no
+    change" and a replay would teach "never tilt". Instead, per axis the board the actions would
+    have turned is kept, and a step of
+    ``angle_step_rad`` is taken whenever the observed tilt has moved a whole step away from it,
+    so the replayed board stays within one step of the teacher's."""
+    held = tilts_rad[0].astype(float).copy()
+    k = np.ones((len(tilts_rad) - 1, 2), dtype=np.int64)  # 1: no change
+    for i, tilt in enumerate(tilts_rad[1:]):
+        for j in range(2):
+            if tilt[j] - held[j] >= p.angle_step_rad:
+                k[i, j], held[j] = 2, held[j] + p.angle_step_rad
+            elif held[j] - tilt[j] >= p.angle_step_rad:
+                k[i, j], held[j] = 0, held[j] - p.angle_step_rad
     return 3 * k[:, 0] + k[:, 1]
 
 

@@ -17,7 +17,7 @@ from learn.direct_q import (
     SparseQTable,
     StateGrid,
     action_deltas,
-    discretise_actions,
+    replay_actions,
     softmax_choice,
     softmax_probabilities,
     splitmix_uniform,
@@ -54,12 +54,25 @@ def test_cells_at_edges_and_bounds() -> None:
     assert grid.index(s[2:3])[0] == grid.n_states - 1
 
 
-def test_actions_and_demo_discretisation() -> None:
+def test_actions_and_demo_replay() -> None:
+    """The replayed board follows the teacher's within one step, on a real teacher game: the
+    old per-step rounding kept 96-98% of steps at "no change" and its board stayed level."""
     d = action_deltas(P)
     assert d.shape == (9, 2) and np.allclose(d[4], 0) and np.allclose(d[0], [-0.01, -0.01])
-    change = np.array([[0.012, -0.0004], [-0.004, 0.0061], [0.03, -0.03]])
-    a = discretise_actions(change, P)
-    assert np.allclose(d[a], [[0.01, 0.0], [0.0, 0.01], [0.01, -0.01]])
+    path = np.array([[0.0, 0.0], [0.004, -0.006], [0.011, -0.012], [0.013, -0.004],
+                     [0.001, 0.0]])
+    a = replay_actions(path, P)
+    assert np.allclose(d[a], [[0, 0], [0.01, -0.01], [0, 0], [0, 0.01]])  # held in a step
+    from sim.maze.board import Board
+    from sim.maze.teacher import TeacherParams, play_game
+
+    board = Board.load(Path(__file__).resolve().parents[1] / "configs/mazes/labyrinth.yaml")
+    tilts = play_game(board, TeacherParams(), np.random.default_rng(3))["steps"][:, 5:7]
+    board_path = tilts[0] + np.concatenate([np.zeros((1, 2)),
+                                            np.cumsum(d[replay_actions(tilts, P)], 0)])
+    assert np.abs(board_path - tilts).max() < P.angle_step_rad + 1e-12
+    assert np.abs(tilts).max() > 0.03  # the teacher did tilt: the test says something
+    assert (replay_actions(tilts, P) != 4).mean() > 0.05
 
 
 def test_sparse_table_inserts_once_and_grows() -> None:

@@ -29,7 +29,7 @@ from experiments.engine import (
 )
 from experiments.maze.demos import load_board, load_database
 from experiments.paths import resolve_path
-from learn.direct_q import DirectQ, DirectQParams, StateGrid, discretise_actions
+from learn.direct_q import DirectQ, DirectQParams, StateGrid, replay_actions
 from sim.maze.board import Board
 from sim.maze.game import MazeGames, RuleParams, StepResult
 from sim.maze.physics import PhysicsParams
@@ -86,7 +86,8 @@ def _demo_games(path: str) -> tuple[pd.DataFrame, ...]:
 def padded_demos(games: MazeGames, p: DirectQParams, seqs: list[pd.DataFrame]
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Demo games as zero-padded arrays for replay: states (n, L, 6), actions (n, L) (the
-    teacher's tilt changes mapped to the nearest of the 9 actions), rewards (n, L) (the DIRECT
+    9-action sequence whose board follows the teacher's tilt within one step,
+    ``replay_actions``), rewards (n, L) (the DIRECT
     reward along the progress field, 0 at the goal) and lengths (n,)."""
     length = max(len(s) for s in seqs)
     states = np.zeros((len(seqs), length, 6))
@@ -96,7 +97,9 @@ def padded_demos(games: MazeGames, p: DirectQParams, seqs: list[pd.DataFrame]
         x = s.to_numpy()
         m = len(x)
         states[t, :m] = x[:, :6]
-        actions[t, :m] = discretise_actions(x[:, 6:8] * games.dt, p)
+        # the tilt after each step: the next state's, and the last step's applied rate
+        after = np.concatenate([x[1:, 4:6], x[-1:, 4:6] + x[-1:, 6:8] * games.dt])
+        actions[t, :m] = replay_actions(np.concatenate([x[:1, 4:6], after]), p)
         d = games.field(x[:, :2])
         rewards[t, : m - 1] = 10.0 * (d[:-1] - d[1:]) - 1.0  # the last step reaches the goal: 0
     return states, actions, rewards, np.array([len(s) for s in seqs], dtype=np.int64)
