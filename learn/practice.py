@@ -94,12 +94,19 @@ class PrimitiveReward(BaseModel):
     corner: float = 30_000.0  # first stable arrival in a corner
     hole: float = -50_000.0
     goal: float = 10_000.0
+    # A primitive that ends having moved at most this far along the path (cm) made no
+    # progress and earns ``no_progress`` (the paper's term, per primitive; its threshold is not
+    # given). None: only the game's 15 s stall earns it (before issue 15).
+    no_progress_cm: float | None = 0.0
 
     def __call__(self, progress_cm: np.ndarray, duration_s: np.ndarray,
                  no_progress: np.ndarray, timeout: np.ndarray, corner_first: np.ndarray,
                  hole: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """Reward per ended primitive (all arguments broadcast; flags are bool arrays)."""
-        return (self.per_cm * np.asarray(progress_cm) + self.per_second * np.asarray(duration_s)
+        progress_cm = np.asarray(progress_cm)
+        if self.no_progress_cm is not None:
+            no_progress = np.asarray(no_progress) | (progress_cm <= self.no_progress_cm)
+        return (self.per_cm * progress_cm + self.per_second * np.asarray(duration_s)
                 + self.no_progress * no_progress + self.timeout * timeout
                 + self.corner * corner_first + self.hole * hole + self.goal * goal)
 

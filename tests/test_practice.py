@@ -68,8 +68,15 @@ def test_reward_terms() -> None:
     f = np.array([False])
     t = np.array([True])
     assert r(12.0, 1.5, f, f, f, f, f)[0] == pytest.approx(12 - 15)
-    assert r(-3.0, 4.0, f, t, f, f, f)[0] == pytest.approx(-3 - 40 - 20_000)
+    # moved back: no progress (the per-primitive term) on top of the 4 s timeout
+    assert r(-3.0, 4.0, f, t, f, f, f)[0] == pytest.approx(-3 - 40 - 50_000 - 20_000)
     assert r(0.0, 0.5, t, f, f, f, f)[0] == pytest.approx(-5 - 50_000)
+    assert r(0.0, 0.5, f, f, f, f, f)[0] == pytest.approx(-5 - 50_000)  # flagged or not
+    assert r(0.01, 0.5, f, f, f, f, f)[0] == pytest.approx(0.01 - 5)
+    stall_only = PrimitiveReward(no_progress_cm=None)  # before: only the 15 s game stall
+    assert stall_only(-3.0, 4.0, f, t, f, f, f)[0] == pytest.approx(-3 - 40 - 20_000)
+    assert stall_only(0.0, 0.5, t, f, f, f, f)[0] == pytest.approx(-5 - 50_000)
+    assert PrimitiveReward(no_progress_cm=0.5)(0.4, 0.0, f, f, f, f, f)[0] == -49_999.6
     assert r(2.0, 1.0, f, f, t, f, f)[0] == pytest.approx(2 - 10 + 30_000)
     assert r(1.0, 1.0, f, f, f, t, f)[0] == pytest.approx(1 - 10 - 50_000)
     assert r(4.0, 2.0, f, f, f, f, t)[0] == pytest.approx(4 - 20 + 10_000)
@@ -103,7 +110,7 @@ def test_learner_chains_updates_through_the_next_selection() -> None:
     learner.step(np.array([-1.0]), 0.1)
     learner.terminal(np.array([0]), hole=True)
     assert not learner.pending[0]
-    expect = 100 + 1.0 * ((-1.0 - 1.0 - 50_000) - 100)
+    expect = 100 + 1.0 * ((-1.0 - 1.0 - 50_000 - 50_000) - 100)  # moved back: no progress too
     assert q.values(s1, np.array([[2]]))[0, 0] == pytest.approx(expect)
     assert learner.n_updates == 2
 
@@ -113,7 +120,8 @@ def test_learner_corner_reward_only_on_first_visit_and_idle_lanes_do_not_learn()
 
     p = PracticeParams(C=1.0, discount=0.8)
     q = QTables(np.zeros((1, 6)), p)
-    learner = PracticeLearner(q, PrimitiveReward(), n_lanes=2)
+    # the corner rule alone: these primitives move nowhere (no per-primitive no-progress term)
+    learner = PracticeLearner(q, PrimitiveReward(no_progress_cm=None), n_lanes=2)
     learner.enabled[1] = False
     nb = _Nb([[0], [0]], [[1.0], [1.0]])
     state = np.zeros((2, 6))

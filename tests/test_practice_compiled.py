@@ -279,6 +279,20 @@ def test_practice_follows_the_numpy_learner(skills, representation: str) -> None
     assert updates > 20 and state.size > 10 and len(times) == 4
 
 
+@pytest.mark.parametrize("cut", [0.0, 0.5, None])
+def test_reward_matches_numpy(cut: float | None) -> None:
+    from experiments.maze.practice_compiled import _reward, reward_vector
+
+    r = PrimitiveReward(no_progress_cm=cut)
+    rw = reward_vector(r)
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        progress, duration = rng.choice([-2.0, 0.0, 0.3, 0.5, 4.0]), rng.uniform(0, 4)
+        flags = rng.random(5) < 0.3
+        want = r(progress, duration, *(np.array([f]) for f in flags))[0]
+        assert _reward(rw, progress, duration, *map(bool, flags)) == pytest.approx(want)
+
+
 def test_lwpr_q_matches_numpy() -> None:
     rng = np.random.default_rng(5)
     p = PracticeParams(C=1000.0)

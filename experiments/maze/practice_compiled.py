@@ -109,13 +109,17 @@ def q_params(q: PracticeParams) -> QParams:
 
 
 def reward_vector(r: PrimitiveReward) -> np.ndarray:
-    """The reward terms in ``_reward``'s order."""
-    return np.array([r.per_cm, r.per_second, r.no_progress, r.timeout, r.corner, r.hole, r.goal])
+    """The reward terms in ``_reward``'s order, then the no-progress threshold (NaN: none)."""
+    cut = np.nan if r.no_progress_cm is None else r.no_progress_cm
+    return np.array([r.per_cm, r.per_second, r.no_progress, r.timeout, r.corner, r.hole, r.goal,
+                     cut])
 
 
 @njit(inline="always")
 def _reward(rw: np.ndarray, progress: float, duration: float, no_progress: bool,
             timeout: bool, corner_first: bool, hole: bool, goal: bool) -> float:
+    if not np.isnan(rw[7]) and progress <= rw[7]:  # PrimitiveReward.no_progress_cm
+        no_progress = True
     return (rw[0] * progress + rw[1] * duration + rw[2] * no_progress + rw[3] * timeout
             + rw[4] * corner_first + rw[5] * hole + rw[6] * goal)
 
