@@ -71,6 +71,21 @@ def test_voting_heads_to_goal_and_avoids_a_wall() -> None:
     assert row["finished"] == 1 and row["collisions"] == 0
 
 
+def test_voting_sees_only_the_robots_flawed_perception() -> None:
+    """The baseline faces the learner's perception (issue 16): a sensor that drops every
+    obstacle cell (false gaps) leaves it blind, so it drives into a wall it avoids otherwise."""
+    wall = _course([rect(4.0, 0.0, 0.6, 5.0)])
+    blind = SimParams().model_copy(update={"perception": SimParams().perception.model_copy(
+        update={"false_gap_p": 1.0, "false_obstacle_p": 0.0})})
+    sim = LagrSim(wall, blind, np.random.default_rng(0))
+    sim.reset(wall.starts[0])
+    row, _ = timed_run(sim, VotingController(VOTING).command,
+                       Protocol(run_cap_s=15.0, start_jitter_m=0.0, max_collisions=1))
+    assert row["collisions"] == 1
+    _, row = _drive_voting(wall, 40.0)
+    assert row["collisions"] == 0
+
+
 def test_voting_few_collisions_on_seeded_obstacle_fields() -> None:
     worlds = Worlds.load(Path(__file__).parents[1] / "configs/lagr/worlds.yaml")
     g = np.random.default_rng(2024)

@@ -10,16 +10,20 @@ behaviours:
   slalom:
     record_hz: 3.0
     target_instances: 682
+    recovery_sessions: 1
     sim: {rays: {n_rays: 70, spread_deg: 210.0, max_range_m: 5.0}}
-    trainer: {slalom_offset_m: 1.1, lookahead_m: 1.0}
+    trainer: {slalom_offset_m: 1.1, lookahead_m: 1.0, free_weight: 0.0}
   stealth:
     record_hz: 10.0
     target_instances: 1240
+    recovery_sessions: 1
     sim: {rays: {n_rays: 60, spread_deg: 180.0, max_range_m: 10.0}, perception: {range_m: 12.0}}
     trainer: {exposure_weight: 4.0, centre_range_m: 1.0, clearance_m: 0.9}
   path:
     record_hz: 3.0
     target_instances: 661
+    recovery_sessions: 1
+    trainer: {aim: route}
   obstacles:
     record_hz: 3.0
     max_session_s: 90.0
@@ -27,6 +31,8 @@ behaviours:
   general:
     record_hz: 3.0
     target_instances: 2560
+    recovery_sessions: 1
+    trainer: {aim: route}
 scales:
   smoke:
     demo_run_s: 25.0

@@ -55,6 +55,7 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
         f"{_ci(d.to_numpy(), cfg, 1)} ({pct} CI). "
         + ("**Agrees.**" if more else "**Disagrees.**"))
     diff_all = pairs.diff_s.to_numpy()
+    ts = tb.time_summary(runs)
     mean_all = float(diff_all.mean()) if len(diff_all) else float("nan")
     comparable = abs(mean_all) <= COMPARABLE * float(hand.time_s.mean())
     lines.append(
@@ -62,7 +63,11 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
         f"hand-coded. Ours: {learned.time_s.mean():.1f} s vs {hand.time_s.mean():.1f} s; "
         f"hand-coded - learned {_ci(diff_all, cfg, 2)} s. Comparable here means within "
         f"{COMPARABLE:.0%} of the hand-coded mean: "
-        + ("**agrees.**" if comparable else "**disagrees.**"))
+        + ("**agrees.**" if comparable else "**disagrees.**")
+        + f" Runs that finish: learned {ts['learned_finished_pct']:.0f}%, hand-coded "
+        f"{ts['handcoded_finished_pct']:.0f}% (an unfinished run scores the cap); mean time "
+        f"of finished runs: learned {ts['learned_finished_s']:.1f} s, hand-coded "
+        f"{ts['handcoded_finished_s']:.1f} s.")
     by_course = t4[t4.runs > 0].pivot(index="course", columns="behaviour",
                                       values="mean_time_s") \
         if (t4.runs > 0).any() else pd.DataFrame(columns=["learned", "handcoded"])
@@ -86,6 +91,8 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
         lines.append("4. Slalom: no slalom scorecard in this run.")
     lines += ["", "## Table II: collision-free runs and collisions per run", "",
               tb.table2_markdown(t2), "## Table III: mean time on course, all runs", "",
+              "The paper's Table III averages all runs; the last two columns (ours only) give "
+              "the share of runs that finished and their mean time.", "",
               tb.time_markdown(t3),
               "## Table IV: mean time on course, runs where neither behaviour collided (both "
               "finished)", "",

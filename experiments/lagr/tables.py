@@ -74,7 +74,11 @@ def paired(runs: pd.DataFrame, learned: str = LEARNED) -> pd.DataFrame:
 
 def time_table(runs: pd.DataFrame, paper: dict, collision_free: bool,
                learned: str = LEARNED) -> pd.DataFrame:
-    """Table III (all runs) or IV (runs where neither behaviour collided): mean time per course."""
+    """Table III (all runs) or IV (runs where neither behaviour collided): mean time per course.
+
+    Beside the paper's mean over the runs (an unfinished run scores the cap), the share of runs
+    that finished and the mean time over the finished runs alone, so a cap-inflated mean can be
+    told from a slow robot."""
     pairs = paired(runs, learned)
     if collision_free:
         pairs = pairs[pairs.neither_collided]
@@ -82,12 +86,17 @@ def time_table(runs: pd.DataFrame, paper: dict, collision_free: bool,
     for course in sorted(set(runs.course)):  # a course without such pairs: 0 runs, NaN
         g = pairs[pairs.course == course]
         for i, beh in enumerate(("learned", "handcoded")):
+            done = g[g[f"finished_{beh}"] == 1]
             rows.append({"course": int(course), "behaviour": beh, "runs": len(g),
                          "mean_time_s": float(g[f"time_s_{beh}"].mean()) if len(g)
                          else float("nan"),
-                         "paper_mean_time_s": _paper(paper, course, i)})
+                         "paper_mean_time_s": _paper(paper, course, i),
+                         "finished_pct": 100 * len(done) / len(g) if len(g) else float("nan"),
+                         "mean_time_finished_s": float(done[f"time_s_{beh}"].mean())
+                         if len(done) else float("nan")})
     return pd.DataFrame(rows, columns=["course", "behaviour", "runs", "mean_time_s",
-                                       "paper_mean_time_s"])
+                                       "paper_mean_time_s", "finished_pct",
+                                       "mean_time_finished_s"])
 
 
 def differences(runs: pd.DataFrame, confidence: float, n_resamples: int, seed: int,
@@ -159,14 +168,35 @@ def table2_markdown(t2: pd.DataFrame) -> str:
 
 
 def time_markdown(t: pd.DataFrame) -> str:
-    """Table III or IV, each cell ours / paper (seconds)."""
-    lines = ["| course | runs | learned (s) | hand-coded (s) |", "|---|---|---|---|"]
+    """Table III or IV, each cell ours / paper (seconds); then finished runs only (ours)."""
+    lines = ["| course | runs | learned (s) | hand-coded (s) | learned finished: % / mean s | "
+             "hand-coded finished: % / mean s |", "|---|---|---|---|---|---|"]
     for course, g in t.groupby("course", sort=True):
         r = {row.behaviour: row for row in g.itertuples()}
         cells = [f"{_f(r[b].mean_time_s, '.1f')} / {_f(r[b].paper_mean_time_s, '.1f')}"
                  for b in ("learned", "handcoded")]
-        lines.append(f"| {course} | {int(g.runs.iloc[0])} | {cells[0]} | {cells[1]} |")
+        done = [f"{_f(getattr(r[b], 'finished_pct', float('nan')), '.0f')} / "
+                f"{_f(getattr(r[b], 'mean_time_finished_s', float('nan')), '.1f')}"
+                for b in ("learned", "handcoded")]
+        lines.append(f"| {course} | {int(g.runs.iloc[0])} | {cells[0]} | {cells[1]} | "
+                     f"{done[0]} | {done[1]} |")
     return "\n".join(lines) + "\n"
+
+
+def time_summary(runs: pd.DataFrame, learned: str = LEARNED) -> dict[str, float]:
+    """Over all paired runs: mean time of all runs, of finished runs, and the finished share,
+    per behaviour (keys like ``learned_all_s``, ``handcoded_finished_pct``)."""
+    pairs = paired(runs, learned)
+    out: dict[str, float] = {}
+    for beh in ("learned", "handcoded"):
+        done = pairs[pairs[f"finished_{beh}"] == 1]
+        out[f"{beh}_all_s"] = float(pairs[f"time_s_{beh}"].mean()) if len(pairs) \
+            else float("nan")
+        out[f"{beh}_finished_s"] = float(done[f"time_s_{beh}"].mean()) if len(done) \
+            else float("nan")
+        out[f"{beh}_finished_pct"] = 100 * len(done) / len(pairs) if len(pairs) \
+            else float("nan")
+    return out
 
 
 def fixes_markdown(f: pd.DataFrame, confidence: float) -> str:

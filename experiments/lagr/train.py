@@ -29,15 +29,19 @@ from experiments.engine import Unit, run_units, write_csv_atomic, write_text_ato
 from experiments.lagr.model import LEARNER_KEYS, build_learner, save_model
 from experiments.lagr.plots import plot_components, plot_loo, plot_runs
 from experiments.paths import resolve_path
-from learn.example_nn import ExampleController, ExampleNN, loo_curve
+from learn.example_nn import ExampleController, ExampleNN, heading_bins, loo_curve
 from sim.lagr.robot import RobotParams
 from sim.lagr.sim import Drive, LagrSim, SimParams, drive
-from sim.lagr.trainer import Trainer, TrainerParams
+from sim.lagr.trainer import Trainer, TrainerParams, recovery_pose
 from sim.lagr.world import BEHAVIOURS, Course, WorldError, Worlds, make_course
 
 M = TypeVar("M", bound=StrictModel)
 
 # Paper Table I: instances, record Hz, minutes in training mode, operator h, processing ms.
+# Trainer consistency before issue 16 (the old planner trainer, quick scale, as the issue
+# reports them): leave-one-out normalised error of w at 6 components; slalom / path not given.
+OLD_LOO_W = {"obstacles": 0.95, "general": 0.82, "stealth": 0.85}
+
 PAPER_TABLE1 = {"path": (661, 3, 3.7, 1, 40), "slalom": (682, 3, 3.8, 1, 42),
                 "stealth": (1240, 10, 2.1, 1, 104), "obstacles": (1281, 3, 7.1, 3, 92),
                 "general": (2560, 3, 14.2, 4, 227)}
@@ -82,6 +86,17 @@ class BehaviourConfig(StrictModel):
     # examples cover more than one line through the state space (the paper's "grooves").
     start_jitter_m: float = Field(0.5, ge=0)
     start_jitter_deg: float = Field(15.0, ge=0)
+    # Trainer sessions start turned away from the course by these angles in turn (deg, cycled
+    # by session), so the demonstrations include recovering from large heading errors and
+    # populate every goal-heading bin the learner queries (after a collision and back-away the
+    # robot can face anywhere). Issue 16: with [0] slalom's bins 2-6 stayed empty.
+    turned_starts_deg: list[float] = Field(default_factory=lambda: [0.0, 165.0, 0.0, -165.0])
+    # Extra trainer sessions per course from where a learner ends up after a collision: a
+    # random spot recovery_clearance_m from an obstacle, facing anywhere (the operator puts
+    # the robot there and drives on). Behaviours without the corrective protocol need them,
+    # or the learner's back-away-and-carry-on queries states no demonstration came near.
+    recovery_sessions: int = Field(0, ge=0)
+    recovery_clearance_m: tuple[float, float] = (0.9, 1.8)
     sim: SimParams = SimParams()
     trainer: TrainerParams = TrainerParams()
     corrective: Corrective | None = None
@@ -209,14 +224,21 @@ def autonomous_run(sim: LagrSim, controller: ExampleController, control_hz: floa
 
 
 def _trainer_session(t: _Training, rng: np.random.Generator, course_id: int, course: Course,
-                     start: int, setup: bool) -> None:
-    """The trainer drives one course from (near) one start, recording instances."""
+                     start: int, setup: bool, recovery: bool = False) -> None:
+    """The trainer drives one course from (near) one start, recording instances; with
+    *recovery*, from a random spot near an obstacle facing anywhere (:func:`recovery_pose`)."""
     b = t.bcfg
     sim = LagrSim(course, b.sim, rng)
-    x, y, th = course.starts[start]
-    jx, jy, jth = rng.uniform(-1, 1, 3)
-    pose = (x + b.start_jitter_m * jx, y + b.start_jitter_m * jy,
-            th + np.radians(b.start_jitter_deg) * jth)
+    if recovery:
+        pose = recovery_pose(course, rng, b.recovery_clearance_m)
+    else:
+        x, y, th = course.starts[start]
+        jx, jy, jth = rng.uniform(-1, 1, 3)
+        done = sum(s["kind"] == "trainer" for s in t.sessions)
+        turned = b.turned_starts_deg[done % len(b.turned_starts_deg)] \
+            if b.turned_starts_deg else 0.0
+        pose = (x + b.start_jitter_m * jx, y + b.start_jitter_m * jy,
+                th + np.radians(turned + b.start_jitter_deg * jth))
     sim.reset(pose)
     d = drive(sim, Trainer(course, b.trainer, rng, pose).command, control_hz=b.trainer.control_hz,
               until_s=b.max_session_s, record_hz=b.record_hz)
@@ -250,6 +272,7 @@ def _corrective_attempt(t: _Training, rng: np.random.Generator, course_id: int, 
             break
         collisions += 1
         back_away(sim, c)
+        trainer.reset()
         demo = drive(sim, trainer.command, control_hz=b.trainer.control_hz,
                      until_s=min(sim.time_s + c.demo_s, b.max_session_s), record_hz=b.record_hz)
         recorded.append(demo)
@@ -317,6 +340,10 @@ def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, 
             course = make_course(behaviour, worlds, course_rng)
             # Courses with several starts (general: cul-de-sac mouths) rotate through them.
             _trainer_session(t, rng, courses, course, courses % len(course.starts), True)
+            for _ in range(t.bcfg.recovery_sessions):
+                if len(t.records) >= t.bcfg.target_instances:
+                    break
+                _trainer_session(t, rng, courses, course, 0, False, recovery=True)
             courses += 1
             if len(t.sessions) > 10 * t.bcfg.target_instances:
                 raise RuntimeError("training sessions record no instances")
@@ -445,7 +472,7 @@ def run_train(cfg: TrainConfig, resolved: dict, out: Path, *, behaviours: list[s
                         config_hash=config_hash(resolved), label="lagr train",
                         manifest_extra=manifest_extra, **engine)
     learner = cfg.learner.model_dump()
-    rows, comps, loos, panels = [], [], [], []
+    rows, comps, loos, panels, consist = [], [], [], [], []
     timing_rng = np.random.default_rng(cfg.seed)
     for b in behaviours:
         tables = results[("behaviour", b)]
@@ -470,6 +497,9 @@ def run_train(cfg: TrainConfig, resolved: dict, out: Path, *, behaviours: list[s
                      "demo_finished": int(demo.finished.sum()), "demo_runs": len(demo),
                      "demo_collisions": int(demo.collisions.sum()),
                      "trainer_finished": int(demo.trainer_finished.sum())})
+        consist.append({"behaviour": b, "instances": len(arrays["v_m_s"]),
+                        **consistency(arrays, cfg.learner.n_components, cfg.learner.n_bins),
+                        "old_loo_nmse_w": OLD_LOO_W.get(b, float("nan"))})
         model = build_learner(arrays, learner)
         angles = np.degrees(arrays["ray_angles_rad"])
         for k, comp in enumerate(model.components_[:6]):
@@ -492,12 +522,14 @@ def run_train(cfg: TrainConfig, resolved: dict, out: Path, *, behaviours: list[s
     write_csv_atomic(out / "table1.csv", table1)
     write_csv_atomic(out / "fig11_components.csv", components)
     write_csv_atomic(out / "loo.csv", loo)
+    consist_table = pd.DataFrame(consist)
+    write_csv_atomic(out / "consistency.csv", consist_table)
     write_text_atomic(out / "table1.md", table1_markdown(table1))
     plot_components(components, out / "fig11.png")
     plot_loo(loo, out / "loo.png")
     plot_runs(panels, out / "trajectories.png",
               "Trainer (dashed) and learned behaviour (solid) on a fresh course; x: collisions")
-    write_text_atomic(out / "report.md", train_report(cfg, table1, loo, scale))
+    write_text_atomic(out / "report.md", train_report(cfg, table1, loo, scale, consist_table))
     return out
 
 
@@ -510,6 +542,35 @@ def arrays_from_instances(instances: pd.DataFrame, bcfg: BehaviourConfig) -> dic
             "speed_m_s": instances.speed_m_s.to_numpy(float),
             "session": instances.session.to_numpy(int),
             "ray_angles_rad": bcfg.sim.rays.angles()}
+
+
+def consistency(arrays: dict[str, np.ndarray], n_components: int, n_bins: int) -> dict:
+    """How consistent the trainer is, as the paper's learner sees it: leave-one-out error of
+    v and w at *n_components* (MSE / variance: 1.0 is no better than the mean command), and
+    the training instances in each goal-heading bin."""
+    cmd = np.column_stack([arrays["v_m_s"], arrays["w_rad_s"]])
+    row = loo_curve(arrays["ranges_m"], arrays["goal_heading_rad"], cmd, [n_components],
+                    n_bins)[0]
+    var = cmd.var(axis=0)
+    var[var == 0] = 1.0
+    counts = np.bincount(heading_bins(arrays["goal_heading_rad"], n_bins), minlength=n_bins)
+    return {"n_components": n_components, "loo_nmse_v": row["rmse_0"] ** 2 / var[0],
+            "loo_nmse_w": row["rmse_1"] ** 2 / var[1],
+            **{f"bin{k}": int(c) for k, c in enumerate(counts)},
+            "empty_bins": int((counts == 0).sum())}
+
+
+def consistency_markdown(table: pd.DataFrame) -> str:
+    """The consistency table: LOO error of v and w beside the old trainer's, bin counts."""
+    bins = [c for c in table.columns if c.startswith("bin")]
+    lines = ["| behaviour | LOO error v | LOO error w | old trainer w | instances per heading "
+             "bin (0 = goal ahead) |", "|---|---|---|---|---|"]
+    for r in table.itertuples():
+        old = OLD_LOO_W.get(r.behaviour)
+        lines.append(f"| {r.behaviour} | {r.loo_nmse_v:.2f} | {r.loo_nmse_w:.2f} | "
+                     f"{'n/a' if old is None else f'{old:.2f}'} | "
+                     f"{' / '.join(str(getattr(r, b)) for b in bins)} |")
+    return "\n".join(lines) + "\n"
 
 
 def table1_markdown(table1: pd.DataFrame) -> str:
@@ -525,7 +586,8 @@ def table1_markdown(table1: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def train_report(cfg: TrainConfig, table1: pd.DataFrame, loo: pd.DataFrame, scale: str) -> str:
+def train_report(cfg: TrainConfig, table1: pd.DataFrame, loo: pd.DataFrame, scale: str,
+                 consist: pd.DataFrame | None = None) -> str:
     """Markdown report: Table I beside the paper, the LOO curve, the demo runs."""
     lines = ["# LAGR training (`lagr train`)", "",
              f"Scale `{scale}`, seed {cfg.seed}. Each cell: ours / paper.", "",
@@ -538,6 +600,13 @@ def train_report(cfg: TrainConfig, table1: pd.DataFrame, loo: pd.DataFrame, scal
                  "runs. Processing and recall are measured on this machine (median of "
                  f"{cfg.timing_repeats} builds; mean of 500 single queries).")
     lines.append("")
+    if consist is not None and len(consist):
+        lines += ["## The trainer's consistency (`consistency.csv`)", "",
+                  f"Leave-one-out error of each command at {cfg.learner.n_components} components "
+                  "(MSE of the nearest other instance's command in the same heading bin / the "
+                  "command's variance; 1.0 = no better than the mean command). The old "
+                  "trainer's turn-rate figures are issue 16's. Goal: w <= 0.6.", "",
+                  consistency_markdown(consist), ""]
     lines.append("## Leave-one-out cross-validation over the number of components")
     lines.append("")
     lines.append("Mean normalised MSE (MSE / variance, averaged over v and w) of predicting each "

@@ -1,22 +1,30 @@
-"""The synthetic trainer: a scripted driver with privileged knowledge of the whole course.
+"""The synthetic trainer: a practised operator driving from what they see around the robot.
 
-It stands in for the paper's human with the remote control. Most behaviours use a grid planner:
-a cost-to-go field (Dijkstra from the finish) over the true map, with behaviour-specific cell
-costs, followed by pure pursuit on a lookahead point found by descending the field.
+It stands in for the paper's human with the remote control. The operator looks at the scene (the
+true obstacles within ``sight_m`` of the robot, and where the goal is) and decides each command
+from it, the same way every session (no per-session randomness in the decision):
 
-- path / obstacles / general: cells near obstacles cost more (``centre_weight``), so the trainer
-  keeps to the middle of paths and passes bins smoothly with room to spare; on path courses it
-  keeps to the paths (the shortcut only when wide enough for the robot plus clearance).
-- stealth: open ground costs more than ground within ``hug_m`` of cover (``exposure_weight``), so
-  the trainer moves from cover to cover along large obstacles.
-- slalom: no planner; pure pursuit through waypoints beside each barrel on alternating sides.
+- :class:`SceneDriver`: the local decision. Candidate travel directions are scored by how well
+  they head for the aim direction and how far the robot's footprint (plus ``pass_margin_m`` each
+  side) could drive along them before touching an obstacle; the best direction with at least
+  ``need_m`` of free travel becomes a turn rate proportional to it and a speed that drops with
+  the free travel and the turn. Ties go to the left (``side_bias``), the habit of one operator.
+- The aim direction: the goal (obstacle fields); the route through the course (path and general
+  courses: the operator knows which path leads on and that a dead end is one; a deterministic
+  cost-to-go route, the same every session); the zigzag (slalom: a spline beside the barrels,
+  first barrel always on the same side, then alternating); cover to cover (stealth: along large
+  obstacles until the goal is at least 90 deg aside, else for the goal).
+- Human imprecision on the sticks: the executed (and recorded) command is the decision made
+  ``reaction_s`` earlier plus slowly varying (AR(1)) noise on v and w.
 
-Human inconsistency: each session multiplies the cell costs by a smooth random field
-(``side_noise``), so when an obstacle is dead ahead and both ways round cost about the same the
-trainer passes it sometimes left, sometimes right; slalom starts on a random side.
+The old trainer (``scene = false``): pure pursuit on a privileged cost-to-go plan with a
+forbidden band around obstacles and a random per-session cost field; kept for comparison.
 """
 
 from __future__ import annotations
+
+from collections import deque
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -36,7 +44,8 @@ class TrainerParams(Params):
     """How the scripted trainer drives (the paper's human, made explicit)."""
 
     cruise_m_s: float = Field(1.0, gt=0)
-    speed_jitter: float = Field(0.1, ge=0, lt=1)  # per-session cruise factor 1 +- this
+    # Per-session cruise factor 1 +- this (0: a practised operator's steady pace).
+    speed_jitter: float = Field(0.0, ge=0, lt=1)
     control_hz: float = Field(10.0, gt=0)
     lookahead_m: float = Field(1.6, gt=0)
     plan_cell_m: float = Field(0.2, gt=0)
@@ -51,12 +60,44 @@ class TrainerParams(Params):
     follow_lookahead_m: float = Field(1.0, gt=0)
     stealth_leave_deg: float = Field(90.0, gt=0)  # leave cover when the goal is this far aside
     exposure_weight: float = Field(0.0, ge=0)  # stealth: extra cost of open ground
-    side_noise: float = Field(0.5, ge=0)
+    # Old trainer only: per-session random cost field (0: the same route every session).
+    side_noise: float = Field(0.0, ge=0)
     noise_length_m: float = Field(1.5, gt=0)
     turn_in_place_deg: float = Field(75.0, gt=0)
     slalom_offset_m: float = Field(1.4, gt=0)
     slalom_lead_m: float = Field(3.5, gt=0)  # start swinging out this far before barrel 1
     slow_clearance_m: float = Field(1.2, gt=0)  # slow down closer than this to an obstacle
+    # Slalom: +1 passes the first barrel on its +y side (then alternating), every session; -1
+    # the other side; 0 a random first side per session (the old trainer).
+    slalom_first_side: float = Field(1.0, ge=-1, le=1)
+    stealth_tie_side: float = Field(1.0, ge=-1, le=1)  # face square to the goal: this way round
+    # --- the scene-driven operator (scene = true)
+    scene: bool = True
+    aim: Literal["goal", "route"] = "goal"  # what the operator heads for between obstacles
+    route_aim_m: float = Field(2.5, gt=0)  # route aim: a point this far along the route
+    sight_m: float = Field(6.0, gt=0)  # how far ahead the operator judges free travel
+    n_directions: int = Field(61, ge=3)
+    spread_deg: float = Field(180.0, gt=0, le=360)
+    pass_margin_m: float = Field(0.3, ge=0)  # clearance beyond the robot's half width
+    need_m: float = Field(0.8, ge=0)  # a direction with less free travel is not taken
+    goal_weight: float = Field(1.0, ge=0)
+    # The goal is "roughly ahead" within this angle: the operator steers for it only when it is
+    # clearly aside, and otherwise picks the way round an obstacle from the scene alone.
+    goal_deadband_deg: float = Field(20.0, ge=0)
+    free_weight: float = Field(1.0, ge=0)  # per sight_m of free travel
+    turn_weight: float = Field(0.3, ge=0)  # per pi rad of turn: prefer keeping the heading
+    side_bias: float = Field(0.02, ge=0)  # per rad to the left: a consistent way round ties
+    turn_gain: float = Field(2.0, gt=0)  # rad/s per rad of direction
+    stop_m: float = Field(0.3, ge=0)  # free travel at which the speed reaches its minimum
+    slow_m: float = Field(2.5, gt=0)  # free travel beyond which the robot cruises
+    min_speed_frac: float = Field(0.2, ge=0, le=1)
+    swing_margin_m: float = Field(0.1, ge=0)  # turning in place: nose clearance kept
+    reverse_m_s: float = Field(0.3, gt=0)  # backing off when a turn in place would hit
+    # Human imprecision: reaction delay and AR(1) stick noise (sd, correlation time).
+    reaction_s: float = Field(0.3, ge=0)
+    stick_v_m_s: float = Field(0.04, ge=0)
+    stick_w_rad_s: float = Field(0.06, ge=0)
+    stick_tau_s: float = Field(0.5, gt=0)
 
 
 class Planner:
@@ -114,11 +155,13 @@ class Planner:
                         min_only=True)
         return dist.reshape(nx, ny)
 
-    def lookahead(self, x: float, y: float, heading: float = 0.0) -> np.ndarray:
-        """The point about ``lookahead_m`` ahead along the steepest descent of the cost-to-go."""
+    def lookahead(self, x: float, y: float, heading: float = 0.0,
+                  distance: float | None = None) -> np.ndarray:
+        """The point about ``lookahead_m`` (or *distance*) ahead along the steepest descent of
+        the cost-to-go."""
         grid, ctg = self.grid, self.cost_to_go
         i, j = self.cell(x, y)
-        for _ in range(int(np.ceil(self.p.lookahead_m / grid.cell))):
+        for _ in range(int(np.ceil((distance or self.p.lookahead_m) / grid.cell))):
             best, here = (i, j), ctg[i, j]
             for di, dj in _NEIGHBOURS:
                 a, b = i + di, j + dj
@@ -146,7 +189,9 @@ class SlalomRoute:
                  start: tuple[float, float, float]) -> None:
         from scipy.interpolate import CubicSpline
 
-        side = 1.0 if rng.random() < 0.5 else -1.0
+        side = float(np.sign(p.slalom_first_side))
+        if side == 0:
+            side = 1.0 if rng.random() < 0.5 else -1.0
         first = min(float(o.vertices[:, 0].mean()) for o in course.obstacles)
         # Straight at the first barrel until it is well in view, then swing out (a human
         # reacts to the barrel ahead, not to a plan made before seeing it).
@@ -156,10 +201,13 @@ class SlalomRoute:
             ys.append(start[1])
         for ob in sorted(course.obstacles, key=lambda o: float(o.vertices[:, 0].mean())):
             c = ob.vertices.mean(axis=0)
-            xs.append(float(c[0]))
-            ys.append(float(c[1] + side * p.slalom_offset_m))
+            # Barrel i is always passed on the same side (the pattern belongs to the course,
+            # not to where this session starts); barrels behind a mid-course start are skipped.
+            if c[0] > xs[-1] + 0.5:
+                xs.append(float(c[0]))
+                ys.append(float(c[1] + side * p.slalom_offset_m))
             side = -side
-        xs.append(course.finish_x_m + 10.0)
+        xs.append(max(course.finish_x_m, xs[-1]) + 10.0)
         ys.append(ys[-1])
         self.spline = CubicSpline(xs, ys, bc_type="clamped")
         self.p = p
@@ -193,6 +241,7 @@ class StealthRoute:
         self.leaving = False  # just left cover: heading for the goal
         self.grid = grid
         self._tangent = np.zeros(2)
+        self.use_planner = not p.scene
 
     def lookahead(self, x: float, y: float, heading: float = 0.0) -> np.ndarray:
         """Edge-following point while hugging, else the planner's lookahead point."""
@@ -209,7 +258,8 @@ class StealthRoute:
             t = self._tangent
             along = float(t @ to_goal) / (float(np.hypot(*to_goal)) or 1.0)
             if abs(along) < 0.2:
-                self.side = 1.0 if self.rng.random() < 0.5 else -1.0
+                self.side = float(np.sign(p.stealth_tie_side)) or (
+                    1.0 if self.rng.random() < 0.5 else -1.0)
             else:
                 self.side = float(np.sign(along))
         n, t = self._normal_tangent(x, y, ni, nj)
@@ -231,7 +281,14 @@ class StealthRoute:
             goal_dir = to_goal / (float(np.hypot(*to_goal)) or 1.0)
             return self._safe(x, y, goal_dir + p.follow_gain * max(0.0, p.follow_m - dist) * n)
         self.leaving = False
-        return self.planner.lookahead(x, y, heading)
+        return self._fallback(x, y, heading)
+
+    def _fallback(self, x: float, y: float, heading: float = 0.0) -> np.ndarray:
+        """Away from cover: the planner's point (old trainer), or straight for the goal."""
+        if self.use_planner:
+            return self.planner.lookahead(x, y, heading)
+        to_goal = self.goal - (x, y)
+        return np.array([x, y]) + self.p.lookahead_m * to_goal / (np.hypot(*to_goal) or 1.0)
 
     def _safe(self, x: float, y: float, direction: np.ndarray) -> np.ndarray:
         """A point ``follow_lookahead_m`` along *direction*, or the planner's if that is unsafe."""
@@ -240,7 +297,7 @@ class StealthRoute:
         # Never aim into the forbidden band (corners of small obstacles): plan instead.
         if self.planner.clearance_at(*target) >= self.p.clearance_m:
             return target
-        return self.planner.lookahead(x, y)
+        return self._fallback(x, y)
 
     def _normal_tangent(self, x: float, y: float, ni: int, nj: int
                         ) -> tuple[np.ndarray, np.ndarray]:
@@ -252,12 +309,92 @@ class StealthRoute:
         return n, self._tangent
 
 
+
+
+def free_travel(local_xy: np.ndarray, directions: np.ndarray, half_width: float, front: float,
+                cap: float) -> np.ndarray:
+    """How far the footprint (half width *half_width*, nose *front* ahead of the centre) could
+    drive straight along each direction before touching one of *local_xy* (robot frame)."""
+    if not len(local_xy):
+        return np.full(len(directions), cap)
+    c, s = np.cos(directions)[:, None], np.sin(directions)[:, None]
+    along = c * local_xy[None, :, 0] + s * local_xy[None, :, 1]
+    across = -s * local_xy[None, :, 0] + c * local_xy[None, :, 1]
+    band = (along > 0) & (np.abs(across) < half_width)
+    return np.clip(np.where(band, along, np.inf).min(axis=1) - front, 0.0, cap)
+
+
+class SceneDriver:
+    """The operator's local decision from the scene: (v, w) toward an aim direction.
+
+    The scene is the true obstacles within ``sight_m`` (what a person watching the robot sees),
+    so the decision depends only on the robot's surroundings and the aim, never on the session.
+    """
+
+    def __init__(self, p: TrainerParams) -> None:
+        self.p = p
+        half = np.radians(p.spread_deg) / 2
+        self.directions = np.linspace(-half, half, p.n_directions)
+        self._edges: np.ndarray | None = None
+        self.turning = 0.0  # side of a turn in place under way: kept until a way opens
+
+    def scene(self, sim: LagrSim, radius: float) -> np.ndarray:
+        """True obstacle boundary cells within *radius*, in the robot frame (x fwd, y left)."""
+        if self._edges is None:
+            occ, g = sim.truth, sim.grid
+            ii, jj = np.nonzero(occ & ~ndimage.binary_erosion(occ))
+            self._edges = np.column_stack([g.x0 + (ii + 0.5) * g.cell, g.y0 + (jj + 0.5) * g.cell])
+        x, y, th = sim.robot.pose
+        d = self._edges - (x, y)
+        d = d[(np.abs(d[:, 0]) <= radius) & (np.abs(d[:, 1]) <= radius)]
+        c, s = np.cos(th), np.sin(th)
+        return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+
+    def command(self, sim: LagrSim, aim: float, cruise: float) -> tuple[float, float]:
+        """Head for *aim* (rad, relative to the heading) round what is in the way."""
+        p, rp = self.p, sim.robot.p
+        local = self.scene(sim, p.sight_m + rp.length_m)
+        dirs = self.directions
+        free = free_travel(local, dirs, rp.width_m / 2 + p.pass_margin_m, rp.length_m / 2,
+                           p.sight_m)
+        score = (p.goal_weight * np.cos(dirs - aim) + p.free_weight * free / p.sight_m
+                 - p.turn_weight * np.abs(dirs) / np.pi + p.side_bias * dirs)
+        ok = free >= p.need_m
+        wmax = rp.max_w_rad_s
+        if not ok.any():
+            # Boxed in: turn in place toward the aim, or the more open side (left when equal).
+            self.turning = self.turning or float(np.sign(aim)) or (
+                1.0 if free[dirs >= 0].mean() >= free[dirs < 0].mean() else -1.0)
+            return self._turn_in_place(self.turning, local, rp)
+        k = int(np.argmax(np.where(ok, score, -np.inf)))
+        th = float(dirs[k])
+        # Like a person, once turning in place it keeps that side until the way is well in
+        # reach (half the threshold), instead of rocking between two equally bad ways out.
+        limit = np.radians(p.turn_in_place_deg) * (0.5 if self.turning else 1.0)
+        if abs(th) > limit:
+            self.turning = self.turning or float(np.sign(th))
+            return self._turn_in_place(self.turning, local, rp)
+        self.turning = 0.0
+        clear = float(np.clip((free[k] - p.stop_m) / (p.slow_m - p.stop_m), 0.0, 1.0))
+        v = cruise * max(p.min_speed_frac, clear) * (0.35 + 0.65 * np.cos(th) ** 2)
+        return float(v), float(np.clip(p.turn_gain * th, -wmax, wmax))
+
+    def _turn_in_place(self, side: float, local: np.ndarray, rp) -> tuple[float, float]:
+        """Turn toward *side*, reversing as well when the nose would sweep into an obstacle."""
+        hl, hw = rp.length_m / 2 + rp.bumper_depth_m, rp.width_m / 2
+        swing = float(np.hypot(hl, hw)) + self.p.swing_margin_m
+        w = float(side * 0.8 * rp.max_w_rad_s)
+        if len(local) and np.any((local[:, 0] > 0) & (np.hypot(local[:, 0], local[:, 1]) < swing)):
+            return -self.p.reverse_m_s, w
+        return 0.0, w
+
+
 class Trainer:
-    """The scripted driver for one course and session: ``command(sim)`` -> (v, w)."""
+    """The operator for one course and session: ``command(sim)`` -> (v, w) on the sticks."""
 
     def __init__(self, course: Course, p: TrainerParams, rng: np.random.Generator,
                  start: tuple[float, float, float]) -> None:
-        self.p = p
+        self.p, self.rng = p, rng
         self.cruise = p.cruise_m_s * (1 + p.speed_jitter * rng.uniform(-1, 1))
         self.planner = Planner(course, p, rng)
         self.route: SlalomRoute | StealthRoute | None = None
@@ -265,9 +402,49 @@ class Trainer:
             self.route = SlalomRoute(course, p, rng, start)
         elif course.behaviour == "stealth" and p.stealth_hug:
             self.route = StealthRoute(course, p, rng, self.planner)
+        self.driver = SceneDriver(p)
+        self._decided: deque[tuple[float, float]] = deque(
+            maxlen=int(round(p.reaction_s * p.control_hz)) + 1)
+        self._a = float(np.exp(-1.0 / (p.control_hz * p.stick_tau_s)))
+        self._noise = np.zeros(2)
+
+    def reset(self) -> None:
+        """The operator takes over afresh (a demonstration after a collision): no decisions
+        queued from earlier driving, no turn in place under way."""
+        self._decided.clear()
+        self.driver.turning = 0.0
 
     def command(self, sim: LagrSim) -> tuple[float, float]:
-        """Pure pursuit toward the lookahead point, slowing for sharp turns and near obstacles."""
+        """The command on the sticks now: the decision of ``reaction_s`` ago, imprecisely."""
+        if not self.p.scene:
+            return self._pursuit(sim)
+        self._decided.append(self.decide(sim))
+        v, w = self._decided[0]
+        p, rp = self.p, sim.robot.p
+        scale = np.array([p.stick_v_m_s, p.stick_w_rad_s])
+        self._noise = self._a * self._noise + np.sqrt(1 - self._a ** 2) * scale * \
+            self.rng.standard_normal(2)
+        v = float(np.clip(v + self._noise[0], -rp.max_reverse_m_s, rp.max_v_m_s))
+        w = float(np.clip(w + self._noise[1], -rp.max_w_rad_s, rp.max_w_rad_s))
+        return v, w
+
+    def decide(self, sim: LagrSim) -> tuple[float, float]:
+        """What the operator means to do given the scene now (no delay, no stick noise)."""
+        x, y, th = sim.robot.pose
+        if self.route is not None:
+            target = self.route.lookahead(x, y, th)
+            aim = float(wrap(np.arctan2(target[1] - y, target[0] - x) - th))
+        elif self.p.aim == "route":
+            target = self.planner.lookahead(x, y, th, self.p.route_aim_m)
+            aim = float(wrap(np.arctan2(target[1] - y, target[0] - x) - th))
+        else:
+            aim = sim.goal_heading()
+            band = np.radians(self.p.goal_deadband_deg)
+            aim = float(np.sign(aim) * max(abs(aim) - band, 0.0))
+        return self.driver.command(sim, aim, self.cruise)
+
+    def _pursuit(self, sim: LagrSim) -> tuple[float, float]:
+        """The old trainer: pure pursuit toward the plan's lookahead point."""
         p, robot = self.p, sim.robot
         x, y, th = robot.pose
         target = (self.route or self.planner).lookahead(x, y, th)
@@ -281,3 +458,28 @@ class Trainer:
         v *= float(np.clip(self.planner.clearance_at(x, y) / p.slow_clearance_m, 0.5, 1.0))
         w = float(np.clip(2 * v * np.sin(alpha) / max(dist, 0.5), -wmax, wmax))
         return float(v), w
+
+
+def recovery_pose(course: Course, rng: np.random.Generator, clearance_m: tuple[float, float]
+                  ) -> tuple[float, float, float]:
+    """Where the operator puts the robot to demonstrate a recovery: a random spot between
+    *clearance_m* from the nearest obstacle (on a path course: on a path), facing anywhere."""
+    grid = Grid.over(course.bounds, 0.1)
+    clear = ndimage.distance_transform_edt(~rasterise(course.obstacles, grid)) * grid.cell
+    gx, gy = grid.centres()
+    ok = (clear >= clearance_m[0]) & (clear <= clearance_m[1]) \
+        & (gx >= course.starts[0][0]) & (gx <= course.finish_x_m - 3.0)
+    if course.arena is not None:
+        xmin, ymin, xmax, ymax = course.arena
+        ok &= (gx >= xmin) & (gx <= xmax) & (gy >= ymin) & (gy <= ymax)
+    if course.behaviour == "path":
+        pts = np.column_stack([gx.ravel(), gy.ravel()])
+        inside = np.zeros(len(pts), bool)
+        for line, width in course.corridors:
+            inside |= polyline_distance(pts, line) <= width / 2
+        ok &= inside.reshape(grid.shape)
+    cells = np.flatnonzero(ok)
+    if not len(cells):
+        return course.starts[0]
+    k = int(cells[int(rng.integers(len(cells)))])
+    return float(gx.ravel()[k]), float(gy.ravel()[k]), float(rng.uniform(-np.pi, np.pi))
