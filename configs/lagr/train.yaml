@@ -11,6 +11,7 @@ behaviours:
     record_hz: 3.0
     target_instances: 682
     recovery_sessions: 1
+    recovery_clearance_m: [0.9, 4.0]  # off the zigzag, not only beside a barrel
     sim: {rays: {n_rays: 70, spread_deg: 210.0, max_range_m: 5.0}}
     trainer: {slalom_offset_m: 1.1, lookahead_m: 1.0, free_weight: 0.0}
   stealth:
@@ -32,7 +33,7 @@ behaviours:
     record_hz: 3.0
     target_instances: 2560
     recovery_sessions: 1
-    trainer: {aim: route}
+    trainer: {aim: goal}   # the goal the learner sees; the route is hidden
 scales:
   smoke:
     demo_run_s: 25.0

@@ -92,11 +92,13 @@ class BehaviourConfig(StrictModel):
     # robot can face anywhere). Issue 16: with [0] slalom's bins 2-6 stayed empty.
     turned_starts_deg: list[float] = Field(default_factory=lambda: [0.0, 165.0, 0.0, -165.0])
     # Extra trainer sessions per course from where a learner ends up after a collision: a
-    # random spot recovery_clearance_m from an obstacle, facing anywhere (the operator puts
-    # the robot there and drives on). Behaviours without the corrective protocol need them,
-    # or the learner's back-away-and-carry-on queries states no demonstration came near.
+    # random spot recovery_clearance_m from an obstacle, facing it to within
+    # +-recovery_facing_deg (the operator puts the robot there and drives on). Behaviours
+    # without the corrective protocol need them, or the learner's back-away-and-carry-on
+    # queries states no demonstration came near.
     recovery_sessions: int = Field(0, ge=0)
     recovery_clearance_m: tuple[float, float] = (0.9, 1.8)
+    recovery_facing_deg: float = Field(60.0, ge=0, le=180)
     sim: SimParams = SimParams()
     trainer: TrainerParams = TrainerParams()
     corrective: Corrective | None = None
@@ -230,7 +232,7 @@ def _trainer_session(t: _Training, rng: np.random.Generator, course_id: int, cou
     b = t.bcfg
     sim = LagrSim(course, b.sim, rng)
     if recovery:
-        pose = recovery_pose(course, rng, b.recovery_clearance_m)
+        pose = recovery_pose(course, rng, b.recovery_clearance_m, b.recovery_facing_deg)
     else:
         x, y, th = course.starts[start]
         jx, jy, jth = rng.uniform(-1, 1, 3)

@@ -460,12 +460,15 @@ class Trainer:
         return float(v), w
 
 
-def recovery_pose(course: Course, rng: np.random.Generator, clearance_m: tuple[float, float]
-                  ) -> tuple[float, float, float]:
+def recovery_pose(course: Course, rng: np.random.Generator, clearance_m: tuple[float, float],
+                  facing_deg: float = 60.0) -> tuple[float, float, float]:
     """Where the operator puts the robot to demonstrate a recovery: a random spot between
-    *clearance_m* from the nearest obstacle (on a path course: on a path), facing anywhere."""
+    *clearance_m* from the nearest obstacle (on a path course: on a path), facing that obstacle
+    to within +-*facing_deg* -- the state a learner is in after bumping and backing away."""
     grid = Grid.over(course.bounds, 0.1)
-    clear = ndimage.distance_transform_edt(~rasterise(course.obstacles, grid)) * grid.cell
+    clear, (ni, nj) = ndimage.distance_transform_edt(~rasterise(course.obstacles, grid),
+                                                     return_indices=True)
+    clear = clear * grid.cell
     gx, gy = grid.centres()
     ok = (clear >= clearance_m[0]) & (clear <= clearance_m[1]) \
         & (gx >= course.starts[0][0]) & (gx <= course.finish_x_m - 3.0)
@@ -482,4 +485,7 @@ def recovery_pose(course: Course, rng: np.random.Generator, clearance_m: tuple[f
     if not len(cells):
         return course.starts[0]
     k = int(cells[int(rng.integers(len(cells)))])
-    return float(gx.ravel()[k]), float(gy.ravel()[k]), float(rng.uniform(-np.pi, np.pi))
+    x, y = float(gx.ravel()[k]), float(gy.ravel()[k])
+    ox, oy = gx[ni.ravel()[k], nj.ravel()[k]], gy[ni.ravel()[k], nj.ravel()[k]]
+    heading = np.arctan2(oy - y, ox - x) + np.radians(facing_deg) * rng.uniform(-1, 1)
+    return x, y, float(wrap(heading))
