@@ -85,8 +85,9 @@ def test_trainer_sessions_populate_every_heading_bin() -> None:
     t = _Training(cfg, "slalom")
     rng = np.random.default_rng(3)
     course = make_course("slalom", WORLDS, rng)
-    for _ in range(4):  # turned_starts_deg cycles 0, +, 0, -
+    for _ in range(4):  # turned_starts_deg cycles 0, +, 0, - (recovery sessions in between)
         _trainer_session(t, rng, 0, course, 0, False)
+        _trainer_session(t, rng, 0, course, 0, False, recovery=True)
     counts = np.bincount(heading_bins(t.arrays()["goal_heading_rad"], 8), minlength=8)
     assert (counts > 0).all(), counts
     pose = recovery_pose(course, rng, bc.recovery_clearance_m)

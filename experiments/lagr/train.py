@@ -155,6 +155,7 @@ class _Training:
         self.records: list[tuple] = []  # session, t, heading, v, w, speed, ranges
         self.sessions: list[dict] = []
         self.model = None
+        self.course_starts = 0  # trainer sessions from a course start (turned_starts_deg cycle)
 
     def add_session(self, kind: str, course: int, start: int, drives: list[Drive],
                     duration_s: float, operator_s: float, collisions: int,
@@ -236,9 +237,9 @@ def _trainer_session(t: _Training, rng: np.random.Generator, course_id: int, cou
     else:
         x, y, th = course.starts[start]
         jx, jy, jth = rng.uniform(-1, 1, 3)
-        done = sum(s["kind"] == "trainer" for s in t.sessions)
-        turned = b.turned_starts_deg[done % len(b.turned_starts_deg)] \
+        turned = b.turned_starts_deg[t.course_starts % len(b.turned_starts_deg)] \
             if b.turned_starts_deg else 0.0
+        t.course_starts += 1
         pose = (x + b.start_jitter_m * jx, y + b.start_jitter_m * jy,
                 th + np.radians(turned + b.start_jitter_deg * jth))
     sim.reset(pose)
