@@ -15,7 +15,7 @@ from experiments.lagr.model import ModelFileError, load_model, save_model
 from sim.lagr.world import BEHAVIOURS
 
 OUTPUTS = ["table1.csv", "table1.md", "fig11.png", "fig11_components.csv", "loo.csv", "loo.png",
-           "trajectories.png", "report.md", "manifest.json"]
+           "trajectories.png", "report.md", "manifest.json", "consistency.csv"]
 
 
 def invoke(*args: str):
@@ -47,8 +47,14 @@ def test_outputs_and_table1(smoke: Path) -> None:
     assert len(comps[(comps.behaviour == "slalom") & (comps.component == 0)]) == 70  # 210 deg
     loo = pd.read_csv(smoke / "loo.csv")
     assert {"behaviour", "n_components", "nmse", "rmse_v_m_s", "rmse_w_rad_s"} <= set(loo.columns)
+    consist = pd.read_csv(smoke / "consistency.csv")
+    assert consist.behaviour.tolist() == list(BEHAVIOURS)
+    assert (consist.n_components == 6).all()
+    assert ((consist.loo_nmse_w > 0) & (consist.loo_nmse_w < 3)).all()
+    bins = consist[[f"bin{k}" for k in range(8)]].sum(axis=1)
+    assert (bins == table.instances).all()
     report = (smoke / "report.md").read_text()
-    assert "paper" in report and "Leave-one-out" in report
+    assert "paper" in report and "Leave-one-out" in report and "consistency" in report
     sessions = pd.read_csv(smoke / "obstacles" / "sessions.csv")
     assert "corrective" in set(sessions.kind)
 

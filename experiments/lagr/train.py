@@ -38,9 +38,11 @@ from sim.lagr.world import BEHAVIOURS, Course, WorldError, Worlds, make_course
 M = TypeVar("M", bound=StrictModel)
 
 # Paper Table I: instances, record Hz, minutes in training mode, operator h, processing ms.
-# Trainer consistency before issue 16 (the old planner trainer, quick scale, as the issue
-# reports them): leave-one-out normalised error of w at 6 components; slalom / path not given.
-OLD_LOO_W = {"obstacles": 0.95, "general": 0.82, "stealth": 0.85}
+# Trainer consistency before issue 16: the old planner trainer (commit c185572, quick scale,
+# seed 0) measured with consistency(): leave-one-out normalised error of (v, w) at 6
+# components. (Issue 16 quotes w as 0.95 obstacle fields, 0.82 general, 0.85 stealth.)
+OLD_LOO = {"slalom": (0.58, 0.44), "stealth": (0.44, 0.85), "path": (0.72, 0.56),
+           "obstacles": (0.50, 1.12), "general": (0.58, 0.82)}
 
 PAPER_TABLE1 = {"path": (661, 3, 3.7, 1, 40), "slalom": (682, 3, 3.8, 1, 42),
                 "stealth": (1240, 10, 2.1, 1, 104), "obstacles": (1281, 3, 7.1, 3, 92),
@@ -502,7 +504,8 @@ def run_train(cfg: TrainConfig, resolved: dict, out: Path, *, behaviours: list[s
                      "trainer_finished": int(demo.trainer_finished.sum())})
         consist.append({"behaviour": b, "instances": len(arrays["v_m_s"]),
                         **consistency(arrays, cfg.learner.n_components, cfg.learner.n_bins),
-                        "old_loo_nmse_w": OLD_LOO_W.get(b, float("nan"))})
+                        "old_loo_nmse_v": OLD_LOO.get(b, (float("nan"),) * 2)[0],
+                        "old_loo_nmse_w": OLD_LOO.get(b, (float("nan"),) * 2)[1]})
         model = build_learner(arrays, learner)
         angles = np.degrees(arrays["ray_angles_rad"])
         for k, comp in enumerate(model.components_[:6]):
@@ -566,12 +569,12 @@ def consistency(arrays: dict[str, np.ndarray], n_components: int, n_bins: int) -
 def consistency_markdown(table: pd.DataFrame) -> str:
     """The consistency table: LOO error of v and w beside the old trainer's, bin counts."""
     bins = [c for c in table.columns if c.startswith("bin")]
-    lines = ["| behaviour | LOO error v | LOO error w | old trainer w | instances per heading "
-             "bin (0 = goal ahead) |", "|---|---|---|---|---|"]
+    lines = ["| behaviour | LOO error v: ours / old trainer | LOO error w: ours / old trainer | "
+             "instances per heading bin (0 = goal ahead) |", "|---|---|---|---|"]
     for r in table.itertuples():
-        old = OLD_LOO_W.get(r.behaviour)
-        lines.append(f"| {r.behaviour} | {r.loo_nmse_v:.2f} | {r.loo_nmse_w:.2f} | "
-                     f"{'n/a' if old is None else f'{old:.2f}'} | "
+        old = OLD_LOO.get(r.behaviour, (float("nan"), float("nan")))
+        lines.append(f"| {r.behaviour} | {r.loo_nmse_v:.2f} / {old[0]:.2f} | "
+                     f"{r.loo_nmse_w:.2f} / {old[1]:.2f} | "
                      f"{' / '.join(str(getattr(r, b)) for b in bins)} |")
     return "\n".join(lines) + "\n"
 
@@ -607,8 +610,9 @@ def train_report(cfg: TrainConfig, table1: pd.DataFrame, loo: pd.DataFrame, scal
         lines += ["## The trainer's consistency (`consistency.csv`)", "",
                   f"Leave-one-out error of each command at {cfg.learner.n_components} components "
                   "(MSE of the nearest other instance's command in the same heading bin / the "
-                  "command's variance; 1.0 = no better than the mean command). The old "
-                  "trainer's turn-rate figures are issue 16's. Goal: w <= 0.6.", "",
+                  "command's variance; 1.0 = no better than the mean command); the old "
+                  "trainer's figures were measured the same way (commit c185572, quick scale, "
+                  "seed 0). Goal (issue 16): w <= 0.6.", "",
                   consistency_markdown(consist), ""]
     lines.append("## Leave-one-out cross-validation over the number of components")
     lines.append("")
