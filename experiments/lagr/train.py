@@ -3,6 +3,9 @@
 One run-engine unit per behaviour. A unit drives training sessions on freshly generated courses
 (rearranged every session) until the configured amount of training; after every session the
 instances are appended and the learner (PCA + heading-bin KD-trees) is rebuilt on all of them.
+Every other course-start session starts turned nearly away from the course
+(``turned_starts_deg``), and ``recovery_sessions`` per course start beside an obstacle facing it,
+so the demonstrations cover large heading errors, every heading bin and the states after a bump.
 Obstacle fields follow the paper's protocol instead: initial sessions from every start on a few
 courses, then corrective training (autonomous runs; on a collision the robot backs away and the
 trainer demonstrates the way round), moving on after enough successes or attempts per start.
