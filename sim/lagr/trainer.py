@@ -93,13 +93,10 @@ class TrainerParams(Params):
     min_speed_frac: float = Field(0.2, ge=0, le=1)
     swing_margin_m: float = Field(0.1, ge=0)  # turning in place: nose clearance kept
     reverse_m_s: float = Field(0.3, gt=0)  # backing off when a turn in place would hit
-    # Human imprecision: reaction delay and AR(1) stick noise (correlation time stick_tau_s)
-    # whose sd is a floor plus a share of the command (human motor noise grows with the size
-    # of the command: Harris & Wolpert 1998), so straight driving is steadier than a hard turn.
+    # Human imprecision: reaction delay and AR(1) stick noise (sd, correlation time).
     reaction_s: float = Field(0.3, ge=0)
     stick_v_m_s: float = Field(0.04, ge=0)
     stick_w_rad_s: float = Field(0.06, ge=0)
-    stick_rel: float = Field(0.0, ge=0)
     stick_tau_s: float = Field(0.5, gt=0)
 
 
@@ -424,12 +421,11 @@ class Trainer:
         self._decided.append(self.decide(sim))
         v, w = self._decided[0]
         p, rp = self.p, sim.robot.p
-        # Unit-variance AR(1) state, scaled by the sd this command calls for.
-        self._noise = self._a * self._noise + np.sqrt(1 - self._a ** 2) * \
+        scale = np.array([p.stick_v_m_s, p.stick_w_rad_s])
+        self._noise = self._a * self._noise + np.sqrt(1 - self._a ** 2) * scale * \
             self.rng.standard_normal(2)
-        sd = np.array([p.stick_v_m_s, p.stick_w_rad_s]) + p.stick_rel * np.abs([v, w])
-        v = float(np.clip(v + sd[0] * self._noise[0], -rp.max_reverse_m_s, rp.max_v_m_s))
-        w = float(np.clip(w + sd[1] * self._noise[1], -rp.max_w_rad_s, rp.max_w_rad_s))
+        v = float(np.clip(v + self._noise[0], -rp.max_reverse_m_s, rp.max_v_m_s))
+        w = float(np.clip(w + self._noise[1], -rp.max_w_rad_s, rp.max_w_rad_s))
         return v, w
 
     def decide(self, sim: LagrSim) -> tuple[float, float]:
