@@ -615,7 +615,8 @@ def train_report(cfg: TrainConfig, table1: pd.DataFrame, loo: pd.DataFrame, scal
                   "(MSE of the nearest other instance's command in the same heading bin / the "
                   "command's variance; 1.0 = no better than the mean command); the old "
                   "trainer's figures were measured the same way (commit c185572, quick scale, "
-                  "seed 0). Goal (issue 16): w <= 0.6.", "",
+                  "seed 0; issue 16 quoted w 0.95 for obstacle fields, 0.82 general, 0.85 "
+                  "stealth). Goal (issue 16): w <= 0.6.", "",
                   consistency_markdown(consist), ""]
     lines.append("## Leave-one-out cross-validation over the number of components")
     lines.append("")
