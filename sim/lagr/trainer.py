@@ -95,6 +95,10 @@ class TrainerParams(Params):
     reverse_m_s: float = Field(0.3, gt=0)  # backing off when a turn in place would hit
     # Human imprecision: reaction delay and AR(1) stick noise (sd, correlation time).
     reaction_s: float = Field(0.3, ge=0)
+    # The operator anticipates their own delay (the lead of McRuer's crossover model): steer
+    # for where the robot will be reaction_s from now at its present speed and turn rate.
+    # Off: it lowered the LOO error on seed 7 but left the trainer circling in a cul-de-sac.
+    anticipate: bool = False
     stick_v_m_s: float = Field(0.04, ge=0)
     stick_w_rad_s: float = Field(0.06, ge=0)
     stick_tau_s: float = Field(0.5, gt=0)
@@ -338,22 +342,26 @@ class SceneDriver:
         self._edges: np.ndarray | None = None
         self.turning = 0.0  # side of a turn in place under way: kept until a way opens
 
-    def scene(self, sim: LagrSim, radius: float) -> np.ndarray:
-        """True obstacle boundary cells within *radius*, in the robot frame (x fwd, y left)."""
+    def scene(self, sim: LagrSim, radius: float,
+              pose: tuple[float, float, float] | None = None) -> np.ndarray:
+        """True obstacle boundary cells within *radius*, in the frame of *pose* (default: the
+        robot's; x fwd, y left)."""
         if self._edges is None:
             occ, g = sim.truth, sim.grid
             ii, jj = np.nonzero(occ & ~ndimage.binary_erosion(occ))
             self._edges = np.column_stack([g.x0 + (ii + 0.5) * g.cell, g.y0 + (jj + 0.5) * g.cell])
-        x, y, th = sim.robot.pose
+        x, y, th = pose or sim.robot.pose
         d = self._edges - (x, y)
         d = d[(np.abs(d[:, 0]) <= radius) & (np.abs(d[:, 1]) <= radius)]
         c, s = np.cos(th), np.sin(th)
         return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
 
-    def command(self, sim: LagrSim, aim: float, cruise: float) -> tuple[float, float]:
-        """Head for *aim* (rad, relative to the heading) round what is in the way."""
+    def command(self, sim: LagrSim, aim: float, cruise: float,
+                pose: tuple[float, float, float] | None = None) -> tuple[float, float]:
+        """Head for *aim* (rad, relative to the heading) round what is in the way (seen from
+        *pose*, default the robot's)."""
         p, rp = self.p, sim.robot.p
-        local = self.scene(sim, p.sight_m + rp.length_m)
+        local = self.scene(sim, p.sight_m + rp.length_m, pose)
         dirs = self.directions
         free = free_travel(local, dirs, rp.width_m / 2 + p.pass_margin_m, rp.length_m / 2,
                            p.sight_m)
@@ -430,18 +438,24 @@ class Trainer:
 
     def decide(self, sim: LagrSim) -> tuple[float, float]:
         """What the operator means to do given the scene now (no delay, no stick noise)."""
-        x, y, th = sim.robot.pose
+        x, y, th = pose = sim.robot.pose
+        # Where to go is decided from the present (routes keep their state: stealth leaves
+        # cover by the goal's bearing now); the way to steer there from the anticipated pose.
         if self.route is not None:
             target = self.route.lookahead(x, y, th)
-            aim = float(wrap(np.arctan2(target[1] - y, target[0] - x) - th))
         elif self.p.aim == "route":
             target = self.planner.lookahead(x, y, th, self.p.route_aim_m)
-            aim = float(wrap(np.arctan2(target[1] - y, target[0] - x) - th))
         else:
-            aim = sim.goal_heading()
+            target = np.asarray(sim.course.goal, float)
+        if self.p.anticipate and self.p.reaction_s > 0:
+            d, r = self.p.reaction_s, sim.robot
+            mid = th + r.w * d / 2
+            x, y, th = pose = (x + r.v * np.cos(mid) * d, y + r.v * np.sin(mid) * d, th + r.w * d)
+        aim = float(wrap(np.arctan2(target[1] - y, target[0] - x) - th))
+        if self.route is None and self.p.aim == "goal":
             band = np.radians(self.p.goal_deadband_deg)
             aim = float(np.sign(aim) * max(abs(aim) - band, 0.0))
-        return self.driver.command(sim, aim, self.cruise)
+        return self.driver.command(sim, aim, self.cruise, pose)
 
     def _pursuit(self, sim: LagrSim) -> tuple[float, float]:
         """The old trainer: pure pursuit toward the plan's lookahead point."""
