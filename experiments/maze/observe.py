@@ -65,8 +65,9 @@ class PolicyConfig(StrictModel):
     regressor: Literal["lwpr", "knn"] = "lwpr"
     knn_neighbours: int = Field(5, ge=1)
     # Inputs divided by norm_in (cm, cm/s, rad) so every dimension, board angle included,
-    # shapes the receptive fields; init_D 0.5 in those units (ours, see README).
-    lwpr: LwprParams = LwprParams(init_D=0.5, w_gen=0.2, norm_in=[2.0, 2.0, 5.0, 5.0, 0.01, 0.01])
+    # shapes the receptive fields; init_D 2 in those units (ours: the best held-out R^2 of
+    # the teacher's rates of 0.5, 2 and 8, docs/deviations.md).
+    lwpr: LwprParams = LwprParams(init_D=2.0, w_gen=0.2, norm_in=[2.0, 2.0, 5.0, 5.0, 0.01, 0.01])
 
 
 class Fig5Config(StrictModel):
