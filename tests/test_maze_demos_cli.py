@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
@@ -15,7 +16,8 @@ from click.testing import CliRunner
 from cli.maze import main
 
 REPO = Path(__file__).resolve().parents[1]
-SMOKE = ["demos", "--scale", "smoke"]
+# the learnability report is off at smoke scale; these tests check it too
+SMOKE = ["demos", "--scale", "smoke", "--set", "learnability_rows=400"]
 OUTPUTS = ["games.csv", "games_summary.csv", "games.meta.json", "attempts.csv", "games.png",
            "game.gif", "report.md", "manifest.json"]
 DETERMINISTIC = ["games.csv", "games_summary.csv", "attempts.csv", "report.md"]
@@ -69,6 +71,10 @@ def test_outputs(serial: Path) -> None:
     assert [u["status"] for u in m["units"]] == ["done"] * 3
     report = (serial / "report.md").read_text()
     assert "games.png" in report and "20-26" in report
+    fit = pd.read_csv(serial / "learnability.csv").set_index("primitive")
+    assert {"guide", "corner", "roll_off_wall"} <= set(fit.index)
+    assert np.isfinite(fit.loc["guide", ["r2_linear", "r2_boosting"]]).all()
+    assert "## Learnability" in report and len(pd.read_csv(serial / "learnability_gains.csv")) == 2
     assert (serial / "games.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (serial / "game.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")
 

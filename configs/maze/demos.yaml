@@ -10,6 +10,6 @@ accept: {max_falls: 0, relative: [0.9, 1.2], pilot_games: 9}
 gif_game: 0
 learnability_rows: 8000  # per primitive, for the report's held-out fits (0: none)
 scales:
-  smoke: {n_games: 3, learnability_rows: 1000}
+  smoke: {n_games: 3, learnability_rows: 0}  # tests: one asks for the report itself
   quick: {n_games: 50}
   paper: {n_games: 50}

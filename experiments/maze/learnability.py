@@ -19,6 +19,7 @@ learn them. This module measures it on a database of games:
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,7 @@ import pandas as pd
 from sklearn.ensemble import HistGradientBoostingRegressor
 from sklearn.linear_model import LinearRegression
 from sklearn.model_selection import GroupKFold
+from threadpoolctl import threadpool_limits
 
 from learn.execution import relative_state
 from learn.segmentation import segment_game
@@ -55,7 +57,7 @@ def policy_data(games: pd.DataFrame, board: Board, dt: float = 1 / 60
 def _held_out_r2(model, X: np.ndarray, y: np.ndarray, groups: np.ndarray) -> float:
     """R^2 of both rates together (pooled residuals over the two outputs), games held out."""
     folds = min(5, len(np.unique(groups)))
-    if folds < 2:
+    if folds < 2 or len(X) < 50:  # too little to say anything (and k-NN needs k rows)
         return float("nan")
     pred = np.zeros_like(y)
     for train, test in GroupKFold(folds).split(X, y, groups):
@@ -72,20 +74,31 @@ def linear_r2(X: np.ndarray, y: np.ndarray, groups: np.ndarray) -> float:
 
 
 def learnability(games: pd.DataFrame, board: Board, seed: int = 0,
-                 max_rows: int = 8000) -> pd.DataFrame:
-    """Per primitive: rows, games, held-out R^2 (linear, gradient boosting), on at most
+                 max_rows: int = 8000, **others: Callable[[], object]) -> pd.DataFrame:
+    """Per primitive: rows, games, held-out R^2 (linear, gradient boosting, and
+    ``r2_<name>`` for each regressor factory in *others*, e.g. the policies' LWPR), on at most
     *max_rows* rows of each primitive (a seeded sample: the boosting is the slow part)."""
     rows = []
     rng = np.random.default_rng(seed)
-    for kind, (X, y, g) in policy_data(games, board).items():
-        if len(X) > max_rows:
-            keep = np.sort(rng.choice(len(X), max_rows, replace=False))
-            X, y, g = X[keep], y[keep], g[keep]
-        hgb = HistGradientBoostingRegressor(max_iter=200, random_state=seed)
-        rows.append({"primitive": kind, "rows_used": len(X), "games": len(np.unique(g)),
-                     "r2_linear": _held_out_r2(LinearRegression(), X, y, g),
-                     "r2_boosting": _held_out_r2(hgb, X, y, g)})
+    with threadpool_limits(1):  # OpenMP's spinning threads crawl on shared cores
+        for kind, (X, y, g) in policy_data(games, board).items():
+            rows.append(_fits(kind, X, y, g, rng, seed, max_rows, others))
     return pd.DataFrame(rows)
+
+
+def _fits(kind: str, X: np.ndarray, y: np.ndarray, g: np.ndarray, rng: np.random.Generator,
+          seed: int, max_rows: int, others: dict) -> dict:
+    """One primitive's row of ``learnability``."""
+    if len(X) > max_rows:
+        keep = np.sort(rng.choice(len(X), max_rows, replace=False))
+        X, y, g = X[keep], y[keep], g[keep]
+    hgb = HistGradientBoostingRegressor(max_iter=200, random_state=seed)
+    row = {"primitive": kind, "rows_used": len(X), "games": len(np.unique(g)),
+           "r2_linear": _held_out_r2(LinearRegression(), X, y, g),
+           "r2_boosting": _held_out_r2(hgb, X, y, g)}
+    for name, make in others.items():
+        row[f"r2_{name}"] = _held_out_r2(make(), X, y, g)
+    return row
 
 
 def linear_gains(games: pd.DataFrame, board: Board) -> pd.DataFrame:

@@ -103,6 +103,8 @@ class ObserveConfig(LfoConfig):
     """``maze observe``: Fig 7's learning-from-observation bars and Fig 5."""
 
     fig5: Fig5Config = Fig5Config()
+    # policy fit report: rows of each primitive the held-out fits use (0: no report)
+    fit_rows: int = Field(8000, ge=0)
 
 
 @lru_cache(maxsize=2)
@@ -522,9 +524,34 @@ def run_observe(cfg: ObserveConfig, resolved: dict, out, *, config_file, scale: 
         extra = fig5_report(f5, cfg.fig5.kind, cfg)
     plot_fig7_observe(df, float(teacher.time_s.mean()), out / "fig7_observe.png")
     seg = write_segmentation(cfg, out)
+    fit = write_policy_fit(cfg, out) if cfg.fit_rows else ""
     write_text_atomic(out / "report.md",
-                      observe_report(cfg, df, teacher, scale) + extra + seg)
+                      observe_report(cfg, df, teacher, scale) + extra + seg + fit)
     return out
+
+
+def write_policy_fit(cfg: ObserveConfig, out) -> str:
+    """policy_fit.csv: per primitive, the held-out R^2 (5 folds by game, the whole database)
+    of the teacher's rates from the policy input for the configured policy regressor beside a
+    linear fit and gradient boosting (what the data hold); returns the report section."""
+    from experiments.maze.learnability import learnability
+
+    board = Board.load(resolve_path(cfg.board))
+    games = pd.read_csv(resolve_path(cfg.demos_dir) / "games.csv")
+    rng = np.random.default_rng(cfg.seed)
+    fit = learnability(games, board, seed=cfg.seed, max_rows=cfg.fit_rows,
+                       policy=lambda: make_regressor(cfg.policy, rng, compiled=True))
+    write_csv_atomic(out / "policy_fit.csv", fit)
+    lines = ["", "## Policy fit (`policy_fit.csv`)", "",
+             f"Held-out R^2 of the teacher's tilt rates from the policy input, whole games held "
+             f"out (5 folds over the database), up to {cfg.fit_rows} rows per primitive: the "
+             f"policies' regressor (`{cfg.policy.regressor}`) against a linear fit and "
+             f"gradient boosting (the issue asks for the policy within 0.1 of boosting).", "",
+             "| primitive | rows | R^2 policy | R^2 linear | R^2 boosting |",
+             "|---|---|---|---|---|"]
+    lines += [f"| {r.primitive} | {r.rows_used} | {r.r2_policy:.3f} | {r.r2_linear:.3f} | "
+              f"{r.r2_boosting:.3f} |" for r in fit.itertuples()]
+    return "\n".join(lines) + "\n"
 
 
 def write_segmentation(cfg: ObserveConfig, out) -> str:
