@@ -41,6 +41,10 @@ def test_observe_smoke_writes_fig7_files(tmp_path: Path) -> None:
     f5 = pd.read_csv(out / "fig5.csv")
     assert list(f5.columns) == ["n_train", "trial", "test", "velocity_error_cm_s"]
     assert set(f5.n_train) == {0, 2} and len(f5) == 6 and f5.velocity_error_cm_s.notna().all()
+    tr = pd.read_csv(out / "tracking.csv")
+    assert set(tr.n_train) == {0, 10} and len(tr) == 6 and (tr.position_error_cm >= 0).all()
+    assert (out / "tracking.png").exists()
+    assert "## Guide tracking" in (out / "report.md").read_text()
     fit = pd.read_csv(out / "policy_fit.csv").set_index("primitive")
     assert {"r2_policy", "r2_linear", "r2_boosting"} <= set(fit.columns)
     assert "guide" in fit.index and np.isfinite(fit.loc["guide", "r2_policy"])

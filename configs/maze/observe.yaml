@@ -17,6 +17,7 @@ execution: {min_activation: 0.1, stuck_s: 0.5}
 rules: {max_game_s: 600.0}
 scales:
   smoke: {n_observed: [1, 2], n_trials: 1, n_test_games: 2, policy: {regressor: knn}, fit_rows: 300,
-          fig5: {n_trials: 1, n_test: 3, n_train: [0, 2]}}
-  quick: {n_trials: 2, n_test_games: 2, fig5: {n_trials: 3}}  # the agent is slow (see README)
-  paper: {n_trials: 30, n_test_games: 5, fig5: {n_trials: 10}}
+          fig5: {n_trials: 1, n_test: 3, n_train: [0, 2]},
+          tracking: {n_trials: 1, n_test: 3, n_train: [0, 10]}}
+  quick: {n_trials: 2, n_test_games: 2, fig5: {n_trials: 3}, tracking: {n_trials: 3}}  # the agent is slow (see README)
+  paper: {n_trials: 30, n_test_games: 5, fig5: {n_trials: 10}, tracking: {n_trials: 10}}

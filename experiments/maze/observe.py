@@ -36,6 +36,7 @@ from sim.maze.physics import PhysicsParams
 
 STATE_COLS = ["x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad"]
 FIG5_COLUMNS = ["n_train", "trial", "test", "velocity_error_cm_s"]
+TRACKING_COLUMNS = ["n_train", "trial", "test", "position_error_cm", "fell"]
 FIG7_COLUMNS = ["n_games", "trial", "test_game", "time_s", "falls", "finished"]
 
 
@@ -73,7 +74,7 @@ class PolicyConfig(StrictModel):
 class Fig5Config(StrictModel):
     """Fig 5: velocity error at the end of rolling along a wall vs amount of training data."""
 
-    kind: Literal["roll_off_wall", "roll_to_corner"] = "roll_off_wall"
+    kind: Literal["roll_off_wall", "roll_to_corner", "guide"] = "roll_off_wall"
     n_train: list[NonNegativeInt] = Field([0, 1, 2, 5, 10, 20, 40],
                                           min_length=1)  # 0 = the default policy
     n_trials: int = Field(10, ge=0)
@@ -103,6 +104,9 @@ class ObserveConfig(LfoConfig):
     """``maze observe``: Fig 7's learning-from-observation bars and Fig 5."""
 
     fig5: Fig5Config = Fig5Config()
+    # Guide tracking (ours, beside Fig 5): the position error when a learned Guide ends
+    tracking: Fig5Config = Fig5Config(kind="guide", n_train=[0, 10, 40, 160, 640], n_trials=5,
+                                      n_test=20)
     # policy fit report: rows of each primitive the held-out fits use (0: no report)
     fit_rows: int = Field(8000, ge=0)
 
@@ -287,14 +291,18 @@ def run_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.Dat
 
 
 def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
-    """Unit: one Fig 5 trial. Held-out teacher instances of the wall primitive give start
-    states and subgoals; policies trained on growing numbers of other instances run that one
-    primitive from each start; the error is final speed minus the subgoal's speed (cm/s)."""
+    """Unit: one Fig 5 trial (or, with ``part: tracking``, one Guide tracking trial). Held-out
+    teacher instances of the primitive give start states and subgoals; policies trained on
+    growing numbers of other instances run that one primitive from each start; Fig 5's error
+    is final speed minus the subgoal's speed (cm/s), tracking's the distance from the end
+    position to the subgoal's (cm), and whether the marble fell on the way."""
     from learn.policies import RegressorPolicy, training_pairs
     from learn.segmentation import OnlineContact
 
     cfg = ObserveConfig.model_validate(params["config"])
-    f5 = cfg.fig5
+    part = params.get("part", "fig5")
+    f5 = cfg.tracking if part == "tracking" else cfg.fig5
+    columns = TRACKING_COLUMNS if part == "tracking" else FIG5_COLUMNS
     board_file = str(resolve_path(cfg.board))
     _, per_game = segmented_database(str(resolve_path(cfg.demos_dir) / "games.csv"), board_file)
     pool = [i for g in sorted(per_game) for i in per_game[g] if i.kind == f5.kind]
@@ -303,7 +311,7 @@ def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
     test = [pool[k] for k in order[: f5.n_test]]
     train = [pool[k] for k in order[f5.n_test:]]
     if not test:  # no such primitive in the teacher's games on this board: nothing to test
-        return {"fig5": pd.DataFrame(columns=FIG5_COLUMNS)}
+        return {part: pd.DataFrame(columns=columns)}
     board = Board.load(board_file)
     n = len(test)
     starts = np.stack([i.start_state for i in test])
@@ -326,6 +334,7 @@ def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
         games.physics.set_lanes(np.arange(n), starts[:, 0:2], starts[:, 2:4], starts[:, 4:6])
         agent.start(np.arange(n), f5.kind, goals, games.state())
         end = np.full((n, 6), np.nan)
+        fell = np.zeros(n, dtype=bool)
         for _ in range(f5.max_steps):
             running = agent.lanes.kind >= 0
             if not running.any():
@@ -333,31 +342,40 @@ def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
             res = games.step(agent.act(games.state(), select=False))
             stopped = running & ((agent.lanes.kind < 0) | res.fell)
             end[stopped] = games.state()[stopped]
+            fell |= running & res.fell
             agent.lanes.kind[res.fell] = -1
         left = np.isnan(end[:, 0])
         end[left] = games.state()[left]
+        if part == "tracking":
+            err = np.linalg.norm(end[:, 0:2] - goals[:, 0:2], axis=1)
+            rows += [{"n_train": n_train, "trial": params["trial"], "test": k,
+                      "position_error_cm": float(e), "fell": int(f)}
+                     for k, (e, f) in enumerate(zip(err, fell, strict=True))]
+            continue
         err = np.linalg.norm(end[:, 2:4], axis=1) - np.linalg.norm(goals[:, 2:4], axis=1)
         rows += [{"n_train": n_train, "trial": params["trial"], "test": k,
                   "velocity_error_cm_s": float(e)} for k, e in enumerate(err)]
-    return {"fig5": pd.DataFrame(rows, columns=FIG5_COLUMNS)}
+    return {part: pd.DataFrame(rows, columns=columns)}
 
 
-def plot_fig5(df: pd.DataFrame, out_png) -> None:
-    """Mean and std of the velocity error per amount of training data (first bar: default)."""
+def plot_fig5(df: pd.DataFrame, out_png, column: str = "velocity_error_cm_s",
+              what: str = "the wall primitive",
+              ylabel: str = "speed error at primitive end (cm/s)",
+              title: str = "Fig 5: velocity error of rolling along a wall") -> None:
+    """Mean and std of the error per amount of training data (first bar: default)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-
-    g = df.groupby("n_train").velocity_error_cm_s
+    g = df.groupby("n_train")[column]
     labels = ["default" if n == 0 else str(n) for n in g.mean().index]
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.bar(labels, g.mean().to_numpy(), yerr=g.std(ddof=1).fillna(0).to_numpy(), capsize=4)
     ax.axhline(0, color="k", lw=0.8)
-    ax.set_xlabel("training instances of the wall primitive (first bar: default policy)")
-    ax.set_ylabel("speed error at primitive end (cm/s)")
-    ax.set_title("Fig 5: velocity error of rolling along a wall", fontsize=10)
+    ax.set_xlabel(f"training instances of {what} (first bar: default policy)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
     fig.tight_layout()
     with atomic_path(out_png) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
@@ -384,6 +402,23 @@ def fig5_report(df: pd.DataFrame, kind: str, cfg: ObserveConfig | None = None) -
         "", f"Ours (`{kind}`, held-out teacher starts and subgoals):", "",
         "| training instances | mean error (cm/s) | std (cm/s) |", "|---|---|---|", *rows, "",
         *note, "![fig5](fig5.png)", ""])
+
+
+def tracking_report(df: pd.DataFrame) -> str:
+    """The Guide tracking section: position error and falls per amount of training data."""
+    head = ["## Guide tracking (ours, beside Fig 5; `tracking.csv`)", "",
+            "Issue 15 traced most falls to Guides that do not reach their subgoals. Held-out "
+            "teacher Guides give starts and subgoals; a Guide policy trained on the given number "
+            "of other Guide instances runs alone from each start: the distance from where it "
+            "ends to its subgoal, and the share that fell into a hole on the way.", ""]
+    if df.empty:
+        return "\n".join(head + ["Not drawn: the teacher's games hold no Guide.", ""])
+    g = df.groupby("n_train")
+    rows = [f"| {'default' if n == 0 else n} | {d.position_error_cm.mean():.2f} | "
+            f"{d.position_error_cm.median():.2f} | {100 * d.fell.mean():.0f}% |"
+            for n, d in g]
+    return "\n".join(head + ["| training instances | mean error (cm) | median (cm) | fell |",
+                             "|---|---|---|---|", *rows, "", "![tracking](tracking.png)", ""])
 
 
 PAPER_FIG7 = ("Learning from observation alone (paper Fig 7, LfO bars): with 1-5 observed games "
@@ -502,6 +537,8 @@ def run_observe(cfg: ObserveConfig, resolved: dict, out, *, config_file, scale: 
              for n in cfg.n_observed for t in range(cfg.n_trials)]
     units += [Unit(("fig5", t), {"config": resolved, "trial": t})
               for t in range(cfg.fig5.n_trials)]
+    units += [Unit(("tracking", t), {"config": resolved, "trial": t, "part": "tracking"})
+              for t in range(cfg.tracking.n_trials)]
     results = run_units(units, run_unit, out, seed=cfg.seed, config_hash=config_hash(resolved),
                         label="maze observe", manifest_extra=manifest_extra, **engine)
     fig7 = {k: v for k, v in results.items() if k[0] == "n"}
@@ -522,6 +559,15 @@ def run_observe(cfg: ObserveConfig, resolved: dict, out, *, config_file, scale: 
         if len(f5):
             plot_fig5(f5, out / "fig5.png")
         extra = fig5_report(f5, cfg.fig5.kind, cfg)
+    if cfg.tracking.n_trials:
+        tr = concat_tables({k: v for k, v in results.items() if k[0] == "tracking"},
+                           "tracking")
+        write_csv_atomic(out / "tracking.csv", tr)
+        if len(tr):
+            plot_fig5(tr, out / "tracking.png", "position_error_cm", "Guide",
+                      "distance to the subgoal at primitive end (cm)",
+                      "Guide tracking: position error when a Guide ends")
+        extra += tracking_report(tr)
     plot_fig7_observe(df, float(teacher.time_s.mean()), out / "fig7_observe.png")
     seg = write_segmentation(cfg, out)
     fit = write_policy_fit(cfg, out) if cfg.fit_rows else ""
