@@ -66,3 +66,12 @@ def test_lwpr_policies_are_reproducible(tmp_path: Path) -> None:
     a = run_unit(params, np.random.SeedSequence(5))["fig5"]
     b = run_unit(params, np.random.SeedSequence(5))["fig5"]
     pd.testing.assert_frame_equal(a, b)
+
+
+def test_tracking_section_keeps_its_own_defaults_under_a_preset() -> None:
+    """A preset that sets only tracking.n_trials still tracks Guides (not Fig 5's primitive)."""
+    from experiments.maze.observe import ObserveConfig
+
+    cfg = ObserveConfig.model_validate({"tracking": {"n_trials": 3}})
+    assert cfg.tracking.kind == "guide" and cfg.tracking.n_train[-1] == 640
+    assert cfg.fig5.kind == "roll_off_wall"

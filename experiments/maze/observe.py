@@ -82,6 +82,15 @@ class Fig5Config(StrictModel):
     max_steps: int = Field(300, ge=1)
 
 
+class TrackingConfig(Fig5Config):
+    """Guide tracking (ours, beside Fig 5): the position error when a learned Guide ends."""
+
+    kind: Literal["guide"] = "guide"
+    n_train: list[NonNegativeInt] = Field([0, 10, 40, 160, 640], min_length=1)
+    n_trials: int = Field(5, ge=0)
+    n_test: int = Field(20, ge=1)
+
+
 class LfoConfig(StrictModel):
     """What every learning-from-observation experiment shares: board, teacher database,
     memory, policies, execution, physics and game rules, test games."""
@@ -104,9 +113,7 @@ class ObserveConfig(LfoConfig):
     """``maze observe``: Fig 7's learning-from-observation bars and Fig 5."""
 
     fig5: Fig5Config = Fig5Config()
-    # Guide tracking (ours, beside Fig 5): the position error when a learned Guide ends
-    tracking: Fig5Config = Fig5Config(kind="guide", n_train=[0, 10, 40, 160, 640], n_trials=5,
-                                      n_test=20)
+    tracking: TrackingConfig = TrackingConfig()
     # policy fit report: rows of each primitive the held-out fits use (0: no report)
     fit_rows: int = Field(8000, ge=0)
 
