@@ -330,8 +330,10 @@ def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
         policies = {}
         if n_train > 0:
             X, y = training_pairs(train[:n_train])
-            policies[f5.kind] = RegressorPolicy(make_regressor(
-                cfg.policy, rng, cfg.physics.engine == "compiled")).fit(X, y)
+            # tracking trains on up to hundreds of Guides: LWPR learns in numba there
+            compiled = cfg.physics.engine == "compiled" or part == "tracking"
+            policies[f5.kind] = RegressorPolicy(make_regressor(cfg.policy, rng,
+                                                               compiled)).fit(X, y)
         games = MazeGames(board, n, cfg.physics, cfg.rules)
         memory = PrimitiveMemory().fit(starts, np.array([f5.kind] * n), goals)
         agent = PrimitiveAgent(memory, policies, {f5.kind: 1e9}, n, games.dt,
