@@ -1,0 +1,228 @@
+"""The layers hold (issue 18): checked on the source with ``ast``, nothing is imported.
+
+Rules, over every ``.py`` file under cli/ sim/ learn/ experiments/ and every import in it (also
+those inside functions, and relative imports resolved):
+
+* ``sim`` and ``learn`` never import each other;
+* nothing imports ``cli`` (except ``cli`` itself);
+* no import cycles between modules (a function-level import is an edge like any other);
+* no private names (leading underscore) imported from another module;
+* one strict pydantic config base: ``extra="forbid"`` is set in the listed base classes only;
+* every folder of a package has an ``__init__.py``.
+
+Each failing rule prints its offending edges as ``importer -> imported``.
+"""
+
+from __future__ import annotations
+
+import ast
+from functools import cache
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("cli", "sim", "learn", "experiments")
+
+# Known violations not fixed yet, as (importer, imported) module pairs. Each is a debt: remove the
+# entry when the code is fixed. A violation not listed here fails the test.
+ALLOWED_EDGES: set[tuple[str, str]] = set()
+
+# The classes that may set ``extra="forbid"``: the strict config base. ``learn`` may import
+# neither ``sim`` nor a neutral package (pyproject installs only cli, sim, learn, experiments),
+# so it keeps its own copy of the same config; the test checks the two are identical.
+STRICT_BASES = {"sim.params.Params", "learn.params.Params"}
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+@cache
+def _sources() -> dict[str, tuple[Path, ast.Module]]:
+    out = {}
+    for pkg in PACKAGES:
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            out[_module_name(path)] = (path, ast.parse(path.read_text(), filename=str(path)))
+    return out
+
+
+def _is_package(name: str) -> bool:
+    return _sources()[name][0].name == "__init__.py"
+
+
+def _resolve(importer: str, node: ast.ImportFrom) -> str:
+    if not node.level:
+        return node.module or ""
+    base = importer.split(".")
+    if not _is_package(importer):
+        base.pop()
+    if node.level > 1:
+        base = base[: len(base) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+def _project(name: str) -> bool:
+    return name.split(".")[0] in PACKAGES
+
+
+@cache
+def _imports() -> list[tuple[str, str, str | None, int]]:
+    """(importer, imported module, imported name or None, line) for every project import."""
+    mods = _sources()
+    out = []
+    for importer, (_path, tree) in mods.items():
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                for alias in node.names:
+                    if _project(alias.name):
+                        out.append((importer, alias.name, None, node.lineno))
+            elif isinstance(node, ast.ImportFrom):
+                target = _resolve(importer, node)
+                if not _project(target):
+                    continue
+                for alias in node.names:
+                    sub = f"{target}.{alias.name}"
+                    if sub in mods:  # ``from pkg import module``
+                        out.append((importer, sub, None, node.lineno))
+                    else:
+                        out.append((importer, target, alias.name, node.lineno))
+    return out
+
+
+def _edges() -> set[tuple[str, str]]:
+    return {(a, b) for a, b, _name, _line in _imports() if a != b}
+
+
+def _top(name: str) -> str:
+    return name.split(".")[0]
+
+
+def _report(bad: set[tuple[str, str]], what: str) -> str:
+    bad -= ALLOWED_EDGES
+    return f"{what}:\n" + "\n".join(f"  {a} -> {b}" for a, b in sorted(bad))
+
+
+def test_every_import_resolves_to_a_module():
+    mods = _sources()
+    missing = {(a, b) for a, b, _n, _l in _imports() if b not in mods}
+    assert not missing, _report(missing, "imports of modules that do not exist")
+
+
+def test_sim_and_learn_never_import_each_other():
+    bad = {(a, b) for a, b in _edges() if {_top(a), _top(b)} == {"sim", "learn"}}
+    assert not bad - ALLOWED_EDGES, _report(bad, "sim <-> learn imports")
+
+
+def test_nothing_imports_cli():
+    bad = {(a, b) for a, b in _edges() if _top(b) == "cli" and _top(a) != "cli"}
+    assert not bad - ALLOWED_EDGES, _report(bad, "imports of cli/")
+
+
+def test_sim_and_learn_import_no_experiments():
+    bad = {(a, b) for a, b in _edges()
+           if _top(a) in ("sim", "learn") and _top(b) in ("experiments", "cli")}
+    assert not bad - ALLOWED_EDGES, _report(bad, "sim/learn importing experiments/cli")
+
+
+def test_no_private_names_from_another_module():
+    bad = {(a, f"{b}.{name}") for a, b, name, _line in _imports()
+           if a != b and name is not None and name.startswith("_")}
+    bad |= {(a, b) for a, b in _edges() if any(p.startswith("_") for p in b.split("."))}
+    assert not bad - ALLOWED_EDGES, _report(bad, "private names imported from another module")
+
+
+def _cycles(edges: set[tuple[str, str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    graph: dict[str, list[str]] = {}
+    for a, b in edges:
+        graph.setdefault(a, []).append(b)
+        graph.setdefault(b, [])
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    comps: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                comps.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return comps
+
+
+def test_no_import_cycles():
+    edges = _edges() - ALLOWED_EDGES
+    # An edge to a package means its ``__init__`` runs; a package importing its own submodules
+    # (a re-export) is not a cycle with a submodule that imports a sibling through the package.
+    comps = _cycles(edges)
+    lines = []
+    for comp in comps:
+        members = set(comp)
+        lines += [f"  {a} -> {b}" for a, b in sorted(edges) if a in members and b in members]
+        lines.append("  --")
+    assert not comps, "import cycles (edges inside each cycle):\n" + "\n".join(lines)
+
+
+def _sets_extra_forbid(cls: ast.ClassDef) -> bool:
+    for node in ast.walk(cls):
+        if isinstance(node, ast.keyword) and node.arg == "extra":
+            if isinstance(node.value, ast.Constant) and node.value.value == "forbid":
+                return True
+        if isinstance(node, ast.Dict):
+            for k, v in zip(node.keys, node.values, strict=True):
+                if (isinstance(k, ast.Constant) and k.value == "extra"
+                        and isinstance(v, ast.Constant) and v.value == "forbid"):
+                    return True
+    return False
+
+
+def _strict_classes() -> dict[str, ast.ClassDef]:
+    out = {}
+    for mod, (_path, tree) in _sources().items():
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ClassDef) and _sets_extra_forbid(node):
+                out[f"{mod}.{node.name}"] = node
+    return out
+
+
+def test_one_strict_config_base():
+    found = _strict_classes()
+    extra = set(found) - STRICT_BASES
+    assert not extra, "classes that set extra='forbid' instead of deriving from the base:\n" + (
+        "\n".join(f"  {c}" for c in sorted(extra)))
+    # The copies of the base (one per independent layer) say the same thing.
+    dumps = {c: ast.dump(found[c].body[-1]) for c in STRICT_BASES & set(found)}
+    assert len(set(dumps.values())) <= 1, f"the strict bases differ: {sorted(dumps)}"
+
+
+def test_every_package_folder_has_an_init():
+    missing = []
+    for pkg in PACKAGES:
+        for folder in [ROOT / pkg, *(p for p in (ROOT / pkg).rglob("*") if p.is_dir())]:
+            if folder.name == "__pycache__" or not any(folder.glob("*.py")):
+                continue
+            if not (folder / "__init__.py").exists():
+                missing.append(str(folder.relative_to(ROOT)))
+    assert not missing, f"package folders without __init__.py: {missing}"
