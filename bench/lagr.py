@@ -159,8 +159,8 @@ def ray_bench() -> None:
 
 def eval_bench() -> None:
     """Wall time of ``lagr eval``'s pieces at paper scale, and the projection for 2 cores."""
+    from experiments.lagr.eval_config import EvalConfig
     from experiments.lagr.evaluate import (
-        EvalConfig,
         eval_units,
         handcoded_unit,
         variant_unit,

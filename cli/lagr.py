@@ -47,7 +47,8 @@ def eval_(opts: RunOptions, models: str, behaviours: tuple[str, ...],
           no_scorecards: bool) -> None:
     from pathlib import Path
 
-    from experiments.lagr.evaluate import SCORECARD_BEHAVIOURS, EvalConfig, run_eval
+    from experiments.lagr.eval_config import SCORECARD_BEHAVIOURS, EvalConfig
+    from experiments.lagr.evaluate import run_eval
     from experiments.lagr.model import ModelFileError
 
     cfg, resolved = opts.load(EvalConfig)

@@ -309,18 +309,18 @@ def test_eval_corrupt_model(models: Path, tmp_path: Path) -> None:
 def test_dagger_labels_every_visited_state() -> None:
     """With dagger, an autonomous corrective attempt records the trainer's label for the states
     the learner drove through (at the record rate), not only demonstrations after collisions."""
-    from experiments.lagr.evaluate import EvalConfig, Variant
-    from experiments.lagr.train import _corrective_attempt, _trainer_session, _Training
+    from experiments.lagr.eval_config import EvalConfig, Variant
+    from experiments.lagr.train import Training, _corrective_attempt, trainer_session
 
     worlds = Worlds.load(Path(__file__).parents[1] / "configs/lagr/worlds.yaml")
     cfg = EvalConfig(obstacles={"max_session_s": 20.0, "record_hz": 3.0,
                                 "corrective": {"max_attempts": 1}})
     counts = {}
     for dagger in (False, True):
-        t = _Training(cfg.train_config(Variant(dagger=dagger)), "obstacles")
+        t = Training(cfg.train_config(Variant(dagger=dagger)), "obstacles")
         g = np.random.default_rng(3)
         course = make_course("obstacles", worlds, np.random.default_rng(7))
-        _trainer_session(t, g, 1, course, 2, True)
+        trainer_session(t, g, 1, course, 2, True)
         before = len(t.records)
         _corrective_attempt(t, g, 3, course, 2)
         session = t.sessions[-1]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from experiments.config import load_config
-from experiments.lagr.train import TrainConfig, _trainer_session, _Training, consistency
+from experiments.lagr.train import TrainConfig, Training, consistency, trainer_session
 from learn.example_nn import heading_bins
 from sim.lagr.sim import LagrSim, drive
 from sim.lagr.trainer import Trainer, recovery_pose
@@ -82,12 +82,12 @@ def test_trainer_sessions_populate_every_heading_bin() -> None:
                                                   "start_jitter_deg": 0.0})
     cfg = CFG.model_copy(update={"behaviours": CFG.behaviours.model_copy(
         update={"slalom": bc})})
-    t = _Training(cfg, "slalom")
+    t = Training(cfg, "slalom")
     rng = np.random.default_rng(3)
     course = make_course("slalom", WORLDS, rng)
     for _ in range(4):  # turned_starts_deg cycles 0, +, 0, - (recovery sessions in between)
-        _trainer_session(t, rng, 0, course, 0, False)
-        _trainer_session(t, rng, 0, course, 0, False, recovery=True)
+        trainer_session(t, rng, 0, course, 0, False)
+        trainer_session(t, rng, 0, course, 0, False, recovery=True)
     counts = np.bincount(heading_bins(t.arrays()["goal_heading_rad"], 8), minlength=8)
     assert (counts > 0).all(), counts
     pose = recovery_pose(course, rng, bc.recovery_clearance_m)

@@ -22,125 +22,24 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from pydantic import Field, model_validator
 
-from experiments.config import StrictModel, config_hash
+from experiments.config import config_hash
 from experiments.engine import Unit, rng, run_units
-from experiments.lagr.protocol import Protocol, timed_run
+from experiments.lagr.eval_config import EvalConfig
+from experiments.lagr.protocol import timed_run
 from experiments.lagr.train import (
-    BehaviourConfig,
-    Behaviours,
-    Corrective,
-    LearnerConfig,
-    TrainConfig,
-    _trainer_session,
-    _Training,
+    Training,
     corrective_course,
     course_table,
     learner_policy,
     load_worlds,
     path_table,
+    trainer_session,
     unit_inputs,
 )
 from sim.lagr.sim import LagrSim, SimParams
-from sim.lagr.voting import VotingController, VotingParams
+from sim.lagr.voting import VotingController
 from sim.lagr.world import Course, Worlds, make_course
-
-SCORECARD_BEHAVIOURS = ("slalom", "stealth", "path", "general")
-FIRST_MEASURED = 3  # the paper's Table II starts at course 3
-
-
-class Variant(StrictModel):
-    """A learner variant: learner overrides and whether corrective training is DAgger-style."""
-
-    learner: dict = Field(default_factory=dict)
-    dagger: bool = False
-
-
-def _default_variants() -> dict[str, Variant]:
-    return {"paper": Variant()}
-
-
-class ScorecardConfig(StrictModel):
-    """Saved models of the other behaviours driven on fresh courses."""
-
-    behaviours: list[str] = Field(default_factory=lambda: ["slalom", "stealth", "path",
-                                                           "general"])
-    courses: int = Field(3, ge=1)
-    run_cap_s: float = Field(120.0, gt=0)
-    slalom_max_skips: int = Field(2, ge=0)  # paper: skip at most one or two, non-consecutive
-    stealth_near_m: float = Field(1.5, gt=0)  # "near a large obstacle": within this clearance
-    culdesac_escape_m: float = Field(4.0, gt=0)  # escaped: this far past the start in x
-
-    @model_validator(mode="after")
-    def _check(self) -> ScorecardConfig:
-        bad = [b for b in self.behaviours if b not in SCORECARD_BEHAVIOURS]
-        if bad:
-            raise ValueError(f"behaviours: unknown {bad[0]!r} (expected one of "
-                             f"{', '.join(SCORECARD_BEHAVIOURS)})")
-        return self
-
-
-class EvalConfig(StrictModel):
-    """``lagr eval``."""
-
-    seed: int = Field(0, ge=0)
-    worlds: str = "configs/lagr/worlds.yaml"
-    training_courses: int = Field(4, ge=0)  # corrective courses after the 2 initial ones
-    test_courses: int = Field(2, ge=0)  # measured, no further training
-    runs_per_start: int = Field(2, ge=1)
-    starts: int | None = Field(None, ge=1)  # use only the first N starts (smoke runs)
-    obstacles: BehaviourConfig = BehaviourConfig(
-        record_hz=3.0, max_session_s=90.0, corrective=Corrective())
-    learner: LearnerConfig = LearnerConfig()
-    variants: dict[str, Variant] = Field(default_factory=_default_variants)
-    run_variants: list[str] | None = None  # run only these variants (None: all)
-    protocol: Protocol = Protocol()
-    voting: VotingParams = VotingParams()
-    bootstrap_resamples: int = Field(2000, ge=100)
-    confidence: float = Field(0.9, gt=0, lt=1)
-    scorecards: ScorecardConfig = ScorecardConfig()
-
-    @model_validator(mode="after")
-    def _check_variants(self) -> EvalConfig:
-        if "paper" not in self.variants:
-            raise ValueError("variants: needs the paper's learner, named 'paper'")
-        for name, v in self.variants.items():
-            try:
-                LearnerConfig.model_validate({**self.learner.model_dump(), **v.learner})
-            except ValueError as exc:
-                msg = " ".join(str(exc).split())
-                raise ValueError(f"variants.{name}.learner: {msg}") from None
-        for name in self.run_variants or []:
-            if name not in self.variants:
-                raise ValueError(f"run_variants: {name!r} is not in variants")
-        return self
-
-    def selected(self) -> list[str]:
-        """The variants this run trains and measures (the paper's learner always first)."""
-        names = self.run_variants or list(self.variants)
-        return ["paper"] + [n for n in names if n != "paper"]
-
-    def plot_course(self) -> int:
-        """The course whose runs are plotted: the first without further training, else the
-        last measured."""
-        n = self.course_numbers()
-        return n[min(self.training_courses, len(n) - 1)] if n else FIRST_MEASURED
-
-    def course_numbers(self) -> list[int]:
-        """Numbers of the measured courses (3, 4, ...)."""
-        n = 2 + self.training_courses + self.test_courses
-        return list(range(FIRST_MEASURED, n + 1))
-
-    def train_config(self, variant: Variant) -> TrainConfig:
-        """The part-1 training config for one variant's obstacle-field training."""
-        learner = LearnerConfig.model_validate({**self.learner.model_dump(), **variant.learner})
-        corrective = (self.obstacles.corrective or Corrective()).model_copy(
-            update={"dagger": variant.dagger, "starts": self.starts})
-        bcfg = self.obstacles.model_copy(update={"corrective": corrective})
-        return TrainConfig(seed=self.seed, worlds=self.worlds,
-                           behaviours=Behaviours(obstacles=bcfg),
-                           learner=learner)
 
 
 def courses(cfg: EvalConfig, worlds: Worlds) -> dict[int, Course]:
@@ -195,7 +94,7 @@ def variant_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.
     cfg, worlds = unit_inputs(params, EvalConfig)
     name = params["variant"]
     tcfg = cfg.train_config(cfg.variants[name])
-    t = _Training(tcfg, "obstacles")
+    t = Training(tcfg, "obstacles")
     train_rng = np.random.default_rng(seedseq)
     laid = courses(cfg, worlds)
     rows, paths = [], []
@@ -203,7 +102,7 @@ def variant_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.
         starts = _starts(cfg, course)
         if k <= 2:
             for s in starts:
-                _trainer_session(t, train_rng, k, course, s, s == 0)
+                trainer_session(t, train_rng, k, course, s, s == 0)
             continue
         controller = t.controller()
 

@@ -21,6 +21,7 @@ import pandas as pd
 from scipy import ndimage
 
 from experiments.engine import Unit
+from experiments.lagr.eval_config import EvalConfig
 from experiments.lagr.model import ModelFileError, load_model
 from experiments.lagr.train import (
     Corrective,
@@ -107,8 +108,6 @@ def _metrics(behaviour: str, course: Course, sim: LagrSim, drives: list[Drive], 
 
 def scorecard_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
     """Drive one behaviour's saved model and the trainer from every start of fresh courses."""
-    from experiments.lagr.evaluate import EvalConfig
-
     cfg, worlds = unit_inputs(params, EvalConfig)
     sc = cfg.scorecards
     behaviour = params["behaviour"]

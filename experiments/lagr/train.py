@@ -151,7 +151,7 @@ def load_worlds(worlds: str, config_file: Path) -> Worlds:
 # --------------------------------------------------------------------------- one behaviour
 
 
-class _Training:
+class Training:
     """The growing data set of one behaviour and the learner rebuilt after each session."""
 
     def __init__(self, cfg: TrainConfig, behaviour: str) -> None:
@@ -231,7 +231,7 @@ def autonomous_run(sim: LagrSim, controller: ExampleController, control_hz: floa
     return drives, collisions
 
 
-def _trainer_session(t: _Training, rng: np.random.Generator, course_id: int, course: Course,
+def trainer_session(t: Training, rng: np.random.Generator, course_id: int, course: Course,
                      start: int, setup: bool, recovery: bool = False) -> None:
     """The trainer drives one course from (near) one start, recording instances; with
     *recovery*, from a random spot near an obstacle facing anywhere (:func:`recovery_pose`)."""
@@ -255,7 +255,7 @@ def _trainer_session(t: _Training, rng: np.random.Generator, course_id: int, cou
                   d.finished)
 
 
-def _corrective_attempt(t: _Training, rng: np.random.Generator, course_id: int, course: Course,
+def _corrective_attempt(t: Training, rng: np.random.Generator, course_id: int, course: Course,
                         start: int) -> bool:
     """One autonomous attempt with interruptions; True if it finished without a collision."""
     b, c, lc = t.bcfg, t.bcfg.corrective, t.cfg.learner
@@ -291,7 +291,7 @@ def _corrective_attempt(t: _Training, rng: np.random.Generator, course_id: int, 
     return collisions == 0 and finished
 
 
-def corrective_course(t: _Training, rng: np.random.Generator, course_id: int, course: Course,
+def corrective_course(t: Training, rng: np.random.Generator, course_id: int, course: Course,
                       starts: range) -> None:
     """Corrective training on one course: from each start, autonomous attempts until enough
     clean runs or the attempt limit; the course set-up goes on the operator's time."""
@@ -337,7 +337,7 @@ def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, 
     """Unit: the whole training of one behaviour, then autonomous runs on fresh courses."""
     cfg, worlds = unit_inputs(params, TrainConfig)
     behaviour = params["behaviour"]
-    t = _Training(cfg, behaviour)
+    t = Training(cfg, behaviour)
     course_seq, session_seq, demo_seq = seedseq.spawn(3)
     course_rng = np.random.default_rng(course_seq)
     rng = np.random.default_rng(session_seq)
@@ -347,11 +347,11 @@ def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, 
         while len(t.records) < t.bcfg.target_instances:
             course = make_course(behaviour, worlds, course_rng)
             # Courses with several starts (general: cul-de-sac mouths) rotate through them.
-            _trainer_session(t, rng, courses, course, courses % len(course.starts), True)
+            trainer_session(t, rng, courses, course, courses % len(course.starts), True)
             for _ in range(t.bcfg.recovery_sessions):
                 if len(t.records) >= t.bcfg.target_instances:
                     break
-                _trainer_session(t, rng, courses, course, 0, False, recovery=True)
+                trainer_session(t, rng, courses, course, 0, False, recovery=True)
             courses += 1
             if len(t.sessions) > 10 * t.bcfg.target_instances:
                 raise RuntimeError("training sessions record no instances")
@@ -359,7 +359,7 @@ def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, 
         for _ in range(c.initial_courses):
             course = make_course(behaviour, worlds, course_rng)
             for s in range(c.starts or len(course.starts)):
-                _trainer_session(t, rng, courses, course, s, s == 0)
+                trainer_session(t, rng, courses, course, s, s == 0)
             courses += 1
         for _ in range(c.courses):
             course = make_course(behaviour, worlds, course_rng)
@@ -370,7 +370,7 @@ def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, 
     return tables
 
 
-def _tables(t: _Training) -> dict[str, pd.DataFrame]:
+def _tables(t: Training) -> dict[str, pd.DataFrame]:
     cfg, b = t.cfg, t.bcfg
     arrays = t.arrays()
     inst = pd.DataFrame({"session": arrays["session"],
@@ -417,7 +417,7 @@ def path_table(run: str, drives: list[Drive]) -> pd.DataFrame:
                                        "w_rad_s", "bumped"])
 
 
-def _demo(t: _Training, worlds: Worlds, rng: np.random.Generator) -> dict[str, pd.DataFrame]:
+def _demo(t: Training, worlds: Worlds, rng: np.random.Generator) -> dict[str, pd.DataFrame]:
     """The trainer and the final model from every start of fresh courses (first one plotted)."""
     cfg, b = t.cfg, t.bcfg
     c = b.corrective or Corrective()

@@ -1,0 +1,1 @@
+"""LAGR learning by example (paper B): training, evaluation, scorecards, tables and plots."""
