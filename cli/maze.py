@@ -71,8 +71,13 @@ def practice(opts: RunOptions) -> None:
               help="Run only the K-th of N deterministic slices of the units (CI matrix jobs); "
                    "a later run without --shard aggregates.")
 def sweep(opts: RunOptions, grids: tuple[str, ...], shard: str | None) -> None:
-    from experiments.maze.sweep import parse_grid, parse_shard, run_sweep
+    from experiments.maze.sweep import load_sweep, parse_grid, parse_shard, run_sweep
 
     grid = parse_grid(grids) if grids else None
     shard_kn = parse_shard(shard) if shard else None
-    click.echo(run_sweep(opts, grid, shard_kn))
+    sweep_cfg, base = load_sweep(opts.config, grid, scale=opts.scale)
+    # The manifest's "config" is the base config as resolved, which run_sweep fills in.
+    click.echo(run_sweep(sweep_cfg, base, opts.out, config_file=opts.config, scale=opts.scale,
+                         overrides=opts.all_overrides, engine=opts.engine_kwargs(),
+                         manifest_extra=opts.manifest_extra({}), from_grid=grid is not None,
+                         shard=shard_kn))

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import itertools
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
@@ -26,9 +26,6 @@ from experiments.config import ConfigError, Override, StrictModel, config_hash, 
 from experiments.engine import Unit, atomic_path, run_units, write_csv_atomic, write_text_atomic
 from experiments.maze.observe import check_engine
 from experiments.paths import resolve_path
-
-if TYPE_CHECKING:
-    from cli.common import RunOptions
 
 Grid = list[dict[str, list[Any]]]
 
@@ -142,35 +139,36 @@ def _experiment(name: str):
     return ObserveConfig, units, run_unit, "fig7_observe"
 
 
-def _load_sweep(opts: RunOptions, grid: Grid | None) -> tuple[SweepConfig, Path]:
-    """The sweep config, or a synthetic one when --config is an experiment config."""
-    if not Path(opts.config).is_file():
-        raise ConfigError(f"{opts.config}: config file not found")
+def load_sweep(config_file: Path, grid: Grid | None, *, scale: str) -> tuple[SweepConfig, Path]:
+    """The sweep config and its base config file, or a synthetic sweep when *config_file* is
+    an experiment config (then *grid*, from --grid, is required)."""
+    if not Path(config_file).is_file():
+        raise ConfigError(f"{config_file}: config file not found")
     try:
-        data = yaml.safe_load(Path(opts.config).read_text(encoding="utf-8"))
+        data = yaml.safe_load(Path(config_file).read_text(encoding="utf-8"))
     except yaml.YAMLError:
         data = None  # load_config below names the line of the syntax error
-        load_config(opts.config, SweepConfig, scale=opts.scale)
+        load_config(config_file, SweepConfig, scale=scale)
     if isinstance(data, dict) and "experiment" in data:
-        sweep, _ = load_config(opts.config, SweepConfig, scale=opts.scale)
+        sweep, _ = load_config(config_file, SweepConfig, scale=scale)
         if grid is not None:
             sweep = sweep.model_copy(update={"grids": grid})
         return sweep, resolve_path(sweep.base)
     if grid is None:
-        raise ConfigError(f"{opts.config}: not a sweep config (no experiment key); give --grid")
+        raise ConfigError(f"{config_file}: not a sweep config (no experiment key); give --grid")
     errors = {}
     for name in ("practice", "observe"):
         model = _experiment(name)[0]
         try:
-            load_config(opts.config, model, scale=opts.scale)
+            load_config(config_file, model, scale=scale)
         except ConfigError as exc:
             errors[name] = exc
             continue
-        return SweepConfig(experiment=name, base=str(opts.config), grids=grid), Path(opts.config)
+        return SweepConfig(experiment=name, base=str(config_file), grids=grid), Path(config_file)
     # Neither loads: report what is wrong with it as the experiment it most looks like.
     if isinstance(data, dict) and ("fig5" in data or "methods" in data):
         raise errors["observe" if "fig5" in data else "practice"]
-    raise ConfigError(f"{opts.config}: neither a sweep config nor a practice/observe config "
+    raise ConfigError(f"{config_file}: neither a sweep config nor a practice/observe config "
                       f"(as a practice config: {errors['practice']})")
 
 
@@ -186,25 +184,31 @@ def check_inputs(config_file: Path, cfgs: list[Any], workers: int | None) -> Non
         check_n_observed(config_file, cfg, len(teacher))
 
 
-def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None) -> str:
-    """Run (or resume) the sweep's units; without a shard, aggregate; returns a message."""
-    sweep, base = _load_sweep(opts, grid)
+def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, scale: str,
+              overrides: tuple[str, ...], engine: dict, manifest_extra: dict, from_grid: bool,
+              shard: tuple[int, int] | None) -> str:
+    """Run (or resume) the sweep's units; without a shard, aggregate; returns a message.
+
+    *sweep* and *base* as :func:`load_sweep` gives them; *overrides* (``--set``/``--seed``)
+    apply to every point after the sweep's own; *from_grid*: the grids came from --grid
+    (a bad value blames it). The manifest records *manifest_extra* with ``config`` set to the
+    base config as resolved, the sweep and the shard."""
     if not sweep.grids or not any(sweep.grids):
-        raise ConfigError(f"{opts.config}: grids: the sweep has no points")
+        raise ConfigError(f"{config_file}: grids: the sweep has no points")
     model, make_units, unit_fn, table = _experiment(sweep.experiment)
-    fixed = tuple(Override(_override(k, v), f"{opts.config}: set.{k}")
+    fixed = tuple(Override(_override(k, v), f"{config_file}: set.{k}")
                   for k, v in _leaves(sweep.set))
-    base_cfg, base_resolved = load_config(base, model, scale=opts.scale,
-                                          overrides=fixed + opts.all_overrides)
+    base_cfg, base_resolved = load_config(base, model, scale=scale,
+                                          overrides=fixed + overrides)
     points = grid_points(sweep.grids)
     units, per_point = [], []
     inputs: dict[tuple[str, str], list[Any]] = {}
     for point in points:  # validate every point before anything runs
         # A bad grid value blames where it came from: --grid, or the sweep file's grids.
-        where = "--grid {}" if grid is not None else f"{opts.config}: grids: {{}}"
+        where = "--grid {}" if from_grid else f"{config_file}: grids: {{}}"
         over = fixed + tuple(Override(_override(k, v), where.format(k))
-                             for k, v in point.items()) + opts.all_overrides
-        cfg, resolved = load_config(base, model, scale=opts.scale, overrides=over)
+                             for k, v in point.items()) + overrides
+        cfg, resolved = load_config(base, model, scale=scale, overrides=over)
         check_engine(base, cfg)
         inputs.setdefault((cfg.board, cfg.demos_dir), []).append(cfg)
         label = point_label(point)
@@ -212,17 +216,16 @@ def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None
             units.append(Unit(("p", label, *u.key), u.params))
         per_point.append((point, label))
     for cfgs in inputs.values():  # then the files the units will read, once each
-        check_inputs(base, cfgs, opts.engine_kwargs().get("workers"))
+        check_inputs(base, cfgs, engine.get("workers"))
     if shard is not None:
         k, n = shard
         units = units[k - 1::n]
-    out = opts.out
     results = run_units(units, unit_fn, out, seed=base_cfg.seed,
                         config_hash=config_hash(base_resolved), label="maze sweep",
-                        manifest_extra={**opts.manifest_extra(base_resolved),
+                        manifest_extra={**manifest_extra, "config": base_resolved,
                                         "sweep": sweep.model_dump(mode="json"),
                                         "shard": list(shard) if shard else None},
-                        **opts.engine_kwargs())
+                        **engine)
     if shard is not None:
         return f"shard {shard[0]}/{shard[1]}: {len(units)} units done in {out}"
     frames = []
@@ -238,7 +241,7 @@ def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None
     write_csv_atomic(out / "sweep.csv", df)
     wrote = ["sweep.csv"]
     report = [f"# Sweep over `{base}` (`maze sweep`)", "",
-              f"Experiment `{sweep.experiment}`, scale `{opts.scale}`, {len(points)} points, "
+              f"Experiment `{sweep.experiment}`, scale `{scale}`, {len(points)} points, "
               f"{len(units)} units.", "", *_summary(df, points, table), ""]
     is_fig9 = sweep.figure == "fig9" and sweep.experiment == "practice"
     fig9 = fig9_frame(df, swept_keys(points)) if is_fig9 else pd.DataFrame()
@@ -246,7 +249,7 @@ def run_sweep(opts: RunOptions, grid: Grid | None, shard: tuple[int, int] | None
         write_csv_atomic(out / "fig9.csv", fig9)
         teacher = _teacher_mean(base_cfg)
         plot_fig9(fig9, teacher, out / "fig9.png")
-        report = fig9_report(fig9, base_cfg, teacher, opts.scale)
+        report = fig9_report(fig9, base_cfg, teacher, scale)
         wrote += ["fig9.csv", "fig9.png"]
     write_text_atomic(out / "report.md", "\n".join(report))
     return f"wrote {out}/{{{','.join(wrote + ['report.md'])}}}"
