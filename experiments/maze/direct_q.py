@@ -28,8 +28,9 @@ from experiments.engine import (
     write_text_atomic,
 )
 from experiments.maze.demos import load_board, load_database
+from experiments.maze.direct_q_demos import padded_demos
 from experiments.paths import resolve_path
-from learn.direct_q import DirectQ, DirectQParams, StateGrid, replay_actions
+from learn.direct_q import DirectQ, DirectQParams, StateGrid
 from sim.maze.board import Board
 from sim.maze.game import MazeGames, RuleParams, StepResult
 from sim.maze.physics import PhysicsParams
@@ -81,28 +82,6 @@ def _demo_games(path: str) -> tuple[pd.DataFrame, ...]:
     games = pd.read_csv(path)
     cols = ["x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad", "dbx_rad_s", "dby_rad_s"]
     return tuple(g[cols].reset_index(drop=True) for _, g in games.groupby("game"))
-
-
-def padded_demos(games: MazeGames, p: DirectQParams, seqs: list[pd.DataFrame]
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Demo games as zero-padded arrays for replay: states (n, L, 6), actions (n, L) (the
-    9-action sequence whose board follows the teacher's tilt within one step,
-    ``replay_actions``), rewards (n, L) (the DIRECT
-    reward along the progress field, 0 at the goal) and lengths (n,)."""
-    length = max(len(s) for s in seqs)
-    states = np.zeros((len(seqs), length, 6))
-    actions = np.zeros((len(seqs), length), dtype=np.int64)
-    rewards = np.zeros((len(seqs), length))
-    for t, s in enumerate(seqs):
-        x = s.to_numpy()
-        m = len(x)
-        states[t, :m] = x[:, :6]
-        # the tilt after each step: the next state's, and the last step's applied rate
-        after = np.concatenate([x[1:, 4:6], x[-1:, 4:6] + x[-1:, 6:8] * games.dt])
-        actions[t, :m] = replay_actions(np.concatenate([x[:1, 4:6], after]), p)
-        d = games.field(x[:, :2])
-        rewards[t, : m - 1] = 10.0 * (d[:-1] - d[1:]) - 1.0  # the last step reaches the goal: 0
-    return states, actions, rewards, np.array([len(s) for s in seqs], dtype=np.int64)
 
 
 def replay_demos(q: DirectQ, games: MazeGames, demos: list[list[pd.DataFrame]],

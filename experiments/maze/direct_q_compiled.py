@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
-from experiments.maze.direct_q import padded_demos
+from experiments.maze.direct_q_demos import padded_demos
 from learn.direct_q import DirectQParams
 from learn.direct_q_jit import (
     Learner,
