@@ -20,17 +20,17 @@ which is where the next primitive starts. Stretches that fit no primitive are le
 Thresholds live in :class:`SegmentParams` (defaults documented there). They were chosen on games
 0-9 of ``results/maze-demos/games.csv`` and checked on games 10-49.
 
-Nothing here imports pymunk; the geometry is a :class:`sim.maze.board.Board` (numpy only).
+Nothing here imports pymunk or the simulator: the geometry is any :class:`WallGeometry` (the
+experiments pass a :class:`sim.maze.board.Board`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import numpy as np
 import pandas as pd
-
-from sim.maze.board import Board
 
 G_CM_S2 = 981.0
 ROLL_ACC_CM_S2 = (5.0 / 7.0) * G_CM_S2  # solid sphere rolling without slipping
@@ -41,6 +41,25 @@ ACTION_COLS = ("dbx_rad_s", "dby_rad_s")
 _ALIASES = {"t": "t_s", "x": "x_cm", "y": "y_cm", "vx": "vx_cm_s", "vy": "vy_cm_s",
             "bx": "bx_rad", "by": "by_rad", "dbx": "dbx_rad_s", "dby": "dby_rad_s"}
 _PLAY_GAME_COLS = ("t", "x", "y", "vx", "vy", "bx", "by", "dbx", "dby", "contact")
+
+
+class MarbleSpec(Protocol):
+    """The board spec's one number segmentation reads."""
+
+    marble_radius_cm: float
+
+
+class WallGeometry(Protocol):
+    """The wall geometry segmentation reads (a :class:`sim.maze.board.Board` is one)."""
+
+    spec: MarbleSpec  # only ``marble_radius_cm`` is read
+    capsules: np.ndarray  # (C, 5) x0, y0, x1, y1, radius of every capsule wall, frame included
+    rects: np.ndarray  # (R, 4) x_min, y_min, x_max, y_max of rectangular walls
+
+    def wall_surfaces(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance (P, W) to each wall surface (capsules, then rects) and the nearest
+        points (P, W, 2), for points p (P, 2)."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -154,7 +173,7 @@ def _as_states(states: np.ndarray) -> np.ndarray:
     return s
 
 
-def analyse_contact(states: np.ndarray, dt: float, geometry: Board,
+def analyse_contact(states: np.ndarray, dt: float, geometry: WallGeometry,
                     params: SegmentParams = DEFAULT_PARAMS) -> ContactAnalysis:
     """Geometry gate + dynamic-model violations + hysteresis, per wall (see SegmentParams)."""
     s = _as_states(states)
@@ -192,7 +211,7 @@ def analyse_contact(states: np.ndarray, dt: float, geometry: Board,
     return ContactAnalysis(contact, gap[nxt], near, normal, foot, jump)
 
 
-def infer_contact(states: np.ndarray, dt: float, geometry: Board,
+def infer_contact(states: np.ndarray, dt: float, geometry: WallGeometry,
                   params: SegmentParams = DEFAULT_PARAMS) -> np.ndarray:
     """(n,) bool: did the marble touch a wall during each step, inferred from states only.
 
@@ -262,7 +281,7 @@ def _corner_episodes(hit: np.ndarray, zone: np.ndarray) -> list[tuple[int, int]]
     return out
 
 
-def _wall_end_release(geometry: Board, ca: ContactAnalysis, states: np.ndarray, last: int,
+def _wall_end_release(geometry: WallGeometry, ca: ContactAnalysis, states: np.ndarray, last: int,
                       touched: np.ndarray, end_tol: float) -> bool:
     """Did contact end at the end of a wall: the marble rolled off past the wall's end?
 
@@ -322,7 +341,7 @@ def _split_guide(states: np.ndarray, a: int, b: int, dt: float,
     return [(lo, hi) for lo, hi in merged if hi - lo >= min_steps]
 
 
-def segment_game(states: np.ndarray, dt: float, geometry: Board,
+def segment_game(states: np.ndarray, dt: float, geometry: WallGeometry,
                  actions: np.ndarray | None = None, game: int = 0,
                  params: SegmentParams = DEFAULT_PARAMS) -> list[Instance]:
     """Primitive instances of one game, in time order, found from critical events.
@@ -446,7 +465,7 @@ def _normalise(df: pd.DataFrame) -> pd.DataFrame:
     return df
 
 
-def segment_frame(games_df: pd.DataFrame, geometry: Board, dt: float = 1 / 60,
+def segment_frame(games_df: pd.DataFrame, geometry: WallGeometry, dt: float = 1 / 60,
                   params: SegmentParams = DEFAULT_PARAMS) -> dict[int, list[Instance]]:
     """Instances per game of a frame of games (CSV or play_game column names)."""
     df = _normalise(games_df)
@@ -467,7 +486,7 @@ def instances_frame(instances: list[Instance], dt: float = 1 / 60) -> pd.DataFra
     return pd.DataFrame(rows, columns=cols)
 
 
-def segment_database(games_df: pd.DataFrame, geometry: Board, dt: float = 1 / 60,
+def segment_database(games_df: pd.DataFrame, geometry: WallGeometry, dt: float = 1 / 60,
                      params: SegmentParams = DEFAULT_PARAMS) -> pd.DataFrame:
     """Instances of every game of ``games_df`` (the ``contact`` column, if any, is not read)."""
     df = games_df.drop(columns=["contact"], errors="ignore")
@@ -475,7 +494,7 @@ def segment_database(games_df: pd.DataFrame, geometry: Board, dt: float = 1 / 60
     return instances_frame([i for g in sorted(per_game) for i in per_game[g]], dt)
 
 
-def score_contact(games_df: pd.DataFrame, geometry: Board, dt: float = 1 / 60,
+def score_contact(games_df: pd.DataFrame, geometry: WallGeometry, dt: float = 1 / 60,
                   params: SegmentParams = DEFAULT_PARAMS) -> dict:
     """Per-step wall-contact precision and recall against the ``contact`` column, plus counts.
 
@@ -514,7 +533,7 @@ class OnlineContact:
     kept per lane between calls.
     """
 
-    def __init__(self, geometry: Board, n_lanes: int, dt: float,
+    def __init__(self, geometry: WallGeometry, n_lanes: int, dt: float,
                  params: SegmentParams = DEFAULT_PARAMS):
         self.geometry, self.dt, self.p = geometry, dt, params
         self.state = np.zeros((n_lanes, len(geometry.capsules) + len(geometry.rects)), bool)
