@@ -16,7 +16,8 @@ from typing import Any, TypeVar
 
 import pydantic
 import yaml
-from pydantic import ConfigDict
+
+from sim.params import Params
 
 SCALES: tuple[str, ...] = ("smoke", "quick", "paper")
 # The CLI's default scale: a config without a ``scales:`` section runs its base values under
@@ -38,11 +39,10 @@ class ConfigError(Exception):
         super().__init__(" ".join(part.strip() for part in str(message).splitlines()).strip())
 
 
-class StrictModel(pydantic.BaseModel):
-    """Base for experiment configs: unknown keys are errors, instances are immutable, and
-    numbers are finite (an inf weight or NaN time would run and give nonsense)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+# The base for experiment configs is the project's one strict base: unknown keys are errors,
+# instances are immutable, and numbers are finite (an inf weight or NaN time would run and give
+# nonsense).
+StrictModel = Params
 
 
 class Override(str):

@@ -16,16 +16,16 @@ its process or in which order they run.
 from __future__ import annotations
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
+
+from learn.params import Params
 
 _EMPTY = np.int64(-1)
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 
 
-class DirectQParams(BaseModel):
+class DirectQParams(Params):
     """The paper's constants for the DIRECT learner (paper A's direct mapping baseline)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
     position_cell_cm: float = Field(1.0, gt=0)
     velocity_cell_cm_s: float = Field(10.0, gt=0)

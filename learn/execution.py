@@ -16,9 +16,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from learn.memory import Neighbours, PrimitiveMemory
+from learn.params import Params
 
 PRIMITIVES = ("roll_to_corner", "corner", "roll_off_wall", "roll_from_wall", "guide")
 _INDEX = {name: k for k, name in enumerate(PRIMITIVES)}
@@ -26,10 +27,8 @@ _INDEX = {name: k for k, name in enumerate(PRIMITIVES)}
 WALL_KINDS = ("roll_to_corner", "roll_off_wall")
 
 
-class ExecutionParams(BaseModel):
+class ExecutionParams(Params):
     """Termination and fallback constants (paper's where given, ours documented otherwise)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
     max_duration_s: float = Field(4.0, gt=0)  # paper: primitives end after 4 s
     arrive_fraction: float = Field(0.5, gt=0)  # paper: within half a marble radius

@@ -12,20 +12,19 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, field_validator
+from pydantic import Field, PositiveFloat, field_validator
 from scipy.spatial import cKDTree
 
 from learn.execution import relative_state
+from learn.params import Params
 
 N_IN, N_OUT = 6, 2  # the policy's relative state and its two tilt rates
 
 
-class LwprParams(BaseModel):
+class LwprParams(Params):
     """The LWPR constants a policy config may set (:class:`learn.lwpr.LWPR`'s, its defaults
     where not given), checked when the config loads rather than when the first policy is
     fitted inside a worker. ``random_state`` and ``compiled`` are the experiment's to set."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     init_D: PositiveFloat | list[list[float]] = 25.0  # scalar: x identity; else 6 x 6, SPD
     init_alpha: PositiveFloat | list[list[float]] = 50.0  # scalar or 6 x 6, positive

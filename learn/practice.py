@@ -25,18 +25,17 @@ and turns the game's events into the rewards and updates.
 from __future__ import annotations
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import Field, field_validator
 
 from learn.direct_q import SparseQTable
 from learn.lwpr import ACTIVE_W, LWPR
+from learn.params import Params
 
 N_CELLS = 5
 
 
-class PracticeParams(BaseModel):
+class PracticeParams(Params):
     """Constants of learning from practice (paper's where given)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
     version: int = Field(2, ge=1, le=2)  # the simulations used version 2
     C: float = Field(10_000.0, gt=0)
@@ -82,10 +81,8 @@ class PracticeParams(BaseModel):
     corner_gap_cm: float = Field(0.3, ge=0)
 
 
-class PrimitiveReward(BaseModel):
+class PrimitiveReward(Params):
     """The primitives' reward terms (paper Sec. 3), summed when a primitive ends."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
     per_cm: float = 1.0  # distance along the path toward the goal (negative when moving away)
     per_second: float = -10.0

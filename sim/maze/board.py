@@ -16,7 +16,10 @@ from typing import Literal
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError
+from pydantic import Field, PositiveFloat, ValidationError
+
+# Params: finite numbers only (an inf or NaN coordinate makes every geometry query NaN).
+from sim.params import Params
 
 Point = tuple[float, float]
 
@@ -25,19 +28,14 @@ class BoardError(ValueError):
     """Invalid board file; the message is one line naming the file and the key."""
 
 
-class _Strict(BaseModel):
-    # Finite numbers only: an inf or NaN coordinate makes every geometry query NaN.
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-class GoalSpec(_Strict):
+class GoalSpec(Params):
     """Goal region: a disc the marble centre must enter."""
 
     center: Point
     radius: float = Field(gt=0)
 
 
-class RouteStep(_Strict):
+class RouteStep(Params):
     """One waypoint of the teacher's plan (privileged knowledge of a human who knows the board).
 
     ``guide``: roll to the point without seeking walls; ``wall``: roll there held against the
@@ -48,7 +46,7 @@ class RouteStep(_Strict):
     mode: Literal["guide", "wall", "corner"] = "guide"
 
 
-class BoardSpec(_Strict):
+class BoardSpec(Params):
     """The YAML schema of a board."""
 
     name: str
