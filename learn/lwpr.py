@@ -109,11 +109,7 @@ from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-# RFs with an activation below this take no part in updates or predictions (as the
-# reference does); it keeps the cost of far-away RFs out of the statistics.
-ACTIVE_W = 0.001
-# Guards against division by zero in fresh statistics.
-_TINY = 1e-10
+from learn.lwpr_layout import ACTIVE_W, TINY, state_layout
 
 
 def _as_matrix(value: Any, d: int, name: str, scalar_fill: np.ndarray) -> np.ndarray:
@@ -163,7 +159,7 @@ class LWPRModel:
         final_lambda: float,
         tau_lambda: float,
         add_threshold: float,
-        init_S2: float = _TINY,
+        init_S2: float = TINY,
     ) -> None:
         """Create an empty model for ``n_in`` inputs; matrices are (n_in, n_in)."""
         d = n_in
@@ -186,27 +182,8 @@ class LWPRModel:
         self.n_proj = r = d
         self.init_reg = 1 if d == 1 else 2
         self._proj_index = np.arange(r)
-        # Per-RF fields: centre c; M, the Cholesky factor of D; elementwise rates alpha
-        # and, for meta learning, their logarithms meta_b and the traces meta_h;
-        # forgetting factors lam (per projection); means x0, beta0; E, the leave-one-out
-        # error sum of the last trusted projection, and sum_e2, the forgetting sum of w e^2;
-        # n_reg, the number of projections in use. Per projection r: sufficient
-        # statistics, beta_r, H_r, R_r, the direction u_r (raw and normalised), p_r, SZ_r.
-        shapes: dict[str, tuple[int, ...]] = {
-            "c": (d,), "M": (d, d), "alpha": (d, d), "meta_h": (d, d), "meta_b": (d, d),
-            "lam": (r,), "x0": (d,), "beta0": (), "E": (), "sum_e2": (), "n_reg": (),
-            "SSp": (), "trust": (),
-            # Per projection: SS, SR, MSE, W (sum of weights), n_data, packed together
-            # so one update touches all five at once.
-            "stats": (r, 5), "beta": (r,), "H": (r,), "Rs": (r,),
-            "U": (r, d), "Un": (r, d), "P": (r, d), "SZ": (r, d),
-        }
-        self._layout: list[tuple[str, int, int, tuple[int, ...]]] = []
-        start = 0
-        for name, shape in shapes.items():
-            size = int(np.prod(shape))
-            self._layout.append((name, start, start + size, shape))
-            start += size
+        self._layout = state_layout(d)  # fields and columns: see learn.lwpr_layout
+        start = self._layout[-1][2]
         self._set_state(np.zeros((0, start)))
 
     # ------------------------------------------------------------------ storage
@@ -286,7 +263,7 @@ class LWPRModel:
         new.x0[0], new.beta0[0] = x, y
         new.lam[0] = self.init_lambda
         new.SS[0] = self.init_S2
-        new.W[0] = new.n_data[0] = _TINY
+        new.W[0] = new.n_data[0] = TINY
         eye = np.eye(self.n_in, self.n_proj).T
         new.Un[0], new.P[0] = eye, eye
         # A copy also takes the template's number of projections (reference).
@@ -557,7 +534,7 @@ class LWPRModel:
         a, b = np.argsort(w)[-2:]
         if w[a] > self.w_prune:
             v = self.v
-            err = v.E[[a, b]] / (v.W[[a, b], 0] + _TINY)
+            err = v.E[[a, b]] / (v.W[[a, b], 0] + TINY)
             self._remove_rf(int(a if err[0] >= err[1] else b))
 
     # ---------------------------------------------------------------- prediction
@@ -716,7 +693,7 @@ class LWPR(RegressorMixin, BaseEstimator):
         final_lambda: float = 0.99999,
         tau_lambda: float = 0.9999,
         add_threshold: float = 0.5,
-        init_S2: float = _TINY,
+        init_S2: float = TINY,
         n_epochs: int = 1,
         shuffle: bool = True,
         random_state: Any = None,

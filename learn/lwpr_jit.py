@@ -10,13 +10,13 @@ into one array (``Packed``); :func:`predict` evaluates one of them at one input 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
 
 from . import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
-from .lwpr import _TINY, ACTIVE_W, LWPR
+from .lwpr_layout import ACTIVE_W, TINY, state_layout
 
 # A field takes part (w = exp(-q / 2) > ACTIVE_W) only where q < ACTIVE_R2; above INACTIVE_Q
 # it surely does not, whatever the rounding of exp.
@@ -55,7 +55,7 @@ def layout_of(model) -> np.ndarray:
     return np.array([where[f] for f in FIELDS], dtype=np.int64)
 
 
-def pack(estimators: Sequence[LWPR | None], n_in: int) -> tuple[Packed, np.ndarray]:
+def pack(estimators: Sequence[Any], n_in: int) -> tuple[Packed, np.ndarray]:
     """Stack fitted LWPR estimators (None: absent). Returns the pack and, per estimator, the
     index of its first output's model (-1 for None); output j is model ``first + j``."""
     rows, start, nin, nout, diag, first = [], [0], [], [], [], []
@@ -73,9 +73,10 @@ def pack(estimators: Sequence[LWPR | None], n_in: int) -> tuple[Packed, np.ndarr
             nout.append(est.norm_out_[j])
             diag.append(m.diag_only)
     if layout is None:  # nothing fitted: an empty pack of the right shape
-        est = LWPR()
-        est._init_models(n_in, 1)
-        layout, width = layout_of(est.models_[0]), est.models_[0].state.shape[1]
+        fields = state_layout(n_in)
+        where = {name: a for name, a, _, _ in fields}
+        layout = np.array([where[f] for f in FIELDS], dtype=np.int64)
+        width = fields[-1][2]
     else:
         width = rows[0].shape[1]
     rf = np.concatenate(rows) if rows else np.zeros((0, width))
@@ -329,8 +330,8 @@ def _add_rf(rf: np.ndarray, n: int, x: np.ndarray, y: float, template: int, fp: 
     for r in range(d):
         rf[n, lay[F_LAM] + r] = fp.init_lambda
         rf[n, st + r * 5 + S_SS] = fp.init_S2
-        rf[n, st + r * 5 + S_W] = _TINY
-        rf[n, st + r * 5 + S_N] = _TINY
+        rf[n, st + r * 5 + S_W] = TINY
+        rf[n, st + r * 5 + S_N] = TINY
         rf[n, lay[F_UN] + r * d + r] = 1.0
         rf[n, lay[F_P] + r * d + r] = 1.0
     # A copy also takes the template's number of projections (as LWPRModel._add_rf).
