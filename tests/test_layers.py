@@ -23,8 +23,17 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("cli", "sim", "learn", "experiments")
 
 # Known violations not fixed yet, as (importer, imported) module pairs. Each is a debt: remove the
-# entry when the code is fixed. A violation not listed here fails the test.
-ALLOWED_EDGES: set[tuple[str, str]] = set()
+# entry when the code is fixed (test_allow_list_is_current fails on a stale entry). A violation
+# not listed here fails the test.
+ALLOWED_EDGES: set[tuple[str, str]] = {
+    # numba's cache folder keyed by the project's sources (learn/jit_cache.py): every compiled
+    # module, in sim as in learn, must import it before its first cached function, and the
+    # folder is process-global, so one copy must serve both layers. The only place both may
+    # import is a neutral top-level package, which pyproject does not install (its package list
+    # is cli, sim, learn, experiments); a copy under sim/ would be a second implementation that
+    # must stay identical. Fix: a neutral package (pyproject) holding this and the strict base.
+    ("sim.maze.compiled", "learn.jit_cache"),
+}
 
 # The classes that may set ``extra="forbid"``: the strict config base. ``learn`` may import
 # neither ``sim`` nor a neutral package (pyproject installs only cli, sim, learn, experiments),
@@ -102,6 +111,13 @@ def _top(name: str) -> str:
 def _report(bad: set[tuple[str, str]], what: str) -> str:
     bad -= ALLOWED_EDGES
     return f"{what}:\n" + "\n".join(f"  {a} -> {b}" for a, b in sorted(bad))
+
+
+def test_allow_list_is_current():
+    """Every allowed violation still exists: a fixed one leaves the list."""
+    known = _edges() | {(a, f"{b}.{n}") for a, b, n, _l in _imports() if n is not None}
+    stale = ALLOWED_EDGES - known
+    assert not stale, f"fixed, remove from ALLOWED_EDGES: {sorted(stale)}"
 
 
 def test_every_import_resolves_to_a_module():
