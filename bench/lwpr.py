@@ -1,13 +1,14 @@
 """LWPR against the reference C library: accuracy on a battery of functions, then speed.
 
-Accuracy: the functions, data and parameters for which ``../shared/REFERENCE.md`` gives the
-reference library's figures (median nMSE over 5 seeds against the noise-free function, its
-range, the number of receptive fields); "fresh": 20 epochs of new samples, "fixed": one
-sample set shown 20 times in new random orders. Ours is printed beside them.
+Accuracy: the functions, data and parameters for which the reference library's figures were
+measured (the ``Case`` table below holds them: median nMSE over 5 seeds against the noise-free
+function, its range, the number of receptive fields); "fresh": 20 epochs of new samples,
+"fixed": one sample set shown 20 times in new random orders. Ours is printed beside them.
 
 Speed: trains on the 2-D cross function (1000 noisy samples, 20 epochs, init_D = 50 I,
 init_alpha = 250, w_gen = 0.2), then prints microseconds per update and per prediction next
-to the reference's 3.2 us and 1.5 us, and the ratio.
+to the reference's 3.2 us and 1.5 us, and the ratio, for the numpy LWPR and for the compiled
+fitting loop the experiments use (``LWPR(compiled=True)``).
 
 Run from the project root: ``.venv/bin/python -m bench.lwpr``.
 """
@@ -42,7 +43,7 @@ def hetero(x: np.ndarray) -> np.ndarray:
 
 
 class Case(NamedTuple):
-    """One function of the battery, as REFERENCE.md describes it, and the reference's
+    """One function of the battery, as the reference was measured on it, and the reference's
     figures: (median, low, high, fewest RFs, most RFs) per protocol (None: not measured)."""
 
     name: str
@@ -146,7 +147,7 @@ def _best_us(fn, calls: int, repeats: int = 5) -> float:
 
 
 def _row(name: str, us: float, ref: float) -> str:
-    return f"{name:<38s} {us:10.1f} us   (reference {ref} us, ratio {us / ref:6.1f}x)"
+    return f"{name:<46s} {us:10.1f} us   (reference {ref} us, ratio {us / ref:6.1f}x)"
 
 
 def main() -> None:
@@ -195,6 +196,14 @@ def main() -> None:
     print(_row("predict, one point (core model)", pred, REF_PREDICT_US))
     print(_row("predict, one point (LWPR.predict)", est_pred, REF_PREDICT_US))
     print(_row("predict, 1681-point batch, per point", batch, REF_PREDICT_US))
+    # What the experiments run: the compiled loop (compiled once before timing).
+    LWPR(init_D=50.0, init_alpha=250.0, w_gen=0.2, random_state=0, compiled=True).fit(X, y)
+    fast = LWPR(init_D=50.0, init_alpha=250.0, w_gen=0.2, n_epochs=20, random_state=0,
+                compiled=True)
+    t = time.perf_counter()
+    fast.fit(X, y)
+    fast_us = (time.perf_counter() - t) / (20 * len(X)) * 1e6
+    print(_row("compiled fit, averaged over all 20000 updates", fast_us, REF_UPDATE_US))
     print(f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs while timing)")
 
 

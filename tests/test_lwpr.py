@@ -51,7 +51,7 @@ def _cross_nmse(seed: int) -> tuple[float, int]:
 
 def test_cross_accuracy():
     """The reference C library on this protocol: median nMSE 0.025 (0.023-0.027 over 5
-    seeds) with 50-54 RFs (../shared/REFERENCE.md)."""
+    seeds) with 50-54 RFs (the reference figures in bench/lwpr.py)."""
     res = [_cross_nmse(seed) for seed in range(5)]
     print("cross:", res)
     assert np.median([e for e, _ in res]) <= 0.027
@@ -79,10 +79,10 @@ def _hetero_nmse(seed: int) -> tuple[float, int]:
 
 def test_heteroscedastic_1d_matches_reference():
     """The reference C library: median nMSE 0.0075 (0.005-0.023 over 5 seeds) with 20-23
-    RFs (../shared/REFERENCE.md). Over 20 seeds ours now gives median 0.009, 80th percentile
-    0.012, 18-23 RFs; before the update followed the reference's (error sums only from 10%
-    of the memory length on, only widening steps limited, ...) it gave 0.014, 0.047 (seeds
-    up to 0.08) with 17-20 RFs. 20 seeds: a median of 5 varies too much between streams."""
+    RFs (the reference figures in bench/lwpr.py). Over 20 seeds ours now gives median 0.009,
+    80th percentile 0.012, 18-23 RFs; before the update followed the reference's (error sums
+    only from 10% of the memory length on, only widening steps limited, ...) it gave 0.014,
+    0.047 (seeds up to 0.08) with 17-20 RFs. 20 seeds: a median of 5 varies too much between streams."""
     res = [_hetero_nmse(seed) for seed in range(20)]
     err = np.array([e for e, _ in res])
     print("heteroscedastic:", np.round(np.sort(err), 4), [k for _, k in res])
