@@ -82,7 +82,8 @@ def test_heteroscedastic_1d_matches_reference():
     RFs (the reference figures in bench/lwpr.py). Over 20 seeds ours now gives median 0.009,
     80th percentile 0.012, 18-23 RFs; before the update followed the reference's (error sums
     only from 10% of the memory length on, only widening steps limited, ...) it gave 0.014,
-    0.047 (seeds up to 0.08) with 17-20 RFs. 20 seeds: a median of 5 varies too much between streams."""
+    0.047 (seeds up to 0.08) with 17-20 RFs. 20 seeds: a median of 5 varies too much between
+    streams."""
     res = [_hetero_nmse(seed) for seed in range(20)]
     err = np.array([e for e, _ in res])
     print("heteroscedastic:", np.round(np.sort(err), 4), [k for _, k in res])
