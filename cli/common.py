@@ -68,16 +68,10 @@ class CliError(click.ClickException):
         click.echo(f"error: {self.format_message()}", err=True, file=file)
 
 
-class RunFailed(click.ClickException):
+class RunFailed(CliError):
     """A runtime failure: prints ``error: <message>`` to stderr and exits with status 1."""
 
     exit_code = 1
-
-    def __init__(self, message: str) -> None:
-        super().__init__(" ".join(str(message).split()))
-
-    def show(self, file: IO[Any] | None = None) -> None:
-        click.echo(f"error: {self.format_message()}", err=True, file=file)
 
 
 class OneLineUsageError(click.UsageError):
