@@ -1,0 +1,107 @@
+"""Diagnostic: is the learned Guide what makes learning from observation fall (issue 15)?
+
+Three Guide policies, the rest of learning from observation left as it is (the same
+observed games, memory, subgoals, other policies and execution rules, the same test starts):
+
+- ``learned``: LWPR fitted on the teacher's Guide instances (the paper's learner);
+- ``law``: a hand-written feedback law that sees only the paper's policy input (the state with
+  the subgoal position subtracted): a wanted velocity toward the subgoal, the tilt that
+  accelerates toward it, a tilt servo;
+- ``relabelled``: LWPR fitted on the same Guide states, with the law's actions as targets.
+
+If ``law`` plays without falls and ``relabelled`` nearly so, the policy input, LWPR and the
+execution rules can carry a Guide, and what ``learned`` lacks is in the teacher's actions;
+if ``relabelled`` falls like ``learned``, LWPR cannot learn even a law the input determines.
+
+``python -m experiments.maze.guide_probe [--demos DIR] [--trials N] [--games N] [--n-observed N]``
+prints falls and times per policy (pymunk engine, numpy agent).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import pandas as pd
+
+from experiments.maze.observe import (
+    LfoConfig,
+    learn_from_observation,
+    make_regressor,
+    play_test_games,
+    segmented_database,
+)
+from experiments.paths import resolve_path
+from learn.policies import RegressorPolicy, training_pairs
+from sim.maze.board import Board
+from sim.maze.physics import G_CM_S2, ROLLING
+
+
+class GuideLaw:
+    """A Guide feedback law on the relative state: wanted velocity k_p (subgoal - position),
+    at most ``speed`` cm/s; the tilt that accelerates toward it with gain k_v; the tilt reached
+    with time constant ``lag`` (rates clipped to +-2 rad/s, tilts to +-0.1 rad)."""
+
+    def __init__(self, k_p: float = 3.0, speed: float = 5.0, k_v: float = 5.0,
+                 lag: float = 0.1):
+        self.k_p, self.speed, self.k_v, self.lag = k_p, speed, k_v, lag
+
+    def actions(self, X: np.ndarray) -> np.ndarray:
+        want = -self.k_p * X[:, 0:2]
+        norm = np.linalg.norm(want, axis=1, keepdims=True)
+        want *= np.minimum(1.0, self.speed / np.maximum(norm, 1e-9))
+        acc = self.k_v * (want - X[:, 2:4])
+        tilt = np.arcsin(np.clip(acc / (ROLLING * G_CM_S2), -np.sin(0.1), np.sin(0.1)))
+        return np.clip((tilt - X[:, 4:6]) / self.lag, -2.0, 2.0)
+
+    def predict_with_activation(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.actions(np.asarray(X, dtype=float)), np.ones(len(X))
+
+
+def probe(demos_dir: str, n_observed: int, trials: int, games: int, seed: int = 0,
+          law: GuideLaw | None = None) -> pd.DataFrame:
+    """Per (trial, policy): mean falls and time over the trial's test games."""
+    cfg = LfoConfig.model_validate({"demos_dir": demos_dir, "n_test_games": games,
+                                    "rules": {"max_game_s": 600.0}})
+    board_file = str(resolve_path(cfg.board))
+    _, per_game = segmented_database(str(resolve_path(demos_dir) / "games.csv"), board_file)
+    board = Board.load(board_file)
+    law = law or GuideLaw()
+    rows = []
+    for trial in range(trials):
+        rng = np.random.default_rng([seed, trial])
+        picks = rng.choice(sorted(per_game), size=n_observed, replace=False)
+        instances = [i for g in picks for i in per_game[int(g)]]
+        skills = learn_from_observation(cfg, instances, board, rng)
+        guides = [i for i in instances if i.kind == "guide"]
+        X, _ = training_pairs(guides)
+        relabelled = RegressorPolicy(make_regressor(cfg.policy, rng, compiled=True))
+        relabelled.fit(X, law.actions(X))
+        learned = skills.policies["guide"]
+        test_seed = rng.integers(2**31)
+        for name, policy in (("learned", learned), ("law", law), ("relabelled", relabelled)):
+            skills.policies["guide"] = policy
+            df, _ = play_test_games(cfg, skills, board, np.random.default_rng(test_seed),
+                                    paths=False)
+            rows.append({"trial": trial, "policy": name, "falls": df.falls.mean(),
+                         "fall_free": (df.falls == 0).mean(), "time_s": df.time_s.mean()})
+        skills.policies["guide"] = learned
+    return pd.DataFrame(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--demos", default="results/maze-demos")
+    ap.add_argument("--n-observed", type=int, default=3)
+    ap.add_argument("--trials", type=int, default=3)
+    ap.add_argument("--games", type=int, default=5)
+    ap.add_argument("--speed", type=float, default=5.0, help="the law's top speed (cm/s)")
+    a = ap.parse_args(argv)
+    df = probe(a.demos, a.n_observed, a.trials, a.games, law=GuideLaw(speed=a.speed))
+    print(df.to_string(index=False, float_format="%.2f"))
+    print(df.groupby("policy")[["falls", "fall_free", "time_s"]].mean().round(2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

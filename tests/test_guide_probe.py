@@ -1,0 +1,32 @@
+"""experiments.maze.guide_probe: the hand-written Guide law, and LWPR learning it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from experiments.maze.guide_probe import GuideLaw
+from experiments.maze.observe import PolicyConfig, make_regressor
+
+
+def test_the_law_steers_toward_the_subgoal() -> None:
+    law = GuideLaw()
+    right_of_goal = np.array([[2.0, 0.0, 0.0, 0.0, 0.0, 0.0]])  # at rest, level board
+    assert law.actions(right_of_goal)[0, 0] < 0 and law.actions(right_of_goal)[0, 1] == 0
+    tilted = np.array([[0.0, 0.0, 0.0, 0.0, 0.05, -0.05]])  # on the subgoal: level the board
+    rate = law.actions(tilted)[0]
+    assert rate[0] < 0 < rate[1]
+
+
+def test_the_policies_lwpr_learns_a_law_its_input_determines() -> None:
+    """What the relabelled probe relies on: the policy LWPR fits such a law far better than
+    it fits the teacher's rates (held-out R^2 ~0.3)."""
+    rng = np.random.default_rng(0)
+    n = 4000
+    X = np.column_stack([rng.normal(0, 1.5, (n, 2)), rng.normal(0, 3.0, (n, 2)),
+                         rng.normal(0, 0.01, (n, 2))])
+    y = GuideLaw().actions(X)
+    model = make_regressor(PolicyConfig(), np.random.default_rng(1), compiled=True)
+    model.fit(X[:3000], y[:3000])
+    pred = model.predict(X[3000:])
+    r2 = 1 - ((pred - y[3000:]) ** 2).sum() / ((y[3000:] - y[3000:].mean(0)) ** 2).sum()
+    assert r2 > 0.8, r2
