@@ -97,28 +97,25 @@ def _one_line_usage(exc: click.UsageError, info_name: str | None = None,
     return OneLineUsageError(exc.format_message(), ctx=exc.ctx, command_path=path or None)
 
 
-class OneLineCommand(click.Command):
-    """A command whose usage errors print one line (exit status 2)."""
+class _OneLineUsage:
+    """Mixin for click commands and groups: usage errors while parsing print one line."""
 
     def make_context(self, info_name: str | None, args: list[str],
                      parent: click.Context | None = None, **extra: Any) -> click.Context:
         try:
-            return super().make_context(info_name, args, parent, **extra)
+            return super().make_context(info_name, args, parent, **extra)  # type: ignore[misc]
         except click.UsageError as exc:
             raise _one_line_usage(exc, info_name, parent) from None
 
 
-class OneLineGroup(click.Group):
+class OneLineCommand(_OneLineUsage, click.Command):
+    """A command whose usage errors print one line (exit status 2)."""
+
+
+class OneLineGroup(_OneLineUsage, click.Group):
     """A group whose usage errors, and its commands', print one line (exit status 2)."""
 
     command_class = OneLineCommand
-
-    def make_context(self, info_name: str | None, args: list[str],
-                     parent: click.Context | None = None, **extra: Any) -> click.Context:
-        try:
-            return super().make_context(info_name, args, parent, **extra)
-        except click.UsageError as exc:
-            raise _one_line_usage(exc, info_name, parent) from None
 
     def resolve_command(self, ctx: click.Context, args: list[str]
                         ) -> tuple[str | None, click.Command | None, list[str]]:
