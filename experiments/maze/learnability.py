@@ -29,29 +29,32 @@ from sklearn.linear_model import LinearRegression
 from sklearn.model_selection import GroupKFold
 from threadpoolctl import threadpool_limits
 
-from learn.execution import relative_state
-from learn.segmentation import segment_game
+from learn.policies import training_pairs
+from learn.segmentation import STATE_COLS, Instance, segment_game
 from sim.maze.board import Board
 
-STATE_COLS = ["x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad"]
 RATE_COLS = ["dbx_rad_s", "dby_rad_s"]
-INPUT_NAMES = ["dx_cm", "dy_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad"]
 
 
-def policy_data(games: pd.DataFrame, board: Board, dt: float = 1 / 60
+def segment_games(games: pd.DataFrame, board: Board, dt: float = 1 / 60
+                  ) -> dict[int, list[Instance]]:
+    """Each game's primitive instances, segmented as the learner segments them (from the
+    observed states only; the ground-truth ``contact`` column is not read)."""
+    return {int(g): segment_game(df[list(STATE_COLS)].to_numpy(), dt, board,
+                                 actions=df[RATE_COLS].to_numpy(), game=int(g))
+            for g, df in games.groupby("game")}
+
+
+def policy_data(instances: list[Instance]
                 ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Per primitive: (policy inputs (n, 6), rates (n, 2), game of each row), from the games
-    segmented as the learner segments them (no ground-truth contact)."""
-    out: dict[str, list] = {}
-    for g, df in games.groupby("game"):
-        states, rates = df[STATE_COLS].to_numpy(), df[RATE_COLS].to_numpy()
-        for inst in segment_game(states, dt, board, actions=rates, game=int(g)):
-            s = np.asarray(inst.states)
-            x = relative_state(s, np.broadcast_to(inst.subgoal, s.shape))
-            out.setdefault(inst.kind, []).append((x, np.asarray(inst.actions),
-                                                  np.full(len(s), int(g))))
-    return {k: tuple(np.concatenate(c) for c in zip(*v, strict=True))
-            for k, v in sorted(out.items())}
+    """Per primitive: (policy inputs (n, 6), rates (n, 2), game of each row): the policies'
+    own training pairs (``learn.policies.training_pairs``) and the games to hold out by."""
+    out = {}
+    for kind in sorted({i.kind for i in instances}):
+        of_kind = [i for i in instances if i.kind == kind]
+        X, y = training_pairs(of_kind)
+        out[kind] = (X, y, np.concatenate([np.full(len(i.states), i.game) for i in of_kind]))
+    return out
 
 
 def _held_out_r2(model, X: np.ndarray, y: np.ndarray, groups: np.ndarray) -> float:
@@ -73,7 +76,7 @@ def linear_r2(X: np.ndarray, y: np.ndarray, groups: np.ndarray) -> float:
     return _held_out_r2(LinearRegression(), X, y, groups)
 
 
-def learnability(games: pd.DataFrame, board: Board, seed: int = 0,
+def learnability(instances: list[Instance], seed: int = 0,
                  max_rows: int = 8000, **others: Callable[[], object]) -> pd.DataFrame:
     """Per primitive: rows, games, held-out R^2 (linear, gradient boosting, and
     ``r2_<name>`` for each regressor factory in *others*, e.g. the policies' LWPR), on at most
@@ -81,7 +84,7 @@ def learnability(games: pd.DataFrame, board: Board, seed: int = 0,
     rows = []
     rng = np.random.default_rng(seed)
     with threadpool_limits(1):  # OpenMP's spinning threads crawl on shared cores
-        for kind, (X, y, g) in policy_data(games, board).items():
+        for kind, (X, y, g) in policy_data(instances).items():
             rows.append(_fits(kind, X, y, g, rng, seed, max_rows, others))
     return pd.DataFrame(rows)
 
@@ -101,10 +104,10 @@ def _fits(kind: str, X: np.ndarray, y: np.ndarray, g: np.ndarray, rng: np.random
     return row
 
 
-def linear_gains(games: pd.DataFrame, board: Board) -> pd.DataFrame:
+def linear_gains(instances: list[Instance]) -> pd.DataFrame:
     """A linear fit of each rate on the policy input, all primitives pooled: the recovered
     gains (1/s for the tilt, rad/cm for the velocity), own axis and cross axis."""
-    data = policy_data(games, board)
+    data = policy_data(instances)
     X = np.concatenate([v[0] for v in data.values()])
     y = np.concatenate([v[1] for v in data.values()])
     rows = []
@@ -121,9 +124,9 @@ def main(argv: list[str] | None = None) -> int:
     folder = Path(argv[0] if argv else "results/maze-demos")
     board_file = argv[1] if len(argv) > 1 else "configs/mazes/labyrinth.yaml"
     games = pd.read_csv(folder / "games.csv")
-    board = Board.load(board_file)
-    print(learnability(games, board).to_string(index=False, float_format="%.3f"))
-    print(linear_gains(games, board).to_string(index=False, float_format="%.4f"))
+    instances = [i for g in segment_games(games, Board.load(board_file)).values() for i in g]
+    print(learnability(instances).to_string(index=False, float_format="%.3f"))
+    print(linear_gains(instances).to_string(index=False, float_format="%.4f"))
     return 0
 
 

@@ -30,11 +30,11 @@ from experiments.paths import resolve_path
 from learn.execution import ExecutionParams, PrimitiveAgent
 from learn.memory import PrimitiveMemory
 from learn.policies import LwprParams, fit_policies, start_ranges
+from learn.segmentation import STATE_COLS
 from sim.maze.board import Board
 from sim.maze.game import MazeGames, RuleParams
 from sim.maze.physics import PhysicsParams
 
-STATE_COLS = ["x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad"]
 FIG5_COLUMNS = ["n_train", "trial", "test", "velocity_error_cm_s"]
 TRACKING_COLUMNS = ["n_train", "trial", "test", "position_error_cm", "fell"]
 FIG7_COLUMNS = ["n_games", "trial", "test_game", "time_s", "falls", "finished"]
@@ -124,16 +124,10 @@ def segmented_database(games_csv: str, board_file: str) -> tuple[pd.DataFrame, d
 
     The ``contact`` column is dropped before segmentation: the learner never sees it.
     """
-    from learn.segmentation import segment_game
+    from experiments.maze.learnability import segment_games
 
-    games = pd.read_csv(games_csv)
-    board = Board.load(board_file)
-    per_game = {}
-    for g, df in games.groupby("game"):
-        states = df[STATE_COLS].to_numpy()
-        actions = df[["dbx_rad_s", "dby_rad_s"]].to_numpy()
-        per_game[int(g)] = segment_game(states, 1 / 60, board, actions=actions, game=int(g))
-    return games.drop(columns=["contact"]), per_game
+    games = pd.read_csv(games_csv).drop(columns=["contact"])
+    return games, segment_games(games, Board.load(board_file))
 
 
 def make_regressor(cfg: PolicyConfig, rng: np.random.Generator, compiled: bool = False):
@@ -591,10 +585,11 @@ def write_policy_fit(cfg: ObserveConfig, out) -> str:
     linear fit and gradient boosting (what the data hold); returns the report section."""
     from experiments.maze.learnability import learnability
 
-    board = Board.load(resolve_path(cfg.board))
-    games = pd.read_csv(resolve_path(cfg.demos_dir) / "games.csv")
+    _, per_game = segmented_database(str(resolve_path(cfg.demos_dir) / "games.csv"),
+                                     str(resolve_path(cfg.board)))
     rng = np.random.default_rng(cfg.seed)
-    fit = learnability(games, board, seed=cfg.seed, max_rows=cfg.fit_rows,
+    fit = learnability([i for g in per_game.values() for i in g], seed=cfg.seed,
+                       max_rows=cfg.fit_rows,
                        policy=lambda: make_regressor(cfg.policy, rng, compiled=True))
     write_csv_atomic(out / "policy_fit.csv", fit)
     lines = ["", "## Policy fit (`policy_fit.csv`)", "",
@@ -622,7 +617,7 @@ def write_segmentation(cfg: ObserveConfig, out) -> str:
     rows += [{"measure": f"count_{k}", "value": v} for k, v in score["counts"].items()]
     write_csv_atomic(out / "segmentation.csv", pd.DataFrame(rows))
     g0 = games[games.game == games.game.min()]
-    states = g0[STATE_COLS].to_numpy()
+    states = g0[list(STATE_COLS)].to_numpy()
     plot_segmented_game(board, states, infer_contact(states, 1 / 60, board),
                         segment_game(states, 1 / 60, board), out / "fig3.png",
                         f"Teacher game {int(g0.game.iloc[0])}: inferred contact, primitive starts")
