@@ -9,11 +9,12 @@ starts from a fresh folder. ``NUMBA_CACHE_DIR``, when set, is used as it is.
 
 from __future__ import annotations
 
-import hashlib
 import os
 from pathlib import Path
 
 import numba
+
+from learn.source_key import source_hash
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("learn", "sim", "experiments")
@@ -21,12 +22,7 @@ PACKAGES = ("learn", "sim", "experiments")
 
 def source_key(root: Path = ROOT) -> str:
     """A hash of every ``.py`` file in the project's packages (paths and contents)."""
-    h = hashlib.sha256()
-    for pkg in PACKAGES:
-        for path in sorted((root / pkg).rglob("*.py")):
-            h.update(path.relative_to(root).as_posix().encode())
-            h.update(path.read_bytes())
-    return h.hexdigest()[:16]
+    return source_hash(root, PACKAGES)
 
 
 def cache_dir(root: Path = ROOT) -> Path:
