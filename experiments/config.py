@@ -335,7 +335,8 @@ def load_config(
     # then the other presets and the base values alone (None).
     chosen: M | None = None
     others = [s for s in SCALES if s in presets and s != scale]
-    for name in (scale, *others, *([None] if scale is not None else [])):
+    # (a scale the file does not define runs the base values: validated once, as the scale)
+    for name in (scale, *others, *([None] if scale in presets else [])):
         merged, prov = resolve(name if name in presets else None)
         instance = _validate(model, merged, label, prov, lines)
         if name == scale:

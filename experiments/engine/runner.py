@@ -87,7 +87,6 @@ from .errors import EngineError, OutDirError
 from .seeds import KeyPart, seed_sequence
 from .session import current_session, hold_out_dir
 from .workers import (
-    check_scheduler_address,
     connect,
     hard_stop,
     make_pool,
@@ -560,9 +559,8 @@ def run_units(
         if name in names:
             raise ValueError(f"units {names[name].key!r} and {unit.key!r} share the name {name}")
         names[name] = unit
-    seed_sequence(seed, ())  # validate the seed before touching the disk
-    if scheduler is not None:
-        check_scheduler_address(scheduler)
+    seed_sequence(seed, ())  # validate the seed before touching the disk (and the address:
+    # ``connect`` checks it before out_dir is made)
     code = code_key if code_key is not None else current_code_key()
 
     out_dir = Path(out_dir)
@@ -582,7 +580,6 @@ def run_units(
                                workers=workers, scheduler=scheduler, client=client,
                                force=force, label=label, extra=dict(manifest_extra or {}),
                                worker_wait_s=worker_wait_s, worker_restarts=worker_restarts)
-    raise AssertionError("unreachable")  # pragma: no cover
 
 
 @contextlib.contextmanager
