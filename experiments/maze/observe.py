@@ -521,8 +521,9 @@ def check_engine(config_file, cfg: LfoConfig) -> None:
         "practice_lwpr" in getattr(cfg, "methods", ())
         or getattr(getattr(cfg, "curves", None), "representation", "") == "lwpr")
     if cfg.physics.engine == "compiled" and uses_q_lwpr:
-        q = LwprParams.model_validate(practice.q.lwpr)
-        if not (q.diag_only and not q.meta and q.w_prune >= 1.0):  # lwpr_jit.fit_supported
+        from learn.lwpr_jit import fit_supported  # numba: only when it is needed
+
+        if not fit_supported(LwprParams.model_validate(practice.q.lwpr)):
             raise ConfigError(f"{config_file}: practice.q.lwpr: the compiled engine needs "
                               "diag_only: true, meta: false and w_prune >= 1 (or use "
                               "physics.engine: pymunk)")
