@@ -23,6 +23,7 @@ forbidden band around obstacles and a random per-session cost field; kept for co
 
 from __future__ import annotations
 
+import functools
 from collections import deque
 from typing import Literal
 
@@ -137,8 +138,13 @@ class Planner:
             goal = gx >= course.finish_x_m
         # Forbidden cells stay reachable at a high price, so a robot pushed into one finds its
         # way out instead of facing an infinite field.
-        cost = np.where(blocked, 200.0, cost)
-        self.cost_to_go = self._dijkstra(cost, goal)
+        self._cost, self._goal = np.where(blocked, 200.0, cost), goal
+
+    @functools.cached_property
+    def cost_to_go(self) -> np.ndarray:
+        """Dijkstra from the goal, on first use: the scene operator aiming at the goal never
+        asks for it, and it is the costly part of a session's set-up."""
+        return self._dijkstra(self._cost, self._goal)
 
     def _dijkstra(self, cost: np.ndarray, goal: np.ndarray) -> np.ndarray:
         nx, ny = cost.shape
