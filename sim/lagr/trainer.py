@@ -36,6 +36,7 @@ from scipy.sparse.csgraph import dijkstra
 from sim.params import Params
 
 from .sim import LagrSim, wrap
+from .voting import free_travel
 from .world import Course, Grid, polyline_distance, rasterise
 
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
@@ -321,17 +322,6 @@ class StealthRoute:
 
 
 
-def free_travel(local_xy: np.ndarray, directions: np.ndarray, half_width: float, front: float,
-                cap: float) -> np.ndarray:
-    """How far the footprint (half width *half_width*, nose *front* ahead of the centre) could
-    drive straight along each direction before touching one of *local_xy* (robot frame)."""
-    if not len(local_xy):
-        return np.full(len(directions), cap)
-    c, s = np.cos(directions)[:, None], np.sin(directions)[:, None]
-    along = c * local_xy[None, :, 0] + s * local_xy[None, :, 1]
-    across = -s * local_xy[None, :, 0] + c * local_xy[None, :, 1]
-    band = (along > 0) & (np.abs(across) < half_width)
-    return np.clip(np.where(band, along, np.inf).min(axis=1) - front, 0.0, cap)
 
 
 class SceneDriver:

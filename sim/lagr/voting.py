@@ -87,14 +87,7 @@ class VotingController:
         avoid = free / max_range
         # Configuration space: the free travel (from the nose) along each direction before the
         # footprint, widened by the margin, would touch a perceived obstacle cell.
-        free_m = np.full(len(dirs), p.lookahead_m)
-        if len(local_xy):
-            c, s = np.cos(dirs)[:, None], np.sin(dirs)[:, None]
-            along = c * local_xy[None, :, 0] + s * local_xy[None, :, 1]
-            across = -s * local_xy[None, :, 0] + c * local_xy[None, :, 1]
-            band = (along > 0) & (np.abs(across) < half_width + p.margin_m)
-            first = np.where(band, along, np.inf).min(axis=1) - front
-            free_m = np.clip(first, 0.0, p.lookahead_m)
+        free_m = free_travel(local_xy, dirs, half_width + p.margin_m, front, p.lookahead_m)
         veto = free_m < p.veto_m
         total = p.goal_weight * goal + p.avoid_weight * avoid \
             + p.clear_weight * free_m / p.lookahead_m
@@ -143,6 +136,19 @@ class VotingController:
                 # so the robot does not shuttle back and forth in front of the obstacle.
                 return -self.p.reverse_m_s, float(side * 0.8 * robot.max_w_rad_s)
         return 0.0, float(side * 0.8 * robot.max_w_rad_s)
+
+
+def free_travel(local_xy: np.ndarray, directions: np.ndarray, half_width: float, front: float,
+                cap: float) -> np.ndarray:
+    """How far the footprint (half width *half_width*, nose *front* ahead of the centre) could
+    drive straight along each direction before touching one of *local_xy* (robot frame)."""
+    if not len(local_xy):
+        return np.full(len(directions), cap)
+    c, s = np.cos(directions)[:, None], np.sin(directions)[:, None]
+    along = c * local_xy[None, :, 0] + s * local_xy[None, :, 1]
+    across = -s * local_xy[None, :, 0] + c * local_xy[None, :, 1]
+    band = (along > 0) & (np.abs(across) < half_width)
+    return np.clip(np.where(band, along, np.inf).min(axis=1) - front, 0.0, cap)
 
 
 def local_obstacles(sim: LagrSim, radius_m: float) -> np.ndarray:
