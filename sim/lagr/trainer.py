@@ -36,7 +36,7 @@ from scipy.sparse.csgraph import dijkstra
 from sim.params import Params
 
 from .sim import LagrSim, wrap
-from .voting import free_travel
+from .voting import free_travel, turn_in_place
 from .world import Course, Grid, polyline_distance, rasterise
 
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
@@ -384,13 +384,7 @@ class SceneDriver:
         return float(v), float(np.clip(p.turn_gain * th, -wmax, wmax))
 
     def _turn_in_place(self, side: float, local: np.ndarray, rp) -> tuple[float, float]:
-        """Turn toward *side*, reversing as well when the nose would sweep into an obstacle."""
-        hl, hw = rp.length_m / 2 + rp.bumper_depth_m, rp.width_m / 2
-        swing = float(np.hypot(hl, hw)) + self.p.swing_margin_m
-        w = float(side * 0.8 * rp.max_w_rad_s)
-        if len(local) and np.any((local[:, 0] > 0) & (np.hypot(local[:, 0], local[:, 1]) < swing)):
-            return -self.p.reverse_m_s, w
-        return 0.0, w
+        return turn_in_place(side, local, rp, self.p.swing_margin_m, self.p.reverse_m_s)
 
 
 class Trainer:

@@ -125,17 +125,21 @@ class VotingController:
         return float(vmax * frac), float(np.clip(p.turn_gain * direction, -wmax, wmax))
 
     def _turn_in_place(self, side: float, local: np.ndarray, robot) -> tuple[float, float]:
-        """Turn toward *side*; reversing while turning when an obstacle is inside the circle the
-        front corners sweep (turning in place would hit it with the nose)."""
-        hl, hw = robot.length_m / 2 + robot.bumper_depth_m, robot.width_m / 2
-        swing = float(np.hypot(hl, hw)) + self.p.swing_margin_m
-        if len(local):
-            front = local[:, 0] > 0
-            if np.any(front & (np.hypot(local[:, 0], local[:, 1]) < swing)):
-                # Reverse while turning: the nose backs away and the heading still changes,
-                # so the robot does not shuttle back and forth in front of the obstacle.
-                return -self.p.reverse_m_s, float(side * 0.8 * robot.max_w_rad_s)
-        return 0.0, float(side * 0.8 * robot.max_w_rad_s)
+        return turn_in_place(side, local, robot, self.p.swing_margin_m, self.p.reverse_m_s)
+
+
+def turn_in_place(side: float, local: np.ndarray, robot, swing_margin_m: float,
+                  reverse_m_s: float) -> tuple[float, float]:
+    """Turn toward *side*; reversing while turning when an obstacle (*local*, robot frame) is
+    inside the circle the front corners sweep (turning in place would hit it with the nose)."""
+    hl, hw = robot.length_m / 2 + robot.bumper_depth_m, robot.width_m / 2
+    swing = float(np.hypot(hl, hw)) + swing_margin_m
+    w = float(side * 0.8 * robot.max_w_rad_s)
+    if len(local) and np.any((local[:, 0] > 0) & (np.hypot(local[:, 0], local[:, 1]) < swing)):
+        # Reverse while turning: the nose backs away and the heading still changes, so the
+        # robot does not shuttle back and forth in front of the obstacle.
+        return -reverse_m_s, w
+    return 0.0, w
 
 
 def free_travel(local_xy: np.ndarray, directions: np.ndarray, half_width: float, front: float,
