@@ -7,11 +7,14 @@ observed games, memory, subgoals, other policies and execution rules, the same t
 - ``law``: a hand-written feedback law that sees only the paper's policy input (the state with
   the subgoal position subtracted): a wanted velocity toward the subgoal, the tilt that
   accelerates toward it, a tilt servo;
-- ``relabelled``: LWPR fitted on the same Guide states, with the law's actions as targets.
+- ``relabelled``: LWPR fitted on the same Guide states, with the law's actions as targets;
+- ``boosting`` (with ``--boosting``): scikit-learn's gradient boosting fitted on the teacher's
+  Guide instances, a stronger fit of the same data than LWPR's (``maze demos``' learnability).
 
 If ``law`` plays without falls and ``relabelled`` nearly so, the policy input, LWPR and the
 execution rules can carry a Guide, and what ``learned`` lacks is in the teacher's actions;
-if ``relabelled`` falls like ``learned``, LWPR cannot learn even a law the input determines.
+if ``relabelled`` falls like ``learned``, LWPR cannot learn even a law the input determines;
+if ``boosting`` falls like ``learned``, a better fit of the teacher's rates would not help.
 
 ``python -m experiments.maze.guide_probe [--demos DIR] [--trials N] [--games N] [--n-observed N]``
 prints falls and times per policy (pymunk engine, numpy agent).
@@ -20,9 +23,12 @@ prints falls and times per policy (pymunk engine, numpy agent).
 from __future__ import annotations
 
 import argparse
+import json
 
 import numpy as np
 import pandas as pd
+from sklearn.ensemble import HistGradientBoostingRegressor
+from sklearn.multioutput import MultiOutputRegressor
 
 from experiments.maze.observe import (
     LfoConfig,
@@ -59,10 +65,13 @@ class GuideLaw:
 
 
 def probe(demos_dir: str, n_observed: int, trials: int, games: int, seed: int = 0,
-          law: GuideLaw | None = None) -> pd.DataFrame:
-    """Per (trial, policy): mean falls and time over the trial's test games."""
+          law: GuideLaw | None = None, lwpr: dict | None = None, boosting: bool = False
+          ) -> pd.DataFrame:
+    """Per (trial, policy): mean falls and time over the trial's test games (*lwpr*: LWPR
+    settings over the config's defaults, for every learned policy)."""
+    policy = {"lwpr": {**LfoConfig().policy.lwpr.model_dump(), **(lwpr or {})}}
     cfg = LfoConfig.model_validate({"demos_dir": demos_dir, "n_test_games": games,
-                                    "rules": {"max_game_s": 600.0}})
+                                    "rules": {"max_game_s": 600.0}, "policy": policy})
     board_file = str(resolve_path(cfg.board))
     _, per_game = segmented_database(str(resolve_path(demos_dir) / "games.csv"), board_file)
     board = Board.load(board_file)
@@ -74,12 +83,17 @@ def probe(demos_dir: str, n_observed: int, trials: int, games: int, seed: int = 
         instances = [i for g in picks for i in per_game[int(g)]]
         skills = learn_from_observation(cfg, instances, board, rng)
         guides = [i for i in instances if i.kind == "guide"]
-        X, _ = training_pairs(guides)
+        X, y = training_pairs(guides)
         relabelled = RegressorPolicy(make_regressor(cfg.policy, rng, compiled=True))
         relabelled.fit(X, law.actions(X))
         learned = skills.policies["guide"]
+        policies = [("learned", learned), ("law", law), ("relabelled", relabelled)]
+        if boosting:
+            hgb = MultiOutputRegressor(HistGradientBoostingRegressor(max_iter=200,
+                                                                     random_state=seed))
+            policies.append(("boosting", RegressorPolicy(hgb).fit(X, y)))
         test_seed = rng.integers(2**31)
-        for name, policy in (("learned", learned), ("law", law), ("relabelled", relabelled)):
+        for name, policy in policies:
             skills.policies["guide"] = policy
             df, _ = play_test_games(cfg, skills, board, np.random.default_rng(test_seed),
                                     paths=False)
@@ -96,8 +110,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trials", type=int, default=3)
     ap.add_argument("--games", type=int, default=5)
     ap.add_argument("--speed", type=float, default=5.0, help="the law's top speed (cm/s)")
+    ap.add_argument("--lwpr", default="{}", help="LWPR settings as JSON, e.g. "
+                    "'{\"norm_in\": [2, 2, 5, 5, 0.05, 0.05]}'")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--boosting", action="store_true", help="also gradient boosting as Guide")
     a = ap.parse_args(argv)
-    df = probe(a.demos, a.n_observed, a.trials, a.games, law=GuideLaw(speed=a.speed))
+    df = probe(a.demos, a.n_observed, a.trials, a.games, seed=a.seed,
+               law=GuideLaw(speed=a.speed), lwpr=json.loads(a.lwpr), boosting=a.boosting)
     print(df.to_string(index=False, float_format="%.2f"))
     print(df.groupby("policy")[["falls", "fall_free", "time_s"]].mean().round(2))
     return 0
