@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from experiments.maze.guide_probe import GuideLaw
+from experiments.maze.guide_probe import GuideLaw, tilt_gain
 from experiments.maze.observe import PolicyConfig, make_regressor
 
 
@@ -30,3 +30,15 @@ def test_the_policies_lwpr_learns_a_law_its_input_determines() -> None:
     pred = model.predict(X[3000:])
     r2 = 1 - ((pred - y[3000:]) ** 2).sum() / ((y[3000:] - y[3000:].mean(0)) ** 2).sum()
     assert r2 > 0.8, r2
+
+
+def test_tilt_gain_is_the_laws_servo_and_zero_for_a_policy_ignoring_the_tilt() -> None:
+    X = np.zeros((5, 6))
+    X[:, 0] = np.linspace(-0.5, 0.5, 5)  # near the subgoal, at rest: unsaturated
+    assert abs(tilt_gain(GuideLaw(lag=0.1), X) + 10.0) < 0.5
+
+    class Flat:
+        def predict_with_activation(self, X):
+            return np.tile([0.1, -0.1], (len(X), 1)), np.ones(len(X))
+
+    assert tilt_gain(Flat(), X) == 0.0

@@ -17,7 +17,8 @@ if ``relabelled`` falls like ``learned``, LWPR cannot learn even a law the input
 if ``boosting`` falls like ``learned``, a better fit of the teacher's rates would not help.
 
 ``python -m experiments.maze.guide_probe [--demos DIR] [--trials N] [--games N] [--n-observed N]``
-prints falls and times per policy (pymunk engine, numpy agent).
+prints falls and times per policy (pymunk engine, numpy agent) and each policy's tilt gain
+(``tilt_gain``) on the teacher's Guide states.
 """
 
 from __future__ import annotations
@@ -64,6 +65,20 @@ class GuideLaw:
         return self.actions(np.asarray(X, dtype=float)), np.ones(len(X))
 
 
+def tilt_gain(policy, X: np.ndarray, step_rad: float = 0.005) -> float:
+    """Median over *X* of d(rate)/d(tilt) on each axis's own tilt (1/s), averaged over the two
+    axes: how hard the policy levels a board tilted away from what it wants (the law: -1/lag).
+    A policy whose rates ignore the tilt lets the board drift."""
+    gains = []
+    for j in (0, 1):
+        d = np.zeros(X.shape[1])
+        d[4 + j] = step_rad
+        up, _ = policy.predict_with_activation(X + d)
+        down, _ = policy.predict_with_activation(X - d)
+        gains.append(np.median((up[:, j] - down[:, j]) / (2 * step_rad)))
+    return float(np.mean(gains))
+
+
 def probe(demos_dir: str, n_observed: int, trials: int, games: int, seed: int = 0,
           law: GuideLaw | None = None, lwpr: dict | None = None, boosting: bool = False
           ) -> pd.DataFrame:
@@ -97,7 +112,8 @@ def probe(demos_dir: str, n_observed: int, trials: int, games: int, seed: int = 
             skills.policies["guide"] = policy
             df, _ = play_test_games(cfg, skills, board, np.random.default_rng(test_seed),
                                     paths=False)
-            rows.append({"trial": trial, "policy": name, "falls": df.falls.mean(),
+            rows.append({"trial": trial, "policy": name, "tilt_gain_per_s": tilt_gain(policy, X),
+                         "falls": df.falls.mean(),
                          "fall_free": (df.falls == 0).mean(), "time_s": df.time_s.mean()})
         skills.policies["guide"] = learned
     return pd.DataFrame(rows)
@@ -118,7 +134,8 @@ def main(argv: list[str] | None = None) -> int:
     df = probe(a.demos, a.n_observed, a.trials, a.games, seed=a.seed,
                law=GuideLaw(speed=a.speed), lwpr=json.loads(a.lwpr), boosting=a.boosting)
     print(df.to_string(index=False, float_format="%.2f"))
-    print(df.groupby("policy")[["falls", "fall_free", "time_s"]].mean().round(2))
+    print(df.groupby("policy")[["tilt_gain_per_s", "falls", "fall_free", "time_s"]]
+          .mean().round(2))
     return 0
 
 
