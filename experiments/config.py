@@ -17,7 +17,7 @@ from typing import Any, TypeVar
 import pydantic
 import yaml
 
-from sim.params import Params
+from common.params import Params
 
 SCALES: tuple[str, ...] = ("smoke", "quick", "paper")
 # The CLI's default scale: a config without a ``scales:`` section runs its base values under

@@ -25,7 +25,8 @@ import numpy as np
 from numba import njit, types
 from numba.typed import List
 
-from . import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
+from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
+
 from .direct_q_jit import QTable, grown, table_find, table_row
 from .lwpr import ACTIVE_W, LWPR
 from .lwpr_jit import (

@@ -17,7 +17,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from . import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
+from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
+
 from .direct_q import DirectQParams, StateGrid, action_deltas
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)

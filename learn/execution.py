@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import Field
 
+from common.params import Params
 from learn.memory import Neighbours, PrimitiveMemory
-from learn.params import Params
 
 PRIMITIVES = ("roll_to_corner", "corner", "roll_off_wall", "roll_from_wall", "guide")
 _INDEX = {name: k for k, name in enumerate(PRIMITIVES)}

@@ -15,7 +15,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from . import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
+from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
+
 from .lwpr_layout import ACTIVE_W, TINY, state_layout
 
 # A field takes part (w = exp(-q / 2) > ACTIVE_W) only where q < ACTIVE_R2; above INACTIVE_Q

@@ -15,8 +15,8 @@ import numpy as np
 from pydantic import Field, PositiveFloat, field_validator
 from scipy.spatial import cKDTree
 
+from common.params import Params
 from learn.execution import relative_state
-from learn.params import Params
 
 N_IN, N_OUT = 6, 2  # the policy's relative state and its two tilt rates
 

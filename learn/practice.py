@@ -27,9 +27,9 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field, field_validator
 
+from common.params import Params
 from learn.direct_q import SparseQTable
 from learn.lwpr import ACTIVE_W, LWPR
-from learn.params import Params
 
 N_CELLS = 5
 

@@ -1,11 +1,11 @@
-"""numba's cache folder follows every edit to the project's sources (learn.jit_cache)."""
+"""numba's cache folder follows every edit to the project's sources (common.jit_cache)."""
 
 import os
 from pathlib import Path
 
 import numba
 
-from learn import jit_cache
+from common import jit_cache
 
 
 def _tree(root: Path) -> None:

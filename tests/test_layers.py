@@ -1,9 +1,9 @@
 """The layers hold (issue 18): checked on the source with ``ast``, nothing is imported.
 
-Rules, over every ``.py`` file under cli/ sim/ learn/ experiments/ and every import in it (also
-those inside functions, and relative imports resolved):
+Rules, over every ``.py`` file under cli/ common/ sim/ learn/ experiments/ and every import in
+it (also those inside functions, and relative imports resolved):
 
-* ``sim`` and ``learn`` never import each other;
+* ``sim`` and ``learn`` never import each other; ``common`` imports no other layer;
 * nothing imports ``cli`` (except ``cli`` itself);
 * no import cycles between modules (a function-level import is an edge like any other);
 * no private names (leading underscore) imported from another module;
@@ -20,25 +20,15 @@ from functools import cache
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("cli", "sim", "learn", "experiments")
+PACKAGES = ("cli", "common", "sim", "learn", "experiments")
 
 # Known violations not fixed yet, as (importer, imported) module pairs. Each is a debt: remove the
 # entry when the code is fixed (test_allow_list_is_current fails on a stale entry). A violation
 # not listed here fails the test.
-ALLOWED_EDGES: set[tuple[str, str]] = {
-    # numba's cache folder keyed by the project's sources (learn/jit_cache.py): every compiled
-    # module, in sim as in learn, must import it before its first cached function, and the
-    # folder is process-global, so one copy must serve both layers. The only place both may
-    # import is a neutral top-level package, which pyproject does not install (its package list
-    # is cli, sim, learn, experiments); a copy under sim/ would be a second implementation that
-    # must stay identical. Fix: a neutral package (pyproject) holding this and the strict base.
-    ("sim.maze.compiled", "learn.jit_cache"),
-}
+ALLOWED_EDGES: set[tuple[str, str]] = set()
 
-# The classes that may set ``extra="forbid"``: the strict config base. ``learn`` may import
-# neither ``sim`` nor a neutral package (pyproject installs only cli, sim, learn, experiments),
-# so it keeps its own copy of the same config; the test checks the two are identical.
-STRICT_BASES = {"sim.params.Params", "learn.params.Params"}
+# The class that may set ``extra="forbid"``: the strict config base.
+STRICT_BASES = {"common.params.Params"}
 
 
 def _module_name(path: Path) -> str:
@@ -129,6 +119,11 @@ def test_every_import_resolves_to_a_module():
 def test_sim_and_learn_never_import_each_other():
     bad = {(a, b) for a, b in _edges() if {_top(a), _top(b)} == {"sim", "learn"}}
     assert not bad - ALLOWED_EDGES, _report(bad, "sim <-> learn imports")
+
+
+def test_common_imports_no_layer():
+    bad = {(a, b) for a, b in _edges() if _top(a) == "common" and _top(b) != "common"}
+    assert not bad - ALLOWED_EDGES, _report(bad, "common/ importing a layer")
 
 
 def test_nothing_imports_cli():
@@ -228,9 +223,7 @@ def test_one_strict_config_base():
     extra = set(found) - STRICT_BASES
     assert not extra, "classes that set extra='forbid' instead of deriving from the base:\n" + (
         "\n".join(f"  {c}" for c in sorted(extra)))
-    # The copies of the base (one per independent layer) say the same thing.
-    dumps = {c: ast.dump(found[c].body[-1]) for c in STRICT_BASES & set(found)}
-    assert len(set(dumps.values())) <= 1, f"the strict bases differ: {sorted(dumps)}"
+    assert STRICT_BASES <= set(found), f"the strict base is gone: {sorted(STRICT_BASES)}"
 
 
 def test_every_package_folder_has_an_init():

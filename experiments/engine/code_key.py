@@ -4,7 +4,7 @@ A stored unit is reused only if it was made by code with the same key, so a pull
 recomputes the units instead of silently mixing results of two versions. The key covers every
 ``.py`` file (path and bytes) of the packages below; anything else (configs, tests, docs) does
 not change what a unit computes and is left out. numba's cache is keyed the same way
-(``learn.jit_cache``), on the packages it compiles.
+(``common.jit_cache``), on the packages it compiles.
 """
 
 from __future__ import annotations
@@ -12,14 +12,14 @@ from __future__ import annotations
 import functools
 from pathlib import Path
 
-from learn.source_key import source_hash as _hash
+from common.source_key import source_hash as _hash
 
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGES = ("cli", "sim", "learn", "experiments")
+PACKAGES = ("cli", "common", "sim", "learn", "experiments")
 
 
 def source_hash(root: Path = ROOT, packages: tuple[str, ...] = PACKAGES) -> str:
-    """:func:`learn.source_key.source_hash` of this project's packages (``cli`` included)."""
+    """:func:`common.source_key.source_hash` of this project's packages (``cli`` included)."""
     return _hash(root, packages)
 
 

@@ -51,7 +51,7 @@ def _row(t: QTable, key: int, q_init: float) -> tuple[QTable, int]:
     return t, row
 
 
-@njit(cache=True)  # the cache is keyed by all the project's source (learn.jit_cache)
+@njit(cache=True)  # the cache is keyed by all the project's source (common.jit_cache)
 def _replay(t: QTable, lr: Learner, states: np.ndarray, actions: np.ndarray,
             rewards: np.ndarray, lengths: np.ndarray, passes: int) -> QTable:
     """Q updates along the demo games as if played, ``passes`` times (see ``replay_demos``)."""

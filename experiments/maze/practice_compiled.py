@@ -136,7 +136,7 @@ def _learn_q(lwpr: bool, t: QTable, has_cells: np.ndarray, q_max: np.ndarray, qm
     return q_update(t, has_cells, q_max, q, X, idx, wt, reward, future, qp)
 
 
-@njit(cache=True)  # the cache is keyed by all the project's source (learn.jit_cache)
+@njit(cache=True)  # the cache is keyed by all the project's source (common.jit_cache)
 def _run(ga: GameArrays, ag: AgentArrays, qp: QParams, t: QTable, has_cells: np.ndarray,
          q_max: np.ndarray, qm: QModels, lwpr: bool, rw: np.ndarray, learn: bool,
          scaled: bool, n_lanes: int, offsets: np.ndarray, path_every: int, trace: np.ndarray):

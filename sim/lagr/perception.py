@@ -16,7 +16,7 @@ from collections import deque
 import numpy as np
 from pydantic import Field
 
-from sim.params import Params
+from common.params import Params
 
 from .world import Grid
 

@@ -13,7 +13,7 @@ import numpy as np
 import pymunk
 from pydantic import Field
 
-from sim.params import Params
+from common.params import Params
 
 from .world import Obstacle
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydantic import Field
 
-from sim.params import Params
+from common.params import Params
 
 from .perception import ObstacleMap, PerceptionParams, RayParams
 from .robot import Robot, RobotParams

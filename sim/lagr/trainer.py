@@ -33,7 +33,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from sim.params import Params
+from common.params import Params
 
 from .sim import LagrSim, wrap
 from .voting import free_travel, turn_in_place

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from sim.params import Params
+from common.params import Params
 
 from .sim import LagrSim
 

@@ -18,7 +18,7 @@ import numpy as np
 import yaml
 from pydantic import Field, ValidationError
 
-from sim.params import Params
+from common.params import Params
 
 BEHAVIOURS: tuple[str, ...] = ("slalom", "stealth", "path", "obstacles", "general")
 

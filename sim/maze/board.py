@@ -19,7 +19,7 @@ import yaml
 from pydantic import Field, PositiveFloat, ValidationError
 
 # Params: finite numbers only (an inf or NaN coordinate makes every geometry query NaN).
-from sim.params import Params
+from common.params import Params
 
 Point = tuple[float, float]
 

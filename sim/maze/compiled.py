@@ -23,7 +23,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from learn import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
+from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
 
 from .board import Board
 from .physics import G_CM_S2, ROLLING, PhysicsParams

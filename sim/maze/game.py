@@ -14,7 +14,8 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from ..params import Params
+from common.params import Params
+
 from .board import Board
 from .physics import MarbleLanes, PhysicsParams
 from .progress import ProgressField, ProgressParams

@@ -23,7 +23,8 @@ import pymunk
 import pymunk.batch as pb
 from pydantic import Field
 
-from ..params import Params
+from common.params import Params
+
 from .board import Board
 
 G_CM_S2 = 981.0

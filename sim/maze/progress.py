@@ -14,7 +14,8 @@ import numpy as np
 from scipy import ndimage, sparse
 from scipy.sparse.csgraph import dijkstra
 
-from ..params import Params
+from common.params import Params
+
 from .board import Board, BoardError
 
 

@@ -28,7 +28,8 @@ from typing import Literal
 import numpy as np
 from pydantic import field_validator
 
-from ..params import Params
+from common.params import Params
+
 from .board import Board
 from .game import MazeGames
 from .physics import G_CM_S2, ROLLING

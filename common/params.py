@@ -1,6 +1,6 @@
-"""Base class for simulator parameter sets: typed, frozen, unknown keys rejected.
-
-The experiment configs embed these models directly, so a YAML key maps onto one field here.
+"""The one strict base of every parameter set and config (sim, learn, experiments): typed,
+frozen, unknown keys rejected. The experiment configs embed these models directly, so a YAML
+key maps onto one field here.
 """
 
 from pydantic import BaseModel, ConfigDict

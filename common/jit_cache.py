@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numba
 
-from learn.source_key import source_hash
+from common.source_key import source_hash
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("learn", "sim", "experiments")
+PACKAGES = ("common", "learn", "sim", "experiments")
 
 
 def source_key(root: Path = ROOT) -> str:

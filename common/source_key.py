@@ -1,4 +1,4 @@
-"""A hash of the project's Python sources: what keys numba's cache (``learn.jit_cache``) and
+"""A hash of the project's Python sources: what keys numba's cache (``common.jit_cache``) and
 the run engine's stored units (``experiments.engine.code_key``). No numba import here."""
 
 from __future__ import annotations
