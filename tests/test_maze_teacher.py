@@ -8,8 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from experiments.maze.learnability import RATE_COLS
-from learn.segmentation import STATE_COLS
+from learn.segmentation import ACTION_COLS, STATE_COLS
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
 from sim.maze.teacher import TeacherParams, play_game
@@ -118,14 +117,15 @@ def test_the_feedback_law_shows_in_the_games(board: Board, games: MazeGames,
     """The teacher's rates are learnable from the paper's policy input: with the hand erring
     on the executed motion (and the eye correcting it), a linear fit predicts held-out games'
     Guide rates far better than for the stiff servo that errs on its target."""
-    from experiments.maze.learnability import linear_r2, policy_data, segment_games
+    from experiments.maze.learnability import linear_r2, policy_data
+    from learn.segmentation import segment_frame
 
     def guide_r2(results: list[dict]) -> float:
         frames = []
         for k, g in enumerate(results):
-            f = pd.DataFrame(g["steps"][:, X:DBY + 1], columns=[*STATE_COLS, *RATE_COLS])
+            f = pd.DataFrame(g["steps"][:, X:DBY + 1], columns=[*STATE_COLS, *ACTION_COLS])
             frames.append(f.assign(game=k))
-        games = segment_games(pd.concat(frames), board)
+        games = segment_frame(pd.concat(frames), board)
         X_, y, groups = policy_data([i for g in games.values() for i in g])["guide"]
         return linear_r2(X_, y, groups)
 

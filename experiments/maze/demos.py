@@ -161,9 +161,10 @@ def run_demos(cfg: DemosConfig, resolved: dict, out: Path, *, config_file: Path,
     animate_game(board, steps, out / "game.gif", control_hz=cfg.physics.control_hz)
     learn_table = None
     if cfg.learnability_rows:
-        from experiments.maze.learnability import learnability, linear_gains, segment_games
+        from experiments.maze.learnability import learnability, linear_gains
+        from learn.segmentation import segment_frame
 
-        instances = [i for g in segment_games(games, board).values() for i in g]
+        instances = [i for g in segment_frame(games, board).values() for i in g]
         rows = learnability(instances, seed=cfg.seed, max_rows=cfg.learnability_rows)
         gains = linear_gains(instances)
         write_csv_atomic(out / "learnability.csv", rows)

@@ -30,19 +30,8 @@ from sklearn.model_selection import GroupKFold
 from threadpoolctl import threadpool_limits
 
 from learn.policies import training_pairs
-from learn.segmentation import STATE_COLS, Instance, segment_game
+from learn.segmentation import Instance, segment_frame
 from sim.maze.board import Board
-
-RATE_COLS = ["dbx_rad_s", "dby_rad_s"]
-
-
-def segment_games(games: pd.DataFrame, board: Board, dt: float = 1 / 60
-                  ) -> dict[int, list[Instance]]:
-    """Each game's primitive instances, segmented as the learner segments them (from the
-    observed states only; the ground-truth ``contact`` column is not read)."""
-    return {int(g): segment_game(df[list(STATE_COLS)].to_numpy(), dt, board,
-                                 actions=df[RATE_COLS].to_numpy(), game=int(g))
-            for g, df in games.groupby("game")}
 
 
 def policy_data(instances: list[Instance]
@@ -124,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     folder = Path(argv[0] if argv else "results/maze-demos")
     board_file = argv[1] if len(argv) > 1 else "configs/mazes/labyrinth.yaml"
     games = pd.read_csv(folder / "games.csv")
-    instances = [i for g in segment_games(games, Board.load(board_file)).values() for i in g]
+    instances = [i for g in segment_frame(games, Board.load(board_file)).values() for i in g]
     print(learnability(instances).to_string(index=False, float_format="%.3f"))
     print(linear_gains(instances).to_string(index=False, float_format="%.4f"))
     return 0

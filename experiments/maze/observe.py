@@ -124,10 +124,10 @@ def segmented_database(games_csv: str, board_file: str) -> tuple[pd.DataFrame, d
 
     The ``contact`` column is dropped before segmentation: the learner never sees it.
     """
-    from experiments.maze.learnability import segment_games
+    from learn.segmentation import segment_frame
 
     games = pd.read_csv(games_csv).drop(columns=["contact"])
-    return games, segment_games(games, Board.load(board_file))
+    return games, segment_frame(games, Board.load(board_file))
 
 
 def make_regressor(cfg: PolicyConfig, rng: np.random.Generator, compiled: bool = False):
