@@ -148,6 +148,9 @@ class Teacher:
             self.lag = u(*p.hand_lag_s)
             self.gain = 1.0 + u(-p.hand_gain_error, p.hand_gain_error)
             self.tremor = u(*p.tremor_rad_s)
+            # The tremor is an AR(1) with correlation time tremor_s and stationary std tremor.
+            self.tremor_a = np.exp(-self.dt / p.tremor_s)
+            self.tremor_sd = self.tremor * np.sqrt(1 - self.tremor_a * self.tremor_a)
             self.route = [replace(w, at=w.at + _in_disc(rng, p.route_noise_cm))
                           if w.mode == "guide" and k < len(self.route) - 1 else w
                           for k, w in enumerate(self.route)]
@@ -237,8 +240,7 @@ class Teacher:
         # The tilt it believes: the board as seen `delay` steps ago, plus what it meant since.
         believed = seen[4:6] + sum(self.meant, np.zeros(2)) * self.dt
         meant = np.clip((want_tilt - believed) / self.lag, -self.rate, self.rate)
-        a = np.exp(-self.dt / p.tremor_s)
-        self.err = a * self.err + self.rng.normal(0.0, self.tremor * np.sqrt(1 - a * a), 2)
+        self.err = self.tremor_a * self.err + self.rng.normal(0.0, self.tremor_sd, 2)
         self.meant.append(meant)
         self.tilt = believed + meant * self.dt
         self.tilts.append(self.tilt.copy())
