@@ -568,7 +568,8 @@ class LWPRModel:
         # Only trusted RFs active for some row predict (the reference: more than 2 d
         # samples learned; the largest activation counts them all); for few rows that is
         # a small subset.
-        act = (w > ACTIVE_W) & (self.n_predict() >= 0)[None]
+        n_use = self.n_predict()
+        act = (w > ACTIVE_W) & (n_use >= 0)[None]
         keep = np.flatnonzero(act.any(axis=0))
         if keep.size == 0:
             return np.zeros(len(X)), w_max, np.full(len(X), np.inf)
@@ -576,7 +577,7 @@ class LWPRModel:
             v = self._gather(keep)[1]
             act = act[:, keep]
             w = w[:, keep]
-        n_use = self.n_predict(v)
+            n_use = n_use[keep]
         z = X[:, None, :] - v.x0[None]
         yk = np.repeat(v.beta0[None], len(X), axis=0)
         lev = np.zeros_like(w)
