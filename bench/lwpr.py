@@ -157,13 +157,12 @@ def main() -> None:
     rng = np.random.default_rng(0)
     X = rng.uniform(-1, 1, (1000, 2))
     y = cross(X) + rng.uniform(-0.05, 0.05, 1000)
-    model = LWPR(init_D=50.0, init_alpha=250.0, w_gen=0.2, n_epochs=20, random_state=0)
+    model = LWPR(**_CROSS, n_epochs=20, random_state=0)
     t = time.perf_counter()
     model.fit(X, y)
     train_us = (time.perf_counter() - t) / (20 * len(X)) * 1e6
 
-    g = np.linspace(-1, 1, 41)
-    grid = np.array(np.meshgrid(g, g)).reshape(2, -1).T
+    grid = _GRID2
     truth = cross(grid)
     nmse = np.mean((model.predict(grid) - truth) ** 2) / np.var(truth)
     print(f"cross: nMSE {nmse:.4f} with {model.n_receptive_fields_} receptive fields "
@@ -197,9 +196,8 @@ def main() -> None:
     print(_row("predict, one point (LWPR.predict)", est_pred, REF_PREDICT_US))
     print(_row("predict, 1681-point batch, per point", batch, REF_PREDICT_US))
     # What the experiments run: the compiled loop (compiled once before timing).
-    LWPR(init_D=50.0, init_alpha=250.0, w_gen=0.2, random_state=0, compiled=True).fit(X, y)
-    fast = LWPR(init_D=50.0, init_alpha=250.0, w_gen=0.2, n_epochs=20, random_state=0,
-                compiled=True)
+    LWPR(**_CROSS, random_state=0, compiled=True).fit(X, y)
+    fast = LWPR(**_CROSS, n_epochs=20, random_state=0, compiled=True)
     t = time.perf_counter()
     fast.fit(X, y)
     fast_us = (time.perf_counter() - t) / (20 * len(X)) * 1e6
