@@ -222,9 +222,8 @@ def _pilot_window(cfg: DemosConfig, board: Board, config_file: Path
 
 
 def demos_report(cfg: DemosConfig, games: pd.DataFrame, summary: pd.DataFrame,
-                 attempts: pd.DataFrame, scale: str,
-                 window: tuple[float, float, str] = (20.0, 26.0, ""),
-                 learn_table: tuple[pd.DataFrame, pd.DataFrame] | None = None) -> str:
+                 attempts: pd.DataFrame, scale: str, window: tuple[float, float, str],
+                 learn_table: tuple[pd.DataFrame, pd.DataFrame] | None) -> str:
     """Markdown report: the database against the paper's description of its human games,
     and how learnable its actions are from the paper's policy input."""
     t = summary.time_s

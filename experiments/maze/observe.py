@@ -385,14 +385,13 @@ def plot_fig5(df: pd.DataFrame, out_png, column: str = "velocity_error_cm_s",
     plt.close(fig)
 
 
-def fig5_report(df: pd.DataFrame, kind: str, cfg: ObserveConfig | None = None) -> str:
+def fig5_report(df: pd.DataFrame, kind: str, cfg: ObserveConfig) -> str:
     if df.empty:  # e.g. a board where the teacher never rolls along a wall
-        board = f" on `{cfg.board}`" if cfg is not None else ""
         return "\n".join([
             "## Fig 5: velocity error at the end of rolling along a wall", "",
-            f"Not drawn: the teacher's games{board} hold no `{kind}` instance to test on "
+            f"Not drawn: the teacher's games on `{cfg.board}` hold no `{kind}` instance to test on "
             f"(`fig5.kind` picks the primitive).", ""])
-    missing = sorted(set(cfg.fig5.n_train) - set(df.n_train)) if cfg is not None else []
+    missing = sorted(set(cfg.fig5.n_train) - set(df.n_train))
     note = ([f"No bars for {', '.join(map(str, missing))} training instances: the teacher's "
              "games hold no instance beyond the test ones.", ""] if missing else [])
     g = df.groupby("n_train").velocity_error_cm_s
