@@ -495,12 +495,14 @@ def segment_database(games_df: pd.DataFrame, geometry: WallGeometry, dt: float =
 
 
 def score_contact(games_df: pd.DataFrame, geometry: WallGeometry, dt: float = 1 / 60,
-                  params: SegmentParams = DEFAULT_PARAMS) -> dict:
+                  params: SegmentParams = DEFAULT_PARAMS,
+                  instances: dict[int, list[Instance]] | None = None) -> dict:
     """Per-step wall-contact precision and recall against the ``contact`` column, plus counts.
 
     The only place the ground truth is read: inference and segmentation get the frame without
     it. Returns precision, recall, f1, tp/fp/fn, steps, per-game precision/recall and
-    ``counts`` (instances per primitive kind, all five kinds present).
+    ``counts`` (instances per primitive kind, all five kinds present), counted from
+    *instances* (per game, as :func:`segment_frame` gives them) when the caller has them.
     """
     df = _normalise(games_df)
     if "contact" not in df.columns:
@@ -512,7 +514,9 @@ def score_contact(games_df: pd.DataFrame, geometry: WallGeometry, dt: float = 1 
     for gid, g in blind.groupby("game", sort=True):
         states = g[list(STATE_COLS)].to_numpy(dtype=float)
         pred = infer_contact(states, dt, geometry, params)
-        for inst in segment_game(states, dt, geometry, None, int(gid), params):
+        found = (instances[int(gid)] if instances is not None
+                 else segment_game(states, dt, geometry, None, int(gid), params))
+        for inst in found:
             counts[inst.kind] += 1
         truth = df.loc[g.index, "contact"].to_numpy() > 0
         gtp, gfp, gfn = int((pred & truth).sum()), int((pred & ~truth).sum()), \

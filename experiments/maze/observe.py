@@ -612,7 +612,9 @@ def write_segmentation(cfg: ObserveConfig, out) -> str:
 
     board = Board.load(resolve_path(cfg.board))
     games = pd.read_csv(resolve_path(cfg.demos_dir) / "games.csv")
-    score = score_contact(games, board)  # the one place the ground truth is read
+    _, per_game = segmented_database(str(resolve_path(cfg.demos_dir) / "games.csv"),
+                                     str(resolve_path(cfg.board)))
+    score = score_contact(games, board, instances=per_game)  # the one reader of the truth
     rows = [{"measure": m, "value": score[m]} for m in ("precision", "recall", "f1", "steps")]
     rows += [{"measure": f"count_{k}", "value": v} for k, v in score["counts"].items()]
     write_csv_atomic(out / "segmentation.csv", pd.DataFrame(rows))
