@@ -515,17 +515,6 @@ def check_engine(config_file, cfg: LfoConfig) -> None:
     if cfg.physics.engine == "compiled" and cfg.policy.regressor != "lwpr":
         raise ConfigError(f"{config_file}: policy.regressor: {cfg.policy.regressor} needs "
                           "physics.engine: pymunk (the compiled engine runs LWPR policies)")
-    practice = getattr(cfg, "practice", None)  # maze practice's LWPR-encoded Q, if used
-    uses_q_lwpr = practice is not None and (
-        "practice_lwpr" in getattr(cfg, "methods", ())
-        or getattr(getattr(cfg, "curves", None), "representation", "") == "lwpr")
-    if cfg.physics.engine == "compiled" and uses_q_lwpr:
-        from learn.lwpr_jit import fit_supported  # numba: only when it is needed
-
-        if not fit_supported(LwprParams.model_validate(practice.q.lwpr)):
-            raise ConfigError(f"{config_file}: practice.q.lwpr: the compiled engine needs "
-                              "diag_only: true, meta: false and w_prune >= 1 (or use "
-                              "physics.engine: pymunk)")
 
 
 def run_observe(cfg: ObserveConfig, resolved: dict, out, *, config_file, scale: str,

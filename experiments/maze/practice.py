@@ -38,7 +38,6 @@ from experiments.maze.demos import load_board, load_database
 from experiments.maze.observe import (
     LearnedSkills,
     LfoConfig,
-    check_engine,
     learn_from_observation,
     make_agent,
     play_test_games,
@@ -46,8 +45,10 @@ from experiments.maze.observe import (
     segmented_database,
     start_offsets,
 )
+from experiments.maze.observe import check_engine as check_lfo_engine
 from experiments.paths import resolve_path
 from learn.execution import PrimitiveAgent
+from learn.policies import LwprParams
 from learn.practice import (
     PracticeLearner,
     PracticeParams,
@@ -381,6 +382,20 @@ def practice_units(cfg: PracticeConfig, resolved: dict, curves: bool = True) -> 
         units += [Unit(("curve", m, t), {"config": resolved, "curve": m, "trial": t})
                   for m in cfg.curves.methods for t in range(cfg.curves.n_trials)]
     return units
+
+
+def check_engine(config_file, cfg: PracticeConfig) -> None:
+    """:func:`experiments.maze.observe.check_engine`, and the compiled engine's LWPR-encoded Q
+    (when a method uses it) needs settings its compiled fit supports."""
+    check_lfo_engine(config_file, cfg)
+    uses_q_lwpr = "practice_lwpr" in cfg.methods or cfg.curves.representation == "lwpr"
+    if cfg.physics.engine == "compiled" and uses_q_lwpr:
+        from learn.lwpr_jit import fit_supported  # numba: only when it is needed
+
+        if not fit_supported(LwprParams.model_validate(cfg.practice.q.lwpr)):
+            raise ConfigError(f"{config_file}: practice.q.lwpr: the compiled engine needs "
+                              "diag_only: true, meta: false and w_prune >= 1 (or use "
+                              "physics.engine: pymunk)")
 
 
 def run_practice(cfg: PracticeConfig, resolved: dict, out, *, config_file, scale: str,

@@ -24,7 +24,6 @@ import yaml
 
 from experiments.config import ConfigError, Override, StrictModel, config_hash, load_config
 from experiments.engine import Unit, atomic_path, run_units, write_csv_atomic, write_text_atomic
-from experiments.maze.observe import check_engine
 from experiments.paths import resolve_path
 
 Grid = list[dict[str, list[Any]]]
@@ -125,18 +124,25 @@ def point_label(point: dict[str, Any]) -> str:
 
 # --- experiments ------------------------------------------------------------------------------
 def _experiment(name: str):
-    """(config model, units(cfg, resolved), unit fn, results table, label) per experiment."""
+    """(config model, units(cfg, resolved), unit fn, results table, engine check(file, cfg))
+    per experiment."""
     if name == "practice":
-        from experiments.maze.practice import PracticeConfig, practice_units, run_unit
+        from experiments.maze.practice import (
+            PracticeConfig,
+            check_engine,
+            practice_units,
+            run_unit,
+        )
 
-        return PracticeConfig, lambda c, r: practice_units(c, r, curves=False), run_unit, "fig7"
-    from experiments.maze.observe import ObserveConfig, run_unit
+        return (PracticeConfig, lambda c, r: practice_units(c, r, curves=False), run_unit,
+                "fig7", check_engine)
+    from experiments.maze.observe import ObserveConfig, check_engine, run_unit
 
     def units(cfg, resolved):
         return [Unit(("n", n, "trial", t), {"config": resolved, "n_games": n, "trial": t})
                 for n in cfg.n_observed for t in range(cfg.n_trials)]
 
-    return ObserveConfig, units, run_unit, "fig7_observe"
+    return ObserveConfig, units, run_unit, "fig7_observe", check_engine
 
 
 def load_sweep(config_file: Path, grid: Grid | None, *, scale: str) -> tuple[SweepConfig, Path]:
@@ -195,7 +201,7 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
     base config as resolved, the sweep and the shard."""
     if not sweep.grids or not any(sweep.grids):
         raise ConfigError(f"{config_file}: grids: the sweep has no points")
-    model, make_units, unit_fn, table = _experiment(sweep.experiment)
+    model, make_units, unit_fn, table, check_engine = _experiment(sweep.experiment)
     fixed = tuple(Override(_override(k, v), f"{config_file}: set.{k}")
                   for k, v in _leaves(sweep.set))
     base_cfg, base_resolved = load_config(base, model, scale=scale,
