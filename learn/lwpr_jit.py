@@ -23,7 +23,7 @@ from .lwpr_layout import ACTIVE_W, TINY, state_layout
 # it surely does not, whatever the rounding of exp.
 ACTIVE_R2 = float(-2.0 * np.log(ACTIVE_W))
 INACTIVE_Q = ACTIVE_R2 + 1e-6
-# Column offsets of the fields of an ``LWPRModel`` row (``layout_of``), in this order.
+# Column offsets of the fields of an ``LWPRModel`` row (``offsets``), in this order.
 FIELDS = ("c", "M", "alpha", "lam", "x0", "beta0", "E", "sum_e2", "n_reg", "stats", "beta",
           "H", "Rs", "U", "Un", "P", "SZ", "meta_b", "SSp", "trust")
 (F_C, F_M, F_ALPHA, F_LAM, F_X0, F_BETA0, F_E, F_SUM_E2, F_NREG, F_STATS, F_BETA, F_H, F_RS,
@@ -50,10 +50,12 @@ class Packed(NamedTuple):
     n_in: int
 
 
-def layout_of(model) -> np.ndarray:
-    """Column offsets of ``FIELDS`` in an ``LWPRModel``'s rows."""
-    where = {name: a for name, a, _, _ in model._layout}
+def offsets(n_in: int) -> np.ndarray:
+    """Column offsets of ``FIELDS`` in the rows of an ``LWPRModel`` with *n_in* inputs (its
+    rows are laid out by ``state_layout(n_in)``)."""
+    where = {name: a for name, a, _, _ in state_layout(n_in)}
     return np.array([where[f] for f in FIELDS], dtype=np.int64)
+
 
 
 def pack(estimators: Sequence[Any], n_in: int) -> tuple[Packed, np.ndarray]:
@@ -67,17 +69,15 @@ def pack(estimators: Sequence[Any], n_in: int) -> tuple[Packed, np.ndarray]:
             continue
         first.append(len(nin))
         for j, m in enumerate(est.models_):
-            layout = layout_of(m) if layout is None else layout
+            layout = offsets(m.n_in) if layout is None else layout
             rows.append(m.state)
             start.append(start[-1] + m.n_rf)
             nin.append(est.norm_in_)
             nout.append(est.norm_out_[j])
             diag.append(m.diag_only)
     if layout is None:  # nothing fitted: an empty pack of the right shape
-        fields = state_layout(n_in)
-        where = {name: a for name, a, _, _ in fields}
-        layout = np.array([where[f] for f in FIELDS], dtype=np.int64)
-        width = fields[-1][2]
+        layout = offsets(n_in)
+        width = state_layout(n_in)[-1][2]
     else:
         width = rows[0].shape[1]
     rf = np.concatenate(rows) if rows else np.zeros((0, width))
@@ -300,7 +300,7 @@ def fit_params(model) -> FitParams:
                      model.init_lambda, model.final_lambda, model.tau_lambda,
                      model.add_threshold, model.init_S2,
                      np.ascontiguousarray(model.init_M, dtype=float),
-                     np.ascontiguousarray(model.init_alpha, dtype=float), layout_of(model))
+                     np.ascontiguousarray(model.init_alpha, dtype=float), offsets(model.n_in))
 
 
 @njit(cache=True)
