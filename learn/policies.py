@@ -8,6 +8,7 @@ taken from the distance to the nearest training input.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -17,33 +18,39 @@ from scipy.spatial import cKDTree
 
 from common.params import Params
 from learn.execution import relative_state
+from learn.lwpr import LWPR
 
 N_IN, N_OUT = 6, 2  # the policy's relative state and its two tilt rates
+# LWPR's own defaults, the one place they are written (its __init__).
+_DEFAULT = {k: p.default for k, p in inspect.signature(LWPR.__init__).parameters.items()}
 
 
 class LwprParams(Params):
     """The LWPR constants a policy config may set (:class:`learn.lwpr.LWPR`'s, its defaults
-    where not given), checked when the config loads rather than when the first policy is
-    fitted inside a worker. ``random_state`` and ``compiled`` are the experiment's to set."""
+    where not given, read from its signature), checked when the config loads rather than
+    when the first policy is fitted inside a worker. ``random_state`` and ``compiled`` are
+    the experiment's to set."""
 
-    init_D: PositiveFloat | list[list[float]] = 25.0  # scalar: x identity; else 6 x 6, SPD
-    init_alpha: PositiveFloat | list[list[float]] = 50.0  # scalar or 6 x 6, positive
-    w_gen: float = Field(0.1, gt=0, lt=1)
-    w_prune: float = Field(1.0, gt=0, le=1)
-    penalty: float = Field(1e-6, ge=0)
-    diag_only: bool = True
-    update_D: bool = True
-    meta: bool = False
-    meta_rate: float = Field(250.0, gt=0)
-    init_lambda: float = Field(0.999, gt=0, le=1)
-    final_lambda: float = Field(0.99999, gt=0, le=1)
-    tau_lambda: float = Field(0.9999, ge=0, le=1)
-    add_threshold: float = Field(0.5, gt=0, le=1)
-    init_S2: float = Field(1e-10, gt=0)
-    n_epochs: int = Field(1, ge=1)
-    shuffle: bool = True
-    norm_in: PositiveFloat | list[PositiveFloat] | None = None  # scalar or one per input
-    norm_out: PositiveFloat | list[PositiveFloat] | None = None  # scalar or one per output
+    # init_D: a scalar (x identity) or 6 x 6 SPD; init_alpha: a scalar or 6 x 6, positive.
+    init_D: PositiveFloat | list[list[float]] = _DEFAULT["init_D"]
+    init_alpha: PositiveFloat | list[list[float]] = _DEFAULT["init_alpha"]
+    w_gen: float = Field(_DEFAULT["w_gen"], gt=0, lt=1)
+    w_prune: float = Field(_DEFAULT["w_prune"], gt=0, le=1)
+    penalty: float = Field(_DEFAULT["penalty"], ge=0)
+    diag_only: bool = _DEFAULT["diag_only"]
+    update_D: bool = _DEFAULT["update_D"]
+    meta: bool = _DEFAULT["meta"]
+    meta_rate: float = Field(_DEFAULT["meta_rate"], gt=0)
+    init_lambda: float = Field(_DEFAULT["init_lambda"], gt=0, le=1)
+    final_lambda: float = Field(_DEFAULT["final_lambda"], gt=0, le=1)
+    tau_lambda: float = Field(_DEFAULT["tau_lambda"], ge=0, le=1)
+    add_threshold: float = Field(_DEFAULT["add_threshold"], gt=0, le=1)
+    init_S2: float = Field(_DEFAULT["init_S2"], gt=0)
+    n_epochs: int = Field(_DEFAULT["n_epochs"], ge=1)
+    shuffle: bool = _DEFAULT["shuffle"]
+    # norm_in / norm_out: a scalar or one per input / output.
+    norm_in: PositiveFloat | list[PositiveFloat] | None = _DEFAULT["norm_in"]
+    norm_out: PositiveFloat | list[PositiveFloat] | None = _DEFAULT["norm_out"]
 
     @field_validator("init_D", "init_alpha")
     @classmethod
