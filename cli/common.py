@@ -34,7 +34,7 @@ from typing import IO, Any, TypeVar
 import click
 import pydantic
 
-from experiments.config import SCALES, ConfigError, Override, load_config
+from experiments.config import DEFAULT_SCALE, SCALES, ConfigError, Override, load_config
 from experiments.engine import (
     ERROR_LOG,
     EngineError,
@@ -277,7 +277,7 @@ def experiment_options(default_config: str, default_out: str | None = None
         options = [
             click.option("--config", "config", default=default_config, show_default=True,
                          metavar="PATH", help="YAML config (relative to CWD, then repo root)."),
-            click.option("--scale", type=click.Choice(SCALES), default="quick",
+            click.option("--scale", type=click.Choice(SCALES), default=DEFAULT_SCALE,
                          show_default=True, help="Size preset from the config's scales:."),
             click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
                          help="Override a config value (dotted key; YAML value). Repeatable."),
