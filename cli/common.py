@@ -209,7 +209,6 @@ def _runtime_failure(exc: Exception, opts: RunOptions, session: RunSession) -> R
         line = str(exc)
     else:
         line = f"{type(exc).__name__}: {exc}"
-    line = " ".join(line.split())
     # Only into a folder this run holds: never into one another run is using.
     log = opts.out / ERROR_LOG
     try:
