@@ -675,7 +675,6 @@ def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, *, seed: int, chas
     record.write("running")
 
     failures: dict[str, str] = {}
-    tracebacks: dict[str, str] = {}
     progress = _Progress(label, len(units), len(units) - len(pending), len(pending))
     for reason, count in sorted(reasons.items()):
         progress.log(f"{count} stored units recomputed ({reason})")
@@ -688,7 +687,6 @@ def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, *, seed: int, chas
             entry.update(status="failed", error=outcome["error"],
                          traceback=outcome.get("traceback"))
             failures[name] = outcome["error"]
-            tracebacks[name] = outcome.get("traceback") or outcome["error"]
         else:
             _store(units_dir / name, unit, chash, outcome["tables"], maker)
             entry["status"] = "done"
@@ -733,6 +731,7 @@ def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, *, seed: int, chas
         message = (f"{len(failures)} of {len(units)} units failed: {first}: "
                    f"{failures[first]}{also}; see {record.path}")
         record.finish("failed", message)
+        tracebacks = {n: status[n].get("traceback") or status[n]["error"] for n in failures}
         raise UnitFailed(message, failures, results, tracebacks)
     session = current_session()
     if session is not None and session.is_output(out_dir):
