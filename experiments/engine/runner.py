@@ -701,9 +701,9 @@ def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, *, seed: int, chas
     try:
         if not pending:
             pass
-        elif client is not None:
+        elif kind == "distributed":
             _run_dask(pending, fn, seed, finish, client, str(scheduler), worker_wait_s)
-        elif workers == 1:
+        elif kind == "serial":
             _run_serial(pending, fn, seed, finish)
         else:
             _run_pool(pending, fn, seed, finish, nworkers, worker_restarts, restarted)
