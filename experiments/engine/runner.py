@@ -233,7 +233,7 @@ class _Stored:
 
     tables: dict[str, bytes] | None
     reason: str  # "" if reusable
-    record: dict | None = None
+    record: dict = field(default_factory=dict)  # the done.json record, if reusable
 
 
 def _load_done(unit_dir: Path, unit: Unit, chash: str, code_key: str) -> _Stored:
@@ -248,15 +248,15 @@ def _load_done(unit_dir: Path, unit: Unit, chash: str, code_key: str) -> _Stored
         record = json.loads(text)
         if (record["config_hash"] != chash or record["key"] != list(unit.key)
                 or record["params_hash"] != _params_hash(unit.params)):
-            return _Stored(None, "other config", record)
+            return _Stored(None, "other config")
         if record.get("code_key") != code_key:
-            return _Stored(None, "other code", record)
+            return _Stored(None, "other code")
         out = {}
         for name in record["tables"]:
             fname = f"{name}.csv"
             data = (unit_dir / fname).read_bytes()
             if _sha256(data) != record["files"][fname]:
-                return _Stored(None, "damaged files", record)
+                return _Stored(None, "damaged files")
             out[name] = data
         return _Stored(out, "", record)
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
@@ -336,8 +336,8 @@ class _Record:
         self.data = data
         self.status = status
         previous = _read_json(out_dir / MANIFEST_FILE)
-        self.owns = not (isinstance(previous, dict) and previous.get("status") == "complete")
-        self.path = out_dir / (MANIFEST_FILE if self.owns else RUN_FILE)
+        owns = not (isinstance(previous, dict) and previous.get("status") == "complete")
+        self.path = out_dir / (MANIFEST_FILE if owns else RUN_FILE)
         self.final: str | None = None
 
     def write(self, state: str, error: str | None = None, **fields: Any) -> None:
@@ -630,7 +630,7 @@ def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, *, seed: int, chas
         stored = _Stored(None, "forced") if force else _load_done(units_dir / name, unit,
                                                                     chash, code)
         if stored.tables is not None:
-            rec = stored.record or {}
+            rec = stored.record
             status[name] = {"key": list(unit.key), "status": "resumed", "duration_s": None,
                             "made_by": {"commit": rec.get("commit"), "dirty": rec.get("dirty"),
                                         "code_key": rec.get("code_key")}}
