@@ -47,3 +47,21 @@ class SchedulerAddressError(RunRefused):
 
 class EngineError(RuntimeError):
     """A runtime failure of the run as a whole (not of one unit)."""
+
+
+def one_line(text: str, limit: int = 300) -> str:
+    """*text* with its whitespace collapsed, cut to *limit* characters (ending ``...``)."""
+    line = " ".join(text.split())
+    return line if len(line) <= limit else line[: limit - 3] + "..."
+
+
+def exception_line(exc: BaseException) -> str:
+    """``Type: message`` of *exc* on one line (see :func:`one_line`)."""
+    return one_line(f"{type(exc).__name__}: {exc}")
+
+
+def ended_by(exc: BaseException) -> tuple[str, str]:
+    """The state and one-line error recorded for a run that *exc* ended."""
+    if isinstance(exc, KeyboardInterrupt):
+        return "interrupted", "KeyboardInterrupt"
+    return "failed", exception_line(exc)

@@ -83,7 +83,7 @@ import pandas as pd
 
 from .atomic import csv_bytes, remove_stale_temps, write_bytes_atomic, write_json_atomic
 from .code_key import current_code_key
-from .errors import EngineError, OutDirError
+from .errors import EngineError, OutDirError, ended_by, exception_line
 from .seeds import KeyPart, seed_sequence
 from .session import current_session, hold_out_dir
 from .workers import (
@@ -156,11 +156,6 @@ def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _one_line(text: str, limit: int = 300) -> str:
-    line = " ".join(text.split())
-    return line if len(line) <= limit else line[: limit - 3] + "..."
-
-
 # --------------------------------------------------------------------------- worker side
 
 
@@ -180,8 +175,7 @@ def _execute(fn: UnitFn, params: dict, seed: int, key: Key) -> dict[str, Any]:
                 raise TypeError(f"table {name!r} is a {type(df).__name__}, not a DataFrame")
             out[name] = csv_bytes(df)
     except Exception as exc:
-        return {"error": _one_line(f"{type(exc).__name__}: {exc}"),
-                "traceback": traceback.format_exc(),
+        return {"error": exception_line(exc), "traceback": traceback.format_exc(),
                 "duration_s": time.perf_counter() - start}
     return {"tables": out, "duration_s": time.perf_counter() - start}
 
@@ -420,7 +414,7 @@ def _future_outcome(fut: cf.Future) -> dict[str, Any]:
     try:
         return fut.result()
     except Exception as exc:  # unpicklable fn, a unit lost by dask, ...
-        return {"error": _one_line(f"{type(exc).__name__}: {exc}"),
+        return {"error": exception_line(exc),
                 "traceback": "".join(traceback.format_exception(exc))}
 
 
@@ -471,7 +465,7 @@ def _run_pool(pending: list[Unit], fn: UnitFn, seed: int, finish: Finish, worker
         remaining = [u for u in remaining if unit_name(u.key) not in finished]
         if not remaining:
             return
-        reason = _one_line(f"{type(broken).__name__}: {broken}")
+        reason = exception_line(broken)
         if restarts >= restarts_allowed:
             error = (f"a worker process died {restarts + 1} time(s), giving up after "
                      f"{restarts_allowed} pool restart(s) ({reason})")
@@ -709,15 +703,10 @@ def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, *, seed: int, chas
             _run_pool(pending, fn, seed, finish, nworkers, worker_restarts, restarted)
         results = {u.key: _read_back(units_dir / unit_name(u.key), u, chash, code)
                    for u in units if unit_name(u.key) not in failures}
-    except KeyboardInterrupt:
-        progress.close()
-        with contextlib.suppress(OSError):  # e.g. a full disk: keep the original error
-            record.finish("interrupted", "KeyboardInterrupt")
-        raise
     except BaseException as exc:
         progress.close()
-        with contextlib.suppress(OSError):
-            record.finish("failed", _one_line(f"{type(exc).__name__}: {exc}"))
+        with contextlib.suppress(OSError):  # e.g. a full disk: keep the original error
+            record.finish(*ended_by(exc))
         raise
     progress.close()
 

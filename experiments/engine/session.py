@@ -21,7 +21,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO
 
-from .errors import OutDirError, OutDirInUse
+from .errors import OutDirError, OutDirInUse, ended_by
 
 try:  # POSIX only; elsewhere concurrent runs on one folder are simply not detected.
     import fcntl
@@ -128,12 +128,7 @@ class RunSession:
 
     def close(self, exc: BaseException | None) -> None:
         """Run the finalizers (state from *exc*), then release the locks."""
-        if exc is None:
-            state, error = "complete", None
-        elif isinstance(exc, KeyboardInterrupt):
-            state, error = "interrupted", "KeyboardInterrupt"
-        else:
-            state, error = "failed", " ".join(f"{type(exc).__name__}: {exc}".split())[:300]
+        state, error = ("complete", None) if exc is None else ended_by(exc)
         try:
             first_error: BaseException | None = None
             for finalizer in self._finalizers.values():
