@@ -197,29 +197,53 @@ def _user_error(exc: Exception, opts: RunOptions) -> CliError:
     return CliError(str(exc))
 
 
+def run_failed(exc: Exception, debug: bool, *, text: str | None = None,
+               context: str | None = None,
+               write_log: Callable[[str], Path | None] | None = None) -> RunFailed:
+    """A runtime failure on screen: the traceback under ``--debug``, and one line to raise.
+
+    With *debug*, echoes *text* (default: *exc*'s traceback) to stderr. The line is *exc*'s
+    message (``Type: message`` unless it is the engine's own), after ``<context>: `` if given,
+    and says where the traceback is: in the file ``write_log(text)`` returns (None: it could
+    not write one), else rerun with --debug.
+    """
+    if text is None:
+        text = "".join(traceback.format_exception(exc))
+    if debug:
+        click.echo(text, err=True, nl=False)
+    if isinstance(exc, UnitFailed | EngineError):
+        line = str(exc)
+    else:
+        line = f"{type(exc).__name__}: {exc}"
+    if context is not None:
+        line = f"{context}: {line}"
+    log = write_log(text) if write_log is not None else None
+    if log is not None:
+        return RunFailed(f"{line} (traceback in {log})")
+    # An EngineError's message is the whole story; for anything else, say where the rest is.
+    plain = debug or isinstance(exc, EngineError)
+    return RunFailed(line if plain else f"{line} (rerun with --debug for the traceback)")
+
+
 def _runtime_failure(exc: Exception, opts: RunOptions, session: RunSession) -> RunFailed:
     """One line for the screen; the whole story in ``<out>/error.log`` (and with --debug)."""
     text = "".join(traceback.format_exception(exc))
     if isinstance(exc, UnitFailed):
         for name, tb in exc.tracebacks.items():
             text += f"\n--- unit {name} ---\n{tb}"
-    if opts.debug:
-        click.echo(text, err=True, nl=False)
-    if isinstance(exc, UnitFailed | EngineError):
-        line = str(exc)
-    else:
-        line = f"{type(exc).__name__}: {exc}"
-    # Only into a folder this run holds: never into one another run is using.
-    log = opts.out / ERROR_LOG
-    try:
-        if not session.try_lock(opts.out):
-            raise OSError
-        write_text_atomic(log, text)
-    except OSError:
-        # An EngineError's message is the whole story; for anything else, say where the rest is.
-        plain = opts.debug or isinstance(exc, EngineError)
-        return RunFailed(line if plain else f"{line} (rerun with --debug for the traceback)")
-    return RunFailed(f"{line} (traceback in {log})")
+
+    def write_log(text: str) -> Path | None:
+        # Only into a folder this run holds: never into one another run is using.
+        log = opts.out / ERROR_LOG
+        try:
+            if not session.try_lock(opts.out):
+                return None
+            write_text_atomic(log, text)
+        except OSError:
+            return None
+        return log
+
+    return run_failed(exc, opts.debug, text=text, write_log=write_log)
 
 
 def experiment_options(default_config: str, default_out: str | None = None

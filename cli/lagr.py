@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import traceback
-
 import click
 
-from cli.common import OneLineGroup, RunFailed, RunOptions, experiment_command, fail
+from cli.common import OneLineGroup, RunOptions, experiment_command, fail, run_failed
 
 
 @click.group(cls=OneLineGroup, help="LAGR robot learning-by-example experiments.")
@@ -82,10 +80,7 @@ def inspect(model: str, debug: bool) -> None:
     except ModelFileError as exc:
         fail(str(exc))
     except Exception as exc:  # whatever the file checks missed: still one line, exit 1
-        if debug:
-            click.echo("".join(traceback.format_exception(exc)), err=True, nl=False)
-        hint = "" if debug else " (rerun with --debug for the traceback)"
-        raise RunFailed(f"{model}: {type(exc).__name__}: {exc}{hint}") from None
+        raise run_failed(exc, debug, context=model) from None
     click.echo(summary)
 
 
