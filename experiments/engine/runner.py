@@ -619,11 +619,13 @@ def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, *, seed: int, chas
     pending: list[Unit] = []
     reasons: dict[str, int] = {}
     reused_commits: set[str] = set()
+    resumed: dict[str, dict[str, bytes]] = {}  # name -> the checked bytes of its stored tables
     for unit in units:
         name = unit_name(unit.key)
         stored = _Stored(None, "forced") if force else _load_done(units_dir / name, unit,
                                                                     chash, code)
         if stored.tables is not None:
+            resumed[name] = stored.tables
             rec = stored.record
             status[name] = {"key": list(unit.key), "status": "resumed", "duration_s": None,
                             "made_by": {"commit": rec.get("commit"), "dirty": rec.get("dirty"),
@@ -701,8 +703,14 @@ def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, *, seed: int, chas
             _run_serial(pending, fn, seed, finish)
         else:
             _run_pool(pending, fn, seed, finish, nworkers, worker_restarts, restarted)
-        results = {u.key: _read_back(units_dir / unit_name(u.key), u, chash, code)
-                   for u in units if unit_name(u.key) not in failures}
+        # Resumed units were read and checked above; only the units computed now are read back.
+        results: dict[Key, dict[str, pd.DataFrame]] = {}
+        for unit in units:
+            name = unit_name(unit.key)
+            if name in resumed:
+                results[unit.key] = _parse_tables(resumed.pop(name))
+            elif name not in failures:
+                results[unit.key] = _read_back(units_dir / name, unit, chash, code)
     except BaseException as exc:
         progress.close()
         with contextlib.suppress(OSError):  # e.g. a full disk: keep the original error
