@@ -505,11 +505,13 @@ def run_train(cfg: TrainConfig, resolved: dict, out: Path, *, behaviours: list[s
                      "demo_finished": int(demo.finished.sum()), "demo_runs": len(demo),
                      "demo_collisions": int(demo.collisions.sum()),
                      "trainer_finished": int(demo.trainer_finished.sum())})
+        model = build_learner(arrays, learner)
         consist.append({"behaviour": b, "instances": len(arrays["v_m_s"]),
-                        **consistency(arrays, cfg.learner.n_components, cfg.learner.n_bins),
+                        **consistency(arrays, cfg.learner.n_components, cfg.learner.n_bins,
+                                      loo=tables["loo"],
+                                      counts=[len(m) for m in model.members_]),
                         "old_loo_nmse_v": OLD_LOO.get(b, (float("nan"),) * 2)[0],
                         "old_loo_nmse_w": OLD_LOO.get(b, (float("nan"),) * 2)[1]})
-        model = build_learner(arrays, learner)
         angles = np.degrees(arrays["ray_angles_rad"])
         for k, comp in enumerate(model.components_[:6]):
             comps.append(pd.DataFrame({"behaviour": b, "component": k, "ray_angle_deg": angles,
@@ -553,18 +555,31 @@ def arrays_from_instances(instances: pd.DataFrame, bcfg: BehaviourConfig) -> dic
             "ray_angles_rad": bcfg.sim.rays.angles()}
 
 
-def consistency(arrays: dict[str, np.ndarray], n_components: int, n_bins: int) -> dict:
+def consistency(arrays: dict[str, np.ndarray], n_components: int, n_bins: int, *,
+                loo: pd.DataFrame | None = None, counts: list[int] | None = None) -> dict:
     """How consistent the trainer is, as the paper's learner sees it: leave-one-out error of
     v and w at *n_components* (MSE / variance: 1.0 is no better than the mean command), and
-    the training instances in each goal-heading bin."""
+    the training instances in each goal-heading bin.
+
+    *loo*: the LOO table already computed on these arrays and *n_bins* (``_tables``' ``loo``,
+    columns ``n_components``, ``rmse_v_m_s``, ``rmse_w_rad_s``); its row at *n_components* is
+    used, the curve is computed only if it has none. *counts*: the instances per heading bin,
+    if already known (``len(m) for m in model.members_`` of a learner with *n_bins*)."""
     cmd = np.column_stack([arrays["v_m_s"], arrays["w_rad_s"]])
-    row = loo_curve(arrays["ranges_m"], arrays["goal_heading_rad"], cmd, [n_components],
-                    n_bins)[0]
+    at = loo[loo.n_components == n_components] if loo is not None else None
+    if at is not None and len(at):
+        rmse_v, rmse_w = at.rmse_v_m_s.iloc[0], at.rmse_w_rad_s.iloc[0]
+    else:
+        row = loo_curve(arrays["ranges_m"], arrays["goal_heading_rad"], cmd, [n_components],
+                        n_bins)[0]
+        rmse_v, rmse_w = row["rmse_0"], row["rmse_1"]
     var = cmd.var(axis=0)
     var[var == 0] = 1.0
-    counts = np.bincount(heading_bins(arrays["goal_heading_rad"], n_bins), minlength=n_bins)
-    return {"n_components": n_components, "loo_nmse_v": row["rmse_0"] ** 2 / var[0],
-            "loo_nmse_w": row["rmse_1"] ** 2 / var[1],
+    if counts is None:
+        counts = np.bincount(heading_bins(arrays["goal_heading_rad"], n_bins), minlength=n_bins)
+    counts = np.asarray(counts)
+    return {"n_components": n_components, "loo_nmse_v": rmse_v ** 2 / var[0],
+            "loo_nmse_w": rmse_w ** 2 / var[1],
             **{f"bin{k}": int(c) for k, c in enumerate(counts)},
             "empty_bins": int((counts == 0).sum())}
 
@@ -575,9 +590,8 @@ def consistency_markdown(table: pd.DataFrame) -> str:
     lines = ["| behaviour | LOO error v: ours / old trainer | LOO error w: ours / old trainer | "
              "instances per heading bin (0 = goal ahead) |", "|---|---|---|---|"]
     for r in table.itertuples():
-        old = OLD_LOO.get(r.behaviour, (float("nan"), float("nan")))
-        lines.append(f"| {r.behaviour} | {r.loo_nmse_v:.2f} / {old[0]:.2f} | "
-                     f"{r.loo_nmse_w:.2f} / {old[1]:.2f} | "
+        lines.append(f"| {r.behaviour} | {r.loo_nmse_v:.2f} / {r.old_loo_nmse_v:.2f} | "
+                     f"{r.loo_nmse_w:.2f} / {r.old_loo_nmse_w:.2f} | "
                      f"{' / '.join(str(getattr(r, b)) for b in bins)} |")
     return "\n".join(lines) + "\n"
 
