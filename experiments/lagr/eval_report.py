@@ -55,7 +55,7 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
         f"{_ci(d.to_numpy(), cfg, 1)} ({pct} CI). "
         + ("**Agrees.**" if more else "**Disagrees.**"))
     diff_all = pairs.diff_s.to_numpy()
-    ts = tb.time_summary(runs)
+    ts = tb.time_summary(pairs)
     mean_all = float(diff_all.mean()) if len(diff_all) else float("nan")
     comparable = abs(mean_all) <= COMPARABLE * float(hand.time_s.mean())
     lines.append(

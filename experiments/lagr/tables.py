@@ -72,6 +72,15 @@ def paired(runs: pd.DataFrame, learned: str = LEARNED) -> pd.DataFrame:
     return both.sort_values(KEY).reset_index(drop=True)
 
 
+def _finished(pairs: pd.DataFrame, beh: str) -> tuple[float, float]:
+    """Of paired runs, the share (%) where *beh* (``learned`` or ``handcoded``) finished and
+    the mean time of those finished runs (NaN when there are none)."""
+    done = pairs[pairs[f"finished_{beh}"] == 1]
+    pct = 100 * len(done) / len(pairs) if len(pairs) else float("nan")
+    mean = float(done[f"time_s_{beh}"].mean()) if len(done) else float("nan")
+    return pct, mean
+
+
 def time_table(runs: pd.DataFrame, paper: dict, collision_free: bool,
                learned: str = LEARNED) -> pd.DataFrame:
     """Table III (all runs) or IV (runs where neither behaviour collided): mean time per course.
@@ -86,14 +95,12 @@ def time_table(runs: pd.DataFrame, paper: dict, collision_free: bool,
     for course in sorted(set(runs.course)):  # a course without such pairs: 0 runs, NaN
         g = pairs[pairs.course == course]
         for i, beh in enumerate(("learned", "handcoded")):
-            done = g[g[f"finished_{beh}"] == 1]
+            finished_pct, finished_s = _finished(g, beh)
             rows.append({"course": int(course), "behaviour": beh, "runs": len(g),
                          "mean_time_s": float(g[f"time_s_{beh}"].mean()) if len(g)
                          else float("nan"),
                          "paper_mean_time_s": _paper(paper, course, i),
-                         "finished_pct": 100 * len(done) / len(g) if len(g) else float("nan"),
-                         "mean_time_finished_s": float(done[f"time_s_{beh}"].mean())
-                         if len(done) else float("nan")})
+                         "finished_pct": finished_pct, "mean_time_finished_s": finished_s})
     return pd.DataFrame(rows, columns=["course", "behaviour", "runs", "mean_time_s",
                                        "paper_mean_time_s", "finished_pct",
                                        "mean_time_finished_s"])
@@ -175,27 +182,19 @@ def time_markdown(t: pd.DataFrame) -> str:
         r = {row.behaviour: row for row in g.itertuples()}
         cells = [f"{_f(r[b].mean_time_s, '.1f')} / {_f(r[b].paper_mean_time_s, '.1f')}"
                  for b in ("learned", "handcoded")]
-        done = [f"{_f(getattr(r[b], 'finished_pct', float('nan')), '.0f')} / "
-                f"{_f(getattr(r[b], 'mean_time_finished_s', float('nan')), '.1f')}"
+        done = [f"{_f(r[b].finished_pct, '.0f')} / {_f(r[b].mean_time_finished_s, '.1f')}"
                 for b in ("learned", "handcoded")]
         lines.append(f"| {course} | {int(g.runs.iloc[0])} | {cells[0]} | {cells[1]} | "
                      f"{done[0]} | {done[1]} |")
     return "\n".join(lines) + "\n"
 
 
-def time_summary(runs: pd.DataFrame, learned: str = LEARNED) -> dict[str, float]:
-    """Over all paired runs: mean time of all runs, of finished runs, and the finished share,
-    per behaviour (keys like ``learned_all_s``, ``handcoded_finished_pct``)."""
-    pairs = paired(runs, learned)
+def time_summary(pairs: pd.DataFrame) -> dict[str, float]:
+    """Over all of :func:`paired`'s rows: the finished share and the mean time of the finished
+    runs, per behaviour (keys ``learned_finished_pct``, ``handcoded_finished_s``, ...)."""
     out: dict[str, float] = {}
     for beh in ("learned", "handcoded"):
-        done = pairs[pairs[f"finished_{beh}"] == 1]
-        out[f"{beh}_all_s"] = float(pairs[f"time_s_{beh}"].mean()) if len(pairs) \
-            else float("nan")
-        out[f"{beh}_finished_s"] = float(done[f"time_s_{beh}"].mean()) if len(done) \
-            else float("nan")
-        out[f"{beh}_finished_pct"] = 100 * len(done) / len(pairs) if len(pairs) \
-            else float("nan")
+        out[f"{beh}_finished_pct"], out[f"{beh}_finished_s"] = _finished(pairs, beh)
     return out
 
 
