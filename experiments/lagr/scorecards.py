@@ -32,7 +32,7 @@ from experiments.lagr.train import (
 )
 from sim.lagr.sim import Drive, LagrSim, drive
 from sim.lagr.trainer import Trainer
-from sim.lagr.world import Course, Worlds, make_course, polyline_distance
+from sim.lagr.world import Course, Worlds, make_course, on_corridors
 
 
 def file_digest(path: Path) -> str:
@@ -92,10 +92,7 @@ def _metrics(behaviour: str, course: Course, sim: LagrSim, drives: list[Drive], 
         near = clearance[i, j] < sc.stealth_near_m
         out["near_obstacle_share"] = float(near.mean()) if len(near) else float("nan")
     elif behaviour == "path":
-        inside = np.zeros(len(pts), bool)
-        for line, width in course.corridors:
-            inside |= polyline_distance(pts, line) <= width / 2
-        left = np.flatnonzero(~inside)
+        left = np.flatnonzero(~on_corridors(course, pts))
         out["on_path_s"] = float(ts[left[0]]) if len(left) else float(sim.time_s)
         out["left_path"] = int(len(left) > 0)
     elif behaviour == "general":

@@ -37,7 +37,7 @@ from common.params import Params
 
 from .sim import LagrSim, wrap
 from .voting import free_travel, turn_in_place
-from .world import Course, Grid, polyline_distance, rasterise
+from .world import Course, Grid, in_arena, on_corridors, rasterise
 
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
@@ -125,15 +125,10 @@ class Planner:
             cost *= np.exp(p.side_noise * np.clip(field, -2.5, 2.5) / 2)
         blocked = self.clearance < p.clearance_m
         gx, gy = grid.centres()
-        if course.arena is not None:
-            xmin, ymin, xmax, ymax = course.arena
-            blocked |= (gx < xmin) | (gx > xmax) | (gy < ymin) | (gy > ymax)
+        blocked |= ~in_arena(course, gx, gy)
         if course.behaviour == "path":
             pts = np.column_stack([gx.ravel(), gy.ravel()])
-            inside = np.zeros(len(pts), bool)
-            for line, width in course.corridors:
-                inside |= polyline_distance(pts, line) <= width / 2
-            blocked |= ~inside.reshape(grid.shape)
+            blocked |= ~on_corridors(course, pts).reshape(grid.shape)
             goal = np.hypot(gx - course.goal[0], gy - course.goal[1]) < 1.0
         else:
             goal = gx >= course.finish_x_m
@@ -476,15 +471,10 @@ def recovery_pose(course: Course, rng: np.random.Generator, clearance_m: tuple[f
     gx, gy = grid.centres()
     ok = (clear >= clearance_m[0]) & (clear <= clearance_m[1]) \
         & (gx >= course.starts[0][0]) & (gx <= course.finish_x_m - 3.0)
-    if course.arena is not None:
-        xmin, ymin, xmax, ymax = course.arena
-        ok &= (gx >= xmin) & (gx <= xmax) & (gy >= ymin) & (gy <= ymax)
+    ok &= in_arena(course, gx, gy)
     if course.behaviour == "path":
         pts = np.column_stack([gx.ravel(), gy.ravel()])
-        inside = np.zeros(len(pts), bool)
-        for line, width in course.corridors:
-            inside |= polyline_distance(pts, line) <= width / 2
-        ok &= inside.reshape(grid.shape)
+        ok &= on_corridors(course, pts).reshape(grid.shape)
     cells = np.flatnonzero(ok)
     if not len(cells):
         return course.starts[0]

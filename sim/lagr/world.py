@@ -248,6 +248,24 @@ def polyline_distance(points: np.ndarray, line: np.ndarray) -> np.ndarray:
     return np.linalg.norm(points[:, None, :] - closest, axis=2).min(axis=1)
 
 
+def on_corridors(course: Course, pts: np.ndarray) -> np.ndarray:
+    """Whether each of *pts* (n, 2) is on one of the course's corridors: within half its width
+    of its centre line (edge included). All False on a course without corridors."""
+    inside = np.zeros(len(pts), bool)
+    for line, width in course.corridors:
+        inside |= polyline_distance(pts, line) <= width / 2
+    return inside
+
+
+def in_arena(course: Course, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Whether each point (*x*, *y*) is inside the course's arena (edges included). All True on
+    a course without an arena."""
+    if course.arena is None:
+        return np.ones(np.shape(x), bool)
+    xmin, ymin, xmax, ymax = course.arena
+    return (x >= xmin) & (x <= xmax) & (y >= ymin) & (y <= ymax)
+
+
 def _brush_along(line: np.ndarray, width: float, corridors: list[tuple[np.ndarray, float]],
                  radius: float, spacing: float, missing: float,
                  rng: np.random.Generator) -> list[Obstacle]:
