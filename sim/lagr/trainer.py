@@ -36,7 +36,7 @@ from scipy.sparse.csgraph import dijkstra
 from common.params import Params
 
 from .sim import LagrSim, wrap
-from .voting import free_travel, turn_in_place
+from .voting import free_travel, pick_direction, turn_in_place
 from .world import Course, Grid, in_arena, on_corridors, rasterise
 
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
@@ -365,15 +365,13 @@ class SceneDriver:
             self.turning = self.turning or float(np.sign(aim)) or (
                 1.0 if free[dirs >= 0].mean() >= free[dirs < 0].mean() else -1.0)
             return self._turn_in_place(self.turning, local, rp)
-        k = int(np.argmax(np.where(ok, score, -np.inf)))
-        th = float(dirs[k])
         # Like a person, once turning in place it keeps that side until the way is well in
         # reach (half the threshold), instead of rocking between two equally bad ways out.
-        limit = np.radians(p.turn_in_place_deg) * (0.5 if self.turning else 1.0)
-        if abs(th) > limit:
-            self.turning = self.turning or float(np.sign(th))
+        k, self.turning, turn = pick_direction(score, ok, dirs, self.turning,
+                                               p.turn_in_place_deg)
+        if turn:
             return self._turn_in_place(self.turning, local, rp)
-        self.turning = 0.0
+        th = float(dirs[k])
         clear = float(np.clip((free[k] - p.stop_m) / (p.slow_m - p.stop_m), 0.0, 1.0))
         v = cruise * max(p.min_speed_frac, clear) * (0.35 + 0.65 * np.cos(th) ** 2)
         return float(v), float(np.clip(p.turn_gain * th, -wmax, wmax))

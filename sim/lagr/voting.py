@@ -110,15 +110,11 @@ class VotingController:
             open_dir = float(angles[int(np.argmax(ranges))])
             self.turning = self.turning or float(np.sign(open_dir or 1.0))
             return self._turn_in_place(self.turning, local, robot.p)
-        k = int(np.argmax(np.where(veto, -np.inf, total)))
-        direction = float(self.directions[k])
-        # A turn in place keeps its side until the winner is well within reach, so the robot
-        # does not rock between two equally bad ways out of a pocket.
-        limit = np.radians(p.turn_in_place_deg) * (0.5 if self.turning else 1.0)
-        if abs(direction) > limit:
-            self.turning = self.turning or float(np.sign(direction))
+        k, self.turning, turn = pick_direction(total, ~veto, self.directions, self.turning,
+                                               p.turn_in_place_deg)
+        if turn:
             return self._turn_in_place(self.turning, local, robot.p)
-        self.turning = 0.0
+        direction = float(self.directions[k])
         ahead = float(self.free_m[k])
         clear = np.clip((ahead - p.stop_m) / (p.slow_m - p.stop_m), 0.0, 1.0)
         frac = max(p.min_speed_frac, clear * np.cos(direction) ** 2)
@@ -126,6 +122,24 @@ class VotingController:
 
     def _turn_in_place(self, side: float, local: np.ndarray, robot) -> tuple[float, float]:
         return turn_in_place(side, local, robot, self.p.swing_margin_m, self.p.reverse_m_s)
+
+
+def pick_direction(score: np.ndarray, allowed: np.ndarray, directions: np.ndarray,
+                   turning: float, turn_in_place_deg: float) -> tuple[int, float, bool]:
+    """The highest-scoring allowed direction (*allowed* has at least one True) and whether to
+    turn in place rather than drive toward it: ``(k, turning, turn)``.
+
+    It turns in place when ``directions[k]`` is more than *turn_in_place_deg* aside, or half
+    that while a turn in place is under way (*turning*, the side: +1 left, -1 right, 0 none),
+    so the robot does not rock between two equally bad ways out of a pocket. The returned
+    *turning* keeps the side under way (else the direction's side) while turning, and is 0.0
+    once it drives toward ``directions[k]`` (``turn`` False)."""
+    k = int(np.argmax(np.where(allowed, score, -np.inf)))
+    direction = float(directions[k])
+    limit = np.radians(turn_in_place_deg) * (0.5 if turning else 1.0)
+    if abs(direction) > limit:
+        return k, turning or float(np.sign(direction)), True
+    return k, 0.0, False
 
 
 def turn_in_place(side: float, local: np.ndarray, robot, swing_margin_m: float,
