@@ -27,10 +27,11 @@ experiments pass a :class:`sim.maze.board.Board`).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 import pandas as pd
+from scipy.signal import find_peaks
 
 G_CM_S2 = 981.0
 ROLL_ACC_CM_S2 = (5.0 / 7.0) * G_CM_S2  # solid sphere rolling without slipping
@@ -117,7 +118,9 @@ class SegmentParams:
     corner_tol_cm: float = 0.6
     end_tol_cm: float = 0.6
     min_roll_steps: int = 6
+    guide_split: Literal["turn", "slow"] = "turn"
     guide_turn_rad: float = 1.0
+    guide_slow_cm_s: float = 0.5
     guide_max_s: float = 2.0
     guide_min_s: float = 0.25
     heading_speed_cm_s: float = 0.5
@@ -308,25 +311,36 @@ def _wall_end_release(geometry: WallGeometry, ca: ContactAnalysis, states: np.nd
 
 def _split_guide(states: np.ndarray, a: int, b: int, dt: float,
                  p: SegmentParams) -> list[tuple[int, int]]:
-    """Split the free stretch a..b into guide pieces at turns of the heading and by length."""
+    """Split the free stretch a..b into guide pieces (at turns of the heading, or where the
+    marble slows and speeds up again; ``guide_split``) and by length."""
     max_steps = max(1, int(round(p.guide_max_s / dt)))
     min_steps = max(1, int(round(p.guide_min_s / dt)))
     vel = states[:, 2:4]
     speed = np.linalg.norm(vel, axis=1)
     cuts = [a]
-    ref = None
-    for k in range(a + 1, b):
-        if speed[k] > p.heading_speed_cm_s:
-            h = vel[k] / speed[k]
-            if ref is None:
-                ref = h
-            elif np.arccos(np.clip(h @ ref, -1.0, 1.0)) > p.guide_turn_rad:
+    if p.guide_split == "slow":
+        # A local minimum of speed at least guide_slow_cm_s below the maxima on either side:
+        # the marble has arrived somewhere and sets off again.
+        mins, _ = find_peaks(-speed[a:b + 1], prominence=p.guide_slow_cm_s)
+        for k in [*(a + mins), b]:
+            while k - cuts[-1] > max_steps:
+                cuts.append(cuts[-1] + max_steps)
+            if a < k < b:
+                cuts.append(int(k))
+    else:
+        ref = None
+        for k in range(a + 1, b):
+            if speed[k] > p.heading_speed_cm_s:
+                h = vel[k] / speed[k]
+                if ref is None:
+                    ref = h
+                elif np.arccos(np.clip(h @ ref, -1.0, 1.0)) > p.guide_turn_rad:
+                    cuts.append(k)
+                    ref = h
+                    continue
+            if k - cuts[-1] >= max_steps:
                 cuts.append(k)
-                ref = h
-                continue
-        if k - cuts[-1] >= max_steps:
-            cuts.append(k)
-            ref = vel[k] / speed[k] if speed[k] > p.heading_speed_cm_s else None
+                ref = vel[k] / speed[k] if speed[k] > p.heading_speed_cm_s else None
     cuts.append(b)
     pieces = [(cuts[i], cuts[i + 1]) for i in range(len(cuts) - 1)]
     merged: list[tuple[int, int]] = []

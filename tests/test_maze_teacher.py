@@ -141,3 +141,23 @@ def test_teacher_finishes_easy_board() -> None:
     out = play_game(easy, TeacherParams(), np.random.default_rng(0))
     assert out["finished"] and out["falls"] == 0, (out["time_s"], out["falls"], out["stalls"])
     assert out["time_s"] < 60
+
+
+def test_point_guide_and_slipping_hand_still_play_like_the_database(board: Board,
+                                                                    games: MazeGames) -> None:
+    """The issue-15 variants (``guide_law: point``, slips felt after ``feel_delay_s``) still
+    finish the labyrinth without falls in about the database's time, and the slips show in
+    the rates: about ``slip_hz`` jerks per second (each one step of slip_rad / dt)."""
+    p = TeacherParams(guide_law="point", slip_hz=3.0, feel_delay_s=(0.03, 0.06), tremor_s=0.03)
+    out = [play_game(board, p, np.random.default_rng(100 + s), games=games) for s in range(4)]
+    assert sum(o["falls"] for o in out) <= 1
+    assert all(18.0 < o["time_s"] < 30.0 for o in out), [o["time_s"] for o in out]
+    def fast_steps(results: list[dict]) -> int:  # a slip's step turns >= 0.24 rad/s
+        steps = np.concatenate([o["steps"] for o in results])
+        return int((np.hypot(steps[:, DBX], steps[:, DBY]) > 0.2).sum())
+
+    plain = [play_game(board, TeacherParams(guide_law="point"), np.random.default_rng(100 + s),
+                       games=games) for s in range(4)]
+    expected = p.slip_hz * sum(len(o["steps"]) for o in out) * games.dt
+    excess = fast_steps(out) - fast_steps(plain)
+    assert 0.6 * expected < excess < 1.4 * expected, (excess, expected)

@@ -9,7 +9,8 @@ observed games, memory, subgoals, other policies and execution rules, the same t
   accelerates toward it, a tilt servo;
 - ``relabelled``: LWPR fitted on the same Guide states, with the law's actions as targets;
 - ``boosting`` (with ``--boosting``): scikit-learn's gradient boosting fitted on the teacher's
-  Guide instances, a stronger fit of the same data than LWPR's (``maze demos``' learnability).
+  Guide instances, a stronger fit of the same data than LWPR's (``maze demos``' learnability),
+  and ``boosting_relabelled``, the same fitted on the law's actions.
 
 If ``law`` plays without falls and ``relabelled`` nearly so, the policy input, LWPR and the
 execution rules can carry a Guide, and what ``learned`` lacks is in the teacher's actions;
@@ -28,6 +29,7 @@ import json
 
 import numpy as np
 import pandas as pd
+from sklearn.base import clone
 from sklearn.ensemble import HistGradientBoostingRegressor
 from sklearn.multioutput import MultiOutputRegressor
 
@@ -107,6 +109,9 @@ def probe(demos_dir: str, n_observed: int, trials: int, games: int, seed: int = 
             hgb = MultiOutputRegressor(HistGradientBoostingRegressor(max_iter=200,
                                                                      random_state=seed))
             policies.append(("boosting", RegressorPolicy(hgb).fit(X, y)))
+            # the same learner on the law's labels: how much of a gap is the regressor's
+            policies.append(("boosting_relabelled",
+                             RegressorPolicy(clone(hgb)).fit(X, law.actions(X))))
         test_seed = rng.integers(2**31)
         for name, policy in policies:
             skills.policies["guide"] = policy

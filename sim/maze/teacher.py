@@ -17,6 +17,15 @@ apart (``start_noise_cm``) and guide waypoints vary from game to game (``route_n
 ``hand_error: target`` keeps the earlier teacher (a stiff 0.06 s servo with the tremor added to
 the wanted tilt, every game from the same start), whose games hold the tilt at its target and
 show almost no error -> correction pairs (``experiments.maze.learnability``).
+
+Variants for the question why the cloned Guide falls (``docs/maze.md``; none is the default):
+``guide_law: point`` steers a guide leg by a law of the marble's state relative to the
+waypoint alone (a wanted velocity ``aim_gain`` x the distance, at most the pace), the form the
+learner's policy input can express; ``feel_delay_s`` lets the hand feel the board's tilt sooner
+than the eye sees the marble; ``slip_hz`` adds slips of the hand, jerks of the board that the
+hand feels late and then corrects: tilt errors that its own rate noise did not cause, which
+is what makes the tilt feedback identifiable from the games (a tremor correlated in time
+biases a fitted tilt gain toward zero, since the rate that moved the tilt is still acting).
 """
 
 from __future__ import annotations
@@ -61,13 +70,26 @@ class TeacherParams(Params):
     tremor_s: float = 0.15  # motion: correlation time of the tremor
     start_noise_cm: float = 0.3  # motion: games start up to this far from the board's start
     route_noise_cm: float = 0.25  # motion: guide waypoints moved up to this far, per game
+    # How a guide leg is steered (module doc): "route" follows the line from the leg's start
+    # with a planned speed profile; "point" wants a velocity that depends only on where the
+    # marble is relative to the waypoint it aims at (k (waypoint - position), at most its pace).
+    guide_law: Literal["route", "point"] = "route"
+    aim_gain_s: tuple[float, float] = (2.5, 3.5)  # point: 1/s, per game
+    aim_capture_cm: float = 1.0  # point: the next waypoint is aimed at once this close
+    # motion: the board's tilt is felt in the hands after this delay (proprioception), while
+    # the marble is seen after delay_s; None: the tilt too is only seen, after delay_s.
+    feel_delay_s: tuple[float, float] | None = None
+    # motion: slips of the hand: at this mean rate (1/s, Poisson) the board jerks by a tilt
+    # drawn from slip_rad in a random direction within one step; the hand feels it late.
+    slip_hz: float = 0.0
+    slip_rad: tuple[float, float] = (0.004, 0.010)
 
     @field_validator("*")
     @classmethod
     def _range(cls, value: float | tuple[float, float]) -> float | tuple[float, float]:
         # Every trait is a non-negative amount and a range is (low, high): uniform(high, low)
         # would silently draw from the swapped range.
-        if isinstance(value, str):
+        if value is None or isinstance(value, str):  # the optional and Literal choices
             return value
         values = value if isinstance(value, tuple) else (value,)
         if any(v < 0 for v in values):
@@ -143,6 +165,10 @@ class Teacher:
         self.rng = rng
         self.reach_cm = games.board.spec.marble_radius_cm + p.wall_reach_cm
         self.route = plan_route(games.board, games)
+        # drawn only when used, so the "route" teacher's games stay as they were
+        self.aim_gain = u(*p.aim_gain_s) if p.guide_law == "point" else 0.0
+        self.feel = self.delay if p.feel_delay_s is None else min(
+            self.delay, max(1, int(round(u(*p.feel_delay_s) / self.dt))))
         self.motion = p.hand_error == "motion"
         if self.motion:
             self.lag = u(*p.hand_lag_s)
@@ -204,6 +230,11 @@ class Teacher:
             self.settled = self.settled + self.dt if still else 0.0
             if self.settled >= p.settle_s:
                 self._next_leg(pos)
+        elif wp.mode == "guide" and p.guide_law == "point":
+            speed = min(self.pace, self.aim_gain * dist)
+            acc = self.kv * (speed * to_wp / max(dist, 1e-9) - vel)
+            if dist < p.aim_capture_cm:
+                self._next_leg(pos)
         else:
             leg = wp.at - self.leg_start
             leg_len = float(np.linalg.norm(leg))
@@ -238,13 +269,20 @@ class Teacher:
             self.tilts.append(self.tilt.copy())
             return rate
         # The tilt it believes: the board as seen `delay` steps ago, plus what it meant since.
-        believed = seen[4:6] + sum(self.meant, np.zeros(2)) * self.dt
+        felt = self.seen[len(self.seen) - 1 - min(self.feel, len(self.seen) - 1)][4:6]
+        since = list(self.meant)[len(self.meant) - min(self.feel, len(self.meant)):]
+        believed = felt + sum(since, np.zeros(2)) * self.dt
         meant = np.clip((want_tilt - believed) / self.lag, -self.rate, self.rate)
         self.err = self.tremor_a * self.err + self.rng.normal(0.0, self.tremor_sd, 2)
         self.meant.append(meant)
         self.tilt = believed + meant * self.dt
         self.tilts.append(self.tilt.copy())
-        return self.gain * meant + self.err
+        slip = np.zeros(2)
+        if p.slip_hz > 0 and self.rng.uniform() < p.slip_hz * self.dt:
+            angle = self.rng.uniform(0, 2 * np.pi)
+            size = self.rng.uniform(*p.slip_rad) / self.dt  # the whole slip within this step
+            slip = size * np.array([np.cos(angle), np.sin(angle)])
+        return self.gain * meant + self.err + slip
 
     def _wall_normal(self, pos: np.ndarray, along: np.ndarray) -> np.ndarray | None:
         """Unit vector toward the wall to roll along: of the walls within reach, the one most
