@@ -11,7 +11,7 @@ CONSTRAINTS := -c requirements.lock
 endif
 
 .DEFAULT_GOAL := help
-.PHONY: help venv lock test lint bench figures figures-paper demos fig7 fig9 fig10 observe lagr-train table1 lagr-eval table2 table3 table4 report clean
+.PHONY: help venv lock test lint bench figures figures-paper demos fig7 fig9 fig10 observe heldout lagr-train table1 lagr-eval table2 table3 table4 report clean
 
 help: ## list targets
 	@grep -E '^[a-zA-Z0-9_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-15s %s\n", $$1, $$2}'
@@ -56,6 +56,16 @@ fig10: demos ## Fig 10: DIRECT Q-learning baseline (+ curves from fig7 when pres
 observe: demos ## Figs 3, 5, 7 (LfO): segmentation, wall-rolling error, LfO -> results/maze-observe/
 	$(BIN)/maze observe --scale $(SCALE)
 
+HELDOUT := zigzag open
+heldout: $(STAMP) ## LfO (3 observed games) on the held-out boards -> results/maze-{demos,observe}-heldout-*/
+	for b in $(HELDOUT); do \
+	  $(BIN)/maze demos --scale $(SCALE) --set board=configs/mazes/heldout-$$b.yaml \
+	    --out results/maze-demos-heldout-$$b && \
+	  $(BIN)/maze observe --scale $(SCALE) --set board=configs/mazes/heldout-$$b.yaml \
+	    --set demos_dir=results/maze-demos-heldout-$$b --set 'n_observed=[3]' \
+	    --set n_test_games=5 --out results/maze-observe-heldout-$$b || exit 1; \
+	done
+
 lagr-train: $(STAMP) ## LAGR: train all five behaviours, models + Table I, Fig 11 -> results/lagr-train/
 	$(BIN)/lagr train --behaviour all --scale $(SCALE)
 
@@ -76,6 +86,7 @@ figures: $(STAMP) ## regenerate every figure and table at quick scale into resul
 	$(MAKE) fig7 SCALE=$(SCALE)
 	$(MAKE) fig9 SCALE=$(SCALE)
 	$(MAKE) fig10 SCALE=$(SCALE)
+	$(MAKE) heldout SCALE=$(SCALE)
 	$(MAKE) lagr-train SCALE=$(SCALE)
 	$(MAKE) lagr-eval SCALE=$(SCALE)
 	$(MAKE) report

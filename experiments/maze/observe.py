@@ -617,5 +617,6 @@ def write_segmentation(cfg: ObserveConfig, out) -> str:
         "## Segmentation of the teacher games (paper Fig 3)", "",
         f"Wall contact inferred from observed states only, scored against pymunk's ground "
         f"truth over {len(score['per_game'])} games: precision {score['precision']:.3f}, "
-        f"recall {score['recall']:.3f} (target >= 0.9). Instances: {counts}.", "",
+        f"recall {score['recall']:.3f} (target >= 0.9; {score['tp'] + score['fn']} steps "
+        f"in contact, {score['tp'] + score['fp']} inferred). Instances: {counts}.", "",
         "![fig3](fig3.png)", ""])
