@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -22,12 +23,10 @@ def invoke(*args: str):
     return CliRunner().invoke(main, list(args))
 
 
-@pytest.fixture(scope="module")
-def smoke(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("lagr") / "train"
-    result = invoke("train", "--scale", "smoke", "--out", str(out), "--workers", "1")
-    assert result.exit_code == 0, (result.output, result.exception)
-    return out
+@pytest.fixture()
+def smoke(lagr_models: Path) -> Path:
+    """The session's ``lagr train --scale smoke --workers 1`` folder (conftest). Read-only."""
+    return lagr_models
 
 
 def test_outputs_and_table1(smoke: Path) -> None:
@@ -77,13 +76,15 @@ def test_model_round_trip(smoke: Path, tmp_path: Path) -> None:
     assert np.array_equal(again.predict(X), pred)
 
 
-def test_rerun_resumes_with_identical_tables(smoke: Path) -> None:
-    before = (smoke / "path" / "instances.csv").read_bytes()
-    result = invoke("train", "--scale", "smoke", "--out", str(smoke), "--workers", "1",
+def test_rerun_resumes_with_identical_tables(smoke: Path, tmp_path: Path) -> None:
+    out = tmp_path / "train"
+    shutil.copytree(smoke, out)
+    before = (out / "path" / "instances.csv").read_bytes()
+    result = invoke("train", "--scale", "smoke", "--out", str(out), "--workers", "1",
                     "--behaviour", "path")
     assert result.exit_code == 0, result.output
-    assert (smoke / "path" / "instances.csv").read_bytes() == before
-    manifest = json.loads((smoke / "manifest.json").read_text())
+    assert (out / "path" / "instances.csv").read_bytes() == before
+    manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["scale"] == "smoke"
 
 

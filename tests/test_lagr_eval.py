@@ -224,18 +224,16 @@ def invoke(*args: str):
     return CliRunner().invoke(main, list(args))
 
 
-@pytest.fixture(scope="module")
-def models(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("lagr-eval") / "train"
-    result = invoke("train", "--scale", "smoke", "--out", str(out), "--workers", "1",
-                    "--behaviour", "slalom", "--behaviour", "path")
-    assert result.exit_code == 0, result.output
-    return out
+@pytest.fixture()
+def models(lagr_models: Path) -> Path:
+    """The session's ``lagr train --scale smoke`` models (conftest). Read-only."""
+    return lagr_models
 
 
 @pytest.fixture(scope="module")
-def smoke(models: Path) -> Path:
-    out = models.parent / "eval"
+def smoke(lagr_models: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    models = lagr_models
+    out = tmp_path_factory.mktemp("lagr-eval") / "eval"
     result = invoke("eval", "--scale", "smoke", "--out", str(out), "--workers", "1",
                     "--models", str(models))
     assert result.exit_code == 0, (result.output, result.exception)

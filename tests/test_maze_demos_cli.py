@@ -16,8 +16,10 @@ from click.testing import CliRunner
 from cli.maze import main
 
 REPO = Path(__file__).resolve().parents[1]
-# the learnability report is off at smoke scale; these tests check it too
-SMOKE = ["demos", "--scale", "smoke", "--set", "learnability_rows=400"]
+SMOKE = ["demos", "--scale", "smoke"]
+# the learnability report is off at smoke scale; test_outputs checks it too (the boosting fits
+# take ~7 s a run, so only that run asks for it)
+LEARNABILITY = ["--set", "learnability_rows=400"]
 OUTPUTS = ["games.csv", "games_summary.csv", "games.meta.json", "attempts.csv", "games.png",
            "game.gif", "report.md", "manifest.json"]
 DETERMINISTIC = ["games.csv", "games_summary.csv", "attempts.csv", "report.md"]
@@ -45,38 +47,47 @@ def same_bytes(a: Path, b: Path, names=("games.csv", "games_summary.csv")) -> No
 
 
 @pytest.fixture(scope="module")
-def serial(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("demos") / "serial"
-    demos(out, "--workers", "1")
+def with_learnability(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("demos") / "learnability"
+    demos(out, "--workers", "1", *LEARNABILITY)
     return out
 
 
-def test_outputs(serial: Path) -> None:
+@pytest.fixture()
+def serial(smoke_demos: Path) -> Path:
+    """The session's smoke database (conftest): ``maze demos --scale smoke --workers 1``."""
+    return smoke_demos
+
+
+def test_outputs(with_learnability: Path, serial: Path) -> None:
+    out = with_learnability
+    # the report's fits do not change the games
+    same_bytes(serial, out, ["games.csv", "games_summary.csv", "attempts.csv"])
     for name in OUTPUTS:
-        assert (serial / name).is_file() and (serial / name).stat().st_size > 0, name
-    games = pd.read_csv(serial / "games.csv")
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    games = pd.read_csv(out / "games.csv")
     assert list(games.columns) == GAME_COLUMNS
-    summary = pd.read_csv(serial / "games_summary.csv")
+    summary = pd.read_csv(out / "games_summary.csv")
     assert list(summary.columns[:3]) == ["game", "time_s", "falls"]
     assert summary.game.tolist() == [0, 1, 2]  # smoke: 3 games
     assert (summary.falls == 0).all()
     assert summary.time_s.between(20.0, 26.0).all()
     assert set(games.game) == {0, 1, 2} and set(games.contact) <= {0, 1}
-    attempts = pd.read_csv(serial / "attempts.csv")
+    attempts = pd.read_csv(out / "attempts.csv")
     assert {"game", "attempt", "time_s", "falls", "accepted"} <= set(attempts.columns)
     assert attempts.groupby("game").accepted.sum().tolist() == [1, 1, 1]
     assert len(attempts) == summary.attempts.sum()
-    m = manifest(serial)
+    m = manifest(out)
     assert m["status"] == "complete" and m["executor"]["kind"] == "serial"
     assert [u["status"] for u in m["units"]] == ["done"] * 3
-    report = (serial / "report.md").read_text()
+    report = (out / "report.md").read_text()
     assert "games.png" in report and "20-26" in report
-    fit = pd.read_csv(serial / "learnability.csv").set_index("primitive")
+    fit = pd.read_csv(out / "learnability.csv").set_index("primitive")
     assert {"guide", "corner", "roll_off_wall"} <= set(fit.index)
     assert np.isfinite(fit.loc["guide", ["r2_linear", "r2_boosting"]]).all()
-    assert "## Learnability" in report and len(pd.read_csv(serial / "learnability_gains.csv")) == 2
-    assert (serial / "games.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert (serial / "game.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+    assert "## Learnability" in report and len(pd.read_csv(out / "learnability_gains.csv")) == 2
+    assert (out / "games.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (out / "game.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")
 
 
 def test_workers_2_byte_identical(serial: Path, tmp_path: Path) -> None:
@@ -164,7 +175,7 @@ def test_help() -> None:
     assert proc.returncode == 0 and "--scale" in proc.stdout
 
 
-def test_load_database_generates_when_missing(tmp_path: Path) -> None:
+def test_load_database_generates_when_missing(serial: Path, tmp_path: Path) -> None:
     """Later experiments call load_database; it plays the database first if it is missing."""
     from experiments.maze.demos import load_database
 
@@ -172,6 +183,7 @@ def test_load_database_generates_when_missing(tmp_path: Path) -> None:
     games, summary = load_database(folder, scale="smoke", workers=1)
     assert (folder / "games.csv").exists() and (folder / "manifest.json").exists()
     assert len(summary) == 3 and set(games.game) == {0, 1, 2}
+    same_bytes(serial, folder)  # the games `maze demos --scale smoke` plays
     again, _ = load_database(folder, scale="smoke", workers=1)  # now read from disk
     assert again.equals(games)
 

@@ -13,14 +13,10 @@ from experiments.config import ConfigError
 from experiments.maze.sweep import grid_points, parse_grid, parse_shard
 
 
-@pytest.fixture(scope="module")
-def demos(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A 3-game teacher database (smoke scale), so tests need not play all 50."""
-    out = tmp_path_factory.mktemp("demos")
-    res = CliRunner().invoke(main, ["demos", "--scale", "smoke", "--out", str(out),
-                                    "--workers", "1"], catch_exceptions=False)
-    assert res.exit_code == 0, res.output
-    return out
+@pytest.fixture()
+def demos(smoke_demos: Path) -> Path:
+    """The session's 3-game teacher database (conftest), so tests need not play all 50."""
+    return smoke_demos
 
 
 FAST = ["--set", "rules.max_game_s=20", "--workers", "1"]
@@ -106,7 +102,7 @@ def test_practice_is_byte_identical_across_worker_counts(tmp_path: Path, demos: 
         out = tmp_path / f"w{workers}"
         res = CliRunner().invoke(main, [
             "practice", "--scale", "smoke", "--out", str(out), "--workers", workers,
-            "--set", f"demos_dir={demos}", "--set", "rules.max_game_s=20",
+            "--set", f"demos_dir={demos}", "--set", "rules.max_game_s=10",
             "--set", "physics.engine=pymunk", "--set", "policy.regressor=knn",
             "--set", "methods=[observe,practice_table]", "--set", "curves.n_trials=0"],
             catch_exceptions=False)

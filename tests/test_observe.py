@@ -11,11 +11,8 @@ from click.testing import CliRunner
 from cli.maze import main
 
 
-def test_observe_smoke_writes_fig7_files(tmp_path: Path) -> None:
-    demos = tmp_path / "demos"  # a 3-game database, so CI need not play all 50
-    res = CliRunner().invoke(main, ["demos", "--scale", "smoke", "--out", str(demos),
-                                    "--workers", "1"], catch_exceptions=False)
-    assert res.exit_code == 0, res.output
+def test_observe_smoke_writes_fig7_files(smoke_demos: Path, tmp_path: Path) -> None:
+    demos = smoke_demos  # the session's 3-game database, so CI need not play all 50
     out = tmp_path / "obs"
     args = ["observe", "--scale", "smoke", "--out", str(out), "--workers", "1",
             "--set", "rules.max_game_s=20", "--set", "n_observed=[1]",
@@ -51,16 +48,13 @@ def test_observe_smoke_writes_fig7_files(tmp_path: Path) -> None:
     assert "## Policy fit" in (out / "report.md").read_text()
 
 
-def test_lwpr_policies_are_reproducible(tmp_path: Path) -> None:
+def test_lwpr_policies_are_reproducible(smoke_demos: Path) -> None:
     """LWPR shuffles its data: the shuffle must come from the trial's seed."""
     import numpy as np
 
-    from experiments.maze.demos import load_database
     from experiments.maze.observe import ObserveConfig, run_unit
 
-    demos = tmp_path / "demos"
-    load_database(demos, scale="smoke", workers=1)
-    cfg = ObserveConfig(demos_dir=str(demos), policy={"regressor": "lwpr"},
+    cfg = ObserveConfig(demos_dir=str(smoke_demos), policy={"regressor": "lwpr"},
                         fig5={"n_trials": 1, "n_test": 2, "n_train": [3]})
     params = {"config": cfg.model_dump(mode="json"), "trial": 0}
     a = run_unit(params, np.random.SeedSequence(5))["fig5"]
