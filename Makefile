@@ -11,7 +11,7 @@ CONSTRAINTS := -c requirements.lock
 endif
 
 .DEFAULT_GOAL := help
-.PHONY: help venv lock test lint bench figures figures-paper demos fig7 fig9 fig10 observe heldout lagr-train table1 lagr-eval table2 table3 table4 report clean
+.PHONY: help venv lock test test-all lint bench figures figures-paper demos fig7 fig9 fig10 observe heldout lagr-train table1 lagr-eval table2 table3 table4 report clean
 
 help: ## list targets
 	@grep -E '^[a-zA-Z0-9_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-15s %s\n", $$1, $$2}'
@@ -28,8 +28,11 @@ lock: $(STAMP) ## rewrite requirements.lock from the installed versions
 	{ sed -n '1,2p' requirements.lock; $(BIN)/pip freeze --exclude-editable; } > requirements.lock.tmp
 	mv requirements.lock.tmp requirements.lock
 
-test: $(STAMP) ## run the test suite (the README's test command)
+test: $(STAMP) ## run the test suite (the README's test command), without the slow tests
 	$(BIN)/pytest
+
+test-all: $(STAMP) ## the test suite with the slow tests (redundant with cheaper ones)
+	$(BIN)/pytest -m "slow or not slow"
 
 lint: $(STAMP) ## ruff
 	$(BIN)/ruff check .

@@ -45,3 +45,29 @@ def lagr_models(tmp_path_factory: pytest.TempPathFactory) -> Path:
     _invoke(main, ["train", "--scale", "smoke", "--out", str(out), "--workers", "1"])
     return out
 
+
+# --------------------------------------------------------------------------- xdist grouping
+# `pytest -n 2 --dist loadgroup` sends each group to one worker: a file's tests stay together
+# (module fixtures are built once), and so do files that share a session fixture or the same
+# long numba compile (practice_compiled._run, ~40 s cold). Heavy groups go first so that the
+# other worker runs the rest beside them.
+GROUPS = {
+    "test_maze_demos_cli": "maze",  # smoke_demos
+    "test_maze_practice": "maze",  # smoke_demos, the compiled practice loop
+    "test_observe": "maze",  # smoke_demos
+    "test_practice_compiled": "maze",  # the compiled practice loop
+    "test_lagr_cli": "lagr",  # lagr_models
+    "test_lagr_eval": "lagr",  # lagr_models
+}
+FIRST = ["maze", "lagr", "test_compiled"]
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    def group(item: pytest.Item) -> str:
+        stem = item.path.stem
+        return GROUPS.get(stem, stem)
+
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(group(item)))
+    rank = {g: k for k, g in enumerate(FIRST)}
+    items.sort(key=lambda item: rank.get(group(item), len(FIRST)))  # stable: files keep order

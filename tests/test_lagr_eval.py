@@ -268,6 +268,7 @@ def test_eval_smoke_outputs(smoke: Path) -> None:
     assert "/ 49 |" in (smoke / "table2.md").read_text()  # the paper's value beside ours
 
 
+@pytest.mark.slow  # the executor: test_engine.py; LAGR units in workers: test_lagr_cli.py
 def test_eval_deterministic_across_worker_counts(smoke: Path) -> None:
     out = smoke.parent / "eval-2"
     result = invoke("eval", "--scale", "smoke", "--out", str(out), "--workers", "2",

@@ -96,6 +96,7 @@ def test_workers_2_byte_identical(serial: Path, tmp_path: Path) -> None:
     same_bytes(serial, tmp_path / "w2", DETERMINISTIC)
 
 
+@pytest.mark.slow  # the executor: test_engine.py (dask: test_engine_processes.py); units: above
 def test_dask_scheduler_byte_identical(serial: Path, tmp_path: Path) -> None:
     from distributed import LocalCluster
 
