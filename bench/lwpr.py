@@ -97,7 +97,7 @@ def battery_nmse(case: Case, seed: int, fresh: bool) -> tuple[float, int]:
     """nMSE on the case's grid against the noise-free function, and the number of RFs, after
     20 epochs (of new samples if ``fresh``, else of one sample set in new random orders)."""
     rng = np.random.default_rng(seed)
-    # The compiled loop learns what the numpy loop does (tests/test_lwpr.py).
+    # The compiled loop learns what the numpy loop does (tests/unit/test_lwpr.py).
     model = LWPR(**case.params, compiled=True)
     X = y = None
     for epoch in range(20):

@@ -19,7 +19,7 @@ import ast
 from functools import cache
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("cli", "common", "sim", "learn", "experiments")
 
 # Known violations not fixed yet, as (importer, imported) module pairs. Each is a debt: remove the

@@ -11,7 +11,7 @@ from sim.maze.board import Board
 from sim.maze.game import MazeGames, RuleParams
 from sim.maze.progress import ProgressField
 
-BOARDS = Path(__file__).resolve().parents[1] / "configs" / "mazes"
+BOARDS = Path(__file__).resolve().parents[2] / "configs" / "mazes"
 
 
 @pytest.fixture(scope="module")

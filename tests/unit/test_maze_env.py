@@ -13,7 +13,7 @@ import sim  # noqa: F401  (registers the environments)
 from sim.maze.board import Board
 from sim.maze.env import DEFAULT_BOARD, MarbleMazeEnv
 
-BOARDS = Path(__file__).resolve().parents[1] / "configs" / "mazes"
+BOARDS = Path(__file__).resolve().parents[2] / "configs" / "mazes"
 
 
 def test_import_registers_env() -> None:

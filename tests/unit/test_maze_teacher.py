@@ -13,7 +13,7 @@ from sim.maze.board import Board
 from sim.maze.game import MazeGames
 from sim.maze.teacher import TeacherParams, play_game
 
-BOARDS = Path(__file__).resolve().parents[1] / "configs" / "mazes"
+BOARDS = Path(__file__).resolve().parents[2] / "configs" / "mazes"
 SEEDS = range(10)
 # play_game's per-step columns
 T, X, Y, VX, VY, BX, BY, DBX, DBY, CONTACT = range(10)

@@ -28,7 +28,7 @@ from cli.maze import main as maze_main
 from experiments.lagr.model import save_model
 from experiments.maze.demos import GAME_COLUMNS, write_database
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 EASY = yaml.safe_load((REPO / "configs/mazes/easy.yaml").read_text())
 
 # Boards: the easy board with one thing wrong.

@@ -24,7 +24,7 @@ from sim.maze.board import Board, BoardSpec
 from sim.maze.physics import MarbleLanes
 from sim.maze.teacher import TeacherParams, play_game
 
-BOARDS = Path(__file__).resolve().parents[1] / "configs" / "mazes"
+BOARDS = Path(__file__).resolve().parents[2] / "configs" / "mazes"
 DT = 1 / 60
 
 

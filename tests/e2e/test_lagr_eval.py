@@ -87,7 +87,7 @@ def test_voting_sees_only_the_robots_flawed_perception() -> None:
 
 
 def test_voting_few_collisions_on_seeded_obstacle_fields() -> None:
-    worlds = Worlds.load(Path(__file__).parents[1] / "configs/lagr/worlds.yaml")
+    worlds = Worlds.load(Path(__file__).parents[2] / "configs/lagr/worlds.yaml")
     g = np.random.default_rng(2024)
     collisions, finished = 0, 0
     for _ in range(2):
@@ -311,7 +311,7 @@ def test_dagger_labels_every_visited_state() -> None:
     from experiments.lagr.eval_config import EvalConfig, Variant
     from experiments.lagr.train import Training, _corrective_attempt, trainer_session
 
-    worlds = Worlds.load(Path(__file__).parents[1] / "configs/lagr/worlds.yaml")
+    worlds = Worlds.load(Path(__file__).parents[2] / "configs/lagr/worlds.yaml")
     cfg = EvalConfig(obstacles={"max_session_s": 20.0, "record_hz": 3.0,
                                 "corrective": {"max_attempts": 1}})
     counts = {}

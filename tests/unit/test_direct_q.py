@@ -66,7 +66,7 @@ def test_actions_and_demo_replay() -> None:
     from sim.maze.board import Board
     from sim.maze.teacher import TeacherParams, play_game
 
-    board = Board.load(Path(__file__).resolve().parents[1] / "configs/mazes/labyrinth.yaml")
+    board = Board.load(Path(__file__).resolve().parents[2] / "configs/mazes/labyrinth.yaml")
     tilts = play_game(board, TeacherParams(), np.random.default_rng(3))["steps"][:, 5:7]
     board_path = tilts[0] + np.concatenate([np.zeros((1, 2)),
                                             np.cumsum(d[replay_actions(tilts, P)], 0)])
@@ -170,7 +170,7 @@ def test_cli_rejects_unknown_variant(tmp_path: Path) -> None:
 
 def test_cli_refuses_rect_walls_on_the_compiled_engine(tmp_path: Path) -> None:
     board = tmp_path / "board.yaml"
-    board.write_text((Path(__file__).parents[1] / "configs/mazes/labyrinth.yaml").read_text()
+    board.write_text((Path(__file__).parents[2] / "configs/mazes/labyrinth.yaml").read_text()
                      + "rects:\n  - [20.0, 1.0, 21.0, 2.0]\n")
     res = CliRunner().invoke(main, ["direct-q", "--scale", "smoke", "--out", str(tmp_path / "x"),
                                     "--set", f"board={board}"])

@@ -10,7 +10,7 @@ import pytest
 from sim.maze.board import Board
 from sim.maze.physics import G_CM_S2, ROLLING, MarbleLanes, PhysicsParams, tilt_acceleration
 
-BOARDS = Path(__file__).resolve().parents[1] / "configs" / "mazes"
+BOARDS = Path(__file__).resolve().parents[2] / "configs" / "mazes"
 P = PhysicsParams()
 DT = P.dt
 

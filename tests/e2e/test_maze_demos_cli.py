@@ -15,7 +15,7 @@ from click.testing import CliRunner
 
 from cli.maze import main
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SMOKE = ["demos", "--scale", "smoke"]
 # the learnability report is off at smoke scale; test_outputs checks it too (the boosting fits
 # take ~7 s a run, so only that run asks for it)

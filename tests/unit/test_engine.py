@@ -28,7 +28,7 @@ from experiments.engine import (
     write_csv_atomic,
 )
 
-TESTS_DIR = Path(__file__).resolve().parent
+TESTS_DIR = Path(__file__).resolve().parents[1]  # engine_toy.py
 REPO = TESTS_DIR.parent
 HASH = "cafe0123cafe0123"
 

@@ -10,7 +10,7 @@ from engine_toy import peek_unit, toy_unit
 
 from experiments.engine import Unit, current_code_key, run_units, source_hash
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 HASH = "cafe0123cafe0123"
 
 

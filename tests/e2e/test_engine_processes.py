@@ -19,7 +19,7 @@ from engine_toy import toy_unit
 
 from experiments.engine import Unit, UnitFailed, run_units
 
-TESTS_DIR = Path(__file__).resolve().parent
+TESTS_DIR = Path(__file__).resolve().parents[1]  # engine_toy.py
 REPO = TESTS_DIR.parent
 HASH = "cafe0123cafe0123"
 TOY_CLI = [sys.executable, "-c",
