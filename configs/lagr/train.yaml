@@ -33,7 +33,9 @@ behaviours:
     record_hz: 3.0
     target_instances: 2560
     recovery_sessions: 1
-    trainer: {aim: goal}   # the goal the learner sees; the route is hidden
+    # the goal the learner sees (the route is hidden); the old direction law: with the new one
+    # (no deadband, graded choice, anticipation) the operator circles in cul-de-sacs
+    trainer: {aim: goal, goal_deadband_deg: 20.0, choice_temp: 0.0, anticipate: false}
 scales:
   smoke:
     demo_run_s: 25.0

@@ -36,7 +36,7 @@ from scipy.sparse.csgraph import dijkstra
 from common.params import Params
 
 from .sim import LagrSim, wrap
-from .voting import free_travel, pick_direction, turn_in_place
+from .voting import free_travel, local_obstacles, pick_direction, turn_in_place
 from .world import Course, Grid, in_arena, on_corridors, rasterise
 
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
@@ -75,6 +75,10 @@ class TrainerParams(Params):
     stealth_tie_side: float = Field(1.0, ge=-1, le=1)  # face square to the goal: this way round
     # --- the scene-driven operator (scene = true)
     scene: bool = True
+    # What the operator's scene is made of: the true obstacles ("truth": a person watching the
+    # robot) or the robot's perceived obstacle map ("map": with its lag, gaps and false
+    # obstacles; a measurement switch, see docs/deviations-lagr.md).
+    sees: Literal["truth", "map"] = "truth"
     aim: Literal["goal", "route"] = "goal"  # what the operator heads for between obstacles
     route_aim_m: float = Field(2.5, gt=0)  # route aim: a point this far along the route
     sight_m: float = Field(6.0, gt=0)  # how far ahead the operator judges free travel
@@ -85,9 +89,14 @@ class TrainerParams(Params):
     goal_weight: float = Field(1.0, ge=0)
     # The goal is "roughly ahead" within this angle: the operator steers for it only when it is
     # clearly aside, and otherwise picks the way round an obstacle from the scene alone.
-    goal_deadband_deg: float = Field(20.0, ge=0)
+    goal_deadband_deg: float = Field(0.0, ge=0)
     free_weight: float = Field(1.0, ge=0)  # per sight_m of free travel
     turn_weight: float = Field(0.3, ge=0)  # per pi rad of turn: prefer keeping the heading
+    # Direction choice: 0 takes the best-scoring direction; > 0 the mean direction of the open
+    # way holding it (the contiguous run of allowed directions; with choice_band > 0 only those
+    # scoring within choice_band of the best), weighted by exp((score - best) / choice_temp).
+    choice_temp: float = Field(0.3, ge=0)
+    choice_band: float = Field(0.0, ge=0)  # > 0: the way ends this far below the best score
     side_bias: float = Field(0.02, ge=0)  # per rad to the left: a consistent way round ties
     turn_gain: float = Field(2.0, gt=0)  # rad/s per rad of direction
     stop_m: float = Field(0.3, ge=0)  # free travel at which the speed reaches its minimum
@@ -99,8 +108,8 @@ class TrainerParams(Params):
     reaction_s: float = Field(0.3, ge=0)
     # The operator anticipates their own delay (the lead of McRuer's crossover model): steer
     # for where the robot will be reaction_s from now at its present speed and turn rate.
-    # Off: it lowered the LOO error on seed 7 but left the trainer circling in a cul-de-sac.
-    anticipate: bool = False
+    # (general keeps it off: its operator then circles in cul-de-sacs; deviations-lagr.md)
+    anticipate: bool = True
     stick_v_m_s: float = Field(0.04, ge=0)
     stick_w_rad_s: float = Field(0.06, ge=0)
     stick_tau_s: float = Field(0.5, gt=0)
@@ -335,8 +344,10 @@ class SceneDriver:
 
     def scene(self, sim: LagrSim, radius: float,
               pose: tuple[float, float, float] | None = None) -> np.ndarray:
-        """True obstacle boundary cells within *radius*, in the frame of *pose* (default: the
-        robot's; x fwd, y left)."""
+        """True obstacle boundary cells within *radius* (``sees = "map"``: the perceived map's
+        obstacle cells), in the frame of *pose* (default: the robot's; x fwd, y left)."""
+        if self.p.sees == "map":
+            return local_obstacles(sim, radius, pose)
         if self._edges is None:
             occ, g = sim.truth, sim.grid
             ii, jj = np.nonzero(occ & ~ndimage.binary_erosion(occ))
@@ -372,6 +383,21 @@ class SceneDriver:
         if turn:
             return self._turn_in_place(self.turning, local, rp)
         th = float(dirs[k])
+        if p.choice_temp > 0:
+            # Graded, not all-or-nothing: the score-weighted mean direction over the open way
+            # holding the best one, so nearly equal directions no longer make the turn rate jump
+            # between them. An obstacle far ahead leaves the way open round it, so the operator
+            # heads for the middle and turns off only once it closes the way (free travel under
+            # need_m); choice_band > 0 splits the way at directions scoring that much worse.
+            good = ok & (score >= score[k] - p.choice_band) if p.choice_band > 0 else ok
+            lo, hi = k, k
+            while lo > 0 and good[lo - 1]:
+                lo -= 1
+            while hi < len(dirs) - 1 and good[hi + 1]:
+                hi += 1
+            wts = np.exp((score[lo:hi + 1] - score[k]) / p.choice_temp)
+            th = float((wts * dirs[lo:hi + 1]).sum() / wts.sum())
+            k = int(np.argmin(np.abs(dirs - th)))
         clear = float(np.clip((free[k] - p.stop_m) / (p.slow_m - p.stop_m), 0.0, 1.0))
         v = cruise * max(p.min_speed_frac, clear) * (0.35 + 0.65 * np.cos(th) ** 2)
         return float(v), float(np.clip(p.turn_gain * th, -wmax, wmax))

@@ -169,10 +169,12 @@ def free_travel(local_xy: np.ndarray, directions: np.ndarray, half_width: float,
     return np.clip(np.where(band, along, np.inf).min(axis=1) - front, 0.0, cap)
 
 
-def local_obstacles(sim: LagrSim, radius_m: float) -> np.ndarray:
-    """Perceived obstacle cells within *radius_m*, as points in the robot frame (x fwd, y left)."""
+def local_obstacles(sim: LagrSim, radius_m: float,
+                    pose: tuple[float, float, float] | None = None) -> np.ndarray:
+    """Perceived obstacle cells within *radius_m* of *pose* (default: the robot's), as points in
+    that pose's frame (x fwd, y left)."""
     g = sim.map.grid
-    x, y, th = sim.robot.pose
+    x, y, th = pose or sim.robot.pose
     n = int(np.ceil(radius_m / g.cell)) + 1
     i0, j0 = (int(v) for v in g.index(np.array([x, y])))
     ilo, ihi = max(i0 - n, 0), min(i0 + n + 1, g.shape[0])

@@ -11,7 +11,7 @@ from experiments.lagr.train import TrainConfig, Training, consistency, trainer_s
 from learn.example_nn import heading_bins
 from sim.lagr.sim import LagrSim, drive
 from sim.lagr.trainer import Trainer, recovery_pose
-from sim.lagr.world import BEHAVIOURS, Worlds, make_course
+from sim.lagr.world import BEHAVIOURS, Course, Obstacle, Worlds, make_course
 
 CFG, _ = load_config("configs/lagr/train.yaml", TrainConfig)
 WORLDS = Worlds.load("configs/lagr/worlds.yaml")
@@ -137,3 +137,63 @@ def test_stealth_trainer_hugs_cover_and_leaves_only_with_the_goal_aside() -> Non
     leaves = [st for st in states if st[0] is not None and st[1] is None]
     assert leaves
     assert all(abs(h) >= np.radians(90) for _, _, h, _ in leaves)
+
+
+def _one_bin_course(y_m: float = 0.0) -> Course:
+    """Open ground with one 1.0 x 0.7 m bin 4 m ahead of the start (its centre at *y_m*)."""
+    x0, hx, hy = 4.0, 0.35, 0.5
+    verts = np.array([[x0 - hx, y_m - hy], [x0 + hx, y_m - hy], [x0 + hx, y_m + hy],
+                      [x0 - hx, y_m + hy]])
+    return Course("obstacles", [Obstacle("bin", verts)], [(0.0, 0.0, 0.0)], (30.0, 0.0), 20.0,
+                  (-5.0, -8.0, 25.0, 8.0))
+
+
+def test_graded_choice_turns_gradually_with_the_scene_and_off_when_the_way_closes() -> None:
+    """choice_temp > 0: the turn rate is a smooth function of the scene. With one bin 2.5 m
+    ahead sliding across the robot's path, the best-direction operator (choice_temp 0) switches
+    from a hard left to a hard right; the graded one heads for the middle of the open way and
+    its turn rate changes in small steps. Close to the bin (its directions no longer open) the
+    graded operator turns clearly away."""
+    bc = CFG.behaviours.obstacles
+
+    def turns(temp: float, x: float) -> np.ndarray:
+        p = bc.trainer.model_copy(update={"reaction_s": 0.0, "anticipate": False,
+                                          "choice_temp": temp})
+        out = []
+        for y in np.linspace(-0.6, 0.6, 13):
+            course = _one_bin_course(float(y))
+            rng = np.random.default_rng(0)
+            sim = LagrSim(course, bc.sim, rng)
+            sim.reset((x, 0.0, 0.0))
+            out.append(Trainer(course, p, rng, course.starts[0]).decide(sim)[1])
+        return np.array(out)
+
+    assert bc.trainer.choice_temp > 0  # the default law is the graded one
+    best, graded = turns(0.0, 1.5), turns(bc.trainer.choice_temp, 1.5)
+    assert np.abs(np.diff(best)).max() > 1.5  # a jump from left to right
+    assert np.abs(np.diff(graded)).max() < 0.2  # gradual
+    assert graded[0] > 0.2 and graded[-1] < -0.2  # still away from the bin's side
+    close = turns(bc.trainer.choice_temp, 2.75)  # nose 0.3 m from the bin's face
+    assert np.all(np.abs(close[4:9]) > 0.5)  # bin ahead: a clear turn (or turn in place)
+
+
+def test_trainer_seeing_the_map_drives_into_what_the_robot_has_not_perceived() -> None:
+    """sees = "map": the operator's scene is the robot's perceived map, so with an obstacle not
+    yet in the map (sensor facing away) it steers as in open ground; the true-scene operator
+    turns away from the same obstacle."""
+    bc = CFG.behaviours.obstacles
+    course = make_course("obstacles", WORLDS, np.random.default_rng(5))
+    ob = course.obstacles[0].vertices.mean(axis=0)
+    pose = (float(ob[0]) - 1.6, float(ob[1]), 0.0)  # facing the bin, 1.6 m short of its centre
+    w = {}
+    for sees in ("truth", "map"):
+        p = bc.trainer.model_copy(update={"sees": sees, "reaction_s": 0.0, "anticipate": False,
+                                          "goal_deadband_deg": 0.0})
+        rng = np.random.default_rng(0)
+        sim = LagrSim(course, bc.sim, rng)
+        sim.robot.reset(pose)  # no sensor frame taken: the map is empty
+        sim.map.reset()
+        trainer = Trainer(course, p, rng, pose)
+        w[sees] = trainer.decide(sim)
+    assert abs(w["truth"][1]) > 0.3  # turns away from the bin ahead
+    assert abs(w["map"][1]) < abs(w["truth"][1])
