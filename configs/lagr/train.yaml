@@ -33,9 +33,10 @@ behaviours:
     record_hz: 3.0
     target_instances: 2560
     recovery_sessions: 1
-    # the goal the learner sees (the route is hidden); the old direction law: with the new one
-    # (no deadband, graded choice, anticipation) the operator circles in cul-de-sacs
-    trainer: {aim: goal, goal_deadband_deg: 20.0, choice_temp: 0.0, anticipate: false}
+    # the goal the learner sees (the route is hidden); no pull toward it while the way there is
+    # blocked within 2.5 m, so the operator follows walls out of cul-de-sacs (the paper's general
+    # behaviour) instead of being drawn back in
+    trainer: {aim: goal, goal_open_m: 2.5}
 scales:
   smoke:
     demo_run_s: 25.0

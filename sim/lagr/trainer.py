@@ -90,6 +90,9 @@ class TrainerParams(Params):
     # The goal is "roughly ahead" within this angle: the operator steers for it only when it is
     # clearly aside, and otherwise picks the way round an obstacle from the scene alone.
     goal_deadband_deg: float = Field(0.0, ge=0)
+    # > 0: no pull toward the aim while the way that way is blocked closer than this (the
+    # operator follows what is in the way instead of being drawn back into it)
+    goal_open_m: float = Field(0.0, ge=0)
     free_weight: float = Field(1.0, ge=0)  # per sight_m of free travel
     turn_weight: float = Field(0.3, ge=0)  # per pi rad of turn: prefer keeping the heading
     # Direction choice: 0 takes the best-scoring direction; > 0 the mean direction of the open
@@ -365,9 +368,13 @@ class SceneDriver:
         p, rp = self.p, sim.robot.p
         local = self.scene(sim, p.sight_m + rp.length_m, pose)
         dirs = self.directions
-        free = free_travel(local, dirs, rp.width_m / 2 + p.pass_margin_m, rp.length_m / 2,
-                           p.sight_m)
-        score = (p.goal_weight * np.cos(dirs - aim) + p.free_weight * free / p.sight_m
+        half = rp.width_m / 2 + p.pass_margin_m
+        free = free_travel(local, dirs, half, rp.length_m / 2, p.sight_m)
+        pull = p.goal_weight
+        if p.goal_open_m > 0 and free_travel(local, np.array([aim]), half, rp.length_m / 2,
+                                             p.sight_m)[0] < p.goal_open_m:
+            pull = 0.0  # the way toward the aim is blocked: go by the scene (along the wall)
+        score = (pull * np.cos(dirs - aim) + p.free_weight * free / p.sight_m
                  - p.turn_weight * np.abs(dirs) / np.pi + p.side_bias * dirs)
         ok = free >= p.need_m
         wmax = rp.max_w_rad_s

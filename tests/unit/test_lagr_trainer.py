@@ -197,3 +197,25 @@ def test_trainer_seeing_the_map_drives_into_what_the_robot_has_not_perceived() -
         w[sees] = trainer.decide(sim)
     assert abs(w["truth"][1]) > 0.3  # turns away from the bin ahead
     assert abs(w["map"][1]) < abs(w["truth"][1])
+
+
+def test_goal_open_m_drops_the_pull_toward_a_blocked_goal() -> None:
+    """goal_open_m > 0 (general): with the way toward the goal blocked closer than goal_open_m
+    the operator decides as if there were no goal (it follows what is in the way); with the way
+    open, or with goal_open_m 0, the goal still pulls."""
+    bc = CFG.behaviours.general
+    assert bc.trainer.goal_open_m > 0
+    course = _one_bin_course(0.4)  # the goal (30, 0) is straight ahead, the bin slightly left
+    rng = np.random.default_rng(0)
+    sim = LagrSim(course, bc.sim, rng)
+
+    def decide(x: float, **upd) -> tuple[float, float]:
+        p = bc.trainer.model_copy(update={"reaction_s": 0.0, "anticipate": False, **upd})
+        sim.reset((x, 0.0, 0.0))
+        return Trainer(course, p, rng, course.starts[0]).decide(sim)
+
+    blocked = 2.0  # nose 1.05 m from the bin's face: blocked within 2.5 m
+    assert decide(blocked) == decide(blocked, goal_weight=0.0)
+    assert decide(blocked, goal_open_m=0.0) != decide(blocked, goal_weight=0.0)
+    open_way = -4.0  # 7 m short of the bin: the way toward the goal is open for 6 m
+    assert decide(open_way) != decide(open_way, goal_weight=0.0)
