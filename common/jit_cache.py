@@ -3,8 +3,10 @@
 numba checks a cached function against its own file only. An edit to a function it calls in
 another file, or to a constant it imported from one, leaves the old machine code in use: the
 run then silently computes what the old code did. So every compiled module imports this first,
-and the cache lives in a folder named by a hash of all the project's Python sources; any edit
-starts from a fresh folder. ``NUMBA_CACHE_DIR``, when set, is used as it is.
+and the cache lives in a folder named by a hash of the compiled sources: every project module
+that imports numba, with every project module it imports, directly or not
+(``common.source_key.import_closure``). An edit there starts from a fresh folder; an edit to a
+plot, a report or a protocol does not recompile. ``NUMBA_CACHE_DIR``, when set, is used as it is.
 """
 
 from __future__ import annotations
@@ -14,15 +16,15 @@ from pathlib import Path
 
 import numba
 
-from common.source_key import source_hash
+from common.source_key import files_hash, import_closure
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("common", "learn", "sim", "experiments")
 
 
 def source_key(root: Path = ROOT) -> str:
-    """A hash of every ``.py`` file in the project's packages (paths and contents)."""
-    return source_hash(root, PACKAGES)
+    """A hash of the compiled sources (paths and contents; module doc)."""
+    return files_hash(root, import_closure(root, PACKAGES, "numba"))
 
 
 def cache_dir(root: Path = ROOT) -> Path:

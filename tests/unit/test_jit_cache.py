@@ -6,26 +6,51 @@ from pathlib import Path
 import numba
 
 from common import jit_cache
+from common.source_key import import_closure
 
 
 def _tree(root: Path) -> None:
+    """learn/kernel.py imports numba and sim/sub/b.py (through a relative import of a
+    package); experiments/plot.py imports neither."""
     for pkg in jit_cache.PACKAGES:
-        (root / pkg / "sub").mkdir(parents=True)
-        (root / pkg / "a.py").write_text("X = 1\n")
-        (root / pkg / "sub" / "b.py").write_text("def f():\n    return 2\n")
+        (root / pkg).mkdir(parents=True)
+        (root / pkg / "__init__.py").write_text("")
+    (root / "sim" / "sub").mkdir()
+    (root / "sim" / "sub" / "__init__.py").write_text("from .b import f\n")
+    (root / "sim" / "sub" / "b.py").write_text("def f():\n    return 2\n")
+    (root / "learn" / "kernel.py").write_text("import numba\nfrom sim.sub import f\n")
+    (root / "experiments" / "plot.py").write_text("X = 1\n")
 
 
-def test_key_changes_with_any_source_file(tmp_path):
+def test_key_follows_the_compiled_sources_only(tmp_path):
     _tree(tmp_path)
     key = jit_cache.source_key(tmp_path)
     assert jit_cache.source_key(tmp_path) == key  # stable
-    # An edit in a file no cached function lives in (a callee, a constant) changes it too.
+    # An edit in a file no cached function lives in (a callee, a constant) changes it ...
     (tmp_path / "sim" / "sub" / "b.py").write_text("def f():\n    return 3\n")
     edited = jit_cache.source_key(tmp_path)
     assert edited != key
-    (tmp_path / "experiments" / "c.py").write_text("")  # a new file
+    (tmp_path / "learn" / "kernel.py").write_text("import numba\nfrom sim.sub import f\nY = 2\n")
     assert jit_cache.source_key(tmp_path) != edited
+    edited = jit_cache.source_key(tmp_path)
+    # ... an edit to a module the compiled code does not import does not, nor a new file
+    (tmp_path / "experiments" / "plot.py").write_text("X = 2\n")
+    (tmp_path / "experiments" / "report.py").write_text("")
+    assert jit_cache.source_key(tmp_path) == edited
+    # until the compiled code imports it
+    (tmp_path / "learn" / "kernel.py").write_text("import numba\nfrom experiments import plot\n")
+    before = jit_cache.source_key(tmp_path)
+    (tmp_path / "experiments" / "plot.py").write_text("X = 3\n")
+    assert jit_cache.source_key(tmp_path) != before
     assert jit_cache.cache_dir(tmp_path).name == jit_cache.source_key(tmp_path)
+
+
+def test_the_real_key_covers_every_compiled_module():
+    files = {p.relative_to(jit_cache.ROOT).as_posix()
+             for p in import_closure(jit_cache.ROOT, jit_cache.PACKAGES, "numba")}
+    assert {"sim/maze/compiled.py", "learn/lwpr_jit.py", "learn/agent_jit.py",
+            "experiments/maze/practice_compiled.py", "common/jit_cache.py"} <= files
+    assert "experiments/maze/plots.py" not in files
 
 
 def test_numba_uses_the_keyed_folder():
