@@ -12,9 +12,9 @@ Each function is the twin of a numpy one, for one state instead of an array of t
 - :func:`q_value`: the kernel-weighted Q of either;
 - :func:`subgoal`: ``learn.memory.PrimitiveMemory.subgoal`` with either's scale factors.
 
-``tests/test_practice_compiled.py`` checks each against its twin. Walls are capsules (x0, y0,
-x1, y1, radius) rows, as ``Board.capsules``; the learner sees only observed states and the
-geometry.
+``tests/conformance/test_practice_compiled.py`` checks each against its twin. Walls are
+capsules (x0, y0, x1, y1, radius) rows, as ``Board.capsules``; the learner sees only observed
+states and the geometry.
 """
 
 from __future__ import annotations

@@ -3,8 +3,8 @@
 The same learner as ``learn.direct_q`` (grid, softmax over Q - Q_init, counter-based uniforms,
 one-step Q-learning), written per trial instead of vectorised across lanes, so that a whole
 trial of 20,000 games runs inside one compiled loop (``experiments.maze.direct_q_compiled``).
-``tests/test_compiled.py`` checks every function here against its numpy twin (equal to the last
-bit, except that numba's exp and numpy's SIMD exp may differ by one ulp).
+``tests/conformance/test_compiled.py`` checks every function here against its numpy twin
+(equal to the last bit, except that numba's exp and numpy's SIMD exp may differ by one ulp).
 
 The sparse table is open addressing with linear probing over int64 state keys; ``QTable`` holds
 its arrays; ``table_row`` returns -1 when a new key needs a larger table (``grown``).

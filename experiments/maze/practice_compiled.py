@@ -8,7 +8,7 @@ The loop is ``experiments.maze.practice.practise`` (and ``observe.play_agent``) 
 the same phases in the same order each step (contact, termination, selection for every lane
 that needs it, then the learner's updates, actions, the game step, terminal events, corners,
 game ends), so both play the same games up to last-bit differences of sums taken in another
-order, which chaotic play amplifies over a game (``tests/test_practice_compiled.py``).
+order, which chaotic play amplifies over a game (``tests/conformance/test_practice_compiled.py``).
 """
 
 from __future__ import annotations

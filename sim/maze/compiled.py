@@ -6,8 +6,8 @@ This module steps one marble against the board's capsule walls with Chipmunk's a
 a single dynamic circle against static segments (Chipmunk 7 ``cpSpaceStep``: integrate
 positions, collide, pre-step with slop and bias, integrate velocities, warm start, sequential
 impulses with restitution and Coulomb friction), so it behaves like the pymunk scene;
-``tests/test_compiled.py`` checks it against pymunk trajectory by trajectory (the README also
-compares the teacher's games on both engines). It is not bit-identical: Chipmunk solves
+``tests/conformance/test_compiled.py`` checks it against pymunk trajectory by trajectory (the
+README also compares the teacher's games on both engines). It is not bit-identical: Chipmunk solves
 arbiters in its broadphase order, we in wall order, and pymunk's lanes sit on tiles far from
 the origin where floats round coarser.
 
