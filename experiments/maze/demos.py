@@ -24,6 +24,7 @@ from experiments.paths import resolve_path
 from sim.maze.board import Board, BoardError
 from sim.maze.game import MazeGames, RuleParams
 from sim.maze.physics import PhysicsParams
+from sim.maze.progress import ProgressField
 from sim.maze.teacher import TeacherParams, play_game
 
 GAME_COLUMNS = ["game", "t_s", "x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad",
@@ -92,10 +93,19 @@ def load_board(board: str, config_file: Path) -> Board:
 
 
 @lru_cache(maxsize=4)
+def _field(board_file: str) -> tuple[Board, ProgressField]:
+    """The board and its distance field, once per process (the field takes a moment)."""
+    board = Board.load(board_file)
+    return board, ProgressField(board)
+
+
 def _games(board_file: str, physics_json: str, rules_json: str) -> MazeGames:
-    """One single-lane game per process and board (the distance field takes a moment)."""
-    return MazeGames(Board.load(board_file), 1, PhysicsParams.model_validate_json(physics_json),
-                     RuleParams.model_validate_json(rules_json))
+    """A fresh single-lane game for each unit: physics reused across units would carry state
+    from whatever game the process played before (pymunk keeps a body's bias velocity from the
+    last contact into the next step), and which game that was depends on the scheduling."""
+    board, field = _field(board_file)
+    return MazeGames(board, 1, PhysicsParams.model_validate_json(physics_json),
+                     RuleParams.model_validate_json(rules_json), field=field)
 
 
 def play_demo_slot(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:

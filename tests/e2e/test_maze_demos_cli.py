@@ -224,3 +224,20 @@ def test_acceptance_window_scales_with_the_board(tmp_path: Path) -> None:
     summary = pd.read_csv(out / "games_summary.csv")
     assert len(summary) == 3 and summary.time_s.max() < 20  # shorter than the labyrinth's
     assert "pilot games" in (out / "report.md").read_text()
+
+
+def test_each_unit_plays_on_fresh_physics() -> None:
+    """A demos unit must not inherit the physics of the game its process played before (pymunk
+    carries a body's bias velocity from the last contact into the next step, so a reused
+    scene made games depend on which worker played what first): every call builds new
+    physics, and only the board's distance field is shared."""
+    from experiments.maze.demos import _games
+    from experiments.paths import resolve_path
+    from sim.maze.game import RuleParams
+    from sim.maze.physics import PhysicsParams
+
+    args = (str(resolve_path("configs/mazes/labyrinth.yaml")),
+            PhysicsParams().model_dump_json(), RuleParams().model_dump_json())
+    a, b = _games(*args), _games(*args)
+    assert a.physics is not b.physics and a.physics.space is not b.physics.space
+    assert a.field is b.field
