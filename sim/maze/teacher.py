@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, replace
+from itertools import islice
 from typing import Literal
 
 import numpy as np
@@ -268,21 +269,22 @@ class Teacher:
             self.tilt = self.tilt + rate * self.dt
             self.tilts.append(self.tilt.copy())
             return rate
-        # The tilt it believes: the board as seen `delay` steps ago, plus what it meant since.
-        felt = self.seen[len(self.seen) - 1 - min(self.feel, len(self.seen) - 1)][4:6]
-        since = list(self.meant)[len(self.meant) - min(self.feel, len(self.meant)):]
+        # The tilt it believes: the board as felt `feel` steps ago (by default as seen, `delay`
+        # steps ago), plus what it meant to do since.
+        felt = self.seen[max(len(self.seen) - 1 - self.feel, 0)][4:6]
+        since = islice(self.meant, max(len(self.meant) - self.feel, 0), None)
         believed = felt + sum(since, np.zeros(2)) * self.dt
         meant = np.clip((want_tilt - believed) / self.lag, -self.rate, self.rate)
         self.err = self.tremor_a * self.err + self.rng.normal(0.0, self.tremor_sd, 2)
         self.meant.append(meant)
         self.tilt = believed + meant * self.dt
         self.tilts.append(self.tilt.copy())
-        slip = np.zeros(2)
+        rate = self.gain * meant + self.err
         if p.slip_hz > 0 and self.rng.uniform() < p.slip_hz * self.dt:
             angle = self.rng.uniform(0, 2 * np.pi)
             size = self.rng.uniform(*p.slip_rad) / self.dt  # the whole slip within this step
-            slip = size * np.array([np.cos(angle), np.sin(angle)])
-        return self.gain * meant + self.err + slip
+            rate = rate + size * np.array([np.cos(angle), np.sin(angle)])
+        return rate
 
     def _wall_normal(self, pos: np.ndarray, along: np.ndarray) -> np.ndarray | None:
         """Unit vector toward the wall to roll along: of the walls within reach, the one most
