@@ -25,12 +25,10 @@ from contextlib import contextmanager
 
 import numpy as np
 import pandas as pd
-from scipy.spatial import cKDTree
-from sklearn.decomposition import PCA
 
 import experiments.lagr.train as train
 from experiments.config import load_config
-from learn.example_nn import heading_bins
+from learn.example_nn import loo_curve
 from sim.lagr.sim import Drive, LagrSim
 from sim.lagr.sim import drive as plain_drive
 from sim.lagr.trainer import Trainer, TrainerParams
@@ -123,25 +121,19 @@ def sessions(cfg: train.TrainConfig, behaviour: str, seed: int) -> train.Trainin
 
 
 def loo_by_label(t: train.Training, n_components: int = 6, n_bins: int = 8) -> dict[str, float]:
-    """Normalised LOO error of v and w for every label, on the instances that have labels."""
+    """Normalised LOO error of v and w for every label, on the instances that have labels
+    (:func:`learn.example_nn.loo_curve`, every label's v and w as columns of one command)."""
     recs = [r for r in t.records if r[-1]]
-    ranges = np.array([r[6] for r in recs])
-    pca = PCA(n_components=n_components, svd_solver="covariance_eigh").fit(ranges)
-    z = (ranges - pca.mean_) @ pca.components_.T  # as the learner and loo_curve project
-    bins = heading_bins(np.array([r[2] for r in recs]), n_bins)
-    other = np.full(len(z), -1)
-    for b in range(n_bins):
-        idx = np.flatnonzero(bins == b)
-        if len(idx) >= 2:
-            _, nb = cKDTree(z[idx]).query(z[idx], k=2)
-            other[idx] = idx[np.where(nb[:, 0] == np.arange(len(idx)), nb[:, 1], nb[:, 0])]
-    ok = other >= 0
+    names = list(recs[0][-1])
+    cmds = np.column_stack([np.array([r[-1][name] for r in recs]) for name in names])
+    row = loo_curve(np.array([r[6] for r in recs]), np.array([r[2] for r in recs]), cmds,
+                    [n_components], n_bins)[0]
+    var = cmds.var(axis=0)
+    var[var == 0] = 1.0
     out: dict[str, float] = {"n": float(len(recs))}
-    for name in recs[0][-1]:
-        lab = np.array([r[-1][name] for r in recs])
+    for k, name in enumerate(names):
         for i, cmd in enumerate("vw"):
-            err = (lab[other, i] - lab[:, i])[ok]
-            out[f"{cmd}_{name}"] = float((err ** 2).mean() / (lab[:, i].var() or 1.0))
+            out[f"{cmd}_{name}"] = float(row[f"rmse_{2 * k + i}"] ** 2 / var[2 * k + i])
     return out
 
 
