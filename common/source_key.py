@@ -59,9 +59,8 @@ def import_closure(root: Path, packages: tuple[str, ...], uses: str) -> list[Pat
                 seeds.add(name)
             deps.update(t for t in targets if t in files)
         parts = name.split(".")
-        deps.update(".".join(parts[:k]) for k in range(1, len(parts)) if ".".join(parts[:k])
-                    in files)
-        needs[name] = deps
+        parents = (".".join(parts[:k]) for k in range(1, len(parts)))  # their __init__ runs
+        needs[name] = deps | {m for m in parents if m in files}
     seen, todo = set(), list(seeds)
     while todo:
         name = todo.pop()
