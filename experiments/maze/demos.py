@@ -100,9 +100,9 @@ def _field(board_file: str) -> tuple[Board, ProgressField]:
 
 
 def _games(board_file: str, physics_json: str, rules_json: str) -> MazeGames:
-    """A fresh single-lane game for each unit: physics reused across units would carry state
-    from whatever game the process played before (pymunk keeps a body's bias velocity from the
-    last contact into the next step), and which game that was depends on the scheduling."""
+    """A fresh single-lane game for each unit: a pymunk scene reused across units carried state
+    from whatever game the process played before (which state is not pinned down; see
+    docs/engine.md, "Determinism"), and which game that was depends on the scheduling."""
     board, field = _field(board_file)
     return MazeGames(board, 1, PhysicsParams.model_validate_json(physics_json),
                      RuleParams.model_validate_json(rules_json), field=field)

@@ -227,10 +227,9 @@ def test_acceptance_window_scales_with_the_board(tmp_path: Path) -> None:
 
 
 def test_each_unit_plays_on_fresh_physics() -> None:
-    """A demos unit must not inherit the physics of the game its process played before (pymunk
-    carries a body's bias velocity from the last contact into the next step, so a reused
-    scene made games depend on which worker played what first): every call builds new
-    physics, and only the board's distance field is shared."""
+    """A demos unit must not inherit the physics of the game its process played before (a
+    reused pymunk scene made games depend on which worker played what first): every call
+    builds new physics, and only the board's distance field is shared."""
     from experiments.maze.demos import _games
     from experiments.paths import resolve_path
     from sim.maze.game import RuleParams
