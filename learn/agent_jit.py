@@ -1,20 +1,20 @@
-"""The primitive agent's per-step pieces and its practice learner's Q tables as scalar numba
-code, for one lane at a time (the compiled practice loop, ``experiments.maze.practice_compiled``).
+"""The primitive agent's and its practice learner's pieces as scalar numba code, for one lane
+at a time; :mod:`learn.agent` puts them together into one control step.
 
-Each function is the twin of a numpy one, for one state instead of an array of them:
-
-- :func:`online_contact`: ``learn.segmentation.OnlineContact`` (contact inferred from two
-  observed states and the wall geometry, with per-wall hysteresis);
-- :func:`corner_id`: ``learn.practice.corner_contact``;
-- :func:`wall_normal`: ``experiments.maze.observe.wall_normals``;
-- :func:`relative_cell`, :func:`q_at`, :func:`q_update`: ``learn.practice.QTables``;
-- :func:`lwpr_q_at`, :func:`lwpr_q_update`: ``learn.practice.QLwpr`` (``QModels``);
+- :func:`online_contact`: contact inferred from two observed states and the wall geometry,
+  with per-wall hysteresis (the online form of ``learn.segmentation.infer_contact``);
+- :func:`corner_id`: resting in a corner (the practice reward's arrival);
+- :func:`wall_normal`: the unit vector toward the nearest wall (the wall hold);
+- :func:`relative_cell`, :func:`q_at`, :func:`q_update`: Q tables over the query's state
+  relative to each experience;
+- :func:`lwpr_q_at`, :func:`lwpr_q_update`: Q as one LWPR model per experience (``QModels``);
 - :func:`q_value`: the kernel-weighted Q of either;
-- :func:`subgoal`: ``learn.memory.PrimitiveMemory.subgoal`` with either's scale factors.
+- :func:`subgoal`: the memory's selection and kernel-regression subgoal, distances reshaped by Q.
 
-``tests/conformance/test_practice_compiled.py`` checks each against its twin. Walls are
-capsules (x0, y0, x1, y1, radius) rows, as ``Board.capsules``; the learner sees only observed
-states and the geometry.
+The numpy versions they replaced are the oracles in ``tests/oracles/``;
+``tests/conformance/test_agent.py`` checks each against its oracle. Walls are capsules
+(x0, y0, x1, y1, radius) rows, as ``Board.capsules``; the learner sees only observed states and
+the geometry.
 """
 
 from __future__ import annotations
@@ -194,7 +194,8 @@ def q_at(t: QTable, has_cells: np.ndarray, q: np.ndarray, X: np.ndarray, i: int,
 
 @njit(cache=True, inline="always")
 def scale_factor(qv: float, qp: QParams) -> float:
-    """``learn.practice.scale_factor``: C / Q (version 1) or exp((C - Q) / b), clipped."""
+    """The distance multiplier of Q: C / Q (version 1) or exp((C - Q) / b), clipped (so a very
+    bad experience moves e^50 times away instead of overflowing)."""
     if qp.version == 1:
         return qp.C / qv
     return np.exp(min(max((qp.C - qv) / qp.b, -50.0), 50.0))

@@ -49,13 +49,13 @@ def lagr_models(tmp_path_factory: pytest.TempPathFactory) -> Path:
 # --------------------------------------------------------------------------- xdist grouping
 # `pytest -n 2 --dist loadgroup` sends each group to one worker: a file's tests stay together
 # (module fixtures are built once), and so do files that share a session fixture or the same
-# long numba compile (practice_compiled._run, ~40 s cold). Heavy groups go first so that the
+# long numba compile (play._run, ~40 s cold). Heavy groups go first so that the
 # other worker runs the rest beside them.
 GROUPS = {
     "test_maze_demos_cli": "maze",  # smoke_demos
     "test_maze_practice": "maze",  # smoke_demos, the compiled practice loop
     "test_observe": "maze",  # smoke_demos
-    "test_practice_compiled": "maze",  # the compiled practice loop
+    "test_agent": "maze",  # the compiled agent loop
     "test_lagr_cli": "lagr",  # lagr_models
     "test_lagr_eval": "lagr",  # lagr_models
 }

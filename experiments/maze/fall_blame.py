@@ -1,8 +1,8 @@
 """Which experiences does practice blame for a fall, and had it blamed them there before?
 
 A diagnostic of learning from practice (``maze practice``), for the question why practice
-gains so little: it runs one trial's practice with the numpy learner on pymunk lanes (slow,
-but every event is visible) and records each hole event the learner turns into a -50,000
+gains so little: it runs one trial's practice on pymunk lanes, the agent stepped from Python
+(slow, but every event is visible), and records each hole event the learner turns into a -50,000
 update: the running primitive, how long it had run, where it was selected, the largest
 normalised kernel weight among the experiences used, and their Q values at that query just
 before the update. ``warned`` means at least one of them had a negative Q there: only a
@@ -29,14 +29,39 @@ import pandas as pd
 from experiments.config import ConfigError, load_config
 from experiments.engine.atomic import write_csv_atomic
 from experiments.maze.demos import load_board, load_database
-from experiments.maze.observe import make_agent, start_offsets
-from experiments.maze.practice import PracticeConfig, make_learner, observed_skills, practise
+from experiments.maze.observe import start_offsets
+from experiments.maze.play import SteppedAgent, agent_arrays, run_stepped
+from experiments.maze.practice import PracticeConfig, observed_skills
 from experiments.paths import resolve_path
+from learn.agent_jit import q_of
+from learn.practice import QState, learner_arrays
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
 
 COLUMNS = ["fall", "kind", "running_s", "x_cm", "y_cm", "max_weight", "value", "min_q",
            "warned"]
+
+
+class _Recording(SteppedAgent):
+    """The agent and learner, unchanged, recording each hole event before the learner's
+    update: what ran, since when, where it was selected, and the Q of the experiences used."""
+
+    def __init__(self, *args, kinds: np.ndarray, record: bool):
+        super().__init__(*args)
+        self.kinds, self.record, self.rows = kinds, record, []
+
+    def events(self, states, live, res) -> None:
+        la, lr, X = self.la, self.lr, self.ag.mem.X
+        x, z = np.zeros(6), np.zeros(6)
+        for k in np.flatnonzero(live & res.fell & la.pending) if self.record else []:
+            q = np.array([q_of(lr.lwpr, self.table, lr.has_cells, lr.qm, la.query[k], X, int(i),
+                               lr.qp, x, z) for i in la.idx[k]])
+            w = la.wt[k]
+            q_min = q[w > 0].min()
+            self.rows.append((len(self.rows), str(self.kinds[la.idx[k, 0]]), la.duration_s[k],
+                              la.query[k, 0], la.query[k, 1], w.max(), float(w @ q), q_min,
+                              bool(q_min < 0)))
+        super().events(states, live, res)
 
 
 def blame_falls(cfg: PracticeConfig, n_observed: int, trial: int, representation: str,
@@ -48,28 +73,15 @@ def blame_falls(cfg: PracticeConfig, n_observed: int, trial: int, representation
     skills, _ = observed_skills(cfg, n_observed, trial, board)
     s = cfg.practice
     games = MazeGames(board, s.lanes, cfg.physics, cfg.rules)
-    learner = make_learner(skills, representation, s, s.reward, seed)
-    kinds = np.asarray(skills.memory.kinds_)
-    rows: list[tuple] = []
-    terminal = learner.terminal
-
-    def recording_terminal(lanes, *, hole=False, **flags):
-        lanes = np.atleast_1d(lanes)
-        fell = np.broadcast_to(np.asarray(hole, dtype=bool), lanes.shape)
-        for k in lanes[fell & learner.pending[lanes]]:
-            q = learner.q.values(learner.query[k][None], learner.idx[k][None])[0]
-            q_min = q[learner.weight[k] > 0].min()
-            rows.append((len(rows), str(kinds[learner.idx[k, 0]]), learner.duration_s[k],
-                         learner.query[k, 0], learner.query[k, 1], learner.weight[k].max(),
-                         float(learner.weight[k] @ q), q_min, bool(q_min < 0)))
-        return terminal(lanes, hole=hole, **flags)
-
-    if record:
-        learner.terminal = recording_terminal  # the learner's own update runs unchanged
-    agent = make_agent(cfg, skills, board, s.lanes, games.dt, observer=learner)
-    log = practise(agent, learner, games, n_games, s.q,
-                   start_offsets(np.random.default_rng(seed), n_games, cfg.start_noise_cm))
-    return pd.DataFrame(rows, columns=COLUMNS), log
+    ag = agent_arrays(skills, board, cfg.execution, s.q, games.dt)
+    state = QState.new(representation, len(ag.mem.X), s.q)
+    lr = learner_arrays(state, s.reward, learn=True, scaled=True)
+    agent = _Recording(ag, s.lanes, skills.policies, lr, state.table,
+                       kinds=np.asarray(skills.memory.kinds_), record=record)
+    times, falls, _, _ = run_stepped(
+        games, agent, start_offsets(np.random.default_rng(seed), n_games, cfg.start_noise_cm), 0)
+    log = pd.DataFrame({"game": np.arange(1, n_games + 1), "time_s": times, "falls": falls})
+    return pd.DataFrame(agent.rows, columns=COLUMNS), log
 
 
 def summary(falls: pd.DataFrame, log: pd.DataFrame) -> str:

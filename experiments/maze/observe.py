@@ -27,7 +27,7 @@ from experiments.engine import (
 )
 from experiments.maze.demos import load_board, load_database
 from experiments.paths import resolve_path
-from learn.execution import ExecutionParams, PrimitiveAgent
+from learn.execution import ExecutionParams
 from learn.memory import PrimitiveMemory
 from learn.policies import LwprParams, fit_policies, start_ranges
 from learn.segmentation import STATE_COLS
@@ -168,17 +168,6 @@ def learn_from_observation(cfg: LfoConfig, instances: list, board: Board,
     return LearnedSkills(memory, policies, start_ranges(instances), press_tilts(instances, board))
 
 
-def make_agent(cfg: LfoConfig, skills: LearnedSkills, board: Board, n_lanes: int, dt: float,
-               observer=None) -> PrimitiveAgent:
-    """An agent playing n_lanes games with the learned skills (several agents may share them)."""
-    from learn.segmentation import OnlineContact
-
-    return PrimitiveAgent(skills.memory, skills.policies, skills.start_range, n_lanes, dt,
-                          OnlineContact(board, n_lanes, dt), cfg.execution,
-                          wall_normal=lambda pos: wall_normals(board, pos),
-                          press_tilt=skills.press_tilt, observer=observer)
-
-
 def start_offsets(rng: np.random.Generator, n: int, radius_cm: float) -> np.ndarray:
     """Uniform points in a disc: where games start relative to the board's start (a
     deterministic agent needs them for its games to differ)."""
@@ -190,21 +179,14 @@ def start_offsets(rng: np.random.Generator, n: int, radius_cm: float) -> np.ndar
 def play_test_games(cfg: LfoConfig, skills: LearnedSkills, board: Board,
                     rng: np.random.Generator, paths: bool, learned=None
                     ) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """cfg.n_test_games test games in lanes (no learning), starts jittered by start_noise_cm;
-    with *paths*, the marble paths sampled at 10 Hz (for the Fig 6 picture).
+    """cfg.n_test_games test games in lanes (no learning), starts jittered by start_noise_cm,
+    using what practice *learned* (``learn.practice.QState``) if given; with *paths*, the
+    marble paths sampled at 10 Hz (for the Fig 6 picture)."""
+    from experiments.maze.play import play
 
-    On the compiled engine the games run in one compiled loop, using what practice learned,
-    *learned* (``practice_compiled.QState``), if given.
-    """
     games = MazeGames(board, cfg.n_test_games, cfg.physics, cfg.rules)
     offsets = start_offsets(rng, cfg.n_test_games, cfg.start_noise_cm)
-    every = 6 if paths else 0
-    if cfg.physics.engine == "compiled":
-        from experiments.maze.practice_compiled import play_compiled
-
-        return play_compiled(games, skills, cfg, offsets, every, learned)
-    agent = make_agent(cfg, skills, board, cfg.n_test_games, games.dt)
-    return play_agent(agent, games, cfg.n_test_games, offsets, path_every=every)
+    return play(games, skills, cfg, offsets, 6 if paths else 0, learned)
 
 
 def wall_normals(board: Board, pos: np.ndarray) -> np.ndarray:
@@ -225,44 +207,6 @@ def press_tilts(instances: list, board: Board) -> dict[str, float]:
             s = np.concatenate(s)
             out[kind] = float(np.median((s[:, 4:6] * wall_normals(board, s[:, 0:2])).sum(1)))
     return out
-
-
-def play_agent(agent: PrimitiveAgent, games: MazeGames, n_games: int,
-               start_offsets: np.ndarray, path_every: int = 0
-               ) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Each lane plays one test game to the goal from the start moved by its offset (cm);
-    returns (test_game, time_s, falls, finished) and, if path_every > 0, the marble path
-    sampled every path_every steps with the falls (for the Fig 6 picture). A deterministic
-    agent needs the offsets to make its test games differ."""
-    path: list[np.ndarray] = []
-    games.reset()
-    games.physics.set_lanes(np.arange(games.n), games.board.start + start_offsets)
-    agent.reset(np.arange(games.n))
-    done = np.zeros(games.n, dtype=bool)
-    times, falls = np.zeros(games.n), np.zeros(games.n, dtype=int)
-    finished = np.zeros(games.n, dtype=int)
-    while not done.all():
-        state = games.state()
-        rates = agent.act(state)
-        res = games.step(np.where(done[:, None], 0.0, rates))
-        if path_every:
-            sample = np.round(games.t_s / games.dt) % path_every == 0
-            live = np.flatnonzero(~done & (sample | res.fell))
-            path.append(np.column_stack([live, games.t_s[live], state[live, 0:2],
-                                         res.fell[live]]))
-        moved = np.flatnonzero(res.fell | res.stalled)
-        if len(moved):
-            agent.reset(moved)
-        ended = res.done & ~done
-        times[ended], falls[ended] = games.game_time_s[ended], games.falls[ended]
-        finished[ended & ~res.timed_out] = 1
-        done |= res.done
-    paths = np.concatenate(path) if path else np.zeros((0, 5))
-    return (pd.DataFrame({"test_game": np.arange(n_games), "time_s": times, "falls": falls,
-                          "finished": finished}),
-            pd.DataFrame({"test_game": paths[:, 0].astype(int), "t_s": paths[:, 1],
-                          "x_cm": paths[:, 2], "y_cm": paths[:, 3],
-                          "fell": paths[:, 4].astype(int)}))
 
 
 def run_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
@@ -297,8 +241,9 @@ def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
     growing numbers of other instances run that one primitive from each start; Fig 5's error
     is final speed minus the subgoal's speed (cm/s), tracking's the distance from the end
     position to the subgoal's (cm), and whether the marble fell on the way."""
+    from experiments.maze.play import SteppedAgent, agent_arrays
     from learn.policies import RegressorPolicy, training_pairs
-    from learn.segmentation import OnlineContact
+    from learn.practice import PracticeParams
 
     cfg = ObserveConfig.model_validate(params["config"])
     part = params.get("part", "fig5")
@@ -330,23 +275,24 @@ def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
                                                                compiled)).fit(X, y)
         games = MazeGames(board, n, cfg.physics, cfg.rules)
         memory = PrimitiveMemory().fit(starts, np.array([f5.kind] * n), goals)
-        agent = PrimitiveAgent(memory, policies, {f5.kind: 1e9}, n, games.dt,
-                               OnlineContact(board, n, games.dt), cfg.execution,
-                               wall_normal=lambda pos: wall_normals(board, pos),
-                               press_tilt=press_tilts(train[:max(n_train, 1)], board))
+        skills = LearnedSkills(memory, policies, {f5.kind: 1e9},
+                               press_tilts(train[:max(n_train, 1)], board))
+        agent = SteppedAgent(agent_arrays(skills, board, cfg.execution, PracticeParams(),
+                                          games.dt), n, policies)
         games.physics.set_lanes(np.arange(n), starts[:, 0:2], starts[:, 2:4], starts[:, 4:6])
         agent.start(np.arange(n), f5.kind, goals, games.state())
         end = np.full((n, 6), np.nan)
         fell = np.zeros(n, dtype=bool)
+        everyone = np.ones(n, dtype=bool)
         for _ in range(f5.max_steps):
-            running = agent.lanes.kind >= 0
+            running = agent.kind >= 0
             if not running.any():
                 break
-            res = games.step(agent.act(games.state(), select=False))
-            stopped = running & ((agent.lanes.kind < 0) | res.fell)
+            res = games.step(agent.act(games.state(), everyone, select=False))
+            stopped = running & ((agent.kind < 0) | res.fell)
             end[stopped] = games.state()[stopped]
             fell |= running & res.fell
-            agent.lanes.kind[res.fell] = -1
+            agent.kind[res.fell] = -1
         left = np.isnan(end[:, 0])
         end[left] = games.state()[left]
         if part == "tracking":

@@ -39,7 +39,6 @@ from experiments.maze.observe import (
     LearnedSkills,
     LfoConfig,
     learn_from_observation,
-    make_agent,
     play_test_games,
     plot_test_games,
     segmented_database,
@@ -47,16 +46,8 @@ from experiments.maze.observe import (
 )
 from experiments.maze.observe import check_engine as check_lfo_engine
 from experiments.paths import resolve_path
-from learn.execution import PrimitiveAgent
 from learn.policies import LwprParams
-from learn.practice import (
-    PracticeLearner,
-    PracticeParams,
-    PrimitiveReward,
-    QLwpr,
-    QTables,
-    corner_contact,
-)
+from learn.practice import PracticeParams, PrimitiveReward
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
 
@@ -110,83 +101,18 @@ def observed_skills(cfg: LfoConfig, n: int, trial: int, board: Board
     return learn_from_observation(cfg, instances, board, rng), picks
 
 
-def make_learner(skills: LearnedSkills, representation: str, settings: PracticeSettings,
-                 reward: PrimitiveReward, seed: int) -> PracticeLearner:
-    """A practice learner whose Q values reshape the skills' memory (for selection and
-    subgoals alike)."""
-    X = skills.memory.X_
-    q = QTables(X, settings.q) if representation == "table" else QLwpr(X, settings.q, seed)
-    skills.memory.set_scale(q.scale)
-    return PracticeLearner(q, reward, settings.lanes)
-
-
-def practise(agent: PrimitiveAgent, learner: PracticeLearner, games: MazeGames,
-             n_games: int, q: PracticeParams, offsets: np.ndarray) -> pd.DataFrame:
-    """Play n_games practice games, games.n at a time, every lane learning into one learner;
-    a lane whose game ends starts the next one; game g starts at the board's start moved by
-    offsets[g]. Returns (game, time_s, falls) per game."""
-    L, board = games.n, games.board
-    lanes = np.arange(L)
-    games.reset()
-    first = lanes[lanes < n_games]
-    games.physics.set_lanes(first, board.start + offsets[first])
-    agent.reset(lanes)
-    learner.new_game(lanes)
-    lane_game = np.where(lanes < n_games, lanes, -1)
-    active = lane_game >= 0
-    learner.enabled[:] = active
-    started = int(active.sum())
-    rows = []
-    while active.any():
-        rates = agent.act(games.state())
-        res = games.step(np.where(active[:, None], rates, 0.0))
-        learner.step(np.where(active, res.progress_cm, 0.0), games.dt)
-        trouble = np.flatnonzero(active & (res.fell | res.stalled))
-        if len(trouble):
-            learner.terminal(trouble, hole=res.fell[trouble], no_progress=res.stalled[trouble])
-            agent.reset(trouble)
-        goal = np.flatnonzero(active & res.done & ~res.timed_out)
-        learner.terminal(goal, goal=True)
-        ids = corner_contact(board, games.state(), q, board.spec.marble_radius_cm)
-        learner.corner(np.where(active & ~res.done, ids, -1))
-        ended = np.flatnonzero(active & res.done)
-        for k in ended:
-            rows.append((int(lane_game[k]), float(games.game_time_s[k]), int(games.falls[k])))
-        if len(ended):
-            learner.pending[ended] = False  # a timed-out game's last primitive is dropped
-            nxt = np.flatnonzero(np.arange(len(ended)) < n_games - started)
-            again, idle = ended[nxt], ended[len(nxt):]
-            lane_game[again] = started + np.arange(len(again))
-            started += len(again)
-            games.reset(again)
-            games.physics.set_lanes(again, board.start + offsets[lane_game[again]])
-            agent.reset(again)
-            learner.new_game(again)
-            active[idle] = False
-            learner.enabled[idle] = False
-    df = pd.DataFrame(rows, columns=["game", "time_s", "falls"]).sort_values("game")
-    df["game"] += 1  # game 1 is the first practice game
-    return df.reset_index(drop=True)
-
-
 def practice_trial(cfg: PracticeConfig, skills: LearnedSkills, board: Board,
                    representation: str, reward: PrimitiveReward, n_games: int,
                    rng: np.random.Generator):
-    """Practice n_games games from the LfO skills. Returns the games' log and, on the
-    compiled engine, what was learned (``practice_compiled.QState``, for the test games);
-    otherwise None, the skills' memory having been reshaped in place."""
-    s = cfg.practice
-    seed = int(rng.integers(2**31))  # drawn on both engines, so the start offsets are the same
-    games = MazeGames(board, s.lanes, cfg.physics, cfg.rules)
-    if cfg.physics.engine == "compiled":
-        from experiments.maze.practice_compiled import practise_compiled
+    """Practice n_games games from the LfO skills. Returns the games' log and what was learned
+    (``learn.practice.QState``, for the test games)."""
+    from experiments.maze.play import practise
 
-        return practise_compiled(games, skills, cfg, representation, reward,
-                                 start_offsets(rng, n_games, cfg.start_noise_cm), s.lanes)
-    learner = make_learner(skills, representation, s, reward, seed)
-    agent = make_agent(cfg, skills, board, s.lanes, games.dt, observer=learner)
-    return practise(agent, learner, games, n_games, s.q,
-                    start_offsets(rng, n_games, cfg.start_noise_cm)), None
+    s = cfg.practice
+    rng.integers(2**31)  # a draw kept so the start offsets stay those of earlier versions
+    games = MazeGames(board, s.lanes, cfg.physics, cfg.rules)
+    return practise(games, skills, cfg, representation, reward,
+                    start_offsets(rng, n_games, cfg.start_noise_cm), s.lanes)
 
 
 # --- units ------------------------------------------------------------------------------------
@@ -385,17 +311,16 @@ def practice_units(cfg: PracticeConfig, resolved: dict, curves: bool = True) -> 
 
 
 def check_engine(config_file, cfg: PracticeConfig) -> None:
-    """:func:`experiments.maze.observe.check_engine`, and the compiled engine's LWPR-encoded Q
-    (when a method uses it) needs settings its compiled fit supports."""
+    """:func:`experiments.maze.observe.check_engine`, and the LWPR-encoded Q (when a method
+    uses it) needs settings the learner's compiled fit supports."""
     check_lfo_engine(config_file, cfg)
     uses_q_lwpr = "practice_lwpr" in cfg.methods or cfg.curves.representation == "lwpr"
-    if cfg.physics.engine == "compiled" and uses_q_lwpr:
+    if uses_q_lwpr:
         from learn.lwpr_jit import fit_supported  # numba: only when it is needed
 
         if not fit_supported(LwprParams.model_validate(cfg.practice.q.lwpr)):
-            raise ConfigError(f"{config_file}: practice.q.lwpr: the compiled engine needs "
-                              "diag_only: true, meta: false and w_prune >= 1 (or use "
-                              "physics.engine: pymunk)")
+            raise ConfigError(f"{config_file}: practice.q.lwpr: LWPR-encoded Q needs "
+                              "diag_only: true, meta: false and w_prune >= 1")
 
 
 def run_practice(cfg: PracticeConfig, resolved: dict, out, *, config_file, scale: str,

@@ -157,8 +157,8 @@ CASES: list[tuple] = [
     ("practice-curves-many", [*PRACTICE, "--set", "curves.n_observed=99"], "curves.n_observed"),
     ("practice-q-lwpr-unknown", [*PRACTICE, "--set", "practice.q.lwpr.bogus=1"],
      "--set practice.q.lwpr: bogus: unknown key"),
-    ("practice-q-lwpr-compiled", [*PRACTICE, "--set", "practice.q.lwpr={diag_only: false}"],
-     "the compiled engine needs diag_only"),
+    ("practice-q-lwpr-unsupported", [*PRACTICE, "--set", "practice.q.lwpr={diag_only: false}"],
+     "LWPR-encoded Q needs diag_only"),
     ("practice-db-cut", [*PRACTICE, "--set", "demos_dir={db:cut}"], "cut short"),
     ("practice-db-nan", [*PRACTICE, "--set", "demos_dir={db:nan}"], "not finite"),
     # --- maze direct-q ---------------------------------------------------------------------

@@ -1,11 +1,13 @@
-"""learn.execution: primitive invocation, default policy and the paper's termination rules."""
+"""The execution rules (primitive invocation, default policy, the paper's termination rules),
+by hand on the numpy oracle; ``tests/conformance/test_agent.py`` holds the kernels to it."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from learn.execution import PRIMITIVES, ExecutionParams, PrimitiveAgent, relative_state
+from learn.execution import PRIMITIVES, ExecutionParams, relative_state
 from learn.memory import PrimitiveMemory
+from oracles.execution_numpy import PrimitiveAgent
 
 DT = 1 / 60
 

@@ -49,7 +49,7 @@ def test_the_real_key_covers_every_compiled_module():
     files = {p.relative_to(jit_cache.ROOT).as_posix()
              for p in import_closure(jit_cache.ROOT, jit_cache.PACKAGES, "numba")}
     assert {"sim/maze/compiled.py", "learn/lwpr_jit.py", "learn/agent_jit.py",
-            "experiments/maze/practice_compiled.py", "common/jit_cache.py"} <= files
+            "experiments/maze/play.py", "learn/agent.py", "common/jit_cache.py"} <= files
     assert "experiments/maze/plots.py" not in files
 
 

@@ -1,4 +1,6 @@
-"""learn.practice: scale factors, relative cells, Q update, reward terms."""
+"""Learning from practice by hand (scale factors, relative cells, Q update, reward terms, the
+learner's chains) on the numpy oracle; ``tests/conformance/test_agent.py`` holds the kernels
+to it."""
 
 from __future__ import annotations
 
@@ -6,13 +8,8 @@ import numpy as np
 import pytest
 
 from learn.memory import PrimitiveMemory
-from learn.practice import (
-    PracticeParams,
-    PrimitiveReward,
-    QTables,
-    RelativeCells,
-    scale_factor,
-)
+from learn.practice import PracticeParams, PrimitiveReward
+from oracles.practice_numpy import QTables, RelativeCells, scale_factor
 
 
 def test_scale_factors_both_versions() -> None:
@@ -64,22 +61,29 @@ def test_q_update_against_hand_computation_and_sparse_growth() -> None:
 
 
 def test_reward_terms() -> None:
-    r = PrimitiveReward()
-    f = np.array([False])
-    t = np.array([True])
-    assert r(12.0, 1.5, f, f, f, f, f)[0] == pytest.approx(12 - 15)
+    """The kernel's reward (``learn.agent.reward``) against the paper's terms by hand."""
+    from learn.agent import reward
+    from learn.practice import reward_vector
+
+    def r_of(r: PrimitiveReward):
+        return lambda progress, duration, *flags: reward(reward_vector(r), progress, duration,
+                                                         *flags)
+
+    r = r_of(PrimitiveReward())
+    f, t = False, True
+    assert r(12.0, 1.5, f, f, f, f, f) == pytest.approx(12 - 15)
     # moved back: no progress (the per-primitive term) on top of the 4 s timeout
-    assert r(-3.0, 4.0, f, t, f, f, f)[0] == pytest.approx(-3 - 40 - 50_000 - 20_000)
-    assert r(0.0, 0.5, t, f, f, f, f)[0] == pytest.approx(-5 - 50_000)
-    assert r(0.0, 0.5, f, f, f, f, f)[0] == pytest.approx(-5 - 50_000)  # flagged or not
-    assert r(0.01, 0.5, f, f, f, f, f)[0] == pytest.approx(0.01 - 5)
-    stall_only = PrimitiveReward(no_progress_cm=None)  # before: only the 15 s game stall
-    assert stall_only(-3.0, 4.0, f, t, f, f, f)[0] == pytest.approx(-3 - 40 - 20_000)
-    assert stall_only(0.0, 0.5, t, f, f, f, f)[0] == pytest.approx(-5 - 50_000)
-    assert PrimitiveReward(no_progress_cm=0.5)(0.4, 0.0, f, f, f, f, f)[0] == -49_999.6
-    assert r(2.0, 1.0, f, f, t, f, f)[0] == pytest.approx(2 - 10 + 30_000)
-    assert r(1.0, 1.0, f, f, f, t, f)[0] == pytest.approx(1 - 10 - 50_000)
-    assert r(4.0, 2.0, f, f, f, f, t)[0] == pytest.approx(4 - 20 + 10_000)
+    assert r(-3.0, 4.0, f, t, f, f, f) == pytest.approx(-3 - 40 - 50_000 - 20_000)
+    assert r(0.0, 0.5, t, f, f, f, f) == pytest.approx(-5 - 50_000)
+    assert r(0.0, 0.5, f, f, f, f, f) == pytest.approx(-5 - 50_000)  # flagged or not
+    assert r(0.01, 0.5, f, f, f, f, f) == pytest.approx(0.01 - 5)
+    stall_only = r_of(PrimitiveReward(no_progress_cm=None))  # before: only the 15 s stall
+    assert stall_only(-3.0, 4.0, f, t, f, f, f) == pytest.approx(-3 - 40 - 20_000)
+    assert stall_only(0.0, 0.5, t, f, f, f, f) == pytest.approx(-5 - 50_000)
+    assert r_of(PrimitiveReward(no_progress_cm=0.5))(0.4, 0.0, f, f, f, f, f) == -49_999.6
+    assert r(2.0, 1.0, f, f, t, f, f) == pytest.approx(2 - 10 + 30_000)
+    assert r(1.0, 1.0, f, f, f, t, f) == pytest.approx(1 - 10 - 50_000)
+    assert r(4.0, 2.0, f, f, f, f, t) == pytest.approx(4 - 20 + 10_000)
 
 
 class _Nb:
@@ -90,7 +94,7 @@ class _Nb:
 
 
 def test_learner_chains_updates_through_the_next_selection() -> None:
-    from learn.practice import PracticeLearner
+    from oracles.practice_numpy import PracticeLearner
 
     p = PracticeParams(C=100.0, discount=0.5)
     X = np.zeros((3, 6))
@@ -116,7 +120,7 @@ def test_learner_chains_updates_through_the_next_selection() -> None:
 
 
 def test_learner_corner_reward_only_on_first_visit_and_idle_lanes_do_not_learn() -> None:
-    from learn.practice import PracticeLearner
+    from oracles.practice_numpy import PracticeLearner
 
     p = PracticeParams(C=1.0, discount=0.8)
     q = QTables(np.zeros((1, 6)), p)
@@ -141,7 +145,7 @@ def test_learner_corner_reward_only_on_first_visit_and_idle_lanes_do_not_learn()
 
 
 def test_lwpr_q_starts_at_c_and_learns_toward_targets() -> None:
-    from learn.practice import QLwpr
+    from oracles.practice_numpy import QLwpr
 
     p = PracticeParams(C=10_000.0)
     q = QLwpr(np.zeros((2, 6)), p, seed=0)
@@ -163,7 +167,7 @@ def test_version2_scale_factor_does_not_overflow() -> None:
 
 
 def test_corner_contact_needs_two_walls_and_rest() -> None:
-    from learn.practice import corner_contact
+    from oracles.practice_numpy import corner_contact
     from sim.maze.board import Board
 
     board = Board.load("configs/mazes/labyrinth.yaml")
@@ -183,7 +187,7 @@ def test_corner_contact_needs_two_walls_and_rest() -> None:
 
 def test_lwpr_q_support_boxes_skip_only_inactive_models() -> None:
     """Skipping models whose receptive fields cannot be active changes no value."""
-    from learn.practice import QLwpr
+    from oracles.practice_numpy import QLwpr
 
     rng = np.random.default_rng(3)
     p = PracticeParams(C=0.0 + 1.0)

@@ -1,26 +1,16 @@
-"""The compiled primitive agent against its numpy twins: LWPR prediction, online contact,
-corners, wall normals, Q tables, memory selection, and whole runs of test and practice games
-(the same rates and primitives, step by step, on the same physics)."""
+"""The primitive agent's kernels (``learn.agent``, ``learn.agent_jit``) against the numpy oracles
+(``tests/oracles``): LWPR prediction, online contact, corners, wall normals, Q tables, memory
+selection, and whole runs of test and practice games (the same rates and primitives, step by
+step, on the same physics); and the Python-stepped loop against the compiled one."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from experiments.maze.observe import (
-    LfoConfig,
-    learn_from_observation,
-    make_agent,
-    play_agent,
-    wall_normals,
-)
-from experiments.maze.practice import PracticeSettings, make_learner, practise
-from experiments.maze.practice_compiled import (
-    QState,
-    agent_arrays,
-    q_params,
-    run_games,
-)
+from experiments.maze.observe import LfoConfig, learn_from_observation, wall_normals
+from experiments.maze.play import SteppedAgent, agent_arrays, run_games, run_stepped
+from experiments.maze.practice import PracticeSettings
 from experiments.paths import resolve_path
 from learn import agent_jit as aj
 from learn.direct_q_jit import new_table
@@ -34,8 +24,10 @@ from learn.lwpr_jit import (
     predict,
     write_local,
 )
-from learn.practice import PracticeParams, PrimitiveReward, QLwpr, QTables, corner_contact
-from learn.segmentation import OnlineContact, segment_game
+from learn.practice import PracticeParams, PrimitiveReward, QState, learner_arrays, q_params
+from learn.segmentation import segment_game
+from oracles.execution_numpy import OnlineContact, make_agent, make_learner, play_agent, practise
+from oracles.practice_numpy import QLwpr, QTables, corner_contact, reward_of
 from sim.maze.board import Board
 from sim.maze.game import MazeGames, RuleParams
 from sim.maze.physics import PhysicsParams
@@ -281,7 +273,8 @@ def test_practice_follows_the_numpy_learner(skills, representation: str) -> None
 
 @pytest.mark.parametrize("cut", [0.0, 0.5, None])
 def test_reward_matches_numpy(cut: float | None) -> None:
-    from experiments.maze.practice_compiled import _reward, reward_vector
+    from learn.agent import reward
+    from learn.practice import reward_vector
 
     r = PrimitiveReward(no_progress_cm=cut)
     rw = reward_vector(r)
@@ -289,8 +282,8 @@ def test_reward_matches_numpy(cut: float | None) -> None:
     for _ in range(200):
         progress, duration = rng.choice([-2.0, 0.0, 0.3, 0.5, 4.0]), rng.uniform(0, 4)
         flags = rng.random(5) < 0.3
-        want = r(progress, duration, *(np.array([f]) for f in flags))[0]
-        assert _reward(rw, progress, duration, *map(bool, flags)) == pytest.approx(want)
+        want = reward_of(r, progress, duration, *(np.array([f]) for f in flags))[0]
+        assert reward(rw, progress, duration, *map(bool, flags)) == pytest.approx(want)
 
 
 def test_lwpr_q_matches_numpy() -> None:
@@ -328,10 +321,61 @@ def test_lwpr_q_matches_numpy() -> None:
     assert np.median(tight[pos] / bound[pos]) > 0.1
 
 
-def test_knn_policies_are_refused_by_the_compiled_engine(teacher_games) -> None:
+def test_knn_policies_run_on_pymunk_only(teacher_games) -> None:
+    """Policies that are not LWPR predict from Python: the stepped loop plays them, the
+    compiled loop refuses them."""
     cfg = LfoConfig.model_validate({"policy": {"regressor": "knn"}})
     instances = segment_game(teacher_games[0][:, 1:7], 1 / 60, BOARD,
                              actions=teacher_games[0][:, 7:9])
     sk = learn_from_observation(cfg, instances, BOARD, np.random.default_rng(0))
-    with pytest.raises(ValueError, match="policy.regressor: lwpr"):
-        agent_arrays(sk, BOARD, cfg.execution, PracticeParams(), 1 / 60)
+    ag = agent_arrays(sk, BOARD, cfg.execution, PracticeParams(), 1 / 60)
+    assert (ag.first == -1).all() and ag.has_policy.any()
+    offsets = np.zeros((1, 2))
+    with pytest.raises(ValueError, match="pymunk"):
+        run_games(MazeGames(BOARD, 1, COMPILED, RULES), ag, offsets, policies=sk.policies)
+    times, _, _, _, _ = run_games(MazeGames(BOARD, 1, PhysicsParams(), RULES), ag, offsets,
+                                  policies=sk.policies)
+    assert times[0] > 0
+
+
+def _trace_stepped(agent: SteppedAgent, games: MazeGames, offsets: np.ndarray, steps: int
+                   ) -> np.ndarray:
+    """The stepped loop's rates and primitives per step (as ``run_games``' trace)."""
+    out = np.zeros((steps, games.n, 3))
+    act, k = agent.act, [0]
+
+    def recording(states, live, select=True):
+        rates = act(states, live, select)
+        if k[0] < steps:
+            out[k[0], :, :2], out[k[0], :, 2] = rates, agent.kind
+        k[0] += 1
+        return rates
+
+    agent.act = recording
+    run_stepped(games, agent, offsets, 0)
+    assert k[0] >= steps
+    return out
+
+
+@pytest.mark.parametrize("learn", [False, True])
+def test_stepped_loop_follows_the_compiled_loop(skills, learn: bool) -> None:
+    """The loop that steps the world from Python (pymunk's) calls the same phases as the
+    compiled loop: on the compiled physics both play the same steps until last bits of the
+    progress field's interpolation (scipy's against the kernel's) tip a primitive's reward
+    or a rule."""
+    cfg = LfoConfig()
+    p = PracticeParams()
+    offsets = np.array([[0.1, -0.2], [-0.3, 0.1], [0.0, 0.25], [0.2, 0.2]])
+    ag = agent_arrays(skills, BOARD, cfg.execution, p, 1 / 60)
+    states = [QState.new("table", len(skills.memory.X_), p) for _ in range(2)]
+    trace = np.zeros((150, 2, 3))
+    times, _, _, updates, _ = run_games(MazeGames(BOARD, 2, COMPILED, RULES), ag, offsets,
+                                        learned=states[0], learn=learn, n_lanes=2,
+                                        trace=trace)
+    lr = learner_arrays(states[1], PrimitiveReward(), learn=learn, scaled=True)
+    agent = SteppedAgent(ag, 2, None, lr, states[1].table)
+    want = _trace_stepped(agent, MazeGames(BOARD, 2, COMPILED, RULES), offsets, 150)
+    agree = _agreement(trace, want)
+    assert agree.min() >= 100, agree
+    if learn:
+        assert updates > 20 and abs(int(agent.la.n_updates[0]) - updates) <= 0.2 * updates

@@ -1,0 +1,349 @@
+"""Games of the primitive agent, with or without practice, on either physics.
+
+One implementation of the agent and its learner (:mod:`learn.agent`) and two ways to step the
+world, chosen by ``physics.engine`` and nothing else:
+
+- ``compiled``: the whole run of games (every lane, every control step, the agent, the learner,
+  the compiled contact solver and the game rules) inside one numba loop, :func:`_run`;
+- ``pymunk``: the same phases called from Python around pymunk's step, :func:`run_stepped`
+  (the reference physics; also the loop for policies that are not LWPR, whose predictions
+  come from Python).
+
+Both run ``len(offsets)`` games, ``n_lanes`` at a time (a lane whose game ends starts the
+next); game g starts at the board's start moved by ``offsets[g]``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from numba import njit
+
+from learn.agent import (
+    AgentArrays,
+    Lanes,
+    Learner,
+    after_step,
+    begin_step,
+    end_game,
+    finish_step,
+    lwpr_actions,
+    new_lanes,
+    start,
+)
+from learn.agent_jit import ContactParams, Memory
+from learn.direct_q_jit import QTable
+from learn.execution import PRIMITIVES, WALL_KINDS, ExecutionParams, relative_state
+from learn.lwpr_jit import pack
+from learn.practice import PracticeParams, PrimitiveReward, QState, learner_arrays
+from sim.maze.compiled import (
+    G_FALLS,
+    G_PENALTY,
+    G_T,
+    GameArrays,
+    game_arrays,
+    game_step_call,
+    new_game,
+)
+from sim.maze.game import MazeGames
+
+WALL_KIND = np.array([k in WALL_KINDS for k in PRIMITIVES])
+
+
+def is_lwpr(policy: Any) -> bool:
+    """Whether a policy is a fitted LWPR (its predictions then run in the compiled kernel)."""
+    return hasattr(getattr(policy, "regressor", None), "models_")
+
+
+def agent_arrays(skills, board, execution: ExecutionParams, q: PracticeParams,
+                 dt: float) -> AgentArrays:
+    """Pack learning-from-observation skills (``observe.LearnedSkills``). LWPR policies are
+    packed for :func:`learn.agent.lwpr_actions`; others stay in Python (``has_policy`` only)."""
+    from learn.segmentation import DEFAULT_PARAMS as sp
+
+    m = skills.memory
+    X = np.ascontiguousarray(m.X_, dtype=float)
+    w = np.ascontiguousarray(m.distance_.w_, dtype=float)
+    kind_index = {k: i for i, k in enumerate(PRIMITIVES)}
+    mem = Memory(X, w, ((X * w) * X).sum(1), np.array([kind_index[k] for k in m.kinds_]),
+                 np.ascontiguousarray(m.subgoals_, dtype=float), int(m.n_neighbours),
+                 float(m.kernel_width))
+    pol, first = pack([skills.policies[k].regressor
+                       if k in skills.policies and is_lwpr(skills.policies[k]) else None
+                       for k in PRIMITIVES], 6)
+    e = execution
+    ex = np.array([e.max_duration_s, e.arrive_fraction * e.marble_radius_cm, e.bbox_margin_cm,
+                   e.start_range_scale, e.default_speed_cm_s, e.default_rate_rad_s, e.stuck_s,
+                   e.min_activation, float(e.wall_hold), e.hold_lag_s])
+    return AgentArrays(
+        mem, pol, first, np.array([k in skills.policies for k in PRIMITIVES]),
+        np.array([skills.start_range.get(k, 0.0) for k in PRIMITIVES]),
+        np.array([skills.press_tilt.get(k, 0.0) for k in PRIMITIVES]), WALL_KIND.copy(),
+        np.ascontiguousarray(board.capsules, dtype=float), ex,
+        ContactParams(sp.near_tol_cm, sp.res_tol_cm_s2, sp.mu_rr, sp.sep_speed_cm_s,
+                      sp.jump_cm, float(board.spec.marble_radius_cm), dt),
+        np.array([q.corner_speed_cm_s, q.corner_gap_cm, 0.5]))
+
+
+@njit(cache=True)  # the cache is keyed by the compiled sources (common.jit_cache)
+def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
+         offsets: np.ndarray, path_every: int, trace: np.ndarray):
+    """The compiled engine: play len(offsets) games in la's lanes. Returns the table, per game
+    time s (with penalties), falls and finished, and, with path_every > 0, the sampled path
+    rows (game, t_s, x, y, fell). ``trace`` (K, L, 3) receives each lane's rates and primitive
+    over the first K steps (for tests; K may be 0)."""
+    n_games = offsets.shape[0]
+    L = la.kind.shape[0]
+    n_w = ga.walls.shape[0]
+    dt = ag.contact.dt
+    state, g = np.zeros((L, 6)), np.zeros((L, 7))
+    vbias, jacc = np.zeros((L, 2)), np.zeros((L, n_w, 2))
+    age = np.full((L, n_w), 1 << 30, dtype=np.int64)
+    work, iwork = np.empty((n_w, 6)), np.empty(n_w, dtype=np.int64)
+    lane_game = np.full(L, -1, dtype=np.int64)
+    live = np.zeros(L, dtype=np.bool_)
+    act, activation, rates = np.zeros((L, 2)), np.zeros(L), np.zeros((L, 2))
+    res_p, res_f = np.zeros(L), np.zeros(L, dtype=np.bool_)
+    res_s, res_d = np.zeros(L, dtype=np.bool_), np.zeros(L, dtype=np.bool_)
+    res_to = np.zeros(L, dtype=np.bool_)
+    times, falls = np.zeros(n_games), np.zeros(n_games, dtype=np.int64)
+    finished = np.zeros(n_games, dtype=np.bool_)
+    cap = 1
+    if path_every > 0:
+        cap = n_games * (int(ga.rules[4] / dt) // path_every + int(ga.rules[4] / ga.rules[1]) + 4)
+    path = np.zeros((cap, 5))
+    n_path, started, step = 0, 0, 0
+
+    for i in range(min(L, n_games)):
+        new_game(state[i], g[i], ga)
+        state[i, 0] += offsets[i, 0]
+        state[i, 1] += offsets[i, 1]
+        lane_game[i] = i
+        started += 1
+    while True:
+        for i in range(L):
+            live[i] = lane_game[i] >= 0
+        if not live.any():
+            break
+        t = begin_step(ag, lr, t, la, state, live, True)
+        lwpr_actions(ag, la, state, live, act, activation)
+        finish_step(ag, la, state, live, act, activation, rates)
+        if step < trace.shape[0]:
+            for i in range(L):
+                trace[step, i, 0], trace[step, i, 1] = rates[i, 0], rates[i, 1]
+                trace[step, i, 2] = la.kind[i]
+        step += 1
+        for i in range(L):
+            if not live[i]:
+                continue
+            x0, y0 = state[i, 0], state[i, 1]
+            res_p[i], res_f[i], res_s[i], res_d[i], res_to[i] = game_step_call(
+                state[i], rates[i, 0], rates[i, 1], g[i], vbias[i], jacc[i], age[i], work,
+                iwork, ga)
+            if path_every > 0:
+                steps = int(np.round(g[i, G_T] / dt))
+                if steps % path_every == 0 or res_f[i]:
+                    path[n_path, 0], path[n_path, 1] = lane_game[i], g[i, G_T]
+                    path[n_path, 2], path[n_path, 3] = x0, y0
+                    path[n_path, 4] = res_f[i]
+                    n_path += 1
+        t = after_step(ag, lr, t, la, state, live, res_p, res_f, res_s, res_d, res_to)
+        for i in range(L):
+            if not live[i] or not res_d[i]:
+                continue
+            k = lane_game[i]
+            times[k] = g[i, G_T] + g[i, G_PENALTY]
+            falls[k] = int(g[i, G_FALLS])
+            finished[k] = not res_to[i]
+            end_game(la, i)
+            if started < n_games:
+                lane_game[i] = started
+                new_game(state[i], g[i], ga)
+                state[i, 0] += offsets[started, 0]
+                state[i, 1] += offsets[started, 1]
+                started += 1
+            else:
+                lane_game[i] = -1
+    return t, times, falls, finished, path[:n_path]
+
+
+def _python_actions(policies: dict, la: Lanes, state: np.ndarray, live: np.ndarray,
+                    act: np.ndarray, activation: np.ndarray) -> None:
+    """``lwpr_actions`` for policies of any kind (``learn.execution.Policy``), from Python."""
+    for k, name in enumerate(PRIMITIVES):
+        lanes = np.flatnonzero(live & (la.kind == k))
+        if not len(lanes) or name not in policies:
+            continue
+        a, w = policies[name].predict_with_activation(relative_state(state[lanes],
+                                                                     la.goal[lanes]))
+        act[lanes], activation[lanes] = a, w
+
+
+class SteppedAgent:
+    """The agent (and learner) for a Python loop that steps the world itself: pymunk's games,
+    or one primitive run alone (Fig 5). ``act(states)`` is one step's phases 1-3 of
+    :mod:`learn.agent`; ``events(...)`` phase 5; ``end_game(lanes)`` phase 6."""
+
+    def __init__(self, ag: AgentArrays, n_lanes: int, policies: dict | None = None,
+                 lr: Learner | None = None, table: QTable | None = None):
+        self.ag = ag
+        self.la = new_lanes(n_lanes, ag)
+        # LWPR policies predict in the kernel; others (kNN, stand-ins) from Python.
+        self.policies = policies if policies and not all(map(is_lwpr, policies.values())) \
+            else None
+        if lr is None:
+            state = QState.new("table", len(ag.mem.X), PracticeParams())
+            lr, table = learner_arrays(state, PrimitiveReward(), learn=False, scaled=False), \
+                state.table
+        self.lr, self.table = lr, table
+        self._act, self._activation = np.zeros((n_lanes, 2)), np.zeros(n_lanes)
+
+    @property
+    def kind(self) -> np.ndarray:
+        """The primitive each lane executes (index into PRIMITIVES), -1: none."""
+        return self.la.kind
+
+    def start(self, lanes: np.ndarray, kind: str, goals: np.ndarray, states: np.ndarray
+              ) -> None:
+        """Invoke primitive *kind* toward *goals* on *lanes* (bypassing selection)."""
+        k = PRIMITIVES.index(kind)
+        for j, i in enumerate(lanes):
+            start(self.la, int(i), k, np.ascontiguousarray(goals[j], dtype=float),
+                  np.ascontiguousarray(states[j], dtype=float))
+
+    def act(self, states: np.ndarray, live: np.ndarray, select: bool = True) -> np.ndarray:
+        """Tilt rates (L, 2) for the live lanes' observed states (others get zero). With
+        ``select=False`` a lane whose primitive ended gets no new one."""
+        states = np.ascontiguousarray(states, dtype=float)
+        live = np.ascontiguousarray(live, dtype=np.bool_)
+        self.table = begin_step(self.ag, self.lr, self.table, self.la, states, live, select)
+        act, activation = self._act, self._activation
+        act[:], activation[:] = 0.0, 0.0
+        if self.policies is None:
+            lwpr_actions(self.ag, self.la, states, live, act, activation)
+        else:
+            _python_actions(self.policies, self.la, states, live, act, activation)
+        rates = np.zeros((len(states), 2))
+        finish_step(self.ag, self.la, states, live, act, activation, rates)
+        return rates
+
+    def events(self, states: np.ndarray, live: np.ndarray, res) -> None:
+        """The learner's view of one game step's result (``sim.maze.game.StepResult``)."""
+        self.table = after_step(self.ag, self.lr, self.table, self.la,
+                                np.ascontiguousarray(states, dtype=float),
+                                np.ascontiguousarray(live, dtype=np.bool_),
+                                np.ascontiguousarray(res.progress_cm, dtype=float),
+                                res.fell, res.stalled, res.done, res.timed_out)
+
+    def end_game(self, lanes: np.ndarray) -> None:
+        """The lanes' games ended (or they restart): forget what they were doing."""
+        for i in lanes:
+            end_game(self.la, int(i))
+
+
+def run_stepped(games: MazeGames, agent: SteppedAgent, offsets: np.ndarray, path_every: int
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_run` with the world stepped from Python (pymunk): the same phases in the same
+    order."""
+    n_games, L, board = len(offsets), games.n, games.board
+    lanes = np.arange(L)
+    games.reset()
+    lane_game = np.where(lanes < n_games, lanes, -1)
+    first = lanes[lanes < n_games]
+    games.physics.set_lanes(first, board.start + offsets[first])
+    started = len(first)
+    times, falls = np.zeros(n_games), np.zeros(n_games, dtype=np.int64)
+    finished = np.zeros(n_games, dtype=bool)
+    path: list[np.ndarray] = []
+    while (live := lane_game >= 0).any():
+        state = games.state()
+        rates = agent.act(state, live)
+        res = games.step(rates)
+        if path_every:
+            sample = np.round(games.t_s / games.dt) % path_every == 0
+            rows = np.flatnonzero(live & (sample | res.fell))
+            path.append(np.column_stack([lane_game[rows], games.t_s[rows], state[rows, 0:2],
+                                         res.fell[rows]]))
+        agent.events(games.state(), live, res)
+        ended = np.flatnonzero(live & res.done)
+        if len(ended):
+            k = lane_game[ended]
+            times[k], falls[k] = games.game_time_s[ended], games.falls[ended]
+            finished[k] = ~res.timed_out[ended]
+            agent.end_game(ended)
+            again = ended[: max(n_games - started, 0)]
+            lane_game[ended] = -1
+            lane_game[again] = started + np.arange(len(again))
+            started += len(again)
+            games.reset(again)
+            games.physics.set_lanes(again, board.start + offsets[lane_game[again]])
+    rows = np.concatenate(path) if path else np.zeros((0, 5))
+    return times, falls, finished, rows
+
+
+def run_games(games: MazeGames, ag: AgentArrays, offsets: np.ndarray, *,
+              learned: QState | None = None, reward: PrimitiveReward | None = None,
+              learn: bool = False, n_lanes: int = 1, path_every: int = 0,
+              policies: dict | None = None, trace: np.ndarray | None = None):
+    """Play len(offsets) games, n_lanes at a time, on the games' physics.
+
+    With *learn*, practice: every lane updates *learned* (tables or models, in place) with
+    *reward*. With ``learn=False`` and *learned*, the games use what it learned (test games
+    after practice); without it, observation alone. *policies* (name -> Policy) are needed
+    only when some are not LWPR (then only pymunk games can use them). Returns (times s,
+    falls, finished, updates, path rows); ``trace`` (K, n_lanes, 3), if given, receives the
+    first K steps' rates and primitives (compiled engine).
+    """
+    state = learned if learned is not None else \
+        QState.new("table", len(ag.mem.X), PracticeParams())
+    lr = learner_arrays(state, reward or PrimitiveReward(), learn=learn,
+                        scaled=learned is not None)
+    offsets = np.ascontiguousarray(offsets, dtype=float)
+    python_policies = policies is not None and not all(map(is_lwpr, policies.values()))
+    if games.physics.params.engine == "compiled" and not python_policies:
+        la = new_lanes(n_lanes, ag)
+        table, times, falls, finished, path = _run(
+            game_arrays(games), ag, lr, state.table, la, offsets, path_every,
+            np.zeros((0, n_lanes, 3)) if trace is None else trace)
+    else:
+        if games.physics.params.engine == "compiled":
+            raise ValueError("policies that are not LWPR run on physics.engine: pymunk")
+        if games.n != n_lanes:
+            raise ValueError(f"games have {games.n} lanes, n_lanes is {n_lanes}")
+        agent = SteppedAgent(ag, n_lanes, policies, lr, state.table)
+        times, falls, finished, path = run_stepped(games, agent, offsets, path_every)
+        table, la = agent.table, agent.la
+    state.table = table
+    return times, falls, finished, int(la.n_updates[0]), path
+
+
+def practise(games: MazeGames, skills, cfg, representation: str, reward: PrimitiveReward,
+             offsets: np.ndarray, lanes: int) -> tuple[pd.DataFrame, QState]:
+    """Practice: len(offsets) games, *lanes* at a time sharing one Q (``representation``:
+    table or lwpr). Returns (game, time_s, falls) per game and what was learned."""
+    q = cfg.practice.q
+    ag = agent_arrays(skills, games.board, cfg.execution, q, games.dt)
+    state = QState.new(representation, len(ag.mem.X), q)
+    times, falls, _, _, _ = run_games(games, ag, offsets, learned=state, reward=reward,
+                                      learn=True, n_lanes=lanes, policies=skills.policies)
+    log = pd.DataFrame({"game": np.arange(1, len(times) + 1), "time_s": times,
+                        "falls": falls.astype(int)})
+    return log, state
+
+
+def play(games: MazeGames, skills, cfg, offsets: np.ndarray, path_every: int,
+         learned: QState | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Test games: one per lane (learning off), with what practice *learned* if given.
+    Returns the games and the sampled path."""
+    q = learned.q if learned is not None else PracticeParams()
+    ag = agent_arrays(skills, games.board, cfg.execution, q, games.dt)
+    times, falls, finished, _, path = run_games(games, ag, offsets, learned=learned,
+                                                n_lanes=len(offsets), path_every=path_every,
+                                                policies=skills.policies)
+    return (pd.DataFrame({"test_game": np.arange(len(offsets)), "time_s": times,
+                          "falls": falls.astype(int), "finished": finished.astype(int)}),
+            pd.DataFrame({"test_game": path[:, 0].astype(int), "t_s": path[:, 1],
+                          "x_cm": path[:, 2], "y_cm": path[:, 3],
+                          "fell": path[:, 4].astype(int)}))

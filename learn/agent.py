@@ -1,0 +1,366 @@
+"""The primitive agent and its practice learner, one control step at a time, for lanes of games.
+
+This is the one implementation of paper A's execution rules (Sec. 2.3) and of learning from
+practice (Sec. 3); the whole-run compiled loop (``experiments.maze.play``) and the loop that
+steps pymunk call the same phases, in this order, every control step:
+
+1. :func:`begin_step`: infer wall contact, end primitives by the paper's rules, select a
+   primitive and subgoal for every lane that needs one (nearest neighbour + kernel regression
+   over the memory, distances reshaped by Q), and, when learning, finish each lane's previous
+   primitive (reward, Q update with the value of the new selection).
+2. The policies' actions for the lanes' relative states: :func:`lwpr_actions` for LWPR
+   policies, or any :class:`learn.execution.Policy` from Python.
+3. :func:`finish_step`: the invocation range check, the default policy, the wall hold; the
+   tilt rates to apply.
+4. The physics and the game rules step the lanes (not here: ``learn`` never sees the world).
+5. :func:`after_step`: what the step's events mean to the learner (a hole or no progress,
+   the goal, a corner reached).
+6. :func:`end_game`: a lane whose game ended forgets what it was doing.
+
+What the agent sees is the observed state (marble position and velocity, board angles) and the
+walls' geometry; contact is inferred from two observed states (:func:`learn.agent_jit.
+online_contact`), never read from the simulator.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
+
+from .agent_jit import (
+    ContactParams,
+    Memory,
+    QModels,
+    QParams,
+    corner_id,
+    lwpr_q_update,
+    online_contact,
+    q_update,
+    q_value,
+    subgoal,
+    wall_normal,
+)
+from .direct_q_jit import QTable
+from .lwpr_jit import Packed, predict
+
+# Execution constants vector (``AgentArrays.ex``), ``ExecutionParams`` in this order.
+E_MAX_S, E_NEAR, E_MARGIN, E_RANGE, E_SLOW, E_RATE, E_STUCK, E_MIN_ACT, E_HOLD, E_LAG = range(10)
+# Reward terms vector (``Learner.rw``), ``PrimitiveReward`` in this order, then the
+# no-progress threshold (NaN: none).
+R_CM, R_S, R_NO_PROGRESS, R_TIMEOUT, R_CORNER, R_HOLE, R_GOAL, R_CUT = range(8)
+
+
+class AgentArrays(NamedTuple):
+    """A fitted agent (memory, LWPR policies, ranges, press tilts) in arrays."""
+
+    mem: Memory
+    pol: Packed  # the LWPR policies (empty when the policies are other regressors)
+    first: np.ndarray  # (5,) per primitive, its policy's first model in pol (-1: none packed)
+    has_policy: np.ndarray  # (5,) bool, the primitive has a learned policy
+    start_range: np.ndarray  # (5,) cm
+    press: np.ndarray  # (5,) rad
+    wall_kind: np.ndarray  # (5,) bool
+    caps: np.ndarray  # (W, 5) capsule walls
+    ex: np.ndarray  # execution constants, E_*
+    contact: ContactParams
+    corner: np.ndarray  # resting corner arrival: speed cm/s, gap cm, normals' dot
+
+
+class Learner(NamedTuple):
+    """What practice learns into and how: Q as tables (``has_cells``, ``q_max``; the table
+    itself is passed apart, as growing it replaces it) or as LWPR models ``qm``."""
+
+    has_cells: np.ndarray  # (M,) bool, experience has a table cell
+    q_max: np.ndarray  # (M,) the largest Q its cells ever held
+    qm: QModels
+    qp: QParams
+    rw: np.ndarray  # reward terms, R_*
+    lwpr: bool  # Q from the models (else the tables)
+    scaled: bool  # selection reshapes distances by Q
+    learn: bool  # update Q from the games
+
+
+class Lanes(NamedTuple):
+    """Each lane's agent and learner state between steps, and scratch."""
+
+    # --- the agent ---
+    kind: np.ndarray  # (L,) int64 primitive being executed, -1: none
+    goal: np.ndarray  # (L, 6) its subgoal
+    start_pos: np.ndarray  # (L, 2) where it started
+    elapsed: np.ndarray  # (L,) s since it started
+    c_start: np.ndarray  # (L,) bool, contact when it started
+    c_known: np.ndarray  # (L,) bool, c_start could be inferred
+    prev: np.ndarray  # (L, 6) the previous observed state
+    known: np.ndarray  # (L,) bool, prev is a real previous state (not across a reset)
+    walls: np.ndarray  # (L, W) bool, online contact's per-wall state
+    timed_out: np.ndarray  # (L,) bool, the last primitive ended by the 4 s rule
+    slow_s: np.ndarray  # (L,) how long the marble has been slower than the default speed
+    contact: np.ndarray  # (L,) bool, inferred contact this step
+    # --- the learner ---
+    pending: np.ndarray  # (L,) bool, a primitive awaits its reward
+    query: np.ndarray  # (L, 6) the state it was selected at
+    idx: np.ndarray  # (L, N) int64, the experiences its subgoal came from
+    wt: np.ndarray  # (L, N) their kernel weights
+    progress_cm: np.ndarray  # (L,) along the path since it started
+    duration_s: np.ndarray  # (L,)
+    corners: np.ndarray  # (L, W * W) int64, corners visited this game
+    n_corners: np.ndarray  # (L,) int64
+    in_corner: np.ndarray  # (L,) int64, the corner the marble rests in, -1: none
+    n_updates: np.ndarray  # (1,) int64, Q updates made
+    # --- scratch ---
+    need: np.ndarray  # (L,) bool
+    new_idx: np.ndarray  # (L, N) int64
+    new_wt: np.ndarray  # (L, N)
+    theta: np.ndarray  # (L, 6)
+    future: np.ndarray  # (L,)
+    d: np.ndarray  # (3, M)
+    x: np.ndarray  # (6,)
+    z: np.ndarray  # (6,)
+    qx: np.ndarray  # (6,)
+    qz: np.ndarray  # (6,)
+    qv: np.ndarray  # (N,)
+    near: np.ndarray  # (W,) int64
+    nrm: np.ndarray  # (W, 2)
+
+
+def new_lanes(n_lanes: int, ag: AgentArrays) -> Lanes:
+    """Lanes doing nothing yet."""
+    L, M, N, W = n_lanes, ag.mem.X.shape[0], ag.mem.n_neighbours, ag.caps.shape[0]
+    b = np.bool_
+    return Lanes(
+        np.full(L, -1, dtype=np.int64), np.zeros((L, 6)), np.zeros((L, 2)), np.zeros(L),
+        np.zeros(L, dtype=b), np.zeros(L, dtype=b), np.zeros((L, 6)), np.zeros(L, dtype=b),
+        np.zeros((L, W), dtype=b), np.zeros(L, dtype=b), np.zeros(L), np.zeros(L, dtype=b),
+        np.zeros(L, dtype=b), np.zeros((L, 6)), np.zeros((L, N), dtype=np.int64),
+        np.zeros((L, N)), np.zeros(L), np.zeros(L), np.full((L, W * W), -1, dtype=np.int64),
+        np.zeros(L, dtype=np.int64), np.full(L, -1, dtype=np.int64), np.zeros(1, np.int64),
+        np.zeros(L, dtype=b), np.zeros((L, N), dtype=np.int64), np.zeros((L, N)),
+        np.zeros((L, 6)), np.zeros(L), np.empty((3, M)), np.zeros(6), np.zeros(6),
+        np.zeros(6), np.zeros(6), np.zeros(N), np.zeros(W, dtype=np.int64), np.zeros((W, 2)))
+
+
+@njit(inline="always")
+def reward(rw: np.ndarray, progress: float, duration: float, no_progress: bool,
+           timeout: bool, corner_first: bool, hole: bool, goal: bool) -> float:
+    """An ended primitive's reward (paper Sec. 3): the sum of its terms; one that moved at
+    most ``rw[R_CUT]`` cm along the path made no progress."""
+    if not np.isnan(rw[R_CUT]) and progress <= rw[R_CUT]:
+        no_progress = True
+    return (rw[R_CM] * progress + rw[R_S] * duration + rw[R_NO_PROGRESS] * no_progress
+            + rw[R_TIMEOUT] * timeout + rw[R_CORNER] * corner_first + rw[R_HOLE] * hole
+            + rw[R_GOAL] * goal)
+
+
+@njit(inline="always")
+def _learn(t: QTable, lr: Learner, X: np.ndarray, la: Lanes, i: int, r: float, future: float
+           ) -> QTable:
+    """Paper eqs. 5-6 for lane i's pending primitive: every experience X[idx] its subgoal came
+    from moves toward r + discount * future by its kernel weight (tables or models)."""
+    la.n_updates[0] += 1
+    if lr.lwpr:
+        lwpr_q_update(lr.qm, la.query[i], X, la.idx[i], la.wt[i], r, future, lr.qp, la.qv,
+                      la.x, la.z)
+        return t
+    return q_update(t, lr.has_cells, lr.q_max, la.query[i], X, la.idx[i], la.wt[i], r,
+                    future, lr.qp)
+
+
+@njit(cache=True)
+def begin_step(ag: AgentArrays, lr: Learner, t: QTable, la: Lanes, state: np.ndarray,
+               live: np.ndarray, select: bool) -> QTable:
+    """Contact, the termination rules, then (with *select*) a primitive and subgoal for every
+    live lane that has none, Q as it was before this step; with ``lr.learn`` each such lane's
+    previous primitive gets its reward and update. Returns the (possibly grown) table."""
+    L = la.kind.shape[0]
+    ex = ag.ex
+    dt = ag.contact.dt
+    for i in range(L):
+        if not live[i]:
+            continue
+        la.contact[i] = online_contact(ag.caps, la.prev[i], state[i], la.walls[i],
+                                       ag.contact) if la.known[i] else False
+        if la.kind[i] >= 0:
+            px, py, vx, vy = state[i, 0], state[i, 1], state[i, 2], state[i, 3]
+            gx, gy = la.goal[i, 0], la.goal[i, 1]
+            # Paper: within half a marble radius of the subgoal, or there by the next step.
+            arrived = np.sqrt((px - gx) ** 2 + (py - gy) ** 2) < ex[E_NEAR]
+            nx, ny = px + vx * dt - gx, py + vy * dt - gy
+            reach_next = np.sqrt(nx * nx + ny * ny) < ex[E_NEAR]
+            sx, sy = la.start_pos[i, 0], la.start_pos[i, 1]
+            outside = (px < min(sx, gx) - ex[E_MARGIN] or px > max(sx, gx) + ex[E_MARGIN]
+                       or py < min(sy, gy) - ex[E_MARGIN] or py > max(sy, gy) + ex[E_MARGIN])
+            change = la.c_known[i] and la.contact[i] != la.c_start[i]
+            timeout = la.elapsed[i] >= ex[E_MAX_S]
+            if arrived or reach_next or outside or change or timeout:
+                la.kind[i] = -1
+                la.timed_out[i] = timeout
+        if not la.c_known[i] and la.known[i]:
+            la.c_start[i], la.c_known[i] = la.contact[i], True
+    if not select:
+        return t
+    X = ag.mem.X
+    for i in range(L):
+        la.need[i] = live[i] and la.kind[i] < 0
+        if la.need[i]:
+            la.kind[i] = subgoal(ag.mem, lr.scaled, lr.lwpr, t, lr.has_cells, lr.q_max, lr.qm,
+                                 lr.qp, state[i], la.d, la.new_idx[i], la.new_wt[i],
+                                 la.theta[i], la.qx, la.qz)
+    if lr.learn:
+        # Every lane's future value first, from Q before any of this step's updates.
+        for i in range(L):
+            if la.need[i] and la.pending[i]:
+                la.future[i] = q_value(lr.lwpr, t, lr.has_cells, lr.qm, state[i], X,
+                                       la.new_idx[i], la.new_wt[i], lr.qp, la.qx, la.qz)
+        for i in range(L):
+            if not la.need[i]:
+                continue
+            if la.pending[i]:
+                r = reward(lr.rw, la.progress_cm[i], la.duration_s[i], False, la.timed_out[i],
+                           False, False, False)
+                t = _learn(t, lr, X, la, i, r, la.future[i])
+            la.pending[i] = True
+            la.query[i] = state[i]
+            la.idx[i], la.wt[i] = la.new_idx[i], la.new_wt[i]
+            la.progress_cm[i], la.duration_s[i] = 0.0, 0.0
+    for i in range(L):
+        if la.need[i]:
+            start(la, i, la.kind[i], la.theta[i], state[i])
+            la.timed_out[i] = False
+            la.c_start[i], la.c_known[i] = la.contact[i], la.known[i]
+    return t
+
+
+@njit(cache=True)
+def start(la: Lanes, i: int, kind: int, goal: np.ndarray, state: np.ndarray) -> None:
+    """Lane i starts primitive *kind* toward *goal* from *state* (contact learnt from the
+    first inferred step)."""
+    la.kind[i] = kind
+    la.goal[i] = goal
+    la.start_pos[i, 0], la.start_pos[i, 1] = state[0], state[1]
+    la.elapsed[i] = 0.0
+    la.c_start[i], la.c_known[i] = False, False
+
+
+@njit(cache=True)
+def lwpr_actions(ag: AgentArrays, la: Lanes, state: np.ndarray, live: np.ndarray,
+                 act: np.ndarray, activation: np.ndarray) -> None:
+    """The LWPR policies' tilt rates act (L, 2) and activation (L,) at each live lane's state
+    relative to its subgoal (the paper's policy input)."""
+    x, z = la.x, la.z
+    for i in range(la.kind.shape[0]):
+        k = la.kind[i]
+        if not live[i] or k < 0 or ag.first[k] < 0:
+            continue
+        m = ag.first[k]
+        x[0], x[1] = state[i, 0] - la.goal[i, 0], state[i, 1] - la.goal[i, 1]
+        for j in range(2, 6):
+            x[j] = state[i, j]
+        act[i, 0], wa = predict(ag.pol, m, x, z)
+        act[i, 1], wb = predict(ag.pol, m + 1, x, z)
+        activation[i] = max(wa, wb)
+
+
+@njit(cache=True)
+def finish_step(ag: AgentArrays, la: Lanes, state: np.ndarray, live: np.ndarray,
+                act: np.ndarray, activation: np.ndarray, rates: np.ndarray) -> None:
+    """The tilt rates (L, 2) of the live lanes from their policies' act and activation: zero
+    when the invocation fails (too far from the subgoal for the type), the paper's default
+    policy where the policy has no data nearby or the marble is stuck, and on wall primitives
+    in contact the press tilt held against the wall."""
+    ex, dt = ag.ex, ag.contact.dt
+    for i in range(la.kind.shape[0]):
+        rates[i, 0], rates[i, 1] = 0.0, 0.0
+        if not live[i]:
+            continue
+        k = la.kind[i]
+        rx, ry = state[i, 0] - la.goal[i, 0], state[i, 1] - la.goal[i, 1]
+        failed = k >= 0 and la.elapsed[i] == 0.0 and (np.sqrt(rx * rx + ry * ry)
+                                                      > ex[E_RANGE] * ag.start_range[k])
+        speed = np.sqrt(state[i, 2] ** 2 + state[i, 3] ** 2)
+        slow = speed < ex[E_SLOW]
+        la.slow_s[i] = la.slow_s[i] + dt if slow else 0.0
+        stuck = ex[E_STUCK] > 0 and la.slow_s[i] > ex[E_STUCK]
+        if k >= 0 and not failed and ag.has_policy[k]:
+            if activation[i] > ex[E_MIN_ACT] and not stuck:
+                rates[i, 0], rates[i, 1] = act[i, 0], act[i, 1]
+            elif slow:  # the default policy: tilt slightly toward the subgoal
+                tx, ty = -rx, -ry
+                inv = 1.0 / max(np.sqrt(tx * tx + ty * ty), 1e-9)
+                rates[i, 0], rates[i, 1] = ex[E_RATE] * tx * inv, ex[E_RATE] * ty * inv
+        if k >= 0 and ex[E_HOLD] > 0 and ag.wall_kind[k] and la.contact[i] and not failed:
+            nx, ny = wall_normal(ag.caps, state[i, 0], state[i, 1])
+            # Keep the learned rate along the wall; restore the press tilt into it.
+            normal_rate = rates[i, 0] * nx + rates[i, 1] * ny
+            into = (ag.press[k] - (state[i, 4] * nx + state[i, 5] * ny)) / ex[E_LAG]
+            rates[i, 0] += (into - normal_rate) * nx
+            rates[i, 1] += (into - normal_rate) * ny
+        if failed:
+            la.kind[i] = -1  # choose again next step
+        la.elapsed[i] += dt
+        la.prev[i] = state[i]
+        la.known[i] = True
+
+
+@njit(cache=True)
+def after_step(ag: AgentArrays, lr: Learner, t: QTable, la: Lanes, state: np.ndarray,
+               live: np.ndarray, progress: np.ndarray, fell: np.ndarray, stalled: np.ndarray,
+               done: np.ndarray, timed_out: np.ndarray) -> QTable:
+    """The step's events, for the live lanes: progress and time accrue to the running
+    primitive; a hole or no progress (the marble was moved) ends it with its penalty and the
+    agent starts afresh; the goal ends it with the goal's reward; a first stable arrival in a
+    corner ends it with the corner's. Returns the (possibly grown) table."""
+    L = la.kind.shape[0]
+    X, dt = ag.mem.X, ag.contact.dt
+    for i in range(L):
+        if live[i]:
+            la.progress_cm[i] += progress[i]
+            la.duration_s[i] += dt
+    for i in range(L):
+        if live[i] and (fell[i] or stalled[i]):
+            if lr.learn and la.pending[i]:
+                r = reward(lr.rw, la.progress_cm[i], la.duration_s[i], stalled[i], False, False,
+                           fell[i], False)
+                t = _learn(t, lr, X, la, i, r, 0.0)
+            la.pending[i] = False
+            la.kind[i], la.slow_s[i], la.known[i] = -1, 0.0, False
+    for i in range(L):
+        if live[i] and done[i] and not timed_out[i]:
+            if lr.learn and la.pending[i]:
+                r = reward(lr.rw, la.progress_cm[i], la.duration_s[i], False, False, False,
+                           False, True)
+                t = _learn(t, lr, X, la, i, r, 0.0)
+            la.pending[i] = False
+    if not lr.learn:
+        return t
+    for i in range(L):
+        cid = -1
+        if live[i] and not done[i]:
+            cid = corner_id(ag.caps, state[i], ag.contact.marble_radius_cm, ag.corner[0],
+                            ag.corner[1], ag.corner[2], la.near, la.nrm)
+        if cid >= 0 and cid != la.in_corner[i]:
+            first = True
+            for j in range(la.n_corners[i]):
+                first = first and la.corners[i, j] != cid
+            if first:
+                la.corners[i, la.n_corners[i]] = cid
+                la.n_corners[i] += 1
+            if la.pending[i]:
+                r = reward(lr.rw, la.progress_cm[i], la.duration_s[i], False, False, first,
+                           False, False)
+                t = _learn(t, lr, X, la, i, r, 0.0)
+            la.pending[i] = False
+        la.in_corner[i] = cid
+    return t
+
+
+@njit(cache=True)
+def end_game(la: Lanes, i: int) -> None:
+    """Lane i's game ended: its last primitive is dropped (a timed-out game's too) and it
+    starts the next game knowing nothing of this one."""
+    la.pending[i] = False
+    la.kind[i], la.slow_s[i], la.known[i] = -1, 0.0, False
+    la.n_corners[i], la.in_corner[i] = 0, -1
