@@ -10,21 +10,21 @@ state q:
   theta(q) = sum_i theta_i K(d_i) / sum_i K(d_i), K(d) = exp(-d^2 / s).
 
 One :class:`WeightedDistance` object serves both steps. Learning from practice (paper Sec. 3)
-reshapes it per stored experience: ``scale`` multiplies each experience's distance by a factor
-that may depend on the query (Q-value based in the paper), and both selection and subgoal
-generation see the reshaped distances.
+reshapes it per stored experience: each experience's distance is multiplied by a factor of its
+Q value at the query, and both selection and subgoal generation see the reshaped distances
+(:func:`learn.agent_jit.subgoal`, which is the one implementation of the query).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from sklearn.base import BaseEstimator
 
-# Per-experience distance scale factors: (queries (k, 6), experience indices (k, n)) -> (k, n).
-ScaleFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
+from learn.agent_jit import Memory, QParams, new_q_models, subgoal
+from learn.direct_q_jit import new_table
 
 
 class WeightedDistance(BaseEstimator):
@@ -48,22 +48,6 @@ class WeightedDistance(BaseEstimator):
             raise ValueError(f"weights has {len(self.weights)} entries for {X.shape[1]} dims")
         return self
 
-    def pairwise(self, Q: np.ndarray, X: np.ndarray) -> np.ndarray:
-        """Distances (k, m) from each query row of Q (k, d) to each row of X (m, d)."""
-        Q, X = np.atleast_2d(Q), np.atleast_2d(X)
-        # sum_j w_j (q_j - x_j)^2 expanded; the cross term summed in dimension order (not by a
-        # matrix product) so the compiled agent's loop gives the same bits, and near-ties
-        # between experiences fall the same way in both.
-        wq = Q * self.w_
-        cross = (wq[:, None, :] * X[None, :, :]).sum(-1)
-        d = (wq * Q).sum(1)[:, None] - 2.0 * cross + ((X * self.w_) * X).sum(1)[None, :]
-        return np.maximum(d, 0.0)
-
-
-def kernel(d: np.ndarray, width: float) -> np.ndarray:
-    """K(d) = exp(-d^2 / s), the paper's kernel on the (already squared-form) distance."""
-    return np.exp(-(d * d) / width)
-
 
 @dataclass(frozen=True)
 class Neighbours:
@@ -79,7 +63,8 @@ class PrimitiveMemory(BaseEstimator):
 
     Parameters: ``weights`` (position, velocity, board angle), ``n_neighbours`` N and
     ``kernel_width`` s of the subgoal regression. ``fit(start_states, kinds, subgoals)``.
-    ``scale`` (set with :meth:`set_scale`) reshapes distances per experience.
+    Queries run the agent's kernel (:func:`learn.agent_jit.subgoal`), here without practice's
+    Q values; the agent passes them (``learn.agent``).
     """
 
     def __init__(self, weights: tuple[float, float, float] = (100.0, 10.0, 1.0),
@@ -97,55 +82,41 @@ class PrimitiveMemory(BaseEstimator):
         self.kinds_ = np.asarray(kinds)
         self.subgoals_ = np.asarray(subgoals, dtype=float)
         self.kind_names_ = np.unique(self.kinds_)
-        self.scale_: ScaleFn | None = None
         return self
 
-    def set_scale(self, scale: ScaleFn | None) -> PrimitiveMemory:
-        """Install the per-experience distance scale factors (None: all ones)."""
-        self.scale_ = scale
-        return self
+    def packed(self, kind_names: Sequence[str] | None = None) -> Memory:
+        """The fitted arrays for the kernels; types as indices into *kind_names*
+        (default: ``kind_names_``)."""
+        names = list(self.kind_names_ if kind_names is None else kind_names)
+        X = np.ascontiguousarray(self.X_, dtype=float)
+        w = np.ascontiguousarray(self.distance_.w_, dtype=float)
+        return Memory(X, w, ((X * w) * X).sum(1),
+                      np.array([names.index(k) for k in self.kinds_], dtype=np.int64),
+                      np.ascontiguousarray(self.subgoals_, dtype=float), int(self.n_neighbours),
+                      float(self.kernel_width))
 
-    def distances(self, Q: np.ndarray) -> np.ndarray:
-        """Reshaped distances (k, m) from queries to every stored experience."""
+    def subgoal(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, Neighbours]:
+        """(types (k,), subgoals (k, 6), neighbours) for each query row of Q (k, 6)."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        d = self.distance_.pairwise(Q, self.X_)
-        if self.scale_ is not None:
-            idx = np.broadcast_to(np.arange(len(self.X_)), d.shape)
-            d = d * self.scale_(Q, idx)
-        return d
+        mem, M, N = self.packed(), len(self.X_), int(self.n_neighbours)
+        t, has, q_max, qm, qp = _no_q(M)
+        d, x, z = np.empty((3, M)), np.zeros(6), np.zeros(6)
+        k = len(Q)
+        kinds, theta = np.zeros(k, dtype=np.int64), np.zeros((k, 6))
+        idx, weight, dist = np.zeros((k, N), np.int64), np.zeros((k, N)), np.zeros((k, N))
+        for i, q in enumerate(Q):
+            kinds[i] = subgoal(mem, False, False, t, has, q_max, qm, qp,
+                               np.ascontiguousarray(q), d, idx[i], weight[i], theta[i], x, z)
+            dist[i] = d[2, idx[i]]
+        return self.kind_names_[kinds], theta, Neighbours(idx, dist, weight)
 
-    def select(self, Q: np.ndarray, d: np.ndarray | None = None) -> np.ndarray:
-        """Primitive type (k,) of the nearest stored instance to each query (``d``: the
-        queries' :meth:`distances`, when already computed)."""
-        d = self.distances(Q) if d is None else d
-        return self.kinds_[np.argmin(d, axis=1)]
+    def select(self, Q: np.ndarray) -> np.ndarray:
+        """Primitive type (k,) of the nearest stored instance to each query."""
+        return self.subgoal(Q)[0]
 
-    def neighbours(self, Q: np.ndarray, kinds: np.ndarray, d: np.ndarray | None = None
-                   ) -> Neighbours:
-        """The N nearest instances of each query's type, with normalised kernel weights."""
-        d = self.distances(Q) if d is None else d
-        d = np.where(self.kinds_[None, :] == np.asarray(kinds)[:, None], d, np.inf)
-        n = min(self.n_neighbours, d.shape[1])
-        # A stable sort: equal distances (every game starts at the same state) go to the
-        # lower index, so the choice is defined (argpartition's is an accident of its pivots).
-        idx = np.argsort(d, axis=1, kind="stable")[:, :n]
-        dist = np.take_along_axis(d, idx, axis=1)
-        # Fewer instances of the type than N: the empty places repeat the nearest, at weight 0
-        # (as the compiled agent does), rather than naming an instance of another type.
-        idx = np.where(np.isfinite(dist), idx, idx[:, :1])
-        k = np.where(np.isfinite(dist), kernel(np.where(np.isfinite(dist), dist, 0.0),
-                                               self.kernel_width), 0.0)
-        total = k.sum(axis=1, keepdims=True)
-        # Far from everything all kernels underflow: fall back to the single nearest.
-        w = np.where(total > 0, k / np.where(total > 0, total, 1.0),
-                     (np.arange(n)[None, :] == 0).astype(float))
-        return Neighbours(idx, dist, w)
 
-    def subgoal(self, Q: np.ndarray, kinds: np.ndarray | None = None
-                ) -> tuple[np.ndarray, np.ndarray, Neighbours]:
-        """(types (k,), subgoals (k, 6), neighbours) for each query; types default to select."""
-        d = self.distances(Q)  # once: with practice scale factors this is the costly part
-        kinds = self.select(Q, d) if kinds is None else np.asarray(kinds)
-        nb = self.neighbours(Q, kinds, d)
-        theta = np.einsum("kn,knd->kd", nb.weight, self.subgoals_[nb.index])
-        return kinds, theta, nb
+def _no_q(n_experiences: int):
+    """Q arguments of the kernel for a query that practice does not reshape (never read)."""
+    return (new_table(1.0, 8, 1), np.zeros(n_experiences, dtype=np.bool_),
+            np.zeros(n_experiences), new_q_models(0, {}, np.ones(6)),
+            QParams(2, 1.0, 1.0, 0.0, np.zeros((6, 4))))

@@ -33,7 +33,7 @@ from learn.agent import (
     new_lanes,
     start,
 )
-from learn.agent_jit import ContactParams, Memory
+from learn.agent_jit import ContactParams
 from learn.direct_q_jit import QTable
 from learn.execution import PRIMITIVES, WALL_KINDS, ExecutionParams, relative_state
 from learn.lwpr_jit import pack
@@ -63,13 +63,7 @@ def agent_arrays(skills, board, execution: ExecutionParams, q: PracticeParams,
     packed for :func:`learn.agent.lwpr_actions`; others stay in Python (``has_policy`` only)."""
     from learn.segmentation import DEFAULT_PARAMS as sp
 
-    m = skills.memory
-    X = np.ascontiguousarray(m.X_, dtype=float)
-    w = np.ascontiguousarray(m.distance_.w_, dtype=float)
-    kind_index = {k: i for i, k in enumerate(PRIMITIVES)}
-    mem = Memory(X, w, ((X * w) * X).sum(1), np.array([kind_index[k] for k in m.kinds_]),
-                 np.ascontiguousarray(m.subgoals_, dtype=float), int(m.n_neighbours),
-                 float(m.kernel_width))
+    mem = skills.memory.packed(PRIMITIVES)
     pol, first = pack([skills.policies[k].regressor
                        if k in skills.policies and is_lwpr(skills.policies[k]) else None
                        for k in PRIMITIVES], 6)

@@ -27,6 +27,7 @@ from learn.lwpr_jit import (
 from learn.practice import PracticeParams, PrimitiveReward, QState, learner_arrays, q_params
 from learn.segmentation import segment_game
 from oracles.execution_numpy import OnlineContact, make_agent, make_learner, play_agent, practise
+from oracles.memory_numpy import NumpyMemory
 from oracles.practice_numpy import QLwpr, QTables, corner_contact, reward_of
 from sim.maze.board import Board
 from sim.maze.game import MazeGames, RuleParams
@@ -147,7 +148,7 @@ def test_q_tables_match_numpy() -> None:
 
 def test_memory_subgoal_with_q_scale_matches_numpy(skills) -> None:
     rng = np.random.default_rng(2)
-    mem = skills.memory
+    mem = NumpyMemory.of(skills.memory)
     p = PracticeParams()
     qt = QTables(mem.X_, p)
     ag = agent_arrays(skills, BOARD, LfoConfig().execution, p, 1 / 60)
@@ -160,11 +161,7 @@ def test_memory_subgoal_with_q_scale_matches_numpy(skills) -> None:
         r = rng.choice([-50_000.0, 30_000.0])
         qt.update(q[None], e[None], w[None], np.array([r]), np.zeros(1))
         t = aj.q_update(t, has, q_max, q, mem.X_, e, w, r, 0.0, qp)
-    mem.set_scale(qt.scale)
-    try:
-        kinds, theta, nb = mem.subgoal(Q)
-    finally:
-        mem.set_scale(None)
+    kinds, theta, nb = mem.set_scale(qt.scale).subgoal(Q)
     N = mem.n_neighbours
     d, idx, wt, th = np.empty((3, len(mem.X_))), np.zeros(N, np.int64), np.zeros(N), np.zeros(6)
     x, z = np.zeros(6), np.zeros(6)
@@ -260,12 +257,10 @@ def test_practice_follows_the_numpy_learner(skills, representation: str) -> None
     trace = np.zeros((150, 2, 3))
     times, _, _, updates, _ = run_games(games, ag, offsets, learned=state, reward=reward,
                                         learn=True, n_lanes=2, trace=trace)
-    learner = make_learner(skills, representation, PracticeSettings(lanes=2, q=p), reward, 0)
-    try:
-        want = _trace_numpy(make_agent(cfg, skills, BOARD, 2, games.dt, observer=learner),
-                            games, offsets, 150, learner, p)
-    finally:
-        skills.memory.set_scale(None)
+    learner, memory = make_learner(skills, representation, PracticeSettings(lanes=2, q=p),
+                                   reward, 0)
+    want = _trace_numpy(make_agent(cfg, skills, BOARD, 2, games.dt, observer=learner,
+                                   memory=memory), games, offsets, 150, learner, p)
     agree = _agreement(trace, want)
     assert agree.min() >= 60, agree  # not == 150: when they part depends on the CPU (above)
     assert updates > 20 and state.size > 10 and len(times) == 4

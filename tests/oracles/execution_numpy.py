@@ -16,6 +16,7 @@ from learn.execution import PRIMITIVES, WALL_KINDS, ExecutionParams, Policy, rel
 from learn.memory import Neighbours, PrimitiveMemory
 from learn.practice import PracticeParams, PrimitiveReward
 from learn.segmentation import DEFAULT_PARAMS, ROLL_ACC_CM_S2, SegmentParams, WallGeometry
+from oracles.memory_numpy import NumpyMemory
 from oracles.practice_numpy import PracticeLearner, QLwpr, QTables, corner_contact
 from sim.maze.game import MazeGames
 
@@ -64,7 +65,9 @@ class PrimitiveAgent:
                  wall_normal: Callable[[np.ndarray], np.ndarray] | None = None,
                  press_tilt: dict[str, float] | None = None,
                  observer: SelectionObserver | None = None):
-        self.memory, self.policies, self.dt = memory, policies, dt
+        # the numpy query (a memory that is already one keeps its scale hook)
+        self.memory = memory if isinstance(memory, NumpyMemory) else NumpyMemory.of(memory)
+        self.policies, self.dt = policies, dt
         self.observer = observer
         self.wall_normal = wall_normal  # positions (k, 2) -> unit vectors toward nearest wall
         self.press = np.array([(press_tilt or {}).get(k, 0.0) for k in PRIMITIVES])
@@ -239,10 +242,11 @@ class OnlineContact:
 
 
 # --- the loops that played the numpy agent on pymunk lanes (experiments/, before the kernels)
-def make_agent(cfg, skills, board, n_lanes: int, dt: float,
-               observer=None) -> PrimitiveAgent:
-    """An agent playing n_lanes games with the learned skills (several agents may share them)."""
-    return PrimitiveAgent(skills.memory, skills.policies, skills.start_range, n_lanes, dt,
+def make_agent(cfg, skills, board, n_lanes: int, dt: float, observer=None,
+               memory: NumpyMemory | None = None) -> PrimitiveAgent:
+    """An agent playing n_lanes games with the learned skills (several agents may share them);
+    *memory*: the skills' memory as the learner reshapes it (``make_learner``)."""
+    return PrimitiveAgent(memory or skills.memory, skills.policies, skills.start_range, n_lanes, dt,
                           OnlineContact(board, n_lanes, dt), cfg.execution,
                           wall_normal=lambda pos: wall_normals(board, pos),
                           press_tilt=skills.press_tilt, observer=observer)
@@ -286,14 +290,14 @@ def play_agent(agent: PrimitiveAgent, games: MazeGames, n_games: int,
                           "fell": paths[:, 4].astype(int)}))
 
 
-def make_learner(skills, representation: str, settings,
-                 reward: PrimitiveReward, seed: int) -> PracticeLearner:
-    """A practice learner whose Q values reshape the skills' memory (for selection and
+def make_learner(skills, representation: str, settings, reward: PrimitiveReward, seed: int
+                 ) -> tuple[PracticeLearner, NumpyMemory]:
+    """A practice learner and the skills' memory its Q values reshape (for selection and
     subgoals alike)."""
     X = skills.memory.X_
     q = QTables(X, settings.q) if representation == "table" else QLwpr(X, settings.q, seed)
-    skills.memory.set_scale(q.scale)
-    return PracticeLearner(q, reward, settings.lanes)
+    return PracticeLearner(q, reward, settings.lanes), \
+        NumpyMemory.of(skills.memory).set_scale(q.scale)
 
 
 def practise(agent: PrimitiveAgent, learner: PracticeLearner, games: MazeGames,

@@ -1,11 +1,13 @@
-"""learn.memory: scaled weighted distance, nearest-type selection, kernel-regression subgoals."""
+"""learn.memory: scaled weighted distance, nearest-type selection, kernel-regression subgoals
+(the kernel behind ``PrimitiveMemory``, and the numpy oracle by hand and against it)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from learn.memory import PrimitiveMemory, WeightedDistance, kernel
+from learn.memory import PrimitiveMemory, WeightedDistance
+from oracles.memory_numpy import NumpyMemory, kernel, pairwise
 
 
 def brute(Q: np.ndarray, X: np.ndarray, w: np.ndarray, lo: np.ndarray, hi: np.ndarray
@@ -20,11 +22,11 @@ def test_distance_scales_each_dimension_to_unit_range_and_weights() -> None:
     Q = rng.uniform(-1, 30, (7, 6))
     w = np.array([100, 100, 10, 10, 1, 1.0])
     dist = WeightedDistance(tuple(w)).fit(X)
-    assert np.allclose(dist.pairwise(Q, X), brute(Q, X, w, X.min(0), X.max(0)))
+    assert np.allclose(pairwise(dist, Q, X), brute(Q, X, w, X.min(0), X.max(0)))
     # The two ends of a dimension's range are 2 apart after scaling: d = w * 4.
     a, b = X[X[:, 0].argmin()].copy(), X[X[:, 0].argmin()].copy()
     b[0] = X[:, 0].max()
-    assert dist.pairwise(a, b[None])[0, 0] == pytest.approx(100 * 4)
+    assert pairwise(dist, a, b[None])[0, 0] == pytest.approx(100 * 4)
 
 
 def test_position_weight_dominates_selection() -> None:
@@ -61,7 +63,7 @@ def test_subgoal_kernel_regression_by_hand() -> None:
 def test_scale_hook_reshapes_selection_and_subgoals() -> None:
     X = np.array([[0.0, 0, 0, 0, 0, 0], [2, 0, 0, 0, 0, 0], [10, 1, 1, 1, 1, 1.0]])
     kinds = np.array(["a", "b", "b"])
-    mem = PrimitiveMemory().fit(X, kinds, X)
+    mem = NumpyMemory().fit(X, kinds, X)
     q = np.array([[0.9, 0, 0, 0, 0, 0]])
     assert mem.select(q)[0] == "a"
     # Scale factor 4 on experience 0 (the paper's Fig 8 mechanism) makes "b" the nearest.
@@ -81,3 +83,17 @@ def test_vectorised_over_queries() -> None:
     for i in (0, 7, 29):
         k1, th1, _ = mem.subgoal(Q[i:i + 1])
         assert k1[0] == k_all[i] and np.allclose(th1[0], th_all[i])
+
+
+def test_kernel_query_matches_the_numpy_oracle() -> None:
+    rng = np.random.default_rng(2)
+    X = rng.normal(size=(300, 6)) * [5, 5, 10, 10, 0.05, 0.05]
+    kinds = rng.choice(["a", "b", "c"], 300)
+    mem = PrimitiveMemory(n_neighbours=4, kernel_width=2.0).fit(X, kinds, X * 2 + 1)
+    Q = X[rng.integers(300, size=50)] + rng.normal(size=(50, 6)) * [1, 1, 2, 2, 0.01, 0.01]
+    k, th, nb = mem.subgoal(Q)
+    k0, th0, nb0 = NumpyMemory.of(mem).subgoal(Q)
+    assert (k == k0).all() and (nb.index == nb0.index).all()
+    np.testing.assert_allclose(nb.weight, nb0.weight, rtol=1e-9, atol=1e-300)
+    np.testing.assert_allclose(nb.distance, nb0.distance, rtol=1e-9)
+    np.testing.assert_allclose(th, th0, rtol=1e-9, atol=1e-12)

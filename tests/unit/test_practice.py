@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learn.memory import PrimitiveMemory
 from learn.practice import PracticeParams, PrimitiveReward
+from oracles.memory_numpy import NumpyMemory
 from oracles.practice_numpy import QTables, RelativeCells, scale_factor
 
 
@@ -23,7 +23,7 @@ def test_paper_fig8_scale_factor_4_flips_qp1_not_qp2() -> None:
     """Paper Fig 8 (1-D): scaling P1's distance by 4 makes P2 nearest for QP1 only."""
     P = np.zeros((2, 6))
     P[:, 0] = [0.0, 3.0]  # P1, P2 on one axis; the other dims equal
-    mem = PrimitiveMemory(weights=(1.0, 1.0, 1.0)).fit(P, np.array(["P1", "P2"]), P)
+    mem = NumpyMemory(weights=(1.0, 1.0, 1.0)).fit(P, np.array(["P1", "P2"]), P)
     QP1, QP2 = np.zeros((1, 6)), np.zeros((1, 6))
     QP1[0, 0], QP2[0, 0] = 1.2, 0.5
     assert mem.select(QP1)[0] == "P1" and mem.select(QP2)[0] == "P1"
