@@ -4,8 +4,9 @@ memory, and the paper-scale projection of Fig 10.
 Three measurements of the same scene (the labyrinth, 4 physics substeps per 60 Hz step):
 the bare pymunk step (``space.step`` only, 30 marbles on tiles), DIRECT on the compiled engine
 (one trial in one numba loop: physics, rules, learner), and DIRECT on pymunk lanes (30 trials in
-lockstep, numpy learner). The projection multiplies the compiled cost by the control steps the
-paper's 2 x 30 x 20,000 games take if every game is as long as the measured ones.
+lockstep, the same learner kernels called per lane from Python). The projection multiplies the
+compiled cost by the control steps the paper's 2 x 30 x 20,000 games take if every game is as
+long as the measured ones.
 """
 
 from __future__ import annotations
@@ -15,10 +16,9 @@ import time
 
 import numpy as np
 
-from experiments.maze.direct_q import DirectQConfig, q_step
+from experiments.maze.direct_q import DirectQConfig, play_trials
 from experiments.maze.direct_q_compiled import play_trial
 from experiments.paths import resolve_path
-from learn.direct_q import DirectQ
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
 from sim.maze.physics import MarbleLanes, PhysicsParams
@@ -39,21 +39,17 @@ def bare_pymunk(board: Board, n: int = 30, steps: int = 600) -> float:
     return (time.perf_counter() - t0) / (steps * n)
 
 
-def pymunk_lanes(cfg: DirectQConfig, board: Board, n: int = 30, steps: int = 1500) -> float:
-    """Seconds per lane-step of DIRECT on pymunk lanes (the ``physics.engine: pymunk`` path)."""
-    games = MazeGames(board, n, cfg.physics.model_copy(update={"engine": "pymunk"}), cfg.rules)
-    q = DirectQ(tuple(board.spec.size_cm), n, np.arange(n, dtype=np.uint64) + 1, cfg.learner)
-    rates_of = q.deltas / games.dt
-    rows = q.rows(games.state())
-    every = np.arange(n)
+def pymunk_lanes(cfg: DirectQConfig, n: int = 30, game_s: float = 25.0) -> float:
+    """Seconds per lane-step of DIRECT on pymunk lanes (the ``physics.engine: pymunk`` path):
+    one game of at most *game_s* per lane. Every lane steps until the last game ends (the
+    longest lane draws an action at every step), so lane-steps are n x its draws."""
+    cfg = cfg.model_copy(update={"physics": cfg.physics.model_copy(update={"engine": "pymunk"}),
+                                 "rules": cfg.rules.model_copy(update={"max_game_s": game_s}),
+                                 "n_games": 1, "variants": ["direct"]})
+    play_trials(cfg, "direct", [0])  # load the kernels outside the timing
     t0 = time.perf_counter()
-    for _ in range(steps):
-        rows, res = q_step(q, games, rows, rates_of, every)
-        ended = np.flatnonzero(res.done)
-        if len(ended):
-            games.reset(ended)
-            rows[ended] = q.rows(games.state()[ended], ended)
-    return (time.perf_counter() - t0) / (steps * n)
+    steps = play_trials(cfg, "direct", list(range(n))).memory.steps.max()
+    return (time.perf_counter() - t0) / (n * steps)
 
 
 def compiled_trial(cfg: DirectQConfig, board: Board, n_games: int) -> tuple[float, float, int]:
@@ -61,8 +57,8 @@ def compiled_trial(cfg: DirectQConfig, board: Board, n_games: int) -> tuple[floa
     games = MazeGames(board, 1, cfg.physics, cfg.rules)
     play_trial(games, cfg.learner, np.uint64(1), 1, None, 0)  # compile outside the timing
     t0 = time.perf_counter()
-    _, _, _, nbytes, steps = play_trial(games, cfg.learner, np.uint64(2), n_games, None, 0)
-    return (time.perf_counter() - t0) / steps, steps / n_games, nbytes
+    r = play_trial(games, cfg.learner, np.uint64(2), n_games, None, 0)
+    return (time.perf_counter() - t0) / r.steps, r.steps / n_games, r.nbytes
 
 
 def main() -> None:
@@ -75,8 +71,8 @@ def main() -> None:
     per, steps_game, nbytes = compiled_trial(cfg, board, 1000)
     print(f"  DIRECT, compiled engine:         {per * 1e6:6.2f} us per step "
           f"({1 / per:,.0f} steps/s, {per / bare:.2f}x the bare pymunk step; goal <= 3x)")
-    lanes = pymunk_lanes(cfg, board)
-    print(f"  DIRECT, 30 pymunk lanes (numpy): {lanes * 1e6:6.2f} us per lane-step "
+    lanes = pymunk_lanes(cfg)
+    print(f"  DIRECT, 30 pymunk lanes:         {lanes * 1e6:6.2f} us per lane-step "
           f"({lanes / bare:.1f}x the bare pymunk step)")
     print(f"  table after 1,000 games: {nbytes / 1e6:.0f} MB per trial; "
           f"{steps_game:,.0f} control steps per game (the rest of a game's time is penalties)")

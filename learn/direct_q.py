@@ -1,16 +1,13 @@
-"""Direct state-to-action tabular Q-learning (paper A's DIRECT baseline), vectorised across trials.
+"""DIRECT (paper A's direct state-to-action baseline): its constants, grid and demo actions.
 
 Sutton & Barto sec. 6.5 Q-learning on a grid over the 6-D maze state: marble position in 1 cm
 cells, velocity in 10 cm/s cells over +-50 cm/s, board angles in 0.01 rad cells over +-0.14 rad
 (52,684,800 states, 9 actions: each board angle changes by -0.01, 0 or +0.01 rad per step).
-Softmax action choice p(a) ~ exp((Q(a) - Q_init) / t). The table is sparse: only visited states
-hold values, in one open-addressing hash table shared by all trials of a process (keys are
-(trial slot, state)), so many independent trials learn in lockstep with numpy, no Python loop
-over trials.
+Softmax action choice p(a) ~ exp((Q(a) - Q_init) / t), counter-based uniforms, one sparse table
+per trial. The learner itself is written once, as numba kernels in ``learn.direct_q_jit``, which
+both physics engines' loops call; its numpy reference is ``tests/oracles/direct_q_numpy.py``.
 
-Randomness: each trial has its own 64-bit stream key and step counter; uniforms come from a
-counter-based hash (splitmix64), so a trial's draws do not depend on which other trials share
-its process or in which order they run.
+``SparseQTable`` (a vectorised sparse table) is no longer DIRECT's: ``learn.practice`` uses it.
 """
 
 from __future__ import annotations
@@ -40,7 +37,8 @@ class DirectQParams(Params):
 
 
 class StateGrid:
-    """Discretisation of (mx, my, vx, vy, bx, by) into one integer per state."""
+    """Discretisation of (mx, my, vx, vy, bx, by) into one integer per state: the constants
+    (``direct_q_jit.state_key`` maps a state to its index)."""
 
     def __init__(self, board_size_cm: tuple[float, float], p: DirectQParams):
         w, h = board_size_cm
@@ -56,21 +54,8 @@ class StateGrid:
         self.n_states = int(np.prod(self.n))
         # Mixed-radix strides: index = sum_j cell_j * stride_j.
         self.stride = np.concatenate([np.cumprod(self.n[::-1])[::-1][1:], [1]]).astype(np.int64)
-        self._inv_cell = 1.0 / self.cell
-        self._top = self.n - 1
-
-    def cells(self, states: np.ndarray) -> np.ndarray:
-        """Per-dimension cell indices (n, 6), clipped into the grid.
-
-        DIRECT's tilts are sums of 0.01 rad steps and sit exactly on cell edges; the tiny
-        epsilon makes float noise in that sum fall on the same side every time.
-        """
-        c = np.floor((states - self.lo) * self._inv_cell + 1e-9).astype(np.int64)
-        return np.minimum(np.maximum(c, 0), self._top)
-
-    def index(self, states: np.ndarray) -> np.ndarray:
-        """One int64 state index per row of states (n, 6)."""
-        return self.cells(states) @ self.stride
+        self.inv_cell = 1.0 / self.cell
+        self.top = self.n - 1
 
 
 def action_deltas(p: DirectQParams) -> np.ndarray:
@@ -99,7 +84,7 @@ def replay_actions(tilts_rad: np.ndarray, p: DirectQParams) -> np.ndarray:
 
 
 class SparseQTable:
-    """Q values for visited (trial, state) keys only: open addressing with linear probing.
+    """Q values for visited keys only: open addressing with linear probing.
 
     ``rows(keys)`` returns each key's row in ``values`` (n_rows, n_actions), creating rows at
     Q_init for keys never seen. Vectorised: probing proceeds for all pending keys at once.
@@ -177,77 +162,3 @@ class SparseQTable:
         grown = np.full((capacity // 2, self.n_actions), self.q_init, dtype=np.float64)
         grown[: self.n_rows] = self.values[: self.n_rows]
         self.values = grown
-
-    def keys_per_prefix(self, n_states: int, n_prefix: int) -> np.ndarray:
-        """Visited states per trial slot (key // n_states)."""
-        used = self.slot_key[self.slot_key != _EMPTY]
-        return np.bincount(used // n_states, minlength=n_prefix)
-
-    @property
-    def nbytes(self) -> int:
-        """Memory held by the table (slots plus allocated value rows)."""
-        return self.slot_key.nbytes + self.slot_row.nbytes + self.values.nbytes
-
-
-def splitmix_uniform(stream: np.ndarray, counter: np.ndarray) -> np.ndarray:
-    """Uniforms in [0, 1) from per-trial stream keys and counters (counter-based, stateless)."""
-    with np.errstate(over="ignore"):
-        z = stream + (counter.astype(np.uint64) + np.uint64(1)) * _GOLDEN
-        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        z = z ^ (z >> np.uint64(31))
-    return (z >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))
-
-
-def softmax_choice(q: np.ndarray, u: np.ndarray, q_init: float, temperature: float
-                   ) -> np.ndarray:
-    """Sample one action per row of q (n, A) with p ~ exp((q - q_init) / t), using uniforms u."""
-    z = (q - q_init) / temperature
-    p = np.exp(z - z.max(axis=1, keepdims=True))
-    cum = np.cumsum(p, axis=1)
-    return np.minimum((cum < (u * cum[:, -1])[:, None]).sum(axis=1), q.shape[1] - 1)
-
-
-def softmax_probabilities(q: np.ndarray, q_init: float, temperature: float) -> np.ndarray:
-    """The action probabilities softmax_choice samples from (for tests and analysis)."""
-    z = (q - q_init) / temperature
-    p = np.exp(z - z.max(axis=1, keepdims=True))
-    return p / p.sum(axis=1, keepdims=True)
-
-
-class DirectQ:
-    """Q-learning for many independent trials at once (one trial per lane).
-
-    Each trial t owns keys ``t * n_states + state``. ``act`` samples actions for the current
-    states; ``learn`` applies the one-step update for the transitions just taken.
-    """
-
-    def __init__(self, board_size_cm: tuple[float, float], n_trials: int, streams: np.ndarray,
-                 params: DirectQParams | None = None):
-        self.p = p = params or DirectQParams()
-        self.grid = StateGrid(board_size_cm, p)
-        self.table = SparseQTable(9, p.q_init)
-        self.deltas = action_deltas(p)
-        self.n_trials = n_trials
-        self.key_base = np.arange(n_trials, dtype=np.int64) * self.grid.n_states
-        self.streams = np.asarray(streams, dtype=np.uint64)
-        self.draws = np.zeros(n_trials, dtype=np.int64)
-
-    def rows(self, states: np.ndarray, lanes: np.ndarray | None = None) -> np.ndarray:
-        """Table rows of each lane's current state (created at Q_init when new)."""
-        base = self.key_base if lanes is None else self.key_base[lanes]
-        return self.table.rows(base + self.grid.index(states))
-
-    def act(self, rows: np.ndarray) -> np.ndarray:
-        """Softmax actions (n,) for lanes whose states have table rows *rows*."""
-        u = splitmix_uniform(self.streams, self.draws)
-        self.draws += 1
-        return softmax_choice(self.table.values[rows], u, self.p.q_init, self.p.temperature)
-
-    def learn(self, rows: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
-              next_rows: np.ndarray, terminal: np.ndarray) -> None:
-        """Q(s,a) += step * (r + discount * max_a' Q(s',a') - Q(s,a)); no bootstrap if terminal."""
-        v = self.table.values
-        future = np.where(terminal, 0.0, v[next_rows].max(axis=1))
-        q = v[rows, actions]
-        v[rows, actions] = q + self.p.step_size * (rewards + self.p.discount * future - q)

@@ -1,13 +1,18 @@
-"""DIRECT's Q-learner for one trial as scalar numba code (the compiled engine of Fig 10).
+"""DIRECT's Q-learner for one trial, written once as numba kernels (paper A's Fig 10).
 
-The same learner as ``learn.direct_q`` (grid, softmax over Q - Q_init, counter-based uniforms,
-one-step Q-learning), written per trial instead of vectorised across lanes, so that a whole
-trial of 20,000 games runs inside one compiled loop (``experiments.maze.direct_q_compiled``).
-``tests/conformance/test_compiled.py`` checks every function here against its numpy twin
-(equal to the last bit, except that numba's exp and numpy's SIMD exp may differ by one ulp).
+Both physics engines' trial loops call these: the compiled engine's fused numba loop
+(``experiments.maze.direct_q_compiled``) and the pymunk engine's Python loop over lanes
+(``experiments.maze.direct_q``). Per control step: ``act`` (softmax over Q - Q_init with a
+counter-based uniform), the game step (the engine's), then ``learn_step`` (the paper's reward,
+the terminal rule, the one-step Q update and the next state's row); ``replay`` runs the demo
+updates before the first game. ``lanes_act`` / ``lanes_learn`` / ``lanes_rows`` apply them to
+several trials' tables (a typed List, one per lane) in one call, because a call from Python
+costs more than a lane's step. ``tests/oracles/direct_q_numpy.py`` is the brute-force numpy
+reference the tests compare every kernel against.
 
 The sparse table is open addressing with linear probing over int64 state keys; ``QTable`` holds
-its arrays; ``table_row`` returns -1 when a new key needs a larger table (``grown``).
+its arrays; ``table_row`` returns -1 when a new key needs a larger table (``grown``);
+``visit`` does both.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+from numba.typed import List
 
 from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
 
@@ -45,7 +51,7 @@ class Learner(NamedTuple):
 def learner(board_size_cm: tuple[float, float], p: DirectQParams, dt: float) -> Learner:
     """Pack ``DirectQParams`` (and the control period, for the action rates)."""
     g = StateGrid(board_size_cm, p)
-    return Learner(g.lo.copy(), g._inv_cell.copy(), g._top.copy(), g.stride.copy(),
+    return Learner(g.lo.copy(), g.inv_cell.copy(), g.top.copy(), g.stride.copy(),
                    action_deltas(p) / dt, p.q_init, p.temperature, p.step_size, p.discount)
 
 
@@ -68,7 +74,9 @@ def new_table(q_init: float, capacity: int = 1 << 16, n_values: int = 9) -> QTab
 
 @njit(cache=True, inline="always")
 def state_key(s: np.ndarray, lr: Learner) -> int:
-    """``StateGrid.index`` for one state (same operations, so the same cell at every edge)."""
+    """The state's index on the ``StateGrid``. DIRECT's tilts are sums of 0.01 rad steps and
+    sit exactly on cell edges; the tiny epsilon makes float noise in that sum fall on the same
+    side every time."""
     key = 0
     for j in range(6):
         c = int(np.floor((s[j] - lr.lo[j]) * lr.inv_cell[j] + 1e-9))
@@ -104,8 +112,8 @@ def grown(t: QTable, q_init: float) -> QTable:
 @njit(cache=True, inline="always")
 def table_row(t: QTable, key: int) -> int:
     """The key's row, inserted (values at Q_init) if new; -1 if the key is new and inserting it
-    would push the load over one half: then retry on ``grown(t)`` (as ``SparseQTable`` grows,
-    only on a miss). Rows are numbered in insertion order."""
+    would push the load over one half: then retry on ``grown(t)`` (growing only on a miss).
+    Rows are numbered in insertion order."""
     cap = t.slots.shape[0]
     mask = cap - 1
     h = _home(key, cap)
@@ -140,7 +148,8 @@ def table_find(t: QTable, key: int) -> int:
 
 @njit(cache=True, inline="always")
 def uniform(stream: np.uint64, counter: int) -> float:
-    """``learn.direct_q.splitmix_uniform`` for one (stream, counter)."""
+    """A uniform in [0, 1) from a trial's stream key and draw counter (splitmix64: stateless,
+    so a trial's draws do not depend on which trials share its process)."""
     z = np.uint64(stream) + (np.uint64(counter) + np.uint64(1)) * _GOLDEN
     z = (z ^ (z >> np.uint64(30))) * _M1
     z = (z ^ (z >> np.uint64(27))) * _M2
@@ -151,8 +160,9 @@ def uniform(stream: np.uint64, counter: int) -> float:
 @njit(cache=True, inline="always")
 def softmax_action(values: np.ndarray, row: int, u: float, q_init: float, temperature: float,
                    cum: np.ndarray) -> int:
-    """``learn.direct_q.softmax_choice`` for one row of Q values (cum: scratch, one per action;
-    row and scratch are passed rather than sliced, as views cost reference counting)."""
+    """An action sampled with p(a) ~ exp((Q(a) - q_init) / temperature) from one row of Q values
+    (cum: scratch, one per action; row and scratch are passed rather than sliced, as views cost
+    reference counting)."""
     n = values.shape[1]
     zmax = -np.inf
     for a in range(n):
@@ -180,3 +190,102 @@ def q_update(values: np.ndarray, row: int, a: int, reward: float, next_row: int,
             future = max(future, values[next_row, b])
     q = values[row, a]
     values[row, a] = q + lr.step_size * (reward + lr.discount * future - q)
+
+
+@njit(cache=True, inline="always")
+def visit(t: QTable, key: int, q_init: float) -> tuple[QTable, int]:
+    """The key's table row, growing the table first when it must (rare)."""
+    row = table_row(t, key)
+    if row < 0:
+        t = grown(t, q_init)
+        row = table_row(t, key)
+    return t, row
+
+
+@njit(cache=True, inline="always")
+def state_row(t: QTable, s: np.ndarray, lr: Learner) -> tuple[QTable, int]:
+    """The row of state s (6,), created at Q_init when new."""
+    return visit(t, state_key(s, lr), lr.q_init)
+
+
+@njit(cache=True, inline="always")
+def act(t: QTable, row: int, stream: np.uint64, draw: int, lr: Learner, cum: np.ndarray) -> int:
+    """The softmax action in the state of *row*, from the trial's draw number *draw*."""
+    return softmax_action(t.values, row, uniform(stream, draw), lr.q_init, lr.temperature, cum)
+
+
+@njit(cache=True, inline="always")
+def reward(progress_cm: float, fell: bool, done: bool, timed_out: bool) -> float:
+    """The paper's reward of one step: 10 x cm along the path - 1, -1000 for a fall, 0 at the
+    goal (a time-out is not the goal)."""
+    if done and not timed_out:
+        return 0.0
+    return -1000.0 if fell else 10.0 * progress_cm - 1.0
+
+
+@njit(cache=True, inline="always")
+def terminal(fell: bool, stalled: bool, done: bool, stall_terminal: bool) -> bool:
+    """No bootstrapping across a game's end or a fall (which teleports the marble); across a
+    stall's move only with ``stall: terminal``."""
+    return done or fell or (stalled and stall_terminal)
+
+
+@njit(cache=True, inline="always")
+def learn_step(t: QTable, lr: Learner, row: int, a: int, state: np.ndarray, progress_cm: float,
+               fell: bool, stalled: bool, done: bool, timed_out: bool, stall_terminal: bool
+               ) -> tuple[QTable, int]:
+    """After action a in the state of *row*, the game step's outcome and the state it left:
+    the Q update. Returns the table (grown if it had to) and the row of *state*."""
+    t, nxt = state_row(t, state, lr)
+    q_update(t.values, row, a, reward(progress_cm, fell, done, timed_out), nxt,
+             terminal(fell, stalled, done, stall_terminal), lr)
+    return t, nxt
+
+
+@njit(cache=True)
+def replay(t: QTable, lr: Learner, states: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+           lengths: np.ndarray, passes: int) -> QTable:
+    """Q updates along demo games as if played, ``passes`` times: states (k, L, 6), actions and
+    rewards (k, L), lengths (k,) (``experiments.maze.direct_q_demos.padded_demos``); each
+    game's last step ends it (terminal)."""
+    for _ in range(passes):
+        for k in range(lengths.shape[0]):
+            m = lengths[k]
+            for i in range(m):
+                last = i == m - 1
+                t, row = state_row(t, states[k, i], lr)
+                t, nxt = state_row(t, states[k, i if last else i + 1], lr)
+                q_update(t.values, row, actions[k, i], rewards[k, i], nxt, last, lr)
+    return t
+
+
+@njit(cache=True)
+def lanes_rows(tables: List, states: np.ndarray, lanes: np.ndarray, lr: Learner,
+               rows: np.ndarray) -> None:
+    """``state_row`` for each lane in *lanes*: tables[i] (grown in place in the list) and
+    rows[i] from states[i]."""
+    for i in lanes:
+        tables[i], rows[i] = state_row(tables[i], states[i], lr)
+
+
+@njit(cache=True)
+def lanes_act(tables: List, rows: np.ndarray, streams: np.ndarray, draws: np.ndarray,
+              lanes: np.ndarray, lr: Learner, a: np.ndarray) -> None:
+    """``act`` for each lane in *lanes*, into a[i], counting its draw."""
+    cum = np.empty(lr.rates.shape[0])
+    for i in lanes:
+        a[i] = act(tables[i], rows[i], streams[i], draws[i], lr, cum)
+        draws[i] += 1
+
+
+@njit(cache=True)
+def lanes_learn(tables: List, lr: Learner, rows: np.ndarray, a: np.ndarray, states: np.ndarray,
+                progress_cm: np.ndarray, fell: np.ndarray, stalled: np.ndarray,
+                done: np.ndarray, timed_out: np.ndarray, lanes: np.ndarray,
+                stall_terminal: bool) -> None:
+    """``learn_step`` for each lane in *lanes* (one game step's outcome per lane); rows[i]
+    becomes the row of states[i]."""
+    for i in lanes:
+        tables[i], rows[i] = learn_step(tables[i], lr, rows[i], a[i], states[i], progress_cm[i],
+                                        fell[i], stalled[i], done[i], timed_out[i],
+                                        stall_terminal)

@@ -1,20 +1,24 @@
 """``maze direct-q``: the DIRECT baseline of paper A (Fig 10), tabular Q-learning from scratch
 (``direct``) or after replaying 5 teacher games 20 times (``direct_demo``).
 
-A unit is a block of trials of one variant; its trials play in lockstep as lanes of one pymunk
-Space and learn as lanes of one vectorised Q-learner. Each trial's randomness (its demo games,
-its action draws) comes from ``seed_sequence(seed, (variant, trial))``, so a trial gives the same
-games whichever block it runs in.
+A unit is a block of trials of one variant. Each trial learns alone (its own table) with the
+learner's kernels (``learn.direct_q_jit``); ``physics.engine`` chooses only the physics: the
+compiled engine runs a whole trial in one numba loop (``direct_q_compiled``), pymunk runs the
+block's trials as lanes of one pymunk Space, stepped from a Python loop that calls the same
+kernels per lane. Each trial's randomness (its demo games, its action draws) comes from
+``seed_sequence(seed, (variant, trial))``, so a trial gives the same games whichever block it
+runs in.
 """
 
 from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 import pandas as pd
+from numba.typed import List
 from pydantic import Field
 
 from experiments.config import ConfigError, StrictModel, config_hash
@@ -28,16 +32,18 @@ from experiments.engine import (
     write_text_atomic,
 )
 from experiments.maze.demos import load_board, load_database
-from experiments.maze.direct_q_demos import padded_demos
+from experiments.maze.direct_q_demos import start_table
 from experiments.paths import resolve_path
-from learn.direct_q import DirectQ, DirectQParams, StateGrid
+from learn.direct_q import DirectQParams, StateGrid
+from learn.direct_q_jit import KEY_LIMIT, lanes_act, lanes_learn, lanes_rows, learner
 from sim.maze.board import Board
-from sim.maze.game import MazeGames, RuleParams, StepResult
+from sim.maze.game import MazeGames, RuleParams
 from sim.maze.physics import PhysicsParams
 
 VARIANTS = ("direct", "direct_demo")
 FIG10_COLUMNS = ["method", "trial", "game", "time_s", "falls"]
 MEMORY_COLUMNS = ["method", "trial", "visited_states", "table_bytes_per_trial"]
+NO_CHANGE = 4  # the action that keeps both board angles (row 3 * 1 + 1 of action_deltas)
 
 
 class DirectQConfig(StrictModel):
@@ -54,7 +60,7 @@ class DirectQConfig(StrictModel):
     demos_dir: str = "results/maze-demos"
     learner: DirectQParams = DirectQParams()
     # The compiled engine (the pymunk scene's physics in numba, a whole trial in one compiled
-    # loop) is what makes the paper's scale practical; "pymunk" runs the lockstep lanes.
+    # loop) is what makes the paper's scale practical; "pymunk" steps lanes of pymunk.
     physics: PhysicsParams = PhysicsParams(engine="compiled")
     rules: RuleParams = RuleParams()
     running_window: int = Field(100, ge=1)  # games in the trailing running average of Fig 10
@@ -84,132 +90,107 @@ def _demo_games(path: str) -> tuple[pd.DataFrame, ...]:
     return tuple(g[cols].reset_index(drop=True) for _, g in games.groupby("game"))
 
 
-def replay_demos(q: DirectQ, games: MazeGames, demos: list[list[pd.DataFrame]],
-                 passes: int) -> None:
-    """Q updates along teacher games as if the agent had played them (teacher actions mapped to
-    the nearest of the 9 actions), ``passes`` times, each trial on its own games.
-
-    Games are replayed one at a time per trial (vectorised across trials), so two updates of the
-    same trial never hit the same table entry at once.
-    """
-    prepared = []
-    for k in range(len(demos[0])):
-        states, actions, rewards, lengths = padded_demos(
-            games, q.p, [demos[t][k] for t in range(q.n_trials)])
-        # valid[t, i]: step i is in trial t's game; the extra False column closes every game.
-        valid = np.arange(states.shape[1] + 1)[None, :] < lengths[:, None]
-        prepared.append((states, actions, rewards, valid))
-    for _ in range(passes):
-        for states, actions, rewards, valid in prepared:
-            for i in range(states.shape[1]):
-                lanes = np.flatnonzero(valid[:, i])
-                if not len(lanes):
-                    break
-                last = ~valid[lanes, i + 1]
-                rows = q.rows(states[lanes, i], lanes)
-                nxt = q.rows(states[lanes, np.where(last, i, i + 1)], lanes)
-                q.learn(rows, actions[lanes, i], rewards[lanes, i], nxt, last)
+def demo_picks(cfg: DirectQConfig, variant: str, gens: list[np.random.Generator]
+               ) -> list[list[pd.DataFrame] | None]:
+    """Per trial: the teacher games it replays (None for ``direct``), drawn from its Generator."""
+    if variant != "direct_demo" or cfg.demo_passes == 0:
+        return [None] * len(gens)
+    db = _demo_games(str(resolve_path(cfg.demos_dir) / "games.csv"))
+    return [[db[i] for i in g.choice(len(db), cfg.demo_games, replace=False)] for g in gens]
 
 
-def q_step(q: DirectQ, games: MazeGames, rows: np.ndarray, rates_of: np.ndarray,
-           learning: np.ndarray, stall_terminal: bool = False) -> tuple[np.ndarray, StepResult]:
-    """One control step of DIRECT in every lane: softmax action, game step, the paper's reward
-    (10 x cm along the path - 1, -1000 for a fall, 0 at the goal) and the Q update on the
-    *learning* lanes. Returns the next states' table rows and the step result; ended games
-    are left for the caller to reset."""
-    a = q.act(rows)
-    res = games.step(rates_of[a])
-    reward = np.where(res.fell, -1000.0, 10.0 * res.progress_cm - 1.0)
-    reward = np.where(res.done & ~res.timed_out, 0.0, reward)
-    # A fall teleports the marble: no bootstrapping across the move (stalls: cfg.stall).
-    terminal = res.done | res.fell | (res.stalled & stall_terminal)
-    # Rows only for learning lanes: a finished trial playing on must not grow the table.
-    next_rows = rows.copy()
-    next_rows[learning] = q.rows(games.state()[learning], learning)
-    q.learn(rows[learning], a[learning], reward[learning], next_rows[learning],
-            terminal[learning])
-    return next_rows, res
+class Played(NamedTuple):
+    """A block's run: one row per game (FIG10_COLUMNS), per trial its table size and control
+    steps (MEMORY_COLUMNS + steps), and per trial its first n_trace actions."""
+
+    games: pd.DataFrame
+    memory: pd.DataFrame
+    actions: np.ndarray
 
 
-def play_trials(cfg: DirectQConfig, variant: str, trials: list[int]
-                ) -> tuple[pd.DataFrame, DirectQ]:
-    """Run the trials in lockstep lanes until each has played cfg.n_games games.
+def play_trials(cfg: DirectQConfig, variant: str, trials: list[int], n_trace: int = 0
+                ) -> Played:
+    """Run the trials as lanes of one MazeGames (pymunk, or the compiled physics lane by lane)
+    until each has played cfg.n_games games; each lane's learner is the kernels on its own
+    table (``lanes_*``: the same kernels ``direct_q_compiled`` runs per trial in numba).
 
-    Returns one row per game (method, trial, game, time_s, falls) and the learner."""
+    Lanes step together; a lane whose trial is done plays on (without learning, its board held)
+    until the last trial is done."""
     board = Board.load(resolve_path(cfg.board))
     n = len(trials)
     games = MazeGames(board, n, cfg.physics, cfg.rules)
+    lr = learner(tuple(board.spec.size_cm), cfg.learner, games.dt)
     streams, gens = trial_streams(cfg.seed, variant, trials)
-    q = DirectQ(tuple(board.spec.size_cm), n, streams, cfg.learner)
-    if variant == "direct_demo" and cfg.demo_passes > 0:
-        db = _demo_games(str(resolve_path(cfg.demos_dir) / "games.csv"))
-        picks = [g.choice(len(db), cfg.demo_games, replace=False) for g in gens]
-        replay_demos(q, games, [[db[i] for i in pick] for pick in picks], cfg.demo_passes)
-
-    rates_of = q.deltas / games.dt  # the 9 actions as tilt rates
+    tables = List([start_table(games, cfg.learner, lr, d, cfg.demo_passes)
+                   for d in demo_picks(cfg, variant, gens)])
+    stall_terminal = cfg.stall == "terminal"
+    rows = np.zeros(n, dtype=np.int64)
+    live = np.arange(n)
+    lanes_rows(tables, games.state(), live, lr, rows)
+    a = np.full(n, NO_CHANGE, dtype=np.int64)
+    draws = np.zeros(n, dtype=np.int64)
+    trace = np.full((n, n_trace), -1, dtype=np.int64)
     played = np.zeros(n, dtype=np.int64)
     records: list[np.ndarray] = []
-    rows = q.rows(games.state())
-    active = np.ones(n, dtype=bool)
-    while active.any():
-        next_rows, res = q_step(q, games, rows, rates_of, np.flatnonzero(active),
-                                cfg.stall == "terminal")
-        ended = np.flatnonzero(res.done & active)
+    while len(live):
+        lanes_act(tables, rows, streams, draws, live, lr, a)
+        tracing = live[draws[live] <= n_trace]
+        trace[tracing, draws[tracing] - 1] = a[tracing]
+        res = games.step(lr.rates[a])
+        lanes_learn(tables, lr, rows, a, games.state(), res.progress_cm, res.fell, res.stalled,
+                    res.done, res.timed_out, live, stall_terminal)
+        ended = live[res.done[live]]
         if len(ended):
             records.append(np.stack([ended, played[ended], games.game_time_s[ended],
                                      games.falls[ended]], axis=1))
             played[ended] += 1
-            active = played < cfg.n_games
             games.reset(ended)
-            next_rows[ended] = q.rows(games.state()[ended], ended)
-        rows = next_rows
+            lanes_rows(tables, games.state(), ended, lr, rows)
+            a[ended[played[ended] >= cfg.n_games]] = NO_CHANGE
+            live = np.flatnonzero(played < cfg.n_games)
     out = np.concatenate(records) if records else np.zeros((0, 4))
     df = pd.DataFrame({"method": variant, "trial": np.asarray(trials)[out[:, 0].astype(int)],
                        "game": out[:, 1].astype(int), "time_s": out[:, 2],
                        "falls": out[:, 3].astype(int)})
-    return df.sort_values(["trial", "game"], kind="stable").reset_index(drop=True), q
+    df = df.sort_values(["trial", "game"], kind="stable").reset_index(drop=True)
+    memory = pd.DataFrame({"method": variant, "trial": trials,
+                           "visited_states": [int(t.n_rows[0]) for t in tables],
+                           "table_bytes_per_trial": [t.slots.nbytes + t.values.nbytes
+                                                     for t in tables],
+                           "steps": draws})
+    return Played(df, memory, trace)
 
 
-def play_trials_compiled(cfg: DirectQConfig, variant: str, trials: list[int]
-                         ) -> tuple[pd.DataFrame, pd.DataFrame]:
+def play_trials_compiled(cfg: DirectQConfig, variant: str, trials: list[int], n_trace: int = 0
+                         ) -> Played:
     """The compiled engine: each trial runs alone in one numba loop (``direct_q_compiled``)
-    with the same seeds, demo picks and learner as ``play_trials``. Returns the games and the
-    table sizes."""
+    with the same seeds, demo picks and kernels as ``play_trials``."""
     from experiments.maze.direct_q_compiled import play_trial  # numba compiles on first use
 
     board = Board.load(resolve_path(cfg.board))
     games = MazeGames(board, 1, cfg.physics, cfg.rules)
     streams, gens = trial_streams(cfg.seed, variant, trials)
-    db = None
-    if variant == "direct_demo" and cfg.demo_passes > 0:
-        db = _demo_games(str(resolve_path(cfg.demos_dir) / "games.csv"))
-    frames, mem = [], []
-    for trial, stream, gen in zip(trials, streams, gens, strict=True):
-        demos = [db[i] for i in gen.choice(len(db), cfg.demo_games, replace=False)] if db \
-            else None
-        times, falls, visited, nbytes, _ = play_trial(games, cfg.learner, stream, cfg.n_games,
-                                                   demos, cfg.demo_passes,
-                                                   cfg.stall == "terminal")
+    frames, mem, traces = [], [], []
+    for trial, stream, demos in zip(trials, streams, demo_picks(cfg, variant, gens),
+                                    strict=True):
+        r = play_trial(games, cfg.learner, stream, cfg.n_games, demos, cfg.demo_passes,
+                       cfg.stall == "terminal", n_trace)
         frames.append(pd.DataFrame({"method": variant, "trial": trial,
-                                    "game": np.arange(cfg.n_games), "time_s": times,
-                                    "falls": falls}))
-        mem.append((trial, visited, nbytes))
-    memory = pd.DataFrame(mem, columns=["trial", "visited_states", "table_bytes_per_trial"])
-    return pd.concat(frames, ignore_index=True), memory.assign(method=variant)
+                                    "game": np.arange(cfg.n_games), "time_s": r.times,
+                                    "falls": r.falls}))
+        mem.append((variant, trial, r.visited, r.nbytes, r.steps))
+        traces.append(r.actions)
+    memory = pd.DataFrame(mem, columns=[*MEMORY_COLUMNS, "steps"])
+    return Played(pd.concat(frames, ignore_index=True), memory,
+                  np.array(traces, dtype=np.int64).reshape(len(trials), n_trace))
 
 
 def run_block(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
     """Unit: one block of trials of one variant (randomness per trial, see trial_streams)."""
     cfg = DirectQConfig.model_validate(params["config"])
-    if cfg.physics.engine == "compiled":
-        df, mem = play_trials_compiled(cfg, params["variant"], params["trials"])
-        return {"fig10": df, "memory": mem[MEMORY_COLUMNS]}
-    df, q = play_trials(cfg, params["variant"], params["trials"])
-    visited = q.table.keys_per_prefix(q.grid.n_states, q.n_trials)
-    mem = pd.DataFrame({"method": params["variant"], "trial": params["trials"],
-                        "visited_states": visited,
-                        "table_bytes_per_trial": q.table.nbytes // q.n_trials})
-    return {"fig10": df, "memory": mem[MEMORY_COLUMNS]}
+    play = play_trials_compiled if cfg.physics.engine == "compiled" else play_trials
+    r = play(cfg, params["variant"], params["trials"])
+    return {"fig10": r.games, "memory": r.memory[MEMORY_COLUMNS]}
 
 
 PAPER_CLAIMS = [
@@ -345,10 +326,9 @@ def run_direct_q(cfg: DirectQConfig, resolved: dict, out: Path, *, config_file: 
         raise ConfigError(f"{config_file}: physics.engine: the compiled engine supports capsule "
                           f"walls only and {cfg.board} has rects; use pymunk")
     n_states = StateGrid(tuple(board.spec.size_cm), cfg.learner).n_states
-    if cfg.physics.engine == "compiled" and n_states >= 2**31:  # direct_q_jit.KEY_LIMIT
+    if n_states >= KEY_LIMIT:
         raise ConfigError(f"{config_file}: learner: the grid has {n_states:,} states; the "
-                          "compiled engine keys states in 32 bits (< 2^31); use "
-                          "physics.engine: pymunk")
+                          "learner keys states in 32 bits (< 2^31); use coarser cells")
     if "direct_demo" in cfg.variants and cfg.demo_passes > 0:
         _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"))
         if cfg.demo_games > len(teacher):  # each trial draws demo_games distinct games

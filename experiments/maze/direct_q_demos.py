@@ -1,5 +1,6 @@
-"""DIRECT's demo games as padded arrays for replay, shared by the numpy loop
-(:mod:`experiments.maze.direct_q`) and the compiled one (:mod:`experiments.maze.direct_q_compiled`).
+"""DIRECT's demo games as padded arrays for replay, and a trial's starting table (its demos
+replayed), shared by both engines' trial loops (:mod:`experiments.maze.direct_q` and
+:mod:`experiments.maze.direct_q_compiled`).
 """
 
 from __future__ import annotations
@@ -8,6 +9,7 @@ import numpy as np
 import pandas as pd
 
 from learn.direct_q import DirectQParams, replay_actions
+from learn.direct_q_jit import Learner, QTable, new_table, replay
 from sim.maze.game import MazeGames
 
 
@@ -31,3 +33,12 @@ def padded_demos(games: MazeGames, p: DirectQParams, seqs: list[pd.DataFrame]
         d = games.field(x[:, :2])
         rewards[t, : m - 1] = 10.0 * (d[:-1] - d[1:]) - 1.0  # the last step reaches the goal: 0
     return states, actions, rewards, np.array([len(s) for s in seqs], dtype=np.int64)
+
+
+def start_table(games: MazeGames, p: DirectQParams, lr: Learner,
+                demos: list[pd.DataFrame] | None, passes: int) -> QTable:
+    """A trial's table before its first game: empty, or with its demo games replayed."""
+    t = new_table(p.q_init)
+    if demos and passes > 0:
+        t = replay(t, lr, *padded_demos(games, p, demos), passes)
+    return t

@@ -1,23 +1,20 @@
 """The compiled engine against its references: physics against pymunk, game rules against
-MazeGames, the scalar DIRECT learner against learn.direct_q, a fused trial against the lanes."""
+MazeGames, DIRECT's kernels against the numpy oracle, a fused trial against the lanes (the
+kernels' Python loop and the oracle's lockstep lanes), and DIRECT on pymunk against DIRECT on the
+compiled engine."""
 
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
 import pytest
+from oracles import direct_q_numpy as oracle
+from oracles.direct_q_numpy import DirectQ, softmax_choice, splitmix_uniform
 
 from experiments.maze.direct_q import DirectQConfig, play_trials, play_trials_compiled
 from experiments.paths import resolve_path
 from learn import direct_q_jit as jit
-from learn.direct_q import (
-    DirectQ,
-    DirectQParams,
-    SparseQTable,
-    StateGrid,
-    softmax_choice,
-    splitmix_uniform,
-)
+from learn.direct_q import DirectQParams, SparseQTable, StateGrid
 from sim.maze import compiled
 from sim.maze.board import Board
 from sim.maze.compiled import CompiledMarbleLanes
@@ -157,7 +154,7 @@ def test_scalar_learner_matches_numpy() -> None:
     states = np.column_stack([rng.uniform(-1, 29, 500), rng.uniform(-1, 25, 500),
                               rng.uniform(-60, 60, (500, 2)), rng.uniform(-0.15, 0.15, (500, 2))])
     states[:50, 4:] = np.round(states[:50, 4:], 2)  # tilts on cell edges, as DIRECT's are
-    assert [jit.state_key(s, lr) for s in states] == list(grid.index(states))
+    assert [jit.state_key(s, lr) for s in states] == list(oracle.index(grid, states))
     streams = rng.integers(0, 2**63, 20).astype(np.uint64)
     counters = rng.integers(0, 10**6, 20)
     assert [jit.uniform(s, int(c)) for s, c in zip(streams, counters, strict=True)] == \
@@ -215,14 +212,52 @@ def _demo_db(tmp_path) -> str:
 @pytest.mark.parametrize(("variant", "stall"), [("direct", "bootstrap"), ("direct", "terminal"),
                                                 ("direct_demo", "bootstrap")])
 def test_fused_trial_equals_lockstep_lanes(tmp_path, variant: str, stall: str) -> None:
-    """A trial in one compiled loop plays the games the numpy lanes play on the same physics
-    (to the last bit here), whichever block it runs in, and visits the same states."""
+    """On the same (compiled) physics, a trial in one compiled loop, the kernels' Python loop
+    over lanes and the numpy oracle's lockstep lanes play the same games (to the last bit here),
+    whichever block a trial runs in, and visit the same states."""
     cfg = DirectQConfig(n_trials=3, n_games=2, demo_games=2, demo_passes=2, stall=stall,
                         demos_dir=_demo_db(tmp_path),
                         rules={"max_game_s": 60.0, "no_progress_s": 5.0})
-    lanes, _ = play_trials(cfg, variant, [0, 1, 2])
-    fused, mem = play_trials_compiled(cfg, variant, [1, 2])
-    pd.testing.assert_frame_equal(fused, lanes[lanes.trial > 0].reset_index(drop=True),
+    ref, q = oracle.play_trials(cfg, variant, [0, 1, 2])
+    lanes = play_trials(cfg, variant, [0, 1, 2])
+    fused = play_trials_compiled(cfg, variant, [1, 2])
+    pd.testing.assert_frame_equal(lanes.games, ref, check_exact=True)
+    pd.testing.assert_frame_equal(fused.games, ref[ref.trial > 0].reset_index(drop=True),
                                   check_exact=True)
-    _, q_alone = play_trials(cfg, variant, [2])
-    assert mem.visited_states.iloc[1] == q_alone.table.n_rows
+    assert lanes.memory.visited_states.tolist() == q.visited().tolist()
+    assert fused.memory.visited_states.tolist() == q.visited()[1:].tolist()
+    assert fused.memory.steps.tolist() == lanes.memory.steps[1:].tolist()
+
+
+PYMUNK = PhysicsParams(engine="pymunk")
+
+
+def test_direct_on_pymunk_takes_the_compiled_engines_actions() -> None:
+    """The same learner on both engines: one trial's actions agree step for step until the two
+    physics' last-bit differences grow (chaos) and change a state's cell (seen after 1,700 to
+    7,000 steps, when at all). Then mostly still: the uniform draws are the same."""
+    cfg = DirectQConfig(n_trials=3, n_games=3, variants=["direct"], rules={"max_game_s": 60.0})
+    n = 3000
+    fused = play_trials_compiled(cfg, "direct", [0, 1, 2], n_trace=n)
+    lanes = play_trials(cfg.model_copy(update={"physics": PYMUNK}), "direct", [0, 1, 2],
+                        n_trace=n)
+    assert (fused.actions >= 0).all()  # every trial played n steps: the trace is full
+    np.testing.assert_array_equal(lanes.actions[:, :1000], fused.actions[:, :1000])
+    assert np.mean(lanes.actions == fused.actions) > 0.95
+    assert len(np.unique(fused.actions)) == 9  # the softmax explored: the comparison says much
+
+
+def test_direct_on_pymunk_plays_like_the_compiled_engine() -> None:
+    """Statistically: time to goal and falls per game over short trials agree within 3 standard
+    errors, and the tables grow alike (chaos makes some games differ bit for bit)."""
+    cfg = DirectQConfig(n_trials=8, n_games=3, variants=["direct"],
+                        rules={"max_game_s": 120.0, "no_progress_s": 10.0})
+    trials = list(range(8))
+    fused = play_trials_compiled(cfg, "direct", trials)
+    lanes = play_trials(cfg.model_copy(update={"physics": PYMUNK}), "direct", trials)
+    for col in ("time_s", "falls"):
+        a, b = fused.games[col].to_numpy(float), lanes.games[col].to_numpy(float)
+        se = np.hypot(a.std(ddof=1), b.std(ddof=1)) / np.sqrt(len(a))
+        assert abs(a.mean() - b.mean()) < 3 * se, col
+    va, vb = fused.memory.visited_states, lanes.memory.visited_states
+    assert abs(va.mean() - vb.mean()) < 0.1 * va.mean()

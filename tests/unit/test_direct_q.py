@@ -1,4 +1,5 @@
-"""learn.direct_q and maze direct-q: discretisation, sparse table, update, softmax, lanes."""
+"""learn.direct_q(_jit) and maze direct-q: discretisation, sparse table, update, softmax, reward,
+lanes; the kernels against the numpy oracle (tests/oracles/direct_q_numpy.py)."""
 
 from __future__ import annotations
 
@@ -8,20 +9,22 @@ import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
-
-from cli.maze import main
-from experiments.maze.direct_q import DirectQConfig, play_trials
-from learn.direct_q import (
+from oracles.direct_q_numpy import (
     DirectQ,
-    DirectQParams,
-    SparseQTable,
-    StateGrid,
-    action_deltas,
-    replay_actions,
+    cells,
+    index,
+    rewards,
     softmax_choice,
     softmax_probabilities,
     splitmix_uniform,
+    terminals,
 )
+
+from cli.maze import main
+from experiments.maze.direct_q import DirectQConfig, play_trials
+from learn import direct_q_jit as jit
+from learn.direct_q import DirectQParams, SparseQTable, StateGrid, action_deltas, replay_actions
+from sim.maze.game import StepResult
 
 P = DirectQParams()
 
@@ -41,17 +44,21 @@ def test_cells_at_edges_and_bounds() -> None:
         [27.99, 23.49, 49.9, 50.0, 0.14, 0.14],   # upper bounds clip to the last cell
         [-3.0, 30.0, -80.0, 90.0, -0.2, 0.2],     # outside: clipped
     ])
-    c = grid.cells(s)
+    c = cells(grid, s)
     assert c[0].tolist() == [0, 0, 0, 0, 0, 0]
     assert c[1].tolist() == [0, 1, 1, 0, 1, 14]
     assert c[2].tolist() == [27, 23, 9, 9, 27, 27]
     assert c[3].tolist() == [0, 23, 0, 9, 0, 27]
     # Tilts built from 0.01 rad steps land in the same cell despite float noise.
     tilt = np.cumsum(np.full(7, 0.01))[-1]  # 0.07000000000000001-ish
-    assert grid.cells(np.array([[1, 1, 0, 0, tilt, -tilt]]))[0, 4:].tolist() == [21, 7]
+    assert cells(grid, np.array([[1, 1, 0, 0, tilt, -tilt]]))[0, 4:].tolist() == [21, 7]
     # Index is a bijection on cells.
-    assert grid.index(s[:1])[0] == 0
-    assert grid.index(s[2:3])[0] == grid.n_states - 1
+    assert index(grid, s[:1])[0] == 0
+    assert index(grid, s[2:3])[0] == grid.n_states - 1
+    # The kernel keys these edge cases as the oracle does.
+    lr = jit.learner((28.0, 23.5), P, 1 / 60)
+    edges = np.vstack([s, [[1, 1, 0, 0, tilt, -tilt]]])
+    assert [jit.state_key(x, lr) for x in edges] == list(index(grid, edges))
 
 
 def test_actions_and_demo_replay() -> None:
@@ -93,15 +100,23 @@ def test_sparse_table_inserts_once_and_grows() -> None:
 
 def test_q_update_against_hand_computation() -> None:
     q = DirectQ((28.0, 23.5), 1, np.array([1], dtype=np.uint64))
+    lr = jit.learner((28.0, 23.5), P, 1 / 60)
+    t = jit.new_table(P.q_init)
     s = np.array([[5.0, 5.0, 0.0, 0.0, 0.0, 0.0]])
     s2 = np.array([[6.0, 5.0, 0.0, 0.0, 0.0, 0.0]])
     r1, r2 = q.rows(s), q.rows(s2)
-    q.table.values[r2[0]] = np.linspace(-510, -490, 9)  # max -490
+    t, k1 = jit.state_row(t, s[0], lr)
+    t, k2 = jit.state_row(t, s2[0], lr)
+    q.table.values[r2[0]] = t.values[k2] = np.linspace(-510, -490, 9)  # max -490
     q.learn(r1, np.array([3]), np.array([4.0]), r2, np.array([False]))
+    jit.q_update(t.values, k1, 3, 4.0, k2, False, lr)
     want = -500 + 0.2 * (4.0 + 0.999 * -490 - -500)
     assert q.table.values[r1[0], 3] == pytest.approx(want)
+    assert t.values[k1, 3] == pytest.approx(want)
     q.learn(r1, np.array([5]), np.array([-1000.0]), r2, np.array([True]))  # terminal: no future
+    jit.q_update(t.values, k1, 5, -1000.0, k2, True, lr)
     assert q.table.values[r1[0], 5] == pytest.approx(-500 + 0.2 * (-1000 + 500))
+    assert t.values[k1, 5] == pytest.approx(-500 + 0.2 * (-1000 + 500))
 
 
 def test_softmax_probabilities_and_sampling() -> None:
@@ -114,6 +129,29 @@ def test_softmax_probabilities_and_sampling() -> None:
     a = softmax_choice(np.repeat(qv, 20000, 0), u, -500.0, 10.0)
     freq = np.bincount(a, minlength=3) / len(a)
     assert np.allclose(freq, p[0], atol=0.01)
+    # The kernels draw the same uniforms and, from them, the same actions.
+    cum = np.empty(3)
+    ka = [jit.softmax_action(qv, 0, jit.uniform(np.uint64(12345), k), -500.0, 10.0, cum)
+          for k in range(20000)]
+    assert np.array_equal(ka, a)
+
+
+def test_reward_and_terminal_kernels_match_the_oracle() -> None:
+    """Every combination of a step's outcome flags: the kernels' reward and terminal rule are the
+    oracle's (-1000 on a fall, 10 x progress - 1, 0 at the goal but not on a time-out)."""
+    flags = np.array(np.meshgrid(*[[False, True]] * 4, indexing="ij")).reshape(4, -1)
+    fell, stalled, done, timed_out = flags
+    timed_out = timed_out & done  # a time-out ends the game
+    n = flags.shape[1]
+    progress = np.random.default_rng(0).normal(0, 0.3, n)
+    res = StepResult(np.zeros((n, 2)), np.zeros(n, bool), progress, fell, stalled, done,
+                     timed_out)
+    for stall_terminal in (False, True):
+        want_r, want_t = rewards(res), terminals(res, stall_terminal)
+        for i in range(n):
+            assert jit.reward(progress[i], fell[i], done[i], timed_out[i]) == want_r[i]
+            assert jit.terminal(fell[i], stalled[i], done[i], stall_terminal) == want_t[i]
+    assert set(want_r) > {0.0, -1000.0} and want_t.any() and not want_t.all()
 
 
 def test_reward_per_step_in_play() -> None:
@@ -134,8 +172,8 @@ def test_reward_per_step_in_play() -> None:
 def test_lanes_equal_a_trial_run_alone(engine: str) -> None:
     cfg = DirectQConfig(n_trials=3, n_games=1, variants=["direct"],
                         rules={"max_game_s": 40.0}, physics={"engine": engine})
-    together, _ = play_trials(cfg, "direct", [0, 1, 2])
-    alone, _ = play_trials(cfg, "direct", [1])
+    together = play_trials(cfg, "direct", [0, 1, 2]).games
+    alone = play_trials(cfg, "direct", [1]).games
     pd.testing.assert_frame_equal(together[together.trial == 1].reset_index(drop=True),
                                   alone.reset_index(drop=True))
     assert together.groupby("trial").time_s.first().nunique() > 1  # trials differ
