@@ -259,6 +259,12 @@ def replay(t: QTable, lr: Learner, states: np.ndarray, actions: np.ndarray, rewa
     return t
 
 
+def lane_tables(tables: list[QTable]) -> List:
+    """The tables as the typed List the ``lanes_*`` kernels take (built here, so the drivers
+    need not import numba: a module importing numba is part of the compile cache's key)."""
+    return List(tables)
+
+
 @njit(cache=True)
 def lanes_rows(tables: List, states: np.ndarray, lanes: np.ndarray, lr: Learner,
                rows: np.ndarray) -> None:

@@ -18,7 +18,6 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 import pandas as pd
-from numba.typed import List
 from pydantic import Field
 
 from experiments.config import ConfigError, StrictModel, config_hash
@@ -35,7 +34,14 @@ from experiments.maze.demos import load_board, load_database
 from experiments.maze.direct_q_demos import start_table
 from experiments.paths import resolve_path
 from learn.direct_q import DirectQParams, StateGrid
-from learn.direct_q_jit import KEY_LIMIT, lanes_act, lanes_learn, lanes_rows, learner
+from learn.direct_q_jit import (
+    KEY_LIMIT,
+    lane_tables,
+    lanes_act,
+    lanes_learn,
+    lanes_rows,
+    learner,
+)
 from sim.maze.board import Board
 from sim.maze.game import MazeGames, RuleParams
 from sim.maze.physics import PhysicsParams
@@ -121,8 +127,8 @@ def play_trials(cfg: DirectQConfig, variant: str, trials: list[int], n_trace: in
     games = MazeGames(board, n, cfg.physics, cfg.rules)
     lr = learner(tuple(board.spec.size_cm), cfg.learner, games.dt)
     streams, gens = trial_streams(cfg.seed, variant, trials)
-    tables = List([start_table(games, cfg.learner, lr, d, cfg.demo_passes)
-                   for d in demo_picks(cfg, variant, gens)])
+    tables = lane_tables([start_table(games, cfg.learner, lr, d, cfg.demo_passes)
+                          for d in demo_picks(cfg, variant, gens)])
     stall_terminal = cfg.stall == "terminal"
     rows = np.zeros(n, dtype=np.int64)
     live = np.arange(n)
