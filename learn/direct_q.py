@@ -6,8 +6,6 @@ cells, velocity in 10 cm/s cells over +-50 cm/s, board angles in 0.01 rad cells 
 Softmax action choice p(a) ~ exp((Q(a) - Q_init) / t), counter-based uniforms, one sparse table
 per trial. The learner itself is written once, as numba kernels in ``learn.direct_q_jit``, which
 both physics engines' loops call; its numpy reference is ``tests/oracles/direct_q_numpy.py``.
-
-``SparseQTable`` (a vectorised sparse table) is no longer DIRECT's: ``learn.practice`` uses it.
 """
 
 from __future__ import annotations
@@ -16,9 +14,6 @@ import numpy as np
 from pydantic import Field
 
 from common.params import Params
-
-_EMPTY = np.int64(-1)
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 
 
 class DirectQParams(Params):
@@ -81,84 +76,3 @@ def replay_actions(tilts_rad: np.ndarray, p: DirectQParams) -> np.ndarray:
             elif held[j] - tilt[j] >= p.angle_step_rad:
                 k[i, j], held[j] = 0, held[j] - p.angle_step_rad
     return 3 * k[:, 0] + k[:, 1]
-
-
-class SparseQTable:
-    """Q values for visited keys only: open addressing with linear probing.
-
-    ``rows(keys)`` returns each key's row in ``values`` (n_rows, n_actions), creating rows at
-    Q_init for keys never seen. Vectorised: probing proceeds for all pending keys at once.
-    """
-
-    def __init__(self, n_actions: int, q_init: float, capacity: int = 1 << 16):
-        self.n_actions, self.q_init = n_actions, q_init
-        self._alloc(capacity)
-        self.values = np.full((capacity // 2, n_actions), q_init, dtype=np.float64)
-        self.n_rows = 0
-
-    def _alloc(self, capacity: int) -> None:
-        self.capacity = capacity
-        self.bits = np.uint64(64 - int(np.log2(capacity)))
-        self.slot_key = np.full(capacity, _EMPTY, dtype=np.int64)
-        self.slot_row = np.full(capacity, -1, dtype=np.int64)
-
-    def _home(self, keys: np.ndarray) -> np.ndarray:
-        return ((keys.astype(np.uint64) * _GOLDEN) >> self.bits).astype(np.int64)
-
-    def _find(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Row of each key (-1 where absent) and the slot where probing stopped."""
-        slots = self._home(keys)
-        rows = np.full(len(keys), -1, dtype=np.int64)
-        todo = np.arange(len(keys))
-        mask = self.capacity - 1
-        while len(todo):
-            k = self.slot_key[slots[todo]]
-            hit = k == keys[todo]
-            rows[todo[hit]] = self.slot_row[slots[todo[hit]]]
-            go_on = ~hit & (k != _EMPTY)
-            todo = todo[go_on]
-            slots[todo] = (slots[todo] + 1) & mask
-        return rows, slots
-
-    def rows(self, keys: np.ndarray) -> np.ndarray:
-        """Rows of *keys* (int64, >= 0), inserting the missing ones."""
-        rows, slots = self._find(keys)
-        missing = rows < 0
-        if missing.any():
-            new_keys, inverse = np.unique(keys[missing], return_inverse=True)
-            if 2 * (self.n_rows + len(new_keys)) > self.capacity:
-                self._grow(self.n_rows + len(new_keys))
-                return self.rows(keys)
-            new_rows = self.n_rows + np.arange(len(new_keys))
-            first = np.unique(inverse, return_index=True)[1]  # one probe start per new key
-            self._claim(new_keys, new_rows, slots[missing][first])
-            self.n_rows += len(new_keys)
-            rows[missing] = new_rows[inverse]
-        return rows
-
-    def _claim(self, keys: np.ndarray, rows: np.ndarray, slots: np.ndarray) -> None:
-        """Insert distinct new keys, starting to probe at *slots* (empty when found)."""
-        mask = self.capacity - 1
-        todo = np.arange(len(keys))
-        while len(todo):
-            s = slots[todo]
-            free = self.slot_key[s] == _EMPTY
-            cand, s_free = todo[free], s[free]
-            self.slot_key[s_free] = keys[cand]  # among keys racing for one slot, one wins
-            won = self.slot_key[s_free] == keys[cand]
-            self.slot_row[s_free[won]] = rows[cand[won]]
-            lost = np.concatenate([todo[~free], cand[~won]])
-            slots[lost] = (slots[lost] + 1) & mask
-            todo = lost
-
-    def _grow(self, need_rows: int) -> None:
-        capacity = self.capacity
-        while 2 * need_rows > capacity:
-            capacity *= 2
-        used = self.slot_key != _EMPTY
-        keys, rows = self.slot_key[used], self.slot_row[used]
-        self._alloc(capacity)
-        self._claim(keys, rows, self._home(keys))
-        grown = np.full((capacity // 2, self.n_actions), self.q_init, dtype=np.float64)
-        grown[: self.n_rows] = self.values[: self.n_rows]
-        self.values = grown

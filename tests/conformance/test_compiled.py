@@ -8,13 +8,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from oracles import direct_q_numpy as oracle
-from oracles.direct_q_numpy import DirectQ, softmax_choice, splitmix_uniform
 
 from experiments.maze.direct_q import DirectQConfig, play_trials, play_trials_compiled
 from experiments.paths import resolve_path
 from learn import direct_q_jit as jit
-from learn.direct_q import DirectQParams, SparseQTable, StateGrid
+from learn.direct_q import DirectQParams, StateGrid
+from oracles import direct_q_numpy as oracle
+from oracles.direct_q_numpy import DirectQ, SparseQTable, softmax_choice, splitmix_uniform
 from sim.maze import compiled
 from sim.maze.board import Board
 from sim.maze.compiled import CompiledMarbleLanes

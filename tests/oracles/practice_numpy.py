@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from learn.direct_q import SparseQTable
 from learn.lwpr import ACTIVE_W, LWPR
 from learn.practice import PracticeParams, PrimitiveReward
+from oracles.direct_q_numpy import SparseQTable
 
 N_CELLS = 5
 

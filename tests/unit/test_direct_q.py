@@ -9,8 +9,14 @@ import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
+
+from cli.maze import main
+from experiments.maze.direct_q import DirectQConfig, play_trials
+from learn import direct_q_jit as jit
+from learn.direct_q import DirectQParams, StateGrid, action_deltas, replay_actions
 from oracles.direct_q_numpy import (
     DirectQ,
+    SparseQTable,
     cells,
     index,
     rewards,
@@ -19,11 +25,6 @@ from oracles.direct_q_numpy import (
     splitmix_uniform,
     terminals,
 )
-
-from cli.maze import main
-from experiments.maze.direct_q import DirectQConfig, play_trials
-from learn import direct_q_jit as jit
-from learn.direct_q import DirectQParams, SparseQTable, StateGrid, action_deltas, replay_actions
 from sim.maze.game import StepResult
 
 P = DirectQParams()
