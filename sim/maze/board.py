@@ -21,6 +21,8 @@ from pydantic import Field, PositiveFloat, ValidationError
 # Params: finite numbers only (an inf or NaN coordinate makes every geometry query NaN).
 from common.params import Params
 
+from .kernels import holes_on_segments
+
 Point = tuple[float, float]
 
 
@@ -277,41 +279,33 @@ class Board:
         return np.where(inside.any(1), inside.argmax(1), -1)
 
     def hole_on_segment(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
-        """Index of a hole the centre passes over moving straight from p0 to p1, or -1.
+        """Index of a hole the centre passes over moving straight from p0 to p1 (M, 2), or -1.
 
-        Hot path (every control step, every lane): a precomputed grid first tells which end
-        points are near any hole; only those moves get the exact segment-disc test.
+        Hot path (every control step, every lane): ``kernels.hole_on_segment``, the test the
+        compiled engine runs too; ``hole_grid`` tells it which moves can have crossed a hole.
         """
-        out = np.full(len(p1), -1)
-        if not len(self.holes):
-            return out
-        grid, inv_cell, top = self._hole_grid
-        ij = (p1 * inv_cell).astype(np.intp)
-        np.minimum(np.maximum(ij, 0), top, out=ij)
-        d = p1 - p0
-        long_move = (d * d).sum(-1) > self._HOLE_REACH_CM**2
-        near = np.flatnonzero(grid[ij[:, 0], ij[:, 1]] | long_move)
-        if len(near):
-            a, d = p0[near], d[near]
-            rel = self.holes[None] - a[:, None]  # (k, H, 2)
-            dd = np.maximum((d * d).sum(-1), 1e-18)[:, None]
-            t = np.minimum(np.maximum((rel * d[:, None]).sum(-1) / dd, 0.0), 1.0)
-            gap = rel - t[..., None] * d[:, None]
-            inside = (gap * gap).sum(-1) < self.spec.hole_radius_cm**2
-            out[near] = np.where(inside.any(1), inside.argmax(1), -1)
+        p0 = np.ascontiguousarray(p0, dtype=float).reshape(-1, 2)
+        p1 = np.ascontiguousarray(p1, dtype=float).reshape(-1, 2)
+        out = np.empty(len(p1), dtype=np.int64)
+        near, inv_cell = self.hole_grid
+        holes_on_segments(p0, p1, self.holes, float(self.spec.hole_radius_cm), near, inv_cell,
+                          self.HOLE_REACH_CM, out)
         return out
 
-    _HOLE_REACH_CM = 1.0  # moves longer than this (60 cm/s at 60 Hz) always get the exact test
+    HOLE_REACH_CM = 1.0  # moves longer than this (60 cm/s at 60 Hz) always get the exact test
 
     @cached_property
-    def _hole_grid(self) -> tuple[np.ndarray, float, np.ndarray]:
-        """Cells from which a move of up to _HOLE_REACH_CM could end having crossed a hole."""
-        cell, reach = 0.25, self._HOLE_REACH_CM
+    def hole_grid(self) -> tuple[np.ndarray, float]:
+        """Cells (bool grid) from which a move of up to HOLE_REACH_CM could end having crossed
+        a hole, and the inverse cell size; one False cell on a board without holes."""
+        if not len(self.holes):
+            return np.zeros((1, 1), dtype=bool), 1.0
+        cell, reach = 0.25, self.HOLE_REACH_CM
         nx, ny = (self.size / cell).astype(int) + 2
         c = (np.stack(np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"), -1) + 0.5) * cell
         d = np.linalg.norm(c[..., None, :] - self.holes, axis=-1).min(-1)
         grid = d < self.spec.hole_radius_cm + reach + cell
-        return grid, 1.0 / cell, np.array(grid.shape) - 1
+        return np.ascontiguousarray(grid), 1.0 / cell
 
     def in_goal(self, p: np.ndarray) -> np.ndarray:
         """Whether each point (P, 2) is inside the goal disc."""

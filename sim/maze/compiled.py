@@ -13,6 +13,9 @@ the origin where floats round coarser.
 
 Everything here is per lane (scalar numba code); ``CompiledMarbleLanes`` wraps it behind the
 ``MarbleLanes`` interface so ``MazeGames`` can run on either engine (``physics.engine``).
+The game rules are not here: ``game_step`` (a whole lane step, for the compiled whole-run loops)
+is this physics followed by ``kernels.rules_step``, the rules written once that ``MazeGames``
+applies on either engine.
 Rectangular walls (``Board.rects``) are not supported by this engine.
 """
 
@@ -26,6 +29,16 @@ from numba import njit
 from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
 
 from .board import Board
+
+# The game's own kernels are written once in kernels; the record layout and new_game are
+# re-exported (``X as X``) for the whole-run loops that call game_step.
+from .kernels import G_BEST_D as G_BEST_D
+from .kernels import G_D as G_D
+from .kernels import G_FALLS as G_FALLS
+from .kernels import G_PENALTY as G_PENALTY
+from .kernels import G_T as G_T
+from .kernels import RuleArrays, hole_on_segment, rules_step
+from .kernels import new_game as new_game
 from .physics import G_CM_S2, ROLLING, PhysicsParams
 
 # pymunk's default Space.collision_bias, (1 - 0.1f)^60 as Chipmunk computes it in float.
@@ -48,7 +61,7 @@ def constants(board: Board, p: PhysicsParams) -> np.ndarray:
     c[C_DT], c[C_SUBSTEPS] = p.dt, p.substeps
     c[C_ROLL_G] = ROLLING * G_CM_S2
     c[C_BIAS_COEF] = 1.0 - COLLISION_BIAS ** (p.dt / p.substeps)
-    c[C_HOLE_REACH] = board._HOLE_REACH_CM
+    c[C_HOLE_REACH] = board.HOLE_REACH_CM
     c[C_MAX_TILT], c[C_MAX_RATE], c[C_MU_RR] = p.max_tilt_rad, p.max_tilt_rate_rad_s, \
         p.rolling_resistance
     c[C_E] = 1.0 * p.wall_restitution  # pymunk multiplies the two shapes' values
@@ -203,37 +216,6 @@ def lane_step(state: np.ndarray, rate_x: float, rate_y: float, walls: np.ndarray
     return touched
 
 
-def hole_grid(board: Board) -> tuple[np.ndarray, float]:
-    """``Board._hole_grid`` (cells a short move can leave having crossed a hole) and its inverse
-    cell size; all False on a board without holes."""
-    if not len(board.holes):
-        return np.zeros((1, 1), dtype=bool), 1.0
-    near, inv_cell, _ = board._hole_grid
-    return np.ascontiguousarray(near), float(inv_cell)
-
-
-@njit(cache=True, inline="always")
-def hole_on_segment(x0: float, y0: float, x1: float, y1: float, holes: np.ndarray,
-                    hole_r: float, near: np.ndarray, inv_cell: float, reach: float) -> int:
-    """Index of the first hole the centre passes over moving straight p0 -> p1, or -1
-    (``Board.hole_on_segment`` for one lane: the exact test only for a move ending in a cell
-    of the ``hole_grid`` *near*, or longer than *reach*)."""
-    i = min(max(int(x1 * inv_cell), 0), near.shape[0] - 1)
-    j = min(max(int(y1 * inv_cell), 0), near.shape[1] - 1)
-    dx, dy = x1 - x0, y1 - y0
-    if not near[i, j] and dx * dx + dy * dy <= reach * reach:
-        return -1
-    dd = max(dx * dx + dy * dy, 1e-18)
-    r2 = hole_r * hole_r
-    for k in range(holes.shape[0]):
-        rx, ry = holes[k, 0] - x0, holes[k, 1] - y0
-        t = min(max((rx * dx + ry * dy) / dd, 0.0), 1.0)
-        gx, gy = rx - t * dx, ry - t * dy
-        if gx * gx + gy * gy < r2:
-            return k
-    return -1
-
-
 @njit(cache=True)
 def lanes_step(states: np.ndarray, rates: np.ndarray, walls: np.ndarray, vbias: np.ndarray,
                jacc: np.ndarray, age: np.ndarray, c: np.ndarray, holes: np.ndarray, hole_r: float,
@@ -264,7 +246,7 @@ class CompiledMarbleLanes:
         self.consts = constants(board, p)
         self.walls = wall_table(board)
         self.holes = np.ascontiguousarray(board.holes, dtype=float).reshape(-1, 2)
-        self.hole_near, self.hole_inv_cell = hole_grid(board)
+        self.hole_near, self.hole_inv_cell = board.hole_grid
         self._s = np.zeros((n_lanes, 6))
         self._s[:, 0:2] = board.start
         n_w = len(self.walls)
@@ -310,127 +292,47 @@ class CompiledMarbleLanes:
         return applied, contact, hole
 
 
-# --- game rules (``game.MazeGames.step`` for one lane) -------------------------------------------
+# --- a whole game step: the physics above, then the game's kernels ----------------------------
 
-# Per-lane game record (float64 vector): see ``new_game``.
-G_T, G_PENALTY, G_FALLS, G_STALLS, G_BEST_D, G_LAST_PROGRESS_T, G_D = range(7)
-
-
-class GameArrays(NamedTuple):
-    """Everything ``game_step`` reads about a board, its rules and its physics, taken from a
-    ``MazeGames`` so both engines use the same preprocessed board (field, safe path points)."""
-
-    consts: np.ndarray  # physics, see ``constants``
-    walls: np.ndarray  # see ``wall_table``
-    holes: np.ndarray  # (H, 2)
-    hole_r: float
-    hole_near: np.ndarray  # Board._hole_grid: cells a short move can leave having crossed a hole
-    hole_inv_cell: float
-    field: np.ndarray  # progress field grid (cm to goal), ``ProgressField.dist``
-    inv_cell: float
-    path: np.ndarray  # (P, 2) path points
-    path_d: np.ndarray  # (P,) field value at each path point
-    safe: np.ndarray  # (P,) bool, a marble may be put down there
-    past_hole_d: np.ndarray  # (H,) field value "past" each hole
-    goal: np.ndarray  # cx, cy, radius
-    rules: np.ndarray  # no_progress_s, penalty_s, progress_eps_cm, advance_cm, max_game_s, best
-    start: np.ndarray  # (2,)
+# Everything ``game_step`` reads about a board, its rules and its physics, taken from a
+# ``MazeGames`` so both engines use the same preprocessed board (field, safe path points): the
+# physics' arrays, then ``kernels.RuleArrays``' fields, taken from it so that the rule kernels
+# read either tuple.
+GameArrays = NamedTuple("GameArrays", [
+    ("consts", np.ndarray),  # physics, see ``constants``
+    ("walls", np.ndarray),  # see ``wall_table``
+    ("holes", np.ndarray),  # (H, 2)
+    ("hole_r", float),
+    ("hole_near", np.ndarray),  # Board.hole_grid: cells a short move ending there may cross a hole
+    ("hole_inv_cell", float),
+    *RuleArrays.__annotations__.items()])
 
 
 def game_arrays(games) -> GameArrays:  # games: MazeGames (import would be circular)
-    """Pack a ``MazeGames``' board, rules and physics for the compiled kernels."""
-    b, r = games.board, games.rules
-    near, inv_cell = hole_grid(b)
+    """Pack a ``MazeGames``' physics, with its rule arrays, for the compiled kernels."""
+    b = games.board
+    ra: RuleArrays = games.arrays
+    near, inv_cell = b.hole_grid
     return GameArrays(
         constants(b, games.physics.params), wall_table(b),
         np.ascontiguousarray(b.holes, dtype=float).reshape(-1, 2), float(b.spec.hole_radius_cm),
-        near, inv_cell,
-        np.ascontiguousarray(games.field.dist, dtype=float), 1.0 / games.field.params.cell_cm,
-        np.ascontiguousarray(games.path, dtype=float), np.ascontiguousarray(games.path_d),
-        np.ascontiguousarray(games._safe), np.ascontiguousarray(games._past_hole_d, dtype=float),
-        np.array([*b.goal_center, b.spec.goal.radius], dtype=float),
-        np.array([r.no_progress_s, r.penalty_s, r.progress_eps_cm, r.advance_cm, r.max_game_s,
-                  1.0 if r.forward_from == "best" else 0.0]),
-        np.asarray(b.start, dtype=float).copy())
-
-
-@njit(cache=True, inline="always")
-def field_at(field: np.ndarray, inv_cell: float, x: float, y: float) -> float:
-    """Bilinear progress-field value at (x, y) cm, clamped at the edges like
-    ``ndimage.map_coordinates(order=1, mode="nearest")`` (equal to ~1e-14 cm)."""
-    nx, ny = field.shape
-    fx = min(max(x * inv_cell, 0.0), nx - 1.0)
-    fy = min(max(y * inv_cell, 0.0), ny - 1.0)
-    i = min(int(np.floor(fx)), nx - 2)
-    j = min(int(np.floor(fy)), ny - 2)
-    wx, wy = fx - i, fy - j
-    return (field[i, j] * (1 - wx) * (1 - wy) + field[i, j + 1] * (1 - wx) * wy
-            + field[i + 1, j] * wx * (1 - wy) + field[i + 1, j + 1] * wx * wy)
-
-
-@njit(cache=True)
-def new_game(state: np.ndarray, g: np.ndarray, ga: GameArrays) -> None:
-    """Start a game: marble at rest at the start, board level, clocks and counters zero."""
-    state[0], state[1] = ga.start[0], ga.start[1]
-    state[2:6] = 0.0
-    g[:] = 0.0
-    d0 = field_at(ga.field, ga.inv_cell, ga.start[0], ga.start[1])
-    g[G_D], g[G_BEST_D] = d0, d0
-
-
-@njit(cache=True, inline="always")
-def _forward_point(ga: GameArrays, d_trouble: float) -> int:
-    """Index of the first safe path point at least advance_cm closer to the goal."""
-    target = d_trouble - ga.rules[3]
-    for k in range(ga.path.shape[0]):
-        if ga.path_d[k] <= target and ga.safe[k]:
-            return k
-    return ga.path.shape[0] - 1
+        near, inv_cell, *ra)
 
 
 @njit(cache=True, inline="always")
 def game_step(state: np.ndarray, rate_x: float, rate_y: float, g: np.ndarray,
               vbias: np.ndarray, jacc: np.ndarray, age: np.ndarray, work: np.ndarray,
               iwork: np.ndarray, ga: GameArrays) -> tuple[float, bool, bool, bool, bool]:
-    """One control step of one lane's game: physics, then the paper's failure rules.
+    """One control step of one lane's game: physics, then the paper's rules
+    (``kernels.rules_step``, as ``MazeGames.step`` applies them per lane).
 
-    Returns (progress cm along the path before any move, fell, stalled, done, timed out), as
-    ``MazeGames.step`` does per lane.
+    Returns (progress cm along the path before any move, fell, stalled, done, timed out).
     """
     x0, y0 = state[0], state[1]
     lane_step(state, rate_x, rate_y, ga.walls, vbias, jacc, age, ga.consts, work, iwork)
     hole = hole_on_segment(x0, y0, state[0], state[1], ga.holes, ga.hole_r, ga.hole_near,
                            ga.hole_inv_cell, ga.consts[C_HOLE_REACH])
-    rules = ga.rules
-    g[G_T] += ga.consts[C_DT]
-    d_new = field_at(ga.field, ga.inv_cell, state[0], state[1])
-    progress = g[G_D] - d_new
-    g[G_D] = d_new
-    if d_new < g[G_BEST_D] - rules[2]:
-        g[G_BEST_D] = d_new
-        g[G_LAST_PROGRESS_T] = g[G_T]
-    fell = hole >= 0
-    stalled = (not fell) and (g[G_T] - g[G_LAST_PROGRESS_T] >= rules[0])
-    if fell or stalled:
-        d_trouble = ga.past_hole_d[hole] if fell else d_new
-        d_trouble = min(d_trouble, d_new)
-        if rules[5] > 0.0:
-            d_trouble = min(d_trouble, g[G_BEST_D])
-        k = _forward_point(ga, d_trouble)
-        state[0], state[1] = ga.path[k, 0], ga.path[k, 1]
-        state[2:6] = 0.0
-        g[G_PENALTY] += rules[1]
-        if fell:
-            g[G_FALLS] += 1.0
-        else:
-            g[G_STALLS] += 1.0
-        g[G_D] = field_at(ga.field, ga.inv_cell, state[0], state[1])
-        g[G_BEST_D] = min(g[G_BEST_D], g[G_D])
-        g[G_LAST_PROGRESS_T] = g[G_T]
-    gx, gy = state[0] - ga.goal[0], state[1] - ga.goal[1]
-    in_goal = gx * gx + gy * gy < ga.goal[2] * ga.goal[2]
-    timed_out = (not in_goal) and (g[G_T] + g[G_PENALTY] >= rules[4])
-    return progress, fell, stalled, in_goal or timed_out, timed_out
+    return rules_step(state, hole, g, ga)
 
 
 @njit(cache=True)

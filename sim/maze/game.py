@@ -1,8 +1,11 @@
-"""The game rules of the paper's simulations, over lanes of one physics Space.
+"""The game rules of the paper's simulations, over lanes of one physics engine.
 
 A fall into a hole, or no progress toward the goal for 15 s, moves the marble forward along the
-path past the trouble and adds a 10 s penalty; a game ends at the goal; game time = simulated time
-+ penalties. Everything is vectorised across lanes; a lane whose game ends is reset by its owner
+path past the trouble and adds a 10 s penalty; a game ends at the goal (or at a time cap); game
+time = simulated time + penalties. The rules are written once, as the numba kernels of
+``kernels`` (``rules_step``, ``new_game``): ``MazeGames`` steps its physics (pymunk or the
+compiled engine), then runs them over its lanes, and the compiled whole-run loops call the same
+kernels through ``compiled.game_step``. A lane whose game ends is reset by its owner
 (``reset(lanes)``) without stalling the others.
 """
 
@@ -17,6 +20,20 @@ from pydantic import Field
 from common.params import Params
 
 from .board import Board
+from .kernels import (
+    G_BEST_D,
+    G_D,
+    G_FALLS,
+    G_LAST_PROGRESS_T,
+    G_PENALTY,
+    G_SIZE,
+    G_STALLS,
+    G_T,
+    RuleArrays,
+    forward_points,
+    lanes_rules,
+    new_games,
+)
 from .physics import MarbleLanes, PhysicsParams
 from .progress import ProgressField, ProgressParams
 
@@ -50,6 +67,26 @@ class StepResult:
     timed_out: np.ndarray  # (n,) bool, hit max_game_s
 
 
+def rule_arrays(board: Board, rules: RuleParams, field: ProgressField, path: np.ndarray,
+                dt: float) -> RuleArrays:
+    """The rule kernels' view of a board: its field, the path with the points a marble may be
+    put down on, where "past" each hole starts, the goal, the rules and the control period."""
+    r = board.spec
+    path = np.ascontiguousarray(path, dtype=float)
+    safe = board.wall_distance(path) > r.marble_radius_cm + 0.1
+    if len(board.holes):
+        dh = np.linalg.norm(path[:, None] - board.holes[None], axis=-1).min(1)
+        safe &= dh > r.hole_radius_cm + r.marble_radius_cm + rules.hole_clearance_cm
+    return RuleArrays(
+        field.dist, field.inv_cell, path, np.ascontiguousarray(field(path)),
+        np.ascontiguousarray(safe),
+        np.ascontiguousarray(field(board.holes) - r.hole_radius_cm).reshape(-1),
+        np.array([*board.goal_center, r.goal.radius], dtype=float),
+        np.array([rules.no_progress_s, rules.penalty_s, rules.progress_eps_cm, rules.advance_cm,
+                  rules.max_game_s, 1.0 if rules.forward_from == "best" else 0.0, dt]),
+        board.start.copy())
+
+
 class MazeGames:
     """Marble-maze games in lockstep lanes; the single game is ``MazeGames(board, 1)``."""
 
@@ -67,41 +104,61 @@ class MazeGames:
         self.field = field or ProgressField(board, progress)
         self.n = n_lanes
         self.dt = self.physics.params.dt
-        self.path = np.asarray(board.spec.path, dtype=float) if board.spec.path else \
+        path = np.asarray(board.spec.path, dtype=float) if board.spec.path else \
             self.field.path_from(board.start)
-        self.path_d = self.field(self.path)
-        r = board.spec
-        safe = self.board.wall_distance(self.path) > r.marble_radius_cm + 0.1
-        if len(board.holes):
-            dh = np.linalg.norm(self.path[:, None] - board.holes[None], axis=-1).min(1)
-            safe &= dh > r.hole_radius_cm + r.marble_radius_cm + self.rules.hole_clearance_cm
-        self._safe = safe
-        # Where "past the hole" starts, per hole (a fall's trouble point), computed once.
-        self._past_hole_d = self.field(board.holes) - r.hole_radius_cm
-        self.t_s = np.zeros(n_lanes)
-        self.penalty_s = np.zeros(n_lanes)
-        self.falls = np.zeros(n_lanes, dtype=int)
-        self.stalls = np.zeros(n_lanes, dtype=int)
-        self.best_d = np.zeros(n_lanes)
-        self.last_progress_t = np.zeros(n_lanes)
-        self.d = np.zeros(n_lanes)
+        self.arrays = rule_arrays(board, self.rules, self.field, path, self.dt)
+        self.path, self.path_d = self.arrays.path, self.arrays.path_d
+        # The game record of every lane (kernels.G_*): the kernels update it in place, the
+        # attributes below are views onto it.
+        self.record = np.zeros((n_lanes, G_SIZE))
         self.reset()
+
+    # --- the game record, per lane -----------------------------------------------------------
+    @property
+    def t_s(self) -> np.ndarray:
+        """Simulated time of the game (s)."""
+        return self.record[:, G_T]
+
+    @property
+    def penalty_s(self) -> np.ndarray:
+        """Penalty time of the game (s)."""
+        return self.record[:, G_PENALTY]
+
+    @property
+    def falls(self) -> np.ndarray:
+        """Falls in the game so far (an int copy: the record holds floats)."""
+        return self.record[:, G_FALLS].astype(int)
+
+    @property
+    def stalls(self) -> np.ndarray:
+        """Stalls in the game so far (an int copy)."""
+        return self.record[:, G_STALLS].astype(int)
+
+    @property
+    def best_d(self) -> np.ndarray:
+        """Best (least) distance to goal of the game so far (cm)."""
+        return self.record[:, G_BEST_D]
+
+    @property
+    def last_progress_t(self) -> np.ndarray:
+        """Simulated time of the game's last progress (s)."""
+        return self.record[:, G_LAST_PROGRESS_T]
+
+    @property
+    def d(self) -> np.ndarray:
+        """Distance to goal now (cm)."""
+        return self.record[:, G_D]
 
     # --- lane management ---------------------------------------------------------------------
     def reset(self, lanes: np.ndarray | None = None) -> None:
         """Start new games in the given lanes (all by default): marble at rest at start, level."""
-        lanes = np.arange(self.n) if lanes is None else np.atleast_1d(lanes)
+        # Through arange: any index (int array, mask, scalar) becomes the int64 the kernel takes.
+        lanes = np.arange(self.n) if lanes is None else np.atleast_1d(np.arange(self.n)[lanes])
         if not len(lanes):
             return
-        self.physics.set_lanes(lanes, self.board.start, tilt=np.zeros(2))
-        self.t_s[lanes] = 0.0
-        self.penalty_s[lanes] = 0.0
-        self.falls[lanes] = 0
-        self.stalls[lanes] = 0
-        d0 = self.field(self.board.start)
-        self.d[lanes] = d0
-        self.best_d[lanes] = d0
-        self.last_progress_t[lanes] = 0.0
+        states = np.empty((len(lanes), 6))
+        new_games(states, self.record, lanes, self.arrays)
+        self.physics.set_lanes(lanes, states[:, 0:2], states[:, 2:4], tilt=states[:, 4:6])
 
     def state(self) -> np.ndarray:
         """(n, 6) mx, my cm; vx, vy cm/s; bx, by rad."""
@@ -114,42 +171,26 @@ class MazeGames:
 
     def forward_point(self, d_trouble: np.ndarray) -> np.ndarray:
         """Safe path points at least advance_cm closer to the goal than d_trouble (n, 2)."""
-        target = np.asarray(d_trouble) - self.rules.advance_cm
-        ok = (self.path_d[None, :] <= target[:, None]) & self._safe[None, :]
-        idx = np.where(ok.any(1), ok.argmax(1), len(self.path) - 1)
+        d_trouble = np.ascontiguousarray(d_trouble, dtype=float).reshape(-1)
+        idx = np.empty(len(d_trouble), dtype=np.int64)
+        forward_points(self.arrays, d_trouble, idx)
         return self.path[idx]
 
     # --- stepping ----------------------------------------------------------------------------
     def step(self, rates: np.ndarray) -> StepResult:
-        """Advance every lane one control step and apply the game rules."""
-        rules = self.rules
+        """Advance every lane one control step (physics), then apply the game rules
+        (``kernels.rules_step``); a lane that fell or stalled is put down by its physics
+        where the rules moved it."""
         applied, contact, hole = self.physics.step(rates)
-        self.t_s += self.dt
-        d_new = self.field(self.physics.pos)
-        progress = self.d - d_new
-        self.d = d_new
-        improved = d_new < self.best_d - rules.progress_eps_cm
-        self.best_d = np.where(improved, d_new, self.best_d)
-        self.last_progress_t = np.where(improved, self.t_s, self.last_progress_t)
-        fell = hole >= 0
-        stalled = ~fell & (self.t_s - self.last_progress_t >= rules.no_progress_s)
-        trouble = fell | stalled
-        if trouble.any():
-            lanes = np.flatnonzero(trouble)
-            # Past the hole itself for a fall, past the current position for a stall.
-            d_trouble = np.where(fell[lanes], self._past_hole_d[np.maximum(hole[lanes], 0)],
-                                 d_new[lanes])
-            d_trouble = np.minimum(d_trouble, d_new[lanes])
-            if rules.forward_from == "best":
-                d_trouble = np.minimum(d_trouble, self.best_d[lanes])
-            self.physics.set_lanes(lanes, self.forward_point(d_trouble), tilt=np.zeros(2))
-            self.penalty_s[lanes] += rules.penalty_s
-            self.falls[lanes] += fell[lanes]
-            self.stalls[lanes] += stalled[lanes]
-            self.d[lanes] = self.field(self.physics.pos[lanes])
-            self.best_d[lanes] = np.minimum(self.best_d[lanes], self.d[lanes])
-            self.last_progress_t[lanes] = self.t_s[lanes]
-        in_goal = self.board.in_goal(self.physics.pos)
-        timed_out = ~in_goal & (self.game_time_s >= rules.max_game_s)
-        return StepResult(applied, contact, progress, fell, stalled, in_goal | timed_out,
-                          timed_out)
+        states = self.physics.state()
+        n = self.n
+        progress = np.empty(n)
+        fell, stalled = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
+        done, timed_out = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
+        lanes_rules(states, hole, self.record, self.arrays, progress, fell, stalled, done,
+                    timed_out)
+        moved = np.flatnonzero(fell | stalled)
+        if len(moved):
+            s = states[moved]
+            self.physics.set_lanes(moved, s[:, 0:2], s[:, 2:4], tilt=s[:, 4:6])
+        return StepResult(applied, contact, progress, fell, stalled, done, timed_out)

@@ -17,6 +17,7 @@ from scipy.sparse.csgraph import dijkstra
 from common.params import Params
 
 from .board import Board, BoardError
+from .kernels import field_values
 
 
 class ProgressParams(Params):
@@ -60,7 +61,8 @@ class ProgressField:
         # value plus the straight distance to it, so the field is defined on the whole board.
         ok = np.isfinite(dist)
         edt, (ix, iy) = ndimage.distance_transform_edt(~ok, return_indices=True)
-        self.dist = np.where(ok, dist, dist[ix, iy] + edt * h)
+        self.dist = np.ascontiguousarray(np.where(ok, dist, dist[ix, iy] + edt * h))
+        self.inv_cell = 1.0 / h
 
     def _cell(self, p: np.ndarray) -> tuple[int, int]:
         h = self.params.cell_cm
@@ -94,11 +96,13 @@ class ProgressField:
         return out, pred
 
     def __call__(self, p: np.ndarray) -> np.ndarray:
-        """Distance to goal (cm) at points p (..., 2), bilinear between grid cells."""
+        """Distance to goal (cm) at points p (..., 2), bilinear between grid cells
+        (``kernels.field_at``, the value the game rules use)."""
         p = np.asarray(p, dtype=float)
-        coords = (p.reshape(-1, 2) / self.params.cell_cm).T
-        vals = ndimage.map_coordinates(self.dist, coords, order=1, mode="nearest")
-        return vals.reshape(p.shape[:-1])
+        flat = np.ascontiguousarray(p.reshape(-1, 2))
+        out = np.empty(len(flat))
+        field_values(self.dist, self.inv_cell, flat, out)
+        return out.reshape(p.shape[:-1])
 
     def path_from(self, p: np.ndarray, spacing_cm: float = 0.5) -> np.ndarray:
         """Polyline (n, 2) of the shortest cost path from p to the goal, resampled evenly."""

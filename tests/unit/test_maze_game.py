@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from oracles.maze_rules_numpy import NumpyGames, field_numpy
 
 from sim.maze.board import Board
 from sim.maze.game import MazeGames, RuleParams
@@ -56,6 +57,15 @@ def test_field_respects_walls(field: ProgressField) -> None:
     # Along a free corridor the field changes about as fast as the straight distance.
     a, b = np.array([3.0, 12.0]), np.array([3.0, 10.0])
     assert abs(float(field(a) - field(b))) == pytest.approx(2.0, rel=0.2)
+
+
+def test_field_matches_scipy_bilinear(board: Board, field: ProgressField) -> None:
+    """The kernel's interpolation is scipy's map_coordinates (order 1, nearest) to rounding,
+    inside the board, on grid nodes and outside it (edge values)."""
+    rng = np.random.default_rng(2)
+    pts = np.concatenate([rng.uniform(-2.0, board.size + 2.0, (5000, 2)),
+                          rng.integers(0, 100, (200, 2)) * field.params.cell_cm])
+    np.testing.assert_allclose(field(pts), field_numpy(field, pts), rtol=0, atol=1e-12)
 
 
 def test_field_decreases_along_path(board: Board) -> None:
@@ -196,3 +206,34 @@ def test_goal_ends_the_game(board: Board) -> None:
             done = True
             break
     assert done and not res.timed_out[0]
+
+
+def test_rules_match_the_numpy_oracle(board: Board) -> None:
+    """MazeGames (pymunk, rules in the kernels) against the former numpy rules on random play:
+    the same falls, stalls, ends, positions and clocks; the field's last bits may differ."""
+    n, steps = 8, 600
+    rules = RuleParams(no_progress_s=2.0, max_game_s=25.0)  # stalls and time-outs happen
+    games = MazeGames(board, n, rules=rules)
+    oracle = NumpyGames(board, n, rules=rules, field=games.field)
+    np.testing.assert_allclose(games.path_d, oracle.path_d, rtol=0, atol=1e-12)
+    assert np.array_equal(games.arrays.safe, oracle.safe)
+    rng = np.random.default_rng(7)
+    rates = np.repeat(rng.normal(0, 0.8, (steps // 20, n, 2)), 20, axis=0)
+    counts = np.zeros(4, dtype=int)  # falls, stalls, goals, time-outs
+    for k in range(steps):
+        res, ref = games.step(rates[k]), oracle.step(rates[k])
+        for name in ("fell", "stalled", "done", "timed_out"):
+            assert np.array_equal(getattr(res, name), getattr(ref, name)), (k, name)
+        np.testing.assert_allclose(res.progress_cm, ref.progress_cm, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(games.state(), oracle.physics.state(), rtol=0, atol=1e-9)
+        for name in ("game_time_s", "d", "best_d", "last_progress_t"):
+            np.testing.assert_allclose(getattr(games, name), getattr(oracle, name), rtol=0,
+                                       atol=1e-9, err_msg=f"step {k}: {name}")
+        assert np.array_equal(games.falls, oracle.falls)
+        assert np.array_equal(games.stalls, oracle.stalls)
+        counts += [res.fell.sum(), res.stalled.sum(), (res.done & ~res.timed_out).sum(),
+                   res.timed_out.sum()]
+        ended = np.flatnonzero(res.done)
+        games.reset(ended)
+        oracle.reset(ended)
+    assert counts[0] > 3 and counts[1] > 3 and counts[3] > 0, counts  # the rules were exercised

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from oracles.maze_rules_numpy import hole_on_segment_numpy
 
 from sim.maze.board import Board
 from sim.maze.physics import G_CM_S2, ROLLING, MarbleLanes, PhysicsParams, tilt_acceleration
@@ -233,6 +234,22 @@ def test_hole_on_segment_and_hole_index(board: Board) -> None:
     assert board.hole_index(np.stack([c, c + (r_h * 0.99, 0), c + (r_h * 1.01, 0)])).tolist() == \
         [6, 6, -1]
 
+
+
+def test_hole_on_segment_matches_the_numpy_oracle(board: Board) -> None:
+    """The kernel's grid filter and exact test give the former numpy test's hole, on moves
+    ending near and far from holes, short and long (beyond the reach the grid covers)."""
+    rng = np.random.default_rng(3)
+    near_holes = board.holes[rng.integers(len(board.holes), size=3000)] + rng.normal(0, 1.5,
+                                                                                      (3000, 2))
+    p0 = np.concatenate([near_holes, rng.uniform(-0.5, board.size + 0.5, (1000, 2))])
+    step = rng.normal(0, 0.4, p0.shape) * rng.choice([0.2, 1.0, 6.0], size=(len(p0), 1))
+    p1 = p0 + step
+    got = board.hole_on_segment(p0, p1)
+    assert got.tolist() == hole_on_segment_numpy(board, p0, p1).tolist()
+    assert (got >= 0).sum() > 300 and (got < 0).sum() > 300  # both outcomes exercised
+    long_hits = (got >= 0) & (np.linalg.norm(step, axis=1) > board.HOLE_REACH_CM)
+    assert long_hits.sum() > 10
 
 # --------------------------------------------------------------------------- determinism, lanes
 
