@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from oracles.maze_rules_numpy import NumpyGames, field_numpy
 
+from oracles.maze_rules_numpy import NumpyGames, field_numpy
 from sim.maze.board import Board
 from sim.maze.game import MazeGames, RuleParams
 from sim.maze.progress import ProgressField

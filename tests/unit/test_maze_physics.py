@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from oracles.maze_rules_numpy import hole_on_segment_numpy
 
+from oracles.maze_rules_numpy import hole_on_segment_numpy
 from sim.maze.board import Board
 from sim.maze.physics import G_CM_S2, ROLLING, MarbleLanes, PhysicsParams, tilt_acceleration
 
