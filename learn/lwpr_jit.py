@@ -1,10 +1,15 @@
-"""LWPR prediction and learning as scalar numba code, for agents that run a whole trial in one
-compiled loop (``experiments.maze.practice_compiled``) and for ``LWPR(compiled=True)``.
+"""LWPR's learning and prediction, written once as scalar numba kernels: the estimator
+``learn.lwpr.LWPR`` learns and predicts through them (every option: full or diagonal metric,
+meta learning, pruning, a fixed metric), and agents that run a whole trial in one compiled loop
+(``experiments.maze.practice_compiled``) call them directly. ``tests/oracles/lwpr_numpy.py``
+holds a vectorised numpy version of the same steps, the tests' oracle.
 
 Every fitted ``learn.lwpr.LWPR`` is one ``LWPRModel`` per output, each a float array with one
-row per receptive field and a fixed column layout. :func:`pack` stacks the rows of many models
-into one array (``Packed``); :func:`predict` evaluates one of them at one input exactly as
-``LWPRModel.predict`` does (tested equal to ~1e-12: the sums run in another order).
+row per receptive field and a fixed column layout (``learn.lwpr_layout``). :func:`update`
+learns one sample on such rows, :func:`predict_one` predicts at one input. :func:`pack` stacks
+the rows of many models into one array (``Packed``); :func:`predict` evaluates one of them at
+one input, for diagonal metrics from compact copies of the fields (equal to
+:func:`predict_one` to ~1e-12: the sums run in another order).
 """
 
 from __future__ import annotations
@@ -25,9 +30,9 @@ ACTIVE_R2 = float(-2.0 * np.log(ACTIVE_W))
 INACTIVE_Q = ACTIVE_R2 + 1e-6
 # Column offsets of the fields of an ``LWPRModel`` row (``offsets``), in this order.
 FIELDS = ("c", "M", "alpha", "lam", "x0", "beta0", "E", "sum_e2", "n_reg", "stats", "beta",
-          "H", "Rs", "U", "Un", "P", "SZ", "meta_b", "SSp", "trust")
+          "H", "Rs", "U", "Un", "P", "SZ", "meta_b", "SSp", "trust", "meta_h")
 (F_C, F_M, F_ALPHA, F_LAM, F_X0, F_BETA0, F_E, F_SUM_E2, F_NREG, F_STATS, F_BETA, F_H, F_RS,
- F_U, F_UN, F_P, F_SZ, F_META_B, F_SSP, F_TRUST) = range(len(FIELDS))
+ F_U, F_UN, F_P, F_SZ, F_META_B, F_SSP, F_TRUST, F_META_H) = range(len(FIELDS))
 S_SS, S_SR, S_MSE, S_W, S_N = range(5)  # the columns of a projection's ``stats``
 
 
@@ -161,56 +166,122 @@ def local_prediction(local: np.ndarray, k: int, o0: int, xn: np.ndarray, z: np.n
 
 
 @njit(cache=True, inline="always")
-def local_model(rf: np.ndarray, k: int, lay: np.ndarray, xn: np.ndarray, z: np.ndarray
-                ) -> float:
-    """Receptive field k's local linear (PLS) prediction at the normalised input xn (z:
-    scratch of the same length; it may be xn itself, which is then overwritten)."""
+def local_model_lev(rf: np.ndarray, k: int, lay: np.ndarray, xn: np.ndarray, z: np.ndarray
+                    ) -> tuple[float, float]:
+    """Receptive field k's local linear (PLS) prediction at the normalised input xn, and its
+    leverage ``sum_r s_r^2 / SS_r`` over the projections it predicts with (z: scratch of the
+    same length; it may be xn itself, which is then overwritten)."""
     d = xn.shape[0]
     x0, b0 = lay[F_X0], lay[F_BETA0]
-    un, beta, pp = lay[F_UN], lay[F_BETA], lay[F_P]
+    un, beta, pp, st = lay[F_UN], lay[F_BETA], lay[F_P], lay[F_STATS]
     for i in range(d):
         z[i] = xn[i] - rf[k, x0 + i]
-    yk = rf[k, b0]
+    yk, lev = rf[k, b0], 0.0
     for r in range(n_predict(rf, k, lay, d)):
         s = 0.0
         for i in range(d):
             s += z[i] * rf[k, un + r * d + i]
         yk += s * rf[k, beta + r]
+        lev += s * s / rf[k, st + r * 5 + S_SS]
         for i in range(d):
             z[i] -= s * rf[k, pp + r * d + i]
-    return yk
+    return yk, lev
+
+
+@njit(cache=True, inline="always")
+def local_model(rf: np.ndarray, k: int, lay: np.ndarray, xn: np.ndarray, z: np.ndarray
+                ) -> float:
+    """Receptive field k's local linear (PLS) prediction at the normalised input xn
+    (:func:`local_model_lev` without the leverage)."""
+    return local_model_lev(rf, k, lay, xn, z)[0]
+
+
+@njit(cache=True, inline="always")
+def activation_q(rf: np.ndarray, k: int, lay: np.ndarray, diag: bool, xn: np.ndarray,
+                 dx: np.ndarray, mdx: np.ndarray) -> float:
+    """The exponent q of field k's activation w = exp(-q / 2) at the normalised input xn,
+    q = |M (xn - c)|^2 (M upper triangular, or diagonal with *diag*); dx, mdx (d,) receive
+    xn - c and M (xn - c)."""
+    d = xn.shape[0]
+    c, mm = lay[F_C], lay[F_M]
+    for i in range(d):
+        dx[i] = xn[i] - rf[k, c + i]
+    q = 0.0
+    for i in range(d):
+        if diag:
+            md = dx[i] * rf[k, mm + i * d + i]
+        else:
+            md = 0.0
+            for j in range(i, d):  # M is upper triangular
+                md += rf[k, mm + i * d + j] * dx[j]
+        mdx[i] = md
+        q += md * md
+    return q
+
+
+@njit(cache=True, error_model="numpy")
+def predict_one(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
+                xn: np.ndarray, z: np.ndarray, keep: np.ndarray) -> tuple[float, float, float]:
+    """(y, largest activation, standard deviation) of the model whose receptive fields are
+    rows k0:k1 of rf at the normalised input xn (``LWPR.predict_unchecked`` for one row and
+    output, before the output's scaling); y = 0 and std = inf where no trusted field is
+    active (w > ACTIVE_W). ``z``: scratch (2 d,); ``keep``: scratch (k1 - k0, 4).
+
+    y is the activation-weighted mean of the local models; the bounds are the reference's: per
+    field sigma^2 = MSE / (W - SSp) (1 + w sum_r s_r^2 / SS_r) of its last predicting
+    projection, combined as sqrt(sum w (sigma^2 + (y_k - y)^2)) / sum w."""
+    d = xn.shape[0]
+    dx, mdx = z[:d], z[d:2 * d]
+    st = lay[F_STATS]
+    w_max, sw, swy, n = 0.0, 0.0, 0.0, 0
+    for k in range(k0, k1):
+        w = np.exp(-0.5 * activation_q(rf, k, lay, diag, xn, dx, mdx))
+        w_max = max(w_max, w)
+        n_use = n_predict(rf, k, lay, d)
+        if w <= ACTIVE_W or n_use < 0:  # inactive or not trusted yet
+            continue
+        yk, lev = local_model_lev(rf, k, lay, xn, dx)
+        sw += w
+        swy += w * yk
+        last = st + max(n_use - 1, 0) * 5
+        keep[n, 0], keep[n, 1], keep[n, 2] = w, yk, lev
+        keep[n, 3] = rf[k, last + S_MSE] / (rf[k, last + S_W] - rf[k, lay[F_SSP]])
+        n += 1
+    if sw <= 0.0:
+        return 0.0, w_max, np.inf
+    y = swy / sw
+    var = 0.0
+    for j in range(n):
+        w, yk = keep[j, 0], keep[j, 1]
+        var += w * (keep[j, 3] * (1 + w * keep[j, 2]) + (yk - y) ** 2)
+    return y, w_max, np.sqrt(abs(var)) / sw
+
+
+@njit(cache=True)
+def predict_table(rf: np.ndarray, lay: np.ndarray, diag: bool, X: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`predict_one` for every row of the normalised inputs X (n, d) of the model whose
+    fields are the rows of rf (``LWPRModel.predict``): (y, largest activation, std), each (n,)."""
+    n, d = X.shape
+    y, w_max, std = np.zeros(n), np.zeros(n), np.full(n, np.inf)
+    z, keep = np.empty(2 * d), np.empty((rf.shape[0], 4))
+    for i in range(n):
+        y[i], w_max[i], std[i] = predict_one(rf, 0, rf.shape[0], lay, diag, X[i], z, keep)
+    return y, w_max, std
 
 
 @njit(cache=True)
 def predict_rows(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
                  norm_in: np.ndarray, x: np.ndarray, z: np.ndarray) -> tuple[float, float]:
     """(y, largest activation) of the model whose receptive fields are rows k0:k1 of rf, at
-    input x (d,) before normalisation by norm_in (``LWPRModel.predict`` for one row); y is 0
-    where no trusted receptive field is active. ``lay``: offsets of FIELDS; z: scratch (d,)."""
+    input x (d,) before normalisation by norm_in (:func:`predict_one`); y is 0 where no
+    trusted receptive field is active. ``lay``: offsets of FIELDS; z: scratch (d,)."""
     d = x.shape[0]
-    c, mm = lay[F_C], lay[F_M]
-    w_max, sw, swy = 0.0, 0.0, 0.0
-    for k in range(k0, k1):
-        q = 0.0
-        for i in range(d):
-            if diag:
-                md = (x[i] / norm_in[i] - rf[k, c + i]) * rf[k, mm + i * d + i]
-            else:
-                md = 0.0
-                for j in range(i, d):  # M is upper triangular
-                    md += rf[k, mm + i * d + j] * (x[j] / norm_in[j] - rf[k, c + j])
-            q += md * md
-        w = np.exp(-0.5 * q)
-        w_max = max(w_max, w)
-        if w <= ACTIVE_W or n_predict(rf, k, lay, d) < 0:  # inactive or not trusted yet
-            continue
-        for i in range(d):
-            z[i] = x[i] / norm_in[i]
-        sw += w
-        swy += w * local_model(rf, k, lay, z, z)
-    if sw <= 0.0:
-        return 0.0, w_max
-    return swy / sw, w_max
+    for i in range(d):
+        z[i] = x[i] / norm_in[i]
+    y, w_max, _ = predict_one(rf, k0, k1, lay, diag, z, np.empty(2 * d),
+                              np.empty((k1 - k0, 4)))
+    return y, w_max
 
 
 @njit(cache=True, inline="always")
@@ -271,8 +342,7 @@ def predict(p: Packed, m: int, x: np.ndarray, z: np.ndarray) -> tuple[float, flo
 
 
 class FitParams(NamedTuple):
-    """An ``LWPRModel``'s learning constants (diagonal metric, no meta learning, no pruning:
-    the configurations this project uses; ``fit_supported`` says whether a model is one)."""
+    """An ``LWPRModel``'s learning constants (:func:`fit_params`)."""
 
     d: int
     init_reg: int
@@ -287,27 +357,54 @@ class FitParams(NamedTuple):
     init_M: np.ndarray  # (d, d)
     init_alpha: np.ndarray  # (d, d)
     layout: np.ndarray  # offsets of FIELDS
+    # After the fields above, so that older positional construction still works: a diagonal
+    # metric, no meta learning, no pruning unless set.
+    diag: bool = True
+    meta: bool = False
+    meta_rate: float = 250.0
+    w_prune: float = 1.0
 
 
-def fit_supported(model) -> bool:
-    """Whether :func:`update` learns exactly what ``LWPRModel.update`` does for this model."""
-    return model.diag_only and not model.meta and model.w_prune >= 1.0
+def compact_diagonal(model: Any) -> bool:
+    """Whether the model's fields suit the compact diagonal paths (``Packed.act``,
+    :func:`surely_inactive`, ``learn.agent_jit``'s Q models): a diagonal metric, and rows that
+    never move (no pruning). ``model``: an ``LWPRModel`` or anything with its attributes."""
+    return bool(model.diag_only and model.w_prune >= 1.0)
 
 
-def fit_params(model) -> FitParams:
+# The name learn.agent_jit and experiments.maze.practice import (it was "the compiled fit
+# supports this model"; the kernels now learn every model).
+fit_supported = compact_diagonal
+
+
+def fit_params(model: Any) -> FitParams:
     """An ``LWPRModel``'s constants for :func:`update`."""
     return FitParams(model.n_in, model.init_reg, model.w_gen, model.penalty, model.update_D,
                      model.init_lambda, model.final_lambda, model.tau_lambda,
                      model.add_threshold, model.init_S2,
                      np.ascontiguousarray(model.init_M, dtype=float),
-                     np.ascontiguousarray(model.init_alpha, dtype=float), offsets(model.n_in))
+                     np.ascontiguousarray(model.init_alpha, dtype=float), offsets(model.n_in),
+                     bool(model.diag_only), bool(model.meta), float(model.meta_rate),
+                     float(model.w_prune))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def is_free(diag: bool, i: int, j: int) -> bool:
+    """Whether element (i, j) of M is a free parameter: the upper triangle, or the diagonal."""
+    return i == j if diag else i <= j
+
+
+@njit(cache=True, error_model="numpy")
 def _add_rf(rf: np.ndarray, n: int, x: np.ndarray, y: float, template: int, fp: FitParams
             ) -> np.ndarray:
-    """Append an empty receptive field centred at x as row n (``LWPRModel._add_rf``), growing
-    the array when full; its metric and rates come from row ``template`` (-1: the initial)."""
+    """Append an empty receptive field centred at x as row n, growing the array when full;
+    its metric and rates come from row ``template`` (-1: init_D's factor and init_alpha).
+
+    As the reference: means at the sample (its first update overwrites them anyway, since W
+    starts at ~0), projections and input reductions along the axes (they are used, before
+    they are first updated, to compute the projected input); a copy also takes the
+    template's number of projections, since the neighbour's adapted metric is a better guess
+    than init_D."""
     if n == rf.shape[0]:
         bigger = np.zeros((max(8, 2 * n), rf.shape[1]))
         bigger[:n] = rf[:n]
@@ -326,8 +423,12 @@ def _add_rf(rf: np.ndarray, n: int, x: np.ndarray, y: float, template: int, fp: 
                 rf[n, lay[F_M] + i * d + j] = rf[template, lay[F_M] + i * d + j]
                 rf[n, lay[F_ALPHA] + i * d + j] = rf[template, lay[F_ALPHA] + i * d + j]
     rf[n, lay[F_BETA0]] = y
-    for i in range(d):  # log rates (only meta learning uses them; the metric is diagonal)
-        rf[n, lay[F_META_B] + i * d + i] = np.log(rf[n, lay[F_ALPHA] + i * d + i] + 1e-10)
+    # Meta learning adapts log rates, starting from the rates the field starts with.
+    for i in range(d):
+        for j in range(d):
+            if is_free(fp.diag, i, j):
+                o = i * d + j
+                rf[n, lay[F_META_B] + o] = np.log(rf[n, lay[F_ALPHA] + o] + 1e-10)
     for r in range(d):
         rf[n, lay[F_LAM] + r] = fp.init_lambda
         rf[n, st + r * 5 + S_SS] = fp.init_S2
@@ -335,20 +436,30 @@ def _add_rf(rf: np.ndarray, n: int, x: np.ndarray, y: float, template: int, fp: 
         rf[n, st + r * 5 + S_N] = TINY
         rf[n, lay[F_UN] + r * d + r] = 1.0
         rf[n, lay[F_P] + r * d + r] = 1.0
-    # A copy also takes the template's number of projections (as LWPRModel._add_rf).
     rf[n, lay[F_NREG]] = fp.init_reg if template < 0 else rf[template, lay[F_NREG]]
     return rf
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np.ndarray,
                mdx: np.ndarray, fp: FitParams, tmp: np.ndarray) -> None:
-    """``LWPRModel._update_block`` (and ``_update_metric``, ``_maybe_add_projections``) for
-    receptive field k (a diagonal metric). tmp: scratch of at least d (d + 5)."""
+    """Update receptive field k, activated w at x (dx = x - c, mdx = M dx), with (x, y):
+    the reference's order and statistics (lwpr_aux_update_one; equations in ``learn.lwpr``'s
+    module docstring). tmp: scratch of at least d (4 d + 5).
+
+    Means ``x0' = (lam_1 W x0 + w x) / (lam_1 W + w)``, beta0' likewise; projected inputs
+    s_r and leave-one-out errors ``e_cv,r = res - sum_{j<=r} beta_j s_j`` with the *old*
+    projections and regressions (lwpr_aux_compute_projection_r); the sufficient statistics
+    ``u_r <- (0.9 + 0.1 lam_r) u_r + w t_r z_r``, ``SS_r, SR_r, SZ_r, W_r``, ``beta_r =
+    SR_r / SS_r``, ``p_r = SZ_r / SS_r``; the error e with the new projections (the last one
+    only once it has learned from more than 2 d samples); the error sums MSE_r and sum_e2
+    once ``n_1 (1 - lam_1) > 0.1``; the metric (:func:`_update_metric`); a projection added
+    where the last one still helps (:func:`_maybe_add_projection`); then the counts and
+    forgetting factors (so each step uses those from before this sample)."""
     lay, d = fp.layout, fp.d
     st, lm = lay[F_STATS], lay[F_LAM]
     n_reg = int(rf[k, lay[F_NREG]])
-    # scratch: xres (R d), s_old, e_cv, ytarget, s_new (R each), xmz / z (d)
+    # scratch: xres (R d), s_old, e_cv, ytarget, s_new (R each), xmz / z (d), metric (3 d d)
     xres = tmp[0:d * d]
     s_old, e_cv = tmp[d * d:d * d + d], tmp[d * d + d:d * d + 2 * d]
     ytarget, s_new = tmp[d * d + 2 * d:d * d + 3 * d], tmp[d * d + 3 * d:d * d + 4 * d]
@@ -383,14 +494,14 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
     ssp = 0.0
     for r in range(n_reg):
         lam = rf[k, lm + r]
-        slow = 0.9 + 0.1 * lam
+        slow = 0.9 + 0.1 * lam  # the directions forget more slowly (reference)
         u, un, sz, p = lay[F_U] + r * d, lay[F_UN] + r * d, lay[F_SZ] + r * d, lay[F_P] + r * d
         wyt = w * ytarget[r]
         norm2 = 0.0
         for i in range(d):
             rf[k, u + i] = rf[k, u + i] * slow + wyt * xres[r * d + i]
             norm2 += rf[k, u + i] * rf[k, u + i]
-        if norm2 > 1e-24:
+        if norm2 > 1e-24:  # else the old direction stays (reference)
             norm = np.sqrt(norm2)
             for i in range(d):
                 rf[k, un + i] = rf[k, u + i] / norm
@@ -405,6 +516,7 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
             rf[k, p + i] = rf[k, sz + i] / ss
         rf[k, lay[F_BETA] + r] = rf[k, o + S_SR] / ss
         ssp += ws * ws / ss
+    # SSp: forgetting sum of sum_r (w s_r)^2 / SS_r, for the confidence bounds.
     rf[k, lay[F_SSP]] = rf[k, lm + n_reg - 1] * rf[k, lay[F_SSP]] + ssp
     # --- new projections; the last one counts once trusted
     for i in range(d):
@@ -424,7 +536,7 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
             e -= rf[k, lay[F_BETA] + r] * s
     r_cv = last if last_ok else max(last - 1, 0)
     e_cv_r = e_cv[r_cv]
-    # --- error sums
+    # --- error sums, once the field has learned from 10% of its memory length (reference)
     if rf[k, st + S_N] * (1.0 - lam0) > 0.1:
         for r in range(n_reg):
             o = st + r * 5
@@ -432,22 +544,14 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
         rf[k, lay[F_SUM_E2]] = rf[k, lm + last] * rf[k, lay[F_SUM_E2]] + w * (e * e)
     if rf[k, st + S_N] > 2 * d:  # trusted for good
         rf[k, lay[F_TRUST]] = 1.0
+    # E: the leave-one-out error sum of the last trusted projection.
     E = rf[k, lay[F_E]] = rf[k, st + r_cv * 5 + S_MSE]
     if fp.update_D and rf[k, st + S_N] * (1.0 - lam0) > 0.1:
-        _update_metric(rf, k, w, dx, mdx, fp, s_new, e_cv_r, e, E, n_reg, lam0)
-    # --- a projection is added where the last one still reduced the error enough
+        _update_metric(rf, k, w, dx, mdx, fp, s_new, e_cv_r, e, E, n_reg, lam0,
+                       tmp[d * (d + 5):])
     if fp.init_reg < d and n_reg < d:
-        r = n_reg - 1
-        o, o1 = st + r * 5, st + (r - 1) * 5
-        mse_last = rf[k, o + S_MSE] / rf[k, o + S_W] + 1e-10
-        mse_prev = rf[k, o1 + S_MSE] / rf[k, o1 + S_W] + 1e-10
-        enough = (rf[k, o + S_N] > 0.99 * rf[k, st + S_N]
-                  and rf[k, o + S_N] * (1.0 - rf[k, lm + r]) > 0.5)
-        if mse_last < fp.add_threshold * mse_prev and enough:
-            n_reg += 1
-            rf[k, lay[F_NREG]] = n_reg
-            rf[k, lay[F_SSP]] = 0.0
-    # --- counts and forgetting factors
+        n_reg = _maybe_add_projection(rf, k, n_reg, fp)
+    # --- counts and forgetting factors of the projections in use (after an addition)
     for r in range(n_reg):
         o = st + r * 5
         lam = rf[k, lm + r]
@@ -455,14 +559,55 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
         rf[k, lm + r] = fp.tau_lambda * lam + fp.final_lambda * (1 - fp.tau_lambda)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _maybe_add_projection(rf: np.ndarray, k: int, n_reg: int, fp: FitParams) -> int:
+    """Add a PLS projection to field k where the last one still reduced the error enough
+    (lwpr_aux_check_add_projection): ``MSE_R / W_R < add_threshold MSE_{R-1} / W_{R-1}`` and
+    the last one has seen enough data (``n_R > 0.99 n_1``, ``n_R (1 - lam_R) > 0.5``).
+    Returns the number of projections."""
+    lay = fp.layout
+    st, lm = lay[F_STATS], lay[F_LAM]
+    r = n_reg - 1
+    o, o1 = st + r * 5, st + (r - 1) * 5
+    mse_last = rf[k, o + S_MSE] / rf[k, o + S_W] + 1e-10
+    mse_prev = rf[k, o1 + S_MSE] / rf[k, o1 + S_W] + 1e-10
+    enough = (rf[k, o + S_N] > 0.99 * rf[k, st + S_N]
+              and rf[k, o + S_N] * (1.0 - rf[k, lm + r]) > 0.5)
+    if mse_last < fp.add_threshold * mse_prev and enough:
+        n_reg += 1
+        rf[k, lay[F_NREG]] = n_reg
+        rf[k, lay[F_SSP]] = 0.0  # restarts with the new projection (reference)
+    return n_reg
+
+
+@njit(cache=True, error_model="numpy")
 def _update_metric(rf: np.ndarray, k: int, w: float, dx: np.ndarray, mdx: np.ndarray,
                    fp: FitParams, s: np.ndarray, e_cv: float, e: float, E: float, n_reg: int,
-                   lam0: float) -> None:
-    """``LWPRModel._update_metric`` for receptive field k (a diagonal metric), which has
-    learned from enough data (its first projection's derivatives are usable)."""
-    lay, d = fp.layout, fp.d
-    st = lay[F_STATS]
+                   lam0: float, tmp: np.ndarray) -> None:
+    """Gradient step on field k's metric factor M (lwpr_aux_update_distance_metric), which has
+    learned from enough data (``n_1 (1 - lam_1) > 0.1``).
+
+    Gradient descent on the penalised leave-one-out cost ``J = 1/W sum_i w_i e_cv,i^2 +
+    penalty/d sum_ij D_ij^2``; with ``P_r = s_r / SS_r`` over the projections with
+    ``n_r (1 - lam_1) > 0.1`` and ``h = w sum_r s_r P_r``::
+
+        dJ1/dw = (-E/W + e_cv^2 - sum_r (2 P_r e H_r + 2 P_r^2 R_r)) / W
+        dw/dM  = -w (M dx) dx^T                    (only the free elements move)
+        dJ2/dM = 4 penalty/d M D                   (4 M^3 elementwise for a diagonal M)
+        M     <- M - alpha t (dJ1/dw dw/dM + w/W dJ2/dM)
+        H_r   <- lam_r H_r + t w s_r e_cv / (1 - h)
+        R_r   <- lam_r R_r + t w^2 s_r^2 e_cv^2 / (1 - h)
+
+    with the transient multiplier ``t = min(1, (sum_e2 / E)^4)``, which damps steps while a
+    newly added projection makes e_cv temporarily large. A step that would shrink an element
+    by more than 10% of max|M| (widen the field) means the rate is too high for this field:
+    the element does not move and its rate is halved (reference; narrowing steps are not
+    limited). With ``fp.meta`` the rates adapt first (:func:`_meta_step`).
+
+    ``s``: projected inputs with the updated projections; ``e_cv``: the leave-one-out error
+    of the last trusted projection; ``e``: the error after the update; tmp: scratch (3 d d)."""
+    lay, d, diag = fp.layout, fp.d, fp.diag
+    st, mm = lay[F_STATS], lay[F_M]
     h, acc = 0.0, 0.0
     for r in range(n_reg):
         o = st + r * 5
@@ -478,17 +623,43 @@ def _update_metric(rf: np.ndarray, k: int, w: float, dx: np.ndarray, mdx: np.nda
     m_max = 0.0
     for i in range(d):
         for j in range(d):
-            m_max = max(m_max, abs(rf[k, lay[F_M] + i * d + j]))
+            m_max = max(m_max, abs(rf[k, mm + i * d + j]))
+    # dJ/dM of the free elements, from M before the step.
+    djdm, dmat = tmp[:d * d], tmp[d * d:2 * d * d]
+    if not diag:  # D = M^T M
+        for a in range(d):
+            for b in range(d):
+                acc_d = 0.0
+                for i in range(d):
+                    acc_d += rf[k, mm + i * d + a] * rf[k, mm + i * d + b]
+                dmat[a * d + b] = acc_d
     for i in range(d):
-        mi = lay[F_M] + i * d + i
-        m = rf[k, mi]
-        djdm = (-w * mdx[i] * dx[i]) * dj1dw + w_w * ((4.0 * fp.penalty / d) * m ** 3)
-        ai = lay[F_ALPHA] + i * d + i
-        delta = rf[k, ai] * (djdm * trans)
-        if delta > 0.1 * m_max:  # too large a widening step for this rate: halve it, skip
-            rf[k, ai] *= 0.5
-        else:
-            rf[k, mi] = m - delta
+        for j in range(d):
+            if not is_free(diag, i, j):
+                djdm[i * d + j] = 0.0
+                continue
+            m = rf[k, mm + i * d + j]
+            if diag:
+                mdm = m ** 3
+            else:
+                mdm = 0.0
+                for a in range(d):
+                    mdm += rf[k, mm + i * d + a] * dmat[a * d + j]
+            djdm[i * d + j] = (-w * mdx[i] * dx[j]) * dj1dw + w_w * ((4.0 * fp.penalty / d) * mdm)
+    if fp.meta:
+        _meta_step(rf, k, w, dx, mdx, fp, s, e_cv, e, E, n_reg, lam0, h, W, dj1dw, trans,
+                   djdm, tmp[2 * d * d:3 * d * d])
+    for i in range(d):
+        for j in range(d):
+            if not is_free(diag, i, j):
+                continue
+            mi, ai = mm + i * d + j, lay[F_ALPHA] + i * d + j
+            delta = rf[k, ai] * (djdm[i * d + j] * trans)
+            if delta > 0.1 * m_max:
+                rf[k, ai] *= 0.5
+            else:
+                rf[k, mi] -= delta
+    # H and R: forgetting sums, conditioned on enough data for the projection.
     c = trans / (1 - h)
     we = w * e_cv
     for r in range(n_reg):
@@ -499,13 +670,109 @@ def _update_metric(rf: np.ndarray, k: int, w: float, dx: np.ndarray, mdx: np.nda
             rf[k, lay[F_RS] + r] = lam * rf[k, lay[F_RS] + r] + c * (we * we) * (s[r] * s[r])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def _meta_step(rf: np.ndarray, k: int, w: float, dx: np.ndarray, mdx: np.ndarray,
+               fp: FitParams, s: np.ndarray, e_cv: float, e: float, E: float, n_reg: int,
+               lam0: float, h: float, W: float, dj1dw: float, trans: float, djdm: np.ndarray,
+               ddjdm: np.ndarray) -> None:
+    """Incremental delta-bar-delta (Sutton 1992) on b = log(alpha) with the second
+    derivatives of J, as the reference (lwpr_aux_update_distance_metric with meta learning),
+    for field k: ``b <- clip(b - clip(meta_rate t g h_m, +-0.1), +-10)``, ``alpha = exp b``,
+    ``h_m <- h_m max(1 - alpha d2J/dM2 t, 0) - alpha t g`` with g = dJ/dM (``djdm``, before
+    the transient multiplier t), per free element. Arguments as in :func:`_update_metric`
+    (H before its update); ddjdm: scratch (d d)."""
+    lay, d, diag = fp.layout, fp.d, fp.diag
+    st, mm = lay[F_STATS], lay[F_M]
+    # d2J1/dw2
+    spse = 0.0
+    for r in range(n_reg):
+        o = st + r * 5
+        if rf[k, o + S_N] * (1.0 - lam0) > 0.1:
+            ps = s[r] / rf[k, o + S_SS]
+            spse += s[r] * (e * ps)
+    acc = 0.0
+    for r in range(n_reg):
+        o = st + r * 5
+        if rf[k, o + S_N] * (1.0 - lam0) > 0.1:
+            ps = s[r] / rf[k, o + S_SS]
+            acc += 4.0 * ((e * ps) / W + ps * spse) * rf[k, lay[F_H] + r]
+    dd1 = (2.0 * (e * e * h / w - e_cv * e_cv / W) + E / W ** 2 + acc) / W
+    pen = 4.0 * fp.penalty / d
+    for n in range(d):
+        row2 = 0.0  # sum_i M_ni^2
+        for i in range(d):
+            row2 += rf[k, mm + n * d + i] ** 2
+        for m in range(d):
+            if not is_free(diag, n, m):
+                continue
+            col2 = 0.0  # D_mm = sum_i M_im^2
+            for i in range(d):
+                col2 += rf[k, mm + i * d + m] ** 2
+            # d2w/dM2 from q = |M dx|^2: dq/dM_nm = 2 (M dx)_n dx_m, dw/dq = -w/2,
+            # d2w/dq2 = w/4; d2J2/dM2 of penalty/d sum D_ij^2: 4 penalty/d (D_mm +
+            # sum_i M_ni^2 + M_nm^2).
+            dqdm = 2.0 * mdx[n] * dx[m]
+            ddw = 0.25 * w * dqdm ** 2 - w * dx[m] ** 2
+            ddj2 = pen * (col2 + row2 + rf[k, mm + n * d + m] ** 2)
+            dwdm = -0.5 * w * dqdm
+            ddjdm[n * d + m] = w / W * ddj2 + ddw * dj1dw + dwdm ** 2 * dd1
+    for n in range(d):
+        for m in range(d):
+            if not is_free(diag, n, m):
+                continue
+            o = n * d + m
+            g = djdm[o]
+            mh, mb, ai = lay[F_META_H] + o, lay[F_META_B] + o, lay[F_ALPHA] + o
+            aux = min(max(fp.meta_rate * trans * g * rf[k, mh], -0.1), 0.1)
+            b = min(max(rf[k, mb] - aux, -10.0), 10.0)
+            alpha = np.exp(b)
+            keep = max(1.0 - alpha * ddjdm[o] * trans, 0.0)
+            rf[k, mb] = b
+            rf[k, ai] = alpha
+            rf[k, mh] = rf[k, mh] * keep - alpha * trans * g
+
+
+@njit(cache=True, error_model="numpy")
+def _prune(rf: np.ndarray, n: int, work: np.ndarray, fp: FitParams) -> int:
+    """If the two most active fields (activations in ``work[:, 2 d]``, from before the
+    update) are both activated above w_prune, remove the one with the larger error E / W
+    (ours; the reference compares traces of D). Returns the number of rows."""
+    d = fp.d
+    lay = fp.layout
+    if n < 2:
+        return n
+    # The two largest activations (ties: the later row ranks higher, as a stable sort).
+    a, b = -1, -1
+    for k in range(n):
+        w = work[k, 2 * d]
+        if b < 0 or w >= work[b, 2 * d]:
+            a, b = b, k
+        elif a < 0 or w >= work[a, 2 * d]:
+            a = k
+    if not work[a, 2 * d] > fp.w_prune:
+        return n
+    st = lay[F_STATS]
+    err_a = rf[a, lay[F_E]] / (rf[a, st + S_W] + TINY)
+    err_b = rf[b, lay[F_E]] / (rf[b, st + S_W] + TINY)
+    gone = a if err_a >= err_b else b
+    for k in range(gone, n - 1):
+        rf[k, :] = rf[k + 1, :]
+        work[k, :] = work[k + 1, :]
+    return n - 1
+
+
+@njit(cache=True, error_model="numpy")
 def update(rf: np.ndarray, n: int, x: np.ndarray, y: float, fp: FitParams, work: np.ndarray
            ) -> tuple[np.ndarray, int]:
-    """``LWPRModel.update`` for one normalised sample on rows rf[:n] (diagonal metric, no
-    pruning). Returns the rows (reallocated when a field was added to a full array) and their
-    number. ``work``: scratch of at least (n + 1, 2 d + 1); row k holds field k's dx, M dx and
-    activation (0 where it took no part) afterwards."""
+    """Learn from one normalised sample (x, y) on rows rf[:n]: every field activated above
+    ACTIVE_W learns (:func:`_update_rf`); when none is activated above w_gen, a field is added
+    at x after the others learned (it does not learn from this sample; the very first sample
+    only creates the first field), copying the metric, rates and number of projections of the
+    most active field when that one is activated above w_gen / 10 and trusted; otherwise, when
+    two fields are activated above w_prune, one is removed (:func:`_prune`). Returns the rows
+    (reallocated when a field was added to a full array) and their number. ``work``: scratch
+    of at least (n + 1, 2 d + 1); row k holds field k's dx, M dx and activation (0 where it
+    took no part) afterwards."""
     lay, d = fp.layout, fp.d
     if n == 0:  # the first sample only creates the first field
         return _add_rf(rf, 0, x, y, -1, fp), 1
@@ -513,18 +780,21 @@ def update(rf: np.ndarray, n: int, x: np.ndarray, y: float, fp: FitParams, work:
     # largest activation comes from the smallest q, and only its value matters beyond that.
     q_min, arg = np.inf, 0
     for k in range(n):
-        q = 0.0
-        for i in range(d):
-            work[k, i] = x[i] - rf[k, lay[F_C] + i]  # dx
-            work[k, d + i] = work[k, i] * rf[k, lay[F_M] + i * d + i]  # mdx
-            q += work[k, d + i] * work[k, d + i]
+        if fp.diag:  # inline: the hot case, as cheap as it can be
+            q = 0.0
+            for i in range(d):
+                work[k, i] = x[i] - rf[k, lay[F_C] + i]  # dx
+                work[k, d + i] = work[k, i] * rf[k, lay[F_M] + i * d + i]  # mdx
+                q += work[k, d + i] * work[k, d + i]
+        else:
+            q = activation_q(rf, k, lay, False, x, work[k, 0:d], work[k, d:2 * d])
         work[k, 2 * d] = np.exp(-0.5 * q) if q < INACTIVE_Q else 0.0
         if q < q_min:
             q_min, arg = q, k
     w_max = np.exp(-0.5 * q_min)
     if w_max == 0.0:  # every activation underflows: argmax picks the first (as numpy)
         arg = 0
-    tmp = np.zeros(d * (d + 5))
+    tmp = np.zeros(d * (4 * d + 5))
     for k in range(n):
         w = work[k, 2 * d]
         if w > ACTIVE_W:
@@ -534,27 +804,18 @@ def update(rf: np.ndarray, n: int, x: np.ndarray, y: float, fp: FitParams, work:
         rf = _add_rf(rf, n, x, y, arg if near else -1, fp)
         work[n, :] = 0.0
         n += 1
+    elif fp.w_prune < 1.0:
+        n = _prune(rf, n, work, fp)
     return rf, n
 
 
 @njit(cache=True)
 def fit_rows(rf: np.ndarray, n: int, X: np.ndarray, y: np.ndarray, order: np.ndarray,
              fp: FitParams) -> tuple[np.ndarray, int]:
-    """Learn from normalised samples X[order], y[order] one at a time (``LWPR._learn`` for
-    one output)."""
+    """Learn from normalised samples X[order], y[order] one at a time (:func:`update`)."""
     work = np.zeros((max(8, 2 * n + 2), 2 * fp.d + 1))
     for i in order:
         if work.shape[0] < n + 2:
             work = np.zeros((2 * n + 2, 2 * fp.d + 1))
         rf, n = update(rf, n, X[i], y[i], fp, work)
     return rf, n
-
-
-def learn(model, X: np.ndarray, y: np.ndarray, order: np.ndarray) -> None:
-    """``LWPRModel.update`` for the normalised samples X[order], y[order] in one compiled
-    loop (a model that :func:`fit_supported`); the model's rows are replaced."""
-    rows, n = fit_rows(np.ascontiguousarray(model.state), model.n_rf,
-                       np.ascontiguousarray(X, dtype=float),
-                       np.ascontiguousarray(y, dtype=float), np.asarray(order, dtype=np.int64),
-                       fit_params(model))
-    model._set_state(np.ascontiguousarray(rows[:n]))

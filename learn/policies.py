@@ -28,8 +28,8 @@ _DEFAULT = {k: p.default for k, p in inspect.signature(LWPR.__init__).parameters
 class LwprParams(Params):
     """The LWPR constants a policy config may set (:class:`learn.lwpr.LWPR`'s, its defaults
     where not given, read from its signature), checked when the config loads rather than
-    when the first policy is fitted inside a worker. ``random_state`` and ``compiled`` are
-    the experiment's to set."""
+    when the first policy is fitted inside a worker. ``random_state`` is the
+    experiment's to set."""
 
     # init_D: a scalar (x identity) or 6 x 6 SPD; init_alpha: a scalar or 6 x 6, positive.
     init_D: PositiveFloat | list[list[float]] = _DEFAULT["init_D"]

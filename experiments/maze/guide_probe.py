@@ -101,7 +101,7 @@ def probe(demos_dir: str, n_observed: int, trials: int, games: int, seed: int = 
         skills = learn_from_observation(cfg, instances, board, rng)
         guides = [i for i in instances if i.kind == "guide"]
         X, y = training_pairs(guides)
-        relabelled = RegressorPolicy(make_regressor(cfg.policy, rng, compiled=True))
+        relabelled = RegressorPolicy(make_regressor(cfg.policy, rng))
         relabelled.fit(X, law.actions(X))
         learned = skills.policies["guide"]
         policies = [("learned", learned), ("law", law), ("relabelled", relabelled)]

@@ -130,14 +130,13 @@ def segmented_database(games_csv: str, board_file: str) -> tuple[pd.DataFrame, d
     return games, segment_frame(games, Board.load(board_file))
 
 
-def make_regressor(cfg: PolicyConfig, rng: np.random.Generator, compiled: bool = False):
+def make_regressor(cfg: PolicyConfig, rng: np.random.Generator):
     """A fresh, unfitted regressor for one primitive's policy (LWPR's data order seeded from
-    the trial's generator, so trials are reproducible; *compiled*: LWPR learns in numba)."""
+    the trial's generator, so trials are reproducible)."""
     if cfg.regressor == "lwpr":
         from learn.lwpr import LWPR
 
-        return LWPR(**cfg.lwpr.model_dump(), random_state=int(rng.integers(2**31)),
-                    compiled=compiled)
+        return LWPR(**cfg.lwpr.model_dump(), random_state=int(rng.integers(2**31)))
     from sklearn.neighbors import KNeighborsRegressor
 
     return KNeighborsRegressor(n_neighbors=cfg.knn_neighbours, weights="distance")
@@ -163,8 +162,7 @@ def learn_from_observation(cfg: LfoConfig, instances: list, board: Board,
                              cfg.learn.kernel_width).fit(
         np.stack([i.start_state for i in all_inst]), np.array([i.kind for i in all_inst]),
         np.stack([i.subgoal for i in all_inst]))
-    compiled = cfg.physics.engine == "compiled"
-    policies = fit_policies(instances, lambda: make_regressor(cfg.policy, rng, compiled))
+    policies = fit_policies(instances, lambda: make_regressor(cfg.policy, rng))
     return LearnedSkills(memory, policies, start_ranges(instances), press_tilts(instances, board))
 
 
@@ -269,10 +267,7 @@ def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
         policies = {}
         if n_train > 0:
             X, y = training_pairs(train[:n_train])
-            # tracking trains on up to hundreds of Guides: LWPR learns in numba there
-            compiled = cfg.physics.engine == "compiled" or part == "tracking"
-            policies[f5.kind] = RegressorPolicy(make_regressor(cfg.policy, rng,
-                                                               compiled)).fit(X, y)
+            policies[f5.kind] = RegressorPolicy(make_regressor(cfg.policy, rng)).fit(X, y)
         games = MazeGames(board, n, cfg.physics, cfg.rules)
         memory = PrimitiveMemory().fit(starts, np.array([f5.kind] * n), goals)
         skills = LearnedSkills(memory, policies, {f5.kind: 1e9},
@@ -525,7 +520,7 @@ def write_policy_fit(cfg: ObserveConfig, out) -> str:
     rng = np.random.default_rng(cfg.seed)
     fit = learnability([i for g in per_game.values() for i in g], seed=cfg.seed,
                        max_rows=cfg.fit_rows,
-                       policy=lambda: make_regressor(cfg.policy, rng, compiled=True))
+                       policy=lambda: make_regressor(cfg.policy, rng))
     write_csv_atomic(out / "policy_fit.csv", fit)
     lines = ["", "## Policy fit (`policy_fit.csv`)", "",
              f"Held-out R^2 of the teacher's tilt rates from the policy input, whole games held "

@@ -312,15 +312,16 @@ def practice_units(cfg: PracticeConfig, resolved: dict, curves: bool = True) -> 
 
 def check_engine(config_file, cfg: PracticeConfig) -> None:
     """:func:`experiments.maze.observe.check_engine`, and the LWPR-encoded Q (when a method
-    uses it) needs settings the learner's compiled fit supports."""
+    uses it) needs models the agent's compact diagonal fields suit (on either physics: the
+    agent is one)."""
     check_lfo_engine(config_file, cfg)
     uses_q_lwpr = "practice_lwpr" in cfg.methods or cfg.curves.representation == "lwpr"
     if uses_q_lwpr:
-        from learn.lwpr_jit import fit_supported  # numba: only when it is needed
+        from learn.lwpr_jit import compact_diagonal  # numba: only when it is needed
 
-        if not fit_supported(LwprParams.model_validate(cfg.practice.q.lwpr)):
+        if not compact_diagonal(LwprParams.model_validate(cfg.practice.q.lwpr)):
             raise ConfigError(f"{config_file}: practice.q.lwpr: LWPR-encoded Q needs "
-                              "diag_only: true, meta: false and w_prune >= 1")
+                              "diag_only: true and w_prune >= 1")
 
 
 def run_practice(cfg: PracticeConfig, resolved: dict, out, *, config_file, scale: str,

@@ -1,0 +1,1 @@
+"""Simple reference implementations the tests check the compiled code against."""

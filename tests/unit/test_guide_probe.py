@@ -25,7 +25,7 @@ def test_the_policies_lwpr_learns_a_law_its_input_determines() -> None:
     X = np.column_stack([rng.normal(0, 1.5, (n, 2)), rng.normal(0, 3.0, (n, 2)),
                          rng.normal(0, 0.01, (n, 2))])
     y = GuideLaw().actions(X)
-    model = make_regressor(PolicyConfig(), np.random.default_rng(1), compiled=True)
+    model = make_regressor(PolicyConfig(), np.random.default_rng(1))
     model.fit(X[:3000], y[:3000])
     pred = model.predict(X[3000:])
     r2 = 1 - ((pred - y[3000:]) ** 2).sum() / ((y[3000:] - y[3000:].mean(0)) ** 2).sum()

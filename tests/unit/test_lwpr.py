@@ -6,6 +6,7 @@ import pickle
 
 import numpy as np
 import pytest
+from oracles.lwpr_numpy import NumpyLWPR
 from sklearn.base import clone
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
@@ -39,8 +40,7 @@ def _cross_nmse(seed: int) -> tuple[float, int]:
     rng = np.random.default_rng(seed)
     X = rng.uniform(-1, 1, (1000, 2))
     y = cross(X) + rng.uniform(-0.05, 0.05, 1000)
-    model = LWPR(init_D=50.0, init_alpha=250.0, w_gen=0.2, n_epochs=20, random_state=seed,
-                 compiled=True)  # equal to the numpy loop: test_compiled_learning_equals_numpy
+    model = LWPR(init_D=50.0, init_alpha=250.0, w_gen=0.2, n_epochs=20, random_state=seed)
     model.fit(X, y)
     g = np.linspace(-1, 1, 41)
     grid = np.array(np.meshgrid(g, g)).reshape(2, -1).T
@@ -67,7 +67,7 @@ def _hetero_nmse(seed: int) -> tuple[float, int]:
     """20 epochs of 500 fresh samples with noise N(0, (0.1 x)^2); nMSE against the noise-free
     function on a 500-point grid."""
     rng = np.random.default_rng(seed)
-    model = LWPR(init_D=20.0, init_alpha=40.0, penalty=1e-4, compiled=True)
+    model = LWPR(init_D=20.0, init_alpha=40.0, penalty=1e-4)
     for _ in range(20):
         X = rng.uniform(0, 10, (500, 1))
         model.partial_fit(X, _hetero(X[:, 0]) + 0.1 * X[:, 0] * rng.normal(size=500))
@@ -233,16 +233,14 @@ def test_invalid_params_raise_in_fit():
         LWPR(init_S2=0.0).fit(X, y)
 
 
-@pytest.mark.parametrize("compiled", [False, True])
-def test_init_s2_keeps_slopes_of_clustered_inputs_bounded(compiled):
+def test_init_s2_keeps_slopes_of_clustered_inputs_bounded():
     # Practice's case: one field updated again and again at nearly the same input while its
     # target moves. Without a ridge the regression slope follows the noise over the tiny
     # spread; a field's width away it predicts far outside every target seen.
     rng = np.random.default_rng(0)
     X = 0.3 + rng.normal(scale=1e-3, size=(300, 2))
     y = rng.uniform(-1.0, 1.0, size=300)
-    kw = {"init_D": 1.0, "update_D": False, "n_epochs": 1, "shuffle": False,
-          "compiled": compiled}
+    kw = {"init_D": 1.0, "update_D": False, "n_epochs": 1, "shuffle": False}
     far = np.array([[1.3, 1.3], [-0.7, 0.3]])
     wild = LWPR(**kw).fit(X, y).predict(far)
     tame = LWPR(**kw, init_S2=1.0).fit(X, y).predict(far)
@@ -286,22 +284,78 @@ def test_predict_unchecked_equals_predict_with_info() -> None:
         np.testing.assert_array_equal(a, b)
 
 
+def _assert_same_models(got: LWPR, want: LWPR, Q: np.ndarray) -> None:
+    """The kernels' fit equals the oracle's: the same fields (every parameter, relative to
+    its column's scale) and the same predictions, activations and bounds."""
+    assert np.array_equal(np.atleast_1d(got.n_receptive_fields_),
+                          np.atleast_1d(want.n_receptive_fields_))
+    for mg, mw in zip(got.models_, want.models_, strict=True):
+        scale = np.abs(mw.state).max(axis=0) + 1.0
+        np.testing.assert_allclose(mg.state / scale, mw.state / scale, rtol=0, atol=1e-9)
+    for g, w in zip(got.predict_with_info(Q), want.predict_with_info(Q), strict=True):
+        assert (np.isfinite(g) == np.isfinite(w)).all()
+        fin = np.isfinite(w)
+        np.testing.assert_allclose(g[fin], w[fin], rtol=1e-9, atol=1e-12)
+
+
+def _fit_both(kw: dict, X: np.ndarray, y: np.ndarray) -> tuple[LWPR, LWPR]:
+    """The kernels' and the oracle's fit with the same settings: fit, then partial_fit."""
+    half = len(X) // 2
+    return tuple(cls(**kw, random_state=3).fit(X[:half], y[:half])
+                 .partial_fit(X[half:], y[half:]) for cls in (LWPR, NumpyLWPR))
+
+
+# Every option the estimator offers, on a small 3-D, two-output problem.
+OPTIONS = [
+    {"diag_only": diag, "meta": meta, "w_prune": prune}
+    for diag in (True, False) for meta in (False, True) for prune in (1.0, 0.5)
+] + [{"diag_only": True, "update_D": False}, {"diag_only": False, "update_D": False}]
+
+
+@pytest.mark.parametrize("opts", OPTIONS, ids=lambda o: ",".join(f"{k}={v}" for k, v in o.items()))
+def test_kernels_learn_and_predict_as_the_numpy_oracle(opts: dict) -> None:
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(500, 3))
+    y = np.stack([np.sin(2 * X[:, 0]) + X[:, 1] * X[:, 2], np.cos(X[:, 1])], 1)
+    kw = {"init_D": 1.0, "w_gen": 0.2, "n_epochs": 2, **opts}
+    got, want = _fit_both(kw, X, y)
+    _assert_same_models(got, want, np.concatenate([rng.normal(size=(200, 3)),
+                                                   rng.normal(size=(5, 3)) + 20.0]))
+    # The option did something, so the comparison covers it.
+    m = got.models_[0]
+    alpha = m.field("alpha")[:, [0, 1, 2], [0, 1, 2]]
+    if opts.get("update_D", True):
+        assert np.any(np.abs(m.field("M")[:, [0, 1, 2], [0, 1, 2]] - 1.0) > 1e-3)
+    assert np.any(np.abs(alpha - 50.0) > 1e-3) == opts.get("meta", False)
+    assert np.any(m.field("M")[:, 0, 1] != 0.0) == (not opts["diag_only"]
+                                                     and opts.get("update_D", True))
+    if opts.get("w_prune", 1.0) < 1.0:
+        unpruned = LWPR(**{**kw, "w_prune": 1.0}, random_state=3).fit(X[:250], y[:250])
+        unpruned.partial_fit(X[250:], y[250:])
+        assert (got.n_receptive_fields_ < unpruned.n_receptive_fields_).all()
+
+
 @pytest.mark.parametrize("kw", [
     {"init_D": 0.5, "w_gen": 0.2, "norm_in": [2, 2, 5, 5, 0.5, 0.5]},  # metric learned
     {"init_D": 1.0, "w_gen": 0.2, "update_D": False, "init_S2": 1.0},  # as practice's Q
-    {"init_D": 25.0, "diag_only": False},  # not supported: the numpy loop
 ])
-def test_compiled_learning_equals_numpy(kw) -> None:
+def test_kernels_equal_the_oracle_on_the_projects_6d_settings(kw) -> None:
     rng = np.random.default_rng(4)
     X = rng.normal(size=(600, 6))
     y = np.stack([np.sin(2 * X[:, 0]) + X[:, 1] * X[:, 2], np.cos(X[:, 3])], 1)
-    b = LWPR(**kw, random_state=3, compiled=True).fit(X[:300], y[:300])
-    b.partial_fit(X[300:], y[300:])  # and incrementally
-    a2 = LWPR(**kw, random_state=3).fit(X[:300], y[:300]).partial_fit(X[300:], y[300:])
-    assert (a2.n_receptive_fields_ == b.n_receptive_fields_).all()
-    for ma, mb in zip(a2.models_, b.models_, strict=True):
-        scale = np.abs(ma.state).max(axis=0) + 1.0
-        np.testing.assert_allclose(mb.state / scale, ma.state / scale, atol=1e-10)
-    assert a2.n_receptive_fields_.min() > 10  # enough fields to exercise additions
-    Q = rng.normal(size=(300, 6))
-    np.testing.assert_allclose(b.predict(Q), a2.predict(Q), atol=1e-9)
+    got, want = _fit_both(kw, X, y)
+    assert want.n_receptive_fields_.min() > 10  # enough fields to exercise additions
+    _assert_same_models(got, want, rng.normal(size=(300, 6)))
+
+
+@pytest.mark.parametrize("diag_only", [True, False])
+def test_kernels_add_projections_as_the_oracle(diag_only: bool) -> None:
+    rng = np.random.RandomState(0)
+    X = rng.uniform(-1, 1, size=(1000, 4)) * [1, 0.3, 0.1, 0.05]
+    y = X @ [1, 10, 30, 60]
+    # A fixed metric keeps one wide field (see test_projections_are_added_when_they_help).
+    kw = {"init_D": 1.0, "add_threshold": 0.9, "diag_only": diag_only, "n_epochs": 2,
+          "update_D": False}
+    got, want = _fit_both(kw, X, y)
+    assert want.models_[0].field("n_reg").max() > 2  # projections were added
+    _assert_same_models(got, want, X[:100])
