@@ -242,7 +242,7 @@ class LWPRModel:
     # ------------------------------------------------------------------ learning
     def learn(self, X: np.ndarray, y: np.ndarray, order: np.ndarray) -> None:
         """Learn from the normalised samples X[order], y[order], one at a time, in one
-        compiled loop (:func:`learn.lwpr_jit.update`: update, add or prune RFs)."""
+        compiled loop (:func:`learn.lwpr_jit.fit_rows`: update, add or prune RFs)."""
         rows, n = fit_rows(np.ascontiguousarray(self.state), self.n_rf,
                            np.ascontiguousarray(X, dtype=float),
                            np.ascontiguousarray(y, dtype=float),

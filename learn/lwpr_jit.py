@@ -5,8 +5,9 @@ meta learning, pruning, a fixed metric), and agents that run a whole trial in on
 holds a vectorised numpy version of the same steps, the tests' oracle.
 
 Every fitted ``learn.lwpr.LWPR`` is one ``LWPRModel`` per output, each a float array with one
-row per receptive field and a fixed column layout (``learn.lwpr_layout``). :func:`update`
-learns one sample on such rows, :func:`predict_one` predicts at one input. :func:`pack` stacks
+row per receptive field and a fixed column layout (``learn.lwpr_layout``). :func:`fit_rows`
+learns samples on such rows one at a time (:func:`update`, then pruning), :func:`predict_one`
+predicts at one input. :func:`pack` stacks
 the rows of many models into one array (``Packed``); :func:`predict` evaluates one of them at
 one input, for diagonal metrics from compact copies of the fields (equal to
 :func:`predict_one` to ~1e-12: the sums run in another order).
@@ -198,23 +199,23 @@ def local_model(rf: np.ndarray, k: int, lay: np.ndarray, xn: np.ndarray, z: np.n
 
 @njit(cache=True, inline="always")
 def activation_q(rf: np.ndarray, k: int, lay: np.ndarray, diag: bool, xn: np.ndarray,
-                 dx: np.ndarray, mdx: np.ndarray) -> float:
+                 out: np.ndarray, row: int) -> float:
     """The exponent q of field k's activation w = exp(-q / 2) at the normalised input xn,
-    q = |M (xn - c)|^2 (M upper triangular, or diagonal with *diag*); dx, mdx (d,) receive
-    xn - c and M (xn - c)."""
+    q = |M (xn - c)|^2 (M upper triangular, or diagonal with *diag*); row ``row`` of out
+    receives dx = xn - c (columns 0:d) and M dx (d:2 d). (A row index, not views: slices of
+    the caller's scratch cost the update's loop a third of its speed.)"""
     d = xn.shape[0]
     c, mm = lay[F_C], lay[F_M]
-    for i in range(d):
-        dx[i] = xn[i] - rf[k, c + i]
     q = 0.0
     for i in range(d):
+        out[row, i] = xn[i] - rf[k, c + i]
         if diag:
-            md = dx[i] * rf[k, mm + i * d + i]
+            md = out[row, i] * rf[k, mm + i * d + i]
         else:
             md = 0.0
             for j in range(i, d):  # M is upper triangular
-                md += rf[k, mm + i * d + j] * dx[j]
-        mdx[i] = md
+                md += rf[k, mm + i * d + j] * (xn[j] - rf[k, c + j])
+        out[row, d + i] = md
         q += md * md
     return q
 
@@ -225,22 +226,21 @@ def predict_one(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
     """(y, largest activation, standard deviation) of the model whose receptive fields are
     rows k0:k1 of rf at the normalised input xn (``LWPR.predict_unchecked`` for one row and
     output, before the output's scaling); y = 0 and std = inf where no trusted field is
-    active (w > ACTIVE_W). ``z``: scratch (2 d,); ``keep``: scratch (k1 - k0, 4).
+    active (w > ACTIVE_W). ``z``: scratch (1, 2 d); ``keep``: scratch (k1 - k0, 4).
 
     y is the activation-weighted mean of the local models; the bounds are the reference's: per
     field sigma^2 = MSE / (W - SSp) (1 + w sum_r s_r^2 / SS_r) of its last predicting
     projection, combined as sqrt(sum w (sigma^2 + (y_k - y)^2)) / sum w."""
     d = xn.shape[0]
-    dx, mdx = z[:d], z[d:2 * d]
     st = lay[F_STATS]
     w_max, sw, swy, n = 0.0, 0.0, 0.0, 0
     for k in range(k0, k1):
-        w = np.exp(-0.5 * activation_q(rf, k, lay, diag, xn, dx, mdx))
+        w = np.exp(-0.5 * activation_q(rf, k, lay, diag, xn, z, 0))
         w_max = max(w_max, w)
         n_use = n_predict(rf, k, lay, d)
         if w <= ACTIVE_W or n_use < 0:  # inactive or not trusted yet
             continue
-        yk, lev = local_model_lev(rf, k, lay, xn, dx)
+        yk, lev = local_model_lev(rf, k, lay, xn, z[0])
         sw += w
         swy += w * yk
         last = st + max(n_use - 1, 0) * 5
@@ -264,7 +264,7 @@ def predict_table(rf: np.ndarray, lay: np.ndarray, diag: bool, X: np.ndarray
     fields are the rows of rf (``LWPRModel.predict``): (y, largest activation, std), each (n,)."""
     n, d = X.shape
     y, w_max, std = np.zeros(n), np.zeros(n), np.full(n, np.inf)
-    z, keep = np.empty(2 * d), np.empty((rf.shape[0], 4))
+    z, keep = np.empty((1, 2 * d)), np.empty((rf.shape[0], 4))
     for i in range(n):
         y[i], w_max[i], std[i] = predict_one(rf, 0, rf.shape[0], lay, diag, X[i], z, keep)
     return y, w_max, std
@@ -279,7 +279,7 @@ def predict_rows(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
     d = x.shape[0]
     for i in range(d):
         z[i] = x[i] / norm_in[i]
-    y, w_max, _ = predict_one(rf, k0, k1, lay, diag, z, np.empty(2 * d),
+    y, w_max, _ = predict_one(rf, k0, k1, lay, diag, z, np.empty((1, 2 * d)),
                               np.empty((k1 - k0, 4)))
     return y, w_max
 
@@ -389,9 +389,10 @@ def fit_params(model: Any) -> FitParams:
 
 
 @njit(cache=True, inline="always")
-def is_free(diag: bool, i: int, j: int) -> bool:
-    """Whether element (i, j) of M is a free parameter: the upper triangle, or the diagonal."""
-    return i == j if diag else i <= j
+def free_end(diag: bool, i: int, d: int) -> int:
+    """The free parameters of row i of M are the columns i:free_end: the upper triangle, or
+    the diagonal."""
+    return i + 1 if diag else d
 
 
 @njit(cache=True, error_model="numpy")
@@ -425,10 +426,9 @@ def _add_rf(rf: np.ndarray, n: int, x: np.ndarray, y: float, template: int, fp: 
     rf[n, lay[F_BETA0]] = y
     # Meta learning adapts log rates, starting from the rates the field starts with.
     for i in range(d):
-        for j in range(d):
-            if is_free(fp.diag, i, j):
-                o = i * d + j
-                rf[n, lay[F_META_B] + o] = np.log(rf[n, lay[F_ALPHA] + o] + 1e-10)
+        for j in range(i, free_end(fp.diag, i, d)):
+            o = i * d + j
+            rf[n, lay[F_META_B] + o] = np.log(rf[n, lay[F_ALPHA] + o] + 1e-10)
     for r in range(d):
         rf[n, lay[F_LAM] + r] = fp.init_lambda
         rf[n, st + r * 5 + S_SS] = fp.init_S2
@@ -634,10 +634,7 @@ def _update_metric(rf: np.ndarray, k: int, w: float, dx: np.ndarray, mdx: np.nda
                     acc_d += rf[k, mm + i * d + a] * rf[k, mm + i * d + b]
                 dmat[a * d + b] = acc_d
     for i in range(d):
-        for j in range(d):
-            if not is_free(diag, i, j):
-                djdm[i * d + j] = 0.0
-                continue
+        for j in range(i, free_end(diag, i, d)):
             m = rf[k, mm + i * d + j]
             if diag:
                 mdm = m ** 3
@@ -650,9 +647,7 @@ def _update_metric(rf: np.ndarray, k: int, w: float, dx: np.ndarray, mdx: np.nda
         _meta_step(rf, k, w, dx, mdx, fp, s, e_cv, e, E, n_reg, lam0, h, W, dj1dw, trans,
                    djdm, tmp[2 * d * d:3 * d * d])
     for i in range(d):
-        for j in range(d):
-            if not is_free(diag, i, j):
-                continue
+        for j in range(i, free_end(diag, i, d)):
             mi, ai = mm + i * d + j, lay[F_ALPHA] + i * d + j
             delta = rf[k, ai] * (djdm[i * d + j] * trans)
             if delta > 0.1 * m_max:
@@ -702,9 +697,7 @@ def _meta_step(rf: np.ndarray, k: int, w: float, dx: np.ndarray, mdx: np.ndarray
         row2 = 0.0  # sum_i M_ni^2
         for i in range(d):
             row2 += rf[k, mm + n * d + i] ** 2
-        for m in range(d):
-            if not is_free(diag, n, m):
-                continue
+        for m in range(n, free_end(diag, n, d)):
             col2 = 0.0  # D_mm = sum_i M_im^2
             for i in range(d):
                 col2 += rf[k, mm + i * d + m] ** 2
@@ -717,9 +710,7 @@ def _meta_step(rf: np.ndarray, k: int, w: float, dx: np.ndarray, mdx: np.ndarray
             dwdm = -0.5 * w * dqdm
             ddjdm[n * d + m] = w / W * ddj2 + ddw * dj1dw + dwdm ** 2 * dd1
     for n in range(d):
-        for m in range(d):
-            if not is_free(diag, n, m):
-                continue
+        for m in range(n, free_end(diag, n, d)):
             o = n * d + m
             g = djdm[o]
             mh, mb, ai = lay[F_META_H] + o, lay[F_META_B] + o, lay[F_ALPHA] + o
@@ -755,9 +746,11 @@ def _prune(rf: np.ndarray, n: int, work: np.ndarray, fp: FitParams) -> int:
     err_a = rf[a, lay[F_E]] / (rf[a, st + S_W] + TINY)
     err_b = rf[b, lay[F_E]] / (rf[b, st + S_W] + TINY)
     gone = a if err_a >= err_b else b
-    for k in range(gone, n - 1):
-        rf[k, :] = rf[k + 1, :]
-        work[k, :] = work[k + 1, :]
+    for k in range(gone, n - 1):  # the rows after it move up
+        for j in range(rf.shape[1]):
+            rf[k, j] = rf[k + 1, j]
+        for j in range(work.shape[1]):
+            work[k, j] = work[k + 1, j]
     return n - 1
 
 
@@ -768,11 +761,14 @@ def update(rf: np.ndarray, n: int, x: np.ndarray, y: float, fp: FitParams, work:
     ACTIVE_W learns (:func:`_update_rf`); when none is activated above w_gen, a field is added
     at x after the others learned (it does not learn from this sample; the very first sample
     only creates the first field), copying the metric, rates and number of projections of the
-    most active field when that one is activated above w_gen / 10 and trusted; otherwise, when
-    two fields are activated above w_prune, one is removed (:func:`_prune`). Returns the rows
-    (reallocated when a field was added to a full array) and their number. ``work``: scratch
-    of at least (n + 1, 2 d + 1); row k holds field k's dx, M dx and activation (0 where it
-    took no part) afterwards."""
+    most active field when that one is activated above w_gen / 10 and trusted. Returns the
+    rows (reallocated when a field was added to a full array) and their number. ``work``:
+    scratch of at least (n + 1, 2 d + 1); row k holds field k's dx, M dx and activation (0
+    where it took no part) afterwards.
+
+    Pruning (``w_prune < 1``) is :func:`fit_rows`' step after this one (:func:`_prune`), not
+    part of it: an agent that keeps per-field rows beside these (``learn.agent_jit``) needs
+    rows that never move, and the update's loop runs ~10% faster without the call in it."""
     lay, d = fp.layout, fp.d
     if n == 0:  # the first sample only creates the first field
         return _add_rf(rf, 0, x, y, -1, fp), 1
@@ -780,14 +776,7 @@ def update(rf: np.ndarray, n: int, x: np.ndarray, y: float, fp: FitParams, work:
     # largest activation comes from the smallest q, and only its value matters beyond that.
     q_min, arg = np.inf, 0
     for k in range(n):
-        if fp.diag:  # inline: the hot case, as cheap as it can be
-            q = 0.0
-            for i in range(d):
-                work[k, i] = x[i] - rf[k, lay[F_C] + i]  # dx
-                work[k, d + i] = work[k, i] * rf[k, lay[F_M] + i * d + i]  # mdx
-                q += work[k, d + i] * work[k, d + i]
-        else:
-            q = activation_q(rf, k, lay, False, x, work[k, 0:d], work[k, d:2 * d])
+        q = activation_q(rf, k, lay, fp.diag, x, work, k)
         work[k, 2 * d] = np.exp(-0.5 * q) if q < INACTIVE_Q else 0.0
         if q < q_min:
             q_min, arg = q, k
@@ -804,18 +793,20 @@ def update(rf: np.ndarray, n: int, x: np.ndarray, y: float, fp: FitParams, work:
         rf = _add_rf(rf, n, x, y, arg if near else -1, fp)
         work[n, :] = 0.0
         n += 1
-    elif fp.w_prune < 1.0:
-        n = _prune(rf, n, work, fp)
     return rf, n
 
 
 @njit(cache=True)
 def fit_rows(rf: np.ndarray, n: int, X: np.ndarray, y: np.ndarray, order: np.ndarray,
              fp: FitParams) -> tuple[np.ndarray, int]:
-    """Learn from normalised samples X[order], y[order] one at a time (:func:`update`)."""
+    """Learn from normalised samples X[order], y[order] one at a time: :func:`update`, then,
+    where no field was added, :func:`_prune` (``LWPRModel.update`` of the numpy oracle)."""
     work = np.zeros((max(8, 2 * n + 2), 2 * fp.d + 1))
     for i in order:
         if work.shape[0] < n + 2:
             work = np.zeros((2 * n + 2, 2 * fp.d + 1))
+        added = n
         rf, n = update(rf, n, X[i], y[i], fp, work)
+        if fp.w_prune < 1.0 and n == added:  # no field was added: maybe one goes
+            n = _prune(rf, n, work, fp)
     return rf, n
