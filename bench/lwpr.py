@@ -7,8 +7,9 @@ function, its range, the number of receptive fields); "fresh": 20 epochs of new 
 
 Speed: trains on the 2-D cross function (1000 noisy samples, 20 epochs, init_D = 50 I,
 init_alpha = 250, w_gen = 0.2), then prints microseconds per update and per prediction next
-to the reference's 3.2 us and 1.5 us, and the ratio, for the numpy LWPR and for the compiled
-fitting loop the experiments use (``LWPR(compiled=True)``).
+to the reference's 3.2 us and 1.5 us, and the ratio. ``LWPR`` learns and predicts through the
+numba kernels of ``learn.lwpr_jit``, what the experiments run (the numpy version of the same
+steps is the tests' oracle, ``tests/oracles/lwpr_numpy.py``, and is not timed here).
 
 Run from the project root: ``.venv/bin/python -m bench.lwpr``.
 """
@@ -97,8 +98,7 @@ def battery_nmse(case: Case, seed: int, fresh: bool) -> tuple[float, int]:
     """nMSE on the case's grid against the noise-free function, and the number of RFs, after
     20 epochs (of new samples if ``fresh``, else of one sample set in new random orders)."""
     rng = np.random.default_rng(seed)
-    # The compiled loop learns what the numpy loop does (tests/unit/test_lwpr.py).
-    model = LWPR(**case.params, compiled=True)
+    model = LWPR(**case.params)
     X = y = None
     for epoch in range(20):
         if fresh or epoch == 0:
@@ -157,6 +157,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     X = rng.uniform(-1, 1, (1000, 2))
     y = cross(X) + rng.uniform(-0.05, 0.05, 1000)
+    LWPR(**_CROSS, random_state=0).fit(X[:50], y[:50])  # numba compiles (or loads) first
     model = LWPR(**_CROSS, n_epochs=20, random_state=0)
     t = time.perf_counter()
     model.fit(X, y)
@@ -169,7 +170,7 @@ def main() -> None:
           f"(reference 0.021-0.024 with 53-61)")
 
     # Core model (what the reference's lwpr_update / lwpr_predict do): no sklearn
-    # input validation, inputs already normalised.
+    # input validation, inputs already normalised; one kernel call per sample.
     core = model.models_[0]
     xs, ys = X[:200], y[:200]
 
@@ -195,13 +196,6 @@ def main() -> None:
     print(_row("predict, one point (core model)", pred, REF_PREDICT_US))
     print(_row("predict, one point (LWPR.predict)", est_pred, REF_PREDICT_US))
     print(_row("predict, 1681-point batch, per point", batch, REF_PREDICT_US))
-    # What the experiments run: the compiled loop (compiled once before timing).
-    LWPR(**_CROSS, random_state=0, compiled=True).fit(X, y)
-    fast = LWPR(**_CROSS, n_epochs=20, random_state=0, compiled=True)
-    t = time.perf_counter()
-    fast.fit(X, y)
-    fast_us = (time.perf_counter() - t) / (20 * len(X)) * 1e6
-    print(_row("compiled fit, averaged over all 20000 updates", fast_us, REF_UPDATE_US))
     print(f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs while timing)")
 
 
