@@ -1,7 +1,7 @@
 """LWPR's learning and prediction, written once as scalar numba kernels: the estimator
 ``learn.lwpr.LWPR`` learns and predicts through them (every option: full or diagonal metric,
 meta learning, pruning, a fixed metric), and agents that run a whole trial in one compiled loop
-(``experiments.maze.practice_compiled``) call them directly. ``tests/oracles/lwpr_numpy.py``
+(``learn.agent``, ``experiments.maze.play``) call them directly. ``tests/oracles/lwpr_numpy.py``
 holds a vectorised numpy version of the same steps, the tests' oracle.
 
 Every fitted ``learn.lwpr.LWPR`` is one ``LWPRModel`` per output, each a float array with one

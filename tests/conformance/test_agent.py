@@ -27,6 +27,7 @@ from learn.lwpr_jit import (
 from learn.practice import PracticeParams, PrimitiveReward, QState, learner_arrays, q_params
 from learn.segmentation import segment_game
 from oracles.execution_numpy import OnlineContact, make_agent, make_learner, play_agent, practise
+from oracles.lwpr_numpy import NumpyLWPR
 from oracles.memory_numpy import NumpyMemory
 from oracles.practice_numpy import QLwpr, QTables, corner_contact, reward_of
 from sim.maze.board import Board
@@ -60,8 +61,9 @@ def test_lwpr_predict_matches_numpy(diag: bool) -> None:
     rng = np.random.default_rng(0)
     X = rng.normal(size=(600, 6))
     y = np.stack([np.sin(X[:, 0]) + X[:, 1] * X[:, 2], np.cos(X[:, 3])], 1)
-    est = LWPR(init_D=0.5, w_gen=0.2, diag_only=diag, norm_in=[2, 2, 5, 5, 0.5, 0.5],
-               norm_out=[1.0, 3.0]).fit(X, y)
+    # the oracle's fit and prediction; the agent's compact kernel predicts from its fields
+    est = NumpyLWPR(init_D=0.5, w_gen=0.2, diag_only=diag, norm_in=[2, 2, 5, 5, 0.5, 0.5],
+                    norm_out=[1.0, 3.0]).fit(X, y)
     packed, first = pack([None, est, None], 6)
     assert first.tolist() == [-1, 0, -1]
     Q = np.concatenate([rng.normal(size=(100, 6)) * 2.0, rng.normal(size=(5, 6)) + 30.0])

@@ -6,11 +6,11 @@ import pickle
 
 import numpy as np
 import pytest
-from oracles.lwpr_numpy import NumpyLWPR
 from sklearn.base import clone
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from learn.lwpr import LWPR
+from oracles.lwpr_numpy import NumpyLWPR
 
 
 def cross(X: np.ndarray) -> np.ndarray:
