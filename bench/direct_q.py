@@ -16,7 +16,8 @@ import time
 
 import numpy as np
 
-from experiments.maze.direct_q import DirectQConfig, play_trials
+from experiments.maze.config import DirectQConfig
+from experiments.maze.direct_q import play_trials
 from experiments.maze.direct_q_compiled import play_trial
 from experiments.paths import resolve_path
 from sim.maze.board import Board

@@ -22,8 +22,9 @@ import time
 import numpy as np
 
 from experiments.config import load_config
-from experiments.maze.observe import play_test_games
-from experiments.maze.practice import PracticeConfig, observed_skills, practice_trial
+from experiments.maze.config import PracticeConfig
+from experiments.maze.lfo import play_test_games
+from experiments.maze.practice import observed_skills, practice_trial
 from experiments.paths import resolve_path
 from sim.maze.board import Board
 

@@ -27,7 +27,8 @@ def _run(opts: RunOptions, config_model: type, run: Callable[..., Path], wrote: 
                     help="Record the simulated teacher's game database.",
                     default_out="results/maze-demos/")
 def demos(opts: RunOptions) -> None:
-    from experiments.maze.demos import DemosConfig, run_demos
+    from experiments.maze.config import DemosConfig
+    from experiments.maze.demos import run_demos
 
     _run(opts, DemosConfig, run_demos, "games.csv,games_summary.csv,games.png,game.gif,report.md")
 
@@ -36,7 +37,8 @@ def demos(opts: RunOptions) -> None:
                     help="Fig 10: direct state-to-action Q-learning baseline (DIRECT).",
                     default_out="results/maze-direct-q/")
 def direct_q(opts: RunOptions) -> None:
-    from experiments.maze.direct_q import DirectQConfig, run_direct_q
+    from experiments.maze.config import DirectQConfig
+    from experiments.maze.direct_q import run_direct_q
 
     _run(opts, DirectQConfig, run_direct_q, "fig10.csv,fig10.png,report.md")
 
@@ -45,7 +47,8 @@ def direct_q(opts: RunOptions) -> None:
                     help="Figs 3, 5, 7 (LfO): learning from observation with primitives.",
                     default_out="results/maze-observe/")
 def observe(opts: RunOptions) -> None:
-    from experiments.maze.observe import ObserveConfig, run_observe
+    from experiments.maze.config import ObserveConfig
+    from experiments.maze.observe import run_observe
 
     _run(opts, ObserveConfig, run_observe, "fig7_observe.csv,fig5.csv,fig3.png,report.md")
 
@@ -55,7 +58,8 @@ def observe(opts: RunOptions) -> None:
                          "Fig 10's primitive curves.",
                     default_out="results/maze-practice/")
 def practice(opts: RunOptions) -> None:
-    from experiments.maze.practice import PracticeConfig, run_practice
+    from experiments.maze.config import PracticeConfig
+    from experiments.maze.practice import run_practice
 
     _run(opts, PracticeConfig, run_practice, "fig7.csv,fig7.png,curves.csv,report.md")
 

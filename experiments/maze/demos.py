@@ -17,15 +17,15 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from pydantic import Field, NonNegativeFloat, PositiveFloat, model_validator
 
-from experiments.config import ConfigError, StrictModel
+from experiments.config import ConfigError
+from experiments.maze.config import DemosConfig
 from experiments.paths import resolve_path
 from sim.maze.board import Board, BoardError
 from sim.maze.game import MazeGames, RuleParams
 from sim.maze.physics import PhysicsParams
 from sim.maze.progress import ProgressField
-from sim.maze.teacher import TeacherParams, play_game
+from sim.maze.teacher import play_game
 
 GAME_COLUMNS = ["game", "t_s", "x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad",
                 "dbx_rad_s", "dby_rad_s", "contact"]
@@ -39,49 +39,6 @@ META_VERSION = 1
 
 class DatabaseError(ConfigError):
     """A teacher database that cannot be used (one line naming the file): exit status 2."""
-
-
-class Acceptance(StrictModel):
-    """Which teacher games enter the database (the paper: no failures, 20-26 s).
-
-    The window of playing times scales with the board: each end is ``min_time_s`` or
-    ``max_time_s`` if given, else the board's ``teacher_window_s`` (the labyrinth: the paper's
-    20-26 s), else ``relative`` times the teacher's own median time over ``pilot_games``
-    games there.
-    """
-
-    max_falls: int = Field(0, ge=0)
-    min_time_s: float | None = Field(None, ge=0)
-    max_time_s: float | None = Field(None, gt=0)
-    relative: tuple[NonNegativeFloat, PositiveFloat] = (0.9, 1.2)  # labyrinth: ~20-26 s
-    pilot_games: int = Field(9, ge=1)
-
-    @model_validator(mode="after")
-    def _window(self) -> Acceptance:
-        if self.min_time_s is not None and self.max_time_s is not None and \
-                self.min_time_s >= self.max_time_s:
-            raise ValueError(f"min_time_s {self.min_time_s:g} is not below max_time_s "
-                             f"{self.max_time_s:g}")
-        if self.relative[0] >= self.relative[1]:
-            raise ValueError(f"relative: {self.relative[0]:g} is not below "
-                             f"{self.relative[1]:g}")
-        return self
-
-
-class DemosConfig(StrictModel):
-    """``maze demos``: the simulated teacher's game database for one board."""
-
-    seed: int = Field(0, ge=0)
-    board: str = "configs/mazes/labyrinth.yaml"
-    n_games: int = Field(50, ge=1)
-    max_attempts: int = Field(10, ge=1)
-    accept: Acceptance = Acceptance()
-    physics: PhysicsParams = PhysicsParams()
-    rules: RuleParams = RuleParams()
-    teacher: TeacherParams = TeacherParams()
-    gif_game: int = Field(0, ge=0)
-    # learnability report: rows of each primitive the held-out fits use (0: no report)
-    learnability_rows: int = Field(8000, ge=0)
 
 
 def load_board(board: str, config_file: Path) -> Board:

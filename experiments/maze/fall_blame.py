@@ -28,10 +28,11 @@ import pandas as pd
 
 from experiments.config import ConfigError, load_config
 from experiments.engine.atomic import write_csv_atomic
+from experiments.maze.config import PracticeConfig
 from experiments.maze.demos import load_board, load_database
-from experiments.maze.observe import start_offsets
+from experiments.maze.lfo import start_offsets
 from experiments.maze.play import SteppedAgent, agent_arrays, run_stepped
-from experiments.maze.practice import PracticeConfig, observed_skills
+from experiments.maze.practice import observed_skills
 from experiments.paths import resolve_path
 from learn.agent_jit import q_of
 from learn.practice import QState, learner_arrays

@@ -33,8 +33,8 @@ from sklearn.base import clone
 from sklearn.ensemble import HistGradientBoostingRegressor
 from sklearn.multioutput import MultiOutputRegressor
 
-from experiments.maze.observe import (
-    LfoConfig,
+from experiments.maze.config import LfoConfig
+from experiments.maze.lfo import (
     learn_from_observation,
     make_regressor,
     play_test_games,

@@ -59,8 +59,9 @@ def is_lwpr(policy: Any) -> bool:
 
 def agent_arrays(skills, board, execution: ExecutionParams, q: PracticeParams,
                  dt: float) -> AgentArrays:
-    """Pack learning-from-observation skills (``observe.LearnedSkills``). LWPR policies are
-    packed for :func:`learn.agent.lwpr_actions`; others stay in Python (``has_policy`` only)."""
+    """Pack learning-from-observation skills (``experiments.maze.lfo.LearnedSkills``). LWPR
+    policies are packed for :func:`learn.agent.lwpr_actions`; others stay in Python
+    (``has_policy`` only)."""
     from learn.segmentation import DEFAULT_PARAMS as sp
 
     mem = skills.memory.packed(PRIMITIVES)

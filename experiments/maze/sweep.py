@@ -16,27 +16,16 @@ from __future__ import annotations
 
 import itertools
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
-import numpy as np
 import pandas as pd
 import yaml
 
-from experiments.config import ConfigError, Override, StrictModel, config_hash, load_config
-from experiments.engine import Unit, atomic_path, run_units, write_csv_atomic, write_text_atomic
+from experiments.config import ConfigError, Override, config_hash, load_config
+from experiments.engine import Unit, run_units, write_csv_atomic, write_text_atomic
+from experiments.maze.config import Grid, SweepConfig
+from experiments.maze.sweep_report import fig9_frame, fig9_report, plot_fig9, teacher_mean
 from experiments.paths import resolve_path
-
-Grid = list[dict[str, list[Any]]]
-
-
-class SweepConfig(StrictModel):
-    """A named sweep: which experiment, its base config, fixed overrides, the grids."""
-
-    experiment: Literal["practice", "observe"] = "practice"
-    base: str = "configs/maze/practice.yaml"
-    figure: Literal["fig9", "none"] = "none"  # fig9: also write fig9.csv/.png
-    set: dict[str, Any] = {}  # dotted key -> value, applied to every point
-    grids: Grid = []
 
 
 # --- parsing ----------------------------------------------------------------------------------
@@ -127,16 +116,14 @@ def _experiment(name: str):
     """(config model, units(cfg, resolved), unit fn, results table, engine check(file, cfg))
     per experiment."""
     if name == "practice":
-        from experiments.maze.practice import (
-            PracticeConfig,
-            check_engine,
-            practice_units,
-            run_unit,
-        )
+        from experiments.maze.config import PracticeConfig
+        from experiments.maze.practice import check_engine, practice_units, run_unit
 
         return (PracticeConfig, lambda c, r: practice_units(c, r, curves=False), run_unit,
                 "fig7", check_engine)
-    from experiments.maze.observe import ObserveConfig, check_engine, run_unit
+    from experiments.maze.config import ObserveConfig
+    from experiments.maze.lfo import check_engine
+    from experiments.maze.observe import run_unit
 
     def units(cfg, resolved):
         return [Unit(("n", n, "trial", t), {"config": resolved, "n_games": n, "trial": t})
@@ -182,7 +169,7 @@ def check_inputs(config_file: Path, cfgs: list[Any], workers: int | None) -> Non
     """The board and the teacher database that points sharing them read (one line, exit 2
     if bad), and each point's observed games against the database's size."""
     from experiments.maze.demos import load_board, load_database
-    from experiments.maze.observe import check_n_observed
+    from experiments.maze.lfo import check_n_observed
 
     load_board(cfgs[0].board, config_file)
     _, teacher = load_database(resolve_path(cfgs[0].demos_dir), workers=workers)
@@ -253,7 +240,7 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
     fig9 = fig9_frame(df, swept_keys(points)) if is_fig9 else pd.DataFrame()
     if len(fig9):  # a --grid without the weights has no Fig 9 to draw
         write_csv_atomic(out / "fig9.csv", fig9)
-        teacher = _teacher_mean(base_cfg)
+        teacher = teacher_mean(base_cfg)
         plot_fig9(fig9, teacher, out / "fig9.png")
         report = fig9_report(fig9, base_cfg, teacher, scale)
         wrote += ["fig9.csv", "fig9.png"]
@@ -277,92 +264,3 @@ def _summary(df: pd.DataFrame, points: list[dict], table: str) -> list[str]:
     head = "| " + " | ".join(by) + " | mean time (s) | std over trials (s) |"
     return [head, "|" + "---|" * (len(by) + 2), *rows]
 
-
-# --- Fig 9 ------------------------------------------------------------------------------------
-WEIGHT_KEYS = {"learn.weights.position": "position", "learn.weights.velocity": "velocity",
-               "learn.weights.angle": "angle"}
-
-
-FIG9_COLUMNS = ["param", "value", "method", "trial", "test_game", "time_s", "falls",
-                "finished"]
-
-
-def fig9_frame(df: pd.DataFrame, swept: list[str]) -> pd.DataFrame:
-    """fig9.csv: (param, value, method, trial, test_game, time_s, falls, finished) from the
-    points that vary one weight and no other swept key (none: no rows)."""
-    frames = []
-    for key, param in WEIGHT_KEYS.items():
-        if key not in df:
-            continue
-        others = [k for k in swept if k != key and k in df]
-        sub = df[df[key].notna() & df[others].isna().all(axis=1)] if others else df
-        sub = sub.rename(columns={key: "value"}).assign(param=param)
-        frames.append(sub[FIG9_COLUMNS])
-    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=FIG9_COLUMNS)
-
-
-def _teacher_mean(cfg) -> float:
-    path = resolve_path(cfg.demos_dir) / "games_summary.csv"
-    return float(pd.read_csv(path).time_s.mean()) if path.is_file() else float("nan")
-
-
-def plot_fig9(df: pd.DataFrame, teacher_mean_s: float, out_png) -> None:
-    """Three panels (position, velocity, angle weight), three bars per value."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from experiments.maze.practice import plot_bars
-
-    params = [p for p in WEIGHT_KEYS.values() if p in set(df.param)]
-    fig, axes = plt.subplots(1, len(params), figsize=(5 * len(params), 4.2), sharey=True,
-                             squeeze=False)
-    for ax, param in zip(axes[0], params, strict=True):
-        plot_bars(df[df.param == param], "value", teacher_mean_s, ax, f"{param} weight")
-    axes[0][0].set_ylabel("time to goal (s), mean +- std over trials")
-    axes[0][-1].legend(fontsize=7)
-    fig.suptitle("Fig 9: effect of the distance weights (5 observed games)", fontsize=10)
-    fig.tight_layout()
-    with atomic_path(out_png) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-
-
-PAPER_FIG9 = ("the position weight matters most for learning from observation; after practice "
-              "performance is relatively independent of the original weights.")
-
-
-def fig9_report(df: pd.DataFrame, cfg, teacher_mean_s: float, scale: str) -> list[str]:
-    """The paper's Fig 9 claims beside ours: spread of the per-value means per weight."""
-    per = df.groupby(["param", "value", "method", "trial"]).time_s.mean().reset_index()
-    means = per.groupby(["param", "value", "method"]).time_s.mean().unstack("method")
-    lines = ["# Fig 9: effect of the distance weights (`maze sweep`)", "",
-             f"Scale `{scale}`: {per.trial.nunique()} trials per bar, "
-             f"{cfg.practice.n_games} practice games, {cfg.n_test_games} test games; "
-             f"observed games {cfg.n_observed}. Teacher mean {teacher_mean_s:.1f} s.", "",
-             f"Paper: {PAPER_FIG9}", "",
-             "| weight | value | " + " | ".join(f"{m} (s)" for m in means.columns) + " |",
-             "|---|---|" + "---|" * len(means.columns)]
-    for (param, value), row in means.iterrows():
-        lines.append(f"| {param} | {value:g} | "
-                     + " | ".join(f"{row[m]:.1f}" for m in means.columns) + " |")
-    lines += ["", "Spread (max - min over the swept values of the mean time, s):", "",
-              "| weight | " + " | ".join(means.columns) + " |",
-              "|---|" + "---|" * len(means.columns)]
-    spread = means.groupby("param").agg(lambda s: s.max() - s.min())
-    for param, row in spread.iterrows():
-        lines.append(f"| {param} | " + " | ".join(f"{row[m]:.1f}" for m in means.columns) + " |")
-    if "observe" in spread and len(spread) > 1:
-        top = spread["observe"].idxmax()
-        lines += ["", f"Learning from observation is most sensitive to the **{top}** weight "
-                  f"(paper: position)."]
-        practice = [m for m in spread.columns if m != "observe"]
-        if practice:
-            lo = float(np.nanmean(spread[practice].to_numpy()))
-            hi = float(np.nanmean(spread["observe"].to_numpy()))
-            lines.append(f"Mean spread after practice {lo:.1f} s vs {hi:.1f} s for observation "
-                         "alone (paper: practice makes performance relatively independent of "
-                         "the weights).")
-    lines += ["", "![fig9](fig9.png)", ""]
-    return lines

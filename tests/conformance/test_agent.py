@@ -8,9 +8,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from experiments.maze.observe import LfoConfig, learn_from_observation, wall_normals
+from experiments.maze.config import LfoConfig, PracticeSettings
+from experiments.maze.lfo import learn_from_observation, wall_normals
 from experiments.maze.play import SteppedAgent, agent_arrays, run_games, run_stepped
-from experiments.maze.practice import PracticeSettings
 from experiments.paths import resolve_path
 from learn import agent_jit as aj
 from learn.direct_q_jit import new_table

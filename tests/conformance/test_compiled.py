@@ -9,7 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from experiments.maze.direct_q import DirectQConfig, play_trials, play_trials_compiled
+from experiments.maze.config import DirectQConfig
+from experiments.maze.direct_q import play_trials, play_trials_compiled
 from experiments.paths import resolve_path
 from learn import direct_q_jit as jit
 from learn.direct_q import DirectQParams, StateGrid

@@ -212,7 +212,8 @@ def test_acceptance_window_scales_with_the_board(tmp_path: Path) -> None:
     """The labyrinth keeps the paper's 20-26 s; a smaller board gets a window around the
     teacher's own median time there, so its games qualify (an absolute 20-26 s took none)."""
     from experiments.config import load_config
-    from experiments.maze.demos import DemosConfig, acceptance_window, load_board
+    from experiments.maze.config import DemosConfig
+    from experiments.maze.demos import acceptance_window, load_board
 
     cfg_path = REPO / "configs/maze/demos.yaml"
     cfg, _ = load_config(cfg_path, DemosConfig, scale="smoke")

@@ -137,8 +137,8 @@ def test_knn_policies_on_the_compiled_engine_exit_2(tmp_path: Path, command: str
 
 def test_fall_blame_records_every_update_without_changing_practice(demos: Path) -> None:
     from experiments.config import load_config
+    from experiments.maze.config import PracticeConfig
     from experiments.maze.fall_blame import blame_falls, summary
-    from experiments.maze.practice import PracticeConfig
     from experiments.paths import resolve_path
 
     cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,

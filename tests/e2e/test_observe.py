@@ -52,7 +52,8 @@ def test_lwpr_policies_are_reproducible(smoke_demos: Path) -> None:
     """LWPR shuffles its data: the shuffle must come from the trial's seed."""
     import numpy as np
 
-    from experiments.maze.observe import ObserveConfig, run_unit
+    from experiments.maze.config import ObserveConfig
+    from experiments.maze.observe import run_unit
 
     cfg = ObserveConfig(demos_dir=str(smoke_demos), policy={"regressor": "lwpr"},
                         fig5={"n_trials": 1, "n_test": 2, "n_train": [3]})
@@ -64,7 +65,7 @@ def test_lwpr_policies_are_reproducible(smoke_demos: Path) -> None:
 
 def test_tracking_section_keeps_its_own_defaults_under_a_preset() -> None:
     """A preset that sets only tracking.n_trials still tracks Guides (not Fig 5's primitive)."""
-    from experiments.maze.observe import ObserveConfig
+    from experiments.maze.config import ObserveConfig
 
     cfg = ObserveConfig.model_validate({"tracking": {"n_trials": 3}})
     assert cfg.tracking.kind == "guide" and cfg.tracking.n_train[-1] == 640

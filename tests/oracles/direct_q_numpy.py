@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from experiments.maze.direct_q import DirectQConfig, demo_picks, trial_streams
+from experiments.maze.config import DirectQConfig
+from experiments.maze.direct_q import demo_picks, trial_streams
 from experiments.maze.direct_q_demos import padded_demos
 from experiments.paths import resolve_path
 from learn.direct_q import DirectQParams, StateGrid, action_deltas

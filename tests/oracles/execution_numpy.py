@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from experiments.maze.observe import wall_normals
+from experiments.maze.lfo import wall_normals
 from learn.execution import PRIMITIVES, WALL_KINDS, ExecutionParams, Policy, relative_state
 from learn.memory import Neighbours, PrimitiveMemory
 from learn.practice import PracticeParams, PrimitiveReward

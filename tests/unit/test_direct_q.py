@@ -11,7 +11,8 @@ import pytest
 from click.testing import CliRunner
 
 from cli.maze import main
-from experiments.maze.direct_q import DirectQConfig, play_trials
+from experiments.maze.config import DirectQConfig
+from experiments.maze.direct_q import play_trials
 from learn import direct_q_jit as jit
 from learn.direct_q import DirectQParams, StateGrid, action_deltas, replay_actions
 from oracles.direct_q_numpy import (

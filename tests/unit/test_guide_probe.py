@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from experiments.maze.config import PolicyConfig
 from experiments.maze.guide_probe import GuideLaw, tilt_gain
-from experiments.maze.observe import PolicyConfig, make_regressor
+from experiments.maze.lfo import make_regressor
 
 
 def test_the_law_steers_toward_the_subgoal() -> None:

@@ -1,0 +1,218 @@
+"""The maze experiments' config schemas (paper A): every key a config file may set, checked
+when it loads (``experiments.config.load_config``), apart from the protocols that run them."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import (
+    Field,
+    NonNegativeFloat,
+    NonNegativeInt,
+    PositiveFloat,
+    PositiveInt,
+    model_validator,
+)
+
+from experiments.config import StrictModel
+from learn.direct_q import DirectQParams
+from learn.execution import ExecutionParams
+from learn.policies import LwprParams
+from learn.practice import PracticeParams, PrimitiveReward
+from sim.maze.game import RuleParams
+from sim.maze.physics import PhysicsParams
+from sim.maze.teacher import TeacherParams
+
+
+class WeightsConfig(StrictModel):
+    """The distance weights on marble position, velocity and board angle (paper: 100/10/1)."""
+
+    position: float = Field(100.0, ge=0)
+    velocity: float = Field(10.0, ge=0)
+    angle: float = Field(1.0, ge=0)
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        return (self.position, self.velocity, self.angle)
+
+
+class MemoryConfig(StrictModel):
+    """Selection and subgoal generation (paper: weights 100/10/1, N = 4)."""
+
+    weights: WeightsConfig = WeightsConfig()
+    n_neighbours: int = Field(4, ge=1)
+    kernel_width: float = Field(1.0, gt=0)
+    shorter_stride: int = Field(15, ge=1)  # steps between the start points of shorter instances
+
+
+class PolicyConfig(StrictModel):
+    """Action generation: LWPR as in the paper, or k-NN as a quick stand-in."""
+
+    regressor: Literal["lwpr", "knn"] = "lwpr"
+    knn_neighbours: int = Field(5, ge=1)
+    # Inputs divided by norm_in (cm, cm/s, rad) so every dimension, board angle included,
+    # shapes the receptive fields; init_D 2 in those units (ours: the best held-out R^2 of
+    # the teacher's rates of 0.5, 2 and 8, docs/deviations.md).
+    lwpr: LwprParams = LwprParams(init_D=2.0, w_gen=0.2, norm_in=[2.0, 2.0, 5.0, 5.0, 0.01, 0.01])
+
+
+class LfoConfig(StrictModel):
+    """What every learning-from-observation experiment shares: board, teacher database,
+    memory, policies, execution, physics and game rules, test games."""
+
+    seed: int = Field(0, ge=0)
+    board: str = "configs/mazes/labyrinth.yaml"
+    demos_dir: str = "results/maze-demos"
+    n_observed: list[PositiveInt] = Field([1, 2, 3, 4, 5], min_length=1)
+    n_trials: int = Field(30, ge=1)
+    n_test_games: int = Field(5, ge=1)
+    start_noise_cm: float = Field(0.2, ge=0)  # ours: test games start this far from the start
+    learn: MemoryConfig = MemoryConfig()
+    policy: PolicyConfig = PolicyConfig()
+    execution: ExecutionParams = ExecutionParams()
+    physics: PhysicsParams = PhysicsParams()
+    rules: RuleParams = RuleParams()
+
+
+class Fig5Config(StrictModel):
+    """Fig 5: velocity error at the end of rolling along a wall vs amount of training data."""
+
+    kind: Literal["roll_off_wall", "roll_to_corner", "guide"] = "roll_off_wall"
+    n_train: list[NonNegativeInt] = Field([0, 1, 2, 5, 10, 20, 40],
+                                          min_length=1)  # 0 = the default policy
+    n_trials: int = Field(10, ge=0)
+    n_test: int = Field(10, ge=1)  # held-out teacher instances giving starts and subgoals
+    max_steps: int = Field(300, ge=1)
+
+
+class TrackingConfig(Fig5Config):
+    """Guide tracking (ours, beside Fig 5): the position error when a learned Guide ends."""
+
+    kind: Literal["guide"] = "guide"
+    n_train: list[NonNegativeInt] = Field([0, 10, 40, 160, 640], min_length=1)
+    n_trials: int = Field(5, ge=0)
+    n_test: int = Field(20, ge=1)
+
+
+class ObserveConfig(LfoConfig):
+    """``maze observe``: Fig 7's learning-from-observation bars and Fig 5."""
+
+    fig5: Fig5Config = Fig5Config()
+    tracking: TrackingConfig = TrackingConfig()
+    # policy fit report: rows of each primitive the held-out fits use (0: no report)
+    fit_rows: int = Field(8000, ge=0)
+
+
+METHODS = ("observe", "practice_table", "practice_lwpr")
+
+
+class PracticeSettings(StrictModel):
+    """Practice: how many games, how many at once, the Q representation's constants."""
+
+    n_games: int = Field(300, ge=0)  # paper: results after 300 practice games
+    lanes: int = Field(10, ge=1)  # ours: games played at once, all updating one learner
+    q: PracticeParams = PracticeParams()
+    reward: PrimitiveReward = PrimitiveReward()
+
+
+class CurvesConfig(StrictModel):
+    """Fig 10's primitive learning curves: 5 observed games, then practice."""
+
+    n_trials: int = Field(30, ge=0)
+    n_observed: int = Field(5, ge=1)
+    n_games: int = Field(300, ge=1)
+    methods: list[Literal["primitives", "primitives2"]] = ["primitives", "primitives2"]
+    representation: Literal["table", "lwpr"] = "table"
+
+
+class PracticeConfig(LfoConfig):
+    """``maze practice``: Fig 7 (LfO, practice with tables, practice with LWPR), curves."""
+
+    methods: list[Literal["observe", "practice_table", "practice_lwpr"]] = Field(
+        list(METHODS), min_length=1)
+    practice: PracticeSettings = PracticeSettings()
+    curves: CurvesConfig = CurvesConfig()
+
+
+VARIANTS = ("direct", "direct_demo")
+
+
+class DirectQConfig(StrictModel):
+    """``maze direct-q``: Fig 10's DIRECT curves."""
+
+    seed: int = Field(0, ge=0)
+    board: str = "configs/mazes/labyrinth.yaml"
+    variants: list[Literal["direct", "direct_demo"]] = Field(list(VARIANTS), min_length=1)
+    n_trials: int = Field(30, ge=1)
+    n_games: int = Field(20000, ge=1)
+    trials_per_unit: int = Field(1, ge=1)
+    demo_games: int = Field(5, ge=1)
+    demo_passes: int = Field(20, ge=0)
+    demos_dir: str = "results/maze-demos"
+    learner: DirectQParams = DirectQParams()
+    # The compiled engine (the pymunk scene's physics in numba, a whole trial in one compiled
+    # loop) is what makes the paper's scale practical; "pymunk" steps lanes of pymunk.
+    physics: PhysicsParams = PhysicsParams(engine="compiled")
+    rules: RuleParams = RuleParams()
+    running_window: int = Field(100, ge=1)  # games in the trailing running average of Fig 10
+    # After a no-progress move: "bootstrap" from the state the marble is put down in (the
+    # 15 s of -1 per step are its cost), or "terminal" (no bootstrap; then the stall's Q is ~-1,
+    # far above Q_init, and DIRECT learns to sit still; see README).
+    stall: Literal["bootstrap", "terminal"] = "bootstrap"
+    # `maze practice`'s learning curves to overlay ("" for none).
+    practice_curves: str = "results/maze-practice/curves.csv"
+
+
+class Acceptance(StrictModel):
+    """Which teacher games enter the database (the paper: no failures, 20-26 s).
+
+    The window of playing times scales with the board: each end is ``min_time_s`` or
+    ``max_time_s`` if given, else the board's ``teacher_window_s`` (the labyrinth: the paper's
+    20-26 s), else ``relative`` times the teacher's own median time over ``pilot_games``
+    games there.
+    """
+
+    max_falls: int = Field(0, ge=0)
+    min_time_s: float | None = Field(None, ge=0)
+    max_time_s: float | None = Field(None, gt=0)
+    relative: tuple[NonNegativeFloat, PositiveFloat] = (0.9, 1.2)  # labyrinth: ~20-26 s
+    pilot_games: int = Field(9, ge=1)
+
+    @model_validator(mode="after")
+    def _window(self) -> Acceptance:
+        if self.min_time_s is not None and self.max_time_s is not None and \
+                self.min_time_s >= self.max_time_s:
+            raise ValueError(f"min_time_s {self.min_time_s:g} is not below max_time_s "
+                             f"{self.max_time_s:g}")
+        if self.relative[0] >= self.relative[1]:
+            raise ValueError(f"relative: {self.relative[0]:g} is not below "
+                             f"{self.relative[1]:g}")
+        return self
+
+
+class DemosConfig(StrictModel):
+    """``maze demos``: the simulated teacher's game database for one board."""
+
+    seed: int = Field(0, ge=0)
+    board: str = "configs/mazes/labyrinth.yaml"
+    n_games: int = Field(50, ge=1)
+    max_attempts: int = Field(10, ge=1)
+    accept: Acceptance = Acceptance()
+    physics: PhysicsParams = PhysicsParams()
+    rules: RuleParams = RuleParams()
+    teacher: TeacherParams = TeacherParams()
+    gif_game: int = Field(0, ge=0)
+    # learnability report: rows of each primitive the held-out fits use (0: no report)
+    learnability_rows: int = Field(8000, ge=0)
+
+
+Grid = list[dict[str, list[Any]]]
+
+
+class SweepConfig(StrictModel):
+    """A named sweep: which experiment, its base config, fixed overrides, the grids."""
+
+    experiment: Literal["practice", "observe"] = "practice"
+    base: str = "configs/maze/practice.yaml"
+    figure: Literal["fig9", "none"] = "none"  # fig9: also write fig9.csv/.png
+    set: dict[str, Any] = {}  # dotted key -> value, applied to every point
+    grids: Grid = []

@@ -1,0 +1,143 @@
+"""``maze practice``'s figures and report: Fig 7 (LfO, practice with tables, practice with
+LWPR) against the paper's, per trial, paired by trial."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from experiments.engine import atomic_path
+from experiments.maze.config import METHODS, PracticeConfig
+
+# --- outputs ----------------------------------------------------------------------------------
+LABELS = {"observe": "learning from observation", "practice_table": "practice, tables",
+          "practice_lwpr": "practice, LWPR"}
+
+
+def trial_means(df: pd.DataFrame, by: list[str]) -> pd.DataFrame:
+    """Mean time per trial (over its test games), the unit of the paper's error bars."""
+    return df.groupby([*by, "trial"]).time_s.mean().reset_index()
+
+
+def plot_bars(df: pd.DataFrame, group: str, teacher_mean_s: float, ax, xlabel: str) -> None:
+    """Three bars (methods) per value of *group*, mean +- std over trials, human level line."""
+    per = trial_means(df, [group, "method"])
+    values = sorted(per[group].unique())
+    methods = [m for m in METHODS if m in set(per.method)]
+    width = 0.8 / len(methods)
+    for j, m in enumerate(methods):
+        g = per[per.method == m].groupby(group).time_s
+        mean, std = g.mean().reindex(values), g.std(ddof=1).reindex(values).fillna(0)
+        x = np.arange(len(values)) + (j - (len(methods) - 1) / 2) * width
+        ax.bar(x, mean.to_numpy(), width, yerr=std.to_numpy(), capsize=3, label=LABELS[m],
+               color=f"C{j}", alpha=0.85)
+    ax.axhline(teacher_mean_s, color="k", ls="--", lw=1, label=f"teacher {teacher_mean_s:.1f} s")
+    ax.set_xticks(np.arange(len(values)), [f"{v:g}" for v in values])
+    ax.set_xlabel(xlabel)
+
+
+def plot_fig7(df: pd.DataFrame, teacher_mean_s: float, out_png) -> None:
+    """Fig 7: time to goal vs observed games, three bars per n."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.4))
+    plot_bars(df, "n_games", teacher_mean_s, ax, "observed games")
+    ax.set_ylabel("time to goal (s), mean +- std over trials")
+    ax.set_title("Fig 7: learning from observation, then practice", fontsize=10)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    with atomic_path(out_png) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def summary_rows(df: pd.DataFrame, group: str) -> list[str]:
+    """Markdown rows: per group value and method, mean/std over trials, falls, goal share."""
+    per = trial_means(df, [group, "method"])
+    rows = []
+    for (v, m), g in per.groupby([group, "method"], sort=True):
+        tests = df[(df[group] == v) & (df.method == m)]
+        rows.append(f"| {v:g} | {m} | {g.time_s.mean():.1f} | {g.time_s.std(ddof=1):.1f} | "
+                    f"{tests.falls.mean():.2f} | {tests.finished.mean() * 100:.0f}% |")
+    return rows
+
+
+PAPER_FIG7 = ("with 1-5 observed games, learning from observation alone plays well above "
+              "human time with high variance; after 300 practice games both Q representations "
+              "reach human level and the variance shrinks; tables and LWPR perform about the "
+              "same.")
+
+
+def _paired_claim(per: pd.DataFrame, method: str, teacher_mean_s: float) -> str:
+    """Practice vs observation alone on the same trials (same observed games): the mean
+    per-trial gain with its standard error, and whether the human level is reached."""
+    wide = per.pivot_table(index=["n_games", "trial"], columns="method", values="time_s")
+    gain = (wide["observe"] - wide[method]).dropna()
+    se = gain.std(ddof=1) / np.sqrt(len(gain)) if len(gain) > 1 else float("nan")
+    verdict = ("improves on" if gain.mean() > 2 * se else
+               "is **worse** than" if gain.mean() < -2 * se else
+               "is **not clearly different** from")
+    mean_t = float(wide[method].mean())
+    human = "reaches" if mean_t <= 1.1 * teacher_mean_s else "does **not** reach"
+    return (f"- `{method}` {verdict} observation alone: {mean_t:.1f} s vs "
+            f"{float(wide['observe'].mean()):.1f} s, mean gain per trial {gain.mean():.1f} s "
+            f"(standard error {se:.1f} s, {len(gain)} paired trials); it {human} the human "
+            f"level ({teacher_mean_s:.1f} s, within 10%).")
+
+
+def practice_report(cfg: PracticeConfig, df: pd.DataFrame, curves: pd.DataFrame | None,
+                    practice_log: pd.DataFrame | None, teacher_mean_s: float,
+                    scale: str) -> str:
+    """report.md: the paper's Fig 7 claims beside ours, with numbers."""
+    per = trial_means(df, ["n_games", "method"])
+    means = per.groupby(["method"]).time_s.mean()
+    stds = per.groupby(["n_games", "method"]).time_s.std(ddof=1).groupby("method").mean()
+    lines = [
+        "# Fig 7: learning from observation, then from practice (`maze practice`)", "",
+        f"Scale `{scale}`: n = {cfg.n_observed}, {cfg.n_trials} trials per n and method, "
+        f"{cfg.n_test_games} test games per trial, {cfg.practice.n_games} practice games "
+        f"({cfg.practice.lanes} at a time sharing one learner), policy regressor "
+        f"`{cfg.policy.regressor}`, Q version {cfg.practice.q.version}.", "",
+        f"Paper: {PAPER_FIG7}", "",
+        f"Teacher (human stand-in) mean time: {teacher_mean_s:.1f} s.", "",
+        "| observed games | method | mean time (s) | std over trials (s) | falls per game | "
+        "reached goal |", "|---|---|---|---|---|---|", *summary_rows(df, "n_games"), "",
+        "Over all n: " + ", ".join(f"`{m}` {means[m]:.1f} s (mean std {stds[m]:.1f} s)"
+                                   for m in means.index) + ".", "",
+        f"Games that miss the goal stop at the {cfg.rules.max_game_s:g} s cap and count with "
+        "that time, so the means are lower bounds where the goal share is below 100%.", ""]
+    for m in ("practice_table", "practice_lwpr"):
+        if {"observe", m} <= set(means.index):
+            lines.append(_paired_claim(per, m, teacher_mean_s))
+    lines.append("")
+    if {"practice_table", "practice_lwpr"} <= set(means.index):
+        lines += [f"Tables vs LWPR: {means['practice_table']:.1f} s vs "
+                  f"{means['practice_lwpr']:.1f} s.", ""]
+    lines += ["![fig7](fig7.png)", ""]
+    if practice_log is not None and len(practice_log):
+        g = practice_log.groupby("method")
+        first = g.apply(lambda d: d[d.game <= 10].time_s.mean(), include_groups=False)
+        last = g.apply(lambda d: d[d.game > d.game.max() - 10].time_s.mean(),
+                       include_groups=False)
+        lines += ["During practice, mean game time over the first and last 10 practice games: "
+                  + ", ".join(f"`{m}` {first[m]:.1f} s -> {last[m]:.1f} s" for m in first.index)
+                  + ".", ""]
+    if curves is not None and len(curves):
+        lines += ["## Learning curves for Fig 10 (`curves.csv`)", "",
+                  f"{cfg.curves.n_trials} trials x {cfg.curves.n_games} practice games after "
+                  f"{cfg.curves.n_observed} observed games, Q as `{cfg.curves.representation}`; "
+                  "overlaid on Fig 10 by `maze direct-q`. The curves stop there (the paper's "
+                  "run as long as DIRECT's 20,000 games: `--set curves.n_games=20000`, about "
+                  "70x a 300-game unit's cost, see `make bench`).", "",
+                  "| method | first 10 games (s) | last 10 games (s) |", "|---|---|---|"]
+        for m, g in curves.groupby("method"):
+            lines.append(f"| {m} | {g[g.game <= 10].time_s.mean():.1f} | "
+                         f"{g[g.game > g.game.max() - 10].time_s.mean():.1f} |")
+        lines.append("")
+    lines += [f"Test games of trial 0 after {max(cfg.n_observed)} observed games and practice "
+              "with tables (paper Fig 6 style), falls circled:", "", "![fig6](fig6_practice.png)",
+              ""]
+    return "\n".join(lines)
