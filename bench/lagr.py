@@ -26,7 +26,7 @@ from threadpoolctl import threadpool_limits
 
 from experiments.config import load_config
 from experiments.lagr.model import ModelFileError, build_learner, load_model
-from experiments.lagr.train import TrainConfig
+from experiments.lagr.train_config import TrainConfig
 from sim.lagr.perception import cast_rays
 from sim.lagr.sim import LagrSim, drive
 from sim.lagr.trainer import Trainer

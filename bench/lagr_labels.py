@@ -28,6 +28,7 @@ import pandas as pd
 
 import experiments.lagr.train as train
 from experiments.config import load_config
+from experiments.lagr.train_config import TrainConfig, single_threaded_blas
 from learn.example_nn import loo_curve
 from sim.lagr.sim import Drive, LagrSim
 from sim.lagr.sim import drive as plain_drive
@@ -93,7 +94,7 @@ def shadowed(shadows: dict[str, dict]) -> Iterator[None]:
         train.Trainer, train.drive = old
 
 
-def sessions(cfg: train.TrainConfig, behaviour: str, seed: int) -> train.Training:
+def sessions(cfg: TrainConfig, behaviour: str, seed: int) -> train.Training:
     """``lagr train``'s sessions of one behaviour (no demo runs), on this seed's stream."""
     worlds = Worlds.load("configs/lagr/worlds.yaml")
     t = train.Training(cfg, behaviour)
@@ -144,8 +145,8 @@ def main() -> None:
     ap.add_argument("--shadow", action="append", default=[], help="NAME=JSON trainer overrides")
     ap.add_argument("--set", action="append", default=[], help="KEY=VALUE config override")
     a = ap.parse_args()
-    train.single_threaded_blas()
-    cfg, _ = load_config("configs/lagr/train.yaml", train.TrainConfig, scale="quick",
+    single_threaded_blas()
+    cfg, _ = load_config("configs/lagr/train.yaml", TrainConfig, scale="quick",
                          overrides=a.set)
     shadows = {k: json.loads(v) for k, v in (s.split("=", 1) for s in a.shadow)}
     rows = []

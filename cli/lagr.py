@@ -18,7 +18,8 @@ def main() -> None:
 @click.option("--behaviour", "behaviours", multiple=True, default=("all",), show_default=True,
               metavar="NAME", help="slalom, stealth, path, obstacles, general or all. Repeatable.")
 def train(opts: RunOptions, behaviours: tuple[str, ...]) -> None:
-    from experiments.lagr.train import TrainConfig, check_behaviours, run_train
+    from experiments.lagr.train import run_train
+    from experiments.lagr.train_config import TrainConfig, check_behaviours
 
     try:
         names = check_behaviours(list(behaviours))

@@ -10,7 +10,7 @@ from pydantic import Field, model_validator
 
 from experiments.config import StrictModel
 from experiments.lagr.protocol import Protocol
-from experiments.lagr.train import (
+from experiments.lagr.train_config import (
     BehaviourConfig,
     Behaviours,
     Corrective,

@@ -32,11 +32,10 @@ from experiments.lagr.train import (
     corrective_course,
     course_table,
     learner_policy,
-    load_worlds,
     path_table,
     trainer_session,
-    unit_inputs,
 )
+from experiments.lagr.train_config import load_worlds, unit_inputs
 from sim.lagr.sim import LagrSim, SimParams
 from sim.lagr.voting import VotingController
 from sim.lagr.world import Course, Worlds, make_course

@@ -23,13 +23,8 @@ from scipy import ndimage
 from experiments.engine import Unit
 from experiments.lagr.eval_config import EvalConfig
 from experiments.lagr.model import ModelFileError, load_model
-from experiments.lagr.train import (
-    Corrective,
-    TrainConfig,
-    autonomous_run,
-    make_controller,
-    unit_inputs,
-)
+from experiments.lagr.train import autonomous_run, make_controller
+from experiments.lagr.train_config import Corrective, TrainConfig, unit_inputs
 from sim.lagr.sim import Drive, LagrSim, drive
 from sim.lagr.trainer import Trainer
 from sim.lagr.world import Course, Worlds, make_course, on_corridors

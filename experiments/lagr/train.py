@@ -14,139 +14,37 @@ trainer on the same courses (the trajectory figure shows the first).
 
 The unit's tables are deterministic. Table I's two timing columns (post-training processing,
 online recall) are wall-clock measurements made afterwards in the main process.
+
+The config schema is :mod:`experiments.lagr.train_config`; this module is the protocol, the
+command and its report.
 """
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import TypeVar
 
 import numpy as np
 import pandas as pd
-from pydantic import Field
-from threadpoolctl import threadpool_limits
 
-from experiments.config import ConfigError, StrictModel, config_hash
+from experiments.config import config_hash
 from experiments.engine import Unit, run_units, write_csv_atomic, write_text_atomic
 from experiments.lagr.model import LEARNER_KEYS, build_learner, save_model
 from experiments.lagr.plots import plot_components, plot_loo, plot_runs
-from experiments.paths import resolve_path
+from experiments.lagr.train_config import (
+    BehaviourConfig,
+    Corrective,
+    LearnerConfig,
+    TrainConfig,
+    load_worlds,
+    single_threaded_blas,
+    unit_inputs,
+)
 from learn.example_nn import ExampleController, ExampleNN, heading_bins, loo_curve
 from sim.lagr.robot import RobotParams
-from sim.lagr.sim import Drive, LagrSim, SimParams, drive
-from sim.lagr.trainer import Trainer, TrainerParams, recovery_pose
-from sim.lagr.world import BEHAVIOURS, Course, WorldError, Worlds, make_course
-
-M = TypeVar("M", bound=StrictModel)
-
-# Paper Table I: instances, record Hz, minutes in training mode, operator h, processing ms.
-# Trainer consistency before issue 16: the old planner trainer (commit c185572, quick scale,
-# seed 0) measured with consistency(): leave-one-out normalised error of (v, w) at 6
-# components. (Issue 16 quotes w as 0.95 obstacle fields, 0.82 general, 0.85 stealth.)
-OLD_LOO = {"slalom": (0.58, 0.44), "stealth": (0.44, 0.85), "path": (0.72, 0.56),
-           "obstacles": (0.50, 1.12), "general": (0.58, 0.82)}
-
-PAPER_TABLE1 = {"path": (661, 3, 3.7, 1, 40), "slalom": (682, 3, 3.8, 1, 42),
-                "stealth": (1240, 10, 2.1, 1, 104), "obstacles": (1281, 3, 7.1, 3, 92),
-                "general": (2560, 3, 14.2, 4, 227)}
-
-
-class LearnerConfig(StrictModel):
-    """The learner (the paper: 6 components, 8 bins, 1 neighbour; the rest are extensions)."""
-
-    n_components: int = Field(6, ge=1)
-    n_bins: int = Field(8, ge=1)
-    n_neighbors: int = Field(1, ge=1)
-    use_speed: bool = False
-    speed_scale: float = Field(1.0, gt=0)
-    hysteresis: float = Field(0.0, ge=0)
-    hysteresis_candidates: int = Field(5, ge=1)
-    control_hz: float = Field(8.0, gt=0)
-
-
-class Corrective(StrictModel):
-    """Obstacle-field protocol: initial courses, then corrective training courses."""
-
-    initial_courses: int = Field(2, ge=1)
-    courses: int = Field(6, ge=0)
-    max_attempts: int = Field(4, ge=1)
-    successes: int = Field(2, ge=1)  # move on to the next start after this many clean runs
-    starts: int | None = Field(None, ge=1)  # use only the first N starts (smoke runs)
-    back_away_s: float = Field(1.5, gt=0)
-    back_away_m_s: float = Field(0.4, gt=0)
-    demo_s: float = Field(5.0, gt=0)  # trainer demonstration after each collision
-    # DAgger-style (beyond the paper): the trainer also labels every state the learner visits
-    # on its autonomous runs (at record_hz), not only the demonstrations after collisions.
-    dagger: bool = False
-
-
-class BehaviourConfig(StrictModel):
-    """Training of one behaviour."""
-
-    record_hz: float = Field(3.0, gt=0)
-    target_instances: int = Field(600, ge=1)  # keep adding sessions until at least this many
-    max_session_s: float = Field(180.0, gt=0)
-    # Trainer sessions start this far (uniformly, +-) from the course's start pose, so the
-    # examples cover more than one line through the state space (the paper's "grooves").
-    start_jitter_m: float = Field(0.5, ge=0)
-    start_jitter_deg: float = Field(15.0, ge=0)
-    # Trainer sessions start turned away from the course by these angles in turn (deg, cycled
-    # by session), so the demonstrations include recovering from large heading errors and
-    # populate every goal-heading bin the learner queries (after a collision and back-away the
-    # robot can face anywhere). Issue 16: with [0] slalom's bins 2-6 stayed empty.
-    turned_starts_deg: list[float] = Field(default_factory=lambda: [0.0, 165.0, 0.0, -165.0])
-    # Extra trainer sessions per course from where a learner ends up after a collision: a
-    # random spot recovery_clearance_m from an obstacle, facing it to within
-    # +-recovery_facing_deg (the operator puts the robot there and drives on). Behaviours
-    # without the corrective protocol need them, or the learner's back-away-and-carry-on
-    # queries states no demonstration came near.
-    recovery_sessions: int = Field(0, ge=0)
-    recovery_clearance_m: tuple[float, float] = (0.9, 1.8)
-    recovery_facing_deg: float = Field(60.0, ge=0, le=180)
-    sim: SimParams = SimParams()
-    trainer: TrainerParams = TrainerParams()
-    corrective: Corrective | None = None
-
-
-class Behaviours(StrictModel):
-    """One section per behaviour."""
-
-    slalom: BehaviourConfig = BehaviourConfig()
-    stealth: BehaviourConfig = BehaviourConfig()
-    path: BehaviourConfig = BehaviourConfig()
-    obstacles: BehaviourConfig = BehaviourConfig()
-    general: BehaviourConfig = BehaviourConfig()
-
-
-class TrainConfig(StrictModel):
-    """``lagr train``."""
-
-    seed: int = Field(0, ge=0)
-    worlds: str = "configs/lagr/worlds.yaml"
-    behaviours: Behaviours = Behaviours()
-    learner: LearnerConfig = LearnerConfig()
-    course_setup_s: float = Field(300.0, ge=0)  # operator: set up / rearrange a course
-    run_reset_s: float = Field(45.0, ge=0)  # operator: bring the robot back to a start
-    demo_run_s: float = Field(120.0, gt=0)  # cap of each autonomous run after training
-    demo_courses: int = Field(3, ge=1)  # fresh courses the final model drives (first plotted)
-    loo_components: list[int] = Field(default_factory=lambda: list(range(1, 13)))
-    timing_repeats: int = Field(20, ge=1)
-
-
-def single_threaded_blas() -> None:
-    """Run BLAS on one thread in this process: the learner's matrices are small (2,560 x 60), and
-    multithreaded OpenBLAS on two shared cores made one PCA fit ~50x slower (`make bench`)."""
-    threadpool_limits(1)
-
-
-def load_worlds(worlds: str, config_file: Path) -> Worlds:
-    """The config's world file, its errors reported as config errors naming the key."""
-    try:
-        return Worlds.load(resolve_path(worlds))
-    except WorldError as exc:
-        raise ConfigError(f"{config_file}: worlds: {exc}") from None
-
+from sim.lagr.sim import Drive, LagrSim, drive
+from sim.lagr.trainer import Trainer, recovery_pose
+from sim.lagr.world import Course, Worlds, make_course
 
 # --------------------------------------------------------------------------- one behaviour
 
@@ -325,12 +223,6 @@ def _dagger_policy(policy, trainer: Trainer, into: Drive, record_hz: float):
             state["next"] = t + 1.0 / record_hz
         return policy(sim)
     return labelling
-
-
-def unit_inputs(params: dict, config_model: type[M]) -> tuple[M, Worlds]:
-    """A LAGR unit's config and worlds from its params (BLAS set to one thread first)."""
-    single_threaded_blas()
-    return config_model.model_validate(params["config"]), Worlds.model_validate(params["worlds"])
 
 
 def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
@@ -584,6 +476,18 @@ def consistency(arrays: dict[str, np.ndarray], n_components: int, n_bins: int, *
             "empty_bins": int((counts == 0).sum())}
 
 
+# Trainer consistency before issue 16: the old planner trainer (commit c185572, quick scale,
+# seed 0) measured with consistency(): leave-one-out normalised error of (v, w) at 6
+# components. (Issue 16 quotes w as 0.95 obstacle fields, 0.82 general, 0.85 stealth.)
+OLD_LOO = {"slalom": (0.58, 0.44), "stealth": (0.44, 0.85), "path": (0.72, 0.56),
+           "obstacles": (0.50, 1.12), "general": (0.58, 0.82)}
+
+# Paper Table I: instances, record Hz, minutes in training mode, operator h, processing ms.
+PAPER_TABLE1 = {"path": (661, 3, 3.7, 1, 40), "slalom": (682, 3, 3.8, 1, 42),
+                "stealth": (1240, 10, 2.1, 1, 104), "obstacles": (1281, 3, 7.1, 3, 92),
+                "general": (2560, 3, 14.2, 4, 227)}
+
+
 def consistency_markdown(table: pd.DataFrame) -> str:
     """The consistency table: LOO error of v and w beside the old trainer's, bin counts."""
     bins = [c for c in table.columns if c.startswith("bin")]
@@ -657,18 +561,3 @@ def train_report(cfg: TrainConfig, table1: pd.DataFrame, loo: pd.DataFrame, scal
     lines += ["", "![trajectories](trajectories.png)", "", "![fig11](fig11.png)", "",
               "![loo](loo.png)", ""]
     return "\n".join(lines)
-
-
-def check_behaviours(names: list[str]) -> list[str]:
-    """Expand ``all`` and reject unknown behaviour names (ValueError, one line)."""
-    out: list[str] = []
-    for name in names:
-        if name == "all":
-            out += [b for b in BEHAVIOURS if b not in out]
-        elif name in BEHAVIOURS:
-            if name not in out:
-                out.append(name)
-        else:
-            raise ValueError(f"unknown behaviour {name!r} (expected one of "
-                             f"{', '.join(BEHAVIOURS)} or all)")
-    return out

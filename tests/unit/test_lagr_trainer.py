@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from experiments.config import load_config
-from experiments.lagr.train import TrainConfig, Training, consistency, trainer_session
+from experiments.lagr.train import Training, consistency, trainer_session
+from experiments.lagr.train_config import TrainConfig
 from learn.example_nn import heading_bins
 from sim.lagr.sim import LagrSim, drive
 from sim.lagr.trainer import Trainer, recovery_pose

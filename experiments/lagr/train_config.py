@@ -1,0 +1,140 @@
+"""The ``lagr train`` config schema and the config helpers every LAGR command shares.
+
+Apart from :mod:`experiments.lagr.train` (the training protocol) so that the eval schema
+(:mod:`experiments.lagr.eval_config`), the scorecards and the CLI read the training config
+without importing the protocol.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TypeVar
+
+from pydantic import Field
+from threadpoolctl import threadpool_limits
+
+from experiments.config import ConfigError, StrictModel
+from experiments.paths import resolve_path
+from sim.lagr.sim import SimParams
+from sim.lagr.trainer import TrainerParams
+from sim.lagr.world import BEHAVIOURS, WorldError, Worlds
+
+M = TypeVar("M", bound=StrictModel)
+
+
+class LearnerConfig(StrictModel):
+    """The learner (the paper: 6 components, 8 bins, 1 neighbour; the rest are extensions)."""
+
+    n_components: int = Field(6, ge=1)
+    n_bins: int = Field(8, ge=1)
+    n_neighbors: int = Field(1, ge=1)
+    use_speed: bool = False
+    speed_scale: float = Field(1.0, gt=0)
+    hysteresis: float = Field(0.0, ge=0)
+    hysteresis_candidates: int = Field(5, ge=1)
+    control_hz: float = Field(8.0, gt=0)
+
+
+class Corrective(StrictModel):
+    """Obstacle-field protocol: initial courses, then corrective training courses."""
+
+    initial_courses: int = Field(2, ge=1)
+    courses: int = Field(6, ge=0)
+    max_attempts: int = Field(4, ge=1)
+    successes: int = Field(2, ge=1)  # move on to the next start after this many clean runs
+    starts: int | None = Field(None, ge=1)  # use only the first N starts (smoke runs)
+    back_away_s: float = Field(1.5, gt=0)
+    back_away_m_s: float = Field(0.4, gt=0)
+    demo_s: float = Field(5.0, gt=0)  # trainer demonstration after each collision
+    # DAgger-style (beyond the paper): the trainer also labels every state the learner visits
+    # on its autonomous runs (at record_hz), not only the demonstrations after collisions.
+    dagger: bool = False
+
+
+class BehaviourConfig(StrictModel):
+    """Training of one behaviour."""
+
+    record_hz: float = Field(3.0, gt=0)
+    target_instances: int = Field(600, ge=1)  # keep adding sessions until at least this many
+    max_session_s: float = Field(180.0, gt=0)
+    # Trainer sessions start this far (uniformly, +-) from the course's start pose, so the
+    # examples cover more than one line through the state space (the paper's "grooves").
+    start_jitter_m: float = Field(0.5, ge=0)
+    start_jitter_deg: float = Field(15.0, ge=0)
+    # Trainer sessions start turned away from the course by these angles in turn (deg, cycled
+    # by session), so the demonstrations include recovering from large heading errors and
+    # populate every goal-heading bin the learner queries (after a collision and back-away the
+    # robot can face anywhere). Issue 16: with [0] slalom's bins 2-6 stayed empty.
+    turned_starts_deg: list[float] = Field(default_factory=lambda: [0.0, 165.0, 0.0, -165.0])
+    # Extra trainer sessions per course from where a learner ends up after a collision: a
+    # random spot recovery_clearance_m from an obstacle, facing it to within
+    # +-recovery_facing_deg (the operator puts the robot there and drives on). Behaviours
+    # without the corrective protocol need them, or the learner's back-away-and-carry-on
+    # queries states no demonstration came near.
+    recovery_sessions: int = Field(0, ge=0)
+    recovery_clearance_m: tuple[float, float] = (0.9, 1.8)
+    recovery_facing_deg: float = Field(60.0, ge=0, le=180)
+    sim: SimParams = SimParams()
+    trainer: TrainerParams = TrainerParams()
+    corrective: Corrective | None = None
+
+
+class Behaviours(StrictModel):
+    """One section per behaviour."""
+
+    slalom: BehaviourConfig = BehaviourConfig()
+    stealth: BehaviourConfig = BehaviourConfig()
+    path: BehaviourConfig = BehaviourConfig()
+    obstacles: BehaviourConfig = BehaviourConfig()
+    general: BehaviourConfig = BehaviourConfig()
+
+
+class TrainConfig(StrictModel):
+    """``lagr train``."""
+
+    seed: int = Field(0, ge=0)
+    worlds: str = "configs/lagr/worlds.yaml"
+    behaviours: Behaviours = Behaviours()
+    learner: LearnerConfig = LearnerConfig()
+    course_setup_s: float = Field(300.0, ge=0)  # operator: set up / rearrange a course
+    run_reset_s: float = Field(45.0, ge=0)  # operator: bring the robot back to a start
+    demo_run_s: float = Field(120.0, gt=0)  # cap of each autonomous run after training
+    demo_courses: int = Field(3, ge=1)  # fresh courses the final model drives (first plotted)
+    loo_components: list[int] = Field(default_factory=lambda: list(range(1, 13)))
+    timing_repeats: int = Field(20, ge=1)
+
+
+# Beside unit_inputs, which every LAGR unit (training, evaluation, scorecards) starts with.
+def single_threaded_blas() -> None:
+    """Run BLAS on one thread in this process: the learner's matrices are small (2,560 x 60), and
+    multithreaded OpenBLAS on two shared cores made one PCA fit ~50x slower (`make bench`)."""
+    threadpool_limits(1)
+
+
+def load_worlds(worlds: str, config_file: Path) -> Worlds:
+    """The config's world file, its errors reported as config errors naming the key."""
+    try:
+        return Worlds.load(resolve_path(worlds))
+    except WorldError as exc:
+        raise ConfigError(f"{config_file}: worlds: {exc}") from None
+
+
+def unit_inputs(params: dict, config_model: type[M]) -> tuple[M, Worlds]:
+    """A LAGR unit's config and worlds from its params (BLAS set to one thread first)."""
+    single_threaded_blas()
+    return config_model.model_validate(params["config"]), Worlds.model_validate(params["worlds"])
+
+
+def check_behaviours(names: list[str]) -> list[str]:
+    """Expand ``all`` and reject unknown behaviour names (ValueError, one line)."""
+    out: list[str] = []
+    for name in names:
+        if name == "all":
+            out += [b for b in BEHAVIOURS if b not in out]
+        elif name in BEHAVIOURS:
+            if name not in out:
+                out.append(name)
+        else:
+            raise ValueError(f"unknown behaviour {name!r} (expected one of "
+                             f"{', '.join(BEHAVIOURS)} or all)")
+    return out
