@@ -15,8 +15,8 @@ trainer on the same courses (the trajectory figure shows the first).
 The unit's tables are deterministic. Table I's two timing columns (post-training processing,
 online recall) are wall-clock measurements made afterwards in the main process.
 
-The config schema is :mod:`experiments.lagr.train_config`; this module is the protocol, the
-command and its report.
+The config schema is :mod:`experiments.lagr.train_config`, the report and Table I's markdown
+:mod:`experiments.lagr.train_report`; this module is the protocol and the command.
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ from experiments.lagr.train_config import (
     single_threaded_blas,
     unit_inputs,
 )
+from experiments.lagr.train_report import OLD_LOO, table1_markdown, train_report
 from learn.example_nn import ExampleController, ExampleNN, heading_bins, loo_curve
 from sim.lagr.robot import RobotParams
 from sim.lagr.sim import Drive, LagrSim, drive
@@ -474,90 +475,3 @@ def consistency(arrays: dict[str, np.ndarray], n_components: int, n_bins: int, *
             "loo_nmse_w": rmse_w ** 2 / var[1],
             **{f"bin{k}": int(c) for k, c in enumerate(counts)},
             "empty_bins": int((counts == 0).sum())}
-
-
-# Trainer consistency before issue 16: the old planner trainer (commit c185572, quick scale,
-# seed 0) measured with consistency(): leave-one-out normalised error of (v, w) at 6
-# components. (Issue 16 quotes w as 0.95 obstacle fields, 0.82 general, 0.85 stealth.)
-OLD_LOO = {"slalom": (0.58, 0.44), "stealth": (0.44, 0.85), "path": (0.72, 0.56),
-           "obstacles": (0.50, 1.12), "general": (0.58, 0.82)}
-
-# Paper Table I: instances, record Hz, minutes in training mode, operator h, processing ms.
-PAPER_TABLE1 = {"path": (661, 3, 3.7, 1, 40), "slalom": (682, 3, 3.8, 1, 42),
-                "stealth": (1240, 10, 2.1, 1, 104), "obstacles": (1281, 3, 7.1, 3, 92),
-                "general": (2560, 3, 14.2, 4, 227)}
-
-
-def consistency_markdown(table: pd.DataFrame) -> str:
-    """The consistency table: LOO error of v and w beside the old trainer's, bin counts."""
-    bins = [c for c in table.columns if c.startswith("bin")]
-    lines = ["| behaviour | LOO error v: ours / old trainer | LOO error w: ours / old trainer | "
-             "instances per heading bin (0 = goal ahead) |", "|---|---|---|---|"]
-    for r in table.itertuples():
-        lines.append(f"| {r.behaviour} | {r.loo_nmse_v:.2f} / {r.old_loo_nmse_v:.2f} | "
-                     f"{r.loo_nmse_w:.2f} / {r.old_loo_nmse_w:.2f} | "
-                     f"{' / '.join(str(getattr(r, b)) for b in bins)} |")
-    return "\n".join(lines) + "\n"
-
-
-def table1_markdown(table1: pd.DataFrame) -> str:
-    """Table I, ours beside the paper's."""
-    lines = ["| behaviour | instances (rate) | training mode (min) | operator time | "
-             "processing (ms) | recall (ms) |", "|---|---|---|---|---|---|"]
-    for r in table1.itertuples():
-        p = PAPER_TABLE1[r.behaviour]
-        lines.append(f"| {r.behaviour} | {r.instances:,} ({r.record_hz:g} Hz) / paper "
-                     f"{p[0]:,} ({p[1]} Hz) | {r.training_mode_min:.1f} / {p[2]} | "
-                     f"{r.operator_min / 60:.1f} h / {p[3]} h | {r.processing_ms:.2f} / {p[4]} | "
-                     f"{r.recall_ms:.3f} / <1 |")
-    return "\n".join(lines) + "\n"
-
-
-def train_report(cfg: TrainConfig, table1: pd.DataFrame, loo: pd.DataFrame, scale: str,
-                 consist: pd.DataFrame | None = None) -> str:
-    """Markdown report: Table I beside the paper, the LOO curve, the demo runs."""
-    lines = ["# LAGR training (`lagr train`)", "",
-             f"Scale `{scale}`, seed {cfg.seed}. Each cell: ours / paper.", "",
-             table1_markdown(table1), ""]
-    lines.append("Instances and minutes in training mode follow from the configured amount of "
-                 "training (`target_instances`; obstacle fields: the paper's corrective protocol), "
-                 "so they match the paper by construction except for obstacle fields. Operator "
-                 f"time is simulated: driving + {cfg.run_reset_s:g} s per reset + "
-                 f"{cfg.course_setup_s:g} s per course set-up (our assumptions) + corrective "
-                 "runs. Processing and recall are measured on this machine (median of "
-                 f"{cfg.timing_repeats} builds; mean of 500 single queries).")
-    lines.append("")
-    if consist is not None and len(consist):
-        lines += ["## The trainer's consistency (`consistency.csv`)", "",
-                  f"Leave-one-out error of each command at {cfg.learner.n_components} components "
-                  "(MSE of the nearest other instance's command in the same heading bin / the "
-                  "command's variance; 1.0 = no better than the mean command); the old "
-                  "trainer's figures were measured the same way (commit c185572, quick scale, "
-                  "seed 0; issue 16 quoted w 0.95 for obstacle fields, 0.82 general, 0.85 "
-                  "stealth). Goal (issue 16): w <= 0.6.", "",
-                  consistency_markdown(consist), ""]
-    lines.append("## Leave-one-out cross-validation over the number of components")
-    lines.append("")
-    lines.append("Mean normalised MSE (MSE / variance, averaged over v and w) of predicting each "
-                 "training instance from its nearest other instance in its heading bin. The "
-                 "paper chose 6 components this way.")
-    lines.append("")
-    for b, sub in loo.groupby("behaviour", sort=False):
-        best = int(sub.n_components[sub.nmse.idxmin()])
-        curve = ", ".join(f"{int(r.n_components)}: {r.nmse:.3f}" for r in sub.itertuples())
-        lines.append(f"- {b}: best {best} components ({curve})")
-    lines.append("")
-    lines.append(f"## Autonomous runs on {cfg.demo_courses} fresh courses")
-    lines.append("")
-    lines.append("After training, the final model drives from every start of fresh courses (8 Hz "
-                 "queries; after a collision it backs away and carries on; "
-                 f"{cfg.demo_run_s:g} s cap). Not the paper's evaluation protocol (that is "
-                 "`lagr eval`), a check of what was learned. The figure shows the first course.")
-    lines.append("")
-    for r in table1.itertuples():
-        lines.append(f"- {r.behaviour}: {r.demo_finished}/{r.demo_runs} runs reached the finish, "
-                     f"{r.demo_collisions} collisions in all (the trainer: "
-                     f"{r.trainer_finished}/{r.demo_runs} finished)")
-    lines += ["", "![trajectories](trajectories.png)", "", "![fig11](fig11.png)", "",
-              "![loo](loo.png)", ""]
-    return "\n".join(lines)
