@@ -64,6 +64,7 @@ class AgentArrays(NamedTuple):
     start_range: np.ndarray  # (5,) cm
     press: np.ndarray  # (5,) rad
     wall_kind: np.ndarray  # (5,) bool
+    frame: np.ndarray  # (5,) bool, the policy sees the state in the wall frame (wall_frame)
     caps: np.ndarray  # (W, 5) capsule walls
     ex: np.ndarray  # execution constants, E_*
     contact: ContactParams
@@ -245,23 +246,90 @@ def start(la: Lanes, i: int, kind: int, goal: np.ndarray, state: np.ndarray) -> 
     la.c_start[i], la.c_known[i] = False, False
 
 
+@njit(cache=True, inline="always")
+def wall_frame(caps: np.ndarray, state: np.ndarray, goal: np.ndarray, start: np.ndarray,
+               x: np.ndarray) -> tuple[float, float]:
+    """The paper's frame of a wall primitive ("only motion along a wall is represented"; "all
+    corners and walls are dynamically the same", so data of every wall pool): the unit tangent
+    (tx, ty) of the nearest wall, pointing from where the primitive started toward its subgoal,
+    and into x (6,) the state relative to the subgoal along it: position, velocity, board
+    angle at 0, 2, 4; the components across the wall (held by the press tilt) are 0."""
+    nx, ny = wall_normal(caps, state[0], state[1])
+    tx, ty = -ny, nx
+    if tx * (goal[0] - start[0]) + ty * (goal[1] - start[1]) < 0.0:
+        tx, ty = -tx, -ty
+    x[0] = (state[0] - goal[0]) * tx + (state[1] - goal[1]) * ty
+    x[2] = state[2] * tx + state[3] * ty
+    x[4] = state[4] * tx + state[5] * ty
+    x[1] = x[3] = x[5] = 0.0
+    return tx, ty
+
+
+@njit(cache=True, inline="always")
+def policy_input(ag: AgentArrays, la: Lanes, i: int, state: np.ndarray, x: np.ndarray
+                 ) -> tuple[float, float]:
+    """Lane i's policy input x (6,): the state relative to its subgoal (the paper's input), or
+    for a primitive in the wall frame that frame's; returns the frame's tangent ((0, 0): none)."""
+    k = la.kind[i]
+    if ag.frame[k]:
+        return wall_frame(ag.caps, state, la.goal[i], la.start_pos[i], x)
+    x[0], x[1] = state[0] - la.goal[i, 0], state[1] - la.goal[i, 1]
+    for j in range(2, 6):
+        x[j] = state[j]
+    return 0.0, 0.0
+
+
+@njit(cache=True, inline="always")
+def policy_action(tx: float, ty: float, a0: float, a1: float) -> tuple[float, float]:
+    """Tilt rates from a policy's two outputs: as they are, or in a wall frame (tangent tx,
+    ty) the rate along the wall (the rate into it is the wall hold's)."""
+    if tx == 0.0 and ty == 0.0:
+        return a0, a1
+    return a0 * tx, a0 * ty
+
+
 @njit(cache=True)
 def lwpr_actions(ag: AgentArrays, la: Lanes, state: np.ndarray, live: np.ndarray,
                  act: np.ndarray, activation: np.ndarray) -> None:
-    """The LWPR policies' tilt rates act (L, 2) and activation (L,) at each live lane's state
-    relative to its subgoal (the paper's policy input)."""
+    """The LWPR policies' tilt rates act (L, 2) and activation (L,) at each live lane's policy
+    input (:func:`policy_input`)."""
     x, z = la.x, la.z
     for i in range(la.kind.shape[0]):
         k = la.kind[i]
         if not live[i] or k < 0 or ag.first[k] < 0:
             continue
         m = ag.first[k]
-        x[0], x[1] = state[i, 0] - la.goal[i, 0], state[i, 1] - la.goal[i, 1]
-        for j in range(2, 6):
-            x[j] = state[i, j]
-        act[i, 0], wa = predict(ag.pol, m, x, z)
-        act[i, 1], wb = predict(ag.pol, m + 1, x, z)
+        tx, ty = policy_input(ag, la, i, state[i], x)
+        a0, wa = predict(ag.pol, m, x, z)
+        a1, wb = predict(ag.pol, m + 1, x, z)
+        act[i, 0], act[i, 1] = policy_action(tx, ty, a0, a1)
         activation[i] = max(wa, wb)
+
+
+@njit(cache=True)
+def policy_inputs(ag: AgentArrays, la: Lanes, state: np.ndarray, live: np.ndarray,
+                  X: np.ndarray, T: np.ndarray) -> None:
+    """:func:`policy_input` of every live lane with a primitive into X (L, 6), the tangents
+    into T (L, 2): for policies that predict from Python (``policy_actions`` after them)."""
+    for i in range(la.kind.shape[0]):
+        if live[i] and la.kind[i] >= 0:
+            T[i, 0], T[i, 1] = policy_input(ag, la, i, state[i], X[i])
+
+
+@njit(cache=True)
+def policy_actions(T: np.ndarray, out: np.ndarray, act: np.ndarray) -> None:
+    """:func:`policy_action` per row: the policies' outputs (L, 2) into tilt rates act."""
+    for i in range(T.shape[0]):
+        act[i, 0], act[i, 1] = policy_action(T[i, 0], T[i, 1], out[i, 0], out[i, 1])
+
+
+@njit(cache=True)
+def wall_frame_rows(caps: np.ndarray, states: np.ndarray, goals: np.ndarray,
+                    starts: np.ndarray, X: np.ndarray, T: np.ndarray) -> None:
+    """:func:`wall_frame` per row (training data: each instance's states with its subgoal
+    and start): inputs into X (n, 6), tangents into T (n, 2)."""
+    for i in range(states.shape[0]):
+        T[i, 0], T[i, 1] = wall_frame(caps, states[i], goals[i], starts[i], X[i])
 
 
 @njit(cache=True)

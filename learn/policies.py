@@ -122,11 +122,16 @@ class RegressorPolicy:
 
 
 def fit_policies(instances: Sequence[Any], make_regressor: Callable[[], Any],
-                 min_samples: int = 10) -> dict[str, RegressorPolicy]:
-    """One fitted policy per primitive type that has at least ``min_samples`` samples."""
+                 min_samples: int = 10,
+                 pairs: Callable[[str, Sequence[Any]], tuple[np.ndarray, np.ndarray]] | None = None
+                 ) -> dict[str, RegressorPolicy]:
+    """One fitted policy per primitive type that has at least ``min_samples`` samples;
+    ``pairs(kind, instances)`` gives its training inputs and targets (default: the relative
+    states and actions, :func:`training_pairs`)."""
     out = {}
     for kind in sorted({i.kind for i in instances}):
-        X, y = training_pairs([i for i in instances if i.kind == kind])
+        same = [i for i in instances if i.kind == kind]
+        X, y = pairs(kind, same) if pairs is not None else training_pairs(same)
         if len(X) >= min_samples:
             out[kind] = RegressorPolicy(make_regressor()).fit(X, y)
     return out

@@ -49,6 +49,11 @@ class PolicyConfig(StrictModel):
 
     regressor: Literal["lwpr", "knn"] = "lwpr"
     knn_neighbours: int = Field(5, ge=1)
+    # The wall primitives' policy input: "along" the paper's wall frame (position, velocity,
+    # board angle along the nearest wall relative to the subgoal; the action the tilt rate
+    # along it, the wall hold the rate into it; every wall's data pooled), "none" the plain
+    # relative state for every primitive.
+    wall_frame: Literal["none", "along"] = "along"
     # Inputs divided by norm_in (cm, cm/s, rad) so every dimension, board angle included,
     # shapes the receptive fields; init_D 2 in those units (ours: the best held-out R^2 of
     # the teacher's rates of 0.5, 2 and 8, docs/deviations.md).

@@ -55,6 +55,7 @@ class LearnedSkills:
     policies: dict
     start_range: dict[str, float]
     press_tilt: dict[str, float]
+    wall_frame: tuple[str, ...] = ()  # primitives whose policies see the wall frame
 
 
 def learn_from_observation(cfg: LfoConfig, instances: list, board: Board,
@@ -67,8 +68,44 @@ def learn_from_observation(cfg: LfoConfig, instances: list, board: Board,
                              cfg.learn.kernel_width).fit(
         np.stack([i.start_state for i in all_inst]), np.array([i.kind for i in all_inst]),
         np.stack([i.subgoal for i in all_inst]))
-    policies = fit_policies(instances, lambda: make_regressor(cfg.policy, rng))
-    return LearnedSkills(memory, policies, start_ranges(instances), press_tilts(instances, board))
+    framed = framed_kinds(cfg.policy)
+    policies = fit_policies(instances, lambda: make_regressor(cfg.policy, rng),
+                            pairs=lambda kind, same: policy_pairs(kind, same, board, framed))
+    return LearnedSkills(memory, policies, start_ranges(instances), press_tilts(instances, board),
+                         framed)
+
+
+def framed_kinds(cfg: PolicyConfig) -> tuple[str, ...]:
+    """The primitives whose policies see the wall frame under this config."""
+    from learn.execution import WALL_KINDS
+
+    return WALL_KINDS if cfg.wall_frame == "along" else ()
+
+
+def policy_pairs(kind: str, instances: list, board: Board, framed: tuple[str, ...]
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """A primitive's policy training data: the relative states and actions, or for a framed
+    wall primitive its states in the wall frame (``learn.agent.wall_frame``, the agent's own
+    kernel) and the tilt rate along the wall (the second output 0: the hold does the rest)."""
+    from learn.agent import wall_frame_rows
+    from learn.policies import training_pairs
+
+    if kind not in framed:
+        return training_pairs(instances)
+    if not instances:
+        return np.zeros((0, 6)), np.zeros((0, 2))
+    states = np.concatenate([np.asarray(i.states, dtype=float) for i in instances])
+    actions = np.concatenate([np.asarray(i.actions, dtype=float) for i in instances])
+    goals = np.concatenate([np.broadcast_to(np.asarray(i.subgoal, dtype=float),
+                                            (len(i.states), 6)) for i in instances])
+    starts = np.concatenate([np.broadcast_to(np.asarray(i.start_state, dtype=float),
+                                             (len(i.states), 6)) for i in instances])
+    X, T = np.zeros((len(states), 6)), np.zeros((len(states), 2))
+    wall_frame_rows(np.ascontiguousarray(board.capsules, dtype=float), states,
+                    np.ascontiguousarray(goals), np.ascontiguousarray(starts), X, T)
+    y = np.zeros((len(states), 2))
+    y[:, 0] = (actions * T).sum(1)
+    return X, y
 
 
 def start_offsets(rng: np.random.Generator, n: int, radius_cm: float) -> np.ndarray:

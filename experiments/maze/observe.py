@@ -26,9 +26,11 @@ from experiments.maze.lfo import (
     LearnedSkills,
     check_engine,
     check_n_observed,
+    framed_kinds,
     learn_from_observation,
     make_regressor,
     play_test_games,
+    policy_pairs,
     press_tilts,
     segmented_database,
 )
@@ -84,7 +86,7 @@ def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
     is final speed minus the subgoal's speed (cm/s), tracking's the distance from the end
     position to the subgoal's (cm), and whether the marble fell on the way."""
     from experiments.maze.play import SteppedAgent, agent_arrays
-    from learn.policies import RegressorPolicy, training_pairs
+    from learn.policies import RegressorPolicy
     from learn.practice import PracticeParams
 
     cfg = ObserveConfig.model_validate(params["config"])
@@ -110,12 +112,13 @@ def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
             continue
         policies = {}
         if n_train > 0:
-            X, y = training_pairs(train[:n_train])
+            X, y = policy_pairs(f5.kind, train[:n_train], board, framed_kinds(cfg.policy))
             policies[f5.kind] = RegressorPolicy(make_regressor(cfg.policy, rng)).fit(X, y)
         games = MazeGames(board, n, cfg.physics, cfg.rules)
         memory = PrimitiveMemory().fit(starts, np.array([f5.kind] * n), goals)
         skills = LearnedSkills(memory, policies, {f5.kind: 1e9},
-                               press_tilts(train[:max(n_train, 1)], board))
+                               press_tilts(train[:max(n_train, 1)], board),
+                               framed_kinds(cfg.policy))
         agent = SteppedAgent(agent_arrays(skills, board, cfg.execution, PracticeParams(),
                                           games.dt), n, policies)
         games.physics.set_lanes(np.arange(n), starts[:, 0:2], starts[:, 2:4], starts[:, 4:6])

@@ -31,11 +31,13 @@ from learn.agent import (
     finish_step,
     lwpr_actions,
     new_lanes,
+    policy_actions,
+    policy_inputs,
     start,
 )
 from learn.agent_jit import ContactParams
 from learn.direct_q_jit import QTable
-from learn.execution import PRIMITIVES, WALL_KINDS, ExecutionParams, relative_state
+from learn.execution import PRIMITIVES, WALL_KINDS, ExecutionParams
 from learn.lwpr_jit import pack
 from learn.practice import PracticeParams, PrimitiveReward, QState, learner_arrays
 from sim.maze.compiled import (
@@ -76,6 +78,7 @@ def agent_arrays(skills, board, execution: ExecutionParams, q: PracticeParams,
         mem, pol, first, np.array([k in skills.policies for k in PRIMITIVES]),
         np.array([skills.start_range.get(k, 0.0) for k in PRIMITIVES]),
         np.array([skills.press_tilt.get(k, 0.0) for k in PRIMITIVES]), WALL_KIND.copy(),
+        np.array([k in skills.wall_frame for k in PRIMITIVES]),
         np.ascontiguousarray(board.capsules, dtype=float), ex,
         ContactParams(sp.near_tol_cm, sp.res_tol_cm_s2, sp.mu_rr, sp.sep_speed_cm_s,
                       sp.jump_cm, float(board.spec.marble_radius_cm), dt),
@@ -164,16 +167,19 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
     return t, times, falls, finished, path[:n_path]
 
 
-def _python_actions(policies: dict, la: Lanes, state: np.ndarray, live: np.ndarray,
-                    act: np.ndarray, activation: np.ndarray) -> None:
-    """``lwpr_actions`` for policies of any kind (``learn.execution.Policy``), from Python."""
+def _python_actions(ag: AgentArrays, policies: dict, la: Lanes, state: np.ndarray,
+                    live: np.ndarray, act: np.ndarray, activation: np.ndarray) -> None:
+    """``lwpr_actions`` for policies of any kind (``learn.execution.Policy``), from Python:
+    the same inputs and actions (``learn.agent.policy_inputs`` / ``policy_actions``)."""
+    L = len(state)
+    X, T, out = np.zeros((L, 6)), np.zeros((L, 2)), np.zeros((L, 2))
+    policy_inputs(ag, la, state, live, X, T)
     for k, name in enumerate(PRIMITIVES):
         lanes = np.flatnonzero(live & (la.kind == k))
         if not len(lanes) or name not in policies:
             continue
-        a, w = policies[name].predict_with_activation(relative_state(state[lanes],
-                                                                     la.goal[lanes]))
-        act[lanes], activation[lanes] = a, w
+        out[lanes], activation[lanes] = policies[name].predict_with_activation(X[lanes])
+    policy_actions(T, out, act)
 
 
 class SteppedAgent:
@@ -219,7 +225,7 @@ class SteppedAgent:
         if self.policies is None:
             lwpr_actions(self.ag, self.la, states, live, act, activation)
         else:
-            _python_actions(self.policies, self.la, states, live, act, activation)
+            _python_actions(self.ag, self.policies, self.la, states, live, act, activation)
         rates = np.zeros((len(states), 2))
         finish_step(self.ag, self.la, states, live, act, activation, rates)
         return rates

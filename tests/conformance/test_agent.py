@@ -376,3 +376,26 @@ def test_stepped_loop_follows_the_compiled_loop(skills, learn: bool) -> None:
     assert agree.min() >= 100, agree
     if learn:
         assert updates > 20 and abs(int(agent.la.n_updates[0]) - updates) <= 0.2 * updates
+
+
+def test_python_policy_path_acts_as_the_kernel_path_in_wall_frames(teacher_games) -> None:
+    """Policies predicting from Python (``SteppedAgent`` with stand-ins) get the inputs and give
+    the actions of the compiled path (``learn.agent.policy_inputs`` / ``policy_actions``): the
+    same LWPR policies both ways, wall frames on, give the same steps."""
+    cfg = LfoConfig.model_validate({"policy": {"wall_frame": "along"}})
+    instances = [i for g, st in enumerate(teacher_games)
+                 for i in segment_game(st[:, 1:7], 1 / 60, BOARD, actions=st[:, 7:9], game=g)]
+    sk = learn_from_observation(cfg, instances, BOARD, np.random.default_rng(0))
+    assert set(sk.wall_frame) & set(sk.policies)  # a framed wall primitive has a policy
+    ag = agent_arrays(sk, BOARD, cfg.execution, PracticeParams(), 1 / 60)
+    offsets = np.array([[0.1, -0.2], [-0.3, 0.1]])
+    traces = []
+    for python in (False, True):
+        agent = SteppedAgent(ag, 2)
+        if python:
+            agent.policies = sk.policies  # LWPR, but predicted from Python
+        traces.append(_trace_stepped(agent, MazeGames(BOARD, 2, COMPILED, RULES), offsets, 600))
+    agree = _agreement(traces[0], traces[1])
+    framed = np.isin(traces[0][..., 2], [PRIMITIVES.index(k) for k in sk.wall_frame])
+    first = np.where(framed.any(0), framed.argmax(0), len(framed))
+    assert (first < agree).any(), (first, agree)  # framed primitives ran while they agreed

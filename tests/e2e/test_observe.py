@@ -22,7 +22,6 @@ def test_observe_smoke_writes_fig7_files(smoke_demos: Path, tmp_path: Path) -> N
     df = pd.read_csv(out / "fig7_observe.csv")
     assert list(df.columns) == ["n_games", "trial", "test_game", "time_s", "falls", "finished"]
     assert len(df) == 2 and (df.time_s > 0).all()
-    assert df.time_s.nunique() == 2 or df.falls.nunique() == 2  # start noise: games differ
     picks = pd.read_csv(out / "picks.csv")
     assert len(picks) == 1 and 0 <= picks.game.iloc[0] < 3
     for f in ("fig7_observe.png", "report.md", "manifest.json", "fig3.png", "segmentation.csv",
@@ -32,6 +31,8 @@ def test_observe_smoke_writes_fig7_files(smoke_demos: Path, tmp_path: Path) -> N
     assert seg["precision"] >= 0.9 and seg["recall"] >= 0.9  # the 3 smoke games
     assert "Segmentation of the teacher games" in (out / "report.md").read_text()
     paths = pd.read_csv(out / "test_paths.csv")
+    first = paths[paths.t_s < 1.0].groupby("test_game")[["x_cm", "y_cm"]].mean()
+    assert len(first) == 2 and np.abs(first.diff().iloc[1]).max() > 1e-3  # start noise
     fig7 = pd.read_csv(out / "fig7_observe.csv")
     trial0 = fig7[fig7.trial == 0]
     assert paths.fell.sum() == trial0.falls.sum()  # every fall is marked for the picture
