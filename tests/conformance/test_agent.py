@@ -399,3 +399,22 @@ def test_python_policy_path_acts_as_the_kernel_path_in_wall_frames(teacher_games
     framed = np.isin(traces[0][..., 2], [PRIMITIVES.index(k) for k in sk.wall_frame])
     first = np.where(framed.any(0), framed.argmax(0), len(framed))
     assert (first < agree).any(), (first, agree)  # framed primitives ran while they agreed
+
+
+def test_online_contact_kernel_is_the_offline_segmentation_rule(teacher_games) -> None:
+    """Segmentation's contact (``learn.segmentation.infer_contact``, vectorised over a game,
+    for boards with rectangles too) and the agent's online kernel are one rule: on a capsule
+    board the contact of step k -> k + 1 is the same."""
+    from learn.segmentation import DEFAULT_PARAMS as sp
+    from learn.segmentation import infer_contact
+
+    p = aj.ContactParams(sp.near_tol_cm, sp.res_tol_cm_s2, sp.mu_rr, sp.sep_speed_cm_s,
+                         sp.jump_cm, BOARD.spec.marble_radius_cm, 1 / 60)
+    for steps in teacher_games:
+        states = np.ascontiguousarray(steps[:, 1:7])
+        offline = infer_contact(states, 1 / 60, BOARD)
+        walls = np.zeros(len(BOARD.capsules), dtype=np.bool_)
+        online = [aj.online_contact(BOARD.capsules, states[k], states[k + 1], walls, p)
+                  for k in range(len(states) - 1)]
+        assert (offline[:-1] == np.array(online)).all()
+        assert 0.05 < np.mean(online) < 0.95
