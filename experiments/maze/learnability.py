@@ -33,15 +33,19 @@ from learn.policies import training_pairs
 from learn.segmentation import Instance, segment_frame
 from sim.maze.board import Board
 
+# A primitive's policy training data: (kind, instances) -> (inputs (n, 6), targets (n, 2)).
+Pairs = Callable[[str, list], tuple[np.ndarray, np.ndarray]]
 
-def policy_data(instances: list[Instance]
+
+def policy_data(instances: list[Instance], pairs: Pairs | None = None
                 ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Per primitive: (policy inputs (n, 6), rates (n, 2), game of each row): the policies'
-    own training pairs (``learn.policies.training_pairs``) and the games to hold out by."""
+    own training pairs (``pairs(kind, instances)``, default ``learn.policies.training_pairs``)
+    and the games to hold out by."""
     out = {}
     for kind in sorted({i.kind for i in instances}):
         of_kind = [i for i in instances if i.kind == kind]
-        X, y = training_pairs(of_kind)
+        X, y = pairs(kind, of_kind) if pairs is not None else training_pairs(of_kind)
         out[kind] = (X, y, np.concatenate([np.full(len(i.states), i.game) for i in of_kind]))
     return out
 
@@ -66,14 +70,16 @@ def linear_r2(X: np.ndarray, y: np.ndarray, groups: np.ndarray) -> float:
 
 
 def learnability(instances: list[Instance], seed: int = 0,
-                 max_rows: int = 8000, **others: Callable[[], object]) -> pd.DataFrame:
+                 max_rows: int = 8000, pairs: Pairs | None = None,
+                 **others: Callable[[], object]) -> pd.DataFrame:
     """Per primitive: rows, games, held-out R^2 (linear, gradient boosting, and
     ``r2_<name>`` for each regressor factory in *others*, e.g. the policies' LWPR), on at most
-    *max_rows* rows of each primitive (a seeded sample: the boosting is the slow part)."""
+    *max_rows* rows of each primitive (a seeded sample: the boosting is the slow part), of
+    the training pairs *pairs* gives (see ``policy_data``)."""
     rows = []
     rng = np.random.default_rng(seed)
     with threadpool_limits(1):  # OpenMP's spinning threads crawl on shared cores
-        for kind, (X, y, g) in policy_data(instances).items():
+        for kind, (X, y, g) in policy_data(instances, pairs).items():
             rows.append(_fits(kind, X, y, g, rng, seed, max_rows, others))
     return pd.DataFrame(rows)
 

@@ -209,15 +209,19 @@ def write_policy_fit(cfg: ObserveConfig, out) -> str:
     _, per_game = segmented_database(str(resolve_path(cfg.demos_dir) / "games.csv"),
                                      str(resolve_path(cfg.board)))
     rng = np.random.default_rng(cfg.seed)
+    board, framed = Board.load(resolve_path(cfg.board)), framed_kinds(cfg.policy)
     fit = learnability([i for g in per_game.values() for i in g], seed=cfg.seed,
                        max_rows=cfg.fit_rows,
+                       pairs=lambda kind, inst: policy_pairs(kind, inst, board, framed),
                        policy=lambda: make_regressor(cfg.policy, rng))
     write_csv_atomic(out / "policy_fit.csv", fit)
     lines = ["", "## Policy fit (`policy_fit.csv`)", "",
              f"Held-out R^2 of the teacher's tilt rates from the policy input, whole games held "
              f"out (5 folds over the database), up to {cfg.fit_rows} rows per primitive: the "
              f"policies' regressor (`{cfg.policy.regressor}`) against a linear fit and "
-             f"gradient boosting (the issue asks for the policy within 0.1 of boosting).", "",
+             f"gradient boosting (the issue asks for the policy within 0.1 of boosting)."
+             + (f" {', '.join(framed)}: in the wall frame, the rate along the wall "
+                f"(`policy.wall_frame`)." if framed else ""), "",
              "| primitive | rows | R^2 policy | R^2 linear | R^2 boosting |",
              "|---|---|---|---|---|"]
     lines += [f"| {r.primitive} | {r.rows_used} | {r.r2_policy:.3f} | {r.r2_linear:.3f} | "

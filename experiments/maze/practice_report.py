@@ -47,7 +47,9 @@ def plot_fig7(df: pd.DataFrame, teacher_mean_s: float, out_png) -> None:
     plot_bars(df, "n_games", teacher_mean_s, ax, "observed games")
     ax.set_ylabel("time to goal (s), mean +- std over trials")
     ax.set_title("Fig 7: learning from observation, then practice", fontsize=10)
-    ax.legend(fontsize=8)
+    # the legend in a band of its own above the bars, so it hides no error bar
+    ax.set_ylim(top=ax.get_ylim()[1] * 1.25)
+    ax.legend(fontsize=8, ncol=2, loc="upper center")
     fig.tight_layout()
     with atomic_path(out_png) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
