@@ -39,8 +39,8 @@ from .lwpr_jit import (
     F_UN,
     F_X0,
     FitParams,
+    compact_diagonal,
     fit_params,
-    fit_supported,
     local_prediction,
     local_width,
     n_predict,
@@ -250,12 +250,11 @@ class QModels(NamedTuple):
 
 def new_q_models(n_experiences: int, lwpr: dict, input_scale) -> QModels:
     """Empty models with ``QLwpr``'s LWPR settings (a diagonal fixed metric, no pruning)."""
-    est = LWPR(**{**lwpr, "norm_in": np.asarray(input_scale, dtype=float)})
-    est._init_models(6, 1)
+    est = LWPR(**{**lwpr, "norm_in": np.asarray(input_scale, dtype=float)}).empty(6, 1)
     model = est.models_[0]
-    if not fit_supported(model):
-        raise ValueError("practice.q.lwpr: the compiled engine needs diag_only: true, "
-                         "meta: false and w_prune >= 1")
+    if not compact_diagonal(model):
+        raise ValueError("practice.q.lwpr: LWPR-encoded Q needs diag_only: true and "
+                         "w_prune >= 1")
     width = model.state.shape[1]
     rf = List.empty_list(types.Array(types.float64, 2, "C"))
     act = List.empty_list(types.Array(types.float64, 2, "C"))

@@ -392,6 +392,12 @@ class LWPR(RegressorMixin, BaseEstimator):
         return tags
 
     # ------------------------------------------------------------------ fitting
+    def empty(self, n_features: int, n_outputs: int) -> LWPR:
+        """No data yet, but shaped for it: models with no receptive field, for learners that
+        feed the kernels their own samples (practice's Q models)."""
+        self._init_models(n_features, n_outputs)
+        return self
+
     def _init_models(self, n_features: int, n_outputs: int) -> None:
         """Reset the learned state for the given data shape."""
         d = n_features

@@ -372,10 +372,6 @@ def compact_diagonal(model: Any) -> bool:
     return bool(model.diag_only and model.w_prune >= 1.0)
 
 
-# The name learn.agent_jit and experiments.maze.practice import (it was "the compiled fit
-# supports this model"; the kernels now learn every model).
-fit_supported = compact_diagonal
-
 
 def fit_params(model: Any) -> FitParams:
     """An ``LWPRModel``'s constants for :func:`update`."""
