@@ -229,18 +229,22 @@ def main() -> None:
     ap.add_argument("--courses", type=int, default=20, help="replay courses")
     ap.add_argument("--runs", type=int, default=30, help="scorecard-like runs per variant")
     ap.add_argument("--variant", action="append", choices=sorted(VARIANTS))
+    ap.add_argument("--handover", type=float, default=0.0,
+                    help="scorecard-like runs: the trainer drives until x >= this (m)")
     ap.add_argument("--out", default="/tmp/lagr-slalom")
     a = ap.parse_args()
     single_threaded_blas()
     for name in a.variant or ["paper"]:
-        out = Path(a.out) / f"{name}-s{a.seed}"
+        out = Path(a.out) / f"{name}-s{a.seed}" / (f"handover{a.handover:g}" if a.handover else "")
         out.mkdir(parents=True, exist_ok=True)
         t, _log, cfg, worlds = retrain(a.config, a.seed, VARIANTS[name])
         places = train_places(t)
         places["rays_min_m"] = t.arrays()["ranges_m"].min(axis=1)
-        rep = replay(t, cfg, worlds, a.courses, np.random.default_rng([a.seed, 16]))
+        rep = replay(t, cfg, worlds, a.courses, np.random.default_rng([a.seed, 16]),
+                     handover_x=a.handover)
         held = heldout(t, worlds, 10, np.random.default_rng([a.seed, 17]))
-        runs = takeover(t, cfg, worlds, a.runs, np.random.default_rng([a.seed, 18]), [0.0])
+        runs = takeover(t, cfg, worlds, a.runs, np.random.default_rng([a.seed, 18]),
+                        [a.handover])
         for k, df in (("train_places", places), ("replay", rep), ("heldout", held),
                       ("runs", runs)):
             df.to_csv(out / f"{k}.csv", index=False)
