@@ -213,6 +213,13 @@ def summary(name: str, t, places, rep: pd.DataFrame, held: pd.DataFrame,
           f"{100 * (held.n_05 == 0).mean():.0f}%; true rays as query: nmse "
           f"{((w[held.ex_true] - held.w) ** 2).mean() / var:.2f}; spurious short rays per "
           f"state {held.spurious_rays.mean():.2f}")
+    for label, d in (("learner", rep), ("trainer", held)):
+        a = d[d.next_barrel < places.next_barrel.max()]
+        ex = places.iloc[a.ex.to_numpy()]
+        print(f"  {label}'s states with a barrel ahead: the neighbour is before the same barrel in "
+              f"{100 * (ex.next_barrel.to_numpy() == a.next_barrel.to_numpy()).mean():.0f}%, "
+              f"passes its barrel on the same zigzag side in "
+              f"{100 * (ex.zig_side.to_numpy() == a.zig_side.to_numpy()).mean():.0f}%")
     for other in (False, True):
         s, g = loo_sides(t, places, other)
         print(f"  LOO ({'other sessions' if other else 'any other instance'}): neighbour's zigzag"
