@@ -12,6 +12,7 @@ learn:  # selection and subgoal memory
   shorter_stride: 15
 policy:
   regressor: lwpr
+  wall_frame: along  # the paper's wall frame for the wall primitives ("none": relative state)
   lwpr: {init_D: 2.0, w_gen: 0.2, norm_in: [2.0, 2.0, 5.0, 5.0, 0.01, 0.01]}
 execution: {min_activation: 0.1, stuck_s: 0.5}
 rules: {max_game_s: 600.0}

@@ -13,11 +13,12 @@ learn:  # selection and subgoal memory (Fig 9 sweeps the weights)
   shorter_stride: 15
 policy:
   regressor: lwpr
+  wall_frame: along  # the paper's wall frame for the wall primitives ("none": relative state)
   lwpr: {init_D: 2.0, w_gen: 0.2, norm_in: [2.0, 2.0, 5.0, 5.0, 0.01, 0.01]}
 execution: {min_activation: 0.1, stuck_s: 0.5}
 rules: {max_game_s: 600.0}
 # compiled: test games and practice (Q tables or LWPR-encoded Q) run in one numba loop per
-# trial (LWPR policies only); pymunk: the numpy agent on pymunk physics.
+# trial (LWPR policies only); pymunk: the same agent, stepped from Python, on pymunk physics.
 physics: {engine: compiled}
 practice:
   n_games: 300       # paper: results after 300 practice games
