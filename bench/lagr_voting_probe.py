@@ -139,11 +139,11 @@ class ProbeSim(LagrSim):
         return where
 
     def advance(self, v, w, ticks):
-        bumped = False
+        bumped = touched = False
         for _ in range(ticks):  # one physics tick at a time (re-commanding is a no-op)
             b = super().advance(v, w, 1)
             self.first_seen()
-            bumped = bumped or b
+            bumped, touched = bumped or b, touched or self.touched
             touching = self.robot.touching()
             LOG["tick"].append((self.behaviour, self.run_id, self.time_s, *self.robot.pose,
                                 self.robot.speed_m_s, self.robot.w, self.clearance(),
@@ -151,6 +151,7 @@ class ProbeSim(LagrSim):
             if b or touching:
                 LOG["contact"].append((self.behaviour, self.run_id, self.time_s,
                                        *self.contact_point()))
+        self.touched = touched  # over all the ticks, as LagrSim.advance
         return bumped
 
 

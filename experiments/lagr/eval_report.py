@@ -21,6 +21,11 @@ def _paper_means() -> tuple[float, float, float, float]:
         float(t3[:, 1].mean())
 
 
+def _mean(runs: pd.DataFrame, column: str) -> float:
+    """Mean of *column* (NaN if the run log has no such column)."""
+    return float(runs[column].mean()) if column in runs else float("nan")
+
+
 def _ci(x: np.ndarray, cfg, seed: int) -> str:
     m, lo, hi = tb.bootstrap_ci(x, cfg.confidence, cfg.bootstrap_resamples, seed)
     return f"{m:+.2f} [{lo:+.2f}, {hi:+.2f}]" if lo == lo else f"{m:+.2f} [n/a]"
@@ -53,7 +58,10 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
         f"collisions per run (mean over courses 3-8). Ours: {learned.collisions.mean():.2f} vs "
         f"{hand.collisions.mean():.2f}; paired difference learned - hand-coded "
         f"{_ci(d.to_numpy(), cfg, 1)} ({pct} CI). "
-        + ("**Agrees.**" if more else "**Disagrees.**"))
+        + ("**Agrees.**" if more else "**Disagrees.**")
+        + f" Counting any contact of the robot's body with an obstacle, not only bumper presses "
+        f"(the paper counted collisions with obstacles: {p_lc:.2f} vs {p_hc:.2f}): ours "
+        f"{_mean(learned, 'contacts'):.2f} vs {_mean(hand, 'contacts'):.2f} contacts per run.")
     diff_all = pairs.diff_s.to_numpy()
     ts = tb.time_summary(pairs)
     mean_all = float(diff_all.mean()) if len(diff_all) else float("nan")
@@ -90,6 +98,8 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
     else:
         lines.append("4. Slalom: no slalom scorecard in this run.")
     lines += ["", "## Table II: collision-free runs and collisions per run", "",
+              "Collisions are bumper presses (what the protocol reacts to); the last two "
+              "columns (ours only) count contacts of any part of the robot's body.", "",
               tb.table2_markdown(t2), "## Table III: mean time on course, all runs", "",
               "The paper's Table III averages all runs; the last two columns (ours only) give "
               "the share of runs that finished and their mean time.", "",

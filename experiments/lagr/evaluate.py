@@ -82,7 +82,7 @@ def course_paths(behaviour: str, paths: list[pd.DataFrame]) -> pd.DataFrame:
     """The plotted course's runs of one behaviour as one table (only the columns if none)."""
     if not paths:
         return pd.DataFrame(columns=["behaviour", "run", "t_s", "x_m", "y_m", "heading_rad",
-                                     "v_m_s", "w_rad_s", "bumped"])
+                                     "v_m_s", "w_rad_s", "bumped", "touched"])
     out = pd.concat(paths, ignore_index=True)
     out.insert(0, "behaviour", behaviour)
     return out

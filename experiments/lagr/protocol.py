@@ -4,7 +4,9 @@ A run drives from a start until the finish line, the run cap or leaving the mapp
 collision the timer stops, the robot backs straight off and is shifted sideways (the side whose
 perceived rays are more open, the same rule every time), then robot and timer restart. The run's
 time is the timed driving only; an unfinished run scores the cap (so it can be averaged), and
-one that drove out of the mapped area is marked ``left_area``.
+one that drove out of the mapped area is marked ``left_area``. Beside the collisions (bumper
+presses, which the protocol reacts to) a run counts its contacts: episodes of consecutive
+control ticks in which any part of the robot touched an obstacle (measured only).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import numpy as np
 from pydantic import Field
 
 from experiments.config import StrictModel
-from sim.lagr.sim import Drive, LagrSim, Policy, drive
+from sim.lagr.sim import Drive, LagrSim, Policy, contact_episodes, drive
 
 
 class Protocol(StrictModel):
@@ -54,8 +56,9 @@ def timed_run(sim: LagrSim, policy: Policy, p: Protocol,
               on_restart: Callable[[], None] | None = None) -> tuple[dict, list[Drive]]:
     """One measured run from the robot's current pose; returns (result row, drives).
 
-    The result has the timed seconds (driving only), collisions, finished, and the untimed
-    seconds spent in manoeuvres. *on_restart* is called after each manoeuvre (controller reset).
+    The result has the timed seconds (driving only), collisions, contacts (counted per drive,
+    so each collision is at least one), finished, and the untimed seconds spent in manoeuvres.
+    *on_restart* is called after each manoeuvre (controller reset).
     """
     timed, collisions, drives = 0.0, 0, []
     manoeuvre = 0.0
@@ -78,5 +81,6 @@ def timed_run(sim: LagrSim, policy: Policy, p: Protocol,
     # Neither finished, nor stopped by the cap or the collision limit: it left the mapped area.
     left = not finished and not drives[-1].bumped and timed < p.run_cap_s - 1e-9
     return {"time_s": timed if finished else p.run_cap_s, "driven_s": timed,
-            "collisions": collisions, "finished": int(finished), "left_area": int(left),
+            "collisions": collisions, "contacts": sum(contact_episodes(d) for d in drives),
+            "finished": int(finished), "left_area": int(left),
             "manoeuvre_s": manoeuvre}, drives

@@ -2,7 +2,8 @@
 
 A run log has one row per measured run: ``behaviour`` (a learner variant or ``handcoded``),
 ``course``, ``start``, ``run``, ``time_s`` (timed seconds; an unfinished run scores the cap),
-``collisions`` and ``finished``. Runs with the same (course, start, run) are counterparts (same
+``collisions`` (bumper presses), ``contacts`` (episodes of any body contact; optional) and
+``finished``. Runs with the same (course, start, run) are counterparts (same
 course, start jitter and seed stream) and are paired for differences.
 """
 
@@ -44,7 +45,8 @@ def _paper(table: dict, course: int, i: int) -> float:
 
 
 def table2(runs: pd.DataFrame, learned: str = LEARNED) -> pd.DataFrame:
-    """Per course and behaviour: collision-free % and collisions per run, with the paper's."""
+    """Per course and behaviour: collision-free % and collisions per run, with the paper's, and
+    contacts per run (any part of the body; NaN for a log without ``contacts``)."""
     rows = []
     for (course, beh), g in runs[runs.behaviour.isin([learned, HANDCODED])].groupby(
             ["course", "behaviour"], sort=True):
@@ -53,6 +55,8 @@ def table2(runs: pd.DataFrame, learned: str = LEARNED) -> pd.DataFrame:
                      "runs": len(g),
                      "collision_free_pct": 100 * float((g.collisions == 0).mean()),
                      "collisions_per_run": float(g.collisions.mean()),
+                     "contacts_per_run": float(g.contacts.mean()) if "contacts" in g
+                     else float("nan"),
                      "paper_collision_free_pct": _paper(PAPER_TABLE2, course, i),
                      "paper_collisions_per_run": _paper(PAPER_TABLE2, course, 2 + i)})
     return pd.DataFrame(rows)
@@ -157,9 +161,10 @@ def _f(x: float, fmt: str) -> str:
 
 
 def table2_markdown(t2: pd.DataFrame) -> str:
-    """Table II, each cell ours / paper."""
+    """Table II, each cell ours / paper; then contacts per run (ours only: any body contact)."""
     lines = ["| course | runs | learned collision-free % | hand-coded collision-free % | "
-             "learned collisions/run | hand-coded collisions/run |", "|---|---|---|---|---|---|"]
+             "learned collisions/run | hand-coded collisions/run | learned contacts/run | "
+             "hand-coded contacts/run |", "|---|---|---|---|---|---|---|---|"]
     for course, g in t2.groupby("course", sort=True):
         r = {row.behaviour: row for row in g.itertuples()}
         lo, hc = r.get("learned"), r.get("handcoded")
@@ -169,8 +174,9 @@ def table2_markdown(t2: pd.DataFrame) -> str:
             for row in (lo, hc):
                 cells.append("n/a" if row is None else
                              f"{_f(getattr(row, attr), fmt)} / {_f(getattr(row, paper), fmt)}")
+        cells += ["n/a" if row is None else _f(row.contacts_per_run, ".2f") for row in (lo, hc)]
         runs = "/".join(str(row.runs) for row in (lo, hc) if row is not None)
-        lines.append(f"| {course} | {runs} | {cells[0]} | {cells[1]} | {cells[2]} | {cells[3]} |")
+        lines.append(f"| {course} | {runs} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 

@@ -307,7 +307,7 @@ def path_table(run: str, drives: list[Drive]) -> pd.DataFrame:
     """Control-tick trajectory rows of one run."""
     rows = [(run, *p) for d in drives for p in d.path]
     return pd.DataFrame(rows, columns=["run", "t_s", "x_m", "y_m", "heading_rad", "v_m_s",
-                                       "w_rad_s", "bumped"])
+                                       "w_rad_s", "bumped", "touched"])
 
 
 def _demo(t: Training, worlds: Worlds, rng: np.random.Generator) -> dict[str, pd.DataFrame]:

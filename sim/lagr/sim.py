@@ -44,6 +44,7 @@ class LagrSim:
         self.robot = Robot(course.obstacles, params.robot, course.starts[0])
         self.map = ObstacleMap(self.truth, self.grid, params.perception, rng)
         self.ticks = 0
+        self.touched = False  # any part of the robot touched an obstacle in the last advance
 
     @property
     def time_s(self) -> float:
@@ -56,17 +57,25 @@ class LagrSim:
         if not keep_map:
             self.map.reset()
         self.ticks = 0
+        self.touched = False
         self.map.observe(self.robot.pose, 0.0)
 
     def advance(self, v_m_s: float, w_rad_s: float, ticks: int) -> bool:
-        """Drive with command (v, w) for *ticks* physics steps; True if the bumper was pressed."""
+        """Drive with command (v, w) for *ticks* physics steps; True if the bumper was pressed.
+
+        Also sets :attr:`touched`: whether any part of the robot (body or bumper) touched an
+        obstacle after any of these steps. Only measured: driving reacts to the bumper alone.
+        """
         self.robot.command(v_m_s, w_rad_s)
-        bumped = False
+        bumped = touched = False
         for _ in range(ticks):
             self.robot.step()
             self.ticks += 1
             self.map.observe(self.robot.pose, self.time_s)
             bumped = bumped or self.robot.bumped()
+            # The body query only until the first contact of this advance (cheap).
+            touched = touched or bumped or self.robot.touching()
+        self.touched = touched
         return bumped
 
     def goal_heading(self) -> float:
@@ -102,10 +111,19 @@ class Drive:
     """What one stretch of driving produced."""
 
     records: list[tuple] = field(default_factory=list)  # t, goal_heading, v, w, speed, ranges
-    # t, x, y, heading, v, w, bumped (per control tick; bumped: during the step that followed)
+    # t, x, y, heading, v, w, bumped, touched (per control tick; bumped: the bumper was pressed
+    # during the step that followed; touched: any part of the robot touched an obstacle then)
     path: list[tuple] = field(default_factory=list)
     bumped: bool = False
+    touched: bool = False
     finished: bool = False
+
+
+def contact_episodes(d: Drive) -> int:
+    """Contacts in one drive: runs of consecutive control ticks in which the robot touched an
+    obstacle (a contact that lasts several ticks, or presses the bumper too, is one)."""
+    flags = [p[7] for p in d.path]
+    return sum(1 for i, f in enumerate(flags) if f and (i == 0 or not flags[i - 1]))
 
 
 def drive(sim: LagrSim, policy: Policy, *, control_hz: float, until_s: float,
@@ -129,7 +147,8 @@ def drive(sim: LagrSim, policy: Policy, *, control_hz: float, until_s: float,
             next_record += 1.0 / record_hz
         x, y, th = sim.robot.pose
         bumped = sim.advance(v, w, ticks)
-        out.path.append((t, x, y, th, v, w, int(bumped)))
+        out.path.append((t, x, y, th, v, w, int(bumped), int(sim.touched)))
+        out.touched = out.touched or sim.touched
         if bumped:
             out.bumped = True
             if stop_on_bump:

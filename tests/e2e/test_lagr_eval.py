@@ -144,17 +144,20 @@ def test_unfinished_run_scores_the_cap() -> None:
 
 def _log() -> pd.DataFrame:
     rows = []
-    # course 3: learned collides in run (0, 0) only; hand-coded never.
+    # course 3: learned collides in run (0, 0) only; hand-coded never, but its body touches a
+    # bin once in run (1, 0).
     for beh, data in (("paper", [(0, 0, 25.0, 2, 1), (1, 0, 20.0, 0, 1)]),
                       ("handcoded", [(0, 0, 22.0, 0, 1), (1, 0, 24.0, 0, 1)])):
         for start, run, t, c, f in data:
             rows.append({"behaviour": beh, "course": 3, "start": start, "run": run,
-                         "time_s": t, "collisions": c, "finished": f})
+                         "time_s": t, "collisions": c, "finished": f,
+                         "contacts": c + int(beh == "handcoded" and start == 1)})
     # course 7: both collide once in the same run; otherwise clean.
     for beh, times in (("paper", (30.0, 18.0)), ("handcoded", (26.0, 21.0))):
         for start, t in enumerate(times):
             rows.append({"behaviour": beh, "course": 7, "start": start, "run": 0,
-                         "time_s": t, "collisions": int(start == 0), "finished": 1})
+                         "time_s": t, "collisions": int(start == 0), "finished": 1,
+                         "contacts": int(start == 0)})
     return pd.DataFrame(rows)
 
 
@@ -187,7 +190,9 @@ def test_tables_from_a_hand_made_log() -> None:
     assert list(zip(free.course, free.start, free.mean_diff_s, strict=True)) == [(3, 1, 4.0),
                                                                                 (7, 1, 3.0)]
     md = tb.table2_markdown(tb.table2(runs))
-    assert "| 3 | 2/2 | 50 / 49 | 100 / 100 | 1.00 / 0.69 | 0.00 / 0.00 |" in md
+    assert "| 3 | 2/2 | 50 / 49 | 100 / 100 | 1.00 / 0.69 | 0.00 / 0.00 | 1.00 | 0.50 |" in md
+    assert t2.loc[(7, "learned"), "contacts_per_run"] == 0.5
+    assert np.isnan(tb.table2(runs.drop(columns="contacts")).contacts_per_run).all()
     fixes = tb.fixes_table(runs, 0.9, 200, 0).set_index("behaviour")
     # Paired: hand-coded (0, 0, 1, 0) minus learned (2, 0, 1, 0), averaged.
     assert fixes.loc["handcoded", "collisions_vs_paper"] == pytest.approx(-0.5)
@@ -249,21 +254,27 @@ def test_eval_smoke_outputs(smoke: Path) -> None:
         assert (smoke / name).is_file() and (smoke / name).stat().st_size > 0, name
     runs = pd.read_csv(smoke / "runs.csv")
     assert {"behaviour", "course", "start", "run", "time_s", "driven_s", "collisions",
-            "finished", "left_area", "manoeuvre_s"} <= set(runs.columns)
+            "contacts", "finished", "left_area", "manoeuvre_s"} <= set(runs.columns)
+    # Every collision (bumper press) is a contact; body contacts may add more.
+    assert (runs.contacts >= runs.collisions).all() and runs.collisions.sum() > 0
     assert set(runs.behaviour) == {"paper", "dagger", "handcoded"}
     assert (runs.time_s <= 30.0).all() and (runs.driven_s <= runs.time_s + 1e-9).all()
     t2 = pd.read_csv(smoke / "table2.csv")
     assert {"course", "behaviour", "collision_free_pct", "collisions_per_run",
-            "paper_collision_free_pct", "paper_collisions_per_run"} <= set(t2.columns)
+            "paper_collision_free_pct", "paper_collisions_per_run",
+            "contacts_per_run"} <= set(t2.columns)
+    assert (t2.contacts_per_run >= t2.collisions_per_run).all()
     assert set(t2.behaviour) == {"learned", "handcoded"}
     paths = pd.read_csv(smoke / "course_paths.csv")
     assert set(paths.behaviour) == {"paper", "dagger", "handcoded"}
-    assert {"run", "t_s", "x_m", "y_m", "bumped"} <= set(paths.columns)
+    assert {"run", "t_s", "x_m", "y_m", "bumped", "touched"} <= set(paths.columns)
+    assert (paths.touched >= paths.bumped).all()
     cards = pd.read_csv(smoke / "scorecards.csv")
     assert set(cards.behaviour) == {"slalom", "path"}
     assert "slalom_success_pct" in cards.columns and "mean_on_path_s" in cards.columns
     report = (smoke / "report.md").read_text()
-    for text in ("Learned collides more often", "Table II", "Table IV", "fixes", "Slalom"):
+    for text in ("Learned collides more often", "contacts per run", "Table II", "Table IV",
+                 "fixes", "Slalom"):
         assert text in report
     assert "/ 49 |" in (smoke / "table2.md").read_text()  # the paper's value beside ours
 

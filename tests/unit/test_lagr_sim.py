@@ -10,7 +10,17 @@ from gymnasium.utils.env_checker import check_env
 import sim  # noqa: F401  (registers LagrNav-v0)
 from sim.lagr.perception import ObstacleMap, PerceptionParams, RayParams, cast_rays
 from sim.lagr.robot import Robot, RobotParams
-from sim.lagr.world import BEHAVIOURS, Grid, Obstacle, Worlds, make_course, rasterise, rect
+from sim.lagr.sim import Drive, LagrSim, SimParams, contact_episodes, drive
+from sim.lagr.world import (
+    BEHAVIOURS,
+    Course,
+    Grid,
+    Obstacle,
+    Worlds,
+    make_course,
+    rasterise,
+    rect,
+)
 
 CELL = 0.1
 
@@ -66,6 +76,49 @@ def test_bumper_pressed_by_wall_ahead_not_by_wall_beside() -> None:
                  p, pose=(1.0, 0.1 + p.width_m / 2 - 0.01, 0.0))
     run(side, 0.5, 0.0, 1.0)
     assert side.touching() and not side.bumped()
+
+
+def contact_sim(obstacle: np.ndarray) -> LagrSim:
+    """The robot at rest at the origin facing +x, beside one obstacle (noiseless sensor)."""
+    params = SimParams().model_copy(update={"perception": SimParams().perception.noiseless()})
+    course = Course("obstacles", [Obstacle("bin", obstacle)], [(0.0, 0.0, 0.0)], (30.0, 0.0),
+                    15.0, (-5.0, -5.0, 10.0, 5.0))
+    lsim = LagrSim(course, params, np.random.default_rng(0))
+    lsim.reset(course.starts[0])
+    return lsim
+
+
+def test_rear_corner_touch_while_turning_in_place_is_touched_not_bumped() -> None:
+    # A bin 5 cm behind the rear face, across the centre line: turning left in place swings
+    # the rear-left corner (radius 0.71 m) into it; the front bumper is nowhere near.
+    p = RobotParams()
+    lsim = contact_sim(rect(-p.length_m / 2 - 0.3, 0.0, 0.5, 0.4))
+    assert not lsim.advance(0.0, 0.0, 4) and not lsim.touched  # at rest: clear of it
+    d = drive(lsim, lambda s: (0.0, 1.0), control_hz=8.0, until_s=2.0)
+    assert not d.bumped and d.touched and len(d.path) == 16  # no stop: the bumper is free
+    assert not any(q[6] for q in d.path)
+    # Clear at first, then the corner presses on the bin (pushing the robot on) and slides off.
+    flags = [q[7] for q in d.path]
+    assert flags[0] == 0 and 1 in flags and flags[-1] == 0
+    assert contact_episodes(d) == 1
+    assert max(q[1] for q in d.path) > 0.03  # the corner pushed the robot forward
+
+
+def test_contact_episodes_are_runs_of_touched_ticks() -> None:
+    flags = [(0, 0), (0, 1), (0, 1), (0, 0), (1, 1), (0, 1), (0, 0), (0, 1)]
+    d = Drive(path=[(0.125 * i, 0.0, 0.0, 0.0, 0.0, 0.0, b, t) for i, (b, t) in
+                    enumerate(flags)])
+    assert contact_episodes(d) == 3
+    assert contact_episodes(Drive()) == 0
+
+
+def test_bumper_press_is_touched_and_bumped() -> None:
+    p = RobotParams()
+    lsim = contact_sim(rect(p.length_m / 2 + 1.0, 0.0, 0.4, 3.0))  # a wall 0.8 m ahead
+    d = drive(lsim, lambda s: (0.5, 0.0), control_hz=8.0, until_s=10.0)
+    assert d.bumped and d.touched and d.path[-1][6] == 1 and d.path[-1][7] == 1
+    assert not any(q[7] for q in d.path[:-1])  # untouched until it reached the wall
+    assert contact_episodes(d) == 1
 
 
 def wall_grid(distance: float, angle: float) -> tuple[np.ndarray, Grid]:

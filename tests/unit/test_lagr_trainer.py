@@ -29,7 +29,7 @@ def test_trainer_finishes_the_course(behaviour: str) -> None:
     d = drive(sim, Trainer(course, bc.trainer, rng, pose).command,
               control_hz=bc.trainer.control_hz, until_s=150.0, record_hz=bc.record_hz)
     assert d.finished and not d.bumped
-    assert not any(p[-1] for p in d.path)
+    assert not any(p[6] for p in d.path)
     # Recorded at the configured rate, every instance a full ray vector.
     assert len(d.records) == pytest.approx(sim.time_s * bc.record_hz, abs=2)
     assert all(r[-1].shape == (bc.sim.rays.n_rays,) for r in d.records)
