@@ -267,6 +267,12 @@ def new_q_models(n_experiences: int, lwpr: dict, input_scale) -> QModels:
                    fit_params(model), est.norm_in_.copy())
 
 
+def no_q_models() -> QModels:
+    """Models for no experience: what the kernels take where Q lives in tables, or nowhere
+    (never read)."""
+    return new_q_models(0, {}, np.ones(6))
+
+
 @njit(cache=True)
 def model_q(act: np.ndarray, n_rf: int, norm_in: np.ndarray, q: np.ndarray, X: np.ndarray,
             i: int, C: float, x: np.ndarray, z: np.ndarray) -> float:

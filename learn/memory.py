@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from sklearn.base import BaseEstimator
 
-from learn.agent_jit import Memory, QParams, new_q_models, subgoal
+from learn.agent_jit import Memory, QParams, no_q_models, subgoal
 from learn.direct_q_jit import new_table
 
 
@@ -118,5 +118,5 @@ class PrimitiveMemory(BaseEstimator):
 def _no_q(n_experiences: int):
     """Q arguments of the kernel for a query that practice does not reshape (never read)."""
     return (new_table(1.0, 8, 1), np.zeros(n_experiences, dtype=np.bool_),
-            np.zeros(n_experiences), new_q_models(0, {}, np.ones(6)),
+            np.zeros(n_experiences), no_q_models(),
             QParams(2, 1.0, 1.0, 0.0, np.zeros((6, 4))))

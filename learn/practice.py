@@ -32,7 +32,7 @@ from pydantic import Field, field_validator
 
 from common.params import Params
 from learn.agent import Learner
-from learn.agent_jit import QModels, QParams, new_q_models
+from learn.agent_jit import QModels, QParams, new_q_models, no_q_models
 from learn.direct_q_jit import QTable, new_table
 
 
@@ -147,6 +147,6 @@ def learner_arrays(state: QState, reward: PrimitiveReward, *, learn: bool, scale
     """The kernels' view of *state*: with *learn* the games update it, with *scaled* its Q
     reshapes the memory's distances (both off: observation alone)."""
     lwpr = state.models is not None
-    models = state.models if lwpr else new_q_models(0, state.q.lwpr, state.q.lwpr_input_scale)
+    models = state.models if lwpr else no_q_models()
     return Learner(state.has_cells, state.q_max, models, q_params(state.q),
                    reward_vector(reward), lwpr, scaled, learn)

@@ -59,6 +59,19 @@ def is_lwpr(policy: Any) -> bool:
     return hasattr(getattr(policy, "regressor", None), "models_")
 
 
+def python_policies(policies: dict | None) -> dict | None:
+    """The policies if some must predict from Python (not LWPR), else None (the kernel
+    predicts them all)."""
+    return policies if policies and not all(map(is_lwpr, policies.values())) else None
+
+
+def observation_only(ag: AgentArrays) -> tuple[Learner, QTable]:
+    """A learner that neither learns nor reshapes the memory (observation alone), and its
+    (empty) table."""
+    state = QState.new("table", len(ag.mem.X), PracticeParams())
+    return learner_arrays(state, PrimitiveReward(), learn=False, scaled=False), state.table
+
+
 def agent_arrays(skills, board, execution: ExecutionParams, q: PracticeParams,
                  dt: float) -> AgentArrays:
     """Pack learning-from-observation skills (``experiments.maze.lfo.LearnedSkills``). LWPR
@@ -192,12 +205,9 @@ class SteppedAgent:
         self.ag = ag
         self.la = new_lanes(n_lanes, ag)
         # LWPR policies predict in the kernel; others (kNN, stand-ins) from Python.
-        self.policies = policies if policies and not all(map(is_lwpr, policies.values())) \
-            else None
+        self.policies = python_policies(policies)
         if lr is None:
-            state = QState.new("table", len(ag.mem.X), PracticeParams())
-            lr, table = learner_arrays(state, PrimitiveReward(), learn=False, scaled=False), \
-                state.table
+            lr, table = observation_only(ag)
         self.lr, self.table = lr, table
         self._act, self._activation = np.zeros((n_lanes, 2)), np.zeros(n_lanes)
 
@@ -302,8 +312,7 @@ def run_games(games: MazeGames, ag: AgentArrays, offsets: np.ndarray, *,
     lr = learner_arrays(state, reward or PrimitiveReward(), learn=learn,
                         scaled=learned is not None)
     offsets = np.ascontiguousarray(offsets, dtype=float)
-    python_policies = policies is not None and not all(map(is_lwpr, policies.values()))
-    if games.physics.params.engine == "compiled" and not python_policies:
+    if games.physics.params.engine == "compiled" and python_policies(policies) is None:
         la = new_lanes(n_lanes, ag)
         table, times, falls, finished, path = _run(
             game_arrays(games), ag, lr, state.table, la, offsets, path_every,

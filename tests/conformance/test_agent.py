@@ -37,7 +37,7 @@ from sim.maze.teacher import TeacherParams, play_game
 
 BOARD = Board.load(resolve_path("configs/mazes/labyrinth.yaml"))
 COMPILED = PhysicsParams(engine="compiled")
-NO_MODELS = aj.new_q_models(0, PracticeParams().lwpr, PracticeParams().lwpr_input_scale)
+NO_MODELS = aj.no_q_models()
 
 
 @pytest.fixture(scope="module")
