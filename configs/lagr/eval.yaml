@@ -9,7 +9,10 @@ obstacles:              # as configs/lagr/train.yaml's obstacles section
   record_hz: 3.0
   max_session_s: 90.0
   # initial_courses / courses are not used here: the course numbering above decides them.
-  corrective: {initial_courses: 2, courses: 4, max_attempts: 4, successes: 2, demo_s: 5.0}
+  # collision: the trainer interrupts on any contact of the robot with an obstacle
+  # ("every time the robot collided"); `bumper` would interrupt on bumper presses only
+  corrective: {initial_courses: 2, courses: 4, max_attempts: 4, successes: 2, demo_s: 5.0,
+               collision: contact}
 learner: {n_components: 6, n_bins: 8, n_neighbors: 1, use_speed: false, hysteresis: 0.0,
           control_hz: 8.0}
 variants:               # the paper's learner, then its proposed fixes one at a time
@@ -20,6 +23,9 @@ variants:               # the paper's learner, then its proposed fixes one at a 
   dagger: {dagger: true}
 protocol:
   control_hz: 8.0
+  # what stops the timer: any contact (the people timing the paper's runs counted collisions;
+  # the bumper detects them only when the robot runs fully autonomously) or `bumper`
+  collision: contact
   run_cap_s: 60.0
   max_collisions: 10
   back_s: 1.0

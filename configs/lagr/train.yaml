@@ -28,7 +28,8 @@ behaviours:
   obstacles:
     record_hz: 3.0
     max_session_s: 90.0
-    corrective: {initial_courses: 2, courses: 6, max_attempts: 4, successes: 2, demo_s: 5.0}
+    corrective: {initial_courses: 2, courses: 6, max_attempts: 4, successes: 2, demo_s: 5.0,
+                 collision: contact}   # interrupt on any contact; `bumper`: bumper presses only
   general:
     record_hz: 3.0
     target_instances: 2560

@@ -59,9 +59,14 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
         f"{hand.collisions.mean():.2f}; paired difference learned - hand-coded "
         f"{_ci(d.to_numpy(), cfg, 1)} ({pct} CI). "
         + ("**Agrees.**" if more else "**Disagrees.**")
-        + f" Counting any contact of the robot's body with an obstacle, not only bumper presses "
-        f"(the paper counted collisions with obstacles: {p_lc:.2f} vs {p_hc:.2f}): ours "
-        f"{_mean(learned, 'contacts'):.2f} vs {_mean(hand, 'contacts'):.2f} contacts per run.")
+        + (f" A collision is any contact of the robot with an obstacle, as the people timing "
+           f"the paper's runs saw them; counting front-bumper presses only (the robot's own "
+           f"sensor, which misses corners and sides): ours {_mean(learned, 'bumper'):.2f} vs "
+           f"{_mean(hand, 'bumper'):.2f} per run."
+           if cfg.protocol.collision == "contact" else
+           f" A collision is a front-bumper press; counting any contact of the robot with an "
+           f"obstacle: ours {_mean(learned, 'contacts'):.2f} vs "
+           f"{_mean(hand, 'contacts'):.2f} per run."))
     diff_all = pairs.diff_s.to_numpy()
     ts = tb.time_summary(pairs)
     mean_all = float(diff_all.mean()) if len(diff_all) else float("nan")
@@ -98,9 +103,14 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
     else:
         lines.append("4. Slalom: no slalom scorecard in this run.")
     lines += ["", "## Table II: collision-free runs and collisions per run", "",
-              "Collisions are bumper presses (what the protocol reacts to); the last two "
-              "columns (ours only) count contacts of any part of the robot's body.", "",
-              tb.table2_markdown(t2), "## Table III: mean time on course, all runs", "",
+              ("Collisions are contacts of any part of the robot with an obstacle (what the "
+               "protocol reacts to, `protocol.collision: contact`); the last two columns (ours "
+               "only) count the runs' front-bumper presses." if cfg.protocol.collision ==
+               "contact" else "Collisions are front-bumper presses (`protocol.collision: "
+               "bumper`); the last two columns (ours only) count contacts of any part of the "
+               "robot."), "",
+              tb.table2_markdown(t2, cfg.protocol.collision),
+              "## Table III: mean time on course, all runs", "",
               "The paper's Table III averages all runs; the last two columns (ours only) give "
               "the share of runs that finished and their mean time.", "",
               tb.time_markdown(t3),

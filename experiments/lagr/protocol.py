@@ -4,9 +4,12 @@ A run drives from a start until the finish line, the run cap or leaving the mapp
 collision the timer stops, the robot backs straight off and is shifted sideways (the side whose
 perceived rays are more open, the same rule every time), then robot and timer restart. The run's
 time is the timed driving only; an unfinished run scores the cap (so it can be averaged), and
-one that drove out of the mapped area is marked ``left_area``. Beside the collisions (bumper
-presses, which the protocol reacts to) a run counts its contacts: episodes of consecutive
-control ticks in which any part of the robot touched an obstacle (measured only).
+one that drove out of the mapped area is marked ``left_area``. A collision is what
+``collision`` names: by default any contact of the robot with an obstacle, since in the paper's
+measured runs people stopped the timer on each collision (the front bumper detects collisions
+only "when the robot is running fully autonomously"); ``bumper`` counts bumper presses only.
+Either way a run also counts its contacts (episodes of consecutive control ticks in which any
+part of the robot touched an obstacle) and its bumper presses.
 """
 
 from __future__ import annotations
@@ -17,13 +20,14 @@ import numpy as np
 from pydantic import Field
 
 from experiments.config import StrictModel
-from sim.lagr.sim import Drive, LagrSim, Policy, contact_episodes, drive
+from sim.lagr.sim import Collision, Drive, LagrSim, Policy, contact_episodes, drive
 
 
 class Protocol(StrictModel):
     """Timing and the collision manoeuvre (our choices where the paper is silent)."""
 
     control_hz: float = Field(8.0, gt=0)
+    collision: Collision = "contact"  # what stops the timer: any contact, or the bumper only
     run_cap_s: float = Field(60.0, gt=0)  # timed seconds; an unfinished run scores this
     max_collisions: int = Field(10, ge=1)  # give up the run after this many
     back_s: float = Field(1.0, ge=0)  # reverse this long at back_m_s after a collision
@@ -64,10 +68,11 @@ def timed_run(sim: LagrSim, policy: Policy, p: Protocol,
     manoeuvre = 0.0
     while timed < p.run_cap_s - 1e-9:
         t0 = sim.time_s
-        d = drive(sim, policy, control_hz=p.control_hz, until_s=t0 + p.run_cap_s - timed)
+        d = drive(sim, policy, control_hz=p.control_hz, until_s=t0 + p.run_cap_s - timed,
+                  stop_on=p.collision)
         timed += sim.time_s - t0
         drives.append(d)
-        if not d.bumped:
+        if not d.collided(p.collision):
             break
         collisions += 1
         if collisions >= p.max_collisions:
@@ -79,8 +84,10 @@ def timed_run(sim: LagrSim, policy: Policy, p: Protocol,
             on_restart()
     finished = bool(drives[-1].finished)
     # Neither finished, nor stopped by the cap or the collision limit: it left the mapped area.
-    left = not finished and not drives[-1].bumped and timed < p.run_cap_s - 1e-9
+    left = not finished and not drives[-1].collided(p.collision) \
+        and timed < p.run_cap_s - 1e-9
     return {"time_s": timed if finished else p.run_cap_s, "driven_s": timed,
             "collisions": collisions, "contacts": sum(contact_episodes(d) for d in drives),
+            "bumper": sum(int(d.bumped) for d in drives),
             "finished": int(finished), "left_area": int(left),
             "manoeuvre_s": manoeuvre}, drives

@@ -115,10 +115,11 @@ def scorecard_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
             sim = LagrSim(course, b.sim, g)
             sim.reset(pose)
             d = drive(sim, Trainer(course, b.trainer, g, pose).command,
-                      control_hz=b.trainer.control_hz, until_s=sc.run_cap_s)
+                      control_hz=b.trainer.control_hz, until_s=sc.run_cap_s,
+                      stop_on=c.collision)
             rows.append({"behaviour": behaviour, "driver": "trainer", "course": k, "start": s,
                          "time_s": sim.time_s, "finished": int(d.finished),
-                         "collisions": int(d.bumped),
+                         "collisions": int(d.collided(c.collision)),
                          **_metrics(behaviour, course, sim, [d], sc, s)})
             sim.reset(pose)
             controller = make_controller(model, tcfg.learner, b.sim.robot)

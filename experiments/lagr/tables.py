@@ -2,8 +2,9 @@
 
 A run log has one row per measured run: ``behaviour`` (a learner variant or ``handcoded``),
 ``course``, ``start``, ``run``, ``time_s`` (timed seconds; an unfinished run scores the cap),
-``collisions`` (bumper presses), ``contacts`` (episodes of any body contact; optional) and
-``finished``. Runs with the same (course, start, run) are counterparts (same
+``collisions`` (what the protocol counted: any contact, or bumper presses), ``contacts``
+(episodes of any body contact) and ``bumper`` (drives ended by a bumper press; both optional)
+and ``finished``. Runs with the same (course, start, run) are counterparts (same
 course, start jitter and seed stream) and are paired for differences.
 """
 
@@ -46,7 +47,7 @@ def _paper(table: dict, course: int, i: int) -> float:
 
 def table2(runs: pd.DataFrame, learned: str = LEARNED) -> pd.DataFrame:
     """Per course and behaviour: collision-free % and collisions per run, with the paper's, and
-    contacts per run (any part of the body; NaN for a log without ``contacts``)."""
+    contacts (any part of the body) and bumper presses per run (NaN for a log without them)."""
     rows = []
     for (course, beh), g in runs[runs.behaviour.isin([learned, HANDCODED])].groupby(
             ["course", "behaviour"], sort=True):
@@ -55,8 +56,8 @@ def table2(runs: pd.DataFrame, learned: str = LEARNED) -> pd.DataFrame:
                      "runs": len(g),
                      "collision_free_pct": 100 * float((g.collisions == 0).mean()),
                      "collisions_per_run": float(g.collisions.mean()),
-                     "contacts_per_run": float(g.contacts.mean()) if "contacts" in g
-                     else float("nan"),
+                     **{f"{c}_per_run": float(g[c].mean()) if c in g else float("nan")
+                        for c in ("contacts", "bumper")},
                      "paper_collision_free_pct": _paper(PAPER_TABLE2, course, i),
                      "paper_collisions_per_run": _paper(PAPER_TABLE2, course, 2 + i)})
     return pd.DataFrame(rows)
@@ -160,11 +161,14 @@ def _f(x: float, fmt: str) -> str:
     return "n/a" if x != x else format(x, fmt)
 
 
-def table2_markdown(t2: pd.DataFrame) -> str:
-    """Table II, each cell ours / paper; then contacts per run (ours only: any body contact)."""
+def table2_markdown(t2: pd.DataFrame, collision: str = "contact") -> str:
+    """Table II, each cell ours / paper; then the other count per run (ours only): bumper
+    presses when a collision is any contact (*collision* ``contact``), else contacts."""
+    other = "bumper" if collision == "contact" else "contacts"
+    label = "bumper presses" if other == "bumper" else "contacts"
     lines = ["| course | runs | learned collision-free % | hand-coded collision-free % | "
-             "learned collisions/run | hand-coded collisions/run | learned contacts/run | "
-             "hand-coded contacts/run |", "|---|---|---|---|---|---|---|---|"]
+             f"learned collisions/run | hand-coded collisions/run | learned {label}/run | "
+             f"hand-coded {label}/run |", "|---|---|---|---|---|---|---|---|"]
     for course, g in t2.groupby("course", sort=True):
         r = {row.behaviour: row for row in g.itertuples()}
         lo, hc = r.get("learned"), r.get("handcoded")
@@ -174,7 +178,8 @@ def table2_markdown(t2: pd.DataFrame) -> str:
             for row in (lo, hc):
                 cells.append("n/a" if row is None else
                              f"{_f(getattr(row, attr), fmt)} / {_f(getattr(row, paper), fmt)}")
-        cells += ["n/a" if row is None else _f(row.contacts_per_run, ".2f") for row in (lo, hc)]
+        cells += ["n/a" if row is None else _f(getattr(row, f"{other}_per_run"), ".2f")
+                  for row in (lo, hc)]
         runs = "/".join(str(row.runs) for row in (lo, hc) if row is not None)
         lines.append(f"| {course} | {runs} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -110,7 +110,7 @@ def learner_policy(controller: ExampleController):
 
 
 def back_away(sim: LagrSim, c: Corrective) -> None:
-    """Reverse straight away from what the bumper hit (not recorded)."""
+    """Reverse straight away from what the robot hit (not recorded)."""
     sim.advance(-c.back_away_m_s, 0.0, int(round(c.back_away_s * sim.p.robot.physics_hz)))
     sim.advance(0.0, 0.0, int(round(0.5 * sim.p.robot.physics_hz)))
 
@@ -121,9 +121,10 @@ def autonomous_run(sim: LagrSim, controller: ExampleController, control_hz: floa
     controller.reset()
     drives, collisions = [], 0
     while sim.time_s < until_s:
-        d = drive(sim, learner_policy(controller), control_hz=control_hz, until_s=until_s)
+        d = drive(sim, learner_policy(controller), control_hz=control_hz, until_s=until_s,
+                  stop_on=c.collision)
         drives.append(d)
-        if not d.bumped:
+        if not d.collided(c.collision):
             break
         collisions += 1
         back_away(sim, c)
@@ -173,9 +174,10 @@ def _corrective_attempt(t: Training, rng: np.random.Generator, course_id: int, c
         policy = _dagger_policy(policy, trainer, labelled, b.record_hz)
         recorded.append(labelled)
     while sim.time_s < b.max_session_s:
-        d = drive(sim, policy, control_hz=lc.control_hz, until_s=b.max_session_s)
+        d = drive(sim, policy, control_hz=lc.control_hz, until_s=b.max_session_s,
+                  stop_on=c.collision)
         drives.append(d)
-        if not d.bumped:
+        if not d.collided(c.collision):
             break
         collisions += 1
         back_away(sim, c)

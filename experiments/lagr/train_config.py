@@ -15,7 +15,7 @@ from threadpoolctl import threadpool_limits
 
 from experiments.config import ConfigError, StrictModel
 from experiments.paths import resolve_path
-from sim.lagr.sim import SimParams
+from sim.lagr.sim import Collision, SimParams
 from sim.lagr.trainer import TrainerParams
 from sim.lagr.world import BEHAVIOURS, WorldError, Worlds
 
@@ -46,6 +46,9 @@ class Corrective(StrictModel):
     back_away_s: float = Field(1.5, gt=0)
     back_away_m_s: float = Field(0.4, gt=0)
     demo_s: float = Field(5.0, gt=0)  # trainer demonstration after each collision
+    # What interrupts an autonomous run: any contact (the paper's trainers interrupted "every
+    # time the robot collided with an obstacle"), or the bumper only.
+    collision: Collision = "contact"
     # DAgger-style (beyond the paper): the trainer also labels every state the learner visits
     # on its autonomous runs (at record_hz), not only the demonstrations after collisions.
     dagger: bool = False

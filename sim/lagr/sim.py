@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -105,6 +106,11 @@ class LagrSim:
 
 Policy = Callable[[LagrSim], tuple[float, float]]
 
+# What interrupts a drive as a collision: the front bumper (the robot's own sensor, used when
+# it runs fully autonomously) or any contact of the robot with an obstacle (what a person
+# watching the run counts and reacts to).
+Collision = Literal["bumper", "contact"]
+
 
 @dataclass
 class Drive:
@@ -118,6 +124,10 @@ class Drive:
     touched: bool = False
     finished: bool = False
 
+    def collided(self, kind: Collision) -> bool:
+        """Whether the drive met a collision of *kind*."""
+        return self.bumped if kind == "bumper" else self.touched
+
 
 def contact_episodes(d: Drive) -> int:
     """Contacts in one drive: runs of consecutive control ticks in which the robot touched an
@@ -127,8 +137,9 @@ def contact_episodes(d: Drive) -> int:
 
 
 def drive(sim: LagrSim, policy: Policy, *, control_hz: float, until_s: float,
-          record_hz: float | None = None, stop_on_bump: bool = True) -> Drive:
-    """Let *policy* drive at *control_hz* until finish, bump (if *stop_on_bump*) or *until_s*.
+          record_hz: float | None = None, stop_on: Collision | None = "bumper") -> Drive:
+    """Let *policy* drive at *control_hz* until finish, a collision of kind *stop_on* (None:
+    never stop) or *until_s*.
 
     With *record_hz*, training instances (the perception before each command and the command)
     are recorded on the control tick at or after each multiple of 1 / record_hz.
@@ -149,10 +160,9 @@ def drive(sim: LagrSim, policy: Policy, *, control_hz: float, until_s: float,
         bumped = sim.advance(v, w, ticks)
         out.path.append((t, x, y, th, v, w, int(bumped), int(sim.touched)))
         out.touched = out.touched or sim.touched
-        if bumped:
-            out.bumped = True
-            if stop_on_bump:
-                break
+        out.bumped = out.bumped or bumped
+        if stop_on is not None and out.collided(stop_on):
+            break
     else:
         out.finished = sim.finished()
     return out

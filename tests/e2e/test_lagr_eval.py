@@ -14,6 +14,7 @@ from cli.lagr import main
 from experiments.lagr import tables as tb
 from experiments.lagr.protocol import Protocol, timed_run
 from experiments.lagr.scorecards import slalom_skips
+from sim.lagr.robot import RobotParams
 from sim.lagr.sim import LagrSim, SimParams
 from sim.lagr.voting import VotingController, VotingParams
 from sim.lagr.world import Course, Obstacle, Worlds, make_course, rect
@@ -122,6 +123,23 @@ def test_timer_stops_on_collision_and_shift_clears_the_obstacle() -> None:
     assert drives[0].bumped and not drives[1].bumped
 
 
+def test_a_corner_touch_is_a_collision_only_when_any_contact_counts() -> None:
+    # A bin behind the rear face: turning in place swings a rear corner into it while the
+    # front bumper stays free. People timing a run count it; the bumper does not.
+    rear = -RobotParams().length_m / 2 - 0.3
+    course = _course([rect(rear, 0.0, 0.5, 0.4)])
+    rows = {}
+    for kind in ("contact", "bumper"):
+        sim = LagrSim(course, NOISELESS, np.random.default_rng(0))
+        sim.reset((0.0, 0.0, 0.0))
+        p = Protocol(collision=kind, run_cap_s=2.0, back_s=0.0, max_collisions=1)
+        rows[kind], _ = timed_run(sim, lambda s: (0.0, 1.0), p)
+    assert rows["contact"]["collisions"] == 1 and rows["contact"]["bumper"] == 0
+    assert rows["contact"]["driven_s"] < 2.0  # the touch stopped the timer
+    assert rows["bumper"]["collisions"] == 0 and rows["bumper"]["contacts"] == 1
+    assert rows["bumper"]["driven_s"] == pytest.approx(2.0)
+
+
 def s_y(sim: LagrSim) -> float:
     return sim.robot.pose[1]
 
@@ -151,13 +169,14 @@ def _log() -> pd.DataFrame:
         for start, run, t, c, f in data:
             rows.append({"behaviour": beh, "course": 3, "start": start, "run": run,
                          "time_s": t, "collisions": c, "finished": f,
-                         "contacts": c + int(beh == "handcoded" and start == 1)})
+                         "contacts": c + int(beh == "handcoded" and start == 1),
+                         "bumper": min(c, 1)})
     # course 7: both collide once in the same run; otherwise clean.
     for beh, times in (("paper", (30.0, 18.0)), ("handcoded", (26.0, 21.0))):
         for start, t in enumerate(times):
             rows.append({"behaviour": beh, "course": 7, "start": start, "run": 0,
                          "time_s": t, "collisions": int(start == 0), "finished": 1,
-                         "contacts": int(start == 0)})
+                         "contacts": int(start == 0), "bumper": int(start == 0)})
     return pd.DataFrame(rows)
 
 
@@ -189,10 +208,16 @@ def test_tables_from_a_hand_made_log() -> None:
     free = per_start[per_start.subset == "collision_free"]
     assert list(zip(free.course, free.start, free.mean_diff_s, strict=True)) == [(3, 1, 4.0),
                                                                                 (7, 1, 3.0)]
-    md = tb.table2_markdown(tb.table2(runs))
+    # Collisions counted as any contact: the extra columns are the bumper presses ...
+    md = tb.table2_markdown(tb.table2(runs), "contact")
+    assert "bumper presses/run" in md
+    assert "| 3 | 2/2 | 50 / 49 | 100 / 100 | 1.00 / 0.69 | 0.00 / 0.00 | 0.50 | 0.00 |" in md
+    # ... counted as bumper presses: they are the contacts.
+    md = tb.table2_markdown(tb.table2(runs), "bumper")
     assert "| 3 | 2/2 | 50 / 49 | 100 / 100 | 1.00 / 0.69 | 0.00 / 0.00 | 1.00 | 0.50 |" in md
     assert t2.loc[(7, "learned"), "contacts_per_run"] == 0.5
     assert np.isnan(tb.table2(runs.drop(columns="contacts")).contacts_per_run).all()
+    assert np.isnan(tb.table2(runs.drop(columns="bumper")).bumper_per_run).all()
     fixes = tb.fixes_table(runs, 0.9, 200, 0).set_index("behaviour")
     # Paired: hand-coded (0, 0, 1, 0) minus learned (2, 0, 1, 0), averaged.
     assert fixes.loc["handcoded", "collisions_vs_paper"] == pytest.approx(-0.5)
@@ -254,15 +279,17 @@ def test_eval_smoke_outputs(smoke: Path) -> None:
         assert (smoke / name).is_file() and (smoke / name).stat().st_size > 0, name
     runs = pd.read_csv(smoke / "runs.csv")
     assert {"behaviour", "course", "start", "run", "time_s", "driven_s", "collisions",
-            "contacts", "finished", "left_area", "manoeuvre_s"} <= set(runs.columns)
-    # Every collision (bumper press) is a contact; body contacts may add more.
-    assert (runs.contacts >= runs.collisions).all() and runs.collisions.sum() > 0
+            "contacts", "bumper", "finished", "left_area", "manoeuvre_s"} <= set(runs.columns)
+    # A collision is any contact (the config's protocol): each ends a drive, so the contacts
+    # are the collisions, and bumper presses are some of them.
+    assert (runs.contacts == runs.collisions).all() and runs.collisions.sum() > 0
+    assert (runs.bumper <= runs.collisions).all()
     assert set(runs.behaviour) == {"paper", "dagger", "handcoded"}
     assert (runs.time_s <= 30.0).all() and (runs.driven_s <= runs.time_s + 1e-9).all()
     t2 = pd.read_csv(smoke / "table2.csv")
     assert {"course", "behaviour", "collision_free_pct", "collisions_per_run",
             "paper_collision_free_pct", "paper_collisions_per_run",
-            "contacts_per_run"} <= set(t2.columns)
+            "contacts_per_run", "bumper_per_run"} <= set(t2.columns)
     assert (t2.contacts_per_run >= t2.collisions_per_run).all()
     assert set(t2.behaviour) == {"learned", "handcoded"}
     paths = pd.read_csv(smoke / "course_paths.csv")
@@ -273,7 +300,7 @@ def test_eval_smoke_outputs(smoke: Path) -> None:
     assert set(cards.behaviour) == {"slalom", "path"}
     assert "slalom_success_pct" in cards.columns and "mean_on_path_s" in cards.columns
     report = (smoke / "report.md").read_text()
-    for text in ("Learned collides more often", "contacts per run", "Table II", "Table IV",
+    for text in ("Learned collides more often", "front-bumper presses only", "Table II", "Table IV",
                  "fixes", "Slalom"):
         assert text in report
     assert "/ 49 |" in (smoke / "table2.md").read_text()  # the paper's value beside ours
