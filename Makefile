@@ -60,13 +60,20 @@ observe: demos ## Figs 3, 5, 7 (LfO): segmentation, wall-rolling error, LfO -> r
 	$(BIN)/maze observe --scale $(SCALE)
 
 HELDOUT := zigzag open
-heldout: $(STAMP) ## LfO (3 observed games) on the held-out boards -> results/maze-{demos,observe}-heldout-*/
+# The held-out practice runs: the labyrinth's practice settings, 3 observed games, no Fig 10
+# curves (those are the labyrinth's); 3 trials per method at quick scale, the scale's own else.
+HELDOUT_PRACTICE := --set curves.n_trials=0 $(if $(filter quick,$(SCALE)),--set n_trials=3)
+heldout: $(STAMP) ## LfO and practice (3 observed games) on the held-out boards -> results/maze-{demos,observe,practice}-heldout-*/
 	for b in $(HELDOUT); do \
 	  $(BIN)/maze demos --scale $(SCALE) --set board=configs/mazes/heldout-$$b.yaml \
 	    --out results/maze-demos-heldout-$$b && \
 	  $(BIN)/maze observe --scale $(SCALE) --set board=configs/mazes/heldout-$$b.yaml \
 	    --set demos_dir=results/maze-demos-heldout-$$b --set 'n_observed=[3]' \
-	    --set n_test_games=5 --out results/maze-observe-heldout-$$b || exit 1; \
+	    --set n_test_games=5 --out results/maze-observe-heldout-$$b && \
+	  $(BIN)/maze practice --scale $(SCALE) --set board=configs/mazes/heldout-$$b.yaml \
+	    --set demos_dir=results/maze-demos-heldout-$$b --set 'n_observed=[3]' \
+	    --set n_test_games=5 $(HELDOUT_PRACTICE) \
+	    --out results/maze-practice-heldout-$$b || exit 1; \
 	done
 
 lagr-train: $(STAMP) ## LAGR: train all five behaviours, models + Table I, Fig 11 -> results/lagr-train/

@@ -25,6 +25,9 @@ def gather(results: Path) -> str:
         # Relative image links point into the experiment's folder.
         text = re.sub(r"\]\((?!https?://|/)([^)]+)\)", rf"]({folder}/\1)", text)
         text = re.sub(r"^# ", "## ", text, flags=re.M)
+        # The folder in the report's own heading: one command on several boards (the held-out
+        # ones) writes sections that read alike otherwise.
+        text = re.sub(r"^## (.*)$", rf"## \1 (`{folder}/`)", text, count=1, flags=re.M)
         manifest = report.parent / "manifest.json"
         if manifest.exists():
             m = json.loads(manifest.read_text())

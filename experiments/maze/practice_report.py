@@ -99,6 +99,7 @@ def practice_report(cfg: PracticeConfig, df: pd.DataFrame, curves: pd.DataFrame 
     stds = per.groupby(["n_games", "method"]).time_s.std(ddof=1).groupby("method").mean()
     lines = [
         "# Fig 7: learning from observation, then from practice (`maze practice`)", "",
+        f"Board `{cfg.board}`, teacher database `{cfg.demos_dir}`.", "",
         f"Scale `{scale}`: n = {cfg.n_observed}, {cfg.n_trials} trials per n and method, "
         f"{cfg.n_test_games} test games per trial, {cfg.practice.n_games} practice games "
         f"({cfg.practice.lanes} at a time sharing one learner), policy regressor "
