@@ -10,8 +10,10 @@ It also drives scorecard-like runs (back away after a collision, 120 s cap, the 
 skip rule) of the model and of two diagnostic variants (``--variant``: three times the data;
 DAgger-style corrective training, the trainer labelling the learner's states).
 
-``python -m bench.lagr_slalom [--variant NAME ...] [--seed S] [--out DIR]`` writes the tables
-under ``DIR/<variant>-s<seed>/`` and prints the figures quoted in docs/lagr.md.
+``python -m bench.lagr_slalom [--variant NAME ...] [--set KEY=VALUE ...] [--seed S] [--out DIR]``
+writes the tables under ``DIR/<variant>-s<seed>/`` and prints the figures quoted in docs/lagr.md;
+``--set`` overrides go to every variant's config after its own (e.g.
+``--set behaviours.slalom.trainer.stick_w_rad_s=0.3``).
 """
 
 from __future__ import annotations
@@ -25,9 +27,10 @@ import pandas as pd
 import experiments.lagr.train as T
 from experiments.config import load_config
 from experiments.engine.seeds import seed_sequence
+from experiments.lagr.train import consistency
 from experiments.lagr.train_config import TrainConfig, load_worlds, single_threaded_blas
 from learn.example_nn import heading_bins
-from sim.lagr.sim import LagrSim
+from sim.lagr.sim import LagrSim, contact_episodes
 from sim.lagr.sim import drive as _drive
 from sim.lagr.trainer import Trainer
 from sim.lagr.world import Course, make_course
@@ -181,7 +184,7 @@ VARIANTS = {
 
 
 def summary(name: str, t, places, rep: pd.DataFrame, held: pd.DataFrame,
-            runs: pd.DataFrame) -> None:
+            runs: pd.DataFrame, log: list[tuple]) -> None:
     """Print the figures docs/lagr.md quotes."""
     w = t.model.y_[:, 1]
     var = w.var()
@@ -195,6 +198,13 @@ def summary(name: str, t, places, rep: pd.DataFrame, held: pd.DataFrame,
     print(f"[{name}] {len(w)} instances, {len(t.sessions)} sessions, per bin "
           f"{np.bincount(t.model.bin_, minlength=8).tolist()}, |w| > 1 in "
           f"{100 * (np.abs(w) > 1).mean():.0f}%")
+    n_comp = t.cfg.learner.n_components
+    c = consistency(t.arrays(), n_comp, t.cfg.learner.n_bins)
+    demos = [d for _c, d, hz in log if hz is not None]  # the trainer's recorded sessions
+    print(f"  trainer sessions: {sum(d.finished for d in demos)} of {len(demos)} finished, "
+          f"bumper pressed in {sum(d.bumped for d in demos)}, any contact in "
+          f"{sum(d.touched for d in demos)} ({sum(map(contact_episodes, demos))} contacts); "
+          f"LOO nmse at {n_comp} components: w {c['loo_nmse_w']:.2f}, v {c['loo_nmse_v']:.2f}")
     print(f"  start state: example(s) chosen {sorted(set(start.ex))}, their w "
           f"{sorted(set(np.round(w[start.ex], 2)))}, distance {start.d_bin.max():.2f}; "
           f"empty-ray instances in bin 0: {empty0}")
@@ -236,6 +246,8 @@ def main() -> None:
     ap.add_argument("--courses", type=int, default=20, help="replay courses")
     ap.add_argument("--runs", type=int, default=30, help="scorecard-like runs per variant")
     ap.add_argument("--variant", action="append", choices=sorted(VARIANTS))
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="config override for every variant (repeatable)")
     ap.add_argument("--handover", type=float, default=0.0,
                     help="scorecard-like runs: the trainer drives until x >= this (m)")
     ap.add_argument("--out", default="/tmp/lagr-slalom")
@@ -244,7 +256,7 @@ def main() -> None:
     for name in a.variant or ["paper"]:
         out = Path(a.out) / f"{name}-s{a.seed}" / (f"handover{a.handover:g}" if a.handover else "")
         out.mkdir(parents=True, exist_ok=True)
-        t, _log, cfg, worlds = retrain(a.config, a.seed, VARIANTS[name])
+        t, log, cfg, worlds = retrain(a.config, a.seed, (*VARIANTS[name], *a.overrides))
         places = train_places(t)
         places["rays_min_m"] = t.arrays()["ranges_m"].min(axis=1)
         rep = replay(t, cfg, worlds, a.courses, np.random.default_rng([a.seed, 16]),
@@ -253,9 +265,9 @@ def main() -> None:
         runs = takeover(t, cfg, worlds, a.runs, np.random.default_rng([a.seed, 18]),
                         [a.handover])
         for k, df in (("train_places", places), ("replay", rep), ("heldout", held),
-                      ("runs", runs)):
+                      ("runs", runs), ("sessions", pd.DataFrame(t.sessions))):
             df.to_csv(out / f"{k}.csv", index=False)
-        summary(name, t, places, rep, held, runs)
+        summary(name, t, places, rep, held, runs, log)
 
 
 def true_rays(course: Course, sim_params, pose) -> np.ndarray:
