@@ -16,6 +16,14 @@ from it, the same way every session (no per-session randomness in the decision):
   obstacles until the goal is at least 90 deg aside, else for the goal).
 - Human imprecision on the sticks: the executed (and recorded) command is the decision made
   ``reaction_s`` earlier plus slowly varying (AR(1)) noise on v and w.
+- Lapses of attention (``lapse_hz`` > 0; off by default): at a Poisson rate the operator looks
+  away for ``lapse_s`` (uniform range) and the stick stays where it was (the last command on
+  the sticks, no new noise). When attention returns the operator decides afresh from the
+  scene -- the robot may now be off the line or heading wrong -- and those decisions reach the
+  stick after the usual ``reaction_s``, so the stick is held for the lapse plus the reaction
+  delay; then the normal law corrects. The recorder cannot tell a lapse apart, so its held
+  commands are recorded like any other (``lapse_record``; False drops them, a measurement
+  switch). Lapses draw from the session's rng (reproducible from the seed; none drawn at 0).
 
 The old trainer (``scene = false``): pure pursuit on a privileged cost-to-go plan with a
 forbidden band around obstacles and a random per-session cost field; kept for comparison.
@@ -28,7 +36,7 @@ from collections import deque
 from typing import Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -116,6 +124,20 @@ class TrainerParams(Params):
     stick_v_m_s: float = Field(0.04, ge=0)
     stick_w_rad_s: float = Field(0.06, ge=0)
     stick_tau_s: float = Field(0.5, gt=0)
+    # Lapses of attention: per second of driving (Poisson, 0: never), each lasting a uniform
+    # draw from lapse_s; the stick is held at its last command for the lapse plus reaction_s,
+    # then the normal law takes over (it corrects whatever the lapse left).
+    lapse_hz: float = Field(0.0, ge=0)
+    lapse_s: tuple[float, float] = (0.6, 1.5)
+    # Record the held commands (a real recorder cannot tell a lapse apart); False: the ticks of
+    # a lapse leave no instances (a measurement switch: demonstrations of the corrections only)
+    lapse_record: bool = True
+
+    @model_validator(mode="after")
+    def _lapse_range(self) -> TrainerParams:
+        if not 0 < self.lapse_s[0] <= self.lapse_s[1]:
+            raise ValueError("lapse_s must be (min, max) with 0 < min <= max")
+        return self
 
 
 class Planner:
@@ -431,17 +453,36 @@ class Trainer:
             maxlen=int(round(p.reaction_s * p.control_hz)) + 1)
         self._a = float(np.exp(-1.0 / (p.control_hz * p.stick_tau_s)))
         self._noise = np.zeros(2)
+        self._last: tuple[float, float] | None = None  # the command on the sticks last tick
+        self._lapse_until: float | None = None  # a lapse under way: attention returns then
+        self._returning = False  # attention back, the new decisions not yet at the stick
+        self.held_at: set[float] = set()  # sim times of held (lapse) commands
 
     def reset(self) -> None:
         """The operator takes over afresh (a demonstration after a collision): no decisions
-        queued from earlier driving, no turn in place under way."""
+        queued from earlier driving, no turn in place under way, no lapse under way."""
         self._decided.clear()
         self.driver.turning = 0.0
+        self._last, self._lapse_until, self._returning = None, None, False
+
+    def lapsed(self, t_s: float) -> bool:
+        """Whether the command at sim time *t_s* was held by a lapse (not the normal law)."""
+        return round(t_s, 6) in self.held_at
+
+    def keep(self, records: list[tuple]) -> list[tuple]:
+        """The records of a drive to keep: all (``lapse_record``), or those not in a lapse."""
+        if self.p.lapse_record:
+            return records
+        return [r for r in records if not self.lapsed(r[0])]
 
     def command(self, sim: LagrSim) -> tuple[float, float]:
-        """The command on the sticks now: the decision of ``reaction_s`` ago, imprecisely."""
+        """The command on the sticks now: the decision of ``reaction_s`` ago, imprecisely
+        (or, in a lapse of attention, the command held from before it)."""
         if not self.p.scene:
             return self._pursuit(sim)
+        held = self._lapse(sim)
+        if held is not None:
+            return held
         self._decided.append(self.decide(sim))
         v, w = self._decided[0]
         p, rp = self.p, sim.robot.p
@@ -450,7 +491,34 @@ class Trainer:
             self.rng.standard_normal(2)
         v = float(np.clip(v + self._noise[0], -rp.max_reverse_m_s, rp.max_v_m_s))
         w = float(np.clip(w + self._noise[1], -rp.max_w_rad_s, rp.max_w_rad_s))
+        self._last = (v, w)
         return v, w
+
+    def _lapse(self, sim: LagrSim) -> tuple[float, float] | None:
+        """The held command if the operator is in a lapse now (or its reaction tail), else None.
+
+        A lapse starts on a control tick with probability 1 - exp(-lapse_hz / control_hz) (a
+        Poisson process) once there is a command to hold. When it ends the decision queue starts
+        afresh; the stick stays held until the first new decision is ``reaction_s`` old."""
+        p, t = self.p, sim.time_s
+        if p.lapse_hz <= 0 or self._last is None:
+            return None
+        if self._lapse_until is None and not self._returning:
+            if self.rng.random() >= -np.expm1(-p.lapse_hz / p.control_hz):
+                return None
+            self._lapse_until = t + float(self.rng.uniform(*p.lapse_s))
+        if self._lapse_until is not None and t + 1e-9 >= self._lapse_until:
+            self._lapse_until, self._returning = None, True
+            self._decided.clear()
+        if self._returning:
+            if len(self._decided) + 1 < (self._decided.maxlen or 1):
+                self._decided.append(self.decide(sim))
+                self.held_at.add(round(t, 6))
+                return self._last
+            self._returning = False  # this tick's decision makes the queue full: as usual
+            return None
+        self.held_at.add(round(t, 6))
+        return self._last
 
     def decide(self, sim: LagrSim) -> tuple[float, float]:
         """What the operator means to do given the scene now (no delay, no stick noise)."""

@@ -11,7 +11,7 @@ from experiments.lagr.train import Training, consistency, trainer_session
 from experiments.lagr.train_config import TrainConfig
 from learn.example_nn import heading_bins
 from sim.lagr.sim import LagrSim, drive
-from sim.lagr.trainer import Trainer, recovery_pose
+from sim.lagr.trainer import Trainer, TrainerParams, recovery_pose
 from sim.lagr.world import BEHAVIOURS, Course, Obstacle, Worlds, make_course
 
 CFG, _ = load_config("configs/lagr/train.yaml", TrainConfig)
@@ -220,3 +220,59 @@ def test_goal_open_m_drops_the_pull_toward_a_blocked_goal() -> None:
     assert decide(blocked, goal_open_m=0.0) != decide(blocked, goal_weight=0.0)
     open_way = -4.0  # 7 m short of the bin: the way toward the goal is open for 6 m
     assert decide(open_way) != decide(open_way, goal_weight=0.0)
+
+
+class _ScriptedRng:
+    """A stand-in for the session rng: random() from a script (then 1.0: no lapse), uniform()
+    the middle of its range, standard_normal() zeros (no stick noise)."""
+
+    def __init__(self, randoms: list[float]) -> None:
+        self.randoms = list(randoms)
+
+    def random(self) -> float:
+        return self.randoms.pop(0) if self.randoms else 1.0
+
+    def uniform(self, lo: float = 0.0, hi: float = 1.0, size=None):
+        return (np.asarray(lo) + np.asarray(hi)) / 2 if size is None else np.full(size, 0.0)
+
+    def standard_normal(self, size=None):
+        return np.zeros(size)
+
+
+def test_a_lapse_holds_the_stick_then_the_normal_law_resumes_after_the_reaction_delay() -> None:
+    """lapse_hz > 0: in a lapse the command on the sticks stays the last one and no decisions
+    are made; when attention returns the operator decides afresh and, after reaction_s, the
+    executed command is again the decision of reaction_s ago. Off by default."""
+    assert TrainerParams().lapse_hz == 0 and CFG.behaviours.slalom.trainer.lapse_hz == 0
+    bc = CFG.behaviours.slalom
+    p = bc.trainer.model_copy(update={"lapse_hz": 1.0, "lapse_s": (1.0, 1.0)})
+    course = make_course("slalom", WORLDS, np.random.default_rng(2))
+    sim = LagrSim(course, bc.sim, np.random.default_rng(2))
+    sim.reset(course.starts[0])
+    # The rng scripts a lapse at tick 5 (no draw on tick 0: nothing on the sticks yet).
+    trainer = Trainer(course, p, _ScriptedRng([1.0] * 4 + [0.0]), course.starts[0])
+    decided: dict[int, tuple[float, float]] = {}
+    decide, tick = trainer.decide, [0]
+    trainer.decide = lambda s: decided.setdefault(tick[0], decide(s))
+    hz = p.control_hz
+    steps = int(round(bc.sim.robot.physics_hz / hz))
+    delay, lapse = int(round(p.reaction_s * hz)), int(round(1.0 * hz))
+    cmds, times = [], []
+    for k in range(30):
+        tick[0] = k
+        times.append(sim.time_s)
+        cmds.append(trainer.command(sim))
+        sim.advance(*cmds[-1], steps)
+    held = range(5, 5 + lapse + delay)  # the lapse, then the reaction to what it left
+    assert all(cmds[k] == cmds[4] for k in held)
+    assert [k for k in range(30) if trainer.lapsed(times[k])] == list(held)
+    assert sorted(decided) == [*range(5), *range(5 + lapse, 30)]  # no decisions while away
+    for k in range(held.stop, 30):
+        assert cmds[k] == pytest.approx(decided[k - delay])
+    assert cmds[held.stop] != cmds[4]  # the robot was left elsewhere: a different command
+    rec = [(times[k], 0.0, *cmds[k]) for k in range(30)]
+    assert trainer.keep(rec) == rec  # the recorder records the held commands too
+    keep = Trainer(course, p.model_copy(update={"lapse_record": False}), _ScriptedRng([]),
+                   course.starts[0])
+    keep.held_at = trainer.held_at
+    assert [r[0] for r in keep.keep(rec)] == [times[k] for k in range(30) if k not in held]
