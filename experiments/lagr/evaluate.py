@@ -213,7 +213,8 @@ def run_eval(cfg: EvalConfig, resolved: dict, out: Path, *, config_file: Path, m
                "runs": list(paths[paths.behaviour == b].groupby("run", sort=False))}
               for b in dict.fromkeys(paths.behaviour)]
     plot_runs(panels, out / "runs.png", "Measured runs on one course (x: collisions; each "
-              "collision is followed by the sideways shift)")
+              "collision is followed by the sideways shift)",
+              marker="touched" if cfg.protocol.collision == "contact" else "bumped")
     summary = pd.DataFrame()
     if cards:
         card = pd.concat([results[u.key]["scorecard"] for u in cards], ignore_index=True)

@@ -34,11 +34,12 @@ def draw_course(ax, obstacles: pd.DataFrame, finish_x_m: float | None = None) ->
     ax.set_ylabel("y (m)")
 
 
-def plot_runs(panels: list[dict], path: Path, title: str) -> None:
+def plot_runs(panels: list[dict], path: Path, title: str, marker: str = "bumped") -> None:
     """One panel per behaviour: the course and the runs on it (trainer dashed, learner solid).
 
     Each panel dict: behaviour, obstacles (DataFrame), finish_x_m, runs (list of
-    (label, DataFrame with x_m, y_m, collision markers in column bumped)).
+    (label, DataFrame with x_m, y_m, collision markers in column *marker*: ``bumped`` or
+    ``touched``)).
     """
     n = len(panels)
     fig, axes = plt.subplots(n, 1, figsize=(9, 3.2 * n), squeeze=False)
@@ -47,7 +48,7 @@ def plot_runs(panels: list[dict], path: Path, title: str) -> None:
         for k, (label, run) in enumerate(panel["runs"]):
             style = "--" if label.startswith("trainer") else "-"
             line, = ax.plot(run.x_m, run.y_m, style, lw=1.2, label=label, color=f"C{k % 10}")
-            hits = run[run.bumped == 1] if "bumped" in run else run.iloc[:0]
+            hits = run[run[marker] == 1] if marker in run else run.iloc[:0]
             ax.plot(hits.x_m, hits.y_m, "x", color="red", ms=7)
         ax.set_title(panel["behaviour"])
         ax.autoscale_view()
