@@ -58,23 +58,18 @@ def teacher_aims(demos_dir: Path) -> dict[int, np.ndarray]:
     cfg = demos_config(demos_dir)
     games_df = pd.read_csv(demos_dir / "games.csv")
     summary = pd.read_csv(demos_dir / "games_summary.csv")
-    play = teacher_mod.Teacher
-    teacher_mod.Teacher = _LoggingTeacher
     out = {}
-    try:
-        for row in summary.itertuples():
-            games = _games(str(resolve_path(cfg.board)), cfg.physics.model_dump_json(),
-                           cfg.rules.model_dump_json())
-            children = seed_sequence(cfg.seed, ("game", int(row.game))).spawn(cfg.max_attempts)
-            for child in children[:int(row.attempts)]:  # the same scene, attempt by attempt
-                res = teacher_mod.play_game(games.board, cfg.teacher,
-                                            np.random.default_rng(child), games=games)
-            recorded = games_df[games_df.game == row.game][list(STATE_COLS)].to_numpy()
-            if not np.allclose(res["steps"][:, 1:7], recorded, atol=1e-6):
-                raise RuntimeError(f"game {row.game}: the replay differs from games.csv")
-            out[int(row.game)] = np.asarray(_LoggingTeacher.made[-1], dtype=float)
-    finally:
-        teacher_mod.Teacher = play
+    for row in summary.itertuples():
+        games = _games(str(resolve_path(cfg.board)), cfg.physics.model_dump_json(),
+                       cfg.rules.model_dump_json())
+        children = seed_sequence(cfg.seed, ("game", int(row.game))).spawn(cfg.max_attempts)
+        for child in children[:int(row.attempts)]:  # the same scene, attempt by attempt
+            res = teacher_mod.play_game(games.board, cfg.teacher, np.random.default_rng(child),
+                                        games=games, teacher_class=_LoggingTeacher)
+        recorded = games_df[games_df.game == row.game][list(STATE_COLS)].to_numpy()
+        if not np.allclose(res["steps"][:, 1:7], recorded, atol=1e-6):
+            raise RuntimeError(f"game {row.game}: the replay differs from games.csv")
+        out[int(row.game)] = np.asarray(_LoggingTeacher.made[-1], dtype=float)
     return out
 
 
@@ -122,12 +117,9 @@ def main(argv: list[str] | None = None) -> int:
                                      str(resolve_path(demos_config(demos).board)))
     oracle, stats = oracle_instances(per_game, teacher_aims(demos))
     print(stats)
-    guide_probe.segmented_database = lambda *_: (None, oracle)
-    df = guide_probe.probe(a.demos, a.n_observed, a.trials, a.games, seed=a.seed,
-                           lwpr=json.loads(a.lwpr))
-    print(df.to_string(index=False, float_format="%.2f"))
-    print(df.groupby("policy")[["tilt_gain_per_s", "falls", "fall_free", "time_s"]]
-          .mean().round(2))
+    guide_probe.print_results(guide_probe.probe(a.demos, a.n_observed, a.trials, a.games,
+                                                seed=a.seed, lwpr=json.loads(a.lwpr),
+                                                per_game=oracle))
     return 0
 
 

@@ -82,15 +82,17 @@ def tilt_gain(policy, X: np.ndarray, step_rad: float = 0.005) -> float:
 
 
 def probe(demos_dir: str, n_observed: int, trials: int, games: int, seed: int = 0,
-          law: GuideLaw | None = None, lwpr: dict | None = None, boosting: bool = False
-          ) -> pd.DataFrame:
+          law: GuideLaw | None = None, lwpr: dict | None = None, boosting: bool = False,
+          per_game: dict | None = None) -> pd.DataFrame:
     """Per (trial, policy): mean falls and time over the trial's test games (*lwpr*: LWPR
-    settings over the config's defaults, for every learned policy)."""
+    settings over the config's defaults, for every learned policy; *per_game*: instances per
+    game to learn from instead of the database's segmentation, e.g. oracle Guides)."""
     policy = {"lwpr": {**LfoConfig().policy.lwpr.model_dump(), **(lwpr or {})}}
     cfg = LfoConfig.model_validate({"demos_dir": demos_dir, "n_test_games": games,
                                     "rules": {"max_game_s": 600.0}, "policy": policy})
     board_file = str(resolve_path(cfg.board))
-    _, per_game = segmented_database(str(resolve_path(demos_dir) / "games.csv"), board_file)
+    if per_game is None:
+        _, per_game = segmented_database(str(resolve_path(demos_dir) / "games.csv"), board_file)
     board = Board.load(board_file)
     law = law or GuideLaw()
     rows = []
@@ -124,6 +126,13 @@ def probe(demos_dir: str, n_observed: int, trials: int, games: int, seed: int = 
     return pd.DataFrame(rows)
 
 
+def print_results(df: pd.DataFrame) -> None:
+    """Per (trial, policy) rows, then the means per policy."""
+    print(df.to_string(index=False, float_format="%.2f"))
+    print(df.groupby("policy")[["tilt_gain_per_s", "falls", "fall_free", "time_s"]]
+          .mean().round(2))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--demos", default="results/maze-demos")
@@ -136,11 +145,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--boosting", action="store_true", help="also gradient boosting as Guide")
     a = ap.parse_args(argv)
-    df = probe(a.demos, a.n_observed, a.trials, a.games, seed=a.seed,
-               law=GuideLaw(speed=a.speed), lwpr=json.loads(a.lwpr), boosting=a.boosting)
-    print(df.to_string(index=False, float_format="%.2f"))
-    print(df.groupby("policy")[["tilt_gain_per_s", "falls", "fall_free", "time_s"]]
-          .mean().round(2))
+    print_results(probe(a.demos, a.n_observed, a.trials, a.games, seed=a.seed,
+                        law=GuideLaw(speed=a.speed), lwpr=json.loads(a.lwpr),
+                        boosting=a.boosting))
     return 0
 
 

@@ -327,13 +327,15 @@ def _in_disc(rng: np.random.Generator, radius: float) -> np.ndarray:
 
 
 def play_game(board: Board, params: TeacherParams, rng: np.random.Generator,
-              games: MazeGames | None = None, max_steps: int | None = None) -> dict:
-    """Play one teacher game; returns per-step arrays and the summary (time_s, falls)."""
+              games: MazeGames | None = None, max_steps: int | None = None,
+              teacher_class: type[Teacher] | None = None) -> dict:
+    """Play one teacher game; returns per-step arrays and the summary (time_s, falls).
+    *teacher_class*: a subclass of :class:`Teacher` to play (diagnostics that log its plan)."""
     games = games or MazeGames(board, 1)
     games.reset()
     if params.hand_error == "motion" and params.start_noise_cm > 0:
         games.physics.set_lanes(np.arange(1), board.start + _in_disc(rng, params.start_noise_cm))
-    teacher = Teacher(games, params, rng)
+    teacher = (teacher_class or Teacher)(games, params, rng)
     max_steps = max_steps or int(games.rules.max_game_s / games.dt) + 1
     rows = []
     for _ in range(max_steps):
