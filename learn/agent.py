@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit
 
 from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
+from common.jit_copy import copy_row
 
 from .agent_jit import (
     ContactParams,
@@ -224,8 +225,9 @@ def begin_step(ag: AgentArrays, lr: Learner, t: QTable, la: Lanes, state: np.nda
                            False, False, False)
                 t = _learn(t, lr, X, la, i, r, la.future[i])
             la.pending[i] = True
-            la.query[i] = state[i]
-            la.idx[i], la.wt[i] = la.new_idx[i], la.new_wt[i]
+            copy_row(la.query, i, state[i])
+            copy_row(la.idx, i, la.new_idx[i])
+            copy_row(la.wt, i, la.new_wt[i])
             la.progress_cm[i], la.duration_s[i] = 0.0, 0.0
     for i in range(L):
         if la.need[i]:
@@ -240,7 +242,7 @@ def start(la: Lanes, i: int, kind: int, goal: np.ndarray, state: np.ndarray) -> 
     """Lane i starts primitive *kind* toward *goal* from *state* (contact learnt from the
     first inferred step)."""
     la.kind[i] = kind
-    la.goal[i] = goal
+    copy_row(la.goal, i, goal)
     la.start_pos[i, 0], la.start_pos[i, 1] = state[0], state[1]
     la.elapsed[i] = 0.0
     la.c_start[i], la.c_known[i] = False, False
@@ -369,7 +371,7 @@ def finish_step(ag: AgentArrays, la: Lanes, state: np.ndarray, live: np.ndarray,
         if failed:
             la.kind[i] = -1  # choose again next step
         la.elapsed[i] += dt
-        la.prev[i] = state[i]
+        copy_row(la.prev, i, state[i])
         la.known[i] = True
 
 

@@ -26,6 +26,7 @@ from numba import njit, types
 from numba.typed import List
 
 from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
+from common.jit_copy import copy_rows
 
 from .direct_q_jit import QTable, grown, table_find, table_row
 from .lwpr import ACTIVE_W, LWPR
@@ -365,7 +366,7 @@ def lwpr_q_update(qm: QModels, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
     for j in range(idx.shape[0]):
         v[j] = lwpr_q_at(qm, q, X, idx[j], qp.C, x, z)
     fp, lay = qm.fp, qm.fp.layout
-    d = 6
+    d = x.shape[0]  # 6; not a literal, so write_local is compiled once
     for j in range(idx.shape[0]):
         if not weight[j] > 0:
             continue
@@ -381,7 +382,7 @@ def lwpr_q_update(qm: QModels, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
         a = qm.act[e]
         if a.shape[0] < n:
             grown_act = np.zeros((rf.shape[0], ACT_COLS))
-            grown_act[:n_old] = a[:n_old]
+            copy_rows(grown_act, a, n_old)
             a = grown_act
             qm.act[e] = a
         y_max = 0.0  # no active field: y = 0
@@ -397,7 +398,7 @@ def lwpr_q_update(qm: QModels, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
                     a[r, A_LO + k] = (a[r, k] - half) * qm.norm_in[k]
                     a[r, A_HI + k] = (a[r, k] + half) * qm.norm_in[k]
                 a[r, A_BOUND] = field_bound(rf, r, lay, ACTIVE_R2, z)
-                write_local(rf, r, lay, d, a, A_LOCAL)
+                write_local(rf, r, lay, d, a, np.int64(A_LOCAL))  # np.int64: not a literal
             y_max = max(y_max, a[r, A_BOUND])
             for k in range(d):
                 qm.lo[e, k] = min(qm.lo[e, k], a[r, A_LO + k])

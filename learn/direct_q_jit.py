@@ -24,6 +24,7 @@ from numba import njit
 from numba.typed import List
 
 from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
+from common.jit_copy import copy_rows
 
 from .direct_q import DirectQParams, StateGrid, action_deltas
 
@@ -105,7 +106,7 @@ def grown(t: QTable, q_init: float) -> QTable:
                 h = (h + 1) & mask
             slots[h, 0], slots[h, 1] = k, t.slots[s, 1]
     values = np.full((cap // 2, t.values.shape[1]), q_init)
-    values[: t.n_rows[0]] = t.values[: t.n_rows[0]]
+    copy_rows(values, t.values, t.n_rows[0])
     return QTable(slots, values, t.n_rows)
 
 

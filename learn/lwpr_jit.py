@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit
 
 from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
+from common.jit_copy import copy_rows
 
 from .lwpr_layout import ACTIVE_W, TINY, state_layout
 
@@ -266,7 +267,9 @@ def predict_table(rf: np.ndarray, lay: np.ndarray, diag: bool, X: np.ndarray
     y, w_max, std = np.zeros(n), np.zeros(n), np.full(n, np.inf)
     z, keep = np.empty((1, 2 * d)), np.empty((rf.shape[0], 4))
     for i in range(n):
-        y[i], w_max[i], std[i] = predict_one(rf, 0, rf.shape[0], lay, diag, X[i], z, keep)
+        # np.int64: a literal 0 would compile a second predict_one beside predict_rows' one.
+        y[i], w_max[i], std[i] = predict_one(rf, np.int64(0), rf.shape[0], lay, diag, X[i], z,
+                                             keep)
     return y, w_max, std
 
 
@@ -304,8 +307,8 @@ def predict(p: Packed, m: int, x: np.ndarray, z: np.ndarray) -> tuple[float, flo
     """(y, largest activation) of model m of the pack at input x (d,), as
     ``LWPR.predict_unchecked`` for one output. ``z``: scratch of length d."""
     if not p.diag[m]:
-        y, w = predict_rows(p.rf, p.start[m], p.start[m + 1], p.layout, False, p.norm_in[m],
-                            x, z)
+        y, w = predict_rows(p.rf, p.start[m], p.start[m + 1], p.layout, p.diag[m],
+                            p.norm_in[m], x, z)  # diag[m] (False), not a literal: one compile
         return y * p.norm_out[m], w
     # Diagonal metric: activations from the compact centres and diagonals; exp only for
     # fields that can be active, the largest activation from the smallest distance.
@@ -404,7 +407,7 @@ def _add_rf(rf: np.ndarray, n: int, x: np.ndarray, y: float, template: int, fp: 
     than init_D."""
     if n == rf.shape[0]:
         bigger = np.zeros((max(8, 2 * n), rf.shape[1]))
-        bigger[:n] = rf[:n]
+        copy_rows(bigger, rf, n)
         rf = bigger
     lay, d = fp.layout, fp.d
     st = lay[F_STATS]
@@ -767,7 +770,8 @@ def update(rf: np.ndarray, n: int, x: np.ndarray, y: float, fp: FitParams, work:
     rows that never move, and the update's loop runs ~10% faster without the call in it."""
     lay, d = fp.layout, fp.d
     if n == 0:  # the first sample only creates the first field
-        return _add_rf(rf, 0, x, y, -1, fp), 1
+        # n (0) and np.int64(-1), not literals, so that one compiled _add_rf serves both calls.
+        return _add_rf(rf, n, x, y, np.int64(-1), fp), 1
     # Activations; exp only where a field can take part (w > ACTIVE_W), 0 elsewhere: the
     # largest activation comes from the smallest q, and only its value matters beyond that.
     q_min, arg = np.inf, 0

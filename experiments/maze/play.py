@@ -138,7 +138,8 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
             live[i] = lane_game[i] >= 0
         if not live.any():
             break
-        t = begin_step(ag, lr, t, la, state, live, True)
+        # np.bool_: a literal True would compile a second begin_step beside the stepped path's.
+        t = begin_step(ag, lr, t, la, state, live, np.bool_(True))
         lwpr_actions(ag, la, state, live, act, activation)
         finish_step(ag, la, state, live, act, activation, rates)
         if step < trace.shape[0]:
