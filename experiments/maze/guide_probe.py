@@ -20,6 +20,12 @@ if ``boosting`` falls like ``learned``, a better fit of the teacher's rates woul
 ``python -m experiments.maze.guide_probe [--demos DIR] [--trials N] [--games N] [--n-observed N]``
 prints falls and times per policy (pymunk engine, numpy agent) and each policy's tilt gain
 (``tilt_gain``) on the teacher's Guide states.
+
+``--practice N`` asks the same of practice (:func:`practice_probe`): with the learned and the
+relabelled Guide (both LWPR, so the compiled engine plays them), the test games before and after
+N practice games with Q tables, everything else as ``configs/maze/practice.yaml`` at paper scale.
+If practice from the relabelled Guide reaches the teacher's level and practice from the learned
+one does not, what practice lacks is the Guide, not the practice.
 """
 
 from __future__ import annotations
@@ -33,7 +39,8 @@ from sklearn.base import clone
 from sklearn.ensemble import HistGradientBoostingRegressor
 from sklearn.multioutput import MultiOutputRegressor
 
-from experiments.maze.config import LfoConfig
+from experiments.config import load_config
+from experiments.maze.config import LfoConfig, PracticeConfig
 from experiments.maze.lfo import (
     learn_from_observation,
     make_regressor,
@@ -81,6 +88,19 @@ def tilt_gain(policy, X: np.ndarray, step_rad: float = 0.005) -> float:
     return float(np.mean(gains))
 
 
+def observe_trial(cfg: LfoConfig, per_game: dict, board: Board, n_observed: int,
+                  rng: np.random.Generator, law: GuideLaw):
+    """One trial's learning from observation on n_observed games drawn by *rng*: the skills,
+    the Guide training pairs (X, y) and LWPR fitted to *law* on X (``relabelled``)."""
+    picks = rng.choice(sorted(per_game), size=n_observed, replace=False)
+    instances = [i for g in picks for i in per_game[int(g)]]
+    skills = learn_from_observation(cfg, instances, board, rng)
+    X, y = training_pairs([i for i in instances if i.kind == "guide"])
+    relabelled = RegressorPolicy(make_regressor(cfg.policy, rng))
+    relabelled.fit(X, law.actions(X))
+    return skills, X, y, relabelled
+
+
 def probe(demos_dir: str, n_observed: int, trials: int, games: int, seed: int = 0,
           law: GuideLaw | None = None, lwpr: dict | None = None, boosting: bool = False,
           per_game: dict | None = None) -> pd.DataFrame:
@@ -98,13 +118,7 @@ def probe(demos_dir: str, n_observed: int, trials: int, games: int, seed: int = 
     rows = []
     for trial in range(trials):
         rng = np.random.default_rng([seed, trial])
-        picks = rng.choice(sorted(per_game), size=n_observed, replace=False)
-        instances = [i for g in picks for i in per_game[int(g)]]
-        skills = learn_from_observation(cfg, instances, board, rng)
-        guides = [i for i in instances if i.kind == "guide"]
-        X, y = training_pairs(guides)
-        relabelled = RegressorPolicy(make_regressor(cfg.policy, rng))
-        relabelled.fit(X, law.actions(X))
+        skills, X, y, relabelled = observe_trial(cfg, per_game, board, n_observed, rng, law)
         learned = skills.policies["guide"]
         policies = [("learned", learned), ("law", law), ("relabelled", relabelled)]
         if boosting:
@@ -126,11 +140,47 @@ def probe(demos_dir: str, n_observed: int, trials: int, games: int, seed: int = 
     return pd.DataFrame(rows)
 
 
+def practice_probe(demos_dir: str, n_observed: int, trials: int, games: int,
+                   practice_games: int, seed: int = 0, law: GuideLaw | None = None
+                   ) -> pd.DataFrame:
+    """Per (trial, Guide policy, stage): mean falls, fall-free share and time of the trial's
+    test games after learning from observation (``lfo``) and after *practice_games* practice
+    games with Q tables (``practice``). Guide policies: ``learned`` and ``relabelled`` (LWPR
+    fitted to *law* on the teacher's Guide states), the rest of the skills the same."""
+    from experiments.maze.practice import practice_trial
+
+    cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
+                         scale="paper", overrides=[f"demos_dir={demos_dir}",
+                                                   f"n_test_games={games}"])
+    board = Board.load(resolve_path(cfg.board))
+    _, per_game = segmented_database(str(resolve_path(demos_dir) / "games.csv"),
+                                     str(resolve_path(cfg.board)))
+    law = law or GuideLaw()
+    rows = []
+    for trial in range(trials):
+        rng = np.random.default_rng([seed, trial])
+        skills, _, _, relabelled = observe_trial(cfg, per_game, board, n_observed, rng, law)
+        test_seed, practice_seed = rng.integers(2**31, size=2)
+        for name, policy in (("learned", skills.policies["guide"]),
+                             ("relabelled", relabelled)):
+            skills.policies["guide"] = policy
+            _, learned = practice_trial(cfg, skills, board, "table", cfg.practice.reward,
+                                        practice_games, np.random.default_rng(practice_seed))
+            for stage, state in (("lfo", None), ("practice", learned)):
+                df, _ = play_test_games(cfg, skills, board, np.random.default_rng(test_seed),
+                                        paths=False, learned=state)
+                rows.append({"trial": trial, "policy": name, "stage": stage,
+                             "falls": df.falls.mean(), "fall_free": (df.falls == 0).mean(),
+                             "time_s": df.time_s.mean()})
+    return pd.DataFrame(rows)
+
+
 def print_results(df: pd.DataFrame) -> None:
     """Per (trial, policy) rows, then the means per policy."""
     print(df.to_string(index=False, float_format="%.2f"))
-    print(df.groupby("policy")[["tilt_gain_per_s", "falls", "fall_free", "time_s"]]
-          .mean().round(2))
+    keys = [k for k in ("policy", "stage") if k in df]
+    cols = [c for c in ("tilt_gain_per_s", "falls", "fall_free", "time_s") if c in df]
+    print(df.groupby(keys)[cols].mean().round(2))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -144,7 +194,14 @@ def main(argv: list[str] | None = None) -> int:
                     "'{\"norm_in\": [2, 2, 5, 5, 0.05, 0.05]}'")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--boosting", action="store_true", help="also gradient boosting as Guide")
+    ap.add_argument("--practice", type=int, default=0, metavar="N",
+                    help="instead: test games before and after N practice games (Q tables), "
+                    "learned and relabelled Guide, compiled engine")
     a = ap.parse_args(argv)
+    if a.practice:
+        print_results(practice_probe(a.demos, a.n_observed, a.trials, a.games, a.practice,
+                                     seed=a.seed, law=GuideLaw(speed=a.speed)))
+        return 0
     print_results(probe(a.demos, a.n_observed, a.trials, a.games, seed=a.seed,
                         law=GuideLaw(speed=a.speed), lwpr=json.loads(a.lwpr),
                         boosting=a.boosting))
