@@ -141,12 +141,13 @@ def probe(demos_dir: str, n_observed: int, trials: int, games: int, seed: int = 
 
 
 def practice_probe(demos_dir: str, n_observed: int, trials: int, games: int,
-                   practice_games: int, seed: int = 0, law: GuideLaw | None = None
-                   ) -> pd.DataFrame:
+                   practice_games: int, seed: int = 0, law: GuideLaw | None = None,
+                   with_law: bool = False) -> pd.DataFrame:
     """Per (trial, Guide policy, stage): mean falls, fall-free share and time of the trial's
     test games after learning from observation (``lfo``) and after *practice_games* practice
     games with Q tables (``practice``). Guide policies: ``learned`` and ``relabelled`` (LWPR
-    fitted to *law* on the teacher's Guide states), the rest of the skills the same."""
+    fitted to *law* on the teacher's Guide states) and, *with_law*, the law itself (a Python
+    policy: pymunk engine, stepped agent, much slower); the rest of the skills the same."""
     from experiments.maze.practice import practice_trial
 
     cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
@@ -161,13 +162,15 @@ def practice_probe(demos_dir: str, n_observed: int, trials: int, games: int,
         rng = np.random.default_rng([seed, trial])
         skills, _, _, relabelled = observe_trial(cfg, per_game, board, n_observed, rng, law)
         test_seed, practice_seed = rng.integers(2**31, size=2)
-        for name, policy in (("learned", skills.policies["guide"]),
-                             ("relabelled", relabelled)):
+        guides = [("learned", skills.policies["guide"]), ("relabelled", relabelled)]
+        for name, policy in guides + ([("law", law)] if with_law else []):
             skills.policies["guide"] = policy
-            _, learned = practice_trial(cfg, skills, board, "table", cfg.practice.reward,
+            c = cfg if name != "law" else cfg.model_copy(
+                update={"physics": cfg.physics.model_copy(update={"engine": "pymunk"})})
+            _, learned = practice_trial(c, skills, board, "table", c.practice.reward,
                                         practice_games, np.random.default_rng(practice_seed))
             for stage, state in (("lfo", None), ("practice", learned)):
-                df, _ = play_test_games(cfg, skills, board, np.random.default_rng(test_seed),
+                df, _ = play_test_games(c, skills, board, np.random.default_rng(test_seed),
                                         paths=False, learned=state)
                 rows.append({"trial": trial, "policy": name, "stage": stage,
                              "falls": df.falls.mean(), "fall_free": (df.falls == 0).mean(),
@@ -194,13 +197,16 @@ def main(argv: list[str] | None = None) -> int:
                     "'{\"norm_in\": [2, 2, 5, 5, 0.05, 0.05]}'")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--boosting", action="store_true", help="also gradient boosting as Guide")
+    ap.add_argument("--with-law", action="store_true",
+                    help="with --practice: the law as Guide too (pymunk, slow)")
     ap.add_argument("--practice", type=int, default=0, metavar="N",
                     help="instead: test games before and after N practice games (Q tables), "
                     "learned and relabelled Guide, compiled engine")
     a = ap.parse_args(argv)
     if a.practice:
         print_results(practice_probe(a.demos, a.n_observed, a.trials, a.games, a.practice,
-                                     seed=a.seed, law=GuideLaw(speed=a.speed)))
+                                     seed=a.seed, law=GuideLaw(speed=a.speed),
+                                     with_law=a.with_law))
         return 0
     print_results(probe(a.demos, a.n_observed, a.trials, a.games, seed=a.seed,
                         law=GuideLaw(speed=a.speed), lwpr=json.loads(a.lwpr),
