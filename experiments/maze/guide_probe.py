@@ -22,10 +22,11 @@ prints falls and times per policy (pymunk engine, numpy agent) and each policy's
 (``tilt_gain``) on the teacher's Guide states.
 
 ``--practice N`` asks the same of practice (:func:`practice_probe`): with the learned and the
-relabelled Guide (both LWPR, so the compiled engine plays them), the test games before and after
-N practice games with Q tables, everything else as ``configs/maze/practice.yaml`` at paper scale.
-If practice from the relabelled Guide reaches the teacher's level and practice from the learned
-one does not, what practice lacks is the Guide, not the practice.
+relabelled Guide (both LWPR, so the compiled engine plays them) and, with ``--with-law``, the law
+(on pymunk), the test games before and after N practice games with Q tables, everything else as
+``configs/maze/practice.yaml`` at paper scale. If practice with the law as Guide reaches the
+teacher's level and practice with the learned Guide does not, what practice lacks is the Guide,
+not the practice (docs/maze.md, "Practice works once the Guide does").
 """
 
 from __future__ import annotations
