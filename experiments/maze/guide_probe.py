@@ -143,17 +143,20 @@ def probe(demos_dir: str, n_observed: int, trials: int, games: int, seed: int = 
 
 def practice_probe(demos_dir: str, n_observed: int, trials: int, games: int,
                    practice_games: int, seed: int = 0, law: GuideLaw | None = None,
-                   with_law: bool = False) -> pd.DataFrame:
+                   with_law: bool = False, overrides: list[str] | None = None
+                   ) -> pd.DataFrame:
     """Per (trial, Guide policy, stage): mean falls, fall-free share and time of the trial's
     test games after learning from observation (``lfo``) and after *practice_games* practice
     games with Q tables (``practice``). Guide policies: ``learned`` and ``relabelled`` (LWPR
     fitted to *law* on the teacher's Guide states) and, *with_law*, the law itself (a Python
-    policy: pymunk engine, stepped agent, much slower); the rest of the skills the same."""
+    policy: pymunk engine, stepped agent, much slower); the rest of the skills the same.
+    *overrides*: ``KEY=VALUE`` config settings, as ``maze practice --set``."""
     from experiments.maze.practice import practice_trial
 
     cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
                          scale="paper", overrides=[f"demos_dir={demos_dir}",
-                                                   f"n_test_games={games}"])
+                                                   f"n_test_games={games}",
+                                                   *(overrides or [])])
     board = Board.load(resolve_path(cfg.board))
     _, per_game = segmented_database(str(resolve_path(demos_dir) / "games.csv"),
                                      str(resolve_path(cfg.board)))
@@ -200,6 +203,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--boosting", action="store_true", help="also gradient boosting as Guide")
     ap.add_argument("--with-law", action="store_true",
                     help="with --practice: the law as Guide too (pymunk, slow)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="with --practice: a practice config value (repeatable)")
     ap.add_argument("--practice", type=int, default=0, metavar="N",
                     help="instead: test games before and after N practice games (Q tables), "
                     "learned and relabelled Guide, compiled engine")
@@ -207,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.practice:
         print_results(practice_probe(a.demos, a.n_observed, a.trials, a.games, a.practice,
                                      seed=a.seed, law=GuideLaw(speed=a.speed),
-                                     with_law=a.with_law))
+                                     with_law=a.with_law, overrides=a.set))
         return 0
     print_results(probe(a.demos, a.n_observed, a.trials, a.games, seed=a.seed,
                         law=GuideLaw(speed=a.speed), lwpr=json.loads(a.lwpr),
