@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 
 from experiments.lagr import tables as tb
+from experiments.lagr.protocol import APPROACHES
 
 # "Comparable" times: the overall mean difference within this share of the hand-coded mean
 # (the paper's per-course differences are at most 1.6 s of ~22 s, about 7%).
@@ -24,6 +25,17 @@ def _paper_means() -> tuple[float, float, float, float]:
 def _mean(runs: pd.DataFrame, column: str) -> float:
     """Mean of *column* (NaN if the run log has no such column)."""
     return float(runs[column].mean()) if column in runs else float("nan")
+
+
+def approaches(runs: pd.DataFrame) -> str:
+    """The runs' collisions by approach (``protocol.approach_kind``), as shares."""
+    cols = [f"approach_{k}" for k in APPROACHES]
+    if not set(cols) <= set(runs.columns) or runs[cols].to_numpy().sum() == 0:
+        return "no collisions"
+    n = runs[cols].sum()
+    total = int(n.sum())
+    shares = (f"{k} {100 * n[c] / total:.0f}%" for k, c in zip(APPROACHES, cols, strict=True))
+    return ", ".join(shares) + f" of {total}"
 
 
 def _ci(x: np.ndarray, cfg, seed: int) -> str:
@@ -66,7 +78,11 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
            if cfg.protocol.collision == "contact" else
            f" A collision is a front-bumper press; counting any contact of the robot with an "
            f"obstacle: ours {_mean(learned, 'contacts'):.2f} vs "
-           f"{_mean(hand, 'contacts'):.2f} per run."))
+           f"{_mean(hand, 'contacts'):.2f} per run.")
+        + f" How the learned robot approached its collisions (the paper's known failure "
+          f"modes; turn rates of at least {cfg.protocol.approach_turn_rad_s:g} rad/s over the "
+          f"last {cfg.protocol.approach_s:g} s: both ways = oscillating, none = straight, "
+          f"one way = turning): {approaches(learned)}; hand-coded: {approaches(hand)}.")
     diff_all = pairs.diff_s.to_numpy()
     ts = tb.time_summary(pairs)
     mean_all = float(diff_all.mean()) if len(diff_all) else float("nan")

@@ -9,7 +9,8 @@ one that drove out of the mapped area is marked ``left_area``. A collision is wh
 measured runs people stopped the timer on each collision (the front bumper detects collisions
 only "when the robot is running fully autonomously"); ``bumper`` counts bumper presses only.
 Either way a run also counts its contacts (episodes of consecutive control ticks in which any
-part of the robot touched an obstacle) and its bumper presses.
+part of the robot touched an obstacle) and its bumper presses, and sorts its collisions by how
+the robot approached them (:func:`approach_kind`, the paper's known failure modes).
 """
 
 from __future__ import annotations
@@ -34,6 +35,29 @@ class Protocol(StrictModel):
     back_m_s: float = Field(0.4, gt=0)
     shift_m: float = Field(1.0, ge=0)  # then move this far sideways
     start_jitter_m: float = Field(0.2, ge=0)  # runs from one start differ by this much (+-)
+    # How a collision was approached (approach_kind), judged over the last approach_s before it
+    # from the turn rates of at least approach_turn_rad_s (a report only; the paper names the
+    # failure modes but gives no rule).
+    approach_s: float = Field(1.5, gt=0)
+    approach_turn_rad_s: float = Field(0.3, gt=0)
+
+
+APPROACHES = ("oscillating", "straight", "turning")
+
+
+def approach_kind(d: Drive, window_s: float, turn_rad_s: float) -> str:
+    """How a drive that ended in a collision approached it, in the terms of the paper's known
+    failure modes, from the turn rates w of its control ticks in the last *window_s*:
+    ``oscillating`` when turns of at least *turn_rad_s* both ways occur ("near-identical
+    perceptions paired with opposite commands ... the robot drives straight into the
+    obstacle"), ``straight`` when no turn reaches it (the grooves: "the nearest matches ...
+    usually say drive straight"), else ``turning`` (one steady turn brushing the obstacle)."""
+    t_end = d.path[-1][0]
+    w = np.array([p[5] for p in d.path if p[0] >= t_end - window_s])
+    big = w[np.abs(w) >= turn_rad_s]
+    if big.size == 0:
+        return "straight"
+    return "oscillating" if (big > 0).any() and (big < 0).any() else "turning"
 
 
 def shift_manoeuvre(sim: LagrSim, p: Protocol) -> str:
@@ -82,6 +106,8 @@ def timed_run(sim: LagrSim, policy: Policy, p: Protocol,
         manoeuvre += sim.time_s - t1
         if on_restart is not None:
             on_restart()
+    kinds = [approach_kind(d, p.approach_s, p.approach_turn_rad_s) for d in drives
+             if d.collided(p.collision)]
     finished = bool(drives[-1].finished)
     # Neither finished, nor stopped by the cap or the collision limit: it left the mapped area.
     left = not finished and not drives[-1].collided(p.collision) \
@@ -90,4 +116,5 @@ def timed_run(sim: LagrSim, policy: Policy, p: Protocol,
             "collisions": collisions, "contacts": sum(contact_episodes(d) for d in drives),
             "bumper": sum(int(d.bumped) for d in drives),
             "finished": int(finished), "left_area": int(left),
-            "manoeuvre_s": manoeuvre}, drives
+            "manoeuvre_s": manoeuvre, **{f"approach_{k}": kinds.count(k) for k in APPROACHES}
+            }, drives

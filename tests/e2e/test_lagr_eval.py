@@ -12,10 +12,10 @@ from click.testing import CliRunner
 
 from cli.lagr import main
 from experiments.lagr import tables as tb
-from experiments.lagr.protocol import Protocol, timed_run
+from experiments.lagr.protocol import Protocol, approach_kind, timed_run
 from experiments.lagr.scorecards import slalom_skips
 from sim.lagr.robot import RobotParams
-from sim.lagr.sim import LagrSim, SimParams
+from sim.lagr.sim import Drive, LagrSim, SimParams
 from sim.lagr.voting import VotingController, VotingParams
 from sim.lagr.world import Course, Obstacle, Worlds, make_course, rect
 
@@ -121,6 +121,7 @@ def test_timer_stops_on_collision_and_shift_clears_the_obstacle() -> None:
     assert row["manoeuvre_s"] == pytest.approx(1.0, abs=1e-9)
     assert row["time_s"] == pytest.approx(sim.time_s - row["manoeuvre_s"])
     assert drives[0].bumped and not drives[1].bumped
+    assert row["approach_straight"] == 1 and row["approach_turning"] == 0  # w = 0 into it
 
 
 def test_a_corner_touch_is_a_collision_only_when_any_contact_counts() -> None:
@@ -136,8 +137,20 @@ def test_a_corner_touch_is_a_collision_only_when_any_contact_counts() -> None:
         rows[kind], _ = timed_run(sim, lambda s: (0.0, 1.0), p)
     assert rows["contact"]["collisions"] == 1 and rows["contact"]["bumper"] == 0
     assert rows["contact"]["driven_s"] < 2.0  # the touch stopped the timer
+    assert rows["contact"]["approach_turning"] == 1  # one steady turn into it
     assert rows["bumper"]["collisions"] == 0 and rows["bumper"]["contacts"] == 1
     assert rows["bumper"]["driven_s"] == pytest.approx(2.0)
+
+
+def test_approach_kind_reads_the_turns_before_the_collision() -> None:
+    def ending(ws: list[float]) -> Drive:  # control ticks at 8 Hz, the last one the collision
+        return Drive(path=[(k / 8, 0, 0, 0, 1.0, w, 0, 0) for k, w in enumerate(ws)])
+    assert approach_kind(ending([0.5, -0.5] * 8), 1.5, 0.3) == "oscillating"
+    assert approach_kind(ending([0.5] * 16), 1.5, 0.3) == "turning"
+    assert approach_kind(ending([0.1, -0.1] * 8), 1.5, 0.3) == "straight"  # below 0.3 rad/s
+    # Only the last 1.5 s count: a turn each way 3 s before, then straight in.
+    assert approach_kind(ending([1.0, -1.0] + [0.0] * 24), 1.5, 0.3) == "straight"
+    assert approach_kind(ending([1.0, -1.0] + [0.0] * 24), 4.0, 0.3) == "oscillating"
 
 
 def s_y(sim: LagrSim) -> float:
@@ -284,6 +297,10 @@ def test_eval_smoke_outputs(smoke: Path) -> None:
     # are the collisions, and bumper presses are some of them.
     assert (runs.contacts == runs.collisions).all() and runs.collisions.sum() > 0
     assert (runs.bumper <= runs.collisions).all()
+    # Every collision has one approach kind (protocol.approach_kind), reported for the learner.
+    kinds = runs[["approach_oscillating", "approach_straight", "approach_turning"]]
+    assert (kinds.sum(axis=1) == runs.collisions).all()
+    assert "How the learned robot approached its collisions" in (smoke / "report.md").read_text()
     assert set(runs.behaviour) == {"paper", "dagger", "handcoded"}
     assert (runs.time_s <= 30.0).all() and (runs.driven_s <= runs.time_s + 1e-9).all()
     t2 = pd.read_csv(smoke / "table2.csv")
