@@ -45,19 +45,27 @@ class Protocol(StrictModel):
 APPROACHES = ("oscillating", "straight", "turning")
 
 
+def window_kinds(d: Drive, window_s: float, turn_rad_s: float) -> list[str]:
+    """For every control tick of a drive, how the robot drove over the *window_s* up to it, in
+    the terms of the paper's known failure modes, from the turn rates w: ``oscillating`` when
+    turns of at least *turn_rad_s* both ways occur ("near-identical perceptions paired with
+    opposite commands ... the robot drives straight into the obstacle"), ``straight`` when no
+    turn reaches it (the grooves: "the nearest matches ... usually say drive straight"), else
+    ``turning`` (one steady turn)."""
+    t = np.array([p[0] for p in d.path])
+    w = np.array([p[5] for p in d.path])
+    kinds = []
+    for k in range(len(t)):
+        big = w[(t >= t[k] - window_s) & (t <= t[k]) & (np.abs(w) >= turn_rad_s)]
+        kinds.append("straight" if big.size == 0 else
+                     "oscillating" if (big > 0).any() and (big < 0).any() else "turning")
+    return kinds
+
+
 def approach_kind(d: Drive, window_s: float, turn_rad_s: float) -> str:
-    """How a drive that ended in a collision approached it, in the terms of the paper's known
-    failure modes, from the turn rates w of its control ticks in the last *window_s*:
-    ``oscillating`` when turns of at least *turn_rad_s* both ways occur ("near-identical
-    perceptions paired with opposite commands ... the robot drives straight into the
-    obstacle"), ``straight`` when no turn reaches it (the grooves: "the nearest matches ...
-    usually say drive straight"), else ``turning`` (one steady turn brushing the obstacle)."""
-    t_end = d.path[-1][0]
-    w = np.array([p[5] for p in d.path if p[0] >= t_end - window_s])
-    big = w[np.abs(w) >= turn_rad_s]
-    if big.size == 0:
-        return "straight"
-    return "oscillating" if (big > 0).any() and (big < 0).any() else "turning"
+    """How a drive that ended in a collision approached it: :func:`window_kinds` at its last
+    tick."""
+    return window_kinds(d, window_s, turn_rad_s)[-1]
 
 
 def shift_manoeuvre(sim: LagrSim, p: Protocol) -> str:
@@ -106,8 +114,10 @@ def timed_run(sim: LagrSim, policy: Policy, p: Protocol,
         manoeuvre += sim.time_s - t1
         if on_restart is not None:
             on_restart()
-    kinds = [approach_kind(d, p.approach_s, p.approach_turn_rad_s) for d in drives
-             if d.collided(p.collision)]
+    # Beside the collisions' approaches, every tick's: what the robot's driving is like anyway.
+    windows = [window_kinds(d, p.approach_s, p.approach_turn_rad_s) for d in drives]
+    kinds = [w[-1] for w, d in zip(windows, drives, strict=True) if d.collided(p.collision)]
+    ticks = [k for w in windows for k in w]
     finished = bool(drives[-1].finished)
     # Neither finished, nor stopped by the cap or the collision limit: it left the mapped area.
     left = not finished and not drives[-1].collided(p.collision) \
@@ -116,5 +126,5 @@ def timed_run(sim: LagrSim, policy: Policy, p: Protocol,
             "collisions": collisions, "contacts": sum(contact_episodes(d) for d in drives),
             "bumper": sum(int(d.bumped) for d in drives),
             "finished": int(finished), "left_area": int(left),
-            "manoeuvre_s": manoeuvre, **{f"approach_{k}": kinds.count(k) for k in APPROACHES}
-            }, drives
+            "manoeuvre_s": manoeuvre, **{f"approach_{k}": kinds.count(k) for k in APPROACHES},
+            **{f"ticks_{k}": ticks.count(k) for k in APPROACHES}}, drives

@@ -12,7 +12,7 @@ from click.testing import CliRunner
 
 from cli.lagr import main
 from experiments.lagr import tables as tb
-from experiments.lagr.protocol import Protocol, approach_kind, timed_run
+from experiments.lagr.protocol import Protocol, approach_kind, timed_run, window_kinds
 from experiments.lagr.scorecards import slalom_skips
 from sim.lagr.robot import RobotParams
 from sim.lagr.sim import Drive, LagrSim, SimParams
@@ -151,6 +151,8 @@ def test_approach_kind_reads_the_turns_before_the_collision() -> None:
     # Only the last 1.5 s count: a turn each way 3 s before, then straight in.
     assert approach_kind(ending([1.0, -1.0] + [0.0] * 24), 1.5, 0.3) == "straight"
     assert approach_kind(ending([1.0, -1.0] + [0.0] * 24), 4.0, 0.3) == "oscillating"
+    assert window_kinds(ending([0.0, 0.5, 0.0, -0.5]), 1.5, 0.3) == [
+        "straight", "turning", "turning", "oscillating"]
 
 
 def s_y(sim: LagrSim) -> float:
@@ -300,6 +302,8 @@ def test_eval_smoke_outputs(smoke: Path) -> None:
     # Every collision has one approach kind (protocol.approach_kind), reported for the learner.
     kinds = runs[["approach_oscillating", "approach_straight", "approach_turning"]]
     assert (kinds.sum(axis=1) == runs.collisions).all()
+    ticks = runs[["ticks_oscillating", "ticks_straight", "ticks_turning"]].sum(axis=1)
+    assert (ticks >= runs.driven_s * 8 - 1).all()  # every 8 Hz control tick has a kind
     assert "How the learned robot approached its collisions" in (smoke / "report.md").read_text()
     assert set(runs.behaviour) == {"paper", "dagger", "handcoded"}
     assert (runs.time_s <= 30.0).all() and (runs.driven_s <= runs.time_s + 1e-9).all()
