@@ -27,7 +27,7 @@ def _mean(runs: pd.DataFrame, column: str) -> float:
     return float(runs[column].mean()) if column in runs else float("nan")
 
 
-def approaches(runs: pd.DataFrame, prefix: str = "approach_") -> str:
+def _approaches(runs: pd.DataFrame, prefix: str = "approach_") -> str:
     """The runs' collisions by approach (``protocol.approach_kind``; *prefix* ``ticks_``:
     all their control ticks), as shares."""
     cols = [f"{prefix}{k}" for k in APPROACHES]
@@ -83,9 +83,9 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
         + f" How the learned robot approached its collisions (the paper's known failure "
           f"modes; turn rates of at least {cfg.protocol.approach_turn_rad_s:g} rad/s over the "
           f"last {cfg.protocol.approach_s:g} s: both ways = oscillating, none = straight, "
-          f"one way = turning): {approaches(learned)} collisions; over all its control ticks "
-          f"{approaches(learned, 'ticks_')}. Hand-coded: {approaches(hand)} collisions; "
-          f"ticks {approaches(hand, 'ticks_')}.")
+          f"one way = turning): {_approaches(learned)} collisions; over all its control ticks "
+          f"{_approaches(learned, 'ticks_')}. Hand-coded: {_approaches(hand)} collisions; "
+          f"ticks {_approaches(hand, 'ticks_')}.")
     diff_all = pairs.diff_s.to_numpy()
     ts = tb.time_summary(pairs)
     mean_all = float(diff_all.mean()) if len(diff_all) else float("nan")

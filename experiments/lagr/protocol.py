@@ -54,12 +54,14 @@ def window_kinds(d: Drive, window_s: float, turn_rad_s: float) -> list[str]:
     ``turning`` (one steady turn)."""
     t = np.array([p[0] for p in d.path])
     w = np.array([p[5] for p in d.path])
-    kinds = []
-    for k in range(len(t)):
-        big = w[(t >= t[k] - window_s) & (t <= t[k]) & (np.abs(w) >= turn_rad_s)]
-        kinds.append("straight" if big.size == 0 else
-                     "oscillating" if (big > 0).any() and (big < 0).any() else "turning")
-    return kinds
+    first = np.searchsorted(t, t - window_s)  # each window's first tick
+    # Turns each way in ticks first..k, from running counts.
+    left = np.concatenate(([0], np.cumsum(w >= turn_rad_s)))
+    right = np.concatenate(([0], np.cumsum(w <= -turn_rad_s)))
+    k = np.arange(len(t))
+    n_left, n_right = left[k + 1] - left[first], right[k + 1] - right[first]
+    return ["oscillating" if a and b else "turning" if a or b else "straight"
+            for a, b in zip(n_left, n_right, strict=True)]
 
 
 def approach_kind(d: Drive, window_s: float, turn_rad_s: float) -> str:
