@@ -7,8 +7,10 @@ distance, session, place on its course), the nearest example over all bins, and 
 would command in that state (``Trainer.decide``: no delay, no stick noise).
 
 It also drives scorecard-like runs (back away after a collision, 120 s cap, the scorecards'
-skip rule) of the model and of two diagnostic variants (``--variant``: three times the data;
-DAgger-style corrective training, the trainer labelling the learner's states).
+skip rule) of the model and of diagnostic variants (``--variant``: ``paper``, the config as it
+is; ``sessions``, the protocol before corrective training; three times its data; DAgger-style
+labels of the learner's states; the corrective protocol stopped at 682 instances or with 4
+initial courses).
 
 ``python -m bench.lagr_slalom [--variant NAME ...] [--set KEY=VALUE ...] [--seed S] [--out DIR]``
 writes the tables under ``DIR/<variant>-s<seed>/`` and prints the figures quoted in docs/lagr.md;
@@ -175,11 +177,22 @@ def loo_sides(t, places: pd.DataFrame, other_sessions: bool) -> tuple[float, flo
     return float(np.mean(same_side)), float(np.mean(same_sign))
 
 
+# The slalom protocol before corrective training (trainer and recovery sessions to 682
+# instances): the figures of docs/lagr.md's "Why the learned slalom fails" were measured on it.
+SESSIONS = ("behaviours.slalom.corrective=null", "behaviours.slalom.target_instances=682",
+            "behaviours.slalom.recovery_sessions=1",
+            "behaviours.slalom.recovery_clearance_m=[0.9, 4.0]")
 VARIANTS = {
-    "paper": (),
-    "data_x3": ("behaviours.slalom.target_instances=2046",),
+    "paper": (),  # configs/lagr/train.yaml as it is
+    "sessions": SESSIONS,
+    "data_x3": (*SESSIONS, "behaviours.slalom.target_instances=2046"),
     "dagger": ("behaviours.slalom.corrective={initial_courses: 3, courses: 3, max_attempts: 2, "
-               "successes: 1, dagger: true}",),
+               "successes: 1, dagger: true, off_route_m: null}",),
+    # The adopted corrective protocol (takeover 0.8 m off the zigzag) stopped at the paper's
+    # 682 instances; with 4 initial courses (the whole turned-start cycle) instead of 2.
+    "intervene682": ("behaviours.slalom.corrective={initial_courses: 4, courses: 40, "
+                     "until_target: true}", "behaviours.slalom.target_instances=682"),
+    "intervene4": ("behaviours.slalom.corrective={initial_courses: 4}",),
 }
 
 

@@ -9,9 +9,12 @@ learner: {n_components: 6, n_bins: 8, n_neighbors: 1, use_speed: false, hysteres
 behaviours:
   slalom:
     record_hz: 3.0
-    target_instances: 682
-    recovery_sessions: 1
-    recovery_clearance_m: [0.9, 4.0]  # off the zigzag, not only beside a barrel
+    # The paper trained slalom "until it was successful in navigating new and unseen slalom
+    # courses", running the robot autonomously to find where it needed more training: the
+    # obstacle fields' corrective protocol, and the trainer also takes over (no back-away) when
+    # the robot is 0.8 m off its zigzag, about to skip a barrel. Instances are an outcome.
+    corrective: {initial_courses: 2, courses: 6, max_attempts: 4, successes: 2, demo_s: 5.0,
+                 collision: contact, off_route_m: 0.8}
     sim: {rays: {n_rays: 70, spread_deg: 210.0, max_range_m: 5.0}}
     trainer: {slalom_offset_m: 1.1, lookahead_m: 1.0, free_weight: 0.0}
   stealth:
@@ -44,7 +47,8 @@ scales:
     loo_components: [1, 2, 6]
     timing_repeats: 2
     behaviours:
-      slalom: {target_instances: 30, max_session_s: 25.0}
+      slalom: {max_session_s: 25.0,
+               corrective: {initial_courses: 1, courses: 1, max_attempts: 1}}
       stealth: {target_instances: 60, max_session_s: 10.0}
       path: {target_instances: 30, max_session_s: 25.0}
       obstacles: {max_session_s: 25.0,

@@ -63,7 +63,7 @@ class Training:
 
     def add_session(self, kind: str, course: int, start: int, drives: list[Drive],
                     duration_s: float, operator_s: float, collisions: int,
-                    finished: bool) -> None:
+                    finished: bool, interventions: int = 0) -> None:
         """Append a session's instances and rebuild the learner on everything so far."""
         sid = len(self.sessions)
         n = 0
@@ -73,7 +73,7 @@ class Training:
                 n += 1
         self.sessions.append({"session": sid, "kind": kind, "course": course, "start": start,
                               "duration_s": duration_s, "instances": n,
-                              "collisions": collisions,
+                              "collisions": collisions, "interventions": interventions,
                               "finished": int(finished), "operator_s": operator_s})
         if n:
             self.model = build_learner(self.arrays(), self.cfg.learner.model_dump())
@@ -168,21 +168,28 @@ def _corrective_attempt(t: Training, rng: np.random.Generator, course_id: int, c
     controller = t.controller()
     drives: list[Drive] = []
     recorded: list[Drive] = []
-    collisions = 0
+    collisions = interventions = 0
     trainer = Trainer(course, b.trainer, rng, pose)
     policy = learner_policy(controller)
     labelled = Drive()
     if c.dagger:
         policy = _dagger_policy(policy, trainer, labelled, b.record_hz)
         recorded.append(labelled)
+    off = None
+    if c.off_route_m is not None:
+        def off(s: LagrSim) -> bool:
+            return (trainer.off_route_m(s) or 0.0) > c.off_route_m
     while sim.time_s < b.max_session_s:
         d = drive(sim, policy, control_hz=lc.control_hz, until_s=b.max_session_s,
-                  stop_on=c.collision)
+                  stop_on=c.collision, stop_if=off)
         drives.append(d)
-        if not d.collided(c.collision):
+        if d.collided(c.collision):
+            collisions += 1
+            back_away(sim, c)
+        elif d.stopped:
+            interventions += 1  # about to skip a barrel: take over where the robot is
+        else:
             break
-        collisions += 1
-        back_away(sim, c)
         trainer.reset()
         demo = drive(sim, trainer.command, control_hz=b.trainer.control_hz,
                      until_s=min(sim.time_s + c.demo_s, b.max_session_s), record_hz=b.record_hz)
@@ -191,8 +198,8 @@ def _corrective_attempt(t: Training, rng: np.random.Generator, course_id: int, c
         controller.reset()
     finished = drives[-1].finished
     t.add_session("corrective", course_id, start, recorded, sim.time_s,
-                  sim.time_s + t.cfg.run_reset_s, collisions, finished)
-    return collisions == 0 and finished
+                  sim.time_s + t.cfg.run_reset_s, collisions, finished, interventions)
+    return collisions == 0 and interventions == 0 and finished
 
 
 def corrective_course(t: Training, rng: np.random.Generator, course_id: int, course: Course,
@@ -205,6 +212,8 @@ def corrective_course(t: Training, rng: np.random.Generator, course_id: int, cou
     for s in starts:
         successes = 0
         for _attempt in range(c.max_attempts):
+            if c.until_target and len(t.records) >= t.bcfg.target_instances:
+                break
             successes += _corrective_attempt(t, rng, course_id, course, s)
             if successes >= c.successes:
                 break
@@ -260,6 +269,8 @@ def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, 
                 trainer_session(t, rng, courses, course, s, s == 0)
             courses += 1
         for _ in range(c.courses):
+            if c.until_target and len(t.records) >= t.bcfg.target_instances:
+                break
             course = make_course(behaviour, worlds, course_rng)
             corrective_course(t, rng, courses, course, range(c.starts or len(course.starts)))
             courses += 1
@@ -295,6 +306,7 @@ def _tables(t: Training) -> dict[str, pd.DataFrame]:
         "recorded_sessions": int(recorded.sum()),
         "corrective_runs": int((sessions.kind == "corrective").sum()),
         "corrective_collisions": int(sessions.collisions[sessions.kind == "corrective"].sum()),
+        "corrective_interventions": int(sessions.interventions.sum()),
         "trainer_collisions": int(sessions.collisions[sessions.kind == "trainer"].sum()),
     }])
     return {"instances": instances, "sessions": sessions, "loo": loo, "summary": summary}
@@ -399,15 +411,18 @@ def run_train(cfg: TrainConfig, resolved: dict, out: Path, *, behaviours: list[s
                      "training_mode_min": s.training_mode_min, "operator_min": s.operator_min,
                      "courses": int(s.courses), "sessions": int(s.sessions),
                      "corrective_collisions": int(s.corrective_collisions),
+                     "corrective_interventions": int(s.corrective_interventions),
                      "processing_ms": processing_ms, "recall_ms": recall_ms,
                      "demo_finished": int(demo.finished.sum()), "demo_runs": len(demo),
                      "demo_collisions": int(demo.collisions.sum()),
                      "trainer_finished": int(demo.trainer_finished.sum())})
         model = build_learner(arrays, learner)
+        sessions = tables["sessions"]
+        own = np.isin(arrays["session"], sessions.session[sessions.kind == "trainer"])
         consist.append({"behaviour": b, "instances": len(arrays["v_m_s"]),
                         **consistency(arrays, cfg.learner.n_components, cfg.learner.n_bins,
                                       loo=tables["loo"],
-                                      counts=[len(m) for m in model.members_]),
+                                      counts=[len(m) for m in model.members_], own=own),
                         "old_loo_nmse_v": OLD_LOO.get(b, (float("nan"),) * 2)[0],
                         "old_loo_nmse_w": OLD_LOO.get(b, (float("nan"),) * 2)[1]})
         angles = np.degrees(arrays["ray_angles_rad"])
@@ -454,7 +469,8 @@ def arrays_from_instances(instances: pd.DataFrame, bcfg: BehaviourConfig) -> dic
 
 
 def consistency(arrays: dict[str, np.ndarray], n_components: int, n_bins: int, *,
-                loo: pd.DataFrame | None = None, counts: list[int] | None = None) -> dict:
+                loo: pd.DataFrame | None = None, counts: list[int] | None = None,
+                own: np.ndarray | None = None) -> dict:
     """How consistent the trainer is, as the paper's learner sees it: leave-one-out error of
     v and w at *n_components* (MSE / variance: 1.0 is no better than the mean command), and
     the training instances in each goal-heading bin.
@@ -473,10 +489,19 @@ def consistency(arrays: dict[str, np.ndarray], n_components: int, n_bins: int, *
         rmse_v, rmse_w = row["rmse_0"], row["rmse_1"]
     var = cmd.var(axis=0)
     var[var == 0] = 1.0
+    # The same figure within the trainer's own sessions (corrective demonstrations are from
+    # wherever the learner went wrong: sparse by design, so they raise the figure).
+    own_v = own_w = float("nan")
+    if own is not None and 2 < own.sum() < len(own):
+        row = loo_curve(arrays["ranges_m"][own], arrays["goal_heading_rad"][own], cmd[own],
+                        [n_components], n_bins)[0]
+        own_var = cmd[own].var(axis=0)
+        own_var[own_var == 0] = 1.0
+        own_v, own_w = row["rmse_0"] ** 2 / own_var[0], row["rmse_1"] ** 2 / own_var[1]
     if counts is None:
         counts = np.bincount(heading_bins(arrays["goal_heading_rad"], n_bins), minlength=n_bins)
     counts = np.asarray(counts)
     return {"n_components": n_components, "loo_nmse_v": rmse_v ** 2 / var[0],
-            "loo_nmse_w": rmse_w ** 2 / var[1],
+            "loo_nmse_w": rmse_w ** 2 / var[1], "own_loo_nmse_v": own_v, "own_loo_nmse_w": own_w,
             **{f"bin{k}": int(c) for k, c in enumerate(counts)},
             "empty_bins": int((counts == 0).sum())}

@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TypeVar
 
-from pydantic import Field
+from pydantic import Field, model_validator
 from threadpoolctl import threadpool_limits
 
 from experiments.config import ConfigError, StrictModel
@@ -52,6 +52,12 @@ class Corrective(StrictModel):
     # DAgger-style (beyond the paper): the trainer also labels every state the learner visits
     # on its autonomous runs (at record_hz), not only the demonstrations after collisions.
     dagger: bool = False
+    # Slalom: the trainer also takes over (no back-away) when the robot is this far (m) off its
+    # zigzag, about to skip a barrel, and demonstrates for demo_s. None: collisions only.
+    off_route_m: float | None = Field(None, gt=0)
+    # Corrective courses go on (up to `courses`) only until the behaviour has its
+    # target_instances (the paper's Table I amount); false: all `courses` are driven.
+    until_target: bool = False
 
 
 class BehaviourConfig(StrictModel):
@@ -90,6 +96,15 @@ class Behaviours(StrictModel):
     path: BehaviourConfig = BehaviourConfig()
     obstacles: BehaviourConfig = BehaviourConfig()
     general: BehaviourConfig = BehaviourConfig()
+
+    @model_validator(mode="after")
+    def _zigzag_only(self) -> Behaviours:
+        for name in ("stealth", "path", "obstacles", "general"):
+            c = getattr(self, name).corrective
+            if c is not None and c.off_route_m is not None:
+                raise ValueError(f"{name}.corrective.off_route_m: only slalom has a zigzag to "
+                                 "be off")
+        return self
 
 
 class TrainConfig(StrictModel):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 
 from experiments.lagr.train_config import TrainConfig
@@ -22,10 +23,13 @@ def consistency_markdown(table: pd.DataFrame) -> str:
     """The consistency table: LOO error of v and w beside the old trainer's, bin counts."""
     bins = [c for c in table.columns if c.startswith("bin")]
     lines = ["| behaviour | LOO error v: ours / old trainer | LOO error w: ours / old trainer | "
-             "instances per heading bin (0 = goal ahead) |", "|---|---|---|---|"]
+             "v, w within the trainer's own sessions | "
+             "instances per heading bin (0 = goal ahead) |", "|---|---|---|---|---|"]
     for r in table.itertuples():
+        own = "-" if np.isnan(r.own_loo_nmse_w) else \
+            f"{r.own_loo_nmse_v:.2f}, {r.own_loo_nmse_w:.2f}"
         lines.append(f"| {r.behaviour} | {r.loo_nmse_v:.2f} / {r.old_loo_nmse_v:.2f} | "
-                     f"{r.loo_nmse_w:.2f} / {r.old_loo_nmse_w:.2f} | "
+                     f"{r.loo_nmse_w:.2f} / {r.old_loo_nmse_w:.2f} | {own} | "
                      f"{' / '.join(str(getattr(r, b)) for b in bins)} |")
     return "\n".join(lines) + "\n"
 

@@ -123,6 +123,7 @@ class Drive:
     bumped: bool = False
     touched: bool = False
     finished: bool = False
+    stopped: bool = False  # ended by the caller's stop_if
 
     def collided(self, kind: Collision) -> bool:
         """Whether the drive met a collision of *kind*."""
@@ -137,9 +138,10 @@ def contact_episodes(d: Drive) -> int:
 
 
 def drive(sim: LagrSim, policy: Policy, *, control_hz: float, until_s: float,
-          record_hz: float | None = None, stop_on: Collision | None = "bumper") -> Drive:
+          record_hz: float | None = None, stop_on: Collision | None = "bumper",
+          stop_if: Callable[[LagrSim], bool] | None = None) -> Drive:
     """Let *policy* drive at *control_hz* until finish, a collision of kind *stop_on* (None:
-    never stop) or *until_s*.
+    never stop), *stop_if* (checked after every control tick; sets ``stopped``) or *until_s*.
 
     With *record_hz*, training instances (the perception before each command and the command)
     are recorded on the control tick at or after each multiple of 1 / record_hz.
@@ -162,6 +164,9 @@ def drive(sim: LagrSim, policy: Policy, *, control_hz: float, until_s: float,
         out.touched = out.touched or sim.touched
         out.bumped = out.bumped or bumped
         if stop_on is not None and out.collided(stop_on):
+            break
+        if stop_if is not None and stop_if(sim):
+            out.stopped = True
             break
     else:
         out.finished = sim.finished()

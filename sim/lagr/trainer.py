@@ -257,6 +257,10 @@ class SlalomRoute:
         ahead = x + self.p.lookahead_m
         return np.array([ahead, float(self.spline(ahead))])
 
+    def offset_m(self, x: float, y: float) -> float:
+        """How far (m, across the course) (x, y) is off the zigzag."""
+        return abs(y - float(self.spline(x)))
+
 
 class StealthRoute:
     """Cover to cover: hug an obstacle until the goal is at least 90 deg to the side.
@@ -464,6 +468,13 @@ class Trainer:
         self._decided.clear()
         self.driver.turning = 0.0
         self._last, self._lapse_until, self._returning = None, None, False
+
+    def off_route_m(self, sim: LagrSim) -> float | None:
+        """How far the robot is off this operator's zigzag (slalom; None: no line to be off)."""
+        if not isinstance(self.route, SlalomRoute):
+            return None
+        x, y, _ = sim.robot.pose
+        return self.route.offset_m(x, y)
 
     def lapsed(self, t_s: float) -> bool:
         """Whether the command at sim time *t_s* was held by a lapse (not the normal law)."""

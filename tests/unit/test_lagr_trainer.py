@@ -110,6 +110,12 @@ def test_consistency_figure() -> None:
     c = consistency(arrays, 6, 8)
     assert c["loo_nmse_v"] < 0.5 < 1.5 < c["loo_nmse_w"] < 2.5
     assert sum(c[f"bin{k}"] for k in range(8)) == n and c["empty_bins"] == 0
+    assert np.isnan(c["own_loo_nmse_w"])
+    # Within the trainer's own sessions (here: the instances whose w follows the scene).
+    own = np.arange(n) < n // 2
+    arrays["w_rad_s"] = np.where(own, u[:, 1], arrays["w_rad_s"])
+    c = consistency(arrays, 6, 8, own=own)
+    assert c["own_loo_nmse_w"] < 0.3 < 1.0 < c["loo_nmse_w"]
 
 
 def test_stealth_trainer_hugs_cover_and_leaves_only_with_the_goal_aside() -> None:
@@ -276,3 +282,40 @@ def test_a_lapse_holds_the_stick_then_the_normal_law_resumes_after_the_reaction_
                    course.starts[0])
     keep.held_at = trainer.held_at
     assert [r[0] for r in keep.keep(rec)] == [times[k] for k in range(30) if k not in held]
+
+
+def test_slalom_corrective_takes_over_off_the_zigzag() -> None:
+    """With ``off_route_m`` the trainer takes over when the learner is that far off its zigzag
+    (no collision needed) and its demonstration is recorded; without it only collisions do."""
+    from experiments.lagr.train import _corrective_attempt
+
+    course = make_course("slalom", WORLDS, np.random.default_rng(5))
+    trainer = Trainer(course, CFG.behaviours.slalom.trainer, np.random.default_rng(0),
+                      course.starts[0])
+    sim = LagrSim(course, CFG.behaviours.slalom.sim, np.random.default_rng(0))
+    x0, y0, _ = course.starts[0]
+    sim.reset((x0, y0 + 0.3, 0.0))
+    assert trainer.off_route_m(sim) == pytest.approx(0.3, abs=1e-6)  # the zigzag starts straight
+    obstacles = make_course("obstacles", WORLDS, np.random.default_rng(5))
+    assert Trainer(obstacles, CFG.behaviours.obstacles.trainer, np.random.default_rng(0),
+                   obstacles.starts[0]).off_route_m(sim) is None
+
+    out = {}
+    for off in (None, 0.3):
+        trigger = "null" if off is None else off
+        cfg, _ = load_config("configs/lagr/train.yaml", TrainConfig, overrides=[
+            "behaviours.slalom.max_session_s=30",
+            f"behaviours.slalom.corrective={{max_attempts: 1, off_route_m: {trigger}}}"])
+        t = Training(cfg, "slalom")
+        g = np.random.default_rng(2)
+        trainer_session(t, g, 0, course, 0, True)
+        before = len(t.records)
+        _corrective_attempt(t, g, 1, course, 0)
+        out[off] = (t.sessions[-1], len(t.records) - before)
+    session, recorded = out[0.3]
+    assert session["interventions"] >= 1
+    # Each takeover is a demonstration of demo_s at the record rate (the last may be cut short).
+    assert 0 < recorded <= session["interventions"] * (5.0 * 3 + 1)
+    # Without the trigger only collisions hand over.
+    assert out[None][0]["interventions"] == 0
+    assert out[None][1] <= out[None][0]["collisions"] * (5.0 * 3 + 1)

@@ -1,0 +1,92 @@
+"""LAGR: does a training-protocol change help a behaviour closed-loop? A diagnostic, not part of
+``make figures`` (docs/lagr.md, "Corrective training for the other behaviours").
+
+For each seed, trains one behaviour exactly as ``lagr train`` does (its unit seed), with
+``--set`` overrides of the training config, then drives the model and the trainer on the same
+fresh scorecard courses as ``lagr eval``'s scorecards do (``scorecard_unit``; the courses
+depend on the seed only, so variants are paired), and prints the scorecard headline beside the
+training's instance count and LOO figure::
+
+    .venv/bin/python -m bench.lagr_protocol --behaviour path --seeds 1,2 --courses 10 \\
+        --set 'behaviours.path.corrective={initial_courses: 2, courses: 6}'
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from experiments.config import load_config
+from experiments.engine.seeds import seed_sequence
+from experiments.lagr.eval_config import EvalConfig
+from experiments.lagr.model import LEARNER_KEYS, save_model
+from experiments.lagr.scorecards import scorecard_unit, summarise
+from experiments.lagr.train import arrays_from_instances, consistency, train_behaviour
+from experiments.lagr.train_config import TrainConfig, load_worlds, single_threaded_blas
+
+
+def trial(behaviour: str, seed: int, overrides: list[str], courses: int, tmp: Path
+          ) -> tuple[dict, pd.DataFrame]:
+    """Train, save, score: one row of figures, and the scorecard's runs."""
+    path = Path("configs/lagr/train.yaml")
+    cfg, resolved = load_config(path, TrainConfig, scale="quick",
+                                overrides=[*overrides, f"seed={seed}"])
+    worlds = load_worlds(cfg.worlds, path)
+    wd = worlds.model_dump(mode="json")
+    tables = train_behaviour({"config": resolved, "behaviour": behaviour, "worlds": wd},
+                             seed_sequence(seed, ("behaviour", behaviour)))
+    bcfg = getattr(cfg.behaviours, behaviour)
+    arrays = arrays_from_instances(tables["instances"], bcfg)
+    learner = cfg.learner.model_dump()
+    model = tmp / f"model_{behaviour}_{seed}.npz"
+    save_model(model, arrays, {"behaviour": behaviour,
+                               "learner": {k: learner[k] for k in LEARNER_KEYS},
+                               "controller": {k: learner[k] for k in (
+                                   "hysteresis", "hysteresis_candidates", "control_hz")},
+                               "rays": bcfg.sim.rays.model_dump(),
+                               "record_hz": bcfg.record_hz, "seed": seed, "config": resolved})
+    sessions = tables["sessions"]
+    own = np.isin(arrays["session"], sessions.session[sessions.kind == "trainer"])
+    c = consistency(arrays, cfg.learner.n_components, cfg.learner.n_bins, own=own)
+    ecfg, eres = load_config(Path("configs/lagr/eval.yaml"), EvalConfig, scale="quick",
+                             overrides=[f"scorecards.courses={courses}"])
+    card = scorecard_unit({"config": eres, "behaviour": behaviour, "model": str(model),
+                           "worlds": wd}, np.random.SeedSequence([seed, 99]))["scorecard"]
+    s = summarise(card, ecfg.scorecards)
+    learned = s[s.driver == "learned"].iloc[0].to_dict()
+    trainer = s[s.driver == "trainer"].iloc[0].to_dict()
+    return {"seed": seed, "instances": len(arrays["v_m_s"]), "loo_w": c["loo_nmse_w"],
+            "own_loo_w": c["own_loo_nmse_w"], "empty_bins": c["empty_bins"],
+            **{f"learned_{k}": v for k, v in learned.items() if k not in ("behaviour", "driver")},
+            "trainer_finished_pct": trainer["finished_pct"],
+            "trainer_collisions_per_run": trainer["collisions_per_run"]}, card.assign(seed=seed)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--behaviour", required=True,
+                    choices=["slalom", "stealth", "path", "general"])
+    ap.add_argument("--seeds", default="1,2")
+    ap.add_argument("--courses", type=int, default=10, help="scorecard courses per seed")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--out", default=None, help="CSV of the rows (runs: OUT.runs.csv)")
+    a = ap.parse_args()
+    single_threaded_blas()
+    with tempfile.TemporaryDirectory() as tmp:
+        out = [trial(a.behaviour, int(s), a.overrides, a.courses, Path(tmp))
+               for s in a.seeds.split(",")]
+    df = pd.DataFrame([row for row, _ in out])
+    with pd.option_context("display.width", 200, "display.max_columns", 30):
+        print(df.round(2).to_string(index=False))
+    if a.out:  # the rows, and every scorecard run beside them
+        df.to_csv(a.out, index=False)
+        pd.concat([card for _, card in out]).to_csv(Path(a.out).with_suffix(".runs.csv"),
+                                                    index=False)
+
+
+if __name__ == "__main__":
+    main()
