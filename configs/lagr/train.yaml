@@ -7,14 +7,24 @@ demo_run_s: 120.0
 learner: {n_components: 6, n_bins: 8, n_neighbors: 1, use_speed: false, hysteresis: 0.0,
           control_hz: 8.0}
 behaviours:
+  # The paper's corrective training (obstacle fields; since issue 16 slalom, path and general
+  # too, not stealth: docs/lagr.md): trainer sessions on `initial_courses`, then `courses` fresh
+  # courses on which the learner drives and, "every time the robot collided with an obstacle",
+  # is backed away while the trainer demonstrates for `demo_s`; on after `successes` clean runs
+  # or `max_attempts`. `collision`: any contact interrupts (`bumper`: bumper presses only).
+  # Instances are an outcome.
+  obstacles:
+    record_hz: 3.0
+    max_session_s: 90.0
+    corrective: &corrective {initial_courses: 2, courses: 6, max_attempts: 4, successes: 2,
+                             demo_s: 5.0, collision: contact}
   slalom:
     record_hz: 3.0
     # The paper trained slalom "until it was successful in navigating new and unseen slalom
     # courses", running the robot autonomously to find where it needed more training: the
     # obstacle fields' corrective protocol, and the trainer also takes over (no back-away) when
     # the robot is 0.8 m off its zigzag, about to skip a barrel. Instances are an outcome.
-    corrective: {initial_courses: 2, courses: 6, max_attempts: 4, successes: 2, demo_s: 5.0,
-                 collision: contact, off_route_m: 0.8}
+    corrective: {<<: *corrective, off_route_m: 0.8}
     sim: {rays: {n_rays: 70, spread_deg: 210.0, max_range_m: 5.0}}
     trainer: {slalom_offset_m: 1.1, lookahead_m: 1.0, free_weight: 0.0}
   stealth:
@@ -25,18 +35,11 @@ behaviours:
     trainer: {exposure_weight: 4.0, centre_range_m: 1.0, clearance_m: 0.9}
   path:
     record_hz: 3.0
-    target_instances: 661
-    recovery_sessions: 1
+    corrective: *corrective
     trainer: {aim: route}
-  obstacles:
-    record_hz: 3.0
-    max_session_s: 90.0
-    corrective: {initial_courses: 2, courses: 6, max_attempts: 4, successes: 2, demo_s: 5.0,
-                 collision: contact}   # interrupt on any contact; `bumper`: bumper presses only
   general:
     record_hz: 3.0
-    target_instances: 2560
-    recovery_sessions: 1
+    corrective: *corrective
     # the goal the learner sees (the route is hidden); no pull toward it while the way there is
     # blocked within 2.5 m, so the operator follows walls out of cul-de-sacs (the paper's general
     # behaviour) instead of being drawn back in
@@ -50,9 +53,11 @@ scales:
       slalom: {max_session_s: 25.0,
                corrective: {initial_courses: 1, courses: 1, max_attempts: 1}}
       stealth: {target_instances: 60, max_session_s: 10.0}
-      path: {target_instances: 30, max_session_s: 25.0}
+      path: {max_session_s: 25.0,
+             corrective: {initial_courses: 1, courses: 1, max_attempts: 1}}
       obstacles: {max_session_s: 25.0,
                   corrective: {initial_courses: 1, courses: 1, starts: 1, max_attempts: 1}}
-      general: {target_instances: 30, max_session_s: 25.0}
+      general: {max_session_s: 25.0,
+                corrective: {initial_courses: 1, courses: 1, starts: 1, max_attempts: 1}}
   quick: {}
   paper: {}
