@@ -7,8 +7,8 @@ demo_run_s: 120.0
 learner: {n_components: 6, n_bins: 8, n_neighbors: 1, use_speed: false, hysteresis: 0.0,
           control_hz: 8.0}
 behaviours:
-  # The paper's corrective training (obstacle fields; since issue 16 slalom, path and general
-  # too, not stealth: docs/lagr.md): trainer sessions on `initial_courses`, then `courses` fresh
+  # The paper's corrective training (obstacle fields; since issue 16 every behaviour,
+  # docs/lagr.md): trainer sessions on `initial_courses`, then `courses` fresh
   # courses on which the learner drives and, "every time the robot collided with an obstacle",
   # is backed away while the trainer demonstrates for `demo_s`; on after `successes` clean runs
   # or `max_attempts`. `collision`: any contact interrupts (`bumper`: bumper presses only).
@@ -29,8 +29,9 @@ behaviours:
     trainer: {slalom_offset_m: 1.1, lookahead_m: 1.0, free_weight: 0.0}
   stealth:
     record_hz: 10.0
-    target_instances: 1240
-    recovery_sessions: 1
+    # the trainer also takes over (no back-away) 2 m from the edge of the mapped area, about to
+    # drive off the course: collisions alone never showed it the learner's way off the field
+    corrective: {<<: *corrective, edge_m: 2.0}
     sim: {rays: {n_rays: 60, spread_deg: 180.0, max_range_m: 10.0}, perception: {range_m: 12.0}}
     trainer: {exposure_weight: 4.0, centre_range_m: 1.0, clearance_m: 0.9}
   path:
@@ -52,7 +53,8 @@ scales:
     behaviours:
       slalom: {max_session_s: 25.0,
                corrective: {initial_courses: 1, courses: 1, max_attempts: 1}}
-      stealth: {target_instances: 60, max_session_s: 10.0}
+      stealth: {max_session_s: 10.0,
+                corrective: {initial_courses: 1, courses: 1, max_attempts: 1}}
       path: {max_session_s: 25.0,
              corrective: {initial_courses: 1, courses: 1, max_attempts: 1}}
       obstacles: {max_session_s: 25.0,

@@ -177,9 +177,12 @@ def _corrective_attempt(t: Training, rng: np.random.Generator, course_id: int, c
         policy = _dagger_policy(policy, trainer, labelled, b.record_hz)
         recorded.append(labelled)
     off = None
-    if c.off_route_m is not None:
+    if c.off_route_m is not None or c.edge_m is not None:
         def off(s: LagrSim) -> bool:
-            return (trainer.off_route_m(s) or 0.0) > c.off_route_m
+            """What else makes the watching trainer take over: the robot off the zigzag, or
+            about to drive off the course."""
+            return ((c.off_route_m is not None and (trainer.off_route_m(s) or 0.0) > c.off_route_m)
+                    or (c.edge_m is not None and s.edge_m() < c.edge_m))
     while sim.time_s < b.max_session_s:
         d = drive(sim, policy, control_hz=lc.control_hz, until_s=b.max_session_s,
                   stop_on=c.collision, stop_if=off)
@@ -188,7 +191,7 @@ def _corrective_attempt(t: Training, rng: np.random.Generator, course_id: int, c
             collisions += 1
             back_away(sim, c)
         elif d.stopped:
-            interventions += 1  # about to skip a barrel: take over where the robot is
+            interventions += 1  # off the zigzag or the course: take over where the robot is
         else:
             break
         trainer.reset()

@@ -55,6 +55,9 @@ class Corrective(StrictModel):
     # Slalom: the trainer also takes over (no back-away) when the robot is this far (m) off its
     # zigzag, about to skip a barrel, and demonstrates for demo_s. None: collisions only.
     off_route_m: float | None = Field(None, gt=0)
+    # The trainer also takes over (no back-away) when the robot comes this close (m) to the
+    # edge of the course's mapped area, about to drive off the course. None: never.
+    edge_m: float | None = Field(None, gt=0)
     # Corrective courses go on (up to `courses`) only until the behaviour has its
     # target_instances (the paper's Table I amount); false: all `courses` are driven.
     until_target: bool = False

@@ -99,9 +99,13 @@ class LagrSim:
 
     def out_of_bounds(self) -> bool:
         """Left the mapped area (a run that can no longer be scored)."""
+        return self.edge_m() < 0.0
+
+    def edge_m(self) -> float:
+        """Distance (m) from the robot's centre to the mapped area's edge (negative outside)."""
         x, y, _ = self.robot.pose
         xmin, ymin, xmax, ymax = self.course.bounds
-        return not (xmin <= x <= xmax and ymin <= y <= ymax)
+        return float(min(x - xmin, xmax - x, y - ymin, ymax - y))
 
 
 Policy = Callable[[LagrSim], tuple[float, float]]

@@ -275,3 +275,16 @@ def test_false_gaps_in_patches_miss_neighbouring_cells_together() -> None:
     assert stats[CELL][0] < 0.35 < 0.6 < stats[0.5][0]  # independent vs clustered
     for _, share in stats.values():
         assert 0.1 < share < 0.3  # ~ false_gap_p either way
+
+
+def test_edge_distance_and_out_of_bounds() -> None:
+    """edge_m is the distance to the nearest side of the mapped area, negative outside it."""
+    course = make_course("stealth", Worlds.load("configs/lagr/worlds.yaml"),
+                         np.random.default_rng(0))
+    xmin, ymin, xmax, ymax = course.bounds
+    s = LagrSim(course, SimParams(), np.random.default_rng(0))
+    for (x, y), want in (((xmin + 1.0, 0.5 * (ymin + ymax)), 1.0), ((20.0, ymax - 0.25), 0.25),
+                         ((20.0, ymin - 0.5), -0.5)):
+        s.reset((x, y, 0.0))
+        assert s.edge_m() == pytest.approx(want)
+        assert s.out_of_bounds() == (want < 0)
