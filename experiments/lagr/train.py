@@ -2,14 +2,15 @@
 
 One run-engine unit per behaviour. After every session the instances are appended and the
 learner (PCA + heading-bin KD-trees) is rebuilt on all of them. A behaviour with ``corrective``
-settings (obstacle fields, slalom, path, general) follows the paper's protocol: trainer sessions
-from every start on a few courses, then corrective training on fresh ones (autonomous runs; on a
-collision the robot backs away and the trainer demonstrates the way round; slalom: also when the
-robot is off the trainer's zigzag), moving on after enough successes or attempts per start.
-Otherwise (stealth) the trainer drives freshly generated courses until ``target_instances``.
-Every other course-start session starts turned nearly away from the course
-(``turned_starts_deg``), and ``recovery_sessions`` per course start beside an obstacle facing it,
-so the demonstrations cover large heading errors, every heading bin and the states after a bump.
+settings (every behaviour in ``configs/lagr/train.yaml``) follows the paper's protocol: trainer
+sessions from every start on a few courses, then corrective training on fresh ones (autonomous
+runs; on a collision the robot backs away and the trainer demonstrates the way round; with
+``off_route_m`` / ``edge_m`` it also takes over off its slalom zigzag or near the course's
+edge), moving on after enough successes or attempts per start. Without ``corrective`` the
+trainer drives freshly generated courses until ``target_instances``, with ``recovery_sessions``
+per course started beside an obstacle facing it. Every other course-start session starts turned
+nearly away from the course (``turned_starts_deg``), so the demonstrations cover large heading
+errors and the goal-heading bins.
 After training, the final model drives from every start of a few fresh courses, beside the
 trainer on the same courses (the trajectory figure shows the first).
 
