@@ -30,6 +30,7 @@ from experiments.config import ConfigError, load_config
 from experiments.engine.atomic import write_csv_atomic
 from experiments.maze.config import PracticeConfig
 from experiments.maze.demos import load_board, load_database
+from experiments.maze.guide_probe import GuideLaw
 from experiments.maze.lfo import start_offsets
 from experiments.maze.play import SteppedAgent, agent_arrays, run_stepped
 from experiments.maze.practice import observed_skills
@@ -66,12 +67,16 @@ class _Recording(SteppedAgent):
 
 
 def blame_falls(cfg: PracticeConfig, n_observed: int, trial: int, representation: str,
-                n_games: int, seed: int = 1, record: bool = True
+                n_games: int, seed: int = 1, record: bool = True, guide=None
                 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Practise n_games after LfO on n_observed games of *trial*; returns (falls, games).
-    ``record=False`` plays the same practice without looking (recording must change nothing)."""
+    ``record=False`` plays the same practice without looking (recording must change nothing).
+    *guide*: a policy to play Guide with instead of the learned one (e.g. ``guide_probe``'s
+    feedback law), the rest of what was learned from observation unchanged."""
     board = Board.load(resolve_path(cfg.board))
     skills, _ = observed_skills(cfg, n_observed, trial, board)
+    if guide is not None:
+        skills.policies["guide"] = guide
     s = cfg.practice
     games = MazeGames(board, s.lanes, cfg.physics, cfg.rules)
     ag = agent_arrays(skills, board, cfg.execution, s.q, games.dt)
@@ -114,6 +119,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--observed", type=int, default=5, help="observed teacher games")
     parser.add_argument("--trial", type=int, default=0)
     parser.add_argument("--q", choices=["table", "lwpr"], default="table")
+    parser.add_argument("--guide", choices=["learned", "law"], default="learned",
+                        help="law: guide_probe's hand-written Guide law in place of the learned")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--out", type=Path, default=Path("results/maze-fall-blame"))
     args = parser.parse_args(argv)
@@ -125,9 +132,11 @@ def main(argv: list[str] | None = None) -> None:
     except ConfigError as exc:  # one line, exit 2, as the CLI does
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
-    falls, log = blame_falls(cfg, args.observed, args.trial, args.q, args.games)
+    guide = GuideLaw() if args.guide == "law" else None
+    falls, log = blame_falls(cfg, args.observed, args.trial, args.q, args.games, guide=guide)
     args.out.mkdir(parents=True, exist_ok=True)
     write_csv_atomic(args.out / "falls.csv", falls)
+    write_csv_atomic(args.out / "games.csv", log)
     print(summary(falls, log))
 
 
