@@ -48,6 +48,7 @@ behaviours:
 scales:
   smoke:
     demo_run_s: 25.0
+    demo_courses: 1
     loo_components: [1, 2, 6]
     timing_repeats: 2
     behaviours:
