@@ -23,9 +23,14 @@ import pandas as pd
 from experiments.config import load_config
 from experiments.engine.seeds import seed_sequence
 from experiments.lagr.eval_config import EvalConfig
-from experiments.lagr.model import LEARNER_KEYS, save_model
 from experiments.lagr.scorecards import scorecard_unit, summarise
-from experiments.lagr.train import arrays_from_instances, consistency, train_behaviour
+from experiments.lagr.train import (
+    arrays_from_instances,
+    consistency,
+    own_sessions,
+    save_behaviour_model,
+    train_behaviour,
+)
 from experiments.lagr.train_config import TrainConfig, load_worlds, single_threaded_blas
 
 
@@ -39,19 +44,11 @@ def trial(behaviour: str, seed: int, overrides: list[str], courses: int, tmp: Pa
     wd = worlds.model_dump(mode="json")
     tables = train_behaviour({"config": resolved, "behaviour": behaviour, "worlds": wd},
                              seed_sequence(seed, ("behaviour", behaviour)))
-    bcfg = getattr(cfg.behaviours, behaviour)
-    arrays = arrays_from_instances(tables["instances"], bcfg)
-    learner = cfg.learner.model_dump()
+    arrays = arrays_from_instances(tables["instances"], getattr(cfg.behaviours, behaviour))
     model = tmp / f"model_{behaviour}_{seed}.npz"
-    save_model(model, arrays, {"behaviour": behaviour,
-                               "learner": {k: learner[k] for k in LEARNER_KEYS},
-                               "controller": {k: learner[k] for k in (
-                                   "hysteresis", "hysteresis_candidates", "control_hz")},
-                               "rays": bcfg.sim.rays.model_dump(),
-                               "record_hz": bcfg.record_hz, "seed": seed, "config": resolved})
-    sessions = tables["sessions"]
-    own = np.isin(arrays["session"], sessions.session[sessions.kind == "trainer"])
-    c = consistency(arrays, cfg.learner.n_components, cfg.learner.n_bins, own=own)
+    save_behaviour_model(model, arrays, cfg, resolved, behaviour)
+    c = consistency(arrays, cfg.learner.n_components, cfg.learner.n_bins,
+                    own=own_sessions(arrays, tables["sessions"]))
     ecfg, eres = load_config(Path("configs/lagr/eval.yaml"), EvalConfig, scale="quick",
                              overrides=[f"scorecards.courses={courses}"])
     card = scorecard_unit({"config": eres, "behaviour": behaviour, "model": str(model),

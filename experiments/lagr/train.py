@@ -401,12 +401,7 @@ def run_train(cfg: TrainConfig, resolved: dict, out: Path, *, behaviours: list[s
         tables = results[("behaviour", b)]
         bcfg: BehaviourConfig = getattr(cfg.behaviours, b)
         arrays = arrays_from_instances(tables["instances"], bcfg)
-        save_model(out / f"model_{b}.npz", arrays,
-                   {"behaviour": b, "learner": {k: learner[k] for k in LEARNER_KEYS},
-                    "controller": {k: learner[k] for k in ("hysteresis", "hysteresis_candidates",
-                                                           "control_hz")},
-                    "rays": bcfg.sim.rays.model_dump(), "record_hz": bcfg.record_hz,
-                    "seed": cfg.seed, "config": resolved})
+        save_behaviour_model(out / f"model_{b}.npz", arrays, cfg, resolved, b)
         for name in ("instances", "sessions", "demo_paths", "demo_runs"):
             write_csv_atomic(out / b / f"{name}.csv", tables[name])
         processing_ms, recall_ms = _timings(arrays, learner, cfg.timing_repeats, timing_rng)
@@ -422,8 +417,7 @@ def run_train(cfg: TrainConfig, resolved: dict, out: Path, *, behaviours: list[s
                      "demo_collisions": int(demo.collisions.sum()),
                      "trainer_finished": int(demo.trainer_finished.sum())})
         model = build_learner(arrays, learner)
-        sessions = tables["sessions"]
-        own = np.isin(arrays["session"], sessions.session[sessions.kind == "trainer"])
+        own = own_sessions(arrays, tables["sessions"])
         consist.append({"behaviour": b, "instances": len(arrays["v_m_s"]),
                         **consistency(arrays, cfg.learner.n_components, cfg.learner.n_bins,
                                       loo=tables["loo"],
@@ -462,6 +456,24 @@ def run_train(cfg: TrainConfig, resolved: dict, out: Path, *, behaviours: list[s
     return out
 
 
+def save_behaviour_model(path: Path, arrays: dict[str, np.ndarray], cfg: TrainConfig,
+                         resolved: dict, behaviour: str) -> None:
+    """Write one behaviour's model file (``lagr train``'s layout and meta)."""
+    learner = cfg.learner.model_dump()
+    bcfg: BehaviourConfig = getattr(cfg.behaviours, behaviour)
+    save_model(path, arrays,
+               {"behaviour": behaviour, "learner": {k: learner[k] for k in LEARNER_KEYS},
+                "controller": {k: learner[k] for k in ("hysteresis", "hysteresis_candidates",
+                                                       "control_hz")},
+                "rays": bcfg.sim.rays.model_dump(), "record_hz": bcfg.record_hz,
+                "seed": cfg.seed, "config": resolved})
+
+
+def own_sessions(arrays: dict[str, np.ndarray], sessions: pd.DataFrame) -> np.ndarray:
+    """Which instances were recorded in the trainer's own sessions (not corrective ones)."""
+    return np.isin(arrays["session"], sessions.session[sessions.kind == "trainer"])
+
+
 def arrays_from_instances(instances: pd.DataFrame, bcfg: BehaviourConfig) -> dict[str, np.ndarray]:
     """The model arrays from a stored ``instances`` table."""
     cols = [c for c in instances.columns if c.startswith("range")]
@@ -485,28 +497,29 @@ def consistency(arrays: dict[str, np.ndarray], n_components: int, n_bins: int, *
     used, the curve is computed only if it has none. *counts*: the instances per heading bin,
     if already known (``len(m) for m in model.members_`` of a learner with *n_bins*)."""
     cmd = np.column_stack([arrays["v_m_s"], arrays["w_rad_s"]])
+
+    def nmse(rows: np.ndarray | slice, rmse: tuple[float, float] | None = None
+             ) -> tuple[float, float]:
+        if rmse is None:
+            row = loo_curve(arrays["ranges_m"][rows], arrays["goal_heading_rad"][rows],
+                            cmd[rows], [n_components], n_bins)[0]
+            rmse = row["rmse_0"], row["rmse_1"]
+        var = cmd[rows].var(axis=0)
+        var[var == 0] = 1.0
+        return rmse[0] ** 2 / var[0], rmse[1] ** 2 / var[1]
+
     at = loo[loo.n_components == n_components] if loo is not None else None
-    if at is not None and len(at):
-        rmse_v, rmse_w = at.rmse_v_m_s.iloc[0], at.rmse_w_rad_s.iloc[0]
-    else:
-        row = loo_curve(arrays["ranges_m"], arrays["goal_heading_rad"], cmd, [n_components],
-                        n_bins)[0]
-        rmse_v, rmse_w = row["rmse_0"], row["rmse_1"]
-    var = cmd.var(axis=0)
-    var[var == 0] = 1.0
+    nmse_v, nmse_w = nmse(slice(None), (at.rmse_v_m_s.iloc[0], at.rmse_w_rad_s.iloc[0])
+                          if at is not None and len(at) else None)
     # The same figure within the trainer's own sessions (corrective demonstrations are from
     # wherever the learner went wrong: sparse by design, so they raise the figure).
     own_v = own_w = float("nan")
     if own is not None and 2 < own.sum() < len(own):
-        row = loo_curve(arrays["ranges_m"][own], arrays["goal_heading_rad"][own], cmd[own],
-                        [n_components], n_bins)[0]
-        own_var = cmd[own].var(axis=0)
-        own_var[own_var == 0] = 1.0
-        own_v, own_w = row["rmse_0"] ** 2 / own_var[0], row["rmse_1"] ** 2 / own_var[1]
+        own_v, own_w = nmse(own)
     if counts is None:
         counts = np.bincount(heading_bins(arrays["goal_heading_rad"], n_bins), minlength=n_bins)
     counts = np.asarray(counts)
-    return {"n_components": n_components, "loo_nmse_v": rmse_v ** 2 / var[0],
-            "loo_nmse_w": rmse_w ** 2 / var[1], "own_loo_nmse_v": own_v, "own_loo_nmse_w": own_w,
+    return {"n_components": n_components, "loo_nmse_v": nmse_v, "loo_nmse_w": nmse_w,
+            "own_loo_nmse_v": own_v, "own_loo_nmse_w": own_w,
             **{f"bin{k}": int(c) for k, c in enumerate(counts)},
             "empty_bins": int((counts == 0).sum())}

@@ -67,7 +67,7 @@ class _Recording(SteppedAgent):
 
 
 def blame_falls(cfg: PracticeConfig, n_observed: int, trial: int, representation: str,
-                n_games: int, seed: int = 1, record: bool = True, guide=None
+                n_games: int, seed: int = 1, record: bool = True, guide: object | None = None
                 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Practise n_games after LfO on n_observed games of *trial*; returns (falls, games).
     ``record=False`` plays the same practice without looking (recording must change nothing).
