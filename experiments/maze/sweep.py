@@ -10,6 +10,8 @@ is required.
 Every point's units run in one engine call, keyed by the point, so the sweep resumes unit by
 unit, runs on a local pool or Dask, and splits into ``--shard K/N`` slices for CI matrix jobs;
 a run without ``--shard`` over a folder holding every shard's unit files only aggregates.
+Points whose configs resolve the same (Fig 9's default weights, in each of its three grids)
+run once and share the results.
 """
 
 from __future__ import annotations
@@ -196,6 +198,9 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
     points = grid_points(sweep.grids)
     units, per_point = [], []
     inputs: dict[tuple[str, str], list[Any]] = {}
+    # Points whose configs resolve the same (Fig 9's default weights, one per swept key) run
+    # once, under the first such point's label, and share its results.
+    first: dict[str, str] = {}
     for point in points:  # validate every point before anything runs
         # A bad grid value blames where it came from: --grid, or the sweep file's grids.
         where = "--grid {}" if from_grid else f"{config_file}: grids: {{}}"
@@ -204,9 +209,10 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
         cfg, resolved = load_config(base, model, scale=scale, overrides=over)
         check_engine(base, cfg)
         inputs.setdefault((cfg.board, cfg.demos_dir), []).append(cfg)
-        label = point_label(point)
-        for u in make_units(cfg, resolved):
-            units.append(Unit(("p", label, *u.key), u.params))
+        label = first.setdefault(config_hash(resolved), point_label(point))
+        if label == point_label(point):
+            for u in make_units(cfg, resolved):
+                units.append(Unit(("p", label, *u.key), u.params))
         per_point.append((point, label))
     for cfgs in inputs.values():  # then the files the units will read, once each
         check_inputs(base, cfgs, engine.get("workers"))
@@ -233,8 +239,10 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
     df = pd.concat(frames, ignore_index=True)
     write_csv_atomic(out / "sweep.csv", df)
     wrote = ["sweep.csv"]
+    shared = sum(label != point_label(point) for point, label in per_point)
     report = [f"# Sweep over `{base}` (`maze sweep`)", "",
-              f"Experiment `{sweep.experiment}`, scale `{scale}`, {len(points)} points, "
+              f"Experiment `{sweep.experiment}`, scale `{scale}`, {len(points)} points "
+              f"({shared} of them the same config as an earlier point, sharing its units), "
               f"{len(units)} units.", "", *_summary(df, points, table), ""]
     is_fig9 = sweep.figure == "fig9" and sweep.experiment == "practice"
     fig9 = fig9_frame(df, swept_keys(points)) if is_fig9 else pd.DataFrame()
@@ -243,6 +251,9 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
         teacher = teacher_mean(base_cfg)
         plot_fig9(fig9, teacher, out / "fig9.png")
         report = fig9_report(fig9, base_cfg, teacher, scale)
+        if shared:
+            report += ["", f"{shared} of the {len(points)} points have the config of an earlier "
+                       "one (the default weights, in each row) and share its runs."]
         wrote += ["fig9.csv", "fig9.png"]
     write_text_atomic(out / "report.md", "\n".join(report))
     return f"wrote {out}/{{{','.join(wrote + ['report.md'])}}}"

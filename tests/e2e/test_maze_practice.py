@@ -154,6 +154,32 @@ def test_fall_blame_records_every_update_without_changing_practice(demos: Path) 
     assert "falls" in summary(falls, log)
 
 
+def test_sweep_points_with_the_same_config_share_their_units(tmp_path: Path, demos: Path
+                                                              ) -> None:
+    # Fig 9's default weights appear in each of its grids: one config, run once.
+    sweep = tmp_path / "sweep.yaml"
+    sweep.write_text("experiment: practice\nbase: configs/maze/practice.yaml\n"
+                     "set: {n_observed: [1], methods: [observe]}\n"
+                     "grids: [{learn.weights.position: [10.0, 100.0]},\n"
+                     "        {learn.weights.velocity: [10.0]}]\nscales: {smoke: {}}\n")
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["sweep", "--config", str(sweep), "--scale", "smoke",
+                                    "--out", str(out), "--set", f"demos_dir={demos}", *FAST],
+                             catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    df = pd.read_csv(out / "sweep.csv")
+    pos = df[df["learn.weights.position"] == 100.0].drop(columns=["learn.weights.position",
+                                                                  "learn.weights.velocity"])
+    vel = df[df["learn.weights.velocity"] == 10.0].drop(columns=["learn.weights.position",
+                                                                 "learn.weights.velocity"])
+    assert len(pos) > 0
+    pd.testing.assert_frame_equal(pos.reset_index(drop=True), vel.reset_index(drop=True))
+    per_point = len(df[df["learn.weights.position"] == 10.0])
+    assert per_point == len(pos)
+    assert "3 points (1 of them the same config as an earlier point" in \
+        (out / "report.md").read_text()
+
+
 def test_sweep_of_the_fig9_config_over_other_keys_skips_fig9(tmp_path: Path, demos: Path) -> None:
     # The Fig 9 config's --grid may sweep anything; without a weight there is no Fig 9 to draw.
     out = tmp_path / "sweep"
