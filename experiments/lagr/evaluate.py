@@ -31,9 +31,9 @@ from experiments.lagr.train import (
     Training,
     corrective_course,
     course_table,
+    initial_course,
     learner_policy,
     path_table,
-    trainer_session,
 )
 from experiments.lagr.train_config import load_worlds, unit_inputs
 from sim.lagr.sim import LagrSim, SimParams
@@ -100,8 +100,7 @@ def variant_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.
     for k, course in laid.items():
         starts = _starts(cfg, course)
         if k <= 2:
-            for s in starts:
-                trainer_session(t, train_rng, k, course, s, s == 0)
+            initial_course(t, train_rng, k, course, starts)
             continue
         controller = t.controller()
 

@@ -7,10 +7,10 @@ sessions from every start on a few courses, then corrective training on fresh on
 runs; on a collision the robot backs away and the trainer demonstrates the way round; with
 ``off_route_m`` / ``edge_m`` it also takes over off its slalom zigzag or near the course's
 edge), moving on after enough successes or attempts per start. Without ``corrective`` the
-trainer drives freshly generated courses until ``target_instances``, with ``recovery_sessions``
-per course started beside an obstacle facing it. Every other course-start session starts turned
-nearly away from the course (``turned_starts_deg``), so the demonstrations cover large heading
-errors and the goal-heading bins.
+trainer drives freshly generated courses until ``target_instances``. Either way,
+``recovery_sessions`` per (initial) course start beside an obstacle facing it. Every other
+course-start session starts turned nearly away from the course (``turned_starts_deg``), so the
+demonstrations cover large heading errors and the goal-heading bins.
 After training, the final model drives from every start of a few fresh courses, beside the
 trainer on the same courses (the trajectory figure shows the first).
 
@@ -159,6 +159,18 @@ def trainer_session(t: Training, rng: np.random.Generator, course_id: int, cours
                   d.finished)
 
 
+def initial_course(t: Training, rng: np.random.Generator, course_id: int, course: Course,
+                   starts: range) -> None:
+    """The corrective protocol's initial training on one course: a trainer session from each
+    start (the first pays the course set-up), then ``recovery_sessions`` started beside an
+    obstacle (the paper: "starting the robot in the bad regions, such as ... prior to
+    colliding with an obstacle")."""
+    for s in starts:
+        trainer_session(t, rng, course_id, course, s, s == starts[0])
+    for _ in range(t.bcfg.recovery_sessions):
+        trainer_session(t, rng, course_id, course, 0, False, recovery=True)
+
+
 def _corrective_attempt(t: Training, rng: np.random.Generator, course_id: int, course: Course,
                         start: int) -> bool:
     """One autonomous attempt with interruptions; True if it finished without a collision."""
@@ -270,8 +282,7 @@ def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, 
     else:
         for _ in range(c.initial_courses):
             course = make_course(behaviour, worlds, course_rng)
-            for s in range(c.starts or len(course.starts)):
-                trainer_session(t, rng, courses, course, s, s == 0)
+            initial_course(t, rng, courses, course, range(c.starts or len(course.starts)))
             courses += 1
         for _ in range(c.courses):
             if c.until_target and len(t.records) >= t.bcfg.target_instances:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from experiments.config import load_config
-from experiments.lagr.train import Training, consistency, trainer_session
+from experiments.lagr.train import Training, consistency, initial_course, trainer_session
 from experiments.lagr.train_config import TrainConfig
 from learn.example_nn import heading_bins
 from sim.lagr.sim import LagrSim, drive
@@ -95,6 +95,37 @@ def test_trainer_sessions_populate_every_heading_bin() -> None:
     sim = LagrSim(course, bc.sim, rng)
     sim.reset(pose)
     assert not sim.robot.touching()
+
+
+def test_initial_course_adds_recovery_sessions_beside_an_obstacle() -> None:
+    """The corrective protocol's initial training: a trainer session per start (the first pays
+    the course set-up), then `recovery_sessions` started beside an obstacle."""
+    course = make_course("obstacles", WORLDS, np.random.default_rng(5))
+    for n in (0, 1):
+        bc = CFG.behaviours.obstacles.model_copy(update={"max_session_s": 4.0,
+                                                         "recovery_sessions": n})
+        cfg = CFG.model_copy(update={"behaviours": CFG.behaviours.model_copy(
+            update={"obstacles": bc})})
+        t = Training(cfg, "obstacles")
+        initial_course(t, np.random.default_rng(1), 0, course, range(2))
+        assert [s["start"] for s in t.sessions] == [0, 1] + [0] * n
+        setup = [s["operator_s"] - s["duration_s"] - cfg.run_reset_s for s in t.sessions]
+        assert setup == pytest.approx([cfg.course_setup_s] + [0.0] * (1 + n))
+    # Where a recovery session starts: within the configured clearance of an obstacle.
+    lo, hi = bc.recovery_clearance_m
+    for seed in range(5):
+        x, y, _ = recovery_pose(course, np.random.default_rng(seed), bc.recovery_clearance_m)
+        assert lo - 0.15 <= min(_gap(ob, x, y) for ob in course.obstacles) <= hi + 0.15
+
+
+def _gap(ob: Obstacle, x: float, y: float) -> float:
+    """Distance from (x, y) to a convex polygon's boundary (brute force over its edges)."""
+    a = ob.vertices
+    b = np.roll(a, -1, axis=0)
+    t = np.clip(((x - a[:, 0]) * (b[:, 0] - a[:, 0]) + (y - a[:, 1]) * (b[:, 1] - a[:, 1]))
+                / ((b - a) ** 2).sum(axis=1), 0, 1)
+    return float(np.hypot(a[:, 0] + t * (b[:, 0] - a[:, 0]) - x,
+                          a[:, 1] + t * (b[:, 1] - a[:, 1]) - y).min())
 
 
 def test_consistency_figure() -> None:
