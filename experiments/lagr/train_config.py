@@ -82,7 +82,8 @@ class BehaviourConfig(StrictModel):
     # random spot recovery_clearance_m from an obstacle, facing it to within
     # +-recovery_facing_deg (the operator puts the robot there and drives on). Behaviours
     # without the corrective protocol need them, or the learner's back-away-and-carry-on
-    # queries states no demonstration came near.
+    # queries states no demonstration came near; with it they follow each initial course's
+    # trainer sessions (measured for obstacle fields and path, not adopted: docs/lagr.md).
     recovery_sessions: int = Field(0, ge=0)
     recovery_clearance_m: tuple[float, float] = (0.9, 1.8)
     recovery_facing_deg: float = Field(60.0, ge=0, le=180)
