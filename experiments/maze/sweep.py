@@ -240,9 +240,10 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
     write_csv_atomic(out / "sweep.csv", df)
     wrote = ["sweep.csv"]
     shared = sum(label != point_label(point) for point, label in per_point)
+    same = (f" ({shared} of them the same config as an earlier point, sharing its units)"
+            if shared else "")
     report = [f"# Sweep over `{base}` (`maze sweep`)", "",
-              f"Experiment `{sweep.experiment}`, scale `{scale}`, {len(points)} points "
-              f"({shared} of them the same config as an earlier point, sharing its units), "
+              f"Experiment `{sweep.experiment}`, scale `{scale}`, {len(points)} points{same}, "
               f"{len(units)} units.", "", *_summary(df, points, table), ""]
     is_fig9 = sweep.figure == "fig9" and sweep.experiment == "practice"
     fig9 = fig9_frame(df, swept_keys(points)) if is_fig9 else pd.DataFrame()
@@ -251,9 +252,11 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
         teacher = teacher_mean(base_cfg)
         plot_fig9(fig9, teacher, out / "fig9.png")
         report = fig9_report(fig9, base_cfg, teacher, scale)
-        if shared:
-            report += ["", f"{shared} of the {len(points)} points have the config of an earlier "
-                       "one (the default weights, in each row) and share its runs."]
+        if shared:  # before the figure, after the claims
+            at = next((i for i, line in enumerate(report) if line.startswith("![")), len(report))
+            report[at:at] = [f"{shared} of the {len(points)} points have the config of an "
+                             "earlier one (the default weights, in each row) and share its "
+                             "runs.", ""]
         wrote += ["fig9.csv", "fig9.png"]
     write_text_atomic(out / "report.md", "\n".join(report))
     return f"wrote {out}/{{{','.join(wrote + ['report.md'])}}}"
