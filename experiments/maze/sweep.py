@@ -209,8 +209,9 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
         cfg, resolved = load_config(base, model, scale=scale, overrides=over)
         check_engine(base, cfg)
         inputs.setdefault((cfg.board, cfg.demos_dir), []).append(cfg)
-        label = first.setdefault(config_hash(resolved), point_label(point))
-        if label == point_label(point):
+        own = point_label(point)
+        label = first.setdefault(config_hash(resolved), own)
+        if label == own:
             for u in make_units(cfg, resolved):
                 units.append(Unit(("p", label, *u.key), u.params))
         per_point.append((point, label))
@@ -239,7 +240,7 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
     df = pd.concat(frames, ignore_index=True)
     write_csv_atomic(out / "sweep.csv", df)
     wrote = ["sweep.csv"]
-    shared = sum(label != point_label(point) for point, label in per_point)
+    shared = len(points) - len(first)  # points that reuse an earlier point's units
     same = (f" ({shared} of them the same config as an earlier point, sharing its units)"
             if shared else "")
     report = [f"# Sweep over `{base}` (`maze sweep`)", "",
