@@ -322,10 +322,10 @@ def heldout(t, worlds, n_courses: int, rng: np.random.Generator) -> pd.DataFrame
 def takeover(t, cfg, worlds, n_courses: int, rng: np.random.Generator,
              handover: list[float]) -> pd.DataFrame:
     """The trainer drives until x >= each handover point (or not at all: 0), then the learner
-    (after a collision it backs away and carries on, as in the scorecards); the slalom score
+    (after a collision the measured runs' shift manoeuvre, as in the scorecards); the slalom score
     of the whole run."""
     from experiments.lagr.scorecards import slalom_skips
-    from experiments.lagr.train import Corrective, autonomous_run
+    from experiments.lagr.train import autonomous_run
     b = t.bcfg
     rows = []
     for k in range(n_courses):
@@ -345,8 +345,9 @@ def takeover(t, cfg, worlds, n_courses: int, rng: np.random.Generator,
                                until_s=sim.time_s + 0.1)
                     path += d.path
             t_hand = sim.time_s
-            drives, coll = autonomous_run(sim, t.controller(), cfg.learner.control_hz, 120.0,
-                                          b.corrective or Corrective())
+            run, drives = autonomous_run(sim, t.controller(), cfg.learner.control_hz, 120.0,
+                                         cfg.protocol)
+            coll = run["collisions"]
             path += [q for d in drives for q in d.path]
             pts = np.array([(q[1], q[2]) for q in path])
             skips, consec, reached = slalom_skips(pts, barrels)

@@ -3,7 +3,10 @@ seed: 0
 worlds: configs/lagr/worlds.yaml
 course_setup_s: 300.0     # operator time to set up / rearrange a course (our assumption)
 run_reset_s: 45.0         # operator time to bring the robot back to a start (our assumption)
-demo_run_s: 120.0
+demo_run_s: 120.0         # cap of each autonomous run of the final models on fresh courses
+# what those runs do on a collision: lagr eval's measured-run manoeuvre (back off, shift sideways;
+# the paper's robot "running fully autonomously" makes "a similar automatic maneuver")
+protocol: {collision: contact, back_s: 1.0, back_m_s: 0.4, shift_m: 1.0, max_collisions: 10}
 learner: {n_components: 6, n_bins: 8, n_neighbors: 1, use_speed: false, hysteresis: 0.0,
           control_hz: 8.0}
 behaviours:

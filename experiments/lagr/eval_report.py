@@ -165,7 +165,11 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
     if len(scorecards):
         lines.append(f"Saved models from `{models}` (`lagr train`), driven from every start of "
                      f"{cfg.scorecards.courses} fresh course(s) each, beside the trainer on the "
-                     "same course; after a collision the learner backs away and carries on.")
+                     "same course; after a collision the learner makes the measured runs' "
+                     "manoeuvre (back off, shift sideways; the paper's robot running fully "
+                     "autonomously makes \"a similar automatic maneuver\"), at most "
+                     f"{cfg.protocol.max_collisions} collisions per run; the learner's time "
+                     "is its timed driving, the cap if unfinished.")
         lines.append("")
         lines.append(_scorecard_markdown(scorecards))
     else:

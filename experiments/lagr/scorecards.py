@@ -107,27 +107,33 @@ def scorecard_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
     tcfg = TrainConfig.model_validate(meta["config"])
     b = getattr(tcfg.behaviours, behaviour)
     c = b.corrective or Corrective()
-    g = np.random.default_rng(seedseq)
+    # Courses from their own stream, each run's perception and trainer from one of its own, so
+    # how one run drives never changes the courses or the runs after it (the comparisons
+    # between learners stay paired).
+    course_seq, run_seq = seedseq.spawn(2)
+    g_course = np.random.default_rng(course_seq)
     rows = []
     for k in range(sc.courses):
-        course = make_course(behaviour, worlds, g)
+        course = make_course(behaviour, worlds, g_course)
         for s, pose in enumerate(course.starts):
-            sim = LagrSim(course, b.sim, g)
+            g_trainer, g_learner = (np.random.default_rng(q) for q in run_seq.spawn(2))
+            sim = LagrSim(course, b.sim, g_trainer)
             sim.reset(pose)
-            d = drive(sim, Trainer(course, b.trainer, g, pose).command,
+            d = drive(sim, Trainer(course, b.trainer, g_trainer, pose).command,
                       control_hz=b.trainer.control_hz, until_s=sc.run_cap_s,
                       stop_on=c.collision)
             rows.append({"behaviour": behaviour, "driver": "trainer", "course": k, "start": s,
                          "time_s": sim.time_s, "finished": int(d.finished),
                          "collisions": int(d.collided(c.collision)),
                          **_metrics(behaviour, course, sim, [d], sc, s)})
+            sim = LagrSim(course, b.sim, g_learner)
             sim.reset(pose)
             controller = make_controller(model, tcfg.learner, b.sim.robot)
-            drives, collisions = autonomous_run(sim, controller, tcfg.learner.control_hz,
-                                                sc.run_cap_s, c)
+            run, drives = autonomous_run(sim, controller, tcfg.learner.control_hz,
+                                         sc.run_cap_s, cfg.protocol)
             rows.append({"behaviour": behaviour, "driver": "learned", "course": k, "start": s,
-                         "time_s": sim.time_s, "finished": int(drives[-1].finished),
-                         "collisions": collisions,
+                         "time_s": run["time_s"], "finished": run["finished"],
+                         "collisions": run["collisions"],
                          **_metrics(behaviour, course, sim, drives, sc, s)})
     return {"scorecard": pd.DataFrame(rows)}
 

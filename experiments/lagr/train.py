@@ -33,6 +33,7 @@ from experiments.config import config_hash
 from experiments.engine import Unit, run_units, write_csv_atomic, write_text_atomic
 from experiments.lagr.model import LEARNER_KEYS, build_learner, save_model
 from experiments.lagr.plots import plot_components, plot_loo, plot_runs
+from experiments.lagr.protocol import Protocol, timed_run
 from experiments.lagr.train_config import (
     BehaviourConfig,
     Corrective,
@@ -118,19 +119,15 @@ def back_away(sim: LagrSim, c: Corrective) -> None:
 
 
 def autonomous_run(sim: LagrSim, controller: ExampleController, control_hz: float,
-                   until_s: float, c: Corrective) -> tuple[list[Drive], int]:
-    """Learner drives to the finish; after a collision it backs away and carries on."""
+                   until_s: float, p: Protocol) -> tuple[dict, list[Drive]]:
+    """The learner drives fully autonomously to the finish. On a collision it makes the measured
+    runs' manoeuvre (:func:`experiments.lagr.protocol.timed_run`: back off, shift sideways,
+    carry on): the paper's robot, "running fully autonomously, ... execute[s] a similar
+    automatic maneuver". Returns timed_run's (result row, drives): the time is the timed
+    driving (the cap *until_s* if unfinished)."""
     controller.reset()
-    drives, collisions = [], 0
-    while sim.time_s < until_s:
-        d = drive(sim, learner_policy(controller), control_hz=control_hz, until_s=until_s,
-                  stop_on=c.collision)
-        drives.append(d)
-        if not d.collided(c.collision):
-            break
-        collisions += 1
-        back_away(sim, c)
-    return drives, collisions
+    p = p.model_copy(update={"run_cap_s": until_s, "control_hz": control_hz})
+    return timed_run(sim, learner_policy(controller), p, on_restart=controller.reset)
 
 
 def trainer_session(t: Training, rng: np.random.Generator, course_id: int, course: Course,
@@ -346,7 +343,6 @@ def path_table(run: str, drives: list[Drive]) -> pd.DataFrame:
 def _demo(t: Training, worlds: Worlds, rng: np.random.Generator) -> dict[str, pd.DataFrame]:
     """The trainer and the final model from every start of fresh courses (first one plotted)."""
     cfg, b = t.cfg, t.bcfg
-    c = b.corrective or Corrective()
     paths, runs, obstacles = [], [], []
     for k in range(cfg.demo_courses):
         course = make_course(t.behaviour, worlds, rng)
@@ -358,11 +354,11 @@ def _demo(t: Training, worlds: Worlds, rng: np.random.Generator) -> dict[str, pd
             trainer_time = sim.time_s
             paths.append(path_table(f"trainer course {k} start {s}", [d]))
             sim.reset(pose)
-            drives, collisions = autonomous_run(sim, t.controller(), cfg.learner.control_hz,
-                                                cfg.demo_run_s, c)
+            row, drives = autonomous_run(sim, t.controller(), cfg.learner.control_hz,
+                                         cfg.demo_run_s, cfg.protocol)
             paths.append(path_table(f"learned course {k} start {s}", drives))
-            runs.append({"course": k, "start": s, "time_s": sim.time_s,
-                         "collisions": collisions, "finished": int(drives[-1].finished),
+            runs.append({"course": k, "start": s, "time_s": row["time_s"],
+                         "collisions": row["collisions"], "finished": row["finished"],
                          "trainer_time_s": trainer_time, "trainer_finished": int(d.finished)})
         table = course_table(course)
         table.insert(0, "course", k)

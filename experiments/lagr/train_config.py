@@ -14,6 +14,7 @@ from pydantic import Field, model_validator
 from threadpoolctl import threadpool_limits
 
 from experiments.config import ConfigError, StrictModel
+from experiments.lagr.protocol import Protocol
 from experiments.paths import resolve_path
 from sim.lagr.sim import Collision, SimParams
 from sim.lagr.trainer import TrainerParams
@@ -121,6 +122,9 @@ class TrainConfig(StrictModel):
     course_setup_s: float = Field(300.0, ge=0)  # operator: set up / rearrange a course
     run_reset_s: float = Field(45.0, ge=0)  # operator: bring the robot back to a start
     demo_run_s: float = Field(120.0, gt=0)  # cap of each autonomous run after training
+    # What an autonomous run after training does on a collision: the measured runs' manoeuvre
+    # (its run_cap_s is not used: demo_run_s caps these runs).
+    protocol: Protocol = Protocol()
     demo_courses: int = Field(3, ge=1)  # fresh courses the final model drives (first plotted)
     loo_components: list[int] = Field(default_factory=lambda: list(range(1, 13)))
     timing_repeats: int = Field(20, ge=1)

@@ -84,8 +84,11 @@ def train_report(cfg: TrainConfig, table1: pd.DataFrame, loo: pd.DataFrame, scal
     lines.append(f"## Autonomous runs on {cfg.demo_courses} fresh courses")
     lines.append("")
     lines.append("After training, the final model drives from every start of fresh courses (8 Hz "
-                 "queries; after a collision it backs away and carries on; "
-                 f"{cfg.demo_run_s:g} s cap). Not the paper's evaluation protocol (that is "
+                 "queries; after a collision it backs off "
+                 f"{cfg.protocol.back_s * cfg.protocol.back_m_s:g} m and is shifted "
+                 f"{cfg.protocol.shift_m:g} m sideways, as in `lagr eval`'s measured runs, at "
+                 f"most {cfg.protocol.max_collisions} collisions; {cfg.demo_run_s:g} s cap). Not "
+                 "the paper's evaluation protocol (that is "
                  "`lagr eval`), a check of what was learned. The figure shows the first course.")
     lines.append("")
     for r in table1.itertuples():

@@ -124,6 +124,25 @@ def test_timer_stops_on_collision_and_shift_clears_the_obstacle() -> None:
     assert row["approach_straight"] == 1 and row["approach_turning"] == 0  # w = 0 into it
 
 
+def test_the_learner_running_autonomously_makes_the_same_shift_after_a_collision() -> None:
+    # Scorecards and lagr train's runs after training: "running fully autonomously" the paper's
+    # robot makes "a similar automatic maneuver" to the measured runs' shift. A learner that
+    # only ever saw "straight on" hits the wall, is shifted left, then finishes; backing
+    # straight off instead would meet the same scene and the same command again.
+    from experiments.lagr.train import autonomous_run
+    from learn.example_nn import ExampleController, ExampleNN
+
+    rng = np.random.default_rng(0)
+    X = np.column_stack([rng.uniform(0.5, 5.0, (40, 60)), rng.uniform(-np.pi, np.pi, 40)])
+    model = ExampleNN().fit(X, np.tile([1.0, 0.0], (40, 1)))
+    course = _course([rect(4.0, -0.4, 0.4, 1.4)])
+    sim = LagrSim(course, NOISELESS, np.random.default_rng(0))
+    sim.reset((0.0, 0.0, 0.0))
+    row, drives = autonomous_run(sim, ExampleController(model), 8.0, 30.0, Protocol())
+    assert row["collisions"] == 1 and row["finished"] == 1 and len(drives) == 2
+    assert drives[1].path[0][2] == pytest.approx(1.0, abs=0.05)  # restarted 1 m to the left
+
+
 def test_a_corner_touch_is_a_collision_only_when_any_contact_counts() -> None:
     # A bin behind the rear face: turning in place swings a rear corner into it while the
     # front bumper stays free. People timing a run count it; the bumper does not.
