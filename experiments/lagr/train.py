@@ -288,7 +288,7 @@ def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, 
             corrective_course(t, rng, courses, course, range(c.starts or len(course.starts)))
             courses += 1
     tables = _tables(t)
-    tables.update(_demo(t, worlds, np.random.default_rng(demo_seq)))
+    tables.update(_demo(t, worlds, demo_seq))
     return tables
 
 
@@ -340,19 +340,26 @@ def path_table(run: str, drives: list[Drive]) -> pd.DataFrame:
                                        "w_rad_s", "bumped", "touched"])
 
 
-def _demo(t: Training, worlds: Worlds, rng: np.random.Generator) -> dict[str, pd.DataFrame]:
-    """The trainer and the final model from every start of fresh courses (first one plotted)."""
+def _demo(t: Training, worlds: Worlds, seedseq: np.random.SeedSequence
+          ) -> dict[str, pd.DataFrame]:
+    """The trainer and the final model from every start of fresh courses (first one plotted).
+    Courses and each run draw from their own streams, so the courses do not depend on how the
+    learner drives."""
     cfg, b = t.cfg, t.bcfg
+    course_seq, run_seq = seedseq.spawn(2)
+    course_rng = np.random.default_rng(course_seq)
     paths, runs, obstacles = [], [], []
     for k in range(cfg.demo_courses):
-        course = make_course(t.behaviour, worlds, rng)
+        course = make_course(t.behaviour, worlds, course_rng)
         for s, pose in enumerate(course.starts):
-            sim = LagrSim(course, b.sim, rng)
+            g_trainer, g_learner = (np.random.default_rng(q) for q in run_seq.spawn(2))
+            sim = LagrSim(course, b.sim, g_trainer)
             sim.reset(pose)
-            d = drive(sim, Trainer(course, b.trainer, rng, pose).command,
+            d = drive(sim, Trainer(course, b.trainer, g_trainer, pose).command,
                       control_hz=b.trainer.control_hz, until_s=cfg.demo_run_s)
             trainer_time = sim.time_s
             paths.append(path_table(f"trainer course {k} start {s}", [d]))
+            sim = LagrSim(course, b.sim, g_learner)
             sim.reset(pose)
             row, drives = autonomous_run(sim, t.controller(), cfg.learner.control_hz,
                                          cfg.demo_run_s, cfg.protocol)
