@@ -34,6 +34,10 @@ class Protocol(StrictModel):
     back_s: float = Field(1.0, ge=0)  # reverse this long at back_m_s after a collision
     back_m_s: float = Field(0.4, gt=0)
     shift_m: float = Field(1.0, ge=0)  # then move this far sideways
+    # The sideways move must be clear all the way (the footprint checked every shift_step_m),
+    # as a driven manoeuvre's would be; false lets the shift jump through obstacles.
+    shift_clear_path: bool = True
+    shift_step_m: float = Field(0.05, gt=0)
     start_jitter_m: float = Field(0.2, ge=0)  # runs from one start differ by this much (+-)
     # How a collision was approached (approach_kind), judged over the last approach_s before it
     # from the turn rates of at least approach_turn_rad_s (a report only; the paper names the
@@ -72,8 +76,10 @@ def approach_kind(d: Drive, window_s: float, turn_rad_s: float) -> str:
 
 def shift_manoeuvre(sim: LagrSim, p: Protocol) -> str:
     """Back off, then shift sideways to the more open side (the other side, half as far, if
-    the footprint would overlap an obstacle); returns the side taken ('left', 'right', 'none')."""
+    the footprint would overlap an obstacle on the way, or only at the end without
+    ``shift_clear_path``); returns the side taken ('left', 'right', 'none': stays backed off)."""
     robot = sim.robot
+    robot.halt()  # the collision stopped it
     if p.back_s > 0:
         sim.advance(-p.back_m_s, 0.0, int(round(p.back_s * robot.p.physics_hz)))
     x, y, th = robot.pose
@@ -83,8 +89,12 @@ def shift_manoeuvre(sim: LagrSim, p: Protocol) -> str:
     first = 1.0 if left_open else -1.0
     for side, frac in ((first, 1.0), (-first, 1.0), (first, 0.5), (-first, 0.5)):
         d = side * frac * p.shift_m
-        robot.reset((x - d * np.sin(th), y + d * np.cos(th), th))
-        if not robot.touching():
+        n = max(1, int(np.ceil(abs(d) / p.shift_step_m))) if p.shift_clear_path else 1
+        for f in np.arange(1, n + 1) / n:  # the end pose last, so a clear move ends there
+            robot.reset((x - f * d * np.sin(th), y + f * d * np.cos(th), th))
+            if robot.touching():
+                break
+        else:
             return "left" if side > 0 else "right"
     robot.reset((x, y, th))
     return "none"

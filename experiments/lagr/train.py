@@ -113,7 +113,8 @@ def learner_policy(controller: ExampleController):
 
 
 def back_away(sim: LagrSim, c: Corrective) -> None:
-    """Reverse straight away from what the robot hit (not recorded)."""
+    """Reverse straight away from what the robot hit (not recorded), from rest."""
+    sim.robot.halt()  # the collision stopped it
     sim.advance(-c.back_away_m_s, 0.0, int(round(c.back_away_s * sim.p.robot.physics_hz)))
     sim.advance(0.0, 0.0, int(round(0.5 * sim.p.robot.physics_hz)))
 

@@ -95,6 +95,12 @@ class Robot:
         self.target, self.v, self.w = (0.0, 0.0), 0.0, 0.0
         self.space.reindex_shapes_for_body(self.body)
 
+    def halt(self) -> None:
+        """Stop dead where the robot is. A collision stops it: pressed against an obstacle its
+        wheels do not keep the speed they were commanded, so a manoeuvre after a collision
+        starts from rest (without this a 1 s back-off from cruise only cancelled the speed)."""
+        self.reset(self.pose)
+
     def command(self, v_m_s: float, w_rad_s: float) -> None:
         """Set the target forward velocity (m/s) and turn rate (rad/s), clipped to the limits."""
         p = self.p

@@ -12,10 +12,16 @@ from click.testing import CliRunner
 
 from cli.lagr import main
 from experiments.lagr import tables as tb
-from experiments.lagr.protocol import Protocol, approach_kind, timed_run, window_kinds
+from experiments.lagr.protocol import (
+    Protocol,
+    approach_kind,
+    shift_manoeuvre,
+    timed_run,
+    window_kinds,
+)
 from experiments.lagr.scorecards import slalom_skips
 from sim.lagr.robot import RobotParams
-from sim.lagr.sim import Drive, LagrSim, SimParams
+from sim.lagr.sim import Drive, LagrSim, SimParams, drive
 from sim.lagr.voting import VotingController, VotingParams
 from sim.lagr.world import Course, Obstacle, Worlds, make_course, rect
 
@@ -122,6 +128,38 @@ def test_timer_stops_on_collision_and_shift_clears_the_obstacle() -> None:
     assert row["time_s"] == pytest.approx(sim.time_s - row["manoeuvre_s"])
     assert drives[0].bumped and not drives[1].bumped
     assert row["approach_straight"] == 1 and row["approach_turning"] == 0  # w = 0 into it
+
+
+def test_the_manoeuvre_backs_off_from_rest_and_never_shifts_through_an_obstacle() -> None:
+    # Driving at cruise into the wall, then: a bar along the robot's left flank (its left end
+    # pose is clear, the way there is not) and a block where the right shift would end.
+    wall, bar = rect(4.0, -0.4, 0.4, 1.4), rect(2.9, 0.5, 1.8, 0.1)
+    block = rect(2.9, -1.3, 1.8, 0.6)
+    ends = {}
+    for clear in (True, False):
+        sim = LagrSim(_course([wall, bar, block]), NOISELESS, np.random.default_rng(0))
+        sim.reset((0.0, 0.0, 0.0))
+        d = drive(sim, lambda s: (1.0, 0.0), control_hz=8.0, until_s=10.0, stop_on="contact")
+        assert d.collided("contact") and sim.robot.speed_m_s == pytest.approx(0.0, abs=0.05)
+        x_hit = sim.robot.pose[0]
+        side = shift_manoeuvre(sim, Protocol(shift_clear_path=clear))
+        ends[clear] = (side, x_hit - sim.robot.pose[0], sim.robot.pose[1])
+    # 1 s at 0.4 m/s from rest (1 m/s^2): ~0.32 m back, although it hit at 1 m/s.
+    assert ends[True][1] == pytest.approx(0.32, abs=0.03)
+    assert ends[True][0] == "right" and ends[True][2] == pytest.approx(-0.5, abs=0.02)  # half
+    assert ends[False][0] == "left" and ends[False][2] == pytest.approx(1.0, abs=0.02)  # jumped
+
+
+def test_corrective_training_backs_away_its_full_distance_after_a_collision_at_cruise() -> None:
+    from experiments.lagr.train import back_away
+    from experiments.lagr.train_config import Corrective
+
+    sim = LagrSim(_course([rect(4.0, -0.4, 0.4, 1.4)]), NOISELESS, np.random.default_rng(0))
+    sim.reset((0.0, 0.0, 0.0))
+    drive(sim, lambda s: (1.0, 0.0), control_hz=8.0, until_s=10.0, stop_on="contact")
+    x_hit = sim.robot.pose[0]
+    back_away(sim, Corrective())  # 1.5 s at 0.4 m/s, then 0.5 s of stopping
+    assert x_hit - sim.robot.pose[0] == pytest.approx(0.6, abs=0.03)
 
 
 def test_the_learner_running_autonomously_makes_the_same_shift_after_a_collision() -> None:
