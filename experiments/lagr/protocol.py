@@ -38,6 +38,9 @@ class Protocol(StrictModel):
     # as a driven manoeuvre's would be; false lets the shift jump through obstacles.
     shift_clear_path: bool = True
     shift_step_m: float = Field(0.05, gt=0)
+    # When no sideways move is clear, back off again and retry, up to this many back-offs in
+    # all: restarting where the shift failed would repeat the same collision.
+    shift_backoffs: int = Field(3, ge=1)
     start_jitter_m: float = Field(0.2, ge=0)  # runs from one start differ by this much (+-)
     # How a collision was approached (approach_kind), judged over the last approach_s before it
     # from the turn rates of at least approach_turn_rad_s (a report only; the paper names the
@@ -75,28 +78,34 @@ def approach_kind(d: Drive, window_s: float, turn_rad_s: float) -> str:
 
 
 def shift_manoeuvre(sim: LagrSim, p: Protocol) -> str:
-    """Back off, then shift sideways to the more open side (the other side, half as far, if
-    the footprint would overlap an obstacle on the way, or only at the end without
-    ``shift_clear_path``); returns the side taken ('left', 'right', 'none': stays backed off)."""
+    """Back off (forward, when what it touched is behind its centre), then shift sideways to
+    the more open side (the other side, half as far, if the footprint would overlap an
+    obstacle on the way, other than one it already touches and slides off; only at the end
+    without ``shift_clear_path``); if none is clear, back off again (``shift_backoffs`` in
+    all). Returns the side taken ('left', 'right', 'none': it stays at the last back-off)."""
     robot = sim.robot
     robot.halt()  # the collision stopped it
-    if p.back_s > 0:
-        sim.advance(-p.back_m_s, 0.0, int(round(p.back_s * robot.p.physics_hz)))
-    x, y, th = robot.pose
-    ranges = sim.ranges()
-    angles = sim.p.rays.angles()
-    left_open = ranges[angles > 0].mean() >= ranges[angles < 0].mean()
-    first = 1.0 if left_open else -1.0
-    for side, frac in ((first, 1.0), (-first, 1.0), (first, 0.5), (-first, 0.5)):
-        d = side * frac * p.shift_m
-        n = max(1, int(np.ceil(abs(d) / p.shift_step_m))) if p.shift_clear_path else 1
-        for f in np.arange(1, n + 1) / n:  # the end pose last, so a clear move ends there
-            robot.reset((x - f * d * np.sin(th), y + f * d * np.cos(th), th))
-            if robot.touching():
-                break
-        else:
-            return "left" if side > 0 else "right"
-    robot.reset((x, y, th))
+    away = -1.0 if robot.contact_ahead() else 1.0  # a rear corner that swung into it: forward
+    for _ in range(p.shift_backoffs):
+        if p.back_s > 0:
+            sim.advance(away * p.back_m_s, 0.0, int(round(p.back_s * robot.p.physics_hz)))
+            robot.halt()
+        x, y, th = robot.pose
+        start = robot.obstacles_touched()  # what it still touches it may slide off
+        ranges = sim.ranges()
+        angles = sim.p.rays.angles()
+        left_open = ranges[angles > 0].mean() >= ranges[angles < 0].mean()
+        first = 1.0 if left_open else -1.0
+        for side, frac in ((first, 1.0), (-first, 1.0), (first, 0.5), (-first, 0.5)):
+            d = side * frac * p.shift_m
+            n = max(1, int(np.ceil(abs(d) / p.shift_step_m))) if p.shift_clear_path else 1
+            for f in np.arange(1, n + 1) / n:  # the end pose last, so a clear move ends there
+                robot.reset((x - f * d * np.sin(th), y + f * d * np.cos(th), th))
+                if robot.obstacles_touched() - (start if f < 1 else set()):
+                    break
+            else:
+                return "left" if side > 0 else "right"
+        robot.reset((x, y, th))
     return "none"
 
 

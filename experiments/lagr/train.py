@@ -113,9 +113,11 @@ def learner_policy(controller: ExampleController):
 
 
 def back_away(sim: LagrSim, c: Corrective) -> None:
-    """Reverse straight away from what the robot hit (not recorded), from rest."""
+    """Reverse straight away from what the robot hit (forward, when it touched it behind its
+    centre), from rest; not recorded."""
     sim.robot.halt()  # the collision stopped it
-    sim.advance(-c.back_away_m_s, 0.0, int(round(c.back_away_s * sim.p.robot.physics_hz)))
+    away = -1.0 if sim.robot.contact_ahead() else 1.0  # touched behind the centre: forward
+    sim.advance(away * c.back_away_m_s, 0.0, int(round(c.back_away_s * sim.p.robot.physics_hz)))
     sim.advance(0.0, 0.0, int(round(0.5 * sim.p.robot.physics_hz)))
 
 

@@ -136,6 +136,21 @@ class Robot:
         return any(info.shape is not None and info.shape.collision_type == OBSTACLE
                    for info in self.space.shape_query(self.bumper))
 
+    def obstacles_touched(self) -> set:
+        """The obstacle shapes any part of the body touches."""
+        return {info.shape for info in self.space.shape_query(self.shape)
+                if info.shape is not None and info.shape.collision_type == OBSTACLE}
+
+    def contact_ahead(self) -> bool:
+        """Whether what the robot touches lies ahead of its centre (True when it touches
+        nothing): which way it must move to get off it."""
+        x, y, th = self.pose
+        ahead = [(q.point_a.x - x) * np.cos(th) + (q.point_a.y - y) * np.sin(th)
+                 for info in self.space.shape_query(self.shape)
+                 if info.shape is not None and info.shape.collision_type == OBSTACLE
+                 for q in info.contact_point_set.points]
+        return not ahead or float(np.mean(ahead)) >= 0
+
     def touching(self) -> bool:
         """Whether any part of the body touches an obstacle (bumper or not)."""
         return any(info.shape is not None and info.shape.collision_type == OBSTACLE

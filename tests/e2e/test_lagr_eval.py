@@ -150,6 +150,19 @@ def test_the_manoeuvre_backs_off_from_rest_and_never_shifts_through_an_obstacle(
     assert ends[False][0] == "left" and ends[False][2] == pytest.approx(1.0, abs=0.02)  # jumped
 
 
+def test_a_rear_corner_in_contact_moves_the_robot_forward_off_it() -> None:
+    # Turning in place swings a rear corner into a bin behind: backing off would push into it.
+    rear = -RobotParams().length_m / 2 - 0.3
+    sim = LagrSim(_course([rect(rear, 0.0, 0.5, 0.4)]), NOISELESS, np.random.default_rng(0))
+    sim.reset((0.0, 0.0, 0.0))
+    d = drive(sim, lambda s: (0.0, 1.0), control_hz=8.0, until_s=3.0, stop_on="contact")
+    assert d.collided("contact") and not sim.robot.contact_ahead()
+    x0, y0, th = sim.robot.pose
+    assert shift_manoeuvre(sim, Protocol()) != "none" and not sim.robot.touching()
+    x1, y1, _ = sim.robot.pose
+    assert (x1 - x0) * np.cos(th) + (y1 - y0) * np.sin(th) > 0.2  # forward along its heading
+
+
 def test_corrective_training_backs_away_its_full_distance_after_a_collision_at_cruise() -> None:
     from experiments.lagr.train import back_away
     from experiments.lagr.train_config import Corrective
