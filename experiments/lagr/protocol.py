@@ -1,8 +1,10 @@
 """The paper's measurement on random obstacle fields: timed runs with a sideways shift on collision.
 
 A run drives from a start until the finish line, the run cap or leaving the mapped area. On every
-collision the timer stops, the robot backs straight off and is shifted sideways (the side whose
-perceived rays are more open, the same rule every time), then robot and timer restart. The run's
+collision the timer stops and the robot stops with it; it backs straight off (forward off what
+it touched behind its centre) and is shifted sideways (the side whose perceived rays are more
+open, the same rule every time; the move must be clear all the way, as a driven manoeuvre's
+would be), then robot and timer restart. The run's
 time is the timed driving only; an unfinished run scores the cap (so it can be averaged), and
 one that drove out of the mapped area is marked ``left_area``. A collision is what
 ``collision`` names: by default any contact of the robot with an obstacle, since in the paper's
