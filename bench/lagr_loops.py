@@ -37,16 +37,14 @@ def logged_unit(cfg: EvalConfig, resolved: dict, worlds, variant: str
 
     def learner_policy(controller):
         model = controller.model
-        ahead: list[np.ndarray] = []  # the rays within 20 deg of straight ahead, found once
+        ahead = np.abs(cfg.obstacles.sim.rays.angles()) < np.radians(20)  # rays straight ahead
 
         def policy(sim):
             r, h = sim.ranges(), sim.goal_heading()
             v, w = controller.act(r, h, sim.robot.speed_m_s)
             d, i = model.query_one(r, h)
-            if not ahead:
-                ahead.append(np.abs(sim.p.rays.angles()) < np.radians(20))
             log.append((state["k"], sim.time_s, *sim.robot.pose, h, v, w, float(d[0]),
-                        int(i[0]), float(r[ahead[0]].min())))
+                        int(i[0]), float(r[ahead].min())))
             return float(v), float(w)
         return policy
 

@@ -23,6 +23,7 @@ import numpy as np
 from pydantic import Field
 
 from experiments.config import StrictModel
+from sim.lagr.robot import Robot
 from sim.lagr.sim import Collision, Drive, LagrSim, Policy, contact_episodes, drive
 
 
@@ -99,16 +100,25 @@ def shift_manoeuvre(sim: LagrSim, p: Protocol) -> str:
         left_open = ranges[angles > 0].mean() >= ranges[angles < 0].mean()
         first = 1.0 if left_open else -1.0
         for side, frac in ((first, 1.0), (-first, 1.0), (first, 0.5), (-first, 0.5)):
-            d = side * frac * p.shift_m
-            n = max(1, int(np.ceil(abs(d) / p.shift_step_m))) if p.shift_clear_path else 1
-            for f in np.arange(1, n + 1) / n:  # the end pose last, so a clear move ends there
-                robot.reset((x - f * d * np.sin(th), y + f * d * np.cos(th), th))
-                if robot.obstacles_touched() - (start if f < 1 else set()):
-                    break
-            else:
+            if _shift_clear(robot, (x, y, th), side * frac * p.shift_m, start, p):
                 return "left" if side > 0 else "right"
         robot.reset((x, y, th))
     return "none"
+
+
+def _shift_clear(robot: Robot, pose: tuple[float, float, float], d: float, start: set,
+                 p: Protocol) -> bool:
+    """Move the robot *d* m sideways (left positive) from *pose*, checking the footprint on
+    the way (every ``shift_step_m``; only at the end without ``shift_clear_path``): on the way
+    it may still touch what it touched at the start (*start*), at the end nothing. True if the
+    move was clear; the robot is then at its end, else somewhere on the way."""
+    x, y, th = pose
+    n = max(1, int(np.ceil(abs(d) / p.shift_step_m))) if p.shift_clear_path else 1
+    for f in np.arange(1, n + 1) / n:  # the end pose last, so a clear move ends there
+        robot.reset((x - f * d * np.sin(th), y + f * d * np.cos(th), th))
+        if robot.obstacles_touched() - (start if f < 1 else set()):
+            return False
+    return True
 
 
 def timed_run(sim: LagrSim, policy: Policy, p: Protocol,

@@ -131,27 +131,28 @@ class Robot:
         vx, vy = self.body.velocity
         return float(vx * np.cos(th) + vy * np.sin(th))
 
+    def _obstacle_hits(self, shape: pymunk.Shape) -> list[pymunk.ShapeQueryInfo]:
+        """What *shape* (the body or the bumper) overlaps among the obstacles."""
+        return [info for info in self.space.shape_query(shape)
+                if info.shape is not None and info.shape.collision_type == OBSTACLE]
+
     def bumped(self) -> bool:
         """Whether the front bumper touches an obstacle."""
-        return any(info.shape is not None and info.shape.collision_type == OBSTACLE
-                   for info in self.space.shape_query(self.bumper))
+        return bool(self._obstacle_hits(self.bumper))
 
-    def obstacles_touched(self) -> set:
+    def obstacles_touched(self) -> set[pymunk.Shape]:
         """The obstacle shapes any part of the body touches."""
-        return {info.shape for info in self.space.shape_query(self.shape)
-                if info.shape is not None and info.shape.collision_type == OBSTACLE}
+        return {info.shape for info in self._obstacle_hits(self.shape)}
 
     def contact_ahead(self) -> bool:
         """Whether what the robot touches lies ahead of its centre (True when it touches
         nothing): which way it must move to get off it."""
         x, y, th = self.pose
         ahead = [(q.point_a.x - x) * np.cos(th) + (q.point_a.y - y) * np.sin(th)
-                 for info in self.space.shape_query(self.shape)
-                 if info.shape is not None and info.shape.collision_type == OBSTACLE
+                 for info in self._obstacle_hits(self.shape)
                  for q in info.contact_point_set.points]
         return not ahead or float(np.mean(ahead)) >= 0
 
     def touching(self) -> bool:
         """Whether any part of the body touches an obstacle (bumper or not)."""
-        return any(info.shape is not None and info.shape.collision_type == OBSTACLE
-                   for info in self.space.shape_query(self.shape))
+        return bool(self._obstacle_hits(self.shape))
