@@ -52,7 +52,8 @@ def plot_runs(panels: list[dict], path: Path, title: str, marker: str = "bumped"
             ax.plot(hits.x_m, hits.y_m, "x", color="red", ms=7)
         ax.set_title(panel["behaviour"])
         ax.autoscale_view()
-        ax.legend(fontsize=7, loc="upper left")
+        # Beside the panel: inside it the box hid the starts and collisions there.
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.suptitle(title)
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.08 / n))  # leave room for the suptitle
     with atomic_path(path) as tmp:
