@@ -7,19 +7,26 @@ and the cache lives in a folder named by a hash of the compiled sources: every p
 that imports numba, with every project module it imports, directly or not
 (``common.source_key.import_closure``). An edit there starts from a fresh folder; an edit to a
 plot, a report or a protocol does not recompile. ``NUMBA_CACHE_DIR``, when set, is used as it is.
+
+The key parses every project module (~0.7 s), and each spawned worker would pay it again. So
+the folder found is left in the environment (``INHERITED``) beside a stamp of the sources'
+sizes and modification times, and a child process whose stamp still matches takes the folder
+from there; after any edit it finds its own.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import MutableMapping
 from pathlib import Path
 
 import numba
 
-from common.source_key import files_hash, import_closure
+from common.source_key import files_hash, import_closure, py_files, stat_stamp
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("common", "learn", "sim", "experiments")
+INHERITED = "LFO_LAB_JIT_CACHE"  # "<stat stamp> <folder>", for child processes
 
 
 def source_key(root: Path = ROOT) -> str:
@@ -35,5 +42,17 @@ def cache_dir(root: Path = ROOT) -> Path:
     return base / source_key(root)
 
 
+def keyed_dir(environ: MutableMapping[str, str], root: Path = ROOT) -> str:
+    """:func:`cache_dir`, or the folder a parent process left in *environ* if the sources'
+    stamp is unchanged since; leaves the folder found there for this process's children."""
+    stamp = stat_stamp(root, py_files(root, PACKAGES))
+    found, _, folder = environ.get(INHERITED, "").partition(" ")
+    if found == stamp and folder:
+        return folder
+    folder = str(cache_dir(root))
+    environ[INHERITED] = f"{stamp} {folder}"
+    return folder
+
+
 if not os.environ.get("NUMBA_CACHE_DIR"):
-    numba.config.CACHE_DIR = str(cache_dir())
+    numba.config.CACHE_DIR = keyed_dir(os.environ)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 def source_hash(root: Path, packages: tuple[str, ...]) -> str:
     """sha256 (16 hex digits) of every ``.py`` file under *root*/<package>, in sorted order."""
-    return files_hash(root, _py_files(root, packages))
+    return files_hash(root, py_files(root, packages))
 
 
 def files_hash(root: Path, paths: Iterable[Path]) -> str:
@@ -26,7 +26,18 @@ def files_hash(root: Path, paths: Iterable[Path]) -> str:
     return h.hexdigest()[:16]
 
 
-def _py_files(root: Path, packages: tuple[str, ...]) -> list[Path]:
+def stat_stamp(root: Path, paths: Iterable[Path]) -> str:
+    """sha256 (16 hex digits) of the files' paths, sizes and modification times: a cheap
+    "nothing was edited" check (``os.stat`` only), not a content hash."""
+    h = hashlib.sha256()
+    for path in sorted(paths):
+        st = path.stat()
+        h.update(f"{path.relative_to(root).as_posix()}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()[:16]
+
+
+def py_files(root: Path, packages: tuple[str, ...]) -> list[Path]:
+    """Every ``.py`` file under *root*/<package>."""
     return [p for pkg in packages for p in sorted((root / pkg).rglob("*.py"))
             if "__pycache__" not in p.parts]
 
@@ -40,7 +51,7 @@ def import_closure(root: Path, packages: tuple[str, ...], uses: str) -> list[Pat
     """The project's files that import the top-level package *uses* (anywhere in the file),
     with every project module they import, directly or not, and the packages' ``__init__``
     files on the way: the sources whose edits can change what those files compute."""
-    files = {_module(root, p): p for p in _py_files(root, packages)}
+    files = {_module(root, p): p for p in py_files(root, packages)}
     needs: dict[str, set[str]] = {}
     seeds = set()
     for name, path in files.items():

@@ -48,18 +48,18 @@ def lagr_models(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 # --------------------------------------------------------------------------- xdist grouping
 # `pytest -n 2 --dist loadgroup` sends each group to one worker: a file's tests stay together
-# (module fixtures are built once), and so do files that share a session fixture or the same
-# long numba compile (play._run, ~40 s cold). Heavy groups go first so that the
-# other worker runs the rest beside them.
+# (module fixtures are built once), and so do files that share a session fixture. The agent's
+# conformance tests compile the compiled practice loop (play._run, ~60 CPU-s cold) and go
+# first; the maze files that run that loop too come after enough other work that the other
+# worker finds it in numba's disk cache instead of compiling it a second time beside the first.
 GROUPS = {
     "test_maze_demos_cli": "maze",  # smoke_demos
     "test_maze_practice": "maze",  # smoke_demos, the compiled practice loop
-    "test_observe": "maze",  # smoke_demos
-    "test_agent": "maze",  # the compiled agent loop
+    "test_observe": "maze",  # smoke_demos, the compiled practice loop
     "test_lagr_cli": "lagr",  # lagr_models
     "test_lagr_eval": "lagr",  # lagr_models
 }
-FIRST = ["maze", "lagr", "test_compiled"]
+FIRST = ["test_agent", "lagr", "test_compiled", "test_lwpr", "test_maze_teacher", "maze"]
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -96,7 +96,10 @@ def tilt_acc(tilt: float, v: float, roll_g: float, mu_rr: float, dt: float) -> f
     return acc
 
 
-@njit(cache=True, inline="always")
+# A call, not inlined: its four callers (lanes_step, game_step and the loops inlining that)
+# each spent ~2-4 s compiling their own copy; a call per control step costs nothing measurable
+# (DIRECT's compiled step 0.87-0.99 us either way, bench.direct_q).
+@njit(cache=True)
 def lane_step(state: np.ndarray, rate_x: float, rate_y: float, walls: np.ndarray,
               vbias: np.ndarray, jacc: np.ndarray, age: np.ndarray, c: np.ndarray,
               work: np.ndarray, iwork: np.ndarray) -> bool:

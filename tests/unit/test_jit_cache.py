@@ -58,3 +58,18 @@ def test_numba_uses_the_keyed_folder():
         assert numba.config.CACHE_DIR == os.environ["NUMBA_CACHE_DIR"]
     else:
         assert Path(numba.config.CACHE_DIR) == jit_cache.cache_dir()
+
+
+def test_child_processes_take_the_folder_until_a_source_changes(tmp_path):
+    _tree(tmp_path)
+    env: dict[str, str] = {}
+    folder = jit_cache.keyed_dir(env, tmp_path)
+    assert folder == str(jit_cache.cache_dir(tmp_path)) and env[jit_cache.INHERITED]
+    # A child (the same environment) takes it as it is, even a folder it would not compute ...
+    stamp = env[jit_cache.INHERITED].split(" ")[0]
+    env[jit_cache.INHERITED] = f"{stamp} {tmp_path / 'parent'}"
+    assert jit_cache.keyed_dir(env, tmp_path) == str(tmp_path / "parent")
+    # ... but after an edit (size or time) it finds its own and hands that on.
+    (tmp_path / "sim" / "sub" / "b.py").write_text("def f():\n    return 30\n")
+    assert jit_cache.keyed_dir(env, tmp_path) == str(jit_cache.cache_dir(tmp_path)) != folder
+    assert not env[jit_cache.INHERITED].startswith(stamp)
