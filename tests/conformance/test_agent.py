@@ -37,7 +37,6 @@ from sim.maze.teacher import TeacherParams, play_game
 
 BOARD = Board.load(resolve_path("configs/mazes/labyrinth.yaml"))
 COMPILED = PhysicsParams(engine="compiled")
-NO_MODELS = aj.no_q_models()
 
 
 @pytest.fixture(scope="module")
@@ -129,13 +128,13 @@ def test_q_tables_match_numpy() -> None:
     t, has = new_table(p.C, capacity=8, n_values=1), np.zeros(len(X), dtype=np.bool_)  # will grow
     q_max = np.full(len(X), p.C)
     qp = q_params(p)
-    x, z = np.zeros(6), np.zeros(6)
+    x, z, no_models = np.zeros(6), np.zeros(6), aj.no_q_models()
     for _ in range(300):
         e = rng.choice(len(X), 4, replace=False)
         q = X[e[0]] + rng.normal(size=6) * [0.3, 0.3, 2, 2, 0.01, 0.01]
         w = rng.dirichlet(np.ones(4))
         r, f = rng.normal() * 100, rng.normal() * 500
-        assert aj.q_value(False, t, has, NO_MODELS, q, X, e, w, qp, x, z) == pytest.approx(
+        assert aj.q_value(False, t, has, no_models, q, X, e, w, qp, x, z) == pytest.approx(
             ref.value(q[None], e[None], w[None])[0], rel=1e-12)
         ref.update(q[None], e[None], w[None], np.array([r]), np.array([f]))
         t = aj.q_update(t, has, q_max, q, X, e, w, r, f, qp)
@@ -167,9 +166,9 @@ def test_memory_subgoal_with_q_scale_matches_numpy(skills) -> None:
     N = mem.n_neighbours
     d, idx, wt, th = np.empty((3, len(mem.X_))), np.zeros(N, np.int64), np.zeros(N), np.zeros(6)
     x, z = np.zeros(6), np.zeros(6)
-    names = np.array(sorted(set(mem.kinds_)))
+    names, no_models = np.array(sorted(set(mem.kinds_))), aj.no_q_models()
     for k, q in enumerate(Q):
-        kind = aj.subgoal(ag.mem, True, False, t, has, q_max, NO_MODELS, qp, q, d, idx, wt, th,
+        kind = aj.subgoal(ag.mem, True, False, t, has, q_max, no_models, qp, q, d, idx, wt, th,
                           x, z)
         assert PRIMITIVES[kind] == kinds[k]
         np.testing.assert_array_equal(idx, nb.index[k])
