@@ -45,7 +45,7 @@ def cache_dir(root: Path = ROOT) -> Path:
 def keyed_dir(environ: MutableMapping[str, str], root: Path = ROOT) -> str:
     """:func:`cache_dir`, or the folder a parent process left in *environ* if the sources'
     stamp is unchanged since; leaves the folder found there for this process's children."""
-    stamp = stat_stamp(root, py_files(root, PACKAGES))
+    stamp = stat_stamp(py_files(root, PACKAGES))
     found, _, folder = environ.get(INHERITED, "").partition(" ")
     if found == stamp and folder:
         return folder

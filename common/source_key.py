@@ -26,13 +26,13 @@ def files_hash(root: Path, paths: Iterable[Path]) -> str:
     return h.hexdigest()[:16]
 
 
-def stat_stamp(root: Path, paths: Iterable[Path]) -> str:
-    """sha256 (16 hex digits) of the files' paths, sizes and modification times: a cheap
-    "nothing was edited" check (``os.stat`` only), not a content hash."""
+def stat_stamp(paths: Iterable[Path]) -> str:
+    """sha256 (16 hex digits) of the files' absolute paths, sizes and modification times: a
+    cheap "nothing was edited here" check (``os.stat`` only), not a content hash."""
     h = hashlib.sha256()
     for path in sorted(paths):
         st = path.stat()
-        h.update(f"{path.relative_to(root).as_posix()}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
+        h.update(f"{path.resolve().as_posix()}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
     return h.hexdigest()[:16]
 
 
