@@ -46,7 +46,7 @@ from sim.maze.compiled import (
     G_T,
     GameArrays,
     game_arrays,
-    game_step_call,
+    game_step,
     new_game,
 )
 from sim.maze.game import MazeGames
@@ -151,7 +151,7 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
             if not live[i]:
                 continue
             x0, y0 = state[i, 0], state[i, 1]
-            res_p[i], res_f[i], res_s[i], res_d[i], res_to[i] = game_step_call(
+            res_p[i], res_f[i], res_s[i], res_d[i], res_to[i] = game_step(
                 state[i], rates[i, 0], rates[i, 1], g[i], vbias[i], jacc[i], age[i], work,
                 iwork, ga)
             if path_every > 0:

@@ -96,9 +96,9 @@ def tilt_acc(tilt: float, v: float, roll_g: float, mu_rr: float, dt: float) -> f
     return acc
 
 
-# A call, not inlined: its four callers (lanes_step, game_step and the loops inlining that)
-# each spent ~2-4 s compiling their own copy; a call per control step costs nothing measurable
-# (DIRECT's compiled step 0.87-0.99 us either way, bench.direct_q).
+# Called, not inlined (so is game_step): each caller that inlined its own copy spent ~2-4 s
+# compiling it; a call per control step costs nothing measurable (DIRECT's compiled step
+# 0.78-0.99 us either way, bench.direct_q).
 @njit(cache=True)
 def lane_step(state: np.ndarray, rate_x: float, rate_y: float, walls: np.ndarray,
               vbias: np.ndarray, jacc: np.ndarray, age: np.ndarray, c: np.ndarray,
@@ -322,7 +322,7 @@ def game_arrays(games) -> GameArrays:  # games: MazeGames (import would be circu
         near, inv_cell, *ra)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def game_step(state: np.ndarray, rate_x: float, rate_y: float, g: np.ndarray,
               vbias: np.ndarray, jacc: np.ndarray, age: np.ndarray, work: np.ndarray,
               iwork: np.ndarray, ga: GameArrays) -> tuple[float, bool, bool, bool, bool]:
@@ -336,12 +336,3 @@ def game_step(state: np.ndarray, rate_x: float, rate_y: float, g: np.ndarray,
     hole = hole_on_segment(x0, y0, state[0], state[1], ga.holes, ga.hole_r, ga.hole_near,
                            ga.hole_inv_cell, ga.consts[C_HOLE_REACH])
     return rules_step(state, hole, g, ga)
-
-
-@njit(cache=True)
-def game_step_call(state: np.ndarray, rate_x: float, rate_y: float, g: np.ndarray,
-                   vbias: np.ndarray, jacc: np.ndarray, age: np.ndarray, work: np.ndarray,
-                   iwork: np.ndarray, ga: GameArrays) -> tuple[float, bool, bool, bool, bool]:
-    """``game_step`` as a call rather than inlined: for loops whose own work per step is
-    larger (the primitive agent), where inlining only lengthens their compile by seconds."""
-    return game_step(state, rate_x, rate_y, g, vbias, jacc, age, work, iwork, ga)
