@@ -18,6 +18,7 @@ the robot approached them (:func:`approach_kind`, the paper's known failure mode
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -44,6 +45,9 @@ class Protocol(StrictModel):
     # When no sideways move is clear, back off again and retry, up to this many back-offs in
     # all: restarting where the shift failed would repeat the same collision.
     shift_backoffs: int = Field(3, ge=1)
+    # Which side the shift tries first: the more open one (ranges left vs right), or always
+    # the same side. The paper says only "a consistent maneuver to shift the robot sideways".
+    shift_side: Literal["open", "left", "right"] = "open"
     start_jitter_m: float = Field(0.2, ge=0)  # runs from one start differ by this much (+-)
     # How a collision was approached (approach_kind), judged over the last approach_s before it
     # from the turn rates of at least approach_turn_rad_s (a report only; the paper names the
@@ -97,8 +101,10 @@ def shift_manoeuvre(sim: LagrSim, p: Protocol) -> str:
         start = robot.obstacles_touched()  # what it still touches it may slide off
         ranges = sim.ranges()
         angles = sim.p.rays.angles()
-        left_open = ranges[angles > 0].mean() >= ranges[angles < 0].mean()
-        first = 1.0 if left_open else -1.0
+        if p.shift_side == "open":
+            first = 1.0 if ranges[angles > 0].mean() >= ranges[angles < 0].mean() else -1.0
+        else:
+            first = 1.0 if p.shift_side == "left" else -1.0
         for side, frac in ((first, 1.0), (-first, 1.0), (first, 0.5), (-first, 0.5)):
             if _shift_clear(robot, (x, y, th), side * frac * p.shift_m, start, p):
                 return "left" if side > 0 else "right"

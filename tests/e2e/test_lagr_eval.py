@@ -130,6 +130,18 @@ def test_timer_stops_on_collision_and_shift_clears_the_obstacle() -> None:
     assert row["approach_straight"] == 1 and row["approach_turning"] == 0  # w = 0 into it
 
 
+@pytest.mark.parametrize("side, want", [("open", 1.0), ("left", 1.0), ("right", -1.0)])
+def test_shift_side_open_or_always_the_same(side: str, want: float) -> None:
+    # The wall of the test above, just right of the line: the open side is the left one, and
+    # "right" shifts into the clear space on the right all the same.
+    sim = LagrSim(_course([rect(4.0, -0.4, 0.4, 1.4)]), NOISELESS, np.random.default_rng(0))
+    sim.reset((0.0, 0.0, 0.0))
+    drive(sim, lambda s: (1.0, 0.0), control_hz=8.0, until_s=10.0, stop_on="contact")
+    taken = shift_manoeuvre(sim, Protocol(shift_side=side))
+    assert taken == ("left" if want > 0 else "right") and not sim.robot.touching()
+    assert sim.robot.pose[1] == pytest.approx(want, abs=0.02)
+
+
 def test_the_manoeuvre_backs_off_from_rest_and_never_shifts_through_an_obstacle() -> None:
     # Driving at cruise into the wall, then: a bar along the robot's left flank (its left end
     # pose is clear, the way there is not) and a block where the right shift would end.
