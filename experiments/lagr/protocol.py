@@ -2,9 +2,9 @@
 
 A run drives from a start until the finish line, the run cap or leaving the mapped area. On every
 collision the timer stops and the robot stops with it; it backs straight off (forward off what
-it touched behind its centre) and is shifted sideways (the side whose perceived rays are more
-open, the same rule every time; the move must be clear all the way, as a driven manoeuvre's
-would be), then robot and timer restart. The run's
+it touched behind its centre) and is shifted sideways (first to the side whose perceived rays
+are more open, or always to one side: ``shift_side``; the move must be clear all the way, as a
+driven manoeuvre's would be), then robot and timer restart. The run's
 time is the timed driving only; an unfinished run scores the cap (so it can be averaged), and
 one that drove out of the mapped area is marked ``left_area``. A collision is what
 ``collision`` names: by default any contact of the robot with an obstacle, since in the paper's
@@ -86,7 +86,7 @@ def approach_kind(d: Drive, window_s: float, turn_rad_s: float) -> str:
 
 def shift_manoeuvre(sim: LagrSim, p: Protocol) -> str:
     """Back off (forward, when what it touched is behind its centre), then shift sideways to
-    the more open side (the other side, half as far, if the footprint would overlap an
+    the ``shift_side`` (the other side, half as far, if the footprint would overlap an
     obstacle on the way, other than one it already touches and slides off; only at the end
     without ``shift_clear_path``); if none is clear, back off again (``shift_backoffs`` in
     all). Returns the side taken ('left', 'right', 'none': it stays at the last back-off)."""
@@ -99,9 +99,8 @@ def shift_manoeuvre(sim: LagrSim, p: Protocol) -> str:
             robot.halt()
         x, y, th = robot.pose
         start = robot.obstacles_touched()  # what it still touches it may slide off
-        ranges = sim.ranges()
-        angles = sim.p.rays.angles()
         if p.shift_side == "open":
+            ranges, angles = sim.ranges(), sim.p.rays.angles()
             first = 1.0 if ranges[angles > 0].mean() >= ranges[angles < 0].mean() else -1.0
         else:
             first = 1.0 if p.shift_side == "left" else -1.0
