@@ -12,6 +12,12 @@ Labels: ``exec`` (what training records: the delayed decision plus stick noise),
 
     .venv/bin/python -m bench.lagr_labels --seeds 7 --shadow 'map5={"sees": "map", "sight_m": 5}'
 
+An operator with only the learner's information (its rays, no delay; ``--flexible`` adds a
+gradient-boosting figure)::
+
+    .venv/bin/python -m bench.lagr_labels --seeds 1,2 --flexible \
+        --shadow 'rays0={"reaction_s": 0, "sees": "rays", "sight_m": 5}'
+
 ``--set`` overrides the training config (as ``lagr train --set``). Each seed draws from
 ``SeedSequence([seed, 12345])``, not from ``lagr train``'s unit streams.
 """
@@ -25,6 +31,8 @@ from contextlib import contextmanager
 
 import numpy as np
 import pandas as pd
+from sklearn.ensemble import HistGradientBoostingRegressor
+from sklearn.model_selection import GroupKFold
 
 import experiments.lagr.train as train
 from experiments.config import load_config
@@ -121,20 +129,40 @@ def sessions(cfg: TrainConfig, behaviour: str, seed: int) -> train.Training:
     return t
 
 
-def loo_by_label(t: train.Training, n_components: int = 6, n_bins: int = 8) -> dict[str, float]:
+def loo_by_label(t: train.Training, n_components: int = 6, n_bins: int = 8,
+                 flexible: bool = False) -> dict[str, float]:
     """Normalised LOO error of v and w for every label, on the instances that have labels
-    (:func:`learn.example_nn.loo_curve`, every label's v and w as columns of one command)."""
+    (:func:`learn.example_nn.loo_curve`, every label's v and w as columns of one command):
+    over all instances (``v_NAME``, ``w_NAME``) and within the trainer's own sessions
+    (``..._own``, without the corrective demonstrations). *flexible*: also ``w_NAME_gbm``, the
+    error of gradient boosting on every ray and the goal heading's sine and cosine, each
+    session predicted by a model of the others (5 folds by session): how far the turn rate is
+    a function of what the learner sees, without the paper's PCA, bins and 1-NN."""
     recs = [r for r in t.records if r[-1]]
     names = list(recs[0][-1])
     cmds = np.column_stack([np.array([r[-1][name] for r in recs]) for name in names])
-    row = loo_curve(np.array([r[6] for r in recs]), np.array([r[2] for r in recs]), cmds,
-                    [n_components], n_bins)[0]
-    var = cmds.var(axis=0)
-    var[var == 0] = 1.0
-    out: dict[str, float] = {"n": float(len(recs))}
-    for k, name in enumerate(names):
-        for i, cmd in enumerate("vw"):
-            out[f"{cmd}_{name}"] = float(row[f"rmse_{2 * k + i}"] ** 2 / var[2 * k + i])
+    ranges, heading = np.array([r[6] for r in recs]), np.array([r[2] for r in recs])
+    own = np.array([t.sessions[r[0]]["kind"] == "trainer" for r in recs])
+    out: dict[str, float] = {"n": float(len(recs)), "n_own": float(own.sum())}
+    for rows, suffix in ((slice(None), ""), (own, "_own")):
+        row = loo_curve(ranges[rows], heading[rows], cmds[rows], [n_components], n_bins)[0]
+        var = cmds[rows].var(axis=0)
+        var[var == 0] = 1.0
+        for k, name in enumerate(names):
+            for i, cmd in enumerate("vw"):
+                out[f"{cmd}_{name}{suffix}"] = float(row[f"rmse_{2 * k + i}"] ** 2
+                                                     / var[2 * k + i])
+    if flexible:
+        X = np.column_stack([ranges, np.sin(heading), np.cos(heading)])
+        groups = np.array([r[0] for r in recs])
+        for k, name in enumerate(names):
+            w = cmds[:, 2 * k + 1]
+            pred = np.empty(len(w))
+            for tr, te in GroupKFold(5).split(X, w, groups):
+                gbm = HistGradientBoostingRegressor(max_iter=300, learning_rate=0.05,
+                                                    random_state=0)
+                pred[te] = gbm.fit(X[tr], w[tr]).predict(X[te])
+            out[f"w_{name}_gbm"] = float(((pred - w) ** 2).mean() / max(w.var(), 1e-12))
     return out
 
 
@@ -144,6 +172,8 @@ def main() -> None:
     ap.add_argument("--behaviours", default="slalom,stealth,path,obstacles,general")
     ap.add_argument("--shadow", action="append", default=[], help="NAME=JSON trainer overrides")
     ap.add_argument("--set", action="append", default=[], help="KEY=VALUE config override")
+    ap.add_argument("--flexible", action="store_true",
+                    help="also gradient boosting's turn-rate error, folds by session")
     a = ap.parse_args()
     single_threaded_blas()
     cfg, _ = load_config("configs/lagr/train.yaml", TrainConfig, scale="quick",
@@ -153,9 +183,10 @@ def main() -> None:
     with shadowed(shadows):
         for seed in (int(s) for s in a.seeds.split(",")):
             for b in a.behaviours.split(","):
-                rows.append({"seed": seed, "behaviour": b, **loo_by_label(sessions(cfg, b, seed))})
+                rows.append({"seed": seed, "behaviour": b, **loo_by_label(sessions(cfg, b, seed),
+                                                                flexible=a.flexible)})
     table = pd.DataFrame(rows)
-    cols = ["seed", "behaviour", "n"] + [c for c in table.columns if c.startswith("w_")] \
+    cols = ["seed", "behaviour", "n", "n_own"] + [c for c in table.columns if c.startswith("w_")] \
         + [c for c in table.columns if c.startswith("v_")]
     print(table[cols].round(3).to_string(index=False))
 

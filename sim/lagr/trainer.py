@@ -85,8 +85,10 @@ class TrainerParams(Params):
     scene: bool = True
     # What the operator's scene is made of: the true obstacles ("truth": a person watching the
     # robot) or the robot's perceived obstacle map ("map": with its lag, gaps and false
-    # obstacles; a measurement switch, see docs/deviations-lagr.md).
-    sees: Literal["truth", "map"] = "truth"
+    # obstacles) or the learner's own range rays ("rays": the ray end points short of their
+    # range, from the robot's pose; only the learner's information). Both are measurement
+    # switches, see docs/deviations-lagr.md.
+    sees: Literal["truth", "map", "rays"] = "truth"
     aim: Literal["goal", "route"] = "goal"  # what the operator heads for between obstacles
     route_aim_m: float = Field(2.5, gt=0)  # route aim: a point this far along the route
     sight_m: float = Field(6.0, gt=0)  # how far ahead the operator judges free travel
@@ -377,6 +379,10 @@ class SceneDriver:
         obstacle cells), in the frame of *pose* (default: the robot's; x fwd, y left)."""
         if self.p.sees == "map":
             return local_obstacles(sim, radius, pose)
+        if self.p.sees == "rays":  # from the robot's pose whatever *pose* is: what it sees now
+            r, a = sim.ranges(), sim.p.rays.angles()
+            hit = r < sim.p.rays.max_range_m - 1e-9
+            return np.column_stack([r[hit] * np.cos(a[hit]), r[hit] * np.sin(a[hit])])
         if self._edges is None:
             occ, g = sim.truth, sim.grid
             ii, jj = np.nonzero(occ & ~ndimage.binary_erosion(occ))

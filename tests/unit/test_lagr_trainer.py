@@ -237,6 +237,35 @@ def test_trainer_seeing_the_map_drives_into_what_the_robot_has_not_perceived() -
     assert abs(w["map"][1]) < abs(w["truth"][1])
 
 
+def test_trainer_seeing_the_rays_has_only_the_learners_information() -> None:
+    """sees = "rays": the operator's scene is the end points of the learner's range rays that
+    stop short of their range, in the robot's frame. With a bin in the robot's map ahead it
+    turns away from the bin's side as the true-scene operator does; with nothing perceived (an
+    empty map) it sees no obstacle at all, whatever the truth."""
+    bc = CFG.behaviours.obstacles
+    p = bc.trainer.model_copy(update={"sees": "rays", "reaction_s": 0.0, "sight_m": 5.0})
+    for y_bin in (0.3, -0.3):
+        course = _one_bin_course(y_bin)
+        rng = np.random.default_rng(0)
+        sim = LagrSim(course, bc.sim.model_copy(
+            update={"perception": bc.sim.perception.noiseless()}), rng)
+        sim.reset((1.0, 0.0, 0.0))
+        sim.advance(0.0, 0.0, 40)  # 1 s at rest: the bin 2.65-3.35 m ahead is in the map
+        trainer = Trainer(course, p, rng, (1.0, 0.0, 0.0))
+        pts = trainer.driver.scene(sim, 6.0)
+        r = sim.ranges()
+        hit = r < sim.p.rays.max_range_m
+        assert len(pts) == hit.sum() > 0
+        assert np.allclose(np.hypot(pts[:, 0], pts[:, 1]), r[hit])
+        assert np.all((pts[:, 0] > 2.5) & (pts[:, 0] < 3.5))  # the bin's near face only
+        truth = Trainer(course, p.model_copy(update={"sees": "truth"}), rng, (1.0, 0.0, 0.0))
+        w_rays, w_truth = trainer.decide(sim)[1], truth.decide(sim)[1]
+        assert np.sign(w_rays) == np.sign(w_truth) == -np.sign(y_bin)  # away from the bin
+        assert abs(w_rays) > 0.05 and abs(w_truth) > 0.05
+        sim.map.reset()  # nothing perceived: no obstacle, though the bin is there
+        assert len(trainer.driver.scene(sim, 6.0)) == 0
+
+
 def test_goal_open_m_drops_the_pull_toward_a_blocked_goal() -> None:
     """goal_open_m > 0 (general): with the way toward the goal blocked closer than goal_open_m
     the operator decides as if there were no goal (it follows what is in the way); with the way
