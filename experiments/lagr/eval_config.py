@@ -6,6 +6,8 @@ evaluation runs, can read the config without importing the evaluation back.
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, model_validator
 
 from experiments.config import StrictModel
@@ -24,10 +26,12 @@ FIRST_MEASURED = 3  # the paper's Table II starts at course 3
 
 
 class Variant(StrictModel):
-    """A learner variant: learner overrides and whether corrective training is DAgger-style."""
+    """A learner variant: learner overrides, whether corrective training is DAgger-style, and
+    what follows a collision in corrective training (``Corrective.after_collision``)."""
 
     learner: dict = Field(default_factory=dict)
     dagger: bool = False
+    after_collision: Literal["back_away", "shift"] = "back_away"
 
 
 def _default_variants() -> dict[str, Variant]:
@@ -109,8 +113,10 @@ class EvalConfig(StrictModel):
         """The part-1 training config for one variant's obstacle-field training."""
         learner = LearnerConfig.model_validate({**self.learner.model_dump(), **variant.learner})
         corrective = (self.obstacles.corrective or Corrective()).model_copy(
-            update={"dagger": variant.dagger, "starts": self.starts})
+            update={"dagger": variant.dagger, "after_collision": variant.after_collision,
+                    "starts": self.starts})
         bcfg = self.obstacles.model_copy(update={"corrective": corrective})
+        # protocol: the measured runs' manoeuvre, for after_collision "shift"
         return TrainConfig(seed=self.seed, worlds=self.worlds,
                            behaviours=Behaviours(obstacles=bcfg),
-                           learner=learner)
+                           learner=learner, protocol=self.protocol)

@@ -33,7 +33,7 @@ from experiments.config import config_hash
 from experiments.engine import Unit, run_units, write_csv_atomic, write_text_atomic
 from experiments.lagr.model import LEARNER_KEYS, build_learner, save_model
 from experiments.lagr.plots import plot_components, plot_loo, plot_runs
-from experiments.lagr.protocol import Protocol, timed_run
+from experiments.lagr.protocol import Protocol, shift_manoeuvre, timed_run
 from experiments.lagr.train_config import (
     BehaviourConfig,
     Corrective,
@@ -202,7 +202,10 @@ def _corrective_attempt(t: Training, rng: np.random.Generator, course_id: int, c
         drives.append(d)
         if d.collided(c.collision):
             collisions += 1
-            back_away(sim, c)
+            if c.after_collision == "shift":
+                shift_manoeuvre(sim, t.cfg.protocol)
+            else:
+                back_away(sim, c)
         elif d.stopped:
             interventions += 1  # off the zigzag or the course: take over where the robot is
         else:

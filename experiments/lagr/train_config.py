@@ -8,7 +8,7 @@ without importing the protocol.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TypeVar
+from typing import Literal, TypeVar
 
 from pydantic import Field, model_validator
 from threadpoolctl import threadpool_limits
@@ -53,6 +53,11 @@ class Corrective(StrictModel):
     # DAgger-style (beyond the paper): the trainer also labels every state the learner visits
     # on its autonomous runs (at record_hz), not only the demonstrations after collisions.
     dagger: bool = False
+    # What follows a collision before the trainer's demonstration: the paper's training backs
+    # the robot straight away ("back_away"); "shift" (beyond the paper) makes the measured
+    # runs' manoeuvre instead (``protocol``: back off, shift sideways), so the demonstration
+    # starts where a measured run would restart.
+    after_collision: Literal["back_away", "shift"] = "back_away"
     # Slalom: the trainer also takes over (no back-away) when the robot is this far (m) off its
     # zigzag, about to skip a barrel, and demonstrates for demo_s. None: collisions only.
     off_route_m: float | None = Field(None, gt=0)

@@ -344,6 +344,53 @@ def test_a_lapse_holds_the_stick_then_the_normal_law_resumes_after_the_reaction_
     assert [r[0] for r in keep.keep(rec)] == [times[k] for k in range(30) if k not in held]
 
 
+def _one_trainer_session(behaviour: str, course: Course, session_s: float, corrective: str
+                         ) -> tuple[Training, np.random.Generator]:
+    """A Training of *behaviour* with its corrective settings overridden (YAML mapping), after
+    one trainer session on *course*, and the random stream to go on with."""
+    cfg, _ = load_config("configs/lagr/train.yaml", TrainConfig, overrides=[
+        f"behaviours.{behaviour}.max_session_s={session_s}",
+        f"behaviours.{behaviour}.corrective={corrective}"])
+    t = Training(cfg, behaviour)
+    g = np.random.default_rng(2)
+    trainer_session(t, g, 0, course, 0, True)
+    return t, g
+
+
+def test_corrective_after_collision_backs_away_or_shifts(monkeypatch: pytest.MonkeyPatch
+                                                         ) -> None:
+    """What follows a collision in corrective training: by default the paper's straight
+    back-away; with ``after_collision: shift`` the measured runs' manoeuvre (back off, shift
+    sideways), so the demonstration starts beside the bin, not straight in front of it."""
+    import experiments.lagr.train as train
+
+    course = _one_bin_course(0.0)  # the bin's near face 3.65 m ahead of the start
+    real_drive = train.drive
+    demo_starts: list[tuple[float, float, float]] = []
+
+    def spy(sim: LagrSim, policy, **kw):
+        if isinstance(getattr(policy, "__self__", None), Trainer):
+            demo_starts.append(sim.robot.pose)
+        return real_drive(sim, policy, **kw)
+
+    seen = {}
+    for after in ("back_away", "shift"):
+        t, g = _one_trainer_session("obstacles", course, 12.0,
+                                    f"{{max_attempts: 1, after_collision: {after}}}")
+        demo_starts.clear()
+        with monkeypatch.context() as m:
+            m.setattr(train, "drive", spy)
+            m.setattr(train, "learner_policy", lambda controller: lambda sim: (1.0, 0.0))
+            train._corrective_attempt(t, g, 1, course, 0)  # the "learner" drives straight on
+        assert t.sessions[-1]["collisions"] >= 1 and demo_starts
+        seen[after] = demo_starts[0]
+    x_back, y_back, _ = seen["back_away"]
+    x_shift, y_shift, _ = seen["shift"]
+    assert abs(y_back) < 0.1 and x_back < 3.65 - 0.6 - 0.4  # straight back, 0.6 m off the face
+    assert abs(abs(y_shift) - 1.0) < 0.05  # shifted 1 m sideways
+    assert x_shift > x_back  # after a shorter back-off (0.4 m)
+
+
 def test_slalom_corrective_takes_over_off_the_zigzag() -> None:
     """With ``off_route_m`` the trainer takes over when the learner is that far off its zigzag
     (no collision needed) and its demonstration is recorded; without it only collisions do."""
@@ -363,12 +410,8 @@ def test_slalom_corrective_takes_over_off_the_zigzag() -> None:
     out = {}
     for off in (None, 0.3):
         trigger = "null" if off is None else off
-        cfg, _ = load_config("configs/lagr/train.yaml", TrainConfig, overrides=[
-            "behaviours.slalom.max_session_s=30",
-            f"behaviours.slalom.corrective={{max_attempts: 1, off_route_m: {trigger}}}"])
-        t = Training(cfg, "slalom")
-        g = np.random.default_rng(2)
-        trainer_session(t, g, 0, course, 0, True)
+        t, g = _one_trainer_session("slalom", course, 30.0,
+                                    f"{{max_attempts: 1, off_route_m: {trigger}}}")
         before = len(t.records)
         _corrective_attempt(t, g, 1, course, 0)
         out[off] = (t.sessions[-1], len(t.records) - before)
