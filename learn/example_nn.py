@@ -95,6 +95,18 @@ class ExampleNN(RegressorMixin, BaseEstimator):
                                    for b in range(self.n_bins)])
         return self
 
+    def spacing(self) -> np.ndarray:
+        """Each training example's latent distance to its nearest other example in its bin
+        (inf for an example alone in its bin): how densely the examples cover their space, the
+        scale a query's distance to its nearest example can be judged by."""
+        check_is_fitted(self)
+        out = np.full(len(self.y_), np.inf)
+        for idx, tree in zip(self.members_, self.trees_, strict=True):
+            if len(idx) > 1:
+                d, _ = tree.query(self.latent_[idx], k=2)
+                out[idx] = d[:, 1]
+        return out
+
     def _latent(self, ranges: np.ndarray, speed: np.ndarray | None) -> np.ndarray:
         z = (ranges - self.mean_) @ self.components_.T
         if speed is not None:

@@ -21,6 +21,10 @@ variants:               # the paper's learner, then its proposed fixes one at a 
   hysteresis: {learner: {hysteresis: 0.5, hysteresis_candidates: 5}}
   speed: {learner: {use_speed: true, speed_scale: 3.0}}
   dagger: {dagger: true}
+  # the paper's future work (after Chernova & Veloso 2007): in corrective training the learner
+  # also asks for a demonstration when farther from its nearest example than 95% of its
+  # examples are from theirs (Corrective.request_quantile)
+  confident: {request_quantile: 0.95}
 protocol:
   control_hz: 8.0
   # what stops the timer: any contact (the people timing the paper's runs counted collisions;

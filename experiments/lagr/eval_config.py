@@ -26,12 +26,14 @@ FIRST_MEASURED = 3  # the paper's Table II starts at course 3
 
 
 class Variant(StrictModel):
-    """A learner variant: learner overrides, whether corrective training is DAgger-style, and
-    what follows a collision in corrective training (``Corrective.after_collision``)."""
+    """A learner variant: learner overrides, whether corrective training is DAgger-style, what
+    follows a collision in corrective training (``Corrective.after_collision``) and whether the
+    learner requests demonstrations when unsure (``Corrective.request_quantile``)."""
 
     learner: dict = Field(default_factory=dict)
     dagger: bool = False
     after_collision: Literal["back_away", "shift"] = "back_away"
+    request_quantile: float | None = Field(None, gt=0, lt=1)  # Corrective.request_quantile
 
 
 def _default_variants() -> dict[str, Variant]:
@@ -114,7 +116,7 @@ class EvalConfig(StrictModel):
         learner = LearnerConfig.model_validate({**self.learner.model_dump(), **variant.learner})
         corrective = (self.obstacles.corrective or Corrective()).model_copy(
             update={"dagger": variant.dagger, "after_collision": variant.after_collision,
-                    "starts": self.starts})
+                    "request_quantile": variant.request_quantile, "starts": self.starts})
         bcfg = self.obstacles.model_copy(update={"corrective": corrective})
         # protocol: the measured runs' manoeuvre, for after_collision "shift"
         return TrainConfig(seed=self.seed, worlds=self.worlds,

@@ -190,12 +190,18 @@ def _corrective_attempt(t: Training, rng: np.random.Generator, course_id: int, c
         policy = _dagger_policy(policy, trainer, labelled, b.record_hz)
         recorded.append(labelled)
     off = None
-    if c.off_route_m is not None or c.edge_m is not None:
+    unsure = np.inf  # confidence-based requests: hand over beyond this latent distance
+    if c.request_quantile is not None:
+        spacing = controller.model.spacing()
+        unsure = float(np.quantile(spacing[np.isfinite(spacing)], c.request_quantile))
+    if c.off_route_m is not None or c.edge_m is not None or np.isfinite(unsure):
         def off(s: LagrSim) -> bool:
-            """What else makes the watching trainer take over: the robot off the zigzag, or
-            about to drive off the course."""
+            """What else makes the watching trainer take over: the robot off the zigzag, about
+            to drive off the course, or the learner asking (far from every example)."""
             return ((c.off_route_m is not None and (trainer.off_route_m(s) or 0.0) > c.off_route_m)
-                    or (c.edge_m is not None and s.edge_m() < c.edge_m))
+                    or (c.edge_m is not None and s.edge_m() < c.edge_m)
+                    or (np.isfinite(unsure) and controller.model.query_one(
+                        s.ranges(), s.goal_heading(), s.robot.speed_m_s)[0][0] > unsure))
     while sim.time_s < b.max_session_s:
         d = drive(sim, policy, control_hz=lc.control_hz, until_s=b.max_session_s,
                   stop_on=c.collision, stop_if=off)

@@ -58,6 +58,12 @@ class Corrective(StrictModel):
     # runs' manoeuvre instead (``protocol``: back off, shift sideways), so the demonstration
     # starts where a measured run would restart.
     after_collision: Literal["back_away", "shift"] = "back_away"
+    # Confidence-based requests (beyond the paper; its future work: "recognize online when the
+    # current training is insufficient and ... [request] additional training examples", after
+    # Chernova & Veloso 2007): the learner also hands over (no back-away) when its latent
+    # distance to the nearest example exceeds this quantile of the examples' distances to
+    # their nearest other example (``ExampleNN.spacing``, at the attempt's start). None: never.
+    request_quantile: float | None = Field(None, gt=0, lt=1)
     # Slalom: the trainer also takes over (no back-away) when the robot is this far (m) off its
     # zigzag, about to skip a barrel, and demonstrates for demo_s. None: collisions only.
     off_route_m: float | None = Field(None, gt=0)

@@ -44,6 +44,25 @@ def test_matches_brute_force_search(n_components: int, n_bins: int) -> None:
     assert np.allclose(one, expected)
 
 
+def test_spacing_is_each_examples_distance_to_its_nearest_other_in_its_bin() -> None:
+    """``spacing`` against brute force: the PCA-space distance to the nearest other example
+    with the same heading bin (inf for one alone in its bin)."""
+    X, y = data(200)
+    X[0, -1] = np.pi  # alone in bin 4 (the others are moved out of it)
+    X[1:, -1] = np.where(np.abs(X[1:, -1]) > 3 * np.pi / 4, 0.0, X[1:, -1])
+    model = ExampleNN(n_components=4, n_bins=8).fit(X, y)
+    z = PCA(n_components=4, svd_solver="full").fit_transform(X[:, :-1])
+    bins = heading_bins(X[:, -1], 8)
+    expected = np.full(len(X), np.inf)
+    for i in range(len(X)):
+        same = np.flatnonzero((bins == bins[i]) & (np.arange(len(X)) != i))
+        if len(same):
+            expected[i] = np.sqrt(((z[same] - z[i]) ** 2).sum(axis=1)).min()
+    got = model.spacing()
+    assert np.isinf(got[0]) and np.isinf(expected[0])
+    assert np.allclose(got[1:], expected[1:])
+
+
 def test_heading_bins_centre_bin_zero_straight_ahead() -> None:
     deg = np.radians([0, 22, 23, -22, -23, 180, -180, 90])
     assert heading_bins(deg, 8).tolist() == [0, 0, 1, 0, 7, 4, 4, 2]
