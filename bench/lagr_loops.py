@@ -93,6 +93,10 @@ def summary(log: pd.DataFrame, kind: np.ndarray, runs: pd.DataFrame) -> None:
               f"{100 * (g.example == 'corrective').mean():.0f}%")
     loop = runs.collisions >= 5
     total = runs.collisions.sum()
+    hit = runs.collisions > 0
+    print(f"collision-free runs {100 * (~hit).mean():.0f}% (paper: 48% over courses 3-8); "
+          f"collisions per colliding run {runs.collisions[hit].mean():.2f} (paper: about 1.5, "
+          f"0.79 per run / 52% colliding)")
     print(f"{len(runs)} runs, {total} collisions ({total / len(runs):.2f} per run); "
           f"{int(loop.sum())} runs with >= 5 collisions hold "
           f"{100 * runs.collisions[loop].sum() / max(total, 1):.0f}% of them; the other runs "
