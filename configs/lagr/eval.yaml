@@ -38,6 +38,8 @@ protocol:
   # the side the shift tries first: `open` (the more open one) or always `left` / `right`;
   # the paper says only "a consistent maneuver to shift the robot sideways"
   shift_side: open
+  # the shift's end pose keeps the footprint this far from every obstacle (0: only clear)
+  shift_clearance_m: 0.0
   start_jitter_m: 0.2
 # Hand-coded voting behaviour: tuned once (README "Choices and deviations"), then frozen.
 # Tuning: obstacle fields from rng seeds 1000-1001 only (4 courses x 5 starts), a handful of

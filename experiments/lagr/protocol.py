@@ -48,6 +48,9 @@ class Protocol(StrictModel):
     # Which side the shift tries first: the more open one (ranges left vs right), or always
     # the same side. The paper says only "a consistent maneuver to shift the robot sideways".
     shift_side: Literal["open", "left", "right"] = "open"
+    # The shift's end pose keeps the footprint this far from every obstacle (0: only clear of
+    # them), as a person restarting the robot would not leave it against the next bin.
+    shift_clearance_m: float = Field(0.0, ge=0)
     start_jitter_m: float = Field(0.2, ge=0)  # runs from one start differ by this much (+-)
     # How a collision was approached (approach_kind), judged over the last approach_s before it
     # from the turn rates of at least approach_turn_rad_s (a report only; the paper names the
@@ -105,10 +108,23 @@ def shift_manoeuvre(sim: LagrSim, p: Protocol) -> str:
         else:
             first = 1.0 if p.shift_side == "left" else -1.0
         for side, frac in ((first, 1.0), (-first, 1.0), (first, 0.5), (-first, 0.5)):
-            if _shift_clear(robot, (x, y, th), side * frac * p.shift_m, start, p):
+            if _shift_clear(robot, (x, y, th), side * frac * p.shift_m, start, p) and (
+                    p.shift_clearance_m <= 0 or footprint_clearance(sim) >= p.shift_clearance_m):
                 return "left" if side > 0 else "right"
         robot.reset((x, y, th))
     return "none"
+
+
+def footprint_clearance(sim: LagrSim) -> float:
+    """The distance (m) from the robot's footprint to the nearest true obstacle cell."""
+    g, (x, y, th) = sim.grid, sim.robot.pose
+    ii, jj = np.nonzero(sim.truth)
+    px, py = g.x0 + (ii + 0.5) * g.cell - x, g.y0 + (jj + 0.5) * g.cell - y
+    c, s = np.cos(th), np.sin(th)
+    ahead, left = np.abs(c * px + s * py), np.abs(-s * px + c * py)
+    rp = sim.robot.p
+    d = np.hypot(np.maximum(ahead - rp.length_m / 2, 0), np.maximum(left - rp.width_m / 2, 0))
+    return float(d.min() - g.cell / 2) if len(d) else float("inf")
 
 
 def _shift_clear(robot: Robot, pose: tuple[float, float, float], d: float, start: set,

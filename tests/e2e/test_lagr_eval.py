@@ -142,6 +142,26 @@ def test_shift_side_open_or_always_the_same(side: str, want: float) -> None:
     assert sim.robot.pose[1] == pytest.approx(want, abs=0.02)
 
 
+def test_shift_clearance_keeps_the_end_pose_off_the_next_obstacle() -> None:
+    # The wall of the tests above, and a bar just beyond the robot's left flank where the
+    # 1 m left shift ends: with no clearance asked it ends there; asked for 0.25 m it does not.
+    from experiments.lagr.protocol import footprint_clearance
+
+    sim = LagrSim(_course([rect(2.5, 0.0, 0.4, 1.0)]), NOISELESS, np.random.default_rng(0))
+    sim.reset((0.0, 0.0, 0.0))  # the bin's face 2.3 m ahead, the nose 0.6 m ahead of the centre
+    assert footprint_clearance(sim) == pytest.approx(1.7, abs=0.1)
+    wall, bar = rect(4.0, -0.4, 0.4, 1.4), rect(2.9, 1.5, 1.8, 0.1)
+    out = {}
+    for margin in (0.0, 0.25):
+        sim = LagrSim(_course([wall, bar]), NOISELESS, np.random.default_rng(0))
+        sim.reset((0.0, 0.0, 0.0))
+        drive(sim, lambda s: (1.0, 0.0), control_hz=8.0, until_s=10.0, stop_on="contact")
+        side = shift_manoeuvre(sim, Protocol(shift_clearance_m=margin))
+        out[margin] = (side, footprint_clearance(sim))
+    assert out[0.0][0] == "left" and out[0.0][1] < 0.15
+    assert out[0.25][0] == "right" and out[0.25][1] >= 0.25  # the other side, 0.30 m off the wall
+
+
 def test_the_manoeuvre_backs_off_from_rest_and_never_shifts_through_an_obstacle() -> None:
     # Driving at cruise into the wall, then: a bar along the robot's left flank (its left end
     # pose is clear, the way there is not) and a block where the right shift would end.
