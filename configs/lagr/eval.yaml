@@ -50,6 +50,9 @@ voting: {n_directions: 37, goal_weight: 1.0, avoid_weight: 1.0, avoid_window_deg
 bootstrap_resamples: 2000
 confidence: 0.9
 scorecards: {behaviours: [slalom, stealth, path, general], courses: 3, run_cap_s: 120.0}
+# the paper's learner and the hand-coded robot again with these seeds (new courses, training
+# and runs, as `lagr eval --seed S` would draw them), reported beside `seed` (seeds.csv)
+more_seeds: []
 scales:
   smoke:
     training_courses: 1
@@ -64,5 +67,7 @@ scales:
     scorecards: {courses: 1, run_cap_s: 25.0, behaviours: [slalom, path]}
   quick:
     runs_per_start: 1
+    more_seeds: [1, 2]
   paper:
     scorecards: {courses: 10}   # 10 slalom / stealth / path runs, 30 general
+    more_seeds: [1, 2, 3, 4]

@@ -79,9 +79,16 @@ class EvalConfig(StrictModel):
     bootstrap_resamples: int = Field(2000, ge=100)
     confidence: float = Field(0.9, gt=0, lt=1)
     scorecards: ScorecardConfig = ScorecardConfig()
+    # The paper's learner and the hand-coded robot on the obstacle fields again with each of
+    # these seeds (courses, training and runs all drawn anew, as `lagr eval --seed S` would),
+    # reported beside `seed` (which is skipped here): how much the headline depends on the draw.
+    more_seeds: list[int] = Field(default_factory=list)
 
     @model_validator(mode="after")
     def _check_variants(self) -> EvalConfig:
+        if any(sd < 0 for sd in self.more_seeds) or len(set(self.more_seeds)) < len(
+                self.more_seeds):
+            raise ValueError("more_seeds: distinct non-negative seeds")
         if "paper" not in self.variants:
             raise ValueError("variants: needs the paper's learner, named 'paper'")
         for name, v in self.variants.items():
@@ -99,6 +106,10 @@ class EvalConfig(StrictModel):
         """The variants this run trains and measures (the paper's learner always first)."""
         names = self.run_variants or list(self.variants)
         return ["paper"] + [n for n in names if n != "paper"]
+
+    def other_seeds(self) -> list[int]:
+        """``more_seeds`` without ``seed`` itself (``--seed 1`` with more_seeds [1, 2]: [2])."""
+        return [sd for sd in self.more_seeds if sd != self.seed]
 
     def plot_course(self) -> int:
         """The course whose runs are plotted: the first without further training, else the

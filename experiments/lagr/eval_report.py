@@ -46,7 +46,8 @@ def _ci(x: np.ndarray, cfg, seed: int) -> str:
 
 def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.DataFrame,
                 t4: pd.DataFrame, per_course: pd.DataFrame, fixes: pd.DataFrame,
-                scorecards: pd.DataFrame, models: Path) -> str:
+                scorecards: pd.DataFrame, models: Path, seeds: pd.DataFrame | None = None
+                ) -> str:
     """Markdown report of ``lagr eval``."""
     pct = f"{cfg.confidence:.0%}"
     pairs = tb.paired(runs)
@@ -142,6 +143,7 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
               "![fig9](fig9.png)", "",
               f"Every measured run on course {cfg.plot_course()}, per behaviour "
               "(`course_paths.csv`):", "", "![runs](runs.png)", "",
+              *_seeds_section(cfg, seeds),
               "## Beyond the paper: its proposed fixes, measured", "",
               "Every learner variant is trained with the same protocol on the same courses "
               "(its own corrective sessions, since what it collides with depends on it) and "
@@ -175,6 +177,22 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
     else:
         lines.append("No scorecards in this run.")
     return "\n".join(lines) + "\n"
+
+
+def _seeds_section(cfg, seeds: pd.DataFrame | None) -> list[str]:
+    """The same comparison with ``more_seeds`` (none: no section)."""
+    if seeds is None or len(seeds) < 2:
+        return []
+    a = seeds.learned_collisions_per_run
+    return ["## The same comparison with other seeds (`seeds.csv`)", "",
+            f"The paper's learner and the hand-coded robot again with seeds "
+            f"{', '.join(str(s) for s in cfg.other_seeds())} (`more_seeds`): new courses, "
+            f"training and runs, as `lagr eval --seed S` would draw them. Seed {cfg.seed} is "
+            "the one reported above. A collision-free run never met a first collision; "
+            "collisions per colliding run are the first one and its repeats.", "",
+            tb.seeds_markdown(seeds),
+            f"Learned collisions per run range over {a.min():.2f}-{a.max():.2f} with the seed "
+            f"(mean {a.mean():.2f}; seed {cfg.seed}: {a.iloc[0]:.2f}; the paper 0.79).", ""]
 
 
 def _variant_text(cfg, name: str) -> str:

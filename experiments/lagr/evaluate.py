@@ -14,6 +14,9 @@ Run-engine units:
   seeds, so each run of a start has a counterpart for every variant and for the hand-coded one.
 - ``("handcoded", course)``: the voting baseline measured on one course.
 - ``("scorecard", behaviour)``: a saved model of another behaviour driven on fresh courses.
+- ``("seed", s, "variant", "paper")`` and ``("seed", s, "handcoded", course)``: the same two
+  units with seed *s* (``more_seeds``): its config's seed is *s* and its stream is the one
+  ``lagr eval --seed s`` gives the unit, so its runs are that command's runs.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import pandas as pd
 
 from experiments.config import config_hash
 from experiments.engine import Unit, rng, run_units
+from experiments.engine.seeds import seed_sequence
 from experiments.lagr.eval_config import EvalConfig
 from experiments.lagr.protocol import timed_run
 from experiments.lagr.train import (
@@ -138,11 +142,21 @@ def eval_units(cfg: EvalConfig, resolved: dict, worlds: Worlds) -> list[Unit]:
              for name in cfg.selected()]
     units += [Unit(("handcoded", k), {"config": resolved, "course": k, "worlds": w})
               for k in cfg.course_numbers()]
+    for sd in cfg.other_seeds():
+        again = {**resolved, "seed": sd}
+        units += [Unit(("seed", sd, "variant", "paper"), {"config": again, "variant": "paper",
+                                                          "worlds": w, "stream": ["variant",
+                                                                                  "paper"]})]
+        units += [Unit(("seed", sd, "handcoded", k), {"config": again, "course": k, "worlds": w,
+                                                      "stream": ["handcoded", k]})
+                  for k in cfg.course_numbers()]
     return units
 
 
 def dispatch(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
     """One engine entry point for every kind of unit."""
+    if "stream" in params:  # a more_seeds unit: the stream `lagr eval --seed S` gives it
+        seedseq = seed_sequence(params["config"]["seed"], tuple(params["stream"]))
     if "variant" in params:
         return variant_unit(params, seedseq)
     if "course" in params:
@@ -178,8 +192,13 @@ def run_eval(cfg: EvalConfig, resolved: dict, out: Path, *, config_file: Path, m
     results = run_obstacle_units(cfg, resolved, out, config_file=config_file,
                                  scorecard_units=cards, engine=engine,
                                  manifest_extra=manifest_extra)
-    runs = pd.concat([r["runs"] for key, r in results.items() if key[0] != "scorecard"],
-                     ignore_index=True)
+    main = {key: r for key, r in results.items() if key[0] not in ("scorecard", "seed")}
+    runs = pd.concat([r["runs"] for r in main.values()], ignore_index=True)
+    by_seed = {cfg.seed: runs[runs.behaviour.isin([tb.LEARNED, tb.HANDCODED])]}
+    for sd in cfg.other_seeds():
+        by_seed[sd] = pd.concat([r["runs"] for key, r in results.items()
+                                 if key[:2] == ("seed", sd)], ignore_index=True)
+    seeds = tb.seeds_table(by_seed)
     sessions = pd.concat([r["sessions"] for key, r in results.items() if key[0] == "variant"],
                          ignore_index=True)
     conf, nres = cfg.confidence, cfg.bootstrap_resamples
@@ -198,12 +217,12 @@ def run_eval(cfg: EvalConfig, resolved: dict, out: Path, *, config_file: Path, m
     write_csv_atomic(out / "fig8_differences.csv", per_start)
     write_csv_atomic(out / "fig9_differences.csv", per_course)
     write_csv_atomic(out / "fixes.csv", fixes)
+    write_csv_atomic(out / "seeds.csv", seeds)
     write_text_atomic(out / "fixes.md", tb.fixes_markdown(fixes, conf))
     plot_fig8(per_start, out / "fig8.png")
     plot_fig9(per_course, out / "fig9.png", conf)
     plot_fixes(fixes, out / "fixes.png", conf)
-    paths = pd.concat([r["paths"] for key, r in results.items() if key[0] != "scorecard"],
-                      ignore_index=True)
+    paths = pd.concat([r["paths"] for r in main.values()], ignore_index=True)
     write_csv_atomic(out / "course_paths.csv", paths)
     k = cfg.plot_course()
     course = courses(cfg, worlds)[k]
@@ -223,5 +242,5 @@ def run_eval(cfg: EvalConfig, resolved: dict, out: Path, *, config_file: Path, m
     from experiments.lagr.eval_report import eval_report
 
     write_text_atomic(out / "report.md", eval_report(cfg, scale, runs, t2, t3, t4, per_course,
-                                                     fixes, summary, models))
+                                                     fixes, summary, models, seeds))
     return out

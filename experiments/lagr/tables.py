@@ -154,6 +154,65 @@ def fixes_table(runs: pd.DataFrame, confidence: float, n_resamples: int, seed: i
     return pd.DataFrame(rows)
 
 
+LOOP_COLLISIONS = 5  # a run with at least this many collisions is caught in a loop
+
+
+def seeds_table(runs_by_seed: dict[int, pd.DataFrame]) -> pd.DataFrame:
+    """The paper's learner and the hand-coded robot, one row per seed (``more_seeds``): the
+    headline figures, the split of collisions into first collisions (collision-free runs) and
+    repeats (collisions per colliding run), and the runs caught in loops."""
+    rows = []
+    for sd, runs in runs_by_seed.items():
+        a = runs[runs.behaviour == LEARNED]
+        h = runs[runs.behaviour == HANDCODED]
+        hit = a.collisions > 0
+        rows.append({"seed": sd, "runs": len(a),
+                     "learned_collisions_per_run": float(a.collisions.mean()),
+                     "learned_collision_free_pct": 100 * float((~hit).mean()),
+                     "learned_collisions_per_colliding_run": float(a.collisions[hit].mean())
+                     if hit.any() else float("nan"),
+                     "learned_loop_runs": int((a.collisions >= LOOP_COLLISIONS).sum()),
+                     "handcoded_collisions_per_run": float(h.collisions.mean()),
+                     "learned_mean_time_s": float(a.time_s.mean()),
+                     "handcoded_mean_time_s": float(h.time_s.mean()),
+                     "collision_free_pairs": int(paired(runs).neither_collided.sum())})
+    return pd.DataFrame(rows)
+
+
+def seeds_markdown(t: pd.DataFrame) -> str:
+    """The seeds table with the mean over seeds and the paper's figures (Tables II, III; its
+    collisions per colliding run from Table II's means)."""
+    p2 = np.array(list(PAPER_TABLE2.values()), float)
+    p3 = np.array(list(PAPER_TABLE3.values()), float)
+    free, per_run = p2[:, 0].mean(), p2[:, 2].mean()
+    lines = ["| seed | runs | learned collisions/run | collision-free % | collisions per colliding "
+             f"run | runs with >= {LOOP_COLLISIONS} collisions | hand-coded collisions/run | "
+             "mean time learned / hand-coded (s) | pairs neither collided |",
+             "|---|---|---|---|---|---|---|---|---|"]
+
+    def row(label: str, r: pd.Series | dict, runs: str) -> str:
+        return (f"| {label} | {runs} | {_f(r['learned_collisions_per_run'], '.2f')} | "
+                f"{_f(r['learned_collision_free_pct'], '.0f')} | "
+                f"{_f(r['learned_collisions_per_colliding_run'], '.2f')} | "
+                f"{_f(r['learned_loop_runs'], '.1f' if label == 'mean' else '.0f')} | "
+                f"{_f(r['handcoded_collisions_per_run'], '.2f')} | "
+                f"{_f(r['learned_mean_time_s'], '.1f')} / {_f(r['handcoded_mean_time_s'], '.1f')}"
+                f" | {_f(r['collision_free_pairs'], '.1f' if label == 'mean' else '.0f')} |")
+    for r in t.to_dict("records"):
+        lines.append(row(str(r["seed"]), r, str(r["runs"])))
+    if len(t) > 1:
+        lines.append(row("mean", t.mean(numeric_only=True).to_dict(), "-"))
+    lines.append(row("paper", {"learned_collisions_per_run": per_run,
+                               "learned_collision_free_pct": free,
+                               "learned_collisions_per_colliding_run": per_run / (1 - free / 100),
+                               "learned_loop_runs": float("nan"),
+                               "handcoded_collisions_per_run": p2[:, 3].mean(),
+                               "learned_mean_time_s": p3[:, 0].mean(),
+                               "handcoded_mean_time_s": p3[:, 1].mean(),
+                               "collision_free_pairs": float("nan")}, "-"))
+    return "\n".join(lines) + "\n"
+
+
 # --------------------------------------------------------------------------- markdown
 
 

@@ -387,11 +387,34 @@ def smoke(lagr_models: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+def test_more_seeds_repeat_the_comparison_as_lagr_eval_seed_would(smoke: Path,
+                                                                  tmp_path: Path) -> None:
+    """``more_seeds``: the paper's learner and the hand-coded robot again with another seed,
+    each seed's row the runs ``lagr eval --seed S`` makes: seed 1's run with more_seeds [0, 1]
+    gives seed 0 the row of the plain seed-0 run (the module's smoke run)."""
+    out = tmp_path / "eval1"
+    result = invoke("eval", "--scale", "smoke", "--seed", "1", "--set", "more_seeds=[0, 1]",
+                    "--set", "scorecards.behaviours=[]", "--set", "run_variants=[paper]",
+                    "--out", str(out), "--workers", "1")
+    assert result.exit_code == 0, (result.output, result.exception)
+    seeds = pd.read_csv(out / "seeds.csv").set_index("seed")
+    assert list(seeds.index) == [1, 0]  # the main seed first; more_seeds skips it
+    plain = pd.read_csv(smoke / "seeds.csv").set_index("seed")
+    assert list(plain.index) == [0]
+    pd.testing.assert_series_equal(seeds.loc[0], plain.loc[0])
+    runs = pd.read_csv(smoke / "runs.csv")
+    learned = runs[runs.behaviour == "paper"]
+    assert seeds.loc[0, "learned_collisions_per_run"] == pytest.approx(learned.collisions.mean())
+    assert seeds.loc[0, "runs"] == len(learned)
+    assert "The same comparison with other seeds" in (out / "report.md").read_text()
+    assert "The same comparison with other seeds" not in (smoke / "report.md").read_text()
+
+
 def test_eval_smoke_outputs(smoke: Path) -> None:
     for name in ("table2.csv", "table2.md", "table3.csv", "table3.md", "table4.csv",
                  "table4.md", "fig8.png", "fig9.png", "fig8_differences.csv",
                  "fig9_differences.csv", "fixes.csv", "fixes.md", "fixes.png", "runs.csv",
-                 "scorecards.csv", "scorecard_runs.csv", "report.md", "manifest.json",
+                 "scorecards.csv", "scorecard_runs.csv", "report.md", "manifest.json", "seeds.csv",
                  "course_paths.csv", "runs.png"):
         assert (smoke / name).is_file() and (smoke / name).stat().st_size > 0, name
     runs = pd.read_csv(smoke / "runs.csv")
