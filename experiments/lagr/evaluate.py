@@ -144,11 +144,10 @@ def eval_units(cfg: EvalConfig, resolved: dict, worlds: Worlds) -> list[Unit]:
               for k in cfg.course_numbers()]
     for sd in cfg.other_seeds():
         again = {**resolved, "seed": sd}
-        units += [Unit(("seed", sd, "variant", "paper"), {"config": again, "variant": "paper",
-                                                          "worlds": w, "stream": ["variant",
-                                                                                  "paper"]})]
-        units += [Unit(("seed", sd, "handcoded", k), {"config": again, "course": k, "worlds": w,
-                                                      "stream": ["handcoded", k]})
+        paper = {"config": again, "variant": "paper", "worlds": w, "stream": ["variant", "paper"]}
+        units.append(Unit(("seed", sd, "variant", "paper"), paper))
+        units += [Unit(("seed", sd, "handcoded", k),
+                       {"config": again, "course": k, "worlds": w, "stream": ["handcoded", k]})
                   for k in cfg.course_numbers()]
     return units
 

@@ -86,8 +86,8 @@ class TrainerParams(Params):
     # What the operator's scene is made of: the true obstacles ("truth": a person watching the
     # robot) or the robot's perceived obstacle map ("map": with its lag, gaps and false
     # obstacles) or the learner's own range rays ("rays": the ray end points short of their
-    # range, from the robot's pose; only the learner's information). Both are measurement
-    # switches, see docs/deviations-lagr.md.
+    # range, from the robot's pose; only the learner's information). "map" and "rays" are
+    # measurement switches, see docs/deviations-lagr.md.
     sees: Literal["truth", "map", "rays"] = "truth"
     aim: Literal["goal", "route"] = "goal"  # what the operator heads for between obstacles
     route_aim_m: float = Field(2.5, gt=0)  # route aim: a point this far along the route
@@ -376,7 +376,8 @@ class SceneDriver:
     def scene(self, sim: LagrSim, radius: float,
               pose: tuple[float, float, float] | None = None) -> np.ndarray:
         """True obstacle boundary cells within *radius* (``sees = "map"``: the perceived map's
-        obstacle cells), in the frame of *pose* (default: the robot's; x fwd, y left)."""
+        obstacle cells; ``"rays"``: the learner's ray end points short of their range, seen from
+        the robot's pose), in the frame of *pose* (default: the robot's; x fwd, y left)."""
         if self.p.sees == "map":
             return local_obstacles(sim, radius, pose)
         if self.p.sees == "rays":  # from the robot's pose whatever *pose* is: what it sees now
