@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, NonNegativeInt, field_validator, model_validator
 
 from experiments.config import StrictModel
 from experiments.lagr.protocol import Protocol
@@ -82,13 +82,17 @@ class EvalConfig(StrictModel):
     # The paper's learner and the hand-coded robot on the obstacle fields again with each of
     # these seeds (courses, training and runs all drawn anew, as `lagr eval --seed S` would),
     # reported beside `seed` (which is skipped here): how much the headline depends on the draw.
-    more_seeds: list[int] = Field(default_factory=list)
+    more_seeds: list[NonNegativeInt] = Field(default_factory=list)
+
+    @field_validator("more_seeds")
+    @classmethod
+    def _distinct_seeds(cls, seeds: list[int]) -> list[int]:
+        if len(set(seeds)) < len(seeds):
+            raise ValueError("each seed once")
+        return seeds
 
     @model_validator(mode="after")
     def _check_variants(self) -> EvalConfig:
-        if any(sd < 0 for sd in self.more_seeds) or len(set(self.more_seeds)) < len(
-                self.more_seeds):
-            raise ValueError("more_seeds: distinct non-negative seeds")
         if "paper" not in self.variants:
             raise ValueError("variants: needs the paper's learner, named 'paper'")
         for name, v in self.variants.items():
