@@ -101,6 +101,8 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
         f"{ts['handcoded_finished_pct']:.0f}% (an unfinished run scores the cap); mean time "
         f"of finished runs: learned {ts['learned_finished_s']:.1f} s, hand-coded "
         f"{ts['handcoded_finished_s']:.1f} s.")
+    if seeds is not None and len(seeds) > 1:
+        lines.append(_over_seeds(seeds, p_lc, p_hc))
     by_course = t4[t4.runs > 0].pivot(index="course", columns="behaviour",
                                       values="mean_time_s") \
         if (t4.runs > 0).any() else pd.DataFrame(columns=["learned", "handcoded"])
@@ -177,6 +179,19 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
     else:
         lines.append("No scorecards in this run.")
     return "\n".join(lines) + "\n"
+
+
+def _over_seeds(seeds: pd.DataFrame, p_lc: float, p_hc: float) -> str:
+    """Claims 1 and 2 judged again on the mean over every seed of the seeds table."""
+    a, h = seeds.learned_collisions_per_run, seeds.handcoded_collisions_per_run
+    lt, ht = seeds.learned_mean_time_s.mean(), seeds.handcoded_mean_time_s.mean()
+    comparable = abs(ht - lt) <= COMPARABLE * ht
+    return (f"   Over seeds {', '.join(str(s) for s in seeds.seed)} (the seeds table below): "
+            f"learned {a.mean():.2f} collisions per run (from {a.min():.2f} to {a.max():.2f}) "
+            f"vs hand-coded {h.mean():.2f}, against the paper's {p_lc:.2f} vs {p_hc:.2f}: "
+            + ("claim 1 **agrees**" if a.mean() > h.mean() else "claim 1 **disagrees**")
+            + f"; all-run times {lt:.1f} s vs {ht:.1f} s: claim 2 "
+            + ("**agrees**." if comparable else "**disagrees**."))
 
 
 def _seeds_section(cfg, seeds: pd.DataFrame | None) -> list[str]:

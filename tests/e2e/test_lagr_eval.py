@@ -406,7 +406,9 @@ def test_more_seeds_repeat_the_comparison_as_lagr_eval_seed_would(smoke: Path,
     learned = runs[runs.behaviour == "paper"]
     assert seeds.loc[0, "learned_collisions_per_run"] == pytest.approx(learned.collisions.mean())
     assert seeds.loc[0, "runs"] == len(learned)
-    assert "The same comparison with other seeds" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert "The same comparison with other seeds" in report
+    assert "Over seeds 1, 0 (the seeds table below)" in report  # claims 1-2 judged again
     assert "The same comparison with other seeds" not in (smoke / "report.md").read_text()
 
 
