@@ -46,9 +46,12 @@ def _ci(x: np.ndarray, cfg, seed: int) -> str:
 
 def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.DataFrame,
                 t4: pd.DataFrame, per_course: pd.DataFrame, fixes: pd.DataFrame,
-                scorecards: pd.DataFrame, models: Path, seeds: pd.DataFrame | None = None
+                scorecards: pd.DataFrame, models: Path, seed_runs: pd.DataFrame | None = None
                 ) -> str:
-    """Markdown report of ``lagr eval``."""
+    """Markdown report of ``lagr eval``. *seed_runs*: the paper's learner's and the hand-coded
+    robot's runs of every seed (``more_seeds``; a ``seed`` column)."""
+    seeds = None if seed_runs is None else tb.seeds_table(
+        {sd: g for sd, g in seed_runs.groupby("seed", sort=False)})
     pct = f"{cfg.confidence:.0%}"
     pairs = tb.paired(runs)
     free = pairs[pairs.neither_collided]
@@ -115,6 +118,8 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
         f"with such runs ({len(free)} pairs); hand-coded - learned "
         f"{_ci(free.diff_s.to_numpy(), cfg, 3)} s. "
         + ("**Agrees.**" if usually else "**Disagrees.**"))
+    if seeds is not None and len(seeds) > 1:
+        lines.append(_faster_over_seeds(seed_runs, cfg))
     if len(scorecards) and (scorecards.behaviour == "slalom").any():
         s = scorecards[(scorecards.behaviour == "slalom") & (scorecards.driver == "learned")]
         ok = float(s.slalom_success_pct.iloc[0])
@@ -192,6 +197,25 @@ def _over_seeds(seeds: pd.DataFrame, p_lc: float, p_hc: float) -> str:
             + ("claim 1 **agrees**" if a.mean() > h.mean() else "claim 1 **disagrees**")
             + f"; all-run times {lt:.1f} s vs {ht:.1f} s: claim 2 "
             + ("**agrees**." if comparable else "**disagrees**."))
+
+
+def _faster_over_seeds(seed_runs: pd.DataFrame, cfg) -> str:
+    """Claim 3 judged again on every seed's pairs where neither collided: on how many (seed,
+    course) cells the learned robot was faster, and the pooled time difference."""
+    faster = cells = 0
+    diffs = []
+    for _, runs in seed_runs.groupby("seed", sort=False):
+        free = tb.paired(runs)
+        free = free[free.neither_collided]
+        diffs.append(free.diff_s.to_numpy())
+        by_course = free.groupby("course")[["time_s_learned", "time_s_handcoded"]].mean()
+        faster += int((by_course.time_s_learned < by_course.time_s_handcoded).sum())
+        cells += len(by_course)
+    d = np.concatenate(diffs)
+    return (f"   Claim 3 over the same seeds: {len(d)} pairs where neither collided; learned "
+            f"faster on {faster} of {cells} (seed, course) cells with such runs; hand-coded - "
+            f"learned {_ci(d, cfg, 4)} s: "
+            + ("**agrees**." if cells and faster > cells / 2 else "**disagrees**."))
 
 
 def _seeds_section(cfg, seeds: pd.DataFrame | None) -> list[str]:

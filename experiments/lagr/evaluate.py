@@ -198,6 +198,7 @@ def run_eval(cfg: EvalConfig, resolved: dict, out: Path, *, config_file: Path, m
         by_seed[sd] = pd.concat([r["runs"] for key, r in results.items()
                                  if key[:2] == ("seed", sd)], ignore_index=True)
     seeds = tb.seeds_table(by_seed)
+    seed_runs = pd.concat([df.assign(seed=sd) for sd, df in by_seed.items()], ignore_index=True)
     sessions = pd.concat([r["sessions"] for key, r in results.items() if key[0] == "variant"],
                          ignore_index=True)
     conf, nres = cfg.confidence, cfg.bootstrap_resamples
@@ -217,6 +218,7 @@ def run_eval(cfg: EvalConfig, resolved: dict, out: Path, *, config_file: Path, m
     write_csv_atomic(out / "fig9_differences.csv", per_course)
     write_csv_atomic(out / "fixes.csv", fixes)
     write_csv_atomic(out / "seeds.csv", seeds)
+    write_csv_atomic(out / "seed_runs.csv", seed_runs)
     write_text_atomic(out / "fixes.md", tb.fixes_markdown(fixes, conf))
     plot_fig8(per_start, out / "fig8.png")
     plot_fig9(per_course, out / "fig9.png", conf)
@@ -241,5 +243,5 @@ def run_eval(cfg: EvalConfig, resolved: dict, out: Path, *, config_file: Path, m
     from experiments.lagr.eval_report import eval_report
 
     write_text_atomic(out / "report.md", eval_report(cfg, scale, runs, t2, t3, t4, per_course,
-                                                     fixes, summary, models, seeds))
+                                                     fixes, summary, models, seed_runs))
     return out

@@ -408,7 +408,10 @@ def test_more_seeds_repeat_the_comparison_as_lagr_eval_seed_would(smoke: Path,
     assert seeds.loc[0, "runs"] == len(learned)
     report = (out / "report.md").read_text()
     assert "The same comparison with other seeds" in report
-    assert "Over seeds 1, 0 (the seeds table below)" in report  # claims 1-2 judged again
+    assert "Over seeds 1, 0 (the seeds table below)" in report  # claims 1-3 judged again
+    assert "Claim 3 over the same seeds" in report
+    both = pd.read_csv(out / "seed_runs.csv")
+    assert set(both.seed) == {0, 1} and set(both.behaviour) == {"paper", "handcoded"}
     assert "The same comparison with other seeds" not in (smoke / "report.md").read_text()
 
 
@@ -417,6 +420,7 @@ def test_eval_smoke_outputs(smoke: Path) -> None:
                  "table4.md", "fig8.png", "fig9.png", "fig8_differences.csv",
                  "fig9_differences.csv", "fixes.csv", "fixes.md", "fixes.png", "runs.csv",
                  "scorecards.csv", "scorecard_runs.csv", "report.md", "manifest.json", "seeds.csv",
+                 "seed_runs.csv",
                  "course_paths.csv", "runs.png"):
         assert (smoke / name).is_file() and (smoke / name).stat().st_size > 0, name
     runs = pd.read_csv(smoke / "runs.csv")
