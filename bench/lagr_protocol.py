@@ -2,9 +2,10 @@
 ``make figures`` (docs/lagr.md, "Corrective training for the other behaviours").
 
 For each seed, trains one behaviour exactly as ``lagr train`` does (its unit seed), with
-``--set`` overrides of the training config, then drives the model and the trainer on the same
-fresh scorecard courses as ``lagr eval``'s scorecards do (``scorecard_unit``; the courses
-depend on the seed only, so variants are paired), and prints the scorecard headline beside the
+``--set`` overrides of the training config, then drives the model and the trainer on fresh
+scorecard courses the way ``lagr eval``'s scorecards do (``scorecard_unit``, with a stream of
+its own, ``SeedSequence([seed, 99])``: not ``lagr eval``'s courses, but the same for every
+variant of a seed, so variants are paired), and prints the scorecard headline beside the
 training's instance count and LOO figure::
 
     .venv/bin/python -m bench.lagr_protocol --behaviour path --seeds 1,2 --courses 10 \\
