@@ -46,12 +46,12 @@ def _ci(x: np.ndarray, cfg, seed: int) -> str:
 
 def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.DataFrame,
                 t4: pd.DataFrame, per_course: pd.DataFrame, fixes: pd.DataFrame,
-                scorecards: pd.DataFrame, models: Path, seed_runs: pd.DataFrame | None = None
-                ) -> str:
-    """Markdown report of ``lagr eval``. *seed_runs*: the paper's learner's and the hand-coded
-    robot's runs of every seed (``more_seeds``; a ``seed`` column)."""
-    seeds = None if seed_runs is None else tb.seeds_table(
-        {sd: g for sd, g in seed_runs.groupby("seed", sort=False)})
+                scorecards: pd.DataFrame, models: Path, seeds: pd.DataFrame | None = None,
+                seed_runs: pd.DataFrame | None = None) -> str:
+    """Markdown report of ``lagr eval``. *seeds*: :func:`tables.seeds_table` of *seed_runs*,
+    the paper's learner's and the hand-coded robot's runs of every seed (``more_seeds``; a
+    ``seed`` column); with more than one seed, claims 1-3 are judged on them too."""
+    many = seeds is not None and seed_runs is not None and len(seeds) > 1
     pct = f"{cfg.confidence:.0%}"
     pairs = tb.paired(runs)
     free = pairs[pairs.neither_collided]
@@ -104,7 +104,7 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
         f"{ts['handcoded_finished_pct']:.0f}% (an unfinished run scores the cap); mean time "
         f"of finished runs: learned {ts['learned_finished_s']:.1f} s, hand-coded "
         f"{ts['handcoded_finished_s']:.1f} s.")
-    if seeds is not None and len(seeds) > 1:
+    if many:
         lines.append(_over_seeds(seeds, p_lc, p_hc))
     by_course = t4[t4.runs > 0].pivot(index="course", columns="behaviour",
                                       values="mean_time_s") \
@@ -118,7 +118,7 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
         f"with such runs ({len(free)} pairs); hand-coded - learned "
         f"{_ci(free.diff_s.to_numpy(), cfg, 3)} s. "
         + ("**Agrees.**" if usually else "**Disagrees.**"))
-    if seeds is not None and len(seeds) > 1:
+    if many:
         lines.append(_faster_over_seeds(seed_runs, cfg))
     if len(scorecards) and (scorecards.behaviour == "slalom").any():
         s = scorecards[(scorecards.behaviour == "slalom") & (scorecards.driver == "learned")]
@@ -150,7 +150,7 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
               "![fig9](fig9.png)", "",
               f"Every measured run on course {cfg.plot_course()}, per behaviour "
               "(`course_paths.csv`):", "", "![runs](runs.png)", "",
-              *_seeds_section(cfg, seeds),
+              *(_seeds_section(cfg, seeds, p_lc) if many else []),
               "## Beyond the paper: its proposed fixes, measured", "",
               "Every learner variant is trained with the same protocol on the same courses "
               "(its own corrective sessions, since what it collides with depends on it) and "
@@ -218,10 +218,8 @@ def _faster_over_seeds(seed_runs: pd.DataFrame, cfg) -> str:
             + ("**agrees**." if cells and faster > cells / 2 else "**disagrees**."))
 
 
-def _seeds_section(cfg, seeds: pd.DataFrame | None) -> list[str]:
-    """The same comparison with ``more_seeds`` (none: no section)."""
-    if seeds is None or len(seeds) < 2:
-        return []
+def _seeds_section(cfg, seeds: pd.DataFrame, p_lc: float) -> list[str]:
+    """The same comparison with ``more_seeds``."""
     a = seeds.learned_collisions_per_run
     return ["## The same comparison with other seeds (`seeds.csv`)", "",
             f"The paper's learner and the hand-coded robot again with seeds "
@@ -231,7 +229,7 @@ def _seeds_section(cfg, seeds: pd.DataFrame | None) -> list[str]:
             "collisions per colliding run are the first one and its repeats.", "",
             tb.seeds_markdown(seeds),
             f"Learned collisions per run range over {a.min():.2f}-{a.max():.2f} with the seed "
-            f"(mean {a.mean():.2f}; seed {cfg.seed}: {a.iloc[0]:.2f}; the paper 0.79).", ""]
+            f"(mean {a.mean():.2f}; seed {cfg.seed}: {a.iloc[0]:.2f}; the paper {p_lc:.2f}).", ""]
 
 
 def _variant_text(cfg, name: str) -> str:

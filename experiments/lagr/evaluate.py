@@ -243,5 +243,6 @@ def run_eval(cfg: EvalConfig, resolved: dict, out: Path, *, config_file: Path, m
     from experiments.lagr.eval_report import eval_report
 
     write_text_atomic(out / "report.md", eval_report(cfg, scale, runs, t2, t3, t4, per_course,
-                                                     fixes, summary, models, seed_runs))
+                                                     fixes, summary, models, seeds,
+                                                     seed_runs))
     return out

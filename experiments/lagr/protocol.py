@@ -24,7 +24,6 @@ import numpy as np
 from pydantic import Field
 
 from experiments.config import StrictModel
-from sim.lagr.robot import Robot
 from sim.lagr.sim import Collision, Drive, LagrSim, Policy, contact_episodes, drive
 
 
@@ -108,8 +107,7 @@ def shift_manoeuvre(sim: LagrSim, p: Protocol) -> str:
         else:
             first = 1.0 if p.shift_side == "left" else -1.0
         for side, frac in ((first, 1.0), (-first, 1.0), (first, 0.5), (-first, 0.5)):
-            if _shift_clear(robot, (x, y, th), side * frac * p.shift_m, start, p) and (
-                    p.shift_clearance_m <= 0 or footprint_clearance(sim) >= p.shift_clearance_m):
+            if _shift_clear(sim, (x, y, th), side * frac * p.shift_m, start, p):
                 return "left" if side > 0 else "right"
         robot.reset((x, y, th))
     return "none"
@@ -127,19 +125,20 @@ def footprint_clearance(sim: LagrSim) -> float:
     return float(d.min() - g.cell / 2) if len(d) else float("inf")
 
 
-def _shift_clear(robot: Robot, pose: tuple[float, float, float], d: float, start: set,
+def _shift_clear(sim: LagrSim, pose: tuple[float, float, float], d: float, start: set,
                  p: Protocol) -> bool:
     """Move the robot *d* m sideways (left positive) from *pose*, checking the footprint on
     the way (every ``shift_step_m``; only at the end without ``shift_clear_path``): on the way
-    it may still touch what it touched at the start (*start*), at the end nothing. True if the
-    move was clear; the robot is then at its end, else somewhere on the way."""
-    x, y, th = pose
+    it may still touch what it touched at the start (*start*), at the end nothing, and there
+    it keeps ``shift_clearance_m`` from every obstacle. True if the move was clear; the robot
+    is then at its end, else somewhere on the way."""
+    robot, (x, y, th) = sim.robot, pose
     n = max(1, int(np.ceil(abs(d) / p.shift_step_m))) if p.shift_clear_path else 1
     for f in np.arange(1, n + 1) / n:  # the end pose last, so a clear move ends there
         robot.reset((x - f * d * np.sin(th), y + f * d * np.cos(th), th))
         if robot.obstacles_touched() - (start if f < 1 else set()):
             return False
-    return True
+    return p.shift_clearance_m <= 0 or footprint_clearance(sim) >= p.shift_clearance_m
 
 
 def timed_run(sim: LagrSim, policy: Policy, p: Protocol,

@@ -495,24 +495,30 @@ def test_eval_corrupt_model(models: Path, tmp_path: Path) -> None:
     assert "not a model file" in result.output
 
 
-def test_confidence_requests_hand_over_where_the_learner_is_far_from_its_examples() -> None:
-    """With request_quantile the learner asks for a demonstration (an intervention, no
-    collision needed) when its latent distance to the nearest example exceeds that quantile of
-    its examples' spacing; a low quantile makes it ask often, none never."""
+def _one_corrective_attempt(**variant) -> tuple:
+    """An obstacle-field learner of the lagr eval variant *variant* after one trainer session,
+    then one corrective attempt (20 s); returns (training, instances before the attempt)."""
     from experiments.lagr.eval_config import EvalConfig, Variant
     from experiments.lagr.train import Training, _corrective_attempt, trainer_session
 
     worlds = Worlds.load(Path(__file__).parents[2] / "configs/lagr/worlds.yaml")
     cfg = EvalConfig(obstacles={"max_session_s": 20.0, "record_hz": 3.0,
                                 "corrective": {"max_attempts": 1}})
-    sessions = {}
-    for q in (None, 0.05):
-        t = Training(cfg.train_config(Variant(request_quantile=q)), "obstacles")
-        g = np.random.default_rng(3)
-        course = make_course("obstacles", worlds, np.random.default_rng(7))
-        trainer_session(t, g, 1, course, 2, True)
-        _corrective_attempt(t, g, 3, course, 2)
-        sessions[q] = t.sessions[-1]
+    t = Training(cfg.train_config(Variant(**variant)), "obstacles")
+    g = np.random.default_rng(3)
+    course = make_course("obstacles", worlds, np.random.default_rng(7))
+    trainer_session(t, g, 1, course, 2, True)
+    before = len(t.records)
+    _corrective_attempt(t, g, 3, course, 2)
+    return t, before
+
+
+def test_confidence_requests_hand_over_where_the_learner_is_far_from_its_examples() -> None:
+    """With request_quantile the learner asks for a demonstration (an intervention, no
+    collision needed) when its latent distance to the nearest example exceeds that quantile of
+    its examples' spacing; a low quantile makes it ask often, none never."""
+    sessions = {q: _one_corrective_attempt(request_quantile=q)[0].sessions[-1]
+                for q in (None, 0.05)}
     assert sessions[None]["interventions"] == 0  # obstacle fields: collisions only
     assert sessions[0.05]["interventions"] >= 2
 
@@ -520,20 +526,9 @@ def test_confidence_requests_hand_over_where_the_learner_is_far_from_its_example
 def test_dagger_labels_every_visited_state() -> None:
     """With dagger, an autonomous corrective attempt records the trainer's label for the states
     the learner drove through (at the record rate), not only demonstrations after collisions."""
-    from experiments.lagr.eval_config import EvalConfig, Variant
-    from experiments.lagr.train import Training, _corrective_attempt, trainer_session
-
-    worlds = Worlds.load(Path(__file__).parents[2] / "configs/lagr/worlds.yaml")
-    cfg = EvalConfig(obstacles={"max_session_s": 20.0, "record_hz": 3.0,
-                                "corrective": {"max_attempts": 1}})
     counts = {}
     for dagger in (False, True):
-        t = Training(cfg.train_config(Variant(dagger=dagger)), "obstacles")
-        g = np.random.default_rng(3)
-        course = make_course("obstacles", worlds, np.random.default_rng(7))
-        trainer_session(t, g, 1, course, 2, True)
-        before = len(t.records)
-        _corrective_attempt(t, g, 3, course, 2)
+        t, before = _one_corrective_attempt(dagger=dagger)
         session = t.sessions[-1]
         counts[dagger] = len(t.records) - before
         if dagger:
