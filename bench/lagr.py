@@ -178,10 +178,11 @@ def eval_bench() -> None:
     variant_s = time.perf_counter() - start
     n_courses = len(cfg.course_numbers())
     n_variants = len(cfg.selected())
-    cpu = n_variants * variant_s + n_courses * hand_s
+    n_seeds = len(cfg.other_seeds())  # each: the paper's learner and the hand-coded courses
+    cpu = (n_variants + n_seeds) * variant_s + (1 + n_seeds) * n_courses * hand_s
     print(f"lagr eval (paper scale: {n_variants} learner variants, {n_courses} measured courses "
-          f"x {cfg.runs_per_start} runs x 5 starts): one variant unit (training + measurement) "
-          f"{variant_s:.0f} s, one hand-coded course {hand_s:.1f} s")
+          f"x {cfg.runs_per_start} runs x 5 starts, {n_seeds} more seeds): one variant unit "
+          f"(training + measurement) {variant_s:.0f} s, one hand-coded course {hand_s:.1f} s")
     print(f"  projection (every variant costing as the paper's learner): {cpu:.0f} s of unit "
           f"time, ~{cpu / 2 / 60:.1f} min on 2 workers (+ scorecards, ~1 min); goal: full eval "
           "within 15 min")
