@@ -6,7 +6,8 @@ For each seed, trains one behaviour exactly as ``lagr train`` does (its unit see
 scorecard courses the way ``lagr eval``'s scorecards do (``scorecard_unit``, with a stream of
 its own, ``SeedSequence([seed, 99])``: not ``lagr eval``'s courses, but the same for every
 variant of a seed, so variants are paired), and prints the scorecard headline beside the
-training's instance count and LOO figure::
+training's instance count and LOO figure. ``--learner`` drives the scorecard's learned runs with
+another learner fitted on the same instances (``bench.lagr_drivers.LEARNERS``)::
 
     .venv/bin/python -m bench.lagr_protocol --behaviour path --seeds 1,2 --courses 10 \\
         --set 'behaviours.path.corrective={initial_courses: 2, courses: 6}'
@@ -16,14 +17,18 @@ from __future__ import annotations
 
 import argparse
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+import experiments.lagr.scorecards as S
+from bench.lagr_drivers import LEARNERS, learner_maker
 from experiments.config import load_config
 from experiments.engine.seeds import seed_sequence
 from experiments.lagr.eval_config import EvalConfig
+from experiments.lagr.protocol import timed_run
 from experiments.lagr.scorecards import scorecard_unit, summarise
 from experiments.lagr.train import (
     arrays_from_instances,
@@ -35,9 +40,11 @@ from experiments.lagr.train import (
 from experiments.lagr.train_config import TrainConfig, load_worlds, single_threaded_blas
 
 
-def trial(behaviour: str, seed: int, overrides: list[str], courses: int, tmp: Path
-          ) -> tuple[dict, pd.DataFrame]:
-    """Train, save, score: one row of figures, and the scorecard's runs."""
+def trial(behaviour: str, seed: int, overrides: list[str], courses: int, tmp: Path,
+          learner: str = "paper") -> tuple[dict, pd.DataFrame]:
+    """Train, save, score: one row of figures, and the scorecard's runs. *learner* other than
+    ``paper``: the scorecard's learned runs are driven by that one of
+    :data:`bench.lagr_drivers.LEARNERS`, fitted on the same instances (same courses and runs)."""
     path = Path("configs/lagr/train.yaml")
     cfg, resolved = load_config(path, TrainConfig, scale="quick",
                                 overrides=[*overrides, f"seed={seed}"])
@@ -52,8 +59,9 @@ def trial(behaviour: str, seed: int, overrides: list[str], courses: int, tmp: Pa
                     own=own_sessions(arrays, tables["sessions"]))
     ecfg, eres = load_config(Path("configs/lagr/eval.yaml"), EvalConfig, scale="quick",
                              overrides=[f"scorecards.courses={courses}"])
-    card = scorecard_unit({"config": eres, "behaviour": behaviour, "model": str(model),
-                           "worlds": wd}, np.random.SeedSequence([seed, 99]))["scorecard"]
+    unit = {"config": eres, "behaviour": behaviour, "model": str(model), "worlds": wd}
+    with driven_by(learner, arrays, cfg, behaviour):
+        card = scorecard_unit(unit, np.random.SeedSequence([seed, 99]))["scorecard"]
     s = summarise(card, ecfg.scorecards)
     learned = s[s.driver == "learned"].iloc[0].to_dict()
     trainer = s[s.driver == "trainer"].iloc[0].to_dict()
@@ -64,18 +72,43 @@ def trial(behaviour: str, seed: int, overrides: list[str], courses: int, tmp: Pa
             "trainer_collisions_per_run": trainer["collisions_per_run"]}, card.assign(seed=seed)
 
 
+@contextmanager
+def driven_by(learner: str, arrays: dict[str, np.ndarray], cfg: TrainConfig,
+              behaviour: str):
+    """Within: the scorecards' autonomous runs are driven by *learner* (the same protocol)."""
+    if learner == "paper":
+        yield
+        return
+    robot = getattr(cfg.behaviours, behaviour).sim.robot
+    make = learner_maker(learner, arrays, cfg.learner.n_bins, (robot.max_v_m_s, robot.max_w_rad_s))
+
+    def run(sim, controller, control_hz, until_s, p):
+        policy, reset = make()
+        reset()
+        p = p.model_copy(update={"run_cap_s": until_s, "control_hz": control_hz})
+        return timed_run(sim, policy, p, on_restart=reset)
+    saved = S.autonomous_run
+    S.autonomous_run = run
+    try:
+        yield
+    finally:
+        S.autonomous_run = saved
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--behaviour", required=True,
                     choices=["slalom", "stealth", "path", "general"])
     ap.add_argument("--seeds", default="1,2")
     ap.add_argument("--courses", type=int, default=10, help="scorecard courses per seed")
+    ap.add_argument("--learner", default="paper", choices=["paper", *LEARNERS],
+                    help="who drives the scorecard's learned runs (fitted on the same data)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--out", default=None, help="CSV of the rows (runs: OUT.runs.csv)")
     a = ap.parse_args()
     single_threaded_blas()
     with tempfile.TemporaryDirectory() as tmp:
-        out = [trial(a.behaviour, int(s), a.overrides, a.courses, Path(tmp))
+        out = [trial(a.behaviour, int(s), a.overrides, a.courses, Path(tmp), a.learner)
                for s in a.seeds.split(",")]
     df = pd.DataFrame([row for row, _ in out])
     with pd.option_context("display.width", 200, "display.max_columns", 30):

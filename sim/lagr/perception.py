@@ -100,6 +100,8 @@ class ObstacleMap:
                  rng: np.random.Generator) -> None:
         self.truth, self.grid, self.p, self.rng = truth, grid, params, rng
         self.occ = np.zeros(truth.shape, bool)  # unknown counts as free
+        # Cells some applied frame covered, whatever it reported: where the robot has looked.
+        self.seen = np.zeros(truth.shape, bool)
         n = max(int(round(params.fov_deg / params.sensor_ray_deg)), 1)
         half = np.radians(params.fov_deg) / 2
         self._rel = (np.arange(n) + 0.5) * (2 * half / n) - half
@@ -109,6 +111,7 @@ class ObstacleMap:
     def reset(self) -> None:
         """Forget everything (a new course or a new run)."""
         self.occ[:] = False
+        self.seen[:] = False
         self._pending.clear()
         self._next_frame = 0.0
 
@@ -120,6 +123,7 @@ class ObstacleMap:
         while self._pending and t + 1e-9 >= self._pending[0][0] + self.p.lag_s:
             _, flat, value = self._pending.popleft()
             self.occ.ravel()[flat] = value  # occ is C-contiguous, so ravel() is a view
+            self.seen.ravel()[flat] = True
 
     def _frame(self, pose: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
         """Cells seen in one frame and what the sensor reports for them."""

@@ -84,11 +84,12 @@ class TrainerParams(Params):
     # --- the scene-driven operator (scene = true)
     scene: bool = True
     # What the operator's scene is made of: the true obstacles ("truth": a person watching the
-    # robot) or the robot's perceived obstacle map ("map": with its lag, gaps and false
-    # obstacles) or the learner's own range rays ("rays": the ray end points short of their
-    # range, from the robot's pose; only the learner's information). "map" and "rays" are
-    # measurement switches, see docs/deviations-lagr.md.
-    sees: Literal["truth", "map", "rays"] = "truth"
+    # robot); the true obstacles where the robot's sensor has looked ("seen": a person careful,
+    # as the paper's was, "not to respond to obstacles ... the robot could not perceive"); the
+    # robot's perceived obstacle map ("map": with its lag, gaps and false obstacles); or the
+    # learner's own range rays ("rays": the ray end points short of their range, from the
+    # robot's pose; only the learner's information). See docs/deviations-lagr.md.
+    sees: Literal["truth", "seen", "map", "rays"] = "truth"
     aim: Literal["goal", "route"] = "goal"  # what the operator heads for between obstacles
     route_aim_m: float = Field(2.5, gt=0)  # route aim: a point this far along the route
     sight_m: float = Field(6.0, gt=0)  # how far ahead the operator judges free travel
@@ -371,25 +372,39 @@ class SceneDriver:
         half = np.radians(p.spread_deg) / 2
         self.directions = np.linspace(-half, half, p.n_directions)
         self._edges: np.ndarray | None = None
+        self._edge_cells = np.zeros(0, np.intp)  # their flat grid indices
         self.turning = 0.0  # side of a turn in place under way: kept until a way opens
 
     def scene(self, sim: LagrSim, radius: float,
               pose: tuple[float, float, float] | None = None) -> np.ndarray:
-        """True obstacle boundary cells within *radius* (``sees = "map"``: the perceived map's
-        obstacle cells; ``"rays"``: the learner's ray end points short of their range, seen from
-        the robot's pose), in the frame of *pose* (default: the robot's; x fwd, y left)."""
+        """True obstacle boundary cells within *radius* (``sees = "seen"``: those the robot's
+        sensor has covered; ``"map"``: the perceived map's obstacle cells; ``"rays"``: the
+        learner's ray end points short of their range, seen from the robot's pose), in the
+        frame of *pose* (default: the robot's; x fwd, y left)."""
         if self.p.sees == "map":
             return local_obstacles(sim, radius, pose)
-        if self.p.sees == "rays":  # from the robot's pose whatever *pose* is: what it sees now
+        if self.p.sees == "rays":  # what the robot sees now, from where it will be at *pose*
             r, a = sim.ranges(), sim.p.rays.angles()
             hit = r < sim.p.rays.max_range_m - 1e-9
-            return np.column_stack([r[hit] * np.cos(a[hit]), r[hit] * np.sin(a[hit])])
+            pts = np.column_stack([r[hit] * np.cos(a[hit]), r[hit] * np.sin(a[hit])])
+            if pose is None:
+                return pts
+            x0, y0, th0 = sim.robot.pose
+            c0, s0 = np.cos(th0), np.sin(th0)
+            wx, wy = x0 + c0 * pts[:, 0] - s0 * pts[:, 1], y0 + s0 * pts[:, 0] + c0 * pts[:, 1]
+            dx, dy = wx - pose[0], wy - pose[1]
+            c, s = np.cos(pose[2]), np.sin(pose[2])
+            return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
         if self._edges is None:
             occ, g = sim.truth, sim.grid
             ii, jj = np.nonzero(occ & ~ndimage.binary_erosion(occ))
             self._edges = np.column_stack([g.x0 + (ii + 0.5) * g.cell, g.y0 + (jj + 0.5) * g.cell])
+            self._edge_cells = ii * g.shape[1] + jj
         x, y, th = pose or sim.robot.pose
-        d = self._edges - (x, y)
+        edges = self._edges
+        if self.p.sees == "seen":  # only the boundary the sensor has covered so far
+            edges = edges[sim.map.seen.ravel()[self._edge_cells]]
+        d = edges - (x, y)
         d = d[(np.abs(d[:, 0]) <= radius) & (np.abs(d[:, 1]) <= radius)]
         c, s = np.cos(th), np.sin(th)
         return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])

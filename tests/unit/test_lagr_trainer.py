@@ -237,11 +237,36 @@ def test_trainer_seeing_the_map_drives_into_what_the_robot_has_not_perceived() -
     assert abs(w["map"][1]) < abs(w["truth"][1])
 
 
+def test_trainer_seeing_what_the_sensor_covered_ignores_the_rest() -> None:
+    """sees = "seen": the true boundary where the robot's sensor has looked. Before any frame
+    is applied nothing is seen; once the frames of 1 s at rest are applied the bin ahead is
+    seen (the true boundary, false gaps or not) and the operator turns away as the true-scene
+    one does; a bin behind the robot, outside the sensor's field of view, is never seen."""
+    bc = CFG.behaviours.obstacles
+    p = bc.trainer.model_copy(update={"sees": "seen", "reaction_s": 0.0})
+    course = _one_bin_course(0.3)
+    course.obstacles.append(Obstacle("bin", np.array([[-2.0, -0.5], [-1.3, -0.5], [-1.3, 0.5],
+                                                      [-2.0, 0.5]])))
+    rng = np.random.default_rng(0)
+    sim = LagrSim(course, bc.sim, rng)
+    sim.reset((1.0, 0.0, 0.0))
+    trainer = Trainer(course, p, rng, (1.0, 0.0, 0.0))
+    assert len(trainer.driver.scene(sim, 6.0)) == 0  # the first frame is still in the lag
+    sim.advance(0.0, 0.0, 40)
+    pts = trainer.driver.scene(sim, 6.0)
+    truth = Trainer(course, p.model_copy(update={"sees": "truth"}), rng, (1.0, 0.0, 0.0))
+    every = truth.driver.scene(sim, 6.0)
+    assert 0 < len(pts) < len(every)
+    assert np.all(pts[:, 0] > 2.5) and np.any(every[:, 0] < -2.0)  # the bin ahead, not behind
+    assert {tuple(q) for q in np.round(pts, 6)} <= {tuple(q) for q in np.round(every, 6)}
+    assert np.sign(trainer.decide(sim)[1]) == np.sign(truth.decide(sim)[1]) == -1.0
+
+
 def test_trainer_seeing_the_rays_has_only_the_learners_information() -> None:
     """sees = "rays": the operator's scene is the end points of the learner's range rays that
-    stop short of their range, in the robot's frame. With a bin in the robot's map ahead it
-    turns away from the bin's side as the true-scene operator does; with nothing perceived (an
-    empty map) it sees no obstacle at all, whatever the truth."""
+    stop short of their range, in the robot's frame (or an anticipated pose's). With a bin in
+    the robot's map ahead it turns away from the bin's side as the true-scene operator does;
+    with nothing perceived (an empty map) it sees no obstacle at all, whatever the truth."""
     bc = CFG.behaviours.obstacles
     p = bc.trainer.model_copy(update={"sees": "rays", "reaction_s": 0.0, "sight_m": 5.0})
     for y_bin in (0.3, -0.3):
@@ -258,6 +283,10 @@ def test_trainer_seeing_the_rays_has_only_the_learners_information() -> None:
         assert len(pts) == hit.sum() > 0
         assert np.allclose(np.hypot(pts[:, 0], pts[:, 1]), r[hit])
         assert np.all((pts[:, 0] > 2.5) & (pts[:, 0] < 3.5))  # the bin's near face only
+        # Anticipating its delay, the operator sees the same points from where the robot will
+        # be: 0.5 m further on and turned 90 deg left, the bin ahead is on the right.
+        ahead = trainer.driver.scene(sim, 6.0, (1.5, 0.0, np.pi / 2))
+        assert np.allclose(ahead, np.column_stack([pts[:, 1], -(pts[:, 0] - 0.5)]))
         truth = Trainer(course, p.model_copy(update={"sees": "truth"}), rng, (1.0, 0.0, 0.0))
         w_rays, w_truth = trainer.decide(sim)[1], truth.decide(sim)[1]
         assert np.sign(w_rays) == np.sign(w_truth) == -np.sign(y_bin)  # away from the bin

@@ -1,0 +1,203 @@
+"""LAGR obstacle fields: who drives the measured runs, with the same training. A diagnostic, not
+part of ``make figures`` (docs/lagr.md, "Who drives after the shift").
+
+Reruns ``lagr eval``'s unit of the paper's learner (same config, seed and unit stream, so the
+same training and runs). On every measured course (3-8), beside the paper's learner, other
+drivers make the same measured runs (each run's stream keyed (course, start, run), so the same
+start jitter and perception noise, the same sideways shift after each collision):
+
+- ``operator``: the trainer as it trains (the true scene, reaction delay, stick noise);
+- ``operator_rays``: the trainer deciding from the learner's own rays and goal heading only,
+  without delay or noise (``sees: rays``): what the learner's input allows;
+- ``handover``: the paper's learner, but for ``--handover-s`` after every shift the
+  ``operator_rays`` drives (does the learner's driving right after the shift make the repeats?);
+- ``pca20`` / ``raw``: exact 1-NN in 8 heading bins on the same instances with 20 components /
+  every ray (the paper's hypothesis: "not captured by six principal components");
+- ``boost``: a learner that generalises instead of copying, on the same instances (gradient
+  boosting on the rays and the goal heading's sine and cosine, one model for v, one for w).
+
+Every learner is fitted on the paper's learner's instances as they stand when the course is
+laid out (the data its corrective training gathered). Prints, per driver, collisions per run,
+collision-free runs, collisions per colliding run, runs finishing and the runs with >= 5
+collisions::
+
+    .venv/bin/python -m bench.lagr_drivers [--scale paper] [--set seed=S] [--drivers a,b]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from sklearn.ensemble import HistGradientBoostingRegressor
+
+import experiments.lagr.evaluate as E
+from experiments.config import load_config
+from experiments.engine.seeds import seed_sequence
+from experiments.lagr.eval_config import EvalConfig
+from experiments.lagr.train import learner_policy
+from experiments.lagr.train_config import load_worlds, single_threaded_blas
+from learn.example_nn import ExampleController, ExampleNN
+from sim.lagr.trainer import Trainer
+
+DRIVERS = ("operator", "operator_rays", "handover", "pca20", "raw", "boost")
+
+
+class Boosted:
+    """v and w each from gradient boosting on [rays, cos h, sin h] (fixed random_state)."""
+
+    def __init__(self, arrays: dict[str, np.ndarray], limits: tuple[float, float]) -> None:
+        X = self.features(arrays["ranges_m"], arrays["goal_heading_rad"])
+        self.models = [HistGradientBoostingRegressor(max_iter=300, random_state=0).fit(X, y)
+                       for y in (arrays["v_m_s"], arrays["w_rad_s"])]
+        self.limits = limits
+
+    @staticmethod
+    def features(ranges: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        h = np.atleast_1d(heading)
+        return np.column_stack([np.atleast_2d(ranges), np.cos(h), np.sin(h)])
+
+    def policy(self, sim) -> tuple[float, float]:
+        X = self.features(sim.ranges(), sim.goal_heading())
+        (vmax, wmax) = self.limits
+        v, w = (float(m.predict(X)[0]) for m in self.models)
+        return float(np.clip(v, 0.0, vmax)), float(np.clip(w, -wmax, wmax))
+
+
+def operator_params(cfg: EvalConfig, rays_only: bool):
+    p = cfg.obstacles.trainer.model_copy(update={"control_hz": cfg.protocol.control_hz})
+    if rays_only:
+        p = p.model_copy(update={"sees": "rays", "reaction_s": 0.0, "stick_v_m_s": 0.0,
+                                 "stick_w_rad_s": 0.0, "lapse_hz": 0.0})
+    return p
+
+
+LEARNERS = ("pca20", "raw", "boost")
+
+
+def learner_maker(name: str, arrays: dict[str, np.ndarray], n_bins: int,
+                  limits: tuple[float, float]):
+    """make() -> (policy, reset) for one of LEARNERS fitted on *arrays* (a model's layout)."""
+    if name == "boost":
+        boosted = Boosted(arrays, limits)
+        return lambda: (boosted.policy, lambda: None)
+    n = {"pca20": 20, "raw": arrays["ranges_m"].shape[1]}[name]
+    X = np.column_stack([arrays["ranges_m"], arrays["goal_heading_rad"]])
+    y = np.column_stack([arrays["v_m_s"], arrays["w_rad_s"]])
+    model = ExampleNN(n_components=n, n_bins=n_bins).fit(X, y)
+
+    def make():
+        c = ExampleController(model, 0.0, 5, limits)
+        return learner_policy(c), c.reset
+    return make
+
+
+def make_policies(cfg: EvalConfig, t, course, course_no: int, counter: list[int],
+                  drivers: list[str], handover_s: float):
+    """driver name -> make_policy() for :func:`experiments.lagr.evaluate.measure`."""
+    arrays, robot = t.arrays(), t.bcfg.sim.robot
+    limits = (robot.max_v_m_s, robot.max_w_rad_s)
+
+    def operator(rays_only: bool):
+        counter[0] += 1  # each run its own operator stream (this diagnostic's, not the unit's)
+        g = np.random.default_rng(np.random.SeedSequence([cfg.seed, 4242, course_no,
+                                                          counter[0]]))
+        tr = Trainer(course, operator_params(cfg, rays_only), g, course.starts[0])
+        return tr.command, tr.reset
+
+    def handover():
+        learner = t.controller()
+        op, op_reset = operator(True)
+        state = {"resets": 0, "since": None}
+
+        def reset():
+            state["resets"] += 1
+            state["since"] = None
+            learner.reset()
+            op_reset()
+        inner = learner_policy(learner)
+
+        def policy(sim):
+            if state["since"] is None:
+                state["since"] = sim.time_s
+            if state["resets"] > 1 and sim.time_s - state["since"] < handover_s:
+                return op(sim)  # the first seconds after a shift: the operator drives
+            return inner(sim)
+        return policy, reset
+
+    makers = {"operator": lambda: operator(False), "operator_rays": lambda: operator(True),
+              "handover": handover}
+    makers.update({n: learner_maker(n, arrays, cfg.learner.n_bins, limits)
+                   for n in LEARNERS if n in drivers})
+    return makers
+
+
+def driven_unit(cfg: EvalConfig, resolved: dict, worlds, drivers: list[str],
+                handover_s: float) -> pd.DataFrame:
+    """Every driver's measured runs beside the paper's learner's (one table, column driver)."""
+    state: dict = {}
+    rows: list[dict] = []
+    counter = [0]
+    measure, initial = E.measure, E.initial_course
+
+    def grab(t, *a, **kw):
+        state["t"] = t
+        return initial(t, *a, **kw)
+
+    def also_measure(cfg_, k, course, sim_params, make_policy, paths=None):
+        out = measure(cfg_, k, course, sim_params, make_policy, paths)
+        rows.extend({"driver": "paper", **r} for r in out)
+        makers = make_policies(cfg_, state["t"], course, k, counter, drivers, handover_s)
+        for name in drivers:
+            rows.extend({"driver": name, **r}
+                        for r in measure(cfg_, k, course, sim_params, makers[name]))
+        return out
+
+    saved = E.measure, E.initial_course
+    E.measure, E.initial_course = also_measure, grab
+    try:
+        unit = next(u for u in E.eval_units(cfg, resolved, worlds) if u.key == ("variant", "paper"))
+        E.dispatch(unit.params, seed_sequence(cfg.seed, unit.key))
+    finally:
+        E.measure, E.initial_course = saved
+    return pd.DataFrame(rows)
+
+
+def summary(runs: pd.DataFrame) -> pd.DataFrame:
+    g = runs.groupby("driver", sort=False)
+    return pd.DataFrame({
+        "collisions_per_run": g.collisions.mean(),
+        "collision_free_pct": 100 * g.collisions.apply(lambda c: (c == 0).mean()),
+        "collisions_per_colliding_run": g.collisions.apply(lambda c: c[c > 0].mean()),
+        "finished_pct": 100 * g.finished.mean(),
+        "loop_runs": g.collisions.apply(lambda c: int((c >= 5).sum())),
+        "time_s": g.time_s.mean(), "runs": g.size()}).round(2)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default="configs/lagr/eval.yaml")
+    ap.add_argument("--scale", default="paper")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--drivers", default=",".join(DRIVERS))
+    ap.add_argument("--handover-s", type=float, default=2.0)
+    ap.add_argument("--out", default=None, help="CSV of every driver's runs")
+    a = ap.parse_args()
+    drivers = [d for d in a.drivers.split(",") if d]
+    unknown = sorted(set(drivers) - set(DRIVERS))
+    if unknown:
+        ap.error(f"--drivers: unknown {', '.join(unknown)} (choose from {', '.join(DRIVERS)})")
+    single_threaded_blas()
+    cfg, resolved = load_config(Path(a.config), EvalConfig, scale=a.scale, overrides=a.overrides)
+    runs = driven_unit(cfg, resolved, load_worlds(cfg.worlds, Path(a.config)), drivers,
+                       a.handover_s)
+    if a.out:
+        runs.to_csv(a.out, index=False)
+    print(f"seed {cfg.seed}, courses 3-8, paper's learner's training; per driver:")
+    print(summary(runs).to_string())
+
+
+if __name__ == "__main__":
+    main()
