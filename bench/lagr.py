@@ -176,13 +176,20 @@ def eval_bench() -> None:
     start = time.perf_counter()
     variant_unit(units[("variant", "paper")].params, np.random.SeedSequence(0))
     variant_s = time.perf_counter() - start
+    driver_s = {}
+    for d in cfg.drivers:  # the paper's learner's training again, another driver's runs
+        start = time.perf_counter()
+        variant_unit(units[("driver", d)].params, np.random.SeedSequence(0))
+        driver_s[d] = time.perf_counter() - start
     n_courses = len(cfg.course_numbers())
     n_variants = len(cfg.selected())
-    n_seeds = len(cfg.other_seeds())  # each: the paper's learner and the hand-coded courses
-    cpu = (n_variants + n_seeds) * variant_s + (1 + n_seeds) * n_courses * hand_s
+    n_seeds = len(cfg.other_seeds())  # each: the paper's learner, hand-coded courses, drivers
+    cpu = (n_variants + n_seeds) * variant_s + (1 + n_seeds) * (n_courses * hand_s
+                                                                + sum(driver_s.values()))
     print(f"lagr eval (paper scale: {n_variants} learner variants, {n_courses} measured courses "
           f"x {cfg.runs_per_start} runs x 5 starts, {n_seeds} more seeds): one variant unit "
-          f"(training + measurement) {variant_s:.0f} s, one hand-coded course {hand_s:.1f} s")
+          f"(training + measurement) {variant_s:.0f} s, one hand-coded course {hand_s:.1f} s; "
+          "driver units " + ", ".join(f"{d} {t:.0f} s" for d, t in driver_s.items()))
     print(f"  projection (every variant costing as the paper's learner): {cpu:.0f} s of unit "
           f"time, ~{cpu / 2 / 60:.1f} min on 2 workers (+ scorecards, ~1 min); goal: full eval "
           "within 15 min")

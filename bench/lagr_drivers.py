@@ -13,8 +13,11 @@ start jitter and perception noise, the same sideways shift after each collision)
   ``operator_rays`` drives (does the learner's driving right after the shift make the repeats?);
 - ``pca20`` / ``raw``: exact 1-NN in 8 heading bins on the same instances with 20 components /
   every ray (the paper's hypothesis: "not captured by six principal components");
-- ``boost``: a learner that generalises instead of copying, on the same instances (gradient
-  boosting on the rays and the goal heading's sine and cosine, one model for v, one for w).
+- ``boost``: a learner that generalises instead of copying, on the same instances
+  (:class:`learn.boosted.BoostedCommands`).
+
+``lagr eval`` reports ``operator_rays``, ``raw`` and ``boost`` itself (its ``drivers``); this
+bench adds the trainer as it trains, the handover and PCA-20, and prints one seed at a time.
 
 Every learner is fitted on the paper's learner's instances as they stand when the course is
 laid out (the data its corrective training gathered). Prints, per driver, collisions per run,
@@ -31,7 +34,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from sklearn.ensemble import HistGradientBoostingRegressor
 
 import experiments.lagr.evaluate as E
 from experiments.config import load_config
@@ -39,31 +41,11 @@ from experiments.engine.seeds import seed_sequence
 from experiments.lagr.eval_config import EvalConfig
 from experiments.lagr.train import learner_policy
 from experiments.lagr.train_config import load_worlds, single_threaded_blas
+from learn.boosted import BoostedCommands
 from learn.example_nn import ExampleController, ExampleNN
 from sim.lagr.trainer import Trainer
 
 DRIVERS = ("operator", "operator_rays", "handover", "pca20", "raw", "boost")
-
-
-class Boosted:
-    """v and w each from gradient boosting on [rays, cos h, sin h] (fixed random_state)."""
-
-    def __init__(self, arrays: dict[str, np.ndarray], limits: tuple[float, float]) -> None:
-        X = self.features(arrays["ranges_m"], arrays["goal_heading_rad"])
-        self.models = [HistGradientBoostingRegressor(max_iter=300, random_state=0).fit(X, y)
-                       for y in (arrays["v_m_s"], arrays["w_rad_s"])]
-        self.limits = limits
-
-    @staticmethod
-    def features(ranges: np.ndarray, heading: np.ndarray) -> np.ndarray:
-        h = np.atleast_1d(heading)
-        return np.column_stack([np.atleast_2d(ranges), np.cos(h), np.sin(h)])
-
-    def policy(self, sim) -> tuple[float, float]:
-        X = self.features(sim.ranges(), sim.goal_heading())
-        (vmax, wmax) = self.limits
-        v, w = (float(m.predict(X)[0]) for m in self.models)
-        return float(np.clip(v, 0.0, vmax)), float(np.clip(w, -wmax, wmax))
 
 
 def operator_params(cfg: EvalConfig, rays_only: bool):
@@ -80,12 +62,16 @@ LEARNERS = ("pca20", "raw", "boost")
 def learner_maker(name: str, arrays: dict[str, np.ndarray], n_bins: int,
                   limits: tuple[float, float]):
     """make() -> (policy, reset) for one of LEARNERS fitted on *arrays* (a model's layout)."""
-    if name == "boost":
-        boosted = Boosted(arrays, limits)
-        return lambda: (boosted.policy, lambda: None)
-    n = {"pca20": 20, "raw": arrays["ranges_m"].shape[1]}[name]
     X = np.column_stack([arrays["ranges_m"], arrays["goal_heading_rad"]])
     y = np.column_stack([arrays["v_m_s"], arrays["w_rad_s"]])
+    if name == "boost":
+        boosted = BoostedCommands().fit(X, y)
+
+        def policy(sim) -> tuple[float, float]:
+            v, w = boosted.predict_one(sim.ranges(), sim.goal_heading())
+            return float(np.clip(v, 0.0, limits[0])), float(np.clip(w, -limits[1], limits[1]))
+        return lambda: (policy, lambda: None)
+    n = {"pca20": 20, "raw": arrays["ranges_m"].shape[1]}[name]
     model = ExampleNN(n_components=n, n_bins=n_bins).fit(X, y)
 
     def make():

@@ -53,6 +53,10 @@ scorecards: {behaviours: [slalom, stealth, path, general], courses: 3, run_cap_s
 # the paper's learner and the hand-coded robot again with these seeds (new courses, training
 # and runs, as `lagr eval --seed S` would draw them), reported beside `seed` (seeds.csv)
 more_seeds: []
+# beyond the paper: who else could drive the paper's learner's measured runs, on its training
+# (the same runs, on seed and every more_seeds seed; drivers.csv): the trainer deciding from the
+# learner's rays only (operator_rays), 1-NN on every ray (raw), gradient boosting (boost)
+drivers: [operator_rays, raw, boost]
 scales:
   smoke:
     training_courses: 1

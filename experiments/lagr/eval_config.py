@@ -83,13 +83,16 @@ class EvalConfig(StrictModel):
     # these seeds (courses, training and runs all drawn anew, as `lagr eval --seed S` would),
     # reported beside `seed` (which is skipped here): how much the headline depends on the draw.
     more_seeds: list[NonNegativeInt] = Field(default_factory=list)
+    # Beyond the paper: other drivers of the measured runs, on the paper's learner's training
+    # (the same runs, on `seed` and every more_seeds seed; experiments/lagr/drivers.py).
+    drivers: list[Literal["operator_rays", "raw", "boost"]] = Field(default_factory=list)
 
-    @field_validator("more_seeds")
+    @field_validator("more_seeds", "drivers")
     @classmethod
-    def _distinct_seeds(cls, seeds: list[int]) -> list[int]:
-        if len(set(seeds)) < len(seeds):
-            raise ValueError("each seed once")
-        return seeds
+    def _distinct(cls, items: list) -> list:
+        if len(set(items)) < len(items):
+            raise ValueError("each entry once")
+        return items
 
     @model_validator(mode="after")
     def _check_variants(self) -> EvalConfig:

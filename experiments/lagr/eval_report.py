@@ -47,10 +47,12 @@ def _ci(x: np.ndarray, cfg, seed: int) -> str:
 def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.DataFrame,
                 t4: pd.DataFrame, per_course: pd.DataFrame, fixes: pd.DataFrame,
                 scorecards: pd.DataFrame, models: Path, seeds: pd.DataFrame | None = None,
-                seed_runs: pd.DataFrame | None = None) -> str:
+                seed_runs: pd.DataFrame | None = None,
+                drivers: pd.DataFrame | None = None) -> str:
     """Markdown report of ``lagr eval``. *seeds*: :func:`tables.seeds_table` of *seed_runs*,
     the paper's learner's and the hand-coded robot's runs of every seed (``more_seeds``; a
-    ``seed`` column); with more than one seed, claims 1-3 are judged on them too."""
+    ``seed`` column); with more than one seed, claims 1-3 are judged on them too. *drivers*:
+    :func:`tables.drivers_table` (``drivers``), if any."""
     many = seeds is not None and seed_runs is not None and len(seeds) > 1
     pct = f"{cfg.confidence:.0%}"
     pairs = tb.paired(runs)
@@ -170,6 +172,8 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
         lines.append(f"- `{r.behaviour}` ({_variant_text(cfg, r.behaviour)}): {verdict} "
                      f"({r.collisions_vs_paper:+.2f} collisions per run).")
     lines += ["", "![fixes](fixes.png)", ""]
+    if drivers is not None and len(drivers):
+        lines += _drivers_section(drivers)
     lines += ["## Behaviour scorecards", ""]
     if len(scorecards):
         lines.append(f"Saved models from `{models}` (`lagr train`), driven from every start of "
@@ -184,6 +188,45 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
     else:
         lines.append("No scorecards in this run.")
     return "\n".join(lines) + "\n"
+
+
+DRIVER_TEXT = {
+    "operator_rays": "the trainer deciding from the learner's own rays and goal heading only, "
+                     "without reaction delay or stick noise: can these runs be driven from "
+                     "the learner's information?",
+    "raw": "exact 1-NN in the same heading bins on every ray instead of 6 components: the "
+           "paper's hypothesis that six components do not capture the scenes",
+    "boost": "gradient boosting on every ray and the goal heading, fitted on the same "
+             "instances: a learner that generalises instead of copying one example",
+}
+
+
+def _drivers_section(t: pd.DataFrame) -> list[str]:
+    """Who could drive the paper's learner's runs, on its training (``drivers``)."""
+    mean = tb.drivers_summary(t)
+    base = mean.loc[tb.LEARNED]
+    lines = ["## Beyond the paper: other drivers on the paper's learner's training "
+             "(`drivers.csv`)", "",
+             "Each driver makes the paper's learner's measured runs (same courses, starts, "
+             "jitter, perception noise and shift manoeuvre) on every seed of the seeds table; "
+             "the learners are fitted on the paper's learner's instances as they stand when "
+             "each course is laid out. Learned collisions per run:", "",
+             tb.drivers_markdown(t)]
+    for d, m in mean.iterrows():
+        if d == tb.LEARNED:
+            continue
+        share = m.collisions_per_run / base.collisions_per_run if base.collisions_per_run \
+            else float("nan")
+        lines.append(f"- `{d}` ({DRIVER_TEXT.get(d, d)}): {m.collisions_per_run:.2f} "
+                     f"collisions per run over the seeds, {share:.0%} of the paper's "
+                     f"learner's {base.collisions_per_run:.2f}; "
+                     f"{_f2(m.collisions_per_colliding_run)} per colliding run against its "
+                     f"{_f2(base.collisions_per_colliding_run)}.")
+    return lines + [""]
+
+
+def _f2(x: float) -> str:
+    return "n/a" if x != x else f"{x:.2f}"
 
 
 def _over_seeds(seeds: pd.DataFrame, p_lc: float, p_hc: float) -> str:

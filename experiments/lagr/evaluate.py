@@ -17,6 +17,9 @@ Run-engine units:
 - ``("seed", s, "variant", "paper")`` and ``("seed", s, "handcoded", course)``: the same two
   units with seed *s* (``more_seeds``): its config's seed is *s* and its stream is the one
   ``lagr eval --seed s`` gives the unit, so its runs are that command's runs.
+- ``("driver", d)`` and ``("seed", s, "driver", d)`` (``drivers``): the paper's learner's
+  training again (its stream), with driver *d* making the measured runs
+  (:mod:`experiments.lagr.drivers`).
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ import pandas as pd
 from experiments.config import config_hash
 from experiments.engine import Unit, rng, run_units
 from experiments.engine.seeds import seed_sequence
+from experiments.lagr.drivers import driver_policies
 from experiments.lagr.eval_config import EvalConfig
 from experiments.lagr.protocol import timed_run
 from experiments.lagr.train import (
@@ -93,9 +97,11 @@ def course_paths(behaviour: str, paths: list[pd.DataFrame]) -> pd.DataFrame:
 
 
 def variant_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
-    """Train one learner variant through the courses, measuring it on courses 3.. as it goes."""
+    """Train one learner variant through the courses, measuring it on courses 3.. as it goes;
+    with ``params["driver"]``, that driver makes the measured runs instead, on the variant's
+    training as it stands (:mod:`experiments.lagr.drivers`)."""
     cfg, worlds = unit_inputs(params, EvalConfig)
-    name = params["variant"]
+    name, driver = params["variant"], params.get("driver")
     tcfg = cfg.train_config(cfg.variants[name])
     t = Training(tcfg, "obstacles")
     train_rng = np.random.default_rng(seedseq)
@@ -106,14 +112,20 @@ def variant_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.
         if k <= 2:
             initial_course(t, train_rng, k, course, starts)
             continue
-        controller = t.controller()
+        if driver is None:
+            controller = t.controller()
 
-        def make_policy(controller=controller):
-            return learner_policy(controller), controller.reset
-        for row in measure(cfg, k, course, t.bcfg.sim, make_policy, paths):
-            rows.append({"behaviour": name, "instances": len(t.records), **row})
+            def make_policy(controller=controller):
+                return learner_policy(controller), controller.reset
+        else:
+            make_policy = driver_policies(driver, cfg, t, course, k)
+        for row in measure(cfg, k, course, t.bcfg.sim, make_policy,
+                           paths if driver is None else None):
+            rows.append({"behaviour": driver or name, "instances": len(t.records), **row})
         if k <= 2 + cfg.training_courses:
             corrective_course(t, train_rng, k, course, starts)
+    if driver is not None:
+        return {"runs": pd.DataFrame(rows)}
     sessions = pd.DataFrame(t.sessions)
     sessions.insert(0, "behaviour", name)
     return {"runs": pd.DataFrame(rows), "sessions": sessions,
@@ -142,13 +154,18 @@ def eval_units(cfg: EvalConfig, resolved: dict, worlds: Worlds) -> list[Unit]:
              for name in cfg.selected()]
     units += [Unit(("handcoded", k), {"config": resolved, "course": k, "worlds": w})
               for k in cfg.course_numbers()]
+    # Drivers retrain the paper's learner from its stream (the same training), then drive.
+    paper = {"variant": "paper", "worlds": w, "stream": ["variant", "paper"]}
+    units += [Unit(("driver", d), {"config": resolved, **paper, "driver": d})
+              for d in cfg.drivers]
     for sd in cfg.other_seeds():
         again = {**resolved, "seed": sd}
-        paper = {"config": again, "variant": "paper", "worlds": w, "stream": ["variant", "paper"]}
-        units.append(Unit(("seed", sd, "variant", "paper"), paper))
+        units.append(Unit(("seed", sd, "variant", "paper"), {"config": again, **paper}))
         units += [Unit(("seed", sd, "handcoded", k),
                        {"config": again, "course": k, "worlds": w, "stream": ["handcoded", k]})
                   for k in cfg.course_numbers()]
+        units += [Unit(("seed", sd, "driver", d), {"config": again, **paper, "driver": d})
+                  for d in cfg.drivers]
     return units
 
 
@@ -191,13 +208,23 @@ def run_eval(cfg: EvalConfig, resolved: dict, out: Path, *, config_file: Path, m
     results = run_obstacle_units(cfg, resolved, out, config_file=config_file,
                                  scorecard_units=cards, engine=engine,
                                  manifest_extra=manifest_extra)
-    main = {key: r for key, r in results.items() if key[0] not in ("scorecard", "seed")}
+    main = {key: r for key, r in results.items()
+            if key[0] not in ("scorecard", "seed", "driver")}
     runs = pd.concat([r["runs"] for r in main.values()], ignore_index=True)
     by_seed = {cfg.seed: runs[runs.behaviour.isin([tb.LEARNED, tb.HANDCODED])]}
+    driven = {cfg.seed: [results[("driver", d)]["runs"] for d in cfg.drivers]}
     for sd in cfg.other_seeds():
         by_seed[sd] = pd.concat([r["runs"] for key, r in results.items()
-                                 if key[:2] == ("seed", sd)], ignore_index=True)
+                                 if key[:2] == ("seed", sd) and "driver" not in key],
+                                ignore_index=True)
+        driven[sd] = [results[("seed", sd, "driver", d)]["runs"] for d in cfg.drivers]
     seeds = tb.seeds_table(by_seed)
+    # The paper's learner's runs beside the other drivers' on its training, seed by seed.
+    driver_runs = pd.concat(
+        [pd.concat([by_seed[sd][by_seed[sd].behaviour == tb.LEARNED], *driven[sd]],
+                   ignore_index=True).assign(seed=sd) for sd in by_seed], ignore_index=True) \
+        if cfg.drivers else pd.DataFrame()
+    drivers = tb.drivers_table(driver_runs) if cfg.drivers else pd.DataFrame()
     seed_runs = pd.concat([df.assign(seed=sd) for sd, df in by_seed.items()], ignore_index=True)
     sessions = pd.concat([r["sessions"] for key, r in results.items() if key[0] == "variant"],
                          ignore_index=True)
@@ -219,6 +246,9 @@ def run_eval(cfg: EvalConfig, resolved: dict, out: Path, *, config_file: Path, m
     write_csv_atomic(out / "fixes.csv", fixes)
     write_csv_atomic(out / "seeds.csv", seeds)
     write_csv_atomic(out / "seed_runs.csv", seed_runs)
+    if cfg.drivers:
+        write_csv_atomic(out / "drivers.csv", drivers)
+        write_csv_atomic(out / "driver_runs.csv", driver_runs)
     write_text_atomic(out / "fixes.md", tb.fixes_markdown(fixes, conf))
     plot_fig8(per_start, out / "fig8.png")
     plot_fig9(per_course, out / "fig9.png", conf)
@@ -244,5 +274,5 @@ def run_eval(cfg: EvalConfig, resolved: dict, out: Path, *, config_file: Path, m
 
     write_text_atomic(out / "report.md", eval_report(cfg, scale, runs, t2, t3, t4, per_course,
                                                      fixes, summary, models, seeds,
-                                                     seed_runs))
+                                                     seed_runs, drivers))
     return out

@@ -213,6 +213,52 @@ def seeds_markdown(t: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
+def drivers_table(runs: pd.DataFrame) -> pd.DataFrame:
+    """One row per (seed, driver) of the paper's learner's runs and the other drivers' on its
+    training (column ``behaviour`` names the driver), in the order they come."""
+    rows = []
+    for (sd, beh), g in runs.groupby(["seed", "behaviour"], sort=False):
+        hit = g.collisions > 0
+        rows.append({"seed": sd, "driver": beh, "runs": len(g),
+                     "collisions_per_run": float(g.collisions.mean()),
+                     "collision_free_pct": 100 * float((~hit).mean()),
+                     "collisions_per_colliding_run": float(g.collisions[hit].mean())
+                     if hit.any() else float("nan"),
+                     "loop_runs": int((g.collisions >= LOOP_COLLISIONS).sum()),
+                     "finished_pct": 100 * float(g.finished.mean()),
+                     "mean_time_s": float(g.time_s.mean())})
+    return pd.DataFrame(rows)
+
+
+def drivers_summary(t: pd.DataFrame) -> pd.DataFrame:
+    """Per driver, the means over seeds of :func:`drivers_table`'s figures (drivers in order)."""
+    cols = ["collisions_per_run", "collision_free_pct", "collisions_per_colliding_run",
+            "finished_pct"]
+    return t.groupby("driver", sort=False)[cols].mean()
+
+
+def drivers_markdown(t: pd.DataFrame) -> str:
+    """Drivers as rows, collisions per run by seed, then the means over seeds."""
+    seeds = list(dict.fromkeys(t.seed))
+    wide = t.pivot(index="driver", columns="seed", values="collisions_per_run")
+    mean = drivers_summary(t)
+    p2 = np.array(list(PAPER_TABLE2.values()), float)
+    free, per_run = p2[:, 0].mean(), p2[:, 2].mean()
+    head = " | ".join(f"seed {sd}" for sd in seeds)
+    lines = [f"| driver | {head} | mean | collision-free % | collisions per colliding run | "
+             "finished % |", "|---|" + "---|" * (len(seeds) + 4)]
+    for d, m in mean.iterrows():
+        cells = " | ".join(_f(wide.loc[d, sd], ".2f") for sd in seeds)
+        label = f"{d} (the paper's learner: PCA 6, 8 bins, 1-NN)" if d == LEARNED else d
+        lines.append(f"| {label} | {cells} | {m.collisions_per_run:.2f} | "
+                     f"{m.collision_free_pct:.0f} | {_f(m.collisions_per_colliding_run, '.2f')} | "
+                     f"{m.finished_pct:.0f} |")
+    blank = " | ".join("" for _ in seeds)
+    lines.append(f"| the paper's robot (Table II) | {blank} | {per_run:.2f} | {free:.0f} | "
+                 f"{per_run / (1 - free / 100):.2f} | n/a |")
+    return "\n".join(lines) + "\n"
+
+
 # --------------------------------------------------------------------------- markdown
 
 

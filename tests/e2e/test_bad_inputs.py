@@ -199,8 +199,11 @@ CASES: list[tuple] = [
     ("eval-model-missing", [*EVAL, "--models", "{out}-none"], "file not found"),
     ("eval-behaviour", [*EVAL, "--behaviour", "nope"], "--behaviour"),
     ("eval-set-unknown", [*EVAL, "--set", "foo.bar=1"], "error: --set foo: unknown key"),
-    ("eval-seeds-twice", [*EVAL, "--set", "more_seeds=[1, 1]"], "--set more_seeds: each seed"),
+    ("eval-seeds-twice", [*EVAL, "--set", "more_seeds=[1, 1]"], "--set more_seeds: each entry"),
     ("eval-seeds-negative", [*EVAL, "--set", "more_seeds=[-1]"], "--set more_seeds.0: "),
+    ("eval-drivers-unknown", [*EVAL, "--set", "drivers=[nope]"], "--set drivers.0: "),
+    ("eval-drivers-twice", [*EVAL, "--set", "drivers=[boost, boost]"],
+     "--set drivers: each entry"),
     # --- lagr inspect ----------------------------------------------------------------------
     ("inspect-strings", [*INSPECT, "{model:strings}"], "v_m_s: dtype"),
     ("inspect-components-1e6", [*INSPECT, "{model:components}"], "n_components"),

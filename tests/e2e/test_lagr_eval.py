@@ -395,7 +395,7 @@ def test_more_seeds_repeat_the_comparison_as_lagr_eval_seed_would(smoke: Path,
     out = tmp_path / "eval1"
     result = invoke("eval", "--scale", "smoke", "--seed", "1", "--set", "more_seeds=[0, 1]",
                     "--set", "scorecards.behaviours=[]", "--set", "run_variants=[paper]",
-                    "--out", str(out), "--workers", "1")
+                    "--set", "drivers=[boost]", "--out", str(out), "--workers", "1")
     assert result.exit_code == 0, (result.output, result.exception)
     seeds = pd.read_csv(out / "seeds.csv").set_index("seed")
     assert list(seeds.index) == [1, 0]  # the main seed first; more_seeds skips it
@@ -413,6 +413,35 @@ def test_more_seeds_repeat_the_comparison_as_lagr_eval_seed_would(smoke: Path,
     both = pd.read_csv(out / "seed_runs.csv")
     assert set(both.seed) == {0, 1} and set(both.behaviour) == {"paper", "handcoded"}
     assert "The same comparison with other seeds" not in (smoke / "report.md").read_text()
+    driven = pd.read_csv(out / "drivers.csv")  # drivers on every seed, the main one first
+    assert list(driven.seed) == [1, 1, 0, 0] and list(driven.driver) == ["paper", "boost"] * 2
+    smoke_boost = pd.read_csv(smoke / "drivers.csv").set_index("driver").loc["boost"]
+    assert driven.iloc[3].collisions_per_run == pytest.approx(smoke_boost.collisions_per_run)
+
+
+def test_drivers_make_the_paper_learners_runs_on_its_training(smoke: Path) -> None:
+    """``drivers``: each driver makes the paper's learner's measured runs (the same course,
+    start and run keys) with its training as it stands (the same instance counts course by
+    course), and is really another driver (other runs); the drivers table's paper row is the
+    seeds table's learned row, and the report has the section."""
+    runs = pd.read_csv(smoke / "driver_runs.csv")
+    assert list(dict.fromkeys(runs.behaviour)) == ["paper", "operator_rays", "raw", "boost"]
+    key = ["seed", "course", "start", "run"]
+    paper = runs[runs.behaviour == "paper"].set_index(key)
+    plain = pd.read_csv(smoke / "runs.csv")
+    plain = plain[plain.behaviour == "paper"].assign(seed=0).set_index(key)
+    assert paper.collisions.equals(plain.collisions.reindex(paper.index))
+    for d, g in runs.groupby("behaviour"):
+        g = g.set_index(key)
+        assert g.index.equals(paper.index), d
+        assert g.instances.equals(paper.instances), d
+        if d != "paper":
+            assert not g.time_s.equals(paper.time_s), d
+    table = pd.read_csv(smoke / "drivers.csv").set_index("driver")
+    seeds = pd.read_csv(smoke / "seeds.csv")
+    assert table.loc["paper", "collisions_per_run"] == pytest.approx(
+        seeds.learned_collisions_per_run.iloc[0])
+    assert "other drivers on the paper's learner's training" in (smoke / "report.md").read_text()
 
 
 def test_eval_smoke_outputs(smoke: Path) -> None:
@@ -420,7 +449,7 @@ def test_eval_smoke_outputs(smoke: Path) -> None:
                  "table4.md", "fig8.png", "fig9.png", "fig8_differences.csv",
                  "fig9_differences.csv", "fixes.csv", "fixes.md", "fixes.png", "runs.csv",
                  "scorecards.csv", "scorecard_runs.csv", "report.md", "manifest.json", "seeds.csv",
-                 "seed_runs.csv",
+                 "seed_runs.csv", "drivers.csv", "driver_runs.csv",
                  "course_paths.csv", "runs.png"):
         assert (smoke / name).is_file() and (smoke / name).stat().st_size > 0, name
     runs = pd.read_csv(smoke / "runs.csv")
@@ -465,7 +494,7 @@ def test_eval_deterministic_across_worker_counts(smoke: Path) -> None:
                     "--no-scorecards")
     assert result.exit_code == 0, result.output
     for name in ("runs.csv", "table2.csv", "table3.csv", "fixes.csv", "training_sessions.csv",
-                 "course_paths.csv"):
+                 "course_paths.csv", "driver_runs.csv", "drivers.csv"):
         assert (out / name).read_bytes() == (smoke / name).read_bytes(), name
 
 
