@@ -53,7 +53,38 @@ class BoostedCommands(RegressorMixin, BaseEstimator):
                 random_state=self.random_state).fit(F, Y[:, j]) for j in range(Y.shape[1])]
         self.n_iter_ = max(m.n_iter_ for m in self.models_)  # boosting iterations run
         self.single_output_ = y.ndim == 1
+        self._flatten()
         return self
+
+    def _flatten(self) -> None:
+        """Every model's trees as flat node arrays, for :meth:`predict_one`: scikit-learn's
+        predict walks its trees one Python call each (~3 ms per row for 300 trees), far too
+        slow for an 8 Hz control loop run over thousands of ticks."""
+        feature, threshold, left, right, leaf, value = [], [], [], [], [], []
+        roots, output = [], []
+        base = 0
+        for j, m in enumerate(self.models_):
+            for (tree,) in m._predictors:  # one predictor per iteration (a single output)
+                n = tree.nodes
+                feature.append(n["feature_idx"])
+                threshold.append(n["num_threshold"])
+                left.append(n["left"].astype(np.intp) + base)
+                right.append(n["right"].astype(np.intp) + base)
+                leaf.append(n["is_leaf"].astype(bool))
+                value.append(n["value"])
+                roots.append(base)
+                output.append(j)
+                base += len(n)
+        self.tree_feature_ = np.concatenate(feature)
+        self.tree_threshold_ = np.concatenate(threshold)
+        self.tree_left_ = np.concatenate(left)
+        self.tree_right_ = np.concatenate(right)
+        self.tree_leaf_ = np.concatenate(leaf)
+        self.tree_value_ = np.concatenate(value)
+        self.tree_roots_ = np.array(roots, np.intp)
+        self.tree_output_ = np.array(output, np.intp)
+        self.baseline_ = np.array([float(np.ravel(m._baseline_prediction)[0])
+                                   for m in self.models_])
 
     def predict(self, X) -> np.ndarray:
         check_is_fitted(self)
@@ -64,9 +95,19 @@ class BoostedCommands(RegressorMixin, BaseEstimator):
         return out[:, 0] if self.single_output_ else out
 
     def predict_one(self, ranges: np.ndarray, heading_rad: float) -> np.ndarray:
-        """The commands for one perception, without input validation (control loops)."""
-        F = np.concatenate([ranges, [np.cos(heading_rad), np.sin(heading_rad)]])[None, :]
-        return np.array([m.predict(F)[0] for m in self.models_])
+        """The commands for one perception, without input validation (control loops): every
+        tree walked at once on the flat arrays, a level per step (the inputs have no missing
+        values, so a split is ``x[feature] <= threshold``: left)."""
+        x = np.concatenate([ranges, [np.cos(heading_rad), np.sin(heading_rad)]])
+        node = self.tree_roots_.copy()
+        inner = ~self.tree_leaf_[node]
+        while inner.any():
+            k = node[inner]
+            go_left = x[self.tree_feature_[k]] <= self.tree_threshold_[k]
+            node[inner] = np.where(go_left, self.tree_left_[k], self.tree_right_[k])
+            inner = ~self.tree_leaf_[node]
+        return self.baseline_ + np.bincount(self.tree_output_, self.tree_value_[node],
+                                            minlength=len(self.models_))
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()

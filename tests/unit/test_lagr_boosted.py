@@ -20,7 +20,7 @@ def test_sklearn_estimator_checks() -> None:
 def test_it_learns_commands_from_ranges_and_heading_and_answers_one_query_alike() -> None:
     """A turn rate set by the left-right range difference and the goal heading is learned
     (held-out error well under the variance, unlike predicting the mean), and the control
-    loop's fast path gives predict's answer."""
+    loop's fast path gives predict's answers."""
     rng = np.random.default_rng(0)
     n, rays = 800, 20
     ranges = rng.uniform(0.5, 5.0, size=(n, rays))
@@ -31,7 +31,8 @@ def test_it_learns_commands_from_ranges_and_heading_and_answers_one_query_alike(
     model = BoostedCommands().fit(X[:600], y[:600])
     err = ((model.predict(X[600:]) - y[600:]) ** 2).mean(axis=0) / y[600:].var(axis=0)
     assert np.all(err < 0.3), err
-    q = X[650]
-    assert np.allclose(model.predict_one(q[:-1], q[-1]), model.predict(q[None, :])[0])
+    # The control loop's flat-array walk against scikit-learn's own predict (the reference).
+    one = np.array([model.predict_one(q[:-1], q[-1]) for q in X[600:]])
+    assert np.allclose(one, model.predict(X[600:]), rtol=0, atol=1e-9)
     again = BoostedCommands().fit(X[:600], y[:600])  # the fit is reproducible
     assert np.allclose(again.predict(X[600:]), model.predict(X[600:]))
