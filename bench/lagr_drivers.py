@@ -38,64 +38,45 @@ import pandas as pd
 import experiments.lagr.evaluate as E
 from experiments.config import load_config
 from experiments.engine.seeds import seed_sequence
+from experiments.lagr.drivers import boosted_policy, driver_policies, nearest_policy
 from experiments.lagr.eval_config import EvalConfig
 from experiments.lagr.train import learner_policy
 from experiments.lagr.train_config import load_worlds, single_threaded_blas
-from learn.boosted import BoostedCommands
-from learn.example_nn import ExampleController, ExampleNN
 from sim.lagr.trainer import Trainer
 
 DRIVERS = ("operator", "operator_rays", "handover", "pca20", "raw", "boost")
 
 
-def operator_params(cfg: EvalConfig, rays_only: bool):
-    p = cfg.obstacles.trainer.model_copy(update={"control_hz": cfg.protocol.control_hz})
-    if rays_only:
-        p = p.model_copy(update={"sees": "rays", "reaction_s": 0.0, "stick_v_m_s": 0.0,
-                                 "stick_w_rad_s": 0.0, "lapse_hz": 0.0})
-    return p
-
-
 LEARNERS = ("pca20", "raw", "boost")
 
 
-def learner_maker(name: str, arrays: dict[str, np.ndarray], n_bins: int,
-                  limits: tuple[float, float]):
-    """make() -> (policy, reset) for one of LEARNERS fitted on *arrays* (a model's layout)."""
-    X = np.column_stack([arrays["ranges_m"], arrays["goal_heading_rad"]])
-    y = np.column_stack([arrays["v_m_s"], arrays["w_rad_s"]])
+def learner_maker(name: str, arrays: dict[str, np.ndarray], n_bins: int, robot):
+    """make() -> (policy, reset) for one of LEARNERS fitted on *arrays* (a model's layout):
+    ``lagr eval``'s own drivers (experiments/lagr/drivers.py), and 1-NN on 20 components."""
     if name == "boost":
-        boosted = BoostedCommands().fit(X, y)
-
-        def policy(sim) -> tuple[float, float]:
-            v, w = boosted.predict_one(sim.ranges(), sim.goal_heading())
-            return float(np.clip(v, 0.0, limits[0])), float(np.clip(w, -limits[1], limits[1]))
-        return lambda: (policy, lambda: None)
-    n = {"pca20": 20, "raw": arrays["ranges_m"].shape[1]}[name]
-    model = ExampleNN(n_components=n, n_bins=n_bins).fit(X, y)
-
-    def make():
-        c = ExampleController(model, 0.0, 5, limits)
-        return learner_policy(c), c.reset
-    return make
+        return boosted_policy(arrays, robot)
+    return nearest_policy(arrays, 20 if name == "pca20" else None, n_bins, robot)
 
 
 def make_policies(cfg: EvalConfig, t, course, course_no: int, counter: list[int],
                   drivers: list[str], handover_s: float):
     """driver name -> make_policy() for :func:`experiments.lagr.evaluate.measure`."""
     arrays, robot = t.arrays(), t.bcfg.sim.robot
-    limits = (robot.max_v_m_s, robot.max_w_rad_s)
 
-    def operator(rays_only: bool):
+    rays_only = driver_policies("operator_rays", cfg, t, course, course_no)
+
+    def operator():
+        """The trainer as it trains (its imprecision on the measured runs' 8 Hz ticks)."""
         counter[0] += 1  # each run its own operator stream (this diagnostic's, not the unit's)
         g = np.random.default_rng(np.random.SeedSequence([cfg.seed, 4242, course_no,
                                                           counter[0]]))
-        tr = Trainer(course, operator_params(cfg, rays_only), g, course.starts[0])
+        p = t.bcfg.trainer.model_copy(update={"control_hz": cfg.protocol.control_hz})
+        tr = Trainer(course, p, g, course.starts[0])
         return tr.command, tr.reset
 
     def handover():
         learner = t.controller()
-        op, op_reset = operator(True)
+        op, op_reset = rays_only()
         state = {"resets": 0, "since": None}
 
         def reset():
@@ -113,9 +94,8 @@ def make_policies(cfg: EvalConfig, t, course, course_no: int, counter: list[int]
             return inner(sim)
         return policy, reset
 
-    makers = {"operator": lambda: operator(False), "operator_rays": lambda: operator(True),
-              "handover": handover}
-    makers.update({n: learner_maker(n, arrays, cfg.learner.n_bins, limits)
+    makers = {"operator": operator, "operator_rays": rays_only, "handover": handover}
+    makers.update({n: learner_maker(n, arrays, cfg.learner.n_bins, robot)
                    for n in LEARNERS if n in drivers})
     return makers
 

@@ -79,8 +79,8 @@ def driven_by(learner: str, arrays: dict[str, np.ndarray], cfg: TrainConfig,
     if learner == "paper":
         yield
         return
-    robot = getattr(cfg.behaviours, behaviour).sim.robot
-    make = learner_maker(learner, arrays, cfg.learner.n_bins, (robot.max_v_m_s, robot.max_w_rad_s))
+    make = learner_maker(learner, arrays, cfg.learner.n_bins,
+                         getattr(cfg.behaviours, behaviour).sim.robot)
 
     def run(sim, controller, control_hz, until_s, p):
         policy, reset = make()

@@ -24,6 +24,7 @@ from experiments.lagr.eval_config import EvalConfig
 from experiments.lagr.train import Training, learner_policy
 from learn.boosted import BoostedCommands
 from learn.example_nn import ExampleController, ExampleNN
+from sim.lagr.robot import RobotParams
 from sim.lagr.sim import LagrSim
 from sim.lagr.trainer import Trainer
 from sim.lagr.world import Course
@@ -36,7 +37,6 @@ def driver_policies(name: str, cfg: EvalConfig, t: Training, course: Course,
     """``make_policy()`` for :func:`experiments.lagr.evaluate.measure`: driver *name* on
     *course*, fitted (learners) on *t*'s instances now."""
     robot = t.bcfg.sim.robot
-    limits = (robot.max_v_m_s, robot.max_w_rad_s)
     if name == "operator_rays":
         p = t.bcfg.trainer.model_copy(update={
             "sees": "rays", "reaction_s": 0.0, "stick_v_m_s": 0.0, "stick_w_rad_s": 0.0,
@@ -49,23 +49,39 @@ def driver_policies(name: str, cfg: EvalConfig, t: Training, course: Course,
             tr = Trainer(course, p, g, course.starts[0])
             return tr.command, tr.reset
         return operator
-    a = t.arrays()
-    X = np.column_stack([a["ranges_m"], a["goal_heading_rad"]])
-    y = np.column_stack([a["v_m_s"], a["w_rad_s"]])
     if name == "raw":
-        model = ExampleNN(n_components=X.shape[1] - 1, n_bins=cfg.learner.n_bins).fit(X, y)
-
-        def nearest():
-            c = ExampleController(model, 0.0, 1, limits)
-            return learner_policy(c), c.reset
-        return nearest
+        return nearest_policy(t.arrays(), None, cfg.learner.n_bins, robot)
     if name == "boost":
-        boosted = BoostedCommands().fit(X, y)
-        lo = np.array([-robot.max_reverse_m_s, -robot.max_w_rad_s])
-        hi = np.array([robot.max_v_m_s, robot.max_w_rad_s])
-
-        def policy(sim: LagrSim) -> tuple[float, float]:
-            v, w = np.clip(boosted.predict_one(sim.ranges(), sim.goal_heading()), lo, hi)
-            return float(v), float(w)
-        return lambda: (policy, lambda: None)
+        return boosted_policy(t.arrays(), robot)
     raise ValueError(f"unknown driver {name!r}")
+
+
+def _rows(a: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """A model's arrays as the learners' rows: X = [ranges..., heading], y = [v, w]."""
+    return (np.column_stack([a["ranges_m"], a["goal_heading_rad"]]),
+            np.column_stack([a["v_m_s"], a["w_rad_s"]]))
+
+
+def nearest_policy(arrays: dict[str, np.ndarray], n_components: int | None, n_bins: int,
+                   robot: RobotParams) -> MakePolicy:
+    """Exact 1-NN in *n_bins* heading bins with *n_components* (None: every ray)."""
+    X, y = _rows(arrays)
+    model = ExampleNN(n_components=n_components or X.shape[1] - 1, n_bins=n_bins).fit(X, y)
+
+    def make():
+        c = ExampleController(model, 0.0, 1, (robot.max_v_m_s, robot.max_w_rad_s))
+        return learner_policy(c), c.reset
+    return make
+
+
+def boosted_policy(arrays: dict[str, np.ndarray], robot: RobotParams) -> MakePolicy:
+    """:class:`learn.boosted.BoostedCommands` on *arrays*, its commands clipped to the robot's
+    limits."""
+    boosted = BoostedCommands().fit(*_rows(arrays))
+    lo = np.array([-robot.max_reverse_m_s, -robot.max_w_rad_s])
+    hi = np.array([robot.max_v_m_s, robot.max_w_rad_s])
+
+    def policy(sim: LagrSim) -> tuple[float, float]:
+        v, w = np.clip(boosted.predict_one(sim.ranges(), sim.goal_heading()), lo, hi)
+        return float(v), float(w)
+    return lambda: (policy, lambda: None)
