@@ -38,11 +38,14 @@ import pandas as pd
 import experiments.lagr.evaluate as E
 from experiments.config import load_config
 from experiments.engine.seeds import seed_sequence
-from experiments.lagr.drivers import boosted_policy, driver_policies, nearest_policy
+from experiments.lagr.drivers import MakePolicy, boosted_policy, driver_policies, nearest_policy
 from experiments.lagr.eval_config import EvalConfig
-from experiments.lagr.train import learner_policy
-from experiments.lagr.train_config import load_worlds, single_threaded_blas
+from experiments.lagr.tables import drivers_table
+from experiments.lagr.train import Training, learner_policy
+from experiments.lagr.train_config import LearnerConfig, load_worlds, single_threaded_blas
+from sim.lagr.robot import RobotParams
 from sim.lagr.trainer import Trainer
+from sim.lagr.world import Course
 
 DRIVERS = ("operator", "operator_rays", "handover", "pca20", "raw", "boost")
 
@@ -50,16 +53,20 @@ DRIVERS = ("operator", "operator_rays", "handover", "pca20", "raw", "boost")
 LEARNERS = ("pca20", "raw", "boost")
 
 
-def learner_maker(name: str, arrays: dict[str, np.ndarray], n_bins: int, robot):
+def learner_maker(name: str, arrays: dict[str, np.ndarray], learner: LearnerConfig,
+                  robot: RobotParams) -> MakePolicy:
     """make() -> (policy, reset) for one of LEARNERS fitted on *arrays* (a model's layout):
-    ``lagr eval``'s own drivers (experiments/lagr/drivers.py), and 1-NN on 20 components."""
+    ``lagr eval``'s own drivers (experiments/lagr/drivers.py), and 1-NN on 20 components;
+    *learner*: the paper's learner's settings."""
     if name == "boost":
         return boosted_policy(arrays, robot)
-    return nearest_policy(arrays, 20 if name == "pca20" else None, n_bins, robot)
+    n = 20 if name == "pca20" else arrays["ranges_m"].shape[1]
+    return nearest_policy(arrays, learner.model_copy(update={"n_components": n}), robot)
 
 
-def make_policies(cfg: EvalConfig, t, course, course_no: int, counter: list[int],
-                  drivers: list[str], handover_s: float):
+def make_policies(cfg: EvalConfig, t: Training, course: Course, course_no: int,
+                  counter: list[int], drivers: list[str], handover_s: float
+                  ) -> dict[str, MakePolicy]:
     """driver name -> make_policy() for :func:`experiments.lagr.evaluate.measure`."""
     arrays, robot = t.arrays(), t.bcfg.sim.robot
 
@@ -95,7 +102,7 @@ def make_policies(cfg: EvalConfig, t, course, course_no: int, counter: list[int]
         return policy, reset
 
     makers = {"operator": operator, "operator_rays": rays_only, "handover": handover}
-    makers.update({n: learner_maker(n, arrays, cfg.learner.n_bins, robot)
+    makers.update({n: learner_maker(n, arrays, t.cfg.learner, robot)
                    for n in LEARNERS if n in drivers})
     return makers
 
@@ -132,14 +139,9 @@ def driven_unit(cfg: EvalConfig, resolved: dict, worlds, drivers: list[str],
 
 
 def summary(runs: pd.DataFrame) -> pd.DataFrame:
-    g = runs.groupby("driver", sort=False)
-    return pd.DataFrame({
-        "collisions_per_run": g.collisions.mean(),
-        "collision_free_pct": 100 * g.collisions.apply(lambda c: (c == 0).mean()),
-        "collisions_per_colliding_run": g.collisions.apply(lambda c: c[c > 0].mean()),
-        "finished_pct": 100 * g.finished.mean(),
-        "loop_runs": g.collisions.apply(lambda c: int((c >= 5).sum())),
-        "time_s": g.time_s.mean(), "runs": g.size()}).round(2)
+    """lagr eval's drivers table of one seed's runs (column driver)."""
+    t = drivers_table(runs.rename(columns={"driver": "behaviour"}).assign(seed=0))
+    return t.drop(columns="seed").set_index("driver").round(2)
 
 
 def main() -> None:

@@ -79,7 +79,7 @@ def driven_by(learner: str, arrays: dict[str, np.ndarray], cfg: TrainConfig,
     if learner == "paper":
         yield
         return
-    make = learner_maker(learner, arrays, cfg.learner.n_bins,
+    make = learner_maker(learner, arrays, cfg.learner,
                          getattr(cfg.behaviours, behaviour).sim.robot)
 
     def run(sim, controller, control_hz, until_s, p):

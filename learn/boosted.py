@@ -48,8 +48,10 @@ class BoostedCommands(RegressorMixin, BaseEstimator):
         # One OpenMP thread: the engine already runs one unit per core, and a fixed thread
         # count keeps the fit independent of the machine.
         with threadpool_limits(1, user_api="openmp"):
+            # No early stopping: scikit-learn's "auto" would hold out 10% of the rows from
+            # 10,000 on, and every row should be learned from.
             self.models_ = [HistGradientBoostingRegressor(
-                max_iter=self.max_iter, learning_rate=self.learning_rate,
+                max_iter=self.max_iter, learning_rate=self.learning_rate, early_stopping=False,
                 random_state=self.random_state).fit(F, Y[:, j]) for j in range(Y.shape[1])]
         self.n_iter_ = max(m.n_iter_ for m in self.models_)  # boosting iterations run
         self.single_output_ = y.ndim == 1

@@ -21,9 +21,10 @@ import numpy as np
 
 from experiments.engine import rng
 from experiments.lagr.eval_config import EvalConfig
-from experiments.lagr.train import Training, learner_policy
+from experiments.lagr.model import build_learner
+from experiments.lagr.train import Training, learner_policy, make_controller
+from experiments.lagr.train_config import LearnerConfig
 from learn.boosted import BoostedCommands
-from learn.example_nn import ExampleController, ExampleNN
 from sim.lagr.robot import RobotParams
 from sim.lagr.sim import LagrSim
 from sim.lagr.trainer import Trainer
@@ -41,35 +42,31 @@ def driver_policies(name: str, cfg: EvalConfig, t: Training, course: Course,
         p = t.bcfg.trainer.model_copy(update={
             "sees": "rays", "reaction_s": 0.0, "stick_v_m_s": 0.0, "stick_w_rad_s": 0.0,
             "lapse_hz": 0.0, "control_hz": cfg.protocol.control_hz})
-        # Its only draw (the session's cruise factor) is fixed by speed_jitter; a stream of its
-        # own all the same, keyed by course.
+        # Its draws (the cruise factor, the stick noise) are all scaled to zero here; a stream
+        # of its own all the same, keyed by course.
         g = rng(cfg.seed, ("driver", name, course_no))
 
         def operator():
             tr = Trainer(course, p, g, course.starts[0])
             return tr.command, tr.reset
         return operator
-    if name == "raw":
-        return nearest_policy(t.arrays(), None, cfg.learner.n_bins, robot)
+    if name == "raw":  # the variant's own learner settings, every ray kept
+        n_rays = t.bcfg.sim.rays.n_rays
+        return nearest_policy(t.arrays(), t.cfg.learner.model_copy(
+            update={"n_components": n_rays}), robot)
     if name == "boost":
         return boosted_policy(t.arrays(), robot)
     raise ValueError(f"unknown driver {name!r}")
 
 
-def _rows(a: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """A model's arrays as the learners' rows: X = [ranges..., heading], y = [v, w]."""
-    return (np.column_stack([a["ranges_m"], a["goal_heading_rad"]]),
-            np.column_stack([a["v_m_s"], a["w_rad_s"]]))
-
-
-def nearest_policy(arrays: dict[str, np.ndarray], n_components: int | None, n_bins: int,
+def nearest_policy(arrays: dict[str, np.ndarray], learner: LearnerConfig,
                    robot: RobotParams) -> MakePolicy:
-    """Exact 1-NN in *n_bins* heading bins with *n_components* (None: every ray)."""
-    X, y = _rows(arrays)
-    model = ExampleNN(n_components=n_components or X.shape[1] - 1, n_bins=n_bins).fit(X, y)
+    """The paper's learner (:func:`experiments.lagr.model.build_learner`) with *learner*'s
+    settings, e.g. more components."""
+    model = build_learner(arrays, learner.model_dump())
 
     def make():
-        c = ExampleController(model, 0.0, 1, (robot.max_v_m_s, robot.max_w_rad_s))
+        c = make_controller(model, learner, robot)
         return learner_policy(c), c.reset
     return make
 
@@ -77,7 +74,8 @@ def nearest_policy(arrays: dict[str, np.ndarray], n_components: int | None, n_bi
 def boosted_policy(arrays: dict[str, np.ndarray], robot: RobotParams) -> MakePolicy:
     """:class:`learn.boosted.BoostedCommands` on *arrays*, its commands clipped to the robot's
     limits."""
-    boosted = BoostedCommands().fit(*_rows(arrays))
+    X = np.column_stack([arrays["ranges_m"], arrays["goal_heading_rad"]])
+    boosted = BoostedCommands().fit(X, np.column_stack([arrays["v_m_s"], arrays["w_rad_s"]]))
     lo = np.array([-robot.max_reverse_m_s, -robot.max_w_rad_s])
     hi = np.array([robot.max_v_m_s, robot.max_w_rad_s])
 

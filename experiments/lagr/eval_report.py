@@ -210,15 +210,17 @@ def _drivers_section(t: pd.DataFrame) -> list[str]:
              "Each driver makes the paper's learner's measured runs (same courses, starts, "
              "jitter, perception noise and shift manoeuvre) on every seed of the seeds table; "
              "the learners are fitted on the paper's learner's instances as they stand when "
-             "each course is laid out. Learned collisions per run:", "",
+             "each course is laid out. A run that stalls until the cap has less driving to "
+             "collide in, so read the collisions beside the finished runs. Collisions per "
+             "run:", "",
              tb.drivers_markdown(t)]
     for d, m in mean.iterrows():
         if d == tb.LEARNED:
             continue
-        share = m.collisions_per_run / base.collisions_per_run if base.collisions_per_run \
-            else float("nan")
+        share = (f"{m.collisions_per_run / base.collisions_per_run:.0%} of"
+                 if base.collisions_per_run else "against")
         lines.append(f"- `{d}` ({DRIVER_TEXT.get(d, d)}): {m.collisions_per_run:.2f} "
-                     f"collisions per run over the seeds, {share:.0%} of the paper's "
+                     f"collisions per run over the seeds, {share} the paper's "
                      f"learner's {base.collisions_per_run:.2f}; "
                      f"{_f2(m.collisions_per_colliding_run)} per colliding run against its "
                      f"{_f2(base.collisions_per_colliding_run)}.")

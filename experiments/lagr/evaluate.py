@@ -249,6 +249,10 @@ def run_eval(cfg: EvalConfig, resolved: dict, out: Path, *, config_file: Path, m
     if cfg.drivers:
         write_csv_atomic(out / "drivers.csv", drivers)
         write_csv_atomic(out / "driver_runs.csv", driver_runs)
+    # An output this run does not make must not stay behind from an earlier run here.
+    for name in ([] if cfg.drivers else ["drivers.csv", "driver_runs.csv"]) \
+            + ([] if cards else ["scorecards.csv", "scorecard_runs.csv"]):
+        (out / name).unlink(missing_ok=True)
     write_text_atomic(out / "fixes.md", tb.fixes_markdown(fixes, conf))
     plot_fig8(per_start, out / "fig8.png")
     plot_fig9(per_course, out / "fig9.png", conf)

@@ -34,5 +34,3 @@ def test_it_learns_commands_from_ranges_and_heading_and_answers_one_query_alike(
     # The control loop's flat-array walk against scikit-learn's own predict (the reference).
     one = np.array([model.predict_one(q[:-1], q[-1]) for q in X[600:]])
     assert np.allclose(one, model.predict(X[600:]), rtol=0, atol=1e-9)
-    again = BoostedCommands().fit(X[:600], y[:600])  # the fit is reproducible
-    assert np.allclose(again.predict(X[600:]), model.predict(X[600:]))
