@@ -444,6 +444,22 @@ def test_drivers_make_the_paper_learners_runs_on_its_training(smoke: Path) -> No
     assert "other drivers on the paper's learner's training" in (smoke / "report.md").read_text()
 
 
+def test_outputs_a_run_does_not_make_do_not_stay_behind(tmp_path: Path) -> None:
+    """A run without drivers or scorecards, into a folder an earlier run wrote them to, leaves
+    none of those files (they would pass for this run's)."""
+    out = tmp_path / "eval"
+    out.mkdir()
+    stale = ("drivers.csv", "driver_runs.csv", "scorecards.csv", "scorecard_runs.csv")
+    for name in stale:
+        (out / name).write_text("old\n")
+    result = invoke("eval", "--scale", "smoke", "--set", "drivers=[]", "--set",
+                    "run_variants=[paper]", "--no-scorecards", "--out", str(out),
+                    "--workers", "1")
+    assert result.exit_code == 0, (result.output, result.exception)
+    assert (out / "report.md").is_file()
+    assert not any((out / name).exists() for name in stale)
+
+
 def test_eval_smoke_outputs(smoke: Path) -> None:
     for name in ("table2.csv", "table2.md", "table3.csv", "table3.md", "table4.csv",
                  "table4.md", "fig8.png", "fig9.png", "fig8_differences.csv",
