@@ -38,7 +38,7 @@ import pandas as pd
 import experiments.lagr.evaluate as E
 from experiments.config import load_config
 from experiments.engine.seeds import seed_sequence
-from experiments.lagr.drivers import MakePolicy, boosted_policy, driver_policies, nearest_policy
+from experiments.lagr.drivers import MakePolicy, boosted_policy, driver_policies, fitted_policy
 from experiments.lagr.eval_config import EvalConfig
 from experiments.lagr.tables import drivers_table
 from experiments.lagr.train import Training, learner_policy
@@ -61,7 +61,7 @@ def learner_maker(name: str, arrays: dict[str, np.ndarray], learner: LearnerConf
     if name == "boost":
         return boosted_policy(arrays, robot)
     n = 20 if name == "pca20" else arrays["ranges_m"].shape[1]
-    return nearest_policy(arrays, learner.model_copy(update={"n_components": n}), robot)
+    return fitted_policy(arrays, learner.model_copy(update={"n_components": n}), robot)
 
 
 def make_policies(cfg: EvalConfig, t: Training, course: Course, course_no: int,

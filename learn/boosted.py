@@ -115,3 +115,21 @@ class BoostedCommands(RegressorMixin, BaseEstimator):
         tags = super().__sklearn_tags__()
         tags.target_tags.multi_output = True
         return tags
+
+
+class BoostedController:
+    """The control-loop face of :class:`BoostedCommands`, as ``ExampleController`` is of the
+    paper's learner: ``act`` -> the command for one perception, clipped to ``low``-``high``
+    (the robot's limits); stateless, so ``reset`` does nothing."""
+
+    def __init__(self, model: BoostedCommands, low: tuple[float, float],
+                 high: tuple[float, float]) -> None:
+        self.model = model
+        self.low, self.high = np.asarray(low, float), np.asarray(high, float)
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, ranges: np.ndarray, heading_rad: float, speed_m_s: float | None = None
+            ) -> np.ndarray:
+        return np.clip(self.model.predict_one(ranges, heading_rad), self.low, self.high)

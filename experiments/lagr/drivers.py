@@ -24,7 +24,6 @@ from experiments.lagr.eval_config import EvalConfig
 from experiments.lagr.model import build_learner
 from experiments.lagr.train import Training, learner_policy, make_controller
 from experiments.lagr.train_config import LearnerConfig
-from learn.boosted import BoostedCommands
 from sim.lagr.robot import RobotParams
 from sim.lagr.sim import LagrSim
 from sim.lagr.trainer import Trainer
@@ -52,17 +51,17 @@ def driver_policies(name: str, cfg: EvalConfig, t: Training, course: Course,
         return operator
     if name == "raw":  # the variant's own learner settings, every ray kept
         n_rays = t.bcfg.sim.rays.n_rays
-        return nearest_policy(t.arrays(), t.cfg.learner.model_copy(
+        return fitted_policy(t.arrays(), t.cfg.learner.model_copy(
             update={"n_components": n_rays}), robot)
     if name == "boost":
         return boosted_policy(t.arrays(), robot)
     raise ValueError(f"unknown driver {name!r}")
 
 
-def nearest_policy(arrays: dict[str, np.ndarray], learner: LearnerConfig,
+def fitted_policy(arrays: dict[str, np.ndarray], learner: LearnerConfig,
                    robot: RobotParams) -> MakePolicy:
-    """The paper's learner (:func:`experiments.lagr.model.build_learner`) with *learner*'s
-    settings, e.g. more components."""
+    """The learner :func:`experiments.lagr.model.build_learner` fits with *learner*'s settings
+    (the paper's with more components, or boosting) and its controller."""
     model = build_learner(arrays, learner.model_dump())
 
     def make():
@@ -72,14 +71,6 @@ def nearest_policy(arrays: dict[str, np.ndarray], learner: LearnerConfig,
 
 
 def boosted_policy(arrays: dict[str, np.ndarray], robot: RobotParams) -> MakePolicy:
-    """:class:`learn.boosted.BoostedCommands` on *arrays*, its commands clipped to the robot's
-    limits."""
-    X = np.column_stack([arrays["ranges_m"], arrays["goal_heading_rad"]])
-    boosted = BoostedCommands().fit(X, np.column_stack([arrays["v_m_s"], arrays["w_rad_s"]]))
-    lo = np.array([-robot.max_reverse_m_s, -robot.max_w_rad_s])
-    hi = np.array([robot.max_v_m_s, robot.max_w_rad_s])
-
-    def policy(sim: LagrSim) -> tuple[float, float]:
-        v, w = np.clip(boosted.predict_one(sim.ranges(), sim.goal_heading()), lo, hi)
-        return float(v), float(w)
-    return lambda: (policy, lambda: None)
+    """Gradient-boosted commands (``kind: boost``) on *arrays*, clipped to the robot's limits."""
+    learner = LearnerConfig(kind="boost")
+    return fitted_policy(arrays, learner, robot)

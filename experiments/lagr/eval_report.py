@@ -279,7 +279,10 @@ def _seeds_section(cfg, seeds: pd.DataFrame, p_lc: float) -> list[str]:
 
 def _variant_text(cfg, name: str) -> str:
     v = cfg.variants[name]
-    parts = [f"{k}={val}" for k, val in v.learner.items()]
+    parts = [f"{k}={val}" for k, val in v.learner.items() if k != "kind"]
+    if v.learner.get("kind") == "boost":
+        parts.insert(0, "beyond the paper: gradient-boosted commands, trained by the same "
+                        "protocol")
     if v.dagger:
         parts.append("DAgger corrective training")
     if v.request_quantile is not None:

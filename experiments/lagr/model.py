@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.engine import atomic_path
+from learn.boosted import BoostedCommands
 from learn.example_nn import ExampleNN
 
 FORMAT = "lfo-lab/lagr-model"
@@ -43,12 +44,18 @@ def learner_inputs(ranges: np.ndarray, heading: np.ndarray, speed: np.ndarray | 
     return np.hstack(cols)
 
 
-def build_learner(arrays: dict[str, np.ndarray], learner: dict) -> ExampleNN:
-    """Fit the learner on a model's arrays with the given learner parameters."""
+def build_learner(arrays: dict[str, np.ndarray], learner: dict
+                  ) -> ExampleNN | BoostedCommands:
+    """Fit the learner on a model's arrays with the given learner parameters (``kind``
+    ``boost``: :class:`learn.boosted.BoostedCommands` on ranges and goal heading)."""
+    y = np.column_stack([arrays["v_m_s"], arrays["w_rad_s"]])
+    if learner.get("kind", "nearest") == "boost":
+        X = learner_inputs(arrays["ranges_m"], arrays["goal_heading_rad"], None, False)
+        return BoostedCommands().fit(X, y)
     model = ExampleNN(**{k: learner[k] for k in LEARNER_KEYS})
     X = learner_inputs(arrays["ranges_m"], arrays["goal_heading_rad"], arrays["speed_m_s"],
                        bool(learner["use_speed"]))
-    return model.fit(X, np.column_stack([arrays["v_m_s"], arrays["w_rad_s"]]))
+    return model.fit(X, y)
 
 
 def save_model(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> None:

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from experiments.config import config_hash
+from experiments.config import ConfigError, config_hash
 from experiments.engine import Unit, run_units, write_csv_atomic, write_text_atomic
 from experiments.lagr.model import LEARNER_KEYS, build_learner, save_model
 from experiments.lagr.plots import plot_components, plot_loo, plot_runs
@@ -44,6 +44,7 @@ from experiments.lagr.train_config import (
     unit_inputs,
 )
 from experiments.lagr.train_report import OLD_LOO, table1_markdown, train_report
+from learn.boosted import BoostedCommands, BoostedController
 from learn.example_nn import ExampleController, ExampleNN, heading_bins, loo_curve
 from sim.lagr.robot import RobotParams
 from sim.lagr.sim import Drive, LagrSim, drive
@@ -92,13 +93,17 @@ class Training:
                 "session": np.array([r[0] for r in rec], int),
                 "ray_angles_rad": self.bcfg.sim.rays.angles()}
 
-    def controller(self) -> ExampleController:
+    def controller(self) -> ExampleController | BoostedController:
         return make_controller(self.model, self.cfg.learner, self.bcfg.sim.robot)
 
 
-def make_controller(model: ExampleNN, learner: LearnerConfig,
-                    robot: RobotParams) -> ExampleController:
-    """The autonomous controller for *model* with the config's hysteresis settings."""
+def make_controller(model: ExampleNN | BoostedCommands, learner: LearnerConfig,
+                    robot: RobotParams) -> ExampleController | BoostedController:
+    """The autonomous controller for *model* with the config's hysteresis settings (a boosted
+    model: its commands clipped to the robot's limits)."""
+    if isinstance(model, BoostedCommands):
+        return BoostedController(model, (-robot.max_reverse_m_s, -robot.max_w_rad_s),
+                                 (robot.max_v_m_s, robot.max_w_rad_s))
     return ExampleController(model, learner.hysteresis, learner.hysteresis_candidates,
                              (robot.max_v_m_s, robot.max_w_rad_s))
 
@@ -412,6 +417,9 @@ def _timings(arrays: dict[str, np.ndarray], learner: dict, repeats: int,
 def run_train(cfg: TrainConfig, resolved: dict, out: Path, *, behaviours: list[str],
               config_file: Path, scale: str, engine: dict, manifest_extra: dict) -> Path:
     """Train (or resume) the chosen behaviours; write models, CSVs, figures and the report."""
+    if cfg.learner.kind != "nearest":  # a model file holds the paper's learner only
+        raise ConfigError(f"{config_file}: learner.kind: {cfg.learner.kind!r} is for lagr "
+                          "eval's variants only; lagr train saves the paper's learner")
     single_threaded_blas()
     worlds = load_worlds(cfg.worlds, config_file)
     units = [Unit(("behaviour", b), {"config": resolved, "behaviour": b,

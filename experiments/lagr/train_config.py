@@ -34,6 +34,9 @@ class LearnerConfig(StrictModel):
     hysteresis: float = Field(0.0, ge=0)
     hysteresis_candidates: int = Field(5, ge=1)
     control_hz: float = Field(8.0, gt=0)
+    # The paper's exact k-NN ("nearest"; the fields above) or, beyond the paper and for
+    # lagr eval's variants only, gradient-boosted commands (learn/boosted.py; "boost").
+    kind: Literal["nearest", "boost"] = "nearest"
 
 
 class Corrective(StrictModel):

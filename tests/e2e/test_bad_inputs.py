@@ -190,6 +190,7 @@ CASES: list[tuple] = [
     ("train-components-0", [*TRAIN, "--set", "learner.n_components=0"], "n_components"),
     ("train-unknown-nested", [*TRAIN, "--set", "foo.bar=1"], "error: --set foo: unknown key"),
     ("train-seed-negative", [*TRAIN, "--seed", "-1"], "error: --seed: "),
+    ("train-boost", [*TRAIN, "--set", "learner.kind=boost"], "learner.kind: 'boost'"),
     ("train-inf", [*TRAIN, "--set", "demo_run_s=.inf"], "finite"),
     ("train-worlds-folder", [*TRAIN, "--set", "worlds=configs/mazes"], "worlds"),
     # --- lagr eval -------------------------------------------------------------------------
