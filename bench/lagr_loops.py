@@ -42,7 +42,8 @@ def logged_unit(cfg: EvalConfig, resolved: dict, worlds, variant: str
         def policy(sim):
             r, h = sim.ranges(), sim.goal_heading()
             v, w = controller.act(r, h, sim.robot.speed_m_s)
-            d, i = model.query_one(r, h)
+            # A learner that copies no example (boost) has no latent distance to log.
+            d, i = model.query_one(r, h) if hasattr(model, "query_one") else ([np.nan], [-1])
             log.append((state["k"], sim.time_s, *sim.robot.pose, h, v, w, float(d[0]),
                         int(i[0]), float(r[ahead].min())))
             return float(v), float(w)
@@ -80,7 +81,7 @@ def summary(log: pd.DataFrame, kind: np.ndarray, runs: pd.DataFrame) -> None:
     seg = (restart | new_run).cumsum()
     since = log.t - log.t.groupby(seg).transform("min")
     after_shift = restart.groupby(seg).transform("first")
-    log = log.assign(example=kind[log.idx])
+    log = log.assign(example=np.where(log.idx >= 0, kind[log.idx], "none"))
     for name, m in (("a run's first second", ~after_shift & (since < 1)),
                     ("the first second after a shift", after_shift & (since < 1)),
                     ("later than 1 s after a shift", after_shift & (since >= 1)),
@@ -97,6 +98,8 @@ def summary(log: pd.DataFrame, kind: np.ndarray, runs: pd.DataFrame) -> None:
     print(f"collision-free runs {100 * (~hit).mean():.0f}% (paper: 48% over courses 3-8); "
           f"collisions per colliding run {runs.collisions[hit].mean():.2f} (paper: about 1.5, "
           f"0.79 per run / 52% colliding)")
+    print(f"finished runs {100 * runs.finished.mean():.0f}%, mean time {runs.time_s.mean():.1f} s "
+          "(unfinished: the cap)")
     print(f"{len(runs)} runs, {total} collisions ({total / len(runs):.2f} per run); "
           f"{int(loop.sum())} runs with >= 5 collisions hold "
           f"{100 * runs.collisions[loop].sum() / max(total, 1):.0f}% of them; the other runs "
