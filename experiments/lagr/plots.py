@@ -170,7 +170,8 @@ def plot_fixes(fixes: pd.DataFrame, path: Path, confidence: float) -> None:
         ax.bar(x, m, yerr=err, capsize=4, color=[f"C{i}" for i in x])
         ax.set_xticks(x, fixes.behaviour, rotation=30, fontsize=8)
         ax.set_ylabel(label)
-    fig.suptitle(f"The paper's proposed fixes on the same courses ({confidence:.0%} CI)")
+    fig.suptitle("Learner variants on the same courses: the paper's proposed fixes and beyond "
+                 f"({confidence:.0%} CI)")
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
