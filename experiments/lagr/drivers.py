@@ -59,7 +59,7 @@ def driver_policies(name: str, cfg: EvalConfig, t: Training, course: Course,
 
 
 def fitted_policy(arrays: dict[str, np.ndarray], learner: LearnerConfig,
-                   robot: RobotParams) -> MakePolicy:
+                  robot: RobotParams) -> MakePolicy:
     """The learner :func:`experiments.lagr.model.build_learner` fits with *learner*'s settings
     (the paper's with more components, or boosting) and its controller."""
     model = build_learner(arrays, learner.model_dump())

@@ -104,6 +104,10 @@ class EvalConfig(StrictModel):
             except ValueError as exc:
                 msg = " ".join(str(exc).split())
                 raise ValueError(f"variants.{name}.learner: {msg}") from None
+            if v.learner.get("kind") == "boost" and v.request_quantile is not None:
+                # its requests are judged by the 1-NN's distance to its nearest example
+                raise ValueError(f"variants.{name}.request_quantile: needs the 1-NN learner "
+                                 "(kind nearest)")
         for name in self.run_variants or []:
             if name not in self.variants:
                 raise ValueError(f"run_variants: {name!r} is not in variants")

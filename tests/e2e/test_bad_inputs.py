@@ -203,6 +203,9 @@ CASES: list[tuple] = [
     ("eval-seeds-twice", [*EVAL, "--set", "more_seeds=[1, 1]"], "--set more_seeds: each entry"),
     ("eval-seeds-negative", [*EVAL, "--set", "more_seeds=[-1]"], "--set more_seeds.0: "),
     ("eval-drivers-unknown", [*EVAL, "--set", "drivers=[nope]"], "--set drivers.0: "),
+    ("eval-boost-requests", [*EVAL, "--set",
+                             "variants.boost={learner: {kind: boost}, request_quantile: 0.9}"],
+     "request_quantile: needs the 1-NN"),
     ("eval-drivers-twice", [*EVAL, "--set", "drivers=[boost, boost]"],
      "--set drivers: each entry"),
     # --- lagr inspect ----------------------------------------------------------------------
