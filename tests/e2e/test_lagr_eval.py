@@ -395,7 +395,7 @@ def test_more_seeds_repeat_the_comparison_as_lagr_eval_seed_would(smoke: Path,
     out = tmp_path / "eval1"
     result = invoke("eval", "--scale", "smoke", "--seed", "1", "--set", "more_seeds=[0, 1]",
                     "--set", "scorecards.behaviours=[]", "--set", "run_variants=[paper]",
-                    "--set", "drivers=[boost]", "--out", str(out), "--workers", "1")
+                    "--set", "drivers=[raw]", "--out", str(out), "--workers", "1")
     assert result.exit_code == 0, (result.output, result.exception)
     seeds = pd.read_csv(out / "seeds.csv").set_index("seed")
     assert list(seeds.index) == [1, 0]  # the main seed first; more_seeds skips it
@@ -414,9 +414,9 @@ def test_more_seeds_repeat_the_comparison_as_lagr_eval_seed_would(smoke: Path,
     assert set(both.seed) == {0, 1} and set(both.behaviour) == {"paper", "handcoded"}
     assert "The same comparison with other seeds" not in (smoke / "report.md").read_text()
     driven = pd.read_csv(out / "drivers.csv")  # drivers on every seed, the main one first
-    assert list(driven.seed) == [1, 1, 0, 0] and list(driven.driver) == ["paper", "boost"] * 2
-    smoke_boost = pd.read_csv(smoke / "drivers.csv").set_index("driver").loc["boost"]
-    assert driven.iloc[3].collisions_per_run == pytest.approx(smoke_boost.collisions_per_run)
+    assert list(driven.seed) == [1, 1, 0, 0] and list(driven.driver) == ["paper", "raw"] * 2
+    smoke_raw = pd.read_csv(smoke / "drivers.csv").set_index("driver").loc["raw"]
+    assert driven.iloc[3].collisions_per_run == pytest.approx(smoke_raw.collisions_per_run)
 
 
 def test_drivers_make_the_paper_learners_runs_on_its_training(smoke: Path) -> None:
