@@ -38,7 +38,7 @@ import pandas as pd
 import experiments.lagr.evaluate as E
 from experiments.config import load_config
 from experiments.engine.seeds import seed_sequence
-from experiments.lagr.drivers import MakePolicy, boosted_policy, driver_policies, fitted_policy
+from experiments.lagr.drivers import MakePolicy, driver_policies, fitted_policy
 from experiments.lagr.eval_config import EvalConfig
 from experiments.lagr.tables import drivers_table
 from experiments.lagr.train import Training, learner_policy
@@ -59,7 +59,7 @@ def learner_maker(name: str, arrays: dict[str, np.ndarray], learner: LearnerConf
     ``lagr eval``'s own drivers (experiments/lagr/drivers.py), and 1-NN on 20 components;
     *learner*: the paper's learner's settings."""
     if name == "boost":
-        return boosted_policy(arrays, robot)
+        return fitted_policy(arrays, LearnerConfig(kind="boost"), robot)
     n = 20 if name == "pca20" else arrays["ranges_m"].shape[1]
     return fitted_policy(arrays, learner.model_copy(update={"n_components": n}), robot)
 

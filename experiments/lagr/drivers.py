@@ -54,7 +54,7 @@ def driver_policies(name: str, cfg: EvalConfig, t: Training, course: Course,
         return fitted_policy(t.arrays(), t.cfg.learner.model_copy(
             update={"n_components": n_rays}), robot)
     if name == "boost":
-        return boosted_policy(t.arrays(), robot)
+        return fitted_policy(t.arrays(), LearnerConfig(kind="boost"), robot)
     raise ValueError(f"unknown driver {name!r}")
 
 
@@ -69,8 +69,3 @@ def fitted_policy(arrays: dict[str, np.ndarray], learner: LearnerConfig,
         return learner_policy(c), c.reset
     return make
 
-
-def boosted_policy(arrays: dict[str, np.ndarray], robot: RobotParams) -> MakePolicy:
-    """Gradient-boosted commands (``kind: boost``) on *arrays*, clipped to the robot's limits."""
-    learner = LearnerConfig(kind="boost")
-    return fitted_policy(arrays, learner, robot)

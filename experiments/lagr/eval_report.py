@@ -222,13 +222,9 @@ def _drivers_section(t: pd.DataFrame) -> list[str]:
         lines.append(f"- `{d}` ({DRIVER_TEXT.get(d, d)}): {m.collisions_per_run:.2f} "
                      f"collisions per run over the seeds, {share} the paper's "
                      f"learner's {base.collisions_per_run:.2f}; "
-                     f"{_f2(m.collisions_per_colliding_run)} per colliding run against its "
-                     f"{_f2(base.collisions_per_colliding_run)}.")
+                     f"{tb._f(m.collisions_per_colliding_run, '.2f')} per colliding run "
+                     f"against its {tb._f(base.collisions_per_colliding_run, '.2f')}.")
     return lines + [""]
-
-
-def _f2(x: float) -> str:
-    return "n/a" if x != x else f"{x:.2f}"
 
 
 def _over_seeds(seeds: pd.DataFrame, p_lc: float, p_hc: float) -> str:

@@ -157,6 +157,25 @@ def fixes_table(runs: pd.DataFrame, confidence: float, n_resamples: int, seed: i
 LOOP_COLLISIONS = 5  # a run with at least this many collisions is caught in a loop
 
 
+def collision_split(collisions: pd.Series) -> dict[str, float]:
+    """Runs' collisions as first collisions (collision-free share) and repeats (collisions per
+    colliding run), with the runs caught in loops."""
+    hit = collisions > 0
+    return {"collisions_per_run": float(collisions.mean()),
+            "collision_free_pct": 100 * float((~hit).mean()),
+            "collisions_per_colliding_run": float(collisions[hit].mean())
+            if hit.any() else float("nan"),
+            "loop_runs": int((collisions >= LOOP_COLLISIONS).sum())}
+
+
+def paper_collision_split() -> tuple[float, float, float]:
+    """The paper's learned robot over courses 3-8 (Table II's means): collision-free %,
+    collisions per run, and collisions per colliding run implied by the two."""
+    p2 = np.array(list(PAPER_TABLE2.values()), float)
+    free, per_run = p2[:, 0].mean(), p2[:, 2].mean()
+    return free, per_run, per_run / (1 - free / 100)
+
+
 def seeds_table(runs_by_seed: dict[int, pd.DataFrame]) -> pd.DataFrame:
     """The paper's learner and the hand-coded robot, one row per seed (``more_seeds``): the
     headline figures, the split of collisions into first collisions (collision-free runs) and
@@ -165,13 +184,8 @@ def seeds_table(runs_by_seed: dict[int, pd.DataFrame]) -> pd.DataFrame:
     for sd, runs in runs_by_seed.items():
         a = runs[runs.behaviour == LEARNED]
         h = runs[runs.behaviour == HANDCODED]
-        hit = a.collisions > 0
         rows.append({"seed": sd, "runs": len(a),
-                     "learned_collisions_per_run": float(a.collisions.mean()),
-                     "learned_collision_free_pct": 100 * float((~hit).mean()),
-                     "learned_collisions_per_colliding_run": float(a.collisions[hit].mean())
-                     if hit.any() else float("nan"),
-                     "learned_loop_runs": int((a.collisions >= LOOP_COLLISIONS).sum()),
+                     **{f"learned_{k}": v for k, v in collision_split(a.collisions).items()},
                      "handcoded_collisions_per_run": float(h.collisions.mean()),
                      "learned_mean_time_s": float(a.time_s.mean()),
                      "handcoded_mean_time_s": float(h.time_s.mean()),
@@ -184,7 +198,7 @@ def seeds_markdown(t: pd.DataFrame) -> str:
     collisions per colliding run from Table II's means)."""
     p2 = np.array(list(PAPER_TABLE2.values()), float)
     p3 = np.array(list(PAPER_TABLE3.values()), float)
-    free, per_run = p2[:, 0].mean(), p2[:, 2].mean()
+    free, per_run, per_hit = paper_collision_split()
     lines = ["| seed | runs | learned collisions/run | collision-free % | collisions per colliding "
              f"run | runs with >= {LOOP_COLLISIONS} collisions | hand-coded collisions/run | "
              "mean time learned / hand-coded (s) | pairs neither collided |",
@@ -204,7 +218,7 @@ def seeds_markdown(t: pd.DataFrame) -> str:
         lines.append(row("mean", t.mean(numeric_only=True).to_dict(), "-"))
     lines.append(row("paper", {"learned_collisions_per_run": per_run,
                                "learned_collision_free_pct": free,
-                               "learned_collisions_per_colliding_run": per_run / (1 - free / 100),
+                               "learned_collisions_per_colliding_run": per_hit,
                                "learned_loop_runs": float("nan"),
                                "handcoded_collisions_per_run": p2[:, 3].mean(),
                                "learned_mean_time_s": p3[:, 0].mean(),
@@ -218,13 +232,7 @@ def drivers_table(runs: pd.DataFrame) -> pd.DataFrame:
     training (column ``behaviour`` names the driver), in the order they come."""
     rows = []
     for (sd, beh), g in runs.groupby(["seed", "behaviour"], sort=False):
-        hit = g.collisions > 0
-        rows.append({"seed": sd, "driver": beh, "runs": len(g),
-                     "collisions_per_run": float(g.collisions.mean()),
-                     "collision_free_pct": 100 * float((~hit).mean()),
-                     "collisions_per_colliding_run": float(g.collisions[hit].mean())
-                     if hit.any() else float("nan"),
-                     "loop_runs": int((g.collisions >= LOOP_COLLISIONS).sum()),
+        rows.append({"seed": sd, "driver": beh, "runs": len(g), **collision_split(g.collisions),
                      "finished_pct": 100 * float(g.finished.mean()),
                      "mean_time_s": float(g.time_s.mean())})
     return pd.DataFrame(rows)
@@ -242,8 +250,7 @@ def drivers_markdown(t: pd.DataFrame) -> str:
     seeds = list(dict.fromkeys(t.seed))
     wide = t.pivot(index="driver", columns="seed", values="collisions_per_run")
     mean = drivers_summary(t)
-    p2 = np.array(list(PAPER_TABLE2.values()), float)
-    free, per_run = p2[:, 0].mean(), p2[:, 2].mean()
+    free, per_run, per_hit = paper_collision_split()
     head = " | ".join(f"seed {sd}" for sd in seeds)
     lines = [f"| driver | {head} | mean | collision-free % | collisions per colliding run | "
              "finished % |", "|---|" + "---|" * (len(seeds) + 4)]
@@ -255,7 +262,7 @@ def drivers_markdown(t: pd.DataFrame) -> str:
                      f"{m.finished_pct:.0f} |")
     blank = " | ".join("" for _ in seeds)
     lines.append(f"| the paper's robot (Table II) | {blank} | {per_run:.2f} | {free:.0f} | "
-                 f"{per_run / (1 - free / 100):.2f} | n/a |")
+                 f"{per_hit:.2f} | n/a |")
     return "\n".join(lines) + "\n"
 
 

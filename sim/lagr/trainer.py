@@ -379,31 +379,27 @@ class SceneDriver:
               pose: tuple[float, float, float] | None = None) -> np.ndarray:
         """True obstacle boundary cells within *radius* (``sees = "seen"``: those the robot's
         sensor has covered; ``"map"``: the perceived map's obstacle cells; ``"rays"``: the
-        learner's ray end points short of their range, seen from the robot's pose), in the
+        learner's ray end points short of their range, as the robot sees them now), in the
         frame of *pose* (default: the robot's; x fwd, y left)."""
         if self.p.sees == "map":
             return local_obstacles(sim, radius, pose)
-        if self.p.sees == "rays":  # what the robot sees now, from where it will be at *pose*
+        if self.p.sees == "rays":  # what the robot sees now (world points), seen from *pose*
             r, a = sim.ranges(), sim.p.rays.angles()
             hit = r < sim.p.rays.max_range_m - 1e-9
-            pts = np.column_stack([r[hit] * np.cos(a[hit]), r[hit] * np.sin(a[hit])])
-            if pose is None:
-                return pts
             x0, y0, th0 = sim.robot.pose
-            c0, s0 = np.cos(th0), np.sin(th0)
-            wx, wy = x0 + c0 * pts[:, 0] - s0 * pts[:, 1], y0 + s0 * pts[:, 0] + c0 * pts[:, 1]
-            dx, dy = wx - pose[0], wy - pose[1]
-            c, s = np.cos(pose[2]), np.sin(pose[2])
-            return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
-        if self._edges is None:
-            occ, g = sim.truth, sim.grid
-            ii, jj = np.nonzero(occ & ~ndimage.binary_erosion(occ))
-            self._edges = np.column_stack([g.x0 + (ii + 0.5) * g.cell, g.y0 + (jj + 0.5) * g.cell])
-            self._edge_cells = ii * g.shape[1] + jj
+            edges = np.column_stack([x0 + r[hit] * np.cos(th0 + a[hit]),
+                                     y0 + r[hit] * np.sin(th0 + a[hit])])
+        else:
+            if self._edges is None:
+                occ, g = sim.truth, sim.grid
+                ii, jj = np.nonzero(occ & ~ndimage.binary_erosion(occ))
+                self._edges = np.column_stack([g.x0 + (ii + 0.5) * g.cell,
+                                               g.y0 + (jj + 0.5) * g.cell])
+                self._edge_cells = ii * g.shape[1] + jj
+            edges = self._edges
+            if self.p.sees == "seen":  # only the boundary the sensor has covered so far
+                edges = edges[sim.map.seen.ravel()[self._edge_cells]]
         x, y, th = pose or sim.robot.pose
-        edges = self._edges
-        if self.p.sees == "seen":  # only the boundary the sensor has covered so far
-            edges = edges[sim.map.seen.ravel()[self._edge_cells]]
         d = edges - (x, y)
         d = d[(np.abs(d[:, 0]) <= radius) & (np.abs(d[:, 1]) <= radius)]
         c, s = np.cos(th), np.sin(th)
