@@ -453,8 +453,8 @@ def test_outputs_a_run_does_not_make_do_not_stay_behind(tmp_path: Path) -> None:
     for name in stale:
         (out / name).write_text("old\n")
     result = invoke("eval", "--scale", "smoke", "--set", "drivers=[]", "--set",
-                    "run_variants=[paper]", "--no-scorecards", "--out", str(out),
-                    "--workers", "1")
+                    "run_variants=[paper]", "--set", "starts=1", "--no-scorecards",
+                    "--out", str(out), "--workers", "1")
     assert result.exit_code == 0, (result.output, result.exception)
     assert (out / "report.md").is_file()
     assert not any((out / name).exists() for name in stale)
