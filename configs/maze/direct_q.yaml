@@ -16,6 +16,6 @@ running_window: 100
 stall: bootstrap  # see README, "Choices and deviations"
 rules: {max_game_s: 3600.0}  # early DIRECT games are long; the paper sets no cap
 scales:
-  smoke: {n_trials: 2, n_games: 2, demo_passes: 1, running_window: 1}
+  smoke: {n_trials: 2, n_games: 2, demo_games: 3, demo_passes: 1, running_window: 1}  # 3 smoke games
   quick: {n_trials: 10, n_games: 2000, running_window: 50}
   paper: {n_trials: 30, n_games: 20000}

@@ -8,7 +8,8 @@ grids:  # each grid a cartesian product; the sweep is their union (defaults 100 
   - {learn.weights.velocity: [0.1, 1.0, 10.0, 100.0, 1000.0]}
   - {learn.weights.angle: [0.01, 0.1, 1.0, 10.0, 100.0]}
 scales:
-  smoke:
+  smoke:  # the smoke database has 3 games
+    set: {n_observed: [1]}
     grids: [{learn.weights.position: [10.0, 1000.0]}, {learn.weights.velocity: [1.0]}]
   quick:
     set: {n_observed: [5], curves: {n_trials: 0}, n_trials: 2, practice: {n_games: 30}}
