@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from experiments.claims import write_claims
 from experiments.config import ConfigError, config_hash
 from experiments.engine import (
     Unit,
@@ -41,7 +42,7 @@ from experiments.maze.lfo import (
 )
 from experiments.maze.lfo import check_engine as check_lfo_engine
 from experiments.maze.observe_report import plot_test_games
-from experiments.maze.practice_report import plot_fig7, practice_report
+from experiments.maze.practice_report import plot_fig7, practice_claims, practice_report
 from experiments.paths import resolve_path
 from learn.policies import LwprParams
 from learn.practice import PrimitiveReward
@@ -187,6 +188,7 @@ def run_practice(cfg: PracticeConfig, resolved: dict, out, *, config_file, scale
     plot_test_games(Board.load(resolve_path(cfg.board)), paths, out / "fig6_practice.png",
                     f"Test games after {max(cfg.n_observed)} observed games and "
                     f"{cfg.practice.n_games} practice games ({show}, trial 0); falls circled")
+    write_claims(out, practice_claims(df, teacher_mean), scale)
     write_text_atomic(out / "report.md",
                       practice_report(cfg, df, curves, log, teacher_mean, scale))
     return out

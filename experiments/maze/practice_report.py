@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from experiments.claims import Claim, claims_table, fmt
 from experiments.engine import atomic_path
 from experiments.maze.config import METHODS, PracticeConfig
 
@@ -90,6 +91,53 @@ def _paired_claim(per: pd.DataFrame, method: str, teacher_mean_s: float) -> str:
             f"level ({teacher_mean_s:.1f} s, within 10%).")
 
 
+def _gain(per: pd.DataFrame, a: str, b: str) -> tuple[float, float, int]:
+    """Mean per-trial time of *a* minus *b* on the same trials (same observed games), its
+    standard error (NaN with one pair) and the number of pairs."""
+    wide = per.pivot_table(index=["n_games", "trial"], columns="method", values="time_s")
+    gain = (wide[a] - wide[b]).dropna()
+    se = gain.std(ddof=1) / np.sqrt(len(gain)) if len(gain) > 1 else float("nan")
+    return float(gain.mean()), float(se), len(gain)
+
+
+def practice_claims(df: pd.DataFrame, teacher_mean_s: float) -> list[Claim]:
+    """The paper's Fig 7 claims on practice, judged from the test games: a difference counts
+    where it exceeds two standard errors of the per-trial pairs."""
+    per = trial_means(df, ["n_games", "method"])
+    methods = set(per.method)
+    means = per.groupby("method").time_s.mean()
+    stds = per.groupby(["n_games", "method"]).time_s.std(ddof=1).groupby("method").mean()
+    out = []
+    for m in ("practice_table", "practice_lwpr"):
+        if not {"observe", m} <= methods:
+            continue
+        gain, se, n = _gain(per, "observe", m)
+        verdict = ("unclear" if not np.isfinite(se) else "agrees" if gain > 2 * se
+                   else "disagrees")
+        out.append(Claim(f"`{m}` improves on observation alone", "yes, much",
+                         f"{means[m]:.1f} s vs {means['observe']:.1f} s (gain "
+                         f"{gain:.1f} s, se {fmt(se)})", verdict, n, "paired trials"))
+        human = bool(means[m] <= 1.1 * teacher_mean_s)
+        out.append(Claim(f"`{m}` reaches human level", "yes, after 300 games",
+                         f"{means[m]:.1f} s vs the teacher's {teacher_mean_s:.1f} s",
+                         "agrees" if human else "disagrees", n, "trials"))
+        shrinks = stds.get(m, np.nan) < stds.get("observe", np.nan)
+        out.append(Claim(f"`{m}` has less variance than observation alone", "yes",
+                         f"std over trials {fmt(stds.get(m, np.nan))} s vs "
+                         f"{fmt(stds.get('observe', np.nan))} s",
+                         "n/a" if not np.isfinite(stds.get(m, np.nan)) else
+                         "agrees" if shrinks else "disagrees", n, "trials"))
+    if {"practice_table", "practice_lwpr"} <= methods:
+        diff, se, n = _gain(per, "practice_table", "practice_lwpr")
+        verdict = ("unclear" if not np.isfinite(se) else
+                   "agrees" if abs(diff) <= 2 * se else "disagrees")
+        out.append(Claim("tables and LWPR perform about the same", "yes",
+                         f"{means['practice_table']:.1f} s vs {means['practice_lwpr']:.1f} s "
+                         f"(difference {diff:.1f} s, se {fmt(se)})", verdict, n,
+                         "paired trials"))
+    return out
+
+
 def practice_report(cfg: PracticeConfig, df: pd.DataFrame, curves: pd.DataFrame | None,
                     practice_log: pd.DataFrame | None, teacher_mean_s: float,
                     scale: str) -> str:
@@ -106,6 +154,7 @@ def practice_report(cfg: PracticeConfig, df: pd.DataFrame, curves: pd.DataFrame 
         f"`{cfg.policy.regressor}`, Q version {cfg.practice.q.version}.", "",
         f"Paper: {PAPER_FIG7}", "",
         f"Teacher (human stand-in) mean time: {teacher_mean_s:.1f} s.", "",
+        *claims_table(practice_claims(df, teacher_mean_s), scale), "",
         "| observed games | method | mean time (s) | std over trials (s) | falls per game | "
         "reached goal |", "|---|---|---|---|---|---|", *summary_rows(df, "n_games"), "",
         "Over all n: " + ", ".join(f"`{m}` {means[m]:.1f} s (mean std {stds[m]:.1f} s)"
