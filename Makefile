@@ -11,7 +11,7 @@ CONSTRAINTS := -c requirements.lock
 endif
 
 .DEFAULT_GOAL := help
-.PHONY: help venv lock test test-all lint bench figures figures-paper demos fig7 fig9 fig10 observe heldout lagr-train table1 lagr-eval table2 table3 table4 report clean
+.PHONY: help venv lock test test-all lint bench figures figures-paper demos fig7 fig9 fig10 observe heldout lagr-train table1 lagr-eval table2 table3 table4 report tour reference clean
 
 help: ## list targets
 	@grep -E '^[a-zA-Z0-9_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-15s %s\n", $$1, $$2}'
@@ -103,6 +103,13 @@ figures: $(STAMP) ## regenerate every figure and table at quick scale into resul
 
 report: $(STAMP) ## gather every results/*/report.md into results/REPORT.md
 	$(BIN)/python -m experiments.report results
+
+tour: ## every figure and table end to end at smoke scale (a few minutes) into results/
+	$(MAKE) figures SCALE=smoke
+
+reference: ## regenerate results/reference/ (quick scale) and the docs' generated status tables
+	$(MAKE) figures SCALE=quick
+	$(BIN)/python -m experiments.report results --reference results/reference
 
 figures-paper: ## regenerate every figure and table at paper scale
 	$(MAKE) figures SCALE=paper

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from experiments.claims import Claim, claims_table
 from experiments.lagr import tables as tb
 from experiments.lagr.protocol import APPROACHES
 
@@ -39,6 +40,59 @@ def _approaches(runs: pd.DataFrame, prefix: str = "approach_") -> str:
     return ", ".join(shares) + f" of {total}"
 
 
+def _bold(c: Claim) -> str:
+    """A claim's verdict as the report's numbered list prints it."""
+    return f"**{c.verdict.capitalize()}.**"
+
+
+def eval_claims(cfg, runs: pd.DataFrame, t4: pd.DataFrame,
+                scorecards: pd.DataFrame) -> list[Claim]:
+    """The paper's claims 1-4 of the obstacle-field and slalom evaluation, judged on this run
+    (claims 1-3 over its paired runs, claim 4 over the learned slalom runs)."""
+    pairs = tb.paired(runs)
+    learned = runs[runs.behaviour == tb.LEARNED]
+    hand = runs[runs.behaviour == tb.HANDCODED]
+    p_lc, p_hc, p_lt, p_ht = _paper_means()
+    d = (pairs.collisions_learned - pairs.collisions_handcoded).to_numpy()
+    more = len(d) > 0 and d.mean() > 0
+    claims = [Claim("learned collides more often than hand-coded",
+                    f"{p_lc:.2f} vs {p_hc:.2f} collisions per run",
+                    f"{learned.collisions.mean():.2f} vs {hand.collisions.mean():.2f}",
+                    "agrees" if more else ("disagrees" if len(d) else "n/a"),
+                    len(pairs), "paired runs")]
+    diff_all = pairs.diff_s.to_numpy()
+    mean_all = float(diff_all.mean()) if len(diff_all) else float("nan")
+    comparable = abs(mean_all) <= COMPARABLE * float(hand.time_s.mean())
+    claims.append(Claim("times comparable over all runs",
+                        f"{p_lt:.1f} s vs {p_ht:.1f} s",
+                        f"{learned.time_s.mean():.1f} s vs {hand.time_s.mean():.1f} s",
+                        "agrees" if comparable else ("disagrees" if len(diff_all) else "n/a"),
+                        len(pairs), "paired runs"))
+    by_course = t4[t4.runs > 0].pivot(index="course", columns="behaviour",
+                                      values="mean_time_s") \
+        if (t4.runs > 0).any() else pd.DataFrame(columns=["learned", "handcoded"])
+    faster = int((by_course.learned < by_course.handcoded).sum())
+    paper_faster = sum(v[0] < v[1] for v in tb.PAPER_TABLE4.values())
+    usually = len(by_course) > 0 and faster > len(by_course) / 2
+    claims.append(Claim("learned usually faster when neither collides",
+                        f"faster on {paper_faster} of 6 courses",
+                        f"faster on {faster} of {len(by_course)} courses",
+                        "agrees" if usually else ("disagrees" if len(by_course) else "n/a"),
+                        int(pairs.neither_collided.sum()), "collision-free pairs"))
+    s = scorecards[(scorecards.behaviour == "slalom") & (scorecards.driver == "learned")] \
+        if len(scorecards) and "behaviour" in scorecards else scorecards.iloc[0:0]
+    if len(s):
+        ok = float(s.slalom_success_pct.iloc[0])
+        claims.append(Claim("slalom: about 80% of runs skip at most one or two barrels",
+                            "about 80%", f"{ok:.0f}%",
+                            "agrees" if abs(ok - 80) <= 15 else "disagrees",
+                            int(s.runs.iloc[0]), "runs"))
+    else:
+        claims.append(Claim("slalom: about 80% of runs skip at most one or two barrels",
+                            "about 80%", "no slalom scorecard", "n/a", 0, "runs"))
+    return claims
+
+
 def _ci(x: np.ndarray, cfg, seed: int) -> str:
     m, lo, hi = tb.bootstrap_ci(x, cfg.confidence, cfg.bootstrap_resamples, seed)
     return f"{m:+.2f} [{lo:+.2f}, {hi:+.2f}]" if lo == lo else f"{m:+.2f} [n/a]"
@@ -60,6 +114,7 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
     learned = runs[runs.behaviour == tb.LEARNED]
     hand = runs[runs.behaviour == tb.HANDCODED]
     p_lc, p_hc, p_lt, p_ht = _paper_means()
+    claims = eval_claims(cfg, runs, t4, scorecards)
     lines = ["# LAGR evaluation on random obstacle fields (`lagr eval`)", "",
              f"Scale `{scale}`, seed {cfg.seed}; courses {cfg.course_numbers()} measured "
              f"(courses 1-2 initial training, 3-{2 + cfg.training_courses} corrective training "
@@ -69,15 +124,14 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
              f"on each collision, the robot backs off {cfg.protocol.back_s:g} s and shifts "
              f"{cfg.protocol.shift_m:g} m sideways, then robot and timer restart; an unfinished "
              f"run scores the {cfg.protocol.run_cap_s:g} s cap.", "",
-             "## The paper's claims and ours", ""]
+             "## The paper's claims and ours", "", *claims_table(claims, scale), ""]
     d = pairs.collisions_learned - pairs.collisions_handcoded
-    more = d.mean() > 0
     lines.append(
         f"1. **Learned collides more often than hand-coded.** Paper: {p_lc:.2f} vs {p_hc:.2f} "
         f"collisions per run (mean over courses 3-8). Ours: {learned.collisions.mean():.2f} vs "
         f"{hand.collisions.mean():.2f}; paired difference learned - hand-coded "
         f"{_ci(d.to_numpy(), cfg, 1)} ({pct} CI). "
-        + ("**Agrees.**" if more else "**Disagrees.**")
+        + _bold(claims[0])
         + (f" A collision is any contact of the robot with an obstacle, as the people timing "
            f"the paper's runs saw them; counting front-bumper presses only (the robot's own "
            f"sensor, which misses corners and sides): ours {_mean(learned, 'bumper'):.2f} vs "
@@ -94,14 +148,12 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
           f"ticks {_approaches(hand, 'ticks_')}.")
     diff_all = pairs.diff_s.to_numpy()
     ts = tb.time_summary(pairs)
-    mean_all = float(diff_all.mean()) if len(diff_all) else float("nan")
-    comparable = abs(mean_all) <= COMPARABLE * float(hand.time_s.mean())
     lines.append(
         f"2. **Times comparable over all runs.** Paper: {p_lt:.1f} s learned vs {p_ht:.1f} s "
         f"hand-coded. Ours: {learned.time_s.mean():.1f} s vs {hand.time_s.mean():.1f} s; "
         f"hand-coded - learned {_ci(diff_all, cfg, 2)} s. Comparable here means within "
         f"{COMPARABLE:.0%} of the hand-coded mean: "
-        + ("**agrees.**" if comparable else "**disagrees.**")
+        + _bold(claims[1])
         + f" Runs that finish: learned {ts['learned_finished_pct']:.0f}%, hand-coded "
         f"{ts['handcoded_finished_pct']:.0f}% (an unfinished run scores the cap); mean time "
         f"of finished runs: learned {ts['learned_finished_s']:.1f} s, hand-coded "
@@ -113,13 +165,12 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
         if (t4.runs > 0).any() else pd.DataFrame(columns=["learned", "handcoded"])
     faster = int((by_course.learned < by_course.handcoded).sum())
     paper_faster = sum(v[0] < v[1] for v in tb.PAPER_TABLE4.values())
-    usually = len(by_course) > 0 and faster > len(by_course) / 2
     lines.append(
         f"3. **Learned usually faster when neither collides.** Paper: faster on "
         f"{paper_faster} of 6 courses. Ours: faster on {faster} of {len(by_course)} courses "
         f"with such runs ({len(free)} pairs); hand-coded - learned "
         f"{_ci(free.diff_s.to_numpy(), cfg, 3)} s. "
-        + ("**Agrees.**" if usually else "**Disagrees.**"))
+        + _bold(claims[2]))
     if many:
         lines.append(_faster_over_seeds(seed_runs, cfg))
     if len(scorecards) and (scorecards.behaviour == "slalom").any():
@@ -128,7 +179,7 @@ def eval_report(cfg, scale: str, runs: pd.DataFrame, t2: pd.DataFrame, t3: pd.Da
         lines.append(
             f"4. **Slalom: about 80% of runs finish skipping at most one or two non-consecutive "
             f"barrels.** Ours: {ok:.0f}% of {int(s.runs.iloc[0])} runs. "
-            + ("**Agrees** (within 15 points)." if abs(ok - 80) <= 15 else "**Disagrees.**"))
+            + _bold(claims[3]) + " (agrees: within 15 points)")
     else:
         lines.append("4. Slalom: no slalom scorecard in this run.")
     lines += ["", "## Table II: collision-free runs and collisions per run", "",

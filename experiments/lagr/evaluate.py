@@ -274,8 +274,10 @@ def run_eval(cfg: EvalConfig, resolved: dict, out: Path, *, config_file: Path, m
         summary = summarise(card, cfg.scorecards)
         write_csv_atomic(out / "scorecard_runs.csv", card)
         write_csv_atomic(out / "scorecards.csv", summary)
-    from experiments.lagr.eval_report import eval_report
+    from experiments.claims import write_claims
+    from experiments.lagr.eval_report import eval_claims, eval_report
 
+    write_claims(out, eval_claims(cfg, runs, t4, summary), scale)
     write_text_atomic(out / "report.md", eval_report(cfg, scale, runs, t2, t3, t4, per_course,
                                                      fixes, summary, models, seeds,
                                                      seed_runs, drivers))

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from experiments.claims import write_claims
 from experiments.config import ConfigError, config_hash
 from experiments.engine import Unit, run_units, write_csv_atomic, write_text_atomic
 from experiments.lagr.model import LEARNER_KEYS, build_learner, save_model
@@ -43,7 +44,7 @@ from experiments.lagr.train_config import (
     single_threaded_blas,
     unit_inputs,
 )
-from experiments.lagr.train_report import OLD_LOO, table1_markdown, train_report
+from experiments.lagr.train_report import OLD_LOO, table1_markdown, train_claims, train_report
 from learn.boosted import BoostedCommands, BoostedController
 from learn.example_nn import ExampleController, ExampleNN, heading_bins, loo_curve
 from sim.lagr.robot import RobotParams
@@ -486,6 +487,7 @@ def run_train(cfg: TrainConfig, resolved: dict, out: Path, *, behaviours: list[s
     plot_loo(loo, out / "loo.png")
     plot_runs(panels, out / "trajectories.png",
               "Trainer (dashed) and learned behaviour (solid) on a fresh course; x: collisions")
+    write_claims(out, train_claims(table1, loo), scale)
     write_text_atomic(out / "report.md", train_report(cfg, table1, loo, scale, consist_table))
     return out
 

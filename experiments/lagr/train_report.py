@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from experiments.claims import Claim, claims_table
 from experiments.lagr.train_config import TrainConfig
 
-# Trainer consistency before issue 16: the old planner trainer (commit c185572, quick scale,
-# seed 0) measured with train.consistency(): leave-one-out normalised error of (v, w) at 6
-# components. (Issue 16 quotes w as 0.95 obstacle fields, 0.82 general, 0.85 stealth.)
+# Trainer consistency of the earlier planner trainer (quick scale, seed 0) measured with
+# train.consistency(): leave-one-out normalised error of (v, w) at 6 components.
 OLD_LOO = {"slalom": (0.58, 0.44), "stealth": (0.44, 0.85), "path": (0.72, 0.56),
            "obstacles": (0.50, 1.12), "general": (0.58, 0.82)}
 
@@ -47,12 +47,43 @@ def table1_markdown(table1: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
+# The paper's 6 components "chosen by leave-one-out": ours agrees where 6 is within this share
+# of the best component count's LOO error (the curve is flat near its minimum).
+LOO_WITHIN = 0.05
+PAPER_COMPONENTS = 6
+
+
+def train_claims(table1: pd.DataFrame, loo: pd.DataFrame) -> list[Claim]:
+    """Table I's claims this run can test: the component count leave-one-out picks, recall
+    under a millisecond."""
+    best, near = [], 0
+    for b, sub in loo.groupby("behaviour", sort=False):
+        best.append(f"{b} {int(sub.n_components[sub.nmse.idxmin()])}")
+        at = sub.nmse[sub.n_components == PAPER_COMPONENTS]
+        near += bool(len(at)) and float(at.iloc[0]) <= (1 + LOO_WITHIN) * float(sub.nmse.min())
+    n = loo.behaviour.nunique()
+    claims = [Claim("leave-one-out picks 6 components", "6 for every behaviour",
+                    f"best {', '.join(best)}; 6 within {LOO_WITHIN:.0%} of the best on "
+                    f"{near} of {n}",
+                    "n/a" if n == 0 else ("agrees" if near == n else
+                                          "unclear" if near > n / 2 else "disagrees"),
+                    n, "behaviours")]
+    slowest = float(table1.recall_ms.max()) if len(table1) else float("nan")
+    claims.append(Claim("online recall under a millisecond", "<1 ms for every behaviour",
+                        f"at most {slowest:.3f} ms",
+                        "n/a" if not len(table1) else ("agrees" if slowest < 1 else "disagrees"),
+                        len(table1), "behaviours"))
+    return claims
+
+
 def train_report(cfg: TrainConfig, table1: pd.DataFrame, loo: pd.DataFrame, scale: str,
                  consist: pd.DataFrame | None = None) -> str:
     """Markdown report: Table I beside the paper, the LOO curve, the demo runs."""
     lines = ["# LAGR training (`lagr train`)", "",
              f"Scale `{scale}`, seed {cfg.seed}. Each cell: ours / paper.", "",
-             table1_markdown(table1), ""]
+             "## The paper's claims and ours", "",
+             *claims_table(train_claims(table1, loo), scale), "",
+             "## Table I", "", table1_markdown(table1), ""]
     lines.append("Instances and minutes in training mode follow from the configured amount of "
                  "training (`target_instances`; obstacle fields: the paper's corrective protocol), "
                  "so they match the paper by construction except for obstacle fields. Operator "
@@ -66,9 +97,8 @@ def train_report(cfg: TrainConfig, table1: pd.DataFrame, loo: pd.DataFrame, scal
                   f"Leave-one-out error of each command at {cfg.learner.n_components} components "
                   "(MSE of the nearest other instance's command in the same heading bin / the "
                   "command's variance; 1.0 = no better than the mean command); the old "
-                  "trainer's figures were measured the same way (commit c185572, quick scale, "
-                  "seed 0; issue 16 quoted w 0.95 for obstacle fields, 0.82 general, 0.85 "
-                  "stealth). Goal (issue 16): w <= 0.6.", "",
+                  "trainer's figures (an earlier planner trainer) were measured the same way "
+                  "at quick scale, seed 0.", "",
                   consistency_markdown(consist), ""]
     lines.append("## Leave-one-out cross-validation over the number of components")
     lines.append("")

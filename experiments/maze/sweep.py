@@ -23,10 +23,17 @@ from typing import Any
 import pandas as pd
 import yaml
 
+from experiments.claims import write_claims
 from experiments.config import ConfigError, Override, config_hash, load_config
 from experiments.engine import Unit, run_units, write_csv_atomic, write_text_atomic
 from experiments.maze.config import Grid, SweepConfig
-from experiments.maze.sweep_report import fig9_frame, fig9_report, plot_fig9, teacher_mean
+from experiments.maze.sweep_report import (
+    fig9_claims,
+    fig9_frame,
+    fig9_report,
+    plot_fig9,
+    teacher_mean,
+)
 from experiments.paths import resolve_path
 
 
@@ -251,14 +258,15 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
     if len(fig9):  # a --grid without the weights has no Fig 9 to draw
         write_csv_atomic(out / "fig9.csv", fig9)
         teacher = teacher_mean(base_cfg)
-        plot_fig9(fig9, teacher, out / "fig9.png")
+        plot_fig9(fig9, teacher, out / "fig9.png", base_cfg.n_observed)
+        write_claims(out, fig9_claims(fig9), scale)
         report = fig9_report(fig9, base_cfg, teacher, scale)
         if shared:  # before the figure, after the claims
             at = next((i for i, line in enumerate(report) if line.startswith("![")), len(report))
             report[at:at] = [f"{shared} of the {len(points)} points have the config of an "
                              "earlier one (the default weights, in each row) and share its "
                              "runs.", ""]
-        wrote += ["fig9.csv", "fig9.png"]
+        wrote += ["fig9.csv", "fig9.png", "claims.csv"]
     write_text_atomic(out / "report.md", "\n".join(report))
     return f"wrote {out}/{{{','.join(wrote + ['report.md'])}}}"
 

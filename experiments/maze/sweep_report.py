@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from experiments.claims import Claim, claims_table
 from experiments.engine import atomic_path
 from experiments.paths import resolve_path
 
@@ -37,7 +38,7 @@ def teacher_mean(cfg) -> float:
     return float(pd.read_csv(path).time_s.mean()) if path.is_file() else float("nan")
 
 
-def plot_fig9(df: pd.DataFrame, teacher_mean_s: float, out_png) -> None:
+def plot_fig9(df: pd.DataFrame, teacher_mean_s: float, out_png, n_observed=None) -> None:
     """Three panels (position, velocity, angle weight), three bars per value."""
     import matplotlib
 
@@ -53,7 +54,10 @@ def plot_fig9(df: pd.DataFrame, teacher_mean_s: float, out_png) -> None:
         plot_bars(df[df.param == param], "value", teacher_mean_s, ax, f"{param} weight")
     axes[0][0].set_ylabel("time to goal (s), mean +- std over trials")
     axes[0][-1].legend(fontsize=7)
-    fig.suptitle("Fig 9: effect of the distance weights (5 observed games)", fontsize=10)
+    observed = ", ".join(str(n) for n in np.atleast_1d(n_observed)) if n_observed is not None \
+        else "?"
+    fig.suptitle(f"Fig 9: effect of the distance weights ({observed} observed games)",
+                 fontsize=10)
     fig.tight_layout()
     with atomic_path(out_png) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
@@ -64,6 +68,38 @@ PAPER_FIG9 = ("the position weight matters most for learning from observation; a
               "performance is relatively independent of the original weights.")
 
 
+def _spreads(df: pd.DataFrame) -> pd.DataFrame:
+    """Max - min over the swept values of each method's mean time, per weight."""
+    per = df.groupby(["param", "value", "method", "trial"]).time_s.mean().reset_index()
+    means = per.groupby(["param", "value", "method"]).time_s.mean().unstack("method")
+    return means.groupby("param").agg(lambda s: s.max() - s.min())
+
+
+def fig9_claims(df: pd.DataFrame) -> list[Claim]:
+    """Fig 9's two claims: the position weight matters most for learning from observation;
+    after practice the weights matter less."""
+    spread = _spreads(df)
+    n = int(df.trial.nunique()) if len(df) else 0
+    claims = []
+    if "observe" in spread and len(spread) > 1:
+        top = str(spread["observe"].idxmax())
+        claims.append(Claim("the position weight matters most for observation alone",
+                            "position", f"{top} (spread {spread['observe'].max():.1f} s)",
+                            "agrees" if top == "position" else "disagrees", n, "trials"))
+        practice = [m for m in spread.columns if m != "observe"]
+        if practice:
+            lo = float(np.nanmean(spread[practice].to_numpy()))
+            hi = float(np.nanmean(spread["observe"].to_numpy()))
+            claims.append(Claim("after practice the weights matter less",
+                                "relatively independent of the weights",
+                                f"mean spread {lo:.1f} s after practice vs {hi:.1f} s",
+                                "agrees" if lo < hi else "disagrees", n, "trials"))
+    else:
+        claims.append(Claim("the position weight matters most for observation alone",
+                            "position", "fewer than two weights swept", "n/a", n, "trials"))
+    return claims
+
+
 def fig9_report(df: pd.DataFrame, cfg, teacher_mean_s: float, scale: str) -> list[str]:
     """The paper's Fig 9 claims beside ours: spread of the per-value means per weight."""
     per = df.groupby(["param", "value", "method", "trial"]).time_s.mean().reset_index()
@@ -72,7 +108,7 @@ def fig9_report(df: pd.DataFrame, cfg, teacher_mean_s: float, scale: str) -> lis
              f"Scale `{scale}`: {per.trial.nunique()} trials per bar, "
              f"{cfg.practice.n_games} practice games, {cfg.n_test_games} test games; "
              f"observed games {cfg.n_observed}. Teacher mean {teacher_mean_s:.1f} s.", "",
-             f"Paper: {PAPER_FIG9}", "",
+             f"Paper: {PAPER_FIG9}", "", *claims_table(fig9_claims(df), scale), "",
              "| weight | value | " + " | ".join(f"{m} (s)" for m in means.columns) + " |",
              "|---|---|" + "---|" * len(means.columns)]
     for (param, value), row in means.iterrows():
@@ -81,7 +117,7 @@ def fig9_report(df: pd.DataFrame, cfg, teacher_mean_s: float, scale: str) -> lis
     lines += ["", "Spread (max - min over the swept values of the mean time, s):", "",
               "| weight | " + " | ".join(means.columns) + " |",
               "|---|" + "---|" * len(means.columns)]
-    spread = means.groupby("param").agg(lambda s: s.max() - s.min())
+    spread = _spreads(df)
     for param, row in spread.iterrows():
         lines.append(f"| {param} | " + " | ".join(f"{row[m]:.1f}" for m in means.columns) + " |")
     if "observe" in spread and len(spread) > 1:

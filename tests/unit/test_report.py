@@ -18,3 +18,49 @@ def test_gather_names_each_folder_in_its_heading(tmp_path: Path) -> None:
     assert text.count("## Sub\n") == 2  # only the report's own heading is named
     assert "![fig7](maze-practice-heldout-zigzag/fig7.png)" in text
     assert text.index("(`maze-practice/`)") < text.index("(`maze-practice-heldout-zigzag/`)")
+
+
+def _folder(root: Path, name: str, claims: list[tuple[str, str, int]], scale: str) -> None:
+    from experiments.claims import Claim, write_claims
+
+    (root / name).mkdir(parents=True)
+    (root / name / "report.md").write_text(f"# Report of {name}\n\n![f](f.png)\n")
+    (root / name / "f.png").write_bytes(b"png")
+    write_claims(root / name, [Claim(c, "p", "o", v, n, "trials") for c, v, n in claims], scale)
+
+
+def test_contents_claims_summary_and_papers_order(tmp_path: Path) -> None:
+    _folder(tmp_path, "lagr-eval", [("collides more", "agrees", 40)], "paper")
+    _folder(tmp_path, "maze-practice", [("human level", "disagrees", 1)], "smoke")
+    _folder(tmp_path, "maze-observe", [], "smoke")
+    text = gather(tmp_path)
+    summary = text[text.index("## Claims at a glance"):text.index("## Report of")]
+    # Every claim once, smoke verdicts marked with their sample, paper verdicts bare.
+    assert "| `maze-practice` | human level | p | o | disagrees (smoke scale, n = 1 trials) |" \
+        in summary
+    assert "| `lagr-eval` | collides more | p | o | agrees |" in summary
+    contents = text[text.index("## Contents"):text.index("## Claims at a glance")]
+    assert contents.index("maze-observe") < contents.index("maze-practice") \
+        < contents.index("lagr-eval")  # the papers' order, not the folders'
+    assert "(#report-of-lagr-eval-lagr-eval)" in contents
+
+
+def test_reference_copies_figures_and_fills_status_blocks(tmp_path: Path) -> None:
+    from experiments.report import STATUS_BEGIN, STATUS_END, fill_status, write_reference
+
+    results, root = tmp_path / "results", tmp_path / "repo"
+    _folder(results, "maze-practice", [("human level", "disagrees", 3)], "quick")
+    (root / "docs").mkdir(parents=True)
+    (root / "README.md").write_text(f"intro\n{STATUS_BEGIN}\nold\n{STATUS_END}\nend\n")
+    (root / "docs" / "plain.md").write_text("no block\n")
+    reference = root / "results" / "reference"
+    write_reference(results, reference, root)
+    assert (reference / "maze-practice" / "f.png").read_bytes() == b"png"
+    report = (reference / "REPORT.md").read_text()
+    assert "_Reference report: code" in report and "cores" in report
+    assert fill_status(reference, root) == [root / "README.md"]
+    readme = (root / "README.md").read_text()
+    assert "old" not in readme and readme.startswith("intro\n") and readme.endswith("end\n")
+    assert "disagrees (quick scale, n = 3 trials)" in readme
+    assert "(results/reference/REPORT.md)" in readme
+    assert fill_status(reference, root) == []  # idempotent
