@@ -276,6 +276,17 @@ def experiment_options(default_config: str, default_out: str | None = None
                 worker_wait_s=common["worker_wait"],
                 worker_restarts=common["worker_restarts"],
             )
+            try:
+                return _in_session(func, opts, kwargs)
+            except KeyboardInterrupt:
+                # The session has recorded the interruption; finished units stay in --out.
+                click.echo(f"interrupted: finished units are kept in {opts.out}; run the same "
+                           "command again to resume" if opts.out.exists() else
+                           "interrupted before anything was written", err=True)
+                raise click.exceptions.Exit(1) from None
+
+        def _in_session(func: Callable[..., Any], opts: RunOptions,
+                        kwargs: dict[str, Any]) -> Any:
             done: click.exceptions.Exit | None = None
             # The session keeps --out locked until the command has written its last file.
             with run_session(opts.out) as session:

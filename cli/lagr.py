@@ -8,6 +8,7 @@ from cli.common import OneLineGroup, RunOptions, experiment_command, fail, run_f
 
 
 @click.group(cls=OneLineGroup, help="LAGR robot learning-by-example experiments.")
+@click.version_option(package_name="lfo-lab", message="%(prog)s (lfo-lab) %(version)s")
 def main() -> None:
     """LAGR robot learning-by-example experiments."""
 

@@ -7,10 +7,19 @@ from pathlib import Path
 
 import click
 
-from cli.common import OneLineGroup, RunOptions, experiment_command
+from cli.common import (
+    CliError,
+    OneLineCommand,
+    OneLineGroup,
+    RunOptions,
+    experiment_command,
+    resolve_config_path,
+    run_failed,
+)
 
 
 @click.group(cls=OneLineGroup)
+@click.version_option(package_name="lfo-lab", message="%(prog)s (lfo-lab) %(version)s")
 def main() -> None:
     """Marble-maze experiments: learning from observation and practice with primitives."""
 
@@ -62,6 +71,39 @@ def practice(opts: RunOptions) -> None:
     from experiments.maze.practice import run_practice
 
     _run(opts, PracticeConfig, run_practice, "fig7.csv,fig7.png,curves.csv,report.md")
+
+
+@main.command("record", cls=OneLineCommand,
+              help="A person plays: the mouse tilts the board, and the games kept become a "
+                   "teacher database (any command's demos_dir). Needs the record extra.")
+@click.option("--config", default="configs/maze/record.yaml", show_default=True, metavar="PATH",
+              help="YAML config (relative to CWD, then repo root).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override a config value (dotted key; YAML value). Repeatable.")
+@click.option("--out", default="results/maze-record/", show_default=True, metavar="DIR",
+              type=click.Path(file_okay=False, path_type=Path), help="The database's folder.")
+@click.option("--append", is_flag=True, help="Add the games to the database already in --out.")
+@click.option("--debug", is_flag=True, help="Also print the full traceback of a failure.")
+def record(config: str, overrides: tuple[str, ...], out: Path, append: bool,
+           debug: bool) -> None:
+    from experiments.config import ConfigError, load_config
+    from experiments.engine import ERROR_LOG, RunRefused, write_text_atomic
+    from experiments.maze.record import RecordConfig, run_record
+
+    def write_log(text: str) -> Path | None:
+        if not out.is_dir():
+            return None
+        write_text_atomic(out / ERROR_LOG, text)
+        return out / ERROR_LOG
+
+    config_file = resolve_config_path(config)
+    try:
+        cfg, _ = load_config(config_file, RecordConfig, overrides=overrides)
+        click.echo(run_record(cfg, out, config_file=config_file, append=append))
+    except (ConfigError, RunRefused) as exc:
+        raise CliError(str(exc)) from None
+    except Exception as exc:
+        raise run_failed(exc, debug, write_log=write_log) from None
 
 
 @experiment_command(main, "sweep", "configs/maze/fig9.yaml",
