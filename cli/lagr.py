@@ -13,6 +13,14 @@ def main() -> None:
     """LAGR robot learning-by-example experiments."""
 
 
+def _headline(out) -> None:
+    """The run's claims, ours beside the paper's, after the "wrote" line."""
+    from experiments.claims import closing_lines
+
+    for line in closing_lines(out):
+        click.echo(line)
+
+
 @experiment_command(main, "train", "configs/lagr/train.yaml",
                     help="Train behaviours with the synthetic trainer; models and Table I.",
                     default_out="results/lagr-train/")
@@ -32,6 +40,7 @@ def train(opts: RunOptions, behaviours: tuple[str, ...]) -> None:
                     manifest_extra=opts.manifest_extra(resolved))
     click.echo(f"wrote {out}/{{table1.csv,table1.md,model_*.npz,trajectories.png,fig11.png,"
                f"loo.csv,report.md}}")
+    _headline(out)
 
 
 @experiment_command(main, "eval", "configs/lagr/eval.yaml",
@@ -65,6 +74,7 @@ def eval_(opts: RunOptions, models: str, behaviours: tuple[str, ...],
         fail(f"{exc} (train it with: lagr train --behaviour NAME, or pass --models DIR)")
     click.echo(f"wrote {out}/{{table2,table3,table4}}.{{csv,md}}, fig8.png, fig9.png, fixes.md, "
                "scorecards.csv, report.md")
+    _headline(out)
 
 
 @main.command("inspect", help="Load a saved model file and summarise it (checks the file).")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -26,10 +27,18 @@ def main() -> None:
 
 def _run(opts: RunOptions, config_model: type, run: Callable[..., Path], wrote: str) -> None:
     """Load and validate the config, run the experiment, say what it wrote."""
+    from common.jit_cache import is_cold
+    from experiments.claims import closing_lines
+
     cfg, resolved = opts.load(config_model)
+    if is_cold() and sys.stderr.isatty():  # chatter for a person; logs and tests stay clean
+        click.echo("compiling the simulator and learner kernels: the first run after install "
+                   "or a code change, about a minute on 2 cores", err=True)
     out = run(cfg, resolved, opts.out, config_file=opts.config, scale=opts.scale,
               engine=opts.engine_kwargs(), manifest_extra=opts.manifest_extra(resolved))
     click.echo(f"wrote {out}/{{{wrote}}}")
+    for line in closing_lines(out):
+        click.echo(line)
 
 
 @experiment_command(main, "demos", "configs/maze/demos.yaml",

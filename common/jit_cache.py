@@ -54,5 +54,12 @@ def keyed_dir(environ: MutableMapping[str, str], root: Path = ROOT) -> str:
     return folder
 
 
+def is_cold() -> bool:
+    """Whether this process's numba cache folder holds no compiled code yet (the first run
+    after install or an edit to compiled code compiles for about a minute)."""
+    folder = Path(numba.config.CACHE_DIR)
+    return not folder.is_dir() or not any(folder.rglob("*.nbi"))
+
+
 if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = keyed_dir(os.environ)

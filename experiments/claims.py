@@ -78,3 +78,13 @@ def read_claims(path: Path) -> list[tuple[Claim, str]]:
         rows = list(csv.DictReader(f))
     return [(Claim(r["claim"], r["paper"], r["ours"], r["verdict"], int(r["n"]), r["unit"]),
              r["scale"]) for r in rows]
+
+
+def closing_lines(out: Path) -> list[str]:
+    """The headline a command prints when it ends: each claim of *out*'s ``claims.csv``, ours
+    beside the paper's, with the verdict as the report gives it (none if the run states none)."""
+    path = Path(out) / CLAIMS_CSV
+    if not path.is_file():
+        return []
+    return [f"  {c.claim}: ours {c.ours}, paper {c.paper} -> "
+            f"{verdict_label(c.verdict, scale, c.n, c.unit)}" for c, scale in read_claims(path)]
