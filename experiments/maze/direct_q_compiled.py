@@ -21,13 +21,11 @@ from experiments.maze.direct_q_demos import start_table
 from learn.direct_q import DirectQParams
 from learn.direct_q_jit import Learner, QTable, act, learn_step, learner, state_row
 from sim.maze.compiled import (
-    G_FALLS,
-    G_PENALTY,
-    G_T,
     GameArrays,
     game_arrays,
     game_step,
     new_game,
+    new_record,
 )
 from sim.maze.game import MazeGames
 
@@ -41,13 +39,13 @@ def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: in
     times = np.empty(n_games)
     falls = np.empty(n_games, dtype=np.int64)
     n_w = ga.walls.shape[0]
-    state, g = np.zeros(6), np.zeros(7)
+    state, rec = np.zeros(6), new_record(1)  # one lane: lane 0
     vbias, jacc = np.zeros(2), np.zeros((n_w, 2))
     age = np.full(n_w, 1 << 30, dtype=np.int64)
     work, iwork = np.empty((n_w, 6)), np.empty(n_w, dtype=np.int64)
     cum = np.empty(lr.rates.shape[0])
     draws = 0
-    new_game(state, g, ga)
+    new_game(state, rec, 0, ga)
     t, row = state_row(t, state, lr)
     for game in range(n_games):
         while True:
@@ -56,14 +54,14 @@ def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: in
                 trace[draws] = a
             draws += 1
             progress, fell, stalled, done, timed_out = game_step(
-                state, lr.rates[a, 0], lr.rates[a, 1], g, vbias, jacc, age, work, iwork, ga)
+                state, lr.rates[a, 0], lr.rates[a, 1], rec, 0, vbias, jacc, age, work, iwork, ga)
             t, row = learn_step(t, lr, row, a, state, progress, fell, stalled, done, timed_out,
                                 stall_terminal)
             if done:
                 break
-        times[game] = g[G_T] + g[G_PENALTY]
-        falls[game] = int(g[G_FALLS])
-        new_game(state, g, ga)
+        times[game] = rec.t_s[0] + rec.penalty_s[0]
+        falls[game] = rec.falls[0]
+        new_game(state, rec, 0, ga)
         t, row = state_row(t, state, lr)
     return t, times, falls, draws
 

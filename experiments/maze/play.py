@@ -41,13 +41,11 @@ from learn.execution import PRIMITIVES, WALL_KINDS, ExecutionParams
 from learn.lwpr_jit import pack
 from learn.practice import PracticeParams, PrimitiveReward, QState, learner_arrays
 from sim.maze.compiled import (
-    G_FALLS,
-    G_PENALTY,
-    G_T,
     GameArrays,
     game_arrays,
     game_step,
     new_game,
+    new_record,
 )
 from sim.maze.game import MazeGames
 
@@ -109,7 +107,7 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
     L = la.kind.shape[0]
     n_w = ga.walls.shape[0]
     dt = ag.contact.dt
-    state, g = np.zeros((L, 6)), np.zeros((L, 7))
+    state, rec = np.zeros((L, 6)), new_record(L)
     vbias, jacc = np.zeros((L, 2)), np.zeros((L, n_w, 2))
     age = np.full((L, n_w), 1 << 30, dtype=np.int64)
     work, iwork = np.empty((n_w, 6)), np.empty(n_w, dtype=np.int64)
@@ -123,12 +121,14 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
     finished = np.zeros(n_games, dtype=np.bool_)
     cap = 1
     if path_every > 0:
-        cap = n_games * (int(ga.rules[4] / dt) // path_every + int(ga.rules[4] / ga.rules[1]) + 4)
+        rules = ga.rules
+        cap = n_games * (int(rules.max_game_s / dt) // path_every
+                         + int(rules.max_game_s / rules.penalty_s) + 4)
     path = np.zeros((cap, 5))
     n_path, started, step = 0, 0, 0
 
     for i in range(min(L, n_games)):
-        new_game(state[i], g[i], ga)
+        new_game(state[i], rec, i, ga)
         state[i, 0] += offsets[i, 0]
         state[i, 1] += offsets[i, 1]
         lane_game[i] = i
@@ -152,12 +152,12 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
                 continue
             x0, y0 = state[i, 0], state[i, 1]
             res_p[i], res_f[i], res_s[i], res_d[i], res_to[i] = game_step(
-                state[i], rates[i, 0], rates[i, 1], g[i], vbias[i], jacc[i], age[i], work,
+                state[i], rates[i, 0], rates[i, 1], rec, i, vbias[i], jacc[i], age[i], work,
                 iwork, ga)
             if path_every > 0:
-                steps = int(np.round(g[i, G_T] / dt))
+                steps = int(np.round(rec.t_s[i] / dt))
                 if steps % path_every == 0 or res_f[i]:
-                    path[n_path, 0], path[n_path, 1] = lane_game[i], g[i, G_T]
+                    path[n_path, 0], path[n_path, 1] = lane_game[i], rec.t_s[i]
                     path[n_path, 2], path[n_path, 3] = x0, y0
                     path[n_path, 4] = res_f[i]
                     n_path += 1
@@ -166,13 +166,13 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
             if not live[i] or not res_d[i]:
                 continue
             k = lane_game[i]
-            times[k] = g[i, G_T] + g[i, G_PENALTY]
-            falls[k] = int(g[i, G_FALLS])
+            times[k] = rec.t_s[i] + rec.penalty_s[i]
+            falls[k] = rec.falls[i]
             finished[k] = not res_to[i]
             end_game(la, i)
             if started < n_games:
                 lane_game[i] = started
-                new_game(state[i], g[i], ga)
+                new_game(state[i], rec, i, ga)
                 state[i, 0] += offsets[started, 0]
                 state[i, 1] += offsets[started, 1]
                 started += 1

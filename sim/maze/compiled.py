@@ -30,15 +30,12 @@ from common import jit_cache  # noqa: F401  (before any cached function: see jit
 
 from .board import Board
 
-# The game's own kernels are written once in kernels; the record layout and new_game are
-# re-exported (``X as X``) for the whole-run loops that call game_step.
-from .kernels import G_BEST_D as G_BEST_D
-from .kernels import G_D as G_D
-from .kernels import G_FALLS as G_FALLS
-from .kernels import G_PENALTY as G_PENALTY
-from .kernels import G_T as G_T
+# The game's own kernels are written once in kernels; the record and new_game are re-exported
+# (``X as X``) for the whole-run loops that call game_step.
+from .kernels import GameRecord as GameRecord
 from .kernels import RuleArrays, hole_on_segment, rules_step
 from .kernels import new_game as new_game
+from .kernels import new_record as new_record
 from .physics import G_CM_S2, ROLLING, PhysicsParams
 
 # pymunk's default Space.collision_bias, (1 - 0.1f)^60 as Chipmunk computes it in float.
@@ -323,11 +320,11 @@ def game_arrays(games) -> GameArrays:  # games: MazeGames (import would be circu
 
 
 @njit(cache=True)
-def game_step(state: np.ndarray, rate_x: float, rate_y: float, g: np.ndarray,
+def game_step(state: np.ndarray, rate_x: float, rate_y: float, rec: GameRecord, i: int,
               vbias: np.ndarray, jacc: np.ndarray, age: np.ndarray, work: np.ndarray,
               iwork: np.ndarray, ga: GameArrays) -> tuple[float, bool, bool, bool, bool]:
-    """One control step of one lane's game: physics, then the paper's rules
-    (``kernels.rules_step``, as ``MazeGames.step`` applies them per lane).
+    """One control step of lane i's game (its state (6,), its entries of rec): physics, then
+    the paper's rules (``kernels.rules_step``, as ``MazeGames.step`` applies them per lane).
 
     Returns (progress cm along the path before any move, fell, stalled, done, timed out).
     """
@@ -335,4 +332,4 @@ def game_step(state: np.ndarray, rate_x: float, rate_y: float, g: np.ndarray,
     lane_step(state, rate_x, rate_y, ga.walls, vbias, jacc, age, ga.consts, work, iwork)
     hole = hole_on_segment(x0, y0, state[0], state[1], ga.holes, ga.hole_r, ga.hole_near,
                            ga.hole_inv_cell, ga.consts[C_HOLE_REACH])
-    return rules_step(state, hole, g, ga)
+    return rules_step(state, hole, rec, i, ga)

@@ -21,18 +21,13 @@ from common.params import Params
 
 from .board import Board
 from .kernels import (
-    G_BEST_D,
-    G_D,
-    G_FALLS,
-    G_LAST_PROGRESS_T,
-    G_PENALTY,
-    G_SIZE,
-    G_STALLS,
-    G_T,
     RuleArrays,
+    Rules,
+    StepEvents,
     forward_points,
     lanes_rules,
     new_games,
+    new_record,
 )
 from .physics import MarbleLanes, PhysicsParams
 from .progress import ProgressField, ProgressParams
@@ -78,13 +73,15 @@ def rule_arrays(board: Board, rules: RuleParams, field: ProgressField, path: np.
         dh = np.linalg.norm(path[:, None] - board.holes[None], axis=-1).min(1)
         safe &= dh > r.hole_radius_cm + r.marble_radius_cm + rules.hole_clearance_cm
     return RuleArrays(
-        field.dist, field.inv_cell, path, np.ascontiguousarray(field(path)),
-        np.ascontiguousarray(safe),
-        np.ascontiguousarray(field(board.holes) - r.hole_radius_cm).reshape(-1),
-        np.array([*board.goal_center, r.goal.radius], dtype=float),
-        np.array([rules.no_progress_s, rules.penalty_s, rules.progress_eps_cm, rules.advance_cm,
-                  rules.max_game_s, 1.0 if rules.forward_from == "best" else 0.0, dt]),
-        board.start.copy())
+        field=field.dist, inv_cell=field.inv_cell, path=path,
+        path_d=np.ascontiguousarray(field(path)), safe=np.ascontiguousarray(safe),
+        past_hole_d=np.ascontiguousarray(field(board.holes) - r.hole_radius_cm).reshape(-1),
+        goal=np.array([*board.goal_center, r.goal.radius], dtype=float),
+        rules=Rules(no_progress_s=float(rules.no_progress_s), penalty_s=float(rules.penalty_s),
+                    progress_eps_cm=float(rules.progress_eps_cm),
+                    advance_cm=float(rules.advance_cm), max_game_s=float(rules.max_game_s),
+                    forward_from_best=rules.forward_from == "best", dt=float(dt)),
+        start=board.start.copy())
 
 
 class MazeGames:
@@ -108,46 +105,46 @@ class MazeGames:
             self.field.path_from(board.start)
         self.arrays = rule_arrays(board, self.rules, self.field, path, self.dt)
         self.path, self.path_d = self.arrays.path, self.arrays.path_d
-        # The game record of every lane (kernels.G_*): the kernels update it in place, the
-        # attributes below are views onto it.
-        self.record = np.zeros((n_lanes, G_SIZE))
+        # The game record of every lane (kernels.GameRecord): the kernels update it in place,
+        # the attributes below are views onto it.
+        self.record = new_record(n_lanes)
         self.reset()
 
     # --- the game record, per lane -----------------------------------------------------------
     @property
     def t_s(self) -> np.ndarray:
         """Simulated time of the game (s)."""
-        return self.record[:, G_T]
+        return self.record.t_s
 
     @property
     def penalty_s(self) -> np.ndarray:
         """Penalty time of the game (s)."""
-        return self.record[:, G_PENALTY]
+        return self.record.penalty_s
 
     @property
     def falls(self) -> np.ndarray:
-        """Falls in the game so far (an int copy: the record holds floats)."""
-        return self.record[:, G_FALLS].astype(int)
+        """Falls in the game so far (a copy)."""
+        return self.record.falls.astype(int)
 
     @property
     def stalls(self) -> np.ndarray:
-        """Stalls in the game so far (an int copy)."""
-        return self.record[:, G_STALLS].astype(int)
+        """Stalls in the game so far (a copy)."""
+        return self.record.stalls.astype(int)
 
     @property
     def best_d(self) -> np.ndarray:
         """Best (least) distance to goal of the game so far (cm)."""
-        return self.record[:, G_BEST_D]
+        return self.record.best_d
 
     @property
     def last_progress_t(self) -> np.ndarray:
         """Simulated time of the game's last progress (s)."""
-        return self.record[:, G_LAST_PROGRESS_T]
+        return self.record.last_progress_t
 
     @property
     def d(self) -> np.ndarray:
         """Distance to goal now (cm)."""
-        return self.record[:, G_D]
+        return self.record.d
 
     # --- lane management ---------------------------------------------------------------------
     def reset(self, lanes: np.ndarray | None = None) -> None:
@@ -184,13 +181,13 @@ class MazeGames:
         applied, contact, hole = self.physics.step(rates)
         states = self.physics.state()
         n = self.n
-        progress = np.empty(n)
-        fell, stalled = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
-        done, timed_out = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
-        lanes_rules(states, hole, self.record, self.arrays, progress, fell, stalled, done,
-                    timed_out)
-        moved = np.flatnonzero(fell | stalled)
+        ev = StepEvents(progress_cm=np.empty(n), fell=np.empty(n, dtype=np.bool_),
+                        stalled=np.empty(n, dtype=np.bool_), done=np.empty(n, dtype=np.bool_),
+                        timed_out=np.empty(n, dtype=np.bool_))
+        lanes_rules(states, hole, self.record, self.arrays, ev)
+        moved = np.flatnonzero(ev.fell | ev.stalled)
         if len(moved):
             s = states[moved]
             self.physics.set_lanes(moved, s[:, 0:2], s[:, 2:4], tilt=s[:, 4:6])
-        return StepResult(applied, contact, progress, fell, stalled, done, timed_out)
+        return StepResult(applied, contact, ev.progress_cm, ev.fell, ev.stalled, ev.done,
+                          ev.timed_out)

@@ -8,6 +8,9 @@ a penalty; the game ends at the goal or the time cap). ``game.MazeGames`` runs t
 lanes after either engine's physics step (``lanes_rules``); ``compiled.game_step`` inlines them
 after its own physics, for the whole-run loops. ``tests/oracles/maze_rules_numpy.py`` keeps the
 former numpy version as a reference.
+
+What they read and write travels in named tuples: the board and rules (``RuleArrays``, its
+``Rules``), every lane's game so far (``GameRecord``), a step's outcome (``StepEvents``).
 """
 
 from __future__ import annotations
@@ -19,18 +22,21 @@ from numba import njit
 
 from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
 
-# Per-lane game record (one float64 vector per lane), see ``new_game`` and ``rules_step``.
-G_T, G_PENALTY, G_FALLS, G_STALLS, G_BEST_D, G_LAST_PROGRESS_T, G_D = range(7)
-G_SIZE = 7
-# Layout of ``RuleArrays.rules``; R_BEST is 1.0 for ``forward_from: best``.
-R_NO_PROGRESS, R_PENALTY, R_EPS, R_ADVANCE, R_MAX_GAME, R_BEST, R_DT = range(7)
+
+class Rules(NamedTuple):
+    """``game.RuleParams`` as the kernels read them, with the control period."""
+
+    no_progress_s: float  # a stall: this long without progress
+    penalty_s: float  # added per fall or stall
+    progress_eps_cm: float  # a new best distance by this much is progress
+    advance_cm: float  # how far past the trouble the marble is put down
+    max_game_s: float  # time cap (simulated + penalties)
+    forward_from_best: bool  # ``forward_from: best``
+    dt: float  # control period (s)
 
 
 class RuleArrays(NamedTuple):
-    """What the rules read about a board, built once by ``game.rule_arrays``.
-
-    ``compiled.GameArrays`` ends with these same fields, so the kernels below accept either.
-    """
+    """What the rules read about a board, built once by ``game.rule_arrays``."""
 
     field: np.ndarray  # progress field grid (cm to goal), ``ProgressField.dist``
     inv_cell: float
@@ -39,8 +45,40 @@ class RuleArrays(NamedTuple):
     safe: np.ndarray  # (P,) bool, a marble may be put down there
     past_hole_d: np.ndarray  # (H,) field value "past" each hole
     goal: np.ndarray  # cx, cy, radius
-    rules: np.ndarray  # see R_*
+    rules: Rules
     start: np.ndarray  # (2,)
+
+
+class GameRecord(NamedTuple):
+    """Every lane's game so far, one (L,) array per quantity; the kernels update lane i's
+    entries in place (``new_game``, ``rules_step``)."""
+
+    t_s: np.ndarray  # simulated time (s)
+    penalty_s: np.ndarray  # penalty time (s)
+    falls: np.ndarray  # int64
+    stalls: np.ndarray  # int64
+    best_d: np.ndarray  # least distance to goal so far (cm)
+    last_progress_t: np.ndarray  # simulated time of the last progress (s)
+    d: np.ndarray  # distance to goal now (cm)
+
+
+class StepEvents(NamedTuple):
+    """What one step's rules did to each lane, (L,) arrays (``lanes_rules`` fills them)."""
+
+    progress_cm: np.ndarray  # along the path toward the goal (before any move)
+    fell: np.ndarray  # bool, fell into a hole (and was moved forward)
+    stalled: np.ndarray  # bool, no progress for no_progress_s (and was moved forward)
+    done: np.ndarray  # bool, reached the goal or the time cap
+    timed_out: np.ndarray  # bool, the time cap
+
+
+@njit(cache=True)
+def new_record(n_lanes: int) -> GameRecord:
+    """A record of n_lanes games, all zero (``new_game`` starts each)."""
+    return GameRecord(t_s=np.zeros(n_lanes), penalty_s=np.zeros(n_lanes),
+                      falls=np.zeros(n_lanes, dtype=np.int64),
+                      stalls=np.zeros(n_lanes, dtype=np.int64), best_d=np.zeros(n_lanes),
+                      last_progress_t=np.zeros(n_lanes), d=np.zeros(n_lanes))
 
 
 # --- holes -------------------------------------------------------------------------------------
@@ -104,20 +142,22 @@ def field_values(field: np.ndarray, inv_cell: float, pts: np.ndarray, out: np.nd
 # --- game rules --------------------------------------------------------------------------------
 
 @njit(cache=True)
-def new_game(state: np.ndarray, g: np.ndarray, ra: RuleArrays) -> None:
-    """Start a game: marble at rest at the start, board level, clocks and counters zero."""
+def new_game(state: np.ndarray, rec: GameRecord, i: int, ra: RuleArrays) -> None:
+    """Start lane i's game: marble at rest at the start (into its state (6,)), board level,
+    clocks and counters zero."""
     state[0], state[1] = ra.start[0], ra.start[1]
     state[2:6] = 0.0
-    g[:] = 0.0
+    rec.t_s[i], rec.penalty_s[i], rec.falls[i], rec.stalls[i] = 0.0, 0.0, 0, 0
+    rec.last_progress_t[i] = 0.0
     d0 = field_at(ra.field, ra.inv_cell, ra.start[0], ra.start[1])
-    g[G_D], g[G_BEST_D] = d0, d0
+    rec.d[i], rec.best_d[i] = d0, d0
 
 
 @njit(cache=True, inline="always")
 def forward_point(ra: RuleArrays, d_trouble: float) -> int:
     """Index of the first safe path point at least advance_cm closer to the goal than
     d_trouble (the last point if none is)."""
-    target = d_trouble - ra.rules[R_ADVANCE]
+    target = d_trouble - ra.rules.advance_cm
     for k in range(ra.path.shape[0]):
         if ra.path_d[k] <= target and ra.safe[k]:
             return k
@@ -125,65 +165,65 @@ def forward_point(ra: RuleArrays, d_trouble: float) -> int:
 
 
 @njit(cache=True, inline="always")
-def rules_step(state: np.ndarray, hole: int, g: np.ndarray, ra: RuleArrays
+def rules_step(state: np.ndarray, hole: int, rec: GameRecord, i: int, ra: RuleArrays
                ) -> tuple[float, bool, bool, bool, bool]:
-    """The paper's rules for one lane after its physics step.
+    """The paper's rules for lane i after its physics step.
 
     state: the lane's [x, y, vx, vy, bx, by] after the step; hole: the hole its move crossed, or
-    -1; g: its game record (G_*), updated. A fall or stall puts the marble down at rest, level,
-    on the path past the trouble: written into state, for the caller to hand to its physics.
-    Returns (progress cm along the path before any move, fell, stalled, done, timed out).
+    -1; rec: the games, lane i's entries updated. A fall or stall puts the marble down at rest,
+    level, on the path past the trouble: written into state, for the caller to hand to its
+    physics. Returns (progress cm along the path before any move, fell, stalled, done, timed
+    out).
     """
     rules = ra.rules
-    g[G_T] += rules[R_DT]
+    rec.t_s[i] += rules.dt
     d_new = field_at(ra.field, ra.inv_cell, state[0], state[1])
-    progress = g[G_D] - d_new
-    g[G_D] = d_new
-    if d_new < g[G_BEST_D] - rules[R_EPS]:
-        g[G_BEST_D] = d_new
-        g[G_LAST_PROGRESS_T] = g[G_T]
+    progress = rec.d[i] - d_new
+    rec.d[i] = d_new
+    if d_new < rec.best_d[i] - rules.progress_eps_cm:
+        rec.best_d[i] = d_new
+        rec.last_progress_t[i] = rec.t_s[i]
     fell = hole >= 0
-    stalled = (not fell) and (g[G_T] - g[G_LAST_PROGRESS_T] >= rules[R_NO_PROGRESS])
+    stalled = (not fell) and (rec.t_s[i] - rec.last_progress_t[i] >= rules.no_progress_s)
     if fell or stalled:
         # Past the hole itself for a fall, past the current position for a stall.
         d_trouble = ra.past_hole_d[hole] if fell else d_new
         d_trouble = min(d_trouble, d_new)
-        if rules[R_BEST] > 0.0:
-            d_trouble = min(d_trouble, g[G_BEST_D])
+        if rules.forward_from_best:
+            d_trouble = min(d_trouble, rec.best_d[i])
         k = forward_point(ra, d_trouble)
         state[0], state[1] = ra.path[k, 0], ra.path[k, 1]
         state[2:6] = 0.0
-        g[G_PENALTY] += rules[R_PENALTY]
+        rec.penalty_s[i] += rules.penalty_s
         if fell:
-            g[G_FALLS] += 1.0
+            rec.falls[i] += 1
         else:
-            g[G_STALLS] += 1.0
-        g[G_D] = field_at(ra.field, ra.inv_cell, state[0], state[1])
-        g[G_BEST_D] = min(g[G_BEST_D], g[G_D])
-        g[G_LAST_PROGRESS_T] = g[G_T]
+            rec.stalls[i] += 1
+        rec.d[i] = field_at(ra.field, ra.inv_cell, state[0], state[1])
+        rec.best_d[i] = min(rec.best_d[i], rec.d[i])
+        rec.last_progress_t[i] = rec.t_s[i]
     gx, gy = state[0] - ra.goal[0], state[1] - ra.goal[1]
     in_goal = gx * gx + gy * gy < ra.goal[2] * ra.goal[2]
-    timed_out = (not in_goal) and (g[G_T] + g[G_PENALTY] >= rules[R_MAX_GAME])
+    timed_out = (not in_goal) and (rec.t_s[i] + rec.penalty_s[i] >= rules.max_game_s)
     return progress, fell, stalled, in_goal or timed_out, timed_out
 
 
 @njit(cache=True)
-def lanes_rules(states: np.ndarray, hole: np.ndarray, g: np.ndarray, ra: RuleArrays,
-                progress: np.ndarray, fell: np.ndarray, stalled: np.ndarray, done: np.ndarray,
-                timed_out: np.ndarray) -> None:
-    """``rules_step`` for every lane (states (n, 6), hole (n,), g (n, G_SIZE)), writing the
-    results per lane; a lane that fell or stalled has its new state in states."""
+def lanes_rules(states: np.ndarray, hole: np.ndarray, rec: GameRecord, ra: RuleArrays,
+                out: StepEvents) -> None:
+    """``rules_step`` for every lane (states (n, 6), hole (n,)), writing the results per lane
+    into out; a lane that fell or stalled has its new state in states."""
     for i in range(states.shape[0]):
-        progress[i], fell[i], stalled[i], done[i], timed_out[i] = rules_step(
-            states[i], hole[i], g[i], ra)
+        (out.progress_cm[i], out.fell[i], out.stalled[i], out.done[i],
+         out.timed_out[i]) = rules_step(states[i], hole[i], rec, i, ra)
 
 
 @njit(cache=True)
-def new_games(states: np.ndarray, g: np.ndarray, lanes: np.ndarray, ra: RuleArrays) -> None:
-    """``new_game`` for the given lanes of g (n, G_SIZE); states (len(lanes), 6) receives their
-    new physics state."""
+def new_games(states: np.ndarray, rec: GameRecord, lanes: np.ndarray, ra: RuleArrays) -> None:
+    """``new_game`` for the given lanes of rec; states (len(lanes), 6) receives their new
+    physics state."""
     for k in range(lanes.shape[0]):
-        new_game(states[k], g[lanes[k]], ra)
+        new_game(states[k], rec, lanes[k], ra)
 
 
 @njit(cache=True)

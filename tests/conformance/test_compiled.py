@@ -94,31 +94,30 @@ def test_game_step_matches_maze_games() -> None:
     ref = MazeGames(BOARD, n, COMPILED, RuleParams(no_progress_s=5.0, max_game_s=12.0))
     ga = compiled.game_arrays(ref)
     n_w = len(ga.walls)
-    state, g = np.zeros((n, 6)), np.zeros((n, 7))
+    state, rec = np.zeros((n, 6)), compiled.new_record(n)
     vbias, jacc = np.zeros((n, 2)), np.zeros((n, n_w, 2))
     age = np.full((n, n_w), 1 << 30, dtype=np.int64)
     work, iwork = np.empty((n_w, 6)), np.empty(n_w, dtype=np.int64)
     for i in range(n):
-        compiled.new_game(state[i], g[i], ga)
+        compiled.new_game(state[i], rec, i, ga)
     events, ends = 0, 0
     rng = np.random.default_rng(5)
     for r in _random_rates(rng, n, steps, hold=20) * 0.5:
         res = ref.step(r)
         for i in range(n):
             prog, fell, stalled, done, timed_out = compiled.game_step(
-                state[i], r[i, 0], r[i, 1], g[i], vbias[i], jacc[i], age[i], work, iwork, ga)
+                state[i], r[i, 0], r[i, 1], rec, i, vbias[i], jacc[i], age[i], work, iwork, ga)
             assert (fell, stalled, done, timed_out) == (res.fell[i], res.stalled[i],
                                                          res.done[i], res.timed_out[i])
             assert prog == pytest.approx(res.progress_cm[i], abs=1e-9)
             events += fell + stalled
         np.testing.assert_allclose(state[:, :2], ref.physics.pos, atol=1e-9)
-        np.testing.assert_allclose(g[:, compiled.G_T] + g[:, compiled.G_PENALTY],
-                                   ref.game_time_s, atol=1e-9)
+        np.testing.assert_allclose(rec.t_s + rec.penalty_s, ref.game_time_s, atol=1e-9)
         ended = np.flatnonzero(res.done)
         ends += len(ended)
         ref.reset(ended)
         for i in ended:
-            compiled.new_game(state[i], g[i], ga)
+            compiled.new_game(state[i], rec, i, ga)
     assert events > 0 and ends > 0  # the rules were exercised
 
 
@@ -130,17 +129,17 @@ def test_game_step_reaches_the_goal_like_maze_games() -> None:
     start = goal + np.array([0.0, 1.5 + BOARD.spec.goal.radius])
     ref.physics.set_lanes(np.array([0]), start)
     ref.d[:] = ref.field(start[None])
-    state, g = np.zeros(6), np.zeros(7)
-    compiled.new_game(state, g, ga)
+    state, rec = np.zeros(6), compiled.new_record(1)
+    compiled.new_game(state, rec, 0, ga)
     state[0:2] = start
-    g[compiled.G_D] = g[compiled.G_BEST_D] = ref.d[0]
+    rec.d[0] = rec.best_d[0] = ref.d[0]
     n_w = len(ga.walls)
     scratch = (np.zeros(2), np.zeros((n_w, 2)), np.full(n_w, 1 << 30, dtype=np.int64),
                np.empty((n_w, 6)), np.empty(n_w, dtype=np.int64))
     rate = np.array([[0.0, -0.6]])  # tilt toward -y, where the goal is
     for _ in range(120):
         res = ref.step(rate)
-        out = compiled.game_step(state, 0.0, -0.6, g, *scratch, ga)
+        out = compiled.game_step(state, 0.0, -0.6, rec, 0, *scratch, ga)
         assert out[3] == res.done[0] and out[4] == res.timed_out[0]
         if res.done[0]:
             break
