@@ -23,6 +23,7 @@ until the command has written its last file.
 from __future__ import annotations
 
 import functools
+import os
 import shlex
 import sys
 import traceback
@@ -34,6 +35,7 @@ from typing import IO, Any, TypeVar
 import click
 import pydantic
 
+from experiments import figures
 from experiments.config import DEFAULT_SCALE, SCALES, ConfigError, Override, load_config
 from experiments.engine import (
     ERROR_LOG,
@@ -53,7 +55,7 @@ from experiments.paths import resolve_path
 
 M = TypeVar("M", bound=pydantic.BaseModel)
 _OPTION_NAMES = ("config", "scale", "overrides", "seed", "out", "workers", "scheduler", "force",
-                 "debug", "connect_timeout", "worker_wait", "worker_restarts")
+                 "debug", "connect_timeout", "worker_wait", "worker_restarts", "formats")
 
 
 class CliError(click.ClickException):
@@ -191,6 +193,13 @@ def _check_scheduler(ctx: click.Context, param: click.Parameter, value: str | No
     return value
 
 
+def _check_formats(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, ...]:
+    try:
+        return figures.parse_formats(value)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc)) from None
+
+
 def _user_error(exc: Exception, opts: RunOptions) -> CliError:
     if isinstance(exc, OutDirError | OutDirInUse) and exc.path == opts.out:
         return CliError(f"--out {opts.out}: {exc.reason}")
@@ -258,6 +267,8 @@ def experiment_options(default_config: str, default_out: str | None = None
         def callback(**kwargs: Any) -> Any:
             ctx = click.get_current_context()
             common = {name: kwargs.pop(name) for name in _OPTION_NAMES}
+            # Figures are drawn in this process; the setting is read where they are saved.
+            os.environ[figures.ENV] = ",".join(common["formats"])
             out = common["out"]
             if out is None:
                 out = default_out or f"results/{ctx.info_name}/"
@@ -338,6 +349,10 @@ def experiment_options(default_config: str, default_out: str | None = None
             click.option("--force", is_flag=True, help="Recompute units already done."),
             click.option("--debug", is_flag=True,
                          help="Also print the full traceback of a failure on screen."),
+            click.option("--format", "formats", default="png", show_default=True,
+                         metavar="LIST", callback=_check_formats,
+                         help="Figure formats, comma-separated (png, svg, pdf); a PNG is "
+                              "always written."),
         ]
         for option in reversed(options):
             callback = option(callback)

@@ -12,7 +12,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 
-from experiments.engine import atomic_path  # noqa: E402
+from experiments.figures import save_figure  # noqa: E402
 
 _COLOURS = {"barrel": "tab:orange", "brush": "tab:green", "bin": "tab:blue",
             "container": "dimgray", "shed": "saddlebrown", "scrap": "gray", "bush": "olive",
@@ -56,8 +56,7 @@ def plot_runs(panels: list[dict], path: Path, title: str, marker: str = "bumped"
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.suptitle(title)
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.08 / n))  # leave room for the suptitle
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -87,10 +86,15 @@ def plot_components(components: pd.DataFrame, path: Path) -> None:
                 ax.set_ylabel(b, fontsize=9)
             if r == len(behaviours) - 1:
                 ax.set_xlabel("ray (deg, + left)", fontsize=8)
+                ax.tick_params(axis="x", labelsize=7)
+    lim = float(np.abs(components.ray_angle_deg).max()) if len(components) else 90.0
+    for ax in axes[-1]:  # shared x: three ticks per panel, clear of the neighbours'
+        ax.set_xticks([-round(lim / 2), 0, round(lim / 2)])
     fig.suptitle("First principal components of the range rays (cf. paper Fig 11)")
-    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.08, top=0.9, wspace=0.05, hspace=0.15)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    rows_in = 1.6 * len(behaviours)  # margins in inches: the title and the axis label fit
+    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.55 / rows_in, top=1 - 0.6 / rows_in,
+                        wspace=0.08, hspace=0.15)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -105,8 +109,7 @@ def plot_loo(loo: pd.DataFrame, path: Path) -> None:
     ax.set_title("Leave-one-out CV over the number of components (paper chose 6)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -130,8 +133,7 @@ def plot_fig8(per_start: pd.DataFrame, path: Path) -> None:
         ax.set_xlabel("course.start (start 1-5)")
     fig.suptitle("Time differences per start location (cf. paper Fig 8; > 0: learned faster)")
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -143,17 +145,18 @@ def plot_fig9(per_course: pd.DataFrame, path: Path, confidence: float) -> None:
         sub = per_course[per_course.subset == subset] if len(per_course) else per_course
         x = sub.course.to_numpy(float) + (k - 0.5) * 0.2
         m = sub.mean_diff_s.to_numpy()
-        lo = np.nan_to_num(m - sub.ci_low_s.to_numpy())
-        hi = np.nan_to_num(sub.ci_high_s.to_numpy() - m)
+        # No bar where the interval cannot be computed (one run), rather than one of length 0.
+        lo, hi = m - sub.ci_low_s.to_numpy(), sub.ci_high_s.to_numpy() - m
         ax.errorbar(x, m, yerr=[lo, hi], fmt="o", capsize=4, label=label)
     ax.axhline(0, color="k", lw=0.6)
+    courses = sorted({int(c) for c in per_course.course}) if len(per_course) else []
+    ax.set_xticks(courses)  # whole courses, not the dodged markers' positions
     ax.set_xlabel("course")
     ax.set_ylabel("hand-coded - learned (s)")
     ax.set_title(f"Mean time difference per course, {confidence:.0%} bootstrap CI (cf. Fig 9)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -166,13 +169,12 @@ def plot_fixes(fixes: pd.DataFrame, path: Path, confidence: float) -> None:
              "collisions per run"),
             (axes[1], "mean_time_s", "time_ci_low_s", "time_ci_high_s", "mean time (s)")):
         m = fixes[col].to_numpy()
-        err = [np.nan_to_num(m - fixes[lo].to_numpy()), np.nan_to_num(fixes[hi].to_numpy() - m)]
+        err = [m - fixes[lo].to_numpy(), fixes[hi].to_numpy() - m]  # NaN: no bar drawn
         ax.bar(x, m, yerr=err, capsize=4, color=[f"C{i}" for i in x])
         ax.set_xticks(x, fixes.behaviour, rotation=30, fontsize=8)
         ax.set_ylabel(label)
     fig.suptitle("Learner variants on the same courses: the paper's proposed fixes and beyond "
                  f"({confidence:.0%} CI)")
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    save_figure(fig, path)
     plt.close(fig)

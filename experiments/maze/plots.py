@@ -10,6 +10,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
 
 from experiments.engine import atomic_path  # noqa: E402
+from experiments.figures import save_figure  # noqa: E402
 from sim.maze.board import Board  # noqa: E402
 
 
@@ -53,8 +54,7 @@ def plot_games(board: Board, games: dict[int, np.ndarray], path: np.ndarray | No
                 lw=2.2, color="tab:red", alpha=0.5)
     ax.set_title(title)
     fig.tight_layout()
-    with atomic_path(out_png) as tmp:
-        fig.savefig(tmp, dpi=110)
+    save_figure(fig, out_png)
     plt.close(fig)
 
 
@@ -133,6 +133,5 @@ def plot_segmented_game(board: Board, states: np.ndarray, contact: np.ndarray, i
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.07), ncol=3, fontsize=8)
     ax.set_title(title)
     fig.tight_layout()
-    with atomic_path(out_png) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    save_figure(fig, out_png)
     plt.close(fig)

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 
 from experiments.claims import Claim, claims_table
-from experiments.engine import atomic_path
+from experiments.figures import save_figure
 from experiments.paths import resolve_path
 
 # --- Fig 9 ------------------------------------------------------------------------------------
@@ -59,8 +59,7 @@ def plot_fig9(df: pd.DataFrame, teacher_mean_s: float, out_png, n_observed=None)
     fig.suptitle(f"Fig 9: effect of the distance weights ({observed} observed games)",
                  fontsize=10)
     fig.tight_layout()
-    with atomic_path(out_png) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    save_figure(fig, out_png)
     plt.close(fig)
 
 
