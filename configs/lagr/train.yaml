@@ -36,7 +36,7 @@ behaviours:
     # drive off the course: collisions alone never showed it the learner's way off the field
     corrective: {<<: *corrective, edge_m: 2.0}
     sim: {rays: {n_rays: 60, spread_deg: 180.0, max_range_m: 10.0}, perception: {range_m: 12.0}}
-    trainer: {exposure_weight: 4.0, centre_range_m: 1.0, clearance_m: 0.9}
+    trainer: {clearance_m: 0.9}  # aims kept this far from obstacles while following cover
   path:
     record_hz: 3.0
     corrective: *corrective

@@ -40,7 +40,7 @@ def driver_policies(name: str, cfg: EvalConfig, t: Training, course: Course,
     if name == "operator_rays":
         p = t.bcfg.trainer.model_copy(update={
             "sees": "rays", "reaction_s": 0.0, "stick_v_m_s": 0.0, "stick_w_rad_s": 0.0,
-            "lapse_hz": 0.0, "control_hz": cfg.protocol.control_hz})
+            "control_hz": cfg.protocol.control_hz})
         # Its draws (the cruise factor, the stick noise) are all scaled to zero here; a stream
         # of its own all the same, keyed by course.
         g = rng(cfg.seed, ("driver", name, course_no))

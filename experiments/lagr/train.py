@@ -159,7 +159,6 @@ def trainer_session(t: Training, rng: np.random.Generator, course_id: int, cours
     trainer = Trainer(course, b.trainer, rng, pose)
     d = drive(sim, trainer.command, control_hz=b.trainer.control_hz,
               until_s=b.max_session_s, record_hz=b.record_hz)
-    d.records = trainer.keep(d.records)  # lapse_record = false: no instances from lapses
     operator = sim.time_s + t.cfg.run_reset_s + (t.cfg.course_setup_s if setup else 0.0)
     t.add_session("trainer", course_id, start, [d], sim.time_s, operator, int(d.bumped),
                   d.finished)
@@ -225,7 +224,6 @@ def _corrective_attempt(t: Training, rng: np.random.Generator, course_id: int, c
         trainer.reset()
         demo = drive(sim, trainer.command, control_hz=b.trainer.control_hz,
                      until_s=min(sim.time_s + c.demo_s, b.max_session_s), record_hz=b.record_hz)
-        demo.records = trainer.keep(demo.records)
         recorded.append(demo)
         controller.reset()
     finished = drives[-1].finished

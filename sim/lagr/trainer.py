@@ -6,27 +6,23 @@ from it, the same way every session (no per-session randomness in the decision):
 
 - :class:`SceneDriver`: the local decision. Candidate travel directions are scored by how well
   they head for the aim direction and how far the robot's footprint (plus ``pass_margin_m`` each
-  side) could drive along them before touching an obstacle; the best direction with at least
-  ``need_m`` of free travel becomes a turn rate proportional to it and a speed that drops with
-  the free travel and the turn. Ties go to the left (``side_bias``), the habit of one operator.
-- The aim direction: the goal (obstacle fields); the route through the course (path and general
+  side) could drive along them before touching an obstacle; the score-weighted middle of the
+  open way holding the best direction (with at least ``need_m`` of free travel) becomes a turn
+  rate proportional to it and a speed that drops with the free travel and the turn. Ties go to
+  the left (``side_bias``), the habit of one operator.
+- The aim direction: the goal (obstacle fields, general); the route through the course (path
   courses: the operator knows which path leads on and that a dead end is one; a deterministic
   cost-to-go route, the same every session); the zigzag (slalom: a spline beside the barrels,
-  first barrel always on the same side, then alternating); cover to cover (stealth: along large
+  first barrel always on its +y side, then alternating); cover to cover (stealth: along large
   obstacles until the goal is at least 90 deg aside, else for the goal).
 - Human imprecision on the sticks: the executed (and recorded) command is the decision made
-  ``reaction_s`` earlier plus slowly varying (AR(1)) noise on v and w.
-- Lapses of attention (``lapse_hz`` > 0; off by default): at a Poisson rate the operator looks
-  away for ``lapse_s`` (uniform range) and the stick stays where it was (the last command on
-  the sticks, no new noise). When attention returns the operator decides afresh from the
-  scene -- the robot may now be off the line or heading wrong -- and those decisions reach the
-  stick after the usual ``reaction_s``, so the stick is held for the lapse plus the reaction
-  delay; then the normal law corrects. The recorder cannot tell a lapse apart, so its held
-  commands are recorded like any other (``lapse_record``; False drops them, a measurement
-  switch). Lapses draw from the session's rng (reproducible from the seed; none drawn at 0).
+  ``reaction_s`` earlier (steered for where the robot will be by then: the operator leads its
+  own delay) plus slowly varying (AR(1)) noise on v and w.
 
-The old trainer (``scene = false``): pure pursuit on a privileged cost-to-go plan with a
-forbidden band around obstacles and a random per-session cost field; kept for comparison.
+``sees: rays`` gives the operator only the learner's information (the end points of its range
+rays), for ``lagr eval``'s ``operator_rays`` driver. Switches measured and not adopted (an
+earlier planner-pursuit trainer, other scenes, lapses of attention, ...) were removed; the
+journal (docs/journal/2026-12-24-removed-knobs.md) says what each showed.
 """
 
 from __future__ import annotations
@@ -36,7 +32,7 @@ from collections import deque
 from typing import Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field
 from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -44,7 +40,7 @@ from scipy.sparse.csgraph import dijkstra
 from common.params import Params
 
 from .sim import LagrSim, wrap
-from .voting import free_travel, local_obstacles, pick_direction, turn_in_place
+from .voting import free_travel, pick_direction, turn_in_place
 from .world import Course, Grid, in_arena, on_corridors, rasterise
 
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
@@ -54,42 +50,26 @@ class TrainerParams(Params):
     """How the scripted trainer drives (the paper's human, made explicit)."""
 
     cruise_m_s: float = Field(1.0, gt=0)
-    # Per-session cruise factor 1 +- this (0: a practised operator's steady pace).
-    speed_jitter: float = Field(0.0, ge=0, lt=1)
     control_hz: float = Field(10.0, gt=0)
     lookahead_m: float = Field(1.6, gt=0)
+    # The planning grid (path courses' route, stealth's cover): cells, the forbidden band
+    # around obstacles and the extra cost near them (the route keeps to the middle of paths).
     plan_cell_m: float = Field(0.2, gt=0)
     clearance_m: float = Field(0.75, gt=0)  # centre closer than this to an obstacle: forbidden
     centre_weight: float = Field(3.0, ge=0)
     centre_range_m: float = Field(2.0, gt=0)  # beyond this clearance no extra cost
-    hug_m: float = Field(1.5, gt=0)  # stealth: ground this close to cover counts as hidden
-    stealth_hug: bool = True  # stealth: follow cover edges (else the planner alone)
-    hug_enter_m: float = Field(1.6, gt=0)  # start following an obstacle this close to it
+    hug_enter_m: float = Field(1.6, gt=0)  # stealth: start following an obstacle this close
     follow_m: float = Field(1.2, gt=0)  # distance kept from the obstacle while following
     follow_gain: float = Field(1.5, ge=0)  # how hard to steer back to follow_m (per m)
     follow_lookahead_m: float = Field(1.0, gt=0)
     stealth_leave_deg: float = Field(90.0, gt=0)  # leave cover when the goal is this far aside
-    exposure_weight: float = Field(0.0, ge=0)  # stealth: extra cost of open ground
-    # Old trainer only: per-session random cost field (0: the same route every session).
-    side_noise: float = Field(0.0, ge=0)
-    noise_length_m: float = Field(1.5, gt=0)
     turn_in_place_deg: float = Field(75.0, gt=0)
     slalom_offset_m: float = Field(1.4, gt=0)
     slalom_lead_m: float = Field(3.5, gt=0)  # start swinging out this far before barrel 1
-    slow_clearance_m: float = Field(1.2, gt=0)  # slow down closer than this to an obstacle
-    # Slalom: +1 passes the first barrel on its +y side (then alternating), every session; -1
-    # the other side; 0 a random first side per session (the old trainer).
-    slalom_first_side: float = Field(1.0, ge=-1, le=1)
-    stealth_tie_side: float = Field(1.0, ge=-1, le=1)  # face square to the goal: this way round
-    # --- the scene-driven operator (scene = true)
-    scene: bool = True
     # What the operator's scene is made of: the true obstacles ("truth": a person watching the
-    # robot); the true obstacles where the robot's sensor has looked ("seen": a person careful,
-    # as the paper's was, "not to respond to obstacles ... the robot could not perceive"); the
-    # robot's perceived obstacle map ("map": with its lag, gaps and false obstacles); or the
-    # learner's own range rays ("rays": the ray end points short of their range, from the
-    # robot's pose; only the learner's information). See docs/deviations-lagr.md.
-    sees: Literal["truth", "seen", "map", "rays"] = "truth"
+    # robot), or the learner's own range rays ("rays": the ray end points short of their range,
+    # from the robot's pose; only the learner's information: lagr eval's operator_rays driver).
+    sees: Literal["truth", "rays"] = "truth"
     aim: Literal["goal", "route"] = "goal"  # what the operator heads for between obstacles
     route_aim_m: float = Field(2.5, gt=0)  # route aim: a point this far along the route
     sight_m: float = Field(6.0, gt=0)  # how far ahead the operator judges free travel
@@ -98,19 +78,15 @@ class TrainerParams(Params):
     pass_margin_m: float = Field(0.3, ge=0)  # clearance beyond the robot's half width
     need_m: float = Field(0.8, ge=0)  # a direction with less free travel is not taken
     goal_weight: float = Field(1.0, ge=0)
-    # The goal is "roughly ahead" within this angle: the operator steers for it only when it is
-    # clearly aside, and otherwise picks the way round an obstacle from the scene alone.
-    goal_deadband_deg: float = Field(0.0, ge=0)
     # > 0: no pull toward the aim while the way that way is blocked closer than this (the
     # operator follows what is in the way instead of being drawn back into it)
     goal_open_m: float = Field(0.0, ge=0)
     free_weight: float = Field(1.0, ge=0)  # per sight_m of free travel
     turn_weight: float = Field(0.3, ge=0)  # per pi rad of turn: prefer keeping the heading
-    # Direction choice: 0 takes the best-scoring direction; > 0 the mean direction of the open
-    # way holding it (the contiguous run of allowed directions; with choice_band > 0 only those
-    # scoring within choice_band of the best), weighted by exp((score - best) / choice_temp).
+    # Direction choice: the mean direction of the open way holding the best-scoring direction
+    # (the contiguous run of allowed directions), weighted by exp((score - best) / choice_temp);
+    # 0 takes the best-scoring direction itself.
     choice_temp: float = Field(0.3, ge=0)
-    choice_band: float = Field(0.0, ge=0)  # > 0: the way ends this far below the best score
     side_bias: float = Field(0.02, ge=0)  # per rad to the left: a consistent way round ties
     turn_gain: float = Field(2.0, gt=0)  # rad/s per rad of direction
     stop_m: float = Field(0.3, ge=0)  # free travel at which the speed reaches its minimum
@@ -118,48 +94,26 @@ class TrainerParams(Params):
     min_speed_frac: float = Field(0.2, ge=0, le=1)
     swing_margin_m: float = Field(0.1, ge=0)  # turning in place: nose clearance kept
     reverse_m_s: float = Field(0.3, gt=0)  # backing off when a turn in place would hit
-    # Human imprecision: reaction delay and AR(1) stick noise (sd, correlation time).
+    # Human imprecision: reaction delay (the operator steers for where the robot will be
+    # reaction_s from now at its present speed and turn rate: the lead of McRuer's crossover
+    # model) and AR(1) stick noise (sd, correlation time).
     reaction_s: float = Field(0.3, ge=0)
-    # The operator anticipates their own delay (the lead of McRuer's crossover model): steer
-    # for where the robot will be reaction_s from now at its present speed and turn rate.
-    # (general keeps it off: its operator then circles in cul-de-sacs; deviations-lagr.md)
-    anticipate: bool = True
     stick_v_m_s: float = Field(0.04, ge=0)
     stick_w_rad_s: float = Field(0.06, ge=0)
     stick_tau_s: float = Field(0.5, gt=0)
-    # Lapses of attention: per second of driving (Poisson, 0: never), each lasting a uniform
-    # draw from lapse_s; the stick is held at its last command for the lapse plus reaction_s,
-    # then the normal law takes over (it corrects whatever the lapse left).
-    lapse_hz: float = Field(0.0, ge=0)
-    lapse_s: tuple[float, float] = (0.6, 1.5)
-    # Record the held commands (a real recorder cannot tell a lapse apart); False: the ticks of
-    # a lapse leave no instances (a measurement switch: demonstrations of the corrections only)
-    lapse_record: bool = True
-
-    @model_validator(mode="after")
-    def _lapse_range(self) -> TrainerParams:
-        if not 0 < self.lapse_s[0] <= self.lapse_s[1]:
-            raise ValueError("lapse_s must be (min, max) with 0 < min <= max")
-        return self
 
 
 class Planner:
-    """Cost-to-go toward the finish over a coarse grid, with a lookahead query."""
+    """Cost-to-go toward the finish over a coarse grid, with a lookahead query; the clearance
+    of every cell."""
 
-    def __init__(self, course: Course, p: TrainerParams, rng: np.random.Generator) -> None:
+    def __init__(self, course: Course, p: TrainerParams) -> None:
         self.p = p
         self.grid = grid = Grid.over(course.bounds, p.plan_cell_m)
         occ = rasterise(course.obstacles, grid)
         self.clearance = ndimage.distance_transform_edt(~occ) * grid.cell
         near = np.clip(1.0 - (self.clearance - p.clearance_m) / p.centre_range_m, 0.0, 1.0)
         cost = 1.0 + p.centre_weight * near ** 2
-        if course.behaviour == "stealth":
-            cost += p.exposure_weight * np.clip((self.clearance - p.hug_m) / p.hug_m, 0.0, 1.0)
-        if p.side_noise > 0:
-            field = ndimage.gaussian_filter(rng.standard_normal(grid.shape),
-                                            p.noise_length_m / grid.cell, mode="wrap")
-            field /= field.std() or 1.0
-            cost *= np.exp(p.side_noise * np.clip(field, -2.5, 2.5) / 2)
         blocked = self.clearance < p.clearance_m
         gx, gy = grid.centres()
         blocked |= ~in_arena(course, gx, gy)
@@ -175,8 +129,8 @@ class Planner:
 
     @functools.cached_property
     def cost_to_go(self) -> np.ndarray:
-        """Dijkstra from the goal, on first use: the scene operator aiming at the goal never
-        asks for it, and it is the costly part of a session's set-up."""
+        """Dijkstra from the goal, on first use: only the route aim (path courses) asks for it,
+        and it is the costly part of a session's set-up."""
         return self._dijkstra(self._cost, self._goal)
 
     def _dijkstra(self, cost: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -228,13 +182,13 @@ class Planner:
 class SlalomRoute:
     """A smooth zigzag: a spline y(x) through points beside each barrel on alternating sides."""
 
-    def __init__(self, course: Course, p: TrainerParams, rng: np.random.Generator,
+    def __init__(self, course: Course, p: TrainerParams,
                  start: tuple[float, float, float]) -> None:
         from scipy.interpolate import CubicSpline
 
-        side = float(np.sign(p.slalom_first_side))
-        if side == 0:
-            side = 1.0 if rng.random() < 0.5 else -1.0
+        # The first barrel on its +y side, every session: a random first side would be a 50/50
+        # ambiguity a memoryless learner cannot resolve.
+        side = 1.0
         first = min(float(o.vertices[:, 0].mean()) for o in course.obstacles)
         # Straight at the first barrel until it is well in view, then swing out (a human
         # reacts to the barrel ahead, not to a plan made before seeing it).
@@ -268,16 +222,15 @@ class SlalomRoute:
 class StealthRoute:
     """Cover to cover: hug an obstacle until the goal is at least 90 deg to the side.
 
-    Between covers it follows the planner (open ground dear). Once within ``hug_enter_m`` of an
-    obstacle it follows the obstacle's edge at ``follow_m``, going the way that leads toward the
-    goal (either way, at random, when the face is square to the goal direction); it leaves when
-    the goal's bearing reaches ``stealth_leave_deg`` and turns straight to the goal until clear of
-    that cover, then follows the planner again.
+    Between covers it heads for the goal. Once within ``hug_enter_m`` of an obstacle it follows
+    the obstacle's edge at ``follow_m``, going the way that leads toward the goal (counter-
+    clockwise round the obstacle when the face is square to the goal direction: always the same
+    way round); it leaves when the goal's bearing reaches ``stealth_leave_deg`` and turns
+    straight to the goal until clear of that cover.
     """
 
-    def __init__(self, course: Course, p: TrainerParams, rng: np.random.Generator,
-                 planner: Planner) -> None:
-        self.p, self.rng, self.planner, self.goal = p, rng, planner, np.array(course.goal)
+    def __init__(self, course: Course, p: TrainerParams, planner: Planner) -> None:
+        self.p, self.planner, self.goal = p, planner, np.array(course.goal)
         grid = planner.grid
         occ = planner.clearance == 0
         self.labels, _ = ndimage.label(occ)
@@ -288,10 +241,9 @@ class StealthRoute:
         self.leaving = False  # just left cover: heading for the goal
         self.grid = grid
         self._tangent = np.zeros(2)
-        self.use_planner = not p.scene
 
     def lookahead(self, x: float, y: float, heading: float = 0.0) -> np.ndarray:
-        """Edge-following point while hugging, else the planner's lookahead point."""
+        """Edge-following point while hugging, else a point toward the goal."""
         p = self.p
         i, j = self.planner.cell(x, y)
         ni, nj = int(self.ni[i, j]), int(self.nj[i, j])
@@ -304,11 +256,7 @@ class StealthRoute:
             self._normal_tangent(x, y, ni, nj)
             t = self._tangent
             along = float(t @ to_goal) / (float(np.hypot(*to_goal)) or 1.0)
-            if abs(along) < 0.2:
-                self.side = float(np.sign(p.stealth_tie_side)) or (
-                    1.0 if self.rng.random() < 0.5 else -1.0)
-            else:
-                self.side = float(np.sign(along))
+            self.side = 1.0 if abs(along) < 0.2 else float(np.sign(along))
         n, t = self._normal_tangent(x, y, ni, nj)
         if self.hugging is not None:
             goal_dir = to_goal / (float(np.hypot(*to_goal)) or 1.0)
@@ -328,20 +276,19 @@ class StealthRoute:
             goal_dir = to_goal / (float(np.hypot(*to_goal)) or 1.0)
             return self._safe(x, y, goal_dir + p.follow_gain * max(0.0, p.follow_m - dist) * n)
         self.leaving = False
-        return self._fallback(x, y, heading)
+        return self._fallback(x, y)
 
-    def _fallback(self, x: float, y: float, heading: float = 0.0) -> np.ndarray:
-        """Away from cover: the planner's point (old trainer), or straight for the goal."""
-        if self.use_planner:
-            return self.planner.lookahead(x, y, heading)
+    def _fallback(self, x: float, y: float) -> np.ndarray:
+        """Away from cover: ``lookahead_m`` straight toward the goal."""
         to_goal = self.goal - (x, y)
         return np.array([x, y]) + self.p.lookahead_m * to_goal / (np.hypot(*to_goal) or 1.0)
 
     def _safe(self, x: float, y: float, direction: np.ndarray) -> np.ndarray:
-        """A point ``follow_lookahead_m`` along *direction*, or the planner's if that is unsafe."""
+        """A point ``follow_lookahead_m`` along *direction*, or toward the goal if that is
+        unsafe."""
         direction = direction / (np.hypot(*direction) or 1.0)
         target = np.array([x, y]) + self.p.follow_lookahead_m * direction
-        # Never aim into the forbidden band (corners of small obstacles): plan instead.
+        # Never aim into the forbidden band (corners of small obstacles): the goal instead.
         if self.planner.clearance_at(*target) >= self.p.clearance_m:
             return target
         return self._fallback(x, y)
@@ -356,10 +303,6 @@ class StealthRoute:
         return n, self._tangent
 
 
-
-
-
-
 class SceneDriver:
     """The operator's local decision from the scene: (v, w) toward an aim direction.
 
@@ -371,18 +314,14 @@ class SceneDriver:
         self.p = p
         half = np.radians(p.spread_deg) / 2
         self.directions = np.linspace(-half, half, p.n_directions)
-        self._edges: np.ndarray | None = None
-        self._edge_cells = np.zeros(0, np.intp)  # their flat grid indices
+        self._edges: np.ndarray | None = None  # the true obstacle boundary, on first use
         self.turning = 0.0  # side of a turn in place under way: kept until a way opens
 
     def scene(self, sim: LagrSim, radius: float,
               pose: tuple[float, float, float] | None = None) -> np.ndarray:
-        """True obstacle boundary cells within *radius* (``sees = "seen"``: those the robot's
-        sensor has covered; ``"map"``: the perceived map's obstacle cells; ``"rays"``: the
-        learner's ray end points short of their range, as the robot sees them now), in the
-        frame of *pose* (default: the robot's; x fwd, y left)."""
-        if self.p.sees == "map":
-            return local_obstacles(sim, radius, pose)
+        """True obstacle boundary cells within *radius* (``sees = "rays"``: the learner's ray
+        end points short of their range, as the robot sees them now), in the frame of *pose*
+        (default: the robot's; x fwd, y left)."""
         if self.p.sees == "rays":  # what the robot sees now (world points), seen from *pose*
             r, a = sim.ranges(), sim.p.rays.angles()
             hit = r < sim.p.rays.max_range_m - 1e-9
@@ -395,10 +334,7 @@ class SceneDriver:
                 ii, jj = np.nonzero(occ & ~ndimage.binary_erosion(occ))
                 self._edges = np.column_stack([g.x0 + (ii + 0.5) * g.cell,
                                                g.y0 + (jj + 0.5) * g.cell])
-                self._edge_cells = ii * g.shape[1] + jj
             edges = self._edges
-            if self.p.sees == "seen":  # only the boundary the sensor has covered so far
-                edges = edges[sim.map.seen.ravel()[self._edge_cells]]
         x, y, th = pose or sim.robot.pose
         d = edges - (x, y)
         d = d[(np.abs(d[:, 0]) <= radius) & (np.abs(d[:, 1]) <= radius)]
@@ -439,12 +375,11 @@ class SceneDriver:
             # holding the best one, so nearly equal directions no longer make the turn rate jump
             # between them. An obstacle far ahead leaves the way open round it, so the operator
             # heads for the middle and turns off only once it closes the way (free travel under
-            # need_m); choice_band > 0 splits the way at directions scoring that much worse.
-            good = ok & (score >= score[k] - p.choice_band) if p.choice_band > 0 else ok
+            # need_m).
             lo, hi = k, k
-            while lo > 0 and good[lo - 1]:
+            while lo > 0 and ok[lo - 1]:
                 lo -= 1
-            while hi < len(dirs) - 1 and good[hi + 1]:
+            while hi < len(dirs) - 1 and ok[hi + 1]:
                 hi += 1
             wts = np.exp((score[lo:hi + 1] - score[k]) / p.choice_temp)
             th = float((wts * dirs[lo:hi + 1]).sum() / wts.sum())
@@ -463,29 +398,27 @@ class Trainer:
     def __init__(self, course: Course, p: TrainerParams, rng: np.random.Generator,
                  start: tuple[float, float, float]) -> None:
         self.p, self.rng = p, rng
-        self.cruise = p.cruise_m_s * (1 + p.speed_jitter * rng.uniform(-1, 1))
-        self.planner = Planner(course, p, rng)
+        self.cruise = p.cruise_m_s
+        # This draw once set a per-session pace (dropped: a practised operator keeps a steady
+        # one); it is still drawn so that the session's later draws stay as they were.
+        rng.uniform(-1, 1)
+        self.planner = Planner(course, p)
         self.route: SlalomRoute | StealthRoute | None = None
         if course.behaviour == "slalom":
-            self.route = SlalomRoute(course, p, rng, start)
-        elif course.behaviour == "stealth" and p.stealth_hug:
-            self.route = StealthRoute(course, p, rng, self.planner)
+            self.route = SlalomRoute(course, p, start)
+        elif course.behaviour == "stealth":
+            self.route = StealthRoute(course, p, self.planner)
         self.driver = SceneDriver(p)
         self._decided: deque[tuple[float, float]] = deque(
             maxlen=int(round(p.reaction_s * p.control_hz)) + 1)
         self._a = float(np.exp(-1.0 / (p.control_hz * p.stick_tau_s)))
         self._noise = np.zeros(2)
-        self._last: tuple[float, float] | None = None  # the command on the sticks last tick
-        self._lapse_until: float | None = None  # a lapse under way: attention returns then
-        self._returning = False  # attention back, the new decisions not yet at the stick
-        self.held_at: set[float] = set()  # sim times of held (lapse) commands
 
     def reset(self) -> None:
         """The operator takes over afresh (a demonstration after a collision): no decisions
-        queued from earlier driving, no turn in place under way, no lapse under way."""
+        queued from earlier driving, no turn in place under way."""
         self._decided.clear()
         self.driver.turning = 0.0
-        self._last, self._lapse_until, self._returning = None, None, False
 
     def off_route_m(self, sim: LagrSim) -> float | None:
         """How far the robot is off this operator's zigzag (slalom; None: no line to be off)."""
@@ -494,24 +427,8 @@ class Trainer:
         x, y, _ = sim.robot.pose
         return self.route.offset_m(x, y)
 
-    def lapsed(self, t_s: float) -> bool:
-        """Whether the command at sim time *t_s* was held by a lapse (not the normal law)."""
-        return round(t_s, 6) in self.held_at
-
-    def keep(self, records: list[tuple]) -> list[tuple]:
-        """The records of a drive to keep: all (``lapse_record``), or those not in a lapse."""
-        if self.p.lapse_record:
-            return records
-        return [r for r in records if not self.lapsed(r[0])]
-
     def command(self, sim: LagrSim) -> tuple[float, float]:
-        """The command on the sticks now: the decision of ``reaction_s`` ago, imprecisely
-        (or, in a lapse of attention, the command held from before it)."""
-        if not self.p.scene:
-            return self._pursuit(sim)
-        held = self._lapse(sim)
-        if held is not None:
-            return held
+        """The command on the sticks now: the decision of ``reaction_s`` ago, imprecisely."""
         self._decided.append(self.decide(sim))
         v, w = self._decided[0]
         p, rp = self.p, sim.robot.p
@@ -520,34 +437,7 @@ class Trainer:
             self.rng.standard_normal(2)
         v = float(np.clip(v + self._noise[0], -rp.max_reverse_m_s, rp.max_v_m_s))
         w = float(np.clip(w + self._noise[1], -rp.max_w_rad_s, rp.max_w_rad_s))
-        self._last = (v, w)
         return v, w
-
-    def _lapse(self, sim: LagrSim) -> tuple[float, float] | None:
-        """The held command if the operator is in a lapse now (or its reaction tail), else None.
-
-        A lapse starts on a control tick with probability 1 - exp(-lapse_hz / control_hz) (a
-        Poisson process) once there is a command to hold. When it ends the decision queue starts
-        afresh; the stick stays held until the first new decision is ``reaction_s`` old."""
-        p, t = self.p, sim.time_s
-        if p.lapse_hz <= 0 or self._last is None:
-            return None
-        if self._lapse_until is None and not self._returning:
-            if self.rng.random() >= -np.expm1(-p.lapse_hz / p.control_hz):
-                return None
-            self._lapse_until = t + float(self.rng.uniform(*p.lapse_s))
-        if self._lapse_until is not None and t + 1e-9 >= self._lapse_until:
-            self._lapse_until, self._returning = None, True
-            self._decided.clear()
-        if self._returning:
-            if len(self._decided) + 1 < (self._decided.maxlen or 1):
-                self._decided.append(self.decide(sim))
-                self.held_at.add(round(t, 6))
-                return self._last
-            self._returning = False  # this tick's decision makes the queue full: as usual
-            return None
-        self.held_at.add(round(t, 6))
-        return self._last
 
     def decide(self, sim: LagrSim) -> tuple[float, float]:
         """What the operator means to do given the scene now (no delay, no stick noise)."""
@@ -560,31 +450,12 @@ class Trainer:
             target = self.planner.lookahead(x, y, th, self.p.route_aim_m)
         else:
             target = np.asarray(sim.course.goal, float)
-        if self.p.anticipate and self.p.reaction_s > 0:
+        if self.p.reaction_s > 0:  # lead the delay: steer from the pose reaction_s ahead
             d, r = self.p.reaction_s, sim.robot
             mid = th + r.w * d / 2
             x, y, th = pose = (x + r.v * np.cos(mid) * d, y + r.v * np.sin(mid) * d, th + r.w * d)
         aim = float(wrap(np.arctan2(target[1] - y, target[0] - x) - th))
-        if self.route is None and self.p.aim == "goal":
-            band = np.radians(self.p.goal_deadband_deg)
-            aim = float(np.sign(aim) * max(abs(aim) - band, 0.0))
         return self.driver.command(sim, aim, self.cruise, pose)
-
-    def _pursuit(self, sim: LagrSim) -> tuple[float, float]:
-        """The old trainer: pure pursuit toward the plan's lookahead point."""
-        p, robot = self.p, sim.robot
-        x, y, th = robot.pose
-        target = (self.route or self.planner).lookahead(x, y, th)
-        dx, dy = target[0] - x, target[1] - y
-        dist = max(float(np.hypot(dx, dy)), 1e-6)
-        alpha = float(wrap(np.arctan2(dy, dx) - th))
-        wmax = robot.p.max_w_rad_s
-        if abs(alpha) > np.radians(p.turn_in_place_deg):
-            return 0.1 * self.cruise, float(np.sign(alpha) * 0.8 * wmax)
-        v = self.cruise * (0.35 + 0.65 * np.cos(alpha) ** 2)
-        v *= float(np.clip(self.planner.clearance_at(x, y) / p.slow_clearance_m, 0.5, 1.0))
-        w = float(np.clip(2 * v * np.sin(alpha) / max(dist, 0.5), -wmax, wmax))
-        return float(v), w
 
 
 def recovery_pose(course: Course, rng: np.random.Generator, clearance_m: tuple[float, float],

@@ -11,7 +11,7 @@ from experiments.lagr.train import Training, consistency, initial_course, traine
 from experiments.lagr.train_config import TrainConfig
 from learn.example_nn import heading_bins
 from sim.lagr.sim import LagrSim, drive
-from sim.lagr.trainer import Trainer, TrainerParams, recovery_pose
+from sim.lagr.trainer import Trainer, recovery_pose
 from sim.lagr.world import BEHAVIOURS, Course, Obstacle, Worlds, make_course
 
 CFG, _ = load_config("configs/lagr/train.yaml", TrainConfig)
@@ -55,7 +55,7 @@ def test_slalom_trainer_zigzags_and_passes_the_first_barrel_on_the_same_side() -
             signs.append(np.sign(path[k, 1] - cy))
         assert all(a == -b for a, b in zip(signs[:-1], signs[1:], strict=True))  # alternating
         sides.add(signs[0])
-    assert sides == {np.sign(bc.trainer.slalom_first_side)}
+    assert sides == {1.0}  # the first barrel on its +y side
 
 
 def test_trainer_decides_from_the_scene_the_same_way_every_session() -> None:
@@ -195,8 +195,7 @@ def test_graded_choice_turns_gradually_with_the_scene_and_off_when_the_way_close
     bc = CFG.behaviours.obstacles
 
     def turns(temp: float, x: float) -> np.ndarray:
-        p = bc.trainer.model_copy(update={"reaction_s": 0.0, "anticipate": False,
-                                          "choice_temp": temp})
+        p = bc.trainer.model_copy(update={"reaction_s": 0.0, "choice_temp": temp})
         out = []
         for y in np.linspace(-0.6, 0.6, 13):
             course = _one_bin_course(float(y))
@@ -213,53 +212,6 @@ def test_graded_choice_turns_gradually_with_the_scene_and_off_when_the_way_close
     assert graded[0] > 0.2 and graded[-1] < -0.2  # still away from the bin's side
     close = turns(bc.trainer.choice_temp, 2.75)  # nose 0.3 m from the bin's face
     assert np.all(np.abs(close[4:9]) > 0.5)  # bin ahead: a clear turn (or turn in place)
-
-
-def test_trainer_seeing_the_map_drives_into_what_the_robot_has_not_perceived() -> None:
-    """sees = "map": the operator's scene is the robot's perceived map, so with an obstacle not
-    yet in the map (sensor facing away) it steers as in open ground; the true-scene operator
-    turns away from the same obstacle."""
-    bc = CFG.behaviours.obstacles
-    course = make_course("obstacles", WORLDS, np.random.default_rng(5))
-    ob = course.obstacles[0].vertices.mean(axis=0)
-    pose = (float(ob[0]) - 1.6, float(ob[1]), 0.0)  # facing the bin, 1.6 m short of its centre
-    w = {}
-    for sees in ("truth", "map"):
-        p = bc.trainer.model_copy(update={"sees": sees, "reaction_s": 0.0, "anticipate": False,
-                                          "goal_deadband_deg": 0.0})
-        rng = np.random.default_rng(0)
-        sim = LagrSim(course, bc.sim, rng)
-        sim.robot.reset(pose)  # no sensor frame taken: the map is empty
-        sim.map.reset()
-        trainer = Trainer(course, p, rng, pose)
-        w[sees] = trainer.decide(sim)
-    assert abs(w["truth"][1]) > 0.3  # turns away from the bin ahead
-    assert abs(w["map"][1]) < abs(w["truth"][1])
-
-
-def test_trainer_seeing_what_the_sensor_covered_ignores_the_rest() -> None:
-    """sees = "seen": the true boundary where the robot's sensor has looked. Before any frame
-    is applied nothing is seen; once the frames of 1 s at rest are applied the bin ahead is
-    seen (the true boundary, false gaps or not) and the operator turns away as the true-scene
-    one does; a bin behind the robot, outside the sensor's field of view, is never seen."""
-    bc = CFG.behaviours.obstacles
-    p = bc.trainer.model_copy(update={"sees": "seen", "reaction_s": 0.0})
-    course = _one_bin_course(0.3)
-    course.obstacles.append(Obstacle("bin", np.array([[-2.0, -0.5], [-1.3, -0.5], [-1.3, 0.5],
-                                                      [-2.0, 0.5]])))
-    rng = np.random.default_rng(0)
-    sim = LagrSim(course, bc.sim, rng)
-    sim.reset((1.0, 0.0, 0.0))
-    trainer = Trainer(course, p, rng, (1.0, 0.0, 0.0))
-    assert len(trainer.driver.scene(sim, 6.0)) == 0  # the first frame is still in the lag
-    sim.advance(0.0, 0.0, 40)
-    pts = trainer.driver.scene(sim, 6.0)
-    truth = Trainer(course, p.model_copy(update={"sees": "truth"}), rng, (1.0, 0.0, 0.0))
-    every = truth.driver.scene(sim, 6.0)
-    assert 0 < len(pts) < len(every)
-    assert np.all(pts[:, 0] > 2.5) and np.any(every[:, 0] < -2.0)  # the bin ahead, not behind
-    assert {tuple(q) for q in np.round(pts, 6)} <= {tuple(q) for q in np.round(every, 6)}
-    assert np.sign(trainer.decide(sim)[1]) == np.sign(truth.decide(sim)[1]) == -1.0
 
 
 def test_trainer_seeing_the_rays_has_only_the_learners_information() -> None:
@@ -306,7 +258,7 @@ def test_goal_open_m_drops_the_pull_toward_a_blocked_goal() -> None:
     sim = LagrSim(course, bc.sim, rng)
 
     def decide(x: float, **upd) -> tuple[float, float]:
-        p = bc.trainer.model_copy(update={"reaction_s": 0.0, "anticipate": False, **upd})
+        p = bc.trainer.model_copy(update={"reaction_s": 0.0, **upd})
         sim.reset((x, 0.0, 0.0))
         return Trainer(course, p, rng, course.starts[0]).decide(sim)
 
@@ -315,62 +267,6 @@ def test_goal_open_m_drops_the_pull_toward_a_blocked_goal() -> None:
     assert decide(blocked, goal_open_m=0.0) != decide(blocked, goal_weight=0.0)
     open_way = -4.0  # 7 m short of the bin: the way toward the goal is open for 6 m
     assert decide(open_way) != decide(open_way, goal_weight=0.0)
-
-
-class _ScriptedRng:
-    """A stand-in for the session rng: random() from a script (then 1.0: no lapse), uniform()
-    the middle of its range, standard_normal() zeros (no stick noise)."""
-
-    def __init__(self, randoms: list[float]) -> None:
-        self.randoms = list(randoms)
-
-    def random(self) -> float:
-        return self.randoms.pop(0) if self.randoms else 1.0
-
-    def uniform(self, lo: float = 0.0, hi: float = 1.0, size=None):
-        return (np.asarray(lo) + np.asarray(hi)) / 2 if size is None else np.full(size, 0.0)
-
-    def standard_normal(self, size=None):
-        return np.zeros(size)
-
-
-def test_a_lapse_holds_the_stick_then_the_normal_law_resumes_after_the_reaction_delay() -> None:
-    """lapse_hz > 0: in a lapse the command on the sticks stays the last one and no decisions
-    are made; when attention returns the operator decides afresh and, after reaction_s, the
-    executed command is again the decision of reaction_s ago. Off by default."""
-    assert TrainerParams().lapse_hz == 0 and CFG.behaviours.slalom.trainer.lapse_hz == 0
-    bc = CFG.behaviours.slalom
-    p = bc.trainer.model_copy(update={"lapse_hz": 1.0, "lapse_s": (1.0, 1.0)})
-    course = make_course("slalom", WORLDS, np.random.default_rng(2))
-    sim = LagrSim(course, bc.sim, np.random.default_rng(2))
-    sim.reset(course.starts[0])
-    # The rng scripts a lapse at tick 5 (no draw on tick 0: nothing on the sticks yet).
-    trainer = Trainer(course, p, _ScriptedRng([1.0] * 4 + [0.0]), course.starts[0])
-    decided: dict[int, tuple[float, float]] = {}
-    decide, tick = trainer.decide, [0]
-    trainer.decide = lambda s: decided.setdefault(tick[0], decide(s))
-    hz = p.control_hz
-    steps = int(round(bc.sim.robot.physics_hz / hz))
-    delay, lapse = int(round(p.reaction_s * hz)), int(round(1.0 * hz))
-    cmds, times = [], []
-    for k in range(30):
-        tick[0] = k
-        times.append(sim.time_s)
-        cmds.append(trainer.command(sim))
-        sim.advance(*cmds[-1], steps)
-    held = range(5, 5 + lapse + delay)  # the lapse, then the reaction to what it left
-    assert all(cmds[k] == cmds[4] for k in held)
-    assert [k for k in range(30) if trainer.lapsed(times[k])] == list(held)
-    assert sorted(decided) == [*range(5), *range(5 + lapse, 30)]  # no decisions while away
-    for k in range(held.stop, 30):
-        assert cmds[k] == pytest.approx(decided[k - delay])
-    assert cmds[held.stop] != cmds[4]  # the robot was left elsewhere: a different command
-    rec = [(times[k], 0.0, *cmds[k]) for k in range(30)]
-    assert trainer.keep(rec) == rec  # the recorder records the held commands too
-    keep = Trainer(course, p.model_copy(update={"lapse_record": False}), _ScriptedRng([]),
-                   course.starts[0])
-    keep.held_at = trainer.held_at
-    assert [r[0] for r in keep.keep(rec)] == [times[k] for k in range(30) if k not in held]
 
 
 def _one_trainer_session(behaviour: str, course: Course, session_s: float, corrective: str
