@@ -60,7 +60,7 @@ def fig5_report(df: pd.DataFrame, kind: str, cfg: ObserveConfig) -> str:
 def tracking_report(df: pd.DataFrame) -> str:
     """The Guide tracking section: position error and falls per amount of training data."""
     head = ["## Guide tracking (ours, beside Fig 5; `tracking.csv`)", "",
-            "Issue 15 traced most falls to Guides that do not reach their subgoals. Held-out "
+            "Most falls come in Guides that do not reach their subgoals. Held-out "
             "teacher Guides give starts and subgoals; a Guide policy trained on the given number "
             "of other Guide instances runs alone from each start: the distance from where it "
             "ends to its subgoal, and the share that fell into a hole on the way.", ""]
