@@ -84,6 +84,7 @@ import pandas as pd
 from .atomic import csv_bytes, remove_stale_temps, write_bytes_atomic, write_json_atomic
 from .code_key import current_code_key
 from .errors import EngineError, OutDirError, ended_by, exception_line
+from .progress import LABEL_ENV
 from .seeds import KeyPart, seed_sequence
 from .session import current_session, hold_out_dir
 from .workers import (
@@ -672,6 +673,7 @@ def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, *, seed: int, chas
 
     failures: dict[str, str] = {}
     progress = _Progress(label, len(units), len(units) - len(pending), len(pending))
+    os.environ[LABEL_ENV] = progress.label  # for units' own progress lines (pool workers too)
     for reason, count in sorted(reasons.items()):
         progress.log(f"{count} stored units recomputed ({reason})")
 

@@ -279,3 +279,20 @@ def test_many_failures_one_line_first_error_then_names(tmp_path: Path) -> None:
                           "see ")
     assert set(info.value.tracebacks) == set(info.value.failures)
     assert "raise ValueError" in info.value.tracebacks["game-0008"]
+
+
+def test_unit_progress_prints_at_most_every_interval(capsys, monkeypatch) -> None:
+    from experiments.engine.progress import LABEL_ENV, unit_progress
+
+    monkeypatch.setenv(LABEL_ENV, "maze direct-q")
+    now = [0.0]
+    tick = unit_progress("direct-0000", every_s=30, clock=lambda: now[0])
+    assert not tick("10 games")  # not before the first interval
+    now[0] = 31.0
+    assert tick("200 games")
+    now[0] = 50.0
+    assert not tick("300 games")
+    now[0] = 62.0
+    assert tick("400 games")
+    assert capsys.readouterr().err.splitlines() == ["[maze direct-q] direct-0000: 200 games",
+                                                    "[maze direct-q] direct-0000: 400 games"]
