@@ -70,6 +70,10 @@ class AgentArrays(NamedTuple):
     ex: np.ndarray  # execution constants, E_*
     contact: ContactParams
     corner: np.ndarray  # resting corner arrival: speed cm/s, gap cm, normals' dot
+    # (5,) per primitive outside the wall frame: 0, its policy gives tilt rates; > 0, it gives
+    # the tilt to hold, from its input without the board's tilt, and a servo of this time
+    # constant (s) reaches it
+    servo: np.ndarray = np.zeros(5)
 
 
 class Learner(NamedTuple):
@@ -302,8 +306,13 @@ def lwpr_actions(ag: AgentArrays, la: Lanes, state: np.ndarray, live: np.ndarray
             continue
         m = ag.first[k]
         tx, ty = policy_input(ag, la, i, state[i], x)
+        lag = ag.servo[k]
+        if lag > 0.0:  # the tilt to hold, from position and velocity alone
+            x[4] = x[5] = 0.0
         a0, wa = predict(ag.pol, m, x, z)
         a1, wb = predict(ag.pol, m + 1, x, z)
+        if lag > 0.0:
+            a0, a1 = (a0 - state[i, 4]) / lag, (a1 - state[i, 5]) / lag
         act[i, 0], act[i, 1] = policy_action(tx, ty, a0, a1)
         activation[i] = max(wa, wb)
 
