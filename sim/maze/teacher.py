@@ -84,6 +84,15 @@ class TeacherParams(Params):
     # drawn from slip_rad in a random direction within one step; the hand feels it late.
     slip_hz: float = 0.0
     slip_rad: tuple[float, float] = (0.004, 0.010)
+    # motion: how the hand moves (module doc): "continuous", a servo of the believed tilt
+    # toward the wanted one at every step; "intermittent", at decision instants decision_s
+    # apart it picks a tilt from what it sees, moves there in one minimum-jerk submovement of
+    # submovement_s (longer if the hand's speed needs it), and holds it until the next one.
+    control: Literal["continuous", "intermittent"] = "continuous"
+    decision_s: tuple[float, float] = (0.25, 0.45)  # intermittent: between decisions, per decision
+    submovement_s: tuple[float, float] = (0.12, 0.20)  # intermittent: per submovement
+    aim_error: float = 0.08  # intermittent: a submovement's end misses by this x its size (std)
+    hold_gain: float = 1.0  # intermittent: speed errors corrected at most at this / hold (1/s)
 
     @field_validator("*")
     @classmethod
@@ -151,7 +160,8 @@ def _simplify(poly: np.ndarray, tol: float) -> np.ndarray:
 class Teacher:
     """One game's player. ``act(observed_state)`` returns tilt rates (rad/s) for this step."""
 
-    def __init__(self, games: MazeGames, params: TeacherParams, rng: np.random.Generator):
+    def __init__(self, games: MazeGames, params: TeacherParams, rng: np.random.Generator,
+                 start: np.ndarray | None = None):
         self.games = games
         self.p = p = params
         self.dt = games.dt
@@ -183,7 +193,9 @@ class Teacher:
                           for k, w in enumerate(self.route)]
         self.route_d = games.field(np.stack([w.at for w in self.route]))
         self.leg = 0
-        self.leg_start = games.state()[0, 0:2].copy()  # where this game starts
+        # where this game starts (*start*: a game it watches rather than plays, see intended)
+        self.leg_start = games.state()[0, 0:2].copy() if start is None else \
+            np.array(start[0:2], dtype=float)
         self.settled = 0.0
         self.tilt = np.zeros(2)  # what the hand currently holds (it knows its own hand)
         self.shake = np.zeros(2)
@@ -191,6 +203,14 @@ class Teacher:
         self.tilts: deque[np.ndarray] = deque(maxlen=self.delay)
         self.meant: deque[np.ndarray] = deque(maxlen=self.delay)  # intended rates since `seen`
         self.err = np.zeros(2)  # the hand's tremor on the executed rate
+        self.intermittent = self.motion and p.control == "intermittent"
+        self.next_decision = 0.0  # intermittent: s until the next decision
+        self.hold_s = u(*p.decision_s) if self.intermittent else 0.0  # ... and the hold after it
+        self.move = np.zeros(2)  # intermittent: the submovement's size (rad) ...
+        self.move_s, self.move_t = 0.0, 0.0  # ... its duration and how far into it (s)
+        # DART (set_perturbation): noise added to the executed rate, unknown to the teacher
+        self.perturb: tuple[np.ndarray, np.random.Generator] | None = None
+        self.intended_rate = np.zeros(2)  # the last rate its hand gave, before that noise
 
     def _predict(self, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Roll the delayed observation forward with the tilts applied since (no walls)."""
@@ -215,6 +235,82 @@ class Teacher:
         self.seen.append(noisy)
         seen = self.seen[0]  # what reached the eye `delay` steps ago
         pos, vel = self._predict(seen)
+        # The intermittent hand holds a tilt until its next decision, so it asks of the tilt
+        # only what that hold can give: the speed error made good over the hold, not faster.
+        gain = min(self.kv, self.p.hold_gain / self.hold_s) if self.intermittent else self.kv
+        want_tilt = self._want_tilt(pos, vel, seen[2:4], gain)
+        if not self.motion:
+            self.shake = 0.9 * self.shake + self.rng.normal(0.0, self.hand_noise, 2)
+            rate = (want_tilt + self.shake - self.tilt) / p.tilt_lag_s
+            rate = np.clip(rate, -self.rate, self.rate)
+            self.tilt = self.tilt + rate * self.dt
+            self.tilts.append(self.tilt.copy())
+            return rate
+        # The tilt it believes: the board as felt `feel` steps ago (by default as seen, `delay`
+        # steps ago), plus what it meant to do since.
+        felt = self.seen[max(len(self.seen) - 1 - self.feel, 0)][4:6]
+        since = islice(self.meant, max(len(self.meant) - self.feel, 0), None)
+        believed = felt + sum(since, np.zeros(2)) * self.dt
+        meant = self._submovement(want_tilt, believed) if self.intermittent else \
+            np.clip((want_tilt - believed) / self.lag, -self.rate, self.rate)
+        self.err = self.tremor_a * self.err + self.rng.normal(0.0, self.tremor_sd, 2)
+        self.meant.append(meant)
+        self.tilt = believed + meant * self.dt
+        self.tilts.append(self.tilt.copy())
+        rate = self.gain * meant + self.err
+        if p.slip_hz > 0 and self.rng.uniform() < p.slip_hz * self.dt:
+            angle = self.rng.uniform(0, 2 * np.pi)
+            size = self.rng.uniform(*p.slip_rad) / self.dt  # the whole slip within this step
+            rate = rate + size * np.array([np.cos(angle), np.sin(angle)])
+        self.intended_rate = rate
+        if self.perturb is not None:
+            chol, noise = self.perturb
+            rate = rate + chol @ noise.standard_normal(2)
+        return rate
+
+    def _submovement(self, want_tilt: np.ndarray, believed: np.ndarray) -> np.ndarray:
+        """The intermittent hand's rate this step: at a decision, one minimum-jerk movement from
+        the believed tilt to the wanted one (missed by aim_error x its size), then a hold."""
+        p, u = self.p, self.rng.uniform
+        self.next_decision -= self.dt
+        if self.next_decision <= 0.0:
+            move = want_tilt - believed
+            move = move + self.rng.normal(0.0, 1.0, 2) * p.aim_error * np.abs(move)
+            # A minimum-jerk movement's peak speed is 1.875 x size / duration.
+            self.move_s = max(u(*p.submovement_s),
+                              1.875 * float(np.abs(move).max()) / self.rate)
+            self.move, self.move_t = move, 0.0
+            self.next_decision += max(self.hold_s, self.move_s)
+            self.hold_s = u(*p.decision_s)
+        if self.move_t >= self.move_s:
+            return np.zeros(2)
+        s = (self.move_t + 0.5 * self.dt) / self.move_s
+        self.move_t += self.dt
+        return self.move * 30.0 * s * s * (1.0 - s) ** 2 / self.move_s
+
+    def set_perturbation(self, cov: np.ndarray, rng: np.random.Generator) -> None:
+        """DART (Laskey et al. 2017): from now on white Gaussian noise of covariance *cov*
+        (2 x 2, (rad/s)^2) drawn from *rng* is added to the executed rate; the teacher does
+        not know it (it sees the board move and corrects), and ``intended_rate`` keeps the
+        rate its hand gave."""
+        self.perturb = (np.linalg.cholesky(np.asarray(cov, dtype=float) + 1e-18 * np.eye(2)),
+                        rng)
+
+    def intended(self, state: np.ndarray) -> np.ndarray:
+        """The rate the teacher would command at *state*, seen at once and exactly (no delay,
+        eye noise or hand error): its law's wanted tilt, reached by its hand's servo, at most
+        its hand speed. DAgger's label for a state another player's game visits: call it at
+        every step of that game (it follows the route as the marble goes)."""
+        want = self._want_tilt(state[0:2], state[2:4], state[2:4], self.kv)
+        lag = self.lag if self.motion else self.p.tilt_lag_s
+        return np.clip((want - state[4:6]) / lag, -self.rate, self.rate)
+
+    def _want_tilt(self, pos: np.ndarray, vel: np.ndarray, seen_vel: np.ndarray,
+                   kv: float) -> np.ndarray:
+        """The tilt the teacher wants for the marble it believes at *pos*, *vel* (its route's
+        law, speed errors corrected at *kv* 1/s; *seen_vel*: the velocity its eye last saw,
+        for a corner's wait), moving on along the route as it goes."""
+        p = self.p
         self._advance_leg(pos)
         wp = self.route[self.leg]
         nxt = self.route[self.leg + 1] if self.leg + 1 < len(self.route) else None
@@ -226,14 +322,14 @@ class Teacher:
             # Roll into the corner, arrive slowly, then hold still with a slight tilt into it.
             speed = min(self.wall_pace, np.sqrt(2 * p.brake_cm_s2 * max(dist - 0.3, 0.0)))
             want_v = speed * to_wp / max(dist, 1e-9)
-            acc = self.kv * (want_v - vel) + 0.5 * g_eff * np.sin(p.press_rad) * wp.press
-            still = np.linalg.norm(seen[2:4]) < p.settle_speed_cm_s and dist < p.capture_cm
+            acc = kv * (want_v - vel) + 0.5 * g_eff * np.sin(p.press_rad) * wp.press
+            still = np.linalg.norm(seen_vel) < p.settle_speed_cm_s and dist < p.capture_cm
             self.settled = self.settled + self.dt if still else 0.0
             if self.settled >= p.settle_s:
                 self._next_leg(pos)
         elif wp.mode == "guide" and p.guide_law == "point":
             speed = min(self.pace, self.aim_gain * dist)
-            acc = self.kv * (speed * to_wp / max(dist, 1e-9) - vel)
+            acc = kv * (speed * to_wp / max(dist, 1e-9) - vel)
             if dist < p.aim_capture_cm:
                 self._next_leg(pos)
         else:
@@ -254,37 +350,14 @@ class Teacher:
                 t /= max(np.linalg.norm(t), 1e-9)
                 want_v = speed * t
                 v_t = (vel @ t) * t
-                acc = self.kv * (want_v - v_t) + g_eff * np.sin(p.press_rad) * n
+                acc = kv * (want_v - v_t) + g_eff * np.sin(p.press_rad) * n
             else:
-                acc = self.kv * (want_v - vel)
+                acc = kv * (want_v - vel)
             lateral = float(np.linalg.norm(to_wp - remaining * along))
             if dist < p.capture_cm or (remaining < 0.5 * p.capture_cm and lateral < 1.5):
                 self._next_leg(pos)
 
-        want_tilt = np.arcsin(np.clip(acc / g_eff, -np.sin(p.max_tilt_rad), np.sin(p.max_tilt_rad)))
-        if not self.motion:
-            self.shake = 0.9 * self.shake + self.rng.normal(0.0, self.hand_noise, 2)
-            rate = (want_tilt + self.shake - self.tilt) / p.tilt_lag_s
-            rate = np.clip(rate, -self.rate, self.rate)
-            self.tilt = self.tilt + rate * self.dt
-            self.tilts.append(self.tilt.copy())
-            return rate
-        # The tilt it believes: the board as felt `feel` steps ago (by default as seen, `delay`
-        # steps ago), plus what it meant to do since.
-        felt = self.seen[max(len(self.seen) - 1 - self.feel, 0)][4:6]
-        since = islice(self.meant, max(len(self.meant) - self.feel, 0), None)
-        believed = felt + sum(since, np.zeros(2)) * self.dt
-        meant = np.clip((want_tilt - believed) / self.lag, -self.rate, self.rate)
-        self.err = self.tremor_a * self.err + self.rng.normal(0.0, self.tremor_sd, 2)
-        self.meant.append(meant)
-        self.tilt = believed + meant * self.dt
-        self.tilts.append(self.tilt.copy())
-        rate = self.gain * meant + self.err
-        if p.slip_hz > 0 and self.rng.uniform() < p.slip_hz * self.dt:
-            angle = self.rng.uniform(0, 2 * np.pi)
-            size = self.rng.uniform(*p.slip_rad) / self.dt  # the whole slip within this step
-            rate = rate + size * np.array([np.cos(angle), np.sin(angle)])
-        return rate
+        return np.arcsin(np.clip(acc / g_eff, -np.sin(p.max_tilt_rad), np.sin(p.max_tilt_rad)))
 
     def _wall_normal(self, pos: np.ndarray, along: np.ndarray) -> np.ndarray | None:
         """Unit vector toward the wall to roll along: of the walls within reach, the one most
@@ -328,25 +401,32 @@ def _in_disc(rng: np.random.Generator, radius: float) -> np.ndarray:
 
 def play_game(board: Board, params: TeacherParams, rng: np.random.Generator,
               games: MazeGames | None = None, max_steps: int | None = None,
-              teacher_class: type[Teacher] | None = None) -> dict:
+              teacher_class: type[Teacher] | None = None,
+              perturb: tuple[np.ndarray, np.random.Generator] | None = None) -> dict:
     """Play one teacher game; returns per-step arrays and the summary (time_s, falls).
-    *teacher_class*: a subclass of :class:`Teacher` to play (diagnostics that log its plan)."""
+    *teacher_class*: a subclass of :class:`Teacher` to play (diagnostics that log its plan);
+    *perturb*: (covariance, generator) of DART's noise on the executed rates
+    (:meth:`Teacher.set_perturbation`). ``intended`` holds the rates the hand gave per step
+    (the executed ones, in ``steps``, differ by that noise and the physics' limits)."""
     games = games or MazeGames(board, 1)
     games.reset()
     if params.hand_error == "motion" and params.start_noise_cm > 0:
         games.physics.set_lanes(np.arange(1), board.start + _in_disc(rng, params.start_noise_cm))
     teacher = (teacher_class or Teacher)(games, params, rng)
+    if perturb is not None:
+        teacher.set_perturbation(*perturb)
     max_steps = max_steps or int(games.rules.max_game_s / games.dt) + 1
-    rows = []
+    rows, intended = [], []
     for _ in range(max_steps):
         s = games.state()[0]
         rate = teacher.act(s)
         res = games.step(rate[None])
         rows.append(np.concatenate([[games.t_s[0] - games.dt], s, res.applied_rates[0],
                                     [float(res.contact[0])]]))
+        intended.append(teacher.intended_rate)
         if res.done[0]:
             break
     arr = np.asarray(rows)
-    return {"steps": arr, "time_s": float(games.game_time_s[0]), "falls": int(games.falls[0]),
-            "stalls": int(games.stalls[0]), "finished": bool(games.board.in_goal(
-                games.physics.pos)[0])}
+    return {"steps": arr, "intended": np.asarray(intended), "time_s": float(games.game_time_s[0]),
+            "falls": int(games.falls[0]), "stalls": int(games.stalls[0]),
+            "finished": bool(games.board.in_goal(games.physics.pos)[0])}
