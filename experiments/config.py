@@ -10,14 +10,16 @@ import copy
 import hashlib
 import json
 import math
+import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
 import pydantic
-import yaml
 
 from common.params import Params
+from common.yaml_safe import YamlError, parse_yaml, read_text
+from experiments.schema import bound_errors, coercion_errors, unknown_key_hint
 
 SCALES: tuple[str, ...] = ("smoke", "quick", "paper")
 # The CLI's default scale: a config without a ``scales:`` section runs its base values under
@@ -45,6 +47,18 @@ class ConfigError(Exception):
 StrictModel = Params
 
 
+def distinct(cls: type, items: list) -> list:
+    """A field validator (``field_validator("key")(distinct)``): each entry of a list once.
+    A repeated entry would run the same units twice under one name, or label two sweep points
+    alike."""
+    seen: list[Any] = []
+    for item in items:
+        if item in seen:
+            raise ValueError(f"each entry once ({json.dumps(item, default=str)} is given twice)")
+        seen.append(item)
+    return items
+
+
 class Override(str):
     """A ``KEY=VALUE`` override that knows which option or file to blame for a bad value.
 
@@ -66,48 +80,29 @@ def _dotted(path: Iterable[Any]) -> str:
 
 
 def _read_yaml(path: Path) -> tuple[Any, dict[Path_, int]]:
-    """Parse *path*; return the data and a map from key path to 1-based line number."""
+    """Parse *path* within the YAML limits (``common.yaml_safe``: size, depth, aliases,
+    duplicate keys); return the data and a map from key path to 1-based line number."""
     label = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_text(path)
     except FileNotFoundError:
         raise ConfigError(f"{label}: file not found") from None
     except IsADirectoryError:
         raise ConfigError(f"{label}: is a directory, not a config file") from None
+    except YamlError as exc:
+        raise ConfigError(f"{label}: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{label}: cannot read: {exc}") from None
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        where = f"line {mark.line + 1}: " if mark is not None else ""
-        problem = exc.problem or exc.context or "invalid YAML"
-        raise ConfigError(f"{label}: {where}{problem}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{label}: invalid YAML: {exc}") from None
-    lines: dict[Path_, int] = {}
-    if node is not None:
-        _collect_lines(node, (), lines, label)
-    return data, lines
+        return parse_yaml(text)
+    except YamlError as exc:
+        raise ConfigError(f"{label}: {exc}") from None
 
 
-def _collect_lines(node: yaml.Node, path: Path_, out: dict[Path_, int], label: str) -> None:
-    """Record the line of every mapping key and sequence item (and reject duplicate keys)."""
-    if isinstance(node, yaml.MappingNode):
-        for key_node, value_node in node.value:
-            key = (*path, str(key_node.value))
-            line = key_node.start_mark.line + 1
-            if key in out:
-                # safe_load silently keeps the last duplicate; that hides typos.
-                raise ConfigError(f"{label}: {_dotted(key)} (line {line}): duplicate key")
-            out[key] = line
-            _collect_lines(value_node, key, out, label)
-    elif isinstance(node, yaml.SequenceNode):
-        for i, item in enumerate(node.value):
-            key = (*path, str(i))
-            out[key] = item.start_mark.line + 1
-            _collect_lines(item, key, out, label)
+def read_config_data(path: str | Path) -> Any:
+    """A config file's data as :func:`load_config` reads it (ConfigError naming the file):
+    for code that must look at a file before knowing its schema (``maze sweep``)."""
+    return _read_yaml(Path(path))[0]
 
 
 def _merge(base: dict, over: Mapping, source: _Source, prov: dict[Path_, _Source],
@@ -153,10 +148,9 @@ def _parse_override(text: str) -> tuple[list[str], Any]:
     if not key or any(not p for p in parts):
         raise ConfigError(f"{_blame(text, text)}: bad key {key!r}")
     try:
-        value = yaml.safe_load(raw)
-    except yaml.YAMLError as exc:
-        problem = getattr(exc, "problem", None) or "invalid YAML value"
-        raise ConfigError(f"{_blame(text, key)}: cannot parse value {raw!r}: {problem}") from None
+        value, _ = parse_yaml(raw)
+    except YamlError as exc:
+        raise ConfigError(f"{_blame(text, key)}: cannot parse value {raw!r}: {exc}") from None
     return parts, value
 
 
@@ -198,7 +192,7 @@ def _error_message(err: Mapping[str, Any], label: str, prov: dict[Path_, _Source
                    lines: dict[Path_, int]) -> str:
     """One line for one pydantic error, attributed to the file body, a preset or ``--set``."""
     loc: Path_ = tuple(str(p) for p in err.get("loc", ()))
-    msg = "unknown key" if err.get("type") == "extra_forbidden" else str(err.get("msg", "invalid"))
+    msg = str(err.get("msg", "invalid"))
     msg = msg.removeprefix("Value error, ")  # pydantic's wrapping of a validator's message
     # The longest recorded prefix of the error location says who supplied the value.
     source: _Source = ("file", None)
@@ -252,6 +246,35 @@ def _data_loc(data: Any, loc: Iterable[Any]) -> Path_:
     return tuple(out)
 
 
+_KEYED = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z0-9_-]+)*): (.+)$")
+
+
+def _relocate(err: Mapping[str, Any], data: Any) -> dict[str, Any]:
+    """A model validator's ``"key.path: what"`` message moved to the key it names, so it is
+    attributed like a field error (``--set run_variants: ...``, not the file's top level)."""
+    err = dict(err)
+    msg = str(err.get("msg", "")).removeprefix("Value error, ")
+    match = _KEYED.match(msg)
+    if match is None:
+        return err
+    node: Any = data
+    loc = tuple(str(p) for p in err.get("loc", ()))
+    for part in loc:
+        node = node.get(part) if isinstance(node, Mapping) else None
+    parts = match.group(1).split(".")
+    taken: list[str] = []
+    for part in parts:
+        if not isinstance(node, Mapping) or part not in node:
+            break
+        node = node[part]
+        taken.append(part)
+    if not taken:
+        return err
+    rest = ".".join(parts[len(taken):])
+    err.update(loc=(*loc, *taken), msg=f"{rest}: {match.group(2)}" if rest else match.group(2))
+    return err
+
+
 def _validate(model: type[M], data: dict, label: str, prov: dict[Path_, _Source],
               lines: dict[Path_, int]) -> M:
     errors: list[Mapping[str, Any]] = list(_non_finite(data))
@@ -259,7 +282,14 @@ def _validate(model: type[M], data: dict, label: str, prov: dict[Path_, _Source]
     try:
         instance = model.model_validate(data)
     except pydantic.ValidationError as exc:
-        errors += [{**e, "loc": _data_loc(data, e["loc"])} for e in exc.errors()]
+        for e in exc.errors():
+            e = _relocate({**e, "loc": _data_loc(data, e["loc"])}, data)
+            if e.get("type") == "extra_forbidden":
+                e["msg"] = "unknown key" + unknown_key_hint(model, tuple(e["loc"]))
+            errors.append(e)
+    if not errors and instance is not None:
+        # What pydantic accepted may still be the wrong kind (true for 1) or out of bounds.
+        errors = coercion_errors(data, instance) or bound_errors(instance)
     if errors:
         # For a value that matches no member of a union (a number or a list), the error
         # deepest inside it says most ("norm_in.1: greater than 0", not "a valid number").

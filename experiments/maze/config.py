@@ -3,33 +3,57 @@ when it loads (``experiments.config.load_config``), apart from the protocols tha
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     Field,
     NonNegativeFloat,
-    NonNegativeInt,
     PositiveFloat,
-    PositiveInt,
+    field_validator,
     model_validator,
 )
 
-from experiments.config import StrictModel
+from experiments.config import StrictModel, distinct
+from experiments.schema import cross_check, limit
 from learn.direct_q import DirectQParams
 from learn.execution import ExecutionParams
 from learn.policies import LwprParams
 from learn.practice import PracticeParams, PrimitiveReward
+from sim.maze.board import MAX_BOARD_CM
 from sim.maze.game import RuleParams
 from sim.maze.physics import PhysicsParams
 from sim.maze.teacher import TeacherParams
+
+# Bounds (see experiments.schema): counts of games and trials at most 100-200x the paper's
+# (50 database games, 30 trials, 300 practice and 20,000 DIRECT games), so a typo cannot queue
+# a month of work or a million units; the physics as below.
+SEED = Field(0, ge=0, le=2**32 - 1)
+MAX_TRIALS = 1000
+MAX_STEPS_PER_S = 10_000  # physics steps per simulated second (the default 240)
+
+# The physics: a control rate and substeps the step arithmetic and the machine allow (a
+# 600 s game at the bound is 6 million pymunk steps), a solver and slop pymunk can use.
+limit(PhysicsParams, control_hz=(1.0, 1000.0), substeps=(1, 100), iterations=(1, 1000),
+      max_tilt_rate_rad_s=(None, 100.0), rolling_resistance=(0.0, 1.0),
+      wall_friction=(0.0, 10.0), collision_slop_cm=(0.0, 0.5))
+cross_check(PhysicsParams, lambda p: None if p.control_hz * p.substeps <= MAX_STEPS_PER_S else (
+    "substeps", f"control_hz x substeps = {p.control_hz * p.substeps:g} physics steps per "
+                f"simulated second; at most {MAX_STEPS_PER_S:,}"))
+limit(RuleParams, max_game_s=(None, 86_400.0), no_progress_s=(None, 3600.0),
+      penalty_s=(0.0, 3600.0))
+limit(LwprParams, n_epochs=(1, 1000))
+
+
+
+Count = Annotated[int, Field(ge=1, le=MAX_TRIALS)]
 
 
 class WeightsConfig(StrictModel):
     """The distance weights on marble position, velocity and board angle (paper: 100/10/1)."""
 
-    position: float = Field(100.0, ge=0)
-    velocity: float = Field(10.0, ge=0)
-    angle: float = Field(1.0, ge=0)
+    position: float = Field(100.0, ge=0, le=1e6)  # Fig 9 sweeps 1-10,000
+    velocity: float = Field(10.0, ge=0, le=1e6)
+    angle: float = Field(1.0, ge=0, le=1e6)
 
     def as_tuple(self) -> tuple[float, float, float]:
         return (self.position, self.velocity, self.angle)
@@ -39,16 +63,17 @@ class MemoryConfig(StrictModel):
     """Selection and subgoal generation (paper: weights 100/10/1, N = 4)."""
 
     weights: WeightsConfig = WeightsConfig()
-    n_neighbours: int = Field(4, ge=1)
+    n_neighbours: int = Field(4, ge=1, le=100)
     kernel_width: float = Field(1.0, gt=0)
-    shorter_stride: int = Field(15, ge=1)  # steps between the start points of shorter instances
+    # steps between the start points of shorter instances
+    shorter_stride: int = Field(15, ge=1, le=100_000)
 
 
 class PolicyConfig(StrictModel):
     """Action generation: LWPR as in the paper, or k-NN as a quick stand-in."""
 
     regressor: Literal["lwpr", "knn"] = "lwpr"
-    knn_neighbours: int = Field(5, ge=1)
+    knn_neighbours: int = Field(5, ge=1, le=1000)
     # The wall primitives' policy input: "along" the paper's wall frame (position, velocity,
     # board angle along the nearest wall relative to the subgoal; the action the tilt rate
     # along it, the wall hold the rate into it; every wall's data pooled), "none" the plain
@@ -64,38 +89,45 @@ class LfoConfig(StrictModel):
     """What every learning-from-observation experiment shares: board, teacher database,
     memory, policies, execution, physics and game rules, test games."""
 
-    seed: int = Field(0, ge=0)
+    seed: int = SEED
     board: str = "configs/mazes/labyrinth.yaml"
     demos_dir: str = "results/maze-demos"
-    n_observed: list[PositiveInt] = Field([1, 2, 3, 4, 5], min_length=1)
-    n_trials: int = Field(30, ge=1)
-    n_test_games: int = Field(5, ge=1)
-    start_noise_cm: float = Field(0.2, ge=0)  # ours: test games start this far from the start
+    n_observed: list[Count] = Field([1, 2, 3, 4, 5], min_length=1)
+    n_trials: int = Field(30, ge=1, le=MAX_TRIALS)
+    n_test_games: int = Field(5, ge=1, le=MAX_TRIALS)
+    start_noise_cm: float = Field(0.2, ge=0, le=MAX_BOARD_CM)  # ours: test games start this
+    # far from the start
     learn: MemoryConfig = MemoryConfig()
     policy: PolicyConfig = PolicyConfig()
     execution: ExecutionParams = ExecutionParams()
     physics: PhysicsParams = PhysicsParams()
     rules: RuleParams = RuleParams()
 
+    check_observed = field_validator("n_observed")(distinct)
+
 
 class Fig5Config(StrictModel):
     """Fig 5: velocity error at the end of rolling along a wall vs amount of training data."""
 
     kind: Literal["roll_off_wall", "roll_to_corner", "guide"] = "roll_off_wall"
-    n_train: list[NonNegativeInt] = Field([0, 1, 2, 5, 10, 20, 40],
-                                          min_length=1)  # 0 = the default policy
-    n_trials: int = Field(10, ge=0)
-    n_test: int = Field(10, ge=1)  # held-out teacher instances giving starts and subgoals
-    max_steps: int = Field(300, ge=1)
+    n_train: list[Annotated[int, Field(ge=0, le=100_000)]] = Field(
+        [0, 1, 2, 5, 10, 20, 40], min_length=1)  # 0 = the default policy
+    n_trials: int = Field(10, ge=0, le=MAX_TRIALS)
+    n_test: int = Field(10, ge=1, le=MAX_TRIALS)  # held-out teacher instances giving starts
+    # and subgoals
+    max_steps: int = Field(300, ge=1, le=100_000)
+
+    check_n_train = field_validator("n_train")(distinct)
 
 
 class TrackingConfig(Fig5Config):
     """Guide tracking (ours, beside Fig 5): the position error when a learned Guide ends."""
 
     kind: Literal["guide"] = "guide"
-    n_train: list[NonNegativeInt] = Field([0, 10, 40, 160, 640], min_length=1)
-    n_trials: int = Field(5, ge=0)
-    n_test: int = Field(20, ge=1)
+    n_train: list[Annotated[int, Field(ge=0, le=100_000)]] = Field([0, 10, 40, 160, 640],
+                                                                   min_length=1)
+    n_trials: int = Field(5, ge=0, le=MAX_TRIALS)
+    n_test: int = Field(20, ge=1, le=MAX_TRIALS)
 
 
 class ObserveConfig(LfoConfig):
@@ -104,7 +136,7 @@ class ObserveConfig(LfoConfig):
     fig5: Fig5Config = Fig5Config()
     tracking: TrackingConfig = TrackingConfig()
     # policy fit report: rows of each primitive the held-out fits use (0: no report)
-    fit_rows: int = Field(8000, ge=0)
+    fit_rows: int = Field(8000, ge=0, le=1_000_000)
 
 
 METHODS = ("observe", "practice_table", "practice_lwpr")
@@ -113,8 +145,9 @@ METHODS = ("observe", "practice_table", "practice_lwpr")
 class PracticeSettings(StrictModel):
     """Practice: how many games, how many at once, the Q representation's constants."""
 
-    n_games: int = Field(300, ge=0)  # paper: results after 300 practice games
-    lanes: int = Field(10, ge=1)  # ours: games played at once, all updating one learner
+    n_games: int = Field(300, ge=0, le=100_000)  # paper: results after 300 practice games
+    lanes: int = Field(10, ge=1, le=1000)  # ours: games played at once, all updating one
+    # learner
     q: PracticeParams = PracticeParams()
     reward: PrimitiveReward = PrimitiveReward()
 
@@ -122,11 +155,13 @@ class PracticeSettings(StrictModel):
 class CurvesConfig(StrictModel):
     """Fig 10's primitive learning curves: 5 observed games, then practice."""
 
-    n_trials: int = Field(30, ge=0)
-    n_observed: int = Field(5, ge=1)
-    n_games: int = Field(300, ge=1)
+    n_trials: int = Field(30, ge=0, le=MAX_TRIALS)
+    n_observed: int = Field(5, ge=1, le=MAX_TRIALS)
+    n_games: int = Field(300, ge=1, le=100_000)
     methods: list[Literal["primitives", "primitives2"]] = ["primitives", "primitives2"]
     representation: Literal["table", "lwpr"] = "table"
+
+    check_methods = field_validator("methods")(distinct)
 
 
 class PracticeConfig(LfoConfig):
@@ -137,6 +172,8 @@ class PracticeConfig(LfoConfig):
     practice: PracticeSettings = PracticeSettings()
     curves: CurvesConfig = CurvesConfig()
 
+    check_methods = field_validator("methods")(distinct)
+
 
 VARIANTS = ("direct", "direct_demo")
 
@@ -144,27 +181,30 @@ VARIANTS = ("direct", "direct_demo")
 class DirectQConfig(StrictModel):
     """``maze direct-q``: Fig 10's DIRECT curves."""
 
-    seed: int = Field(0, ge=0)
+    seed: int = SEED
     board: str = "configs/mazes/labyrinth.yaml"
     variants: list[Literal["direct", "direct_demo"]] = Field(list(VARIANTS), min_length=1)
-    n_trials: int = Field(30, ge=1)
-    n_games: int = Field(20000, ge=1)
-    trials_per_unit: int = Field(1, ge=1)
-    demo_games: int = Field(5, ge=1)
-    demo_passes: int = Field(20, ge=0)
+    n_trials: int = Field(30, ge=1, le=MAX_TRIALS)
+    n_games: int = Field(20000, ge=1, le=1_000_000)
+    trials_per_unit: int = Field(1, ge=1, le=MAX_TRIALS)
+    demo_games: int = Field(5, ge=1, le=MAX_TRIALS)
+    demo_passes: int = Field(20, ge=0, le=MAX_TRIALS)
     demos_dir: str = "results/maze-demos"
     learner: DirectQParams = DirectQParams()
     # The compiled engine (the pymunk scene's physics in numba, a whole trial in one compiled
     # loop) is what makes the paper's scale practical; "pymunk" steps lanes of pymunk.
     physics: PhysicsParams = PhysicsParams(engine="compiled")
     rules: RuleParams = RuleParams()
-    running_window: int = Field(100, ge=1)  # games in the trailing running average of Fig 10
+    running_window: int = Field(100, ge=1, le=1_000_000)  # games in the trailing running
+    # average of Fig 10
     # After a no-progress move: "bootstrap" from the state the marble is put down in (the
     # 15 s of -1 per step are its cost), or "terminal" (no bootstrap; then the stall's Q is ~-1,
     # far above Q_init, and DIRECT learns to sit still; see README).
     stall: Literal["bootstrap", "terminal"] = "bootstrap"
     # `maze practice`'s learning curves to overlay ("" for none).
     practice_curves: str = "results/maze-practice/curves.csv"
+
+    check_variants = field_validator("variants")(distinct)
 
 
 class Acceptance(StrictModel):
@@ -176,11 +216,11 @@ class Acceptance(StrictModel):
     games there.
     """
 
-    max_falls: int = Field(0, ge=0)
-    min_time_s: float | None = Field(None, ge=0)
-    max_time_s: float | None = Field(None, gt=0)
+    max_falls: int = Field(0, ge=0, le=MAX_TRIALS)
+    min_time_s: float | None = Field(None, ge=0, le=86_400)
+    max_time_s: float | None = Field(None, gt=0, le=86_400)
     relative: tuple[NonNegativeFloat, PositiveFloat] = (0.9, 1.2)  # labyrinth: ~20-26 s
-    pilot_games: int = Field(9, ge=1)
+    pilot_games: int = Field(9, ge=1, le=MAX_TRIALS)
 
     @model_validator(mode="after")
     def _window(self) -> Acceptance:
@@ -197,17 +237,17 @@ class Acceptance(StrictModel):
 class DemosConfig(StrictModel):
     """``maze demos``: the simulated teacher's game database for one board."""
 
-    seed: int = Field(0, ge=0)
+    seed: int = SEED
     board: str = "configs/mazes/labyrinth.yaml"
-    n_games: int = Field(50, ge=1)
-    max_attempts: int = Field(10, ge=1)
+    n_games: int = Field(50, ge=1, le=10_000)
+    max_attempts: int = Field(10, ge=1, le=MAX_TRIALS)
     accept: Acceptance = Acceptance()
     physics: PhysicsParams = PhysicsParams()
     rules: RuleParams = RuleParams()
     teacher: TeacherParams = TeacherParams()
-    gif_game: int = Field(0, ge=0)
+    gif_game: int = Field(0, ge=0, le=10_000)
     # learnability report: rows of each primitive the held-out fits use (0: no report)
-    learnability_rows: int = Field(8000, ge=0)
+    learnability_rows: int = Field(8000, ge=0, le=1_000_000)
 
 
 Grid = list[dict[str, list[Any]]]

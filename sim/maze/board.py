@@ -12,18 +12,24 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
-import yaml
-from pydantic import Field, PositiveFloat, ValidationError
+from pydantic import Field, ValidationError
 
 # Params: finite numbers only (an inf or NaN coordinate makes every geometry query NaN).
 from common.params import Params
+from common.suggest import did_you_mean
+from common.yaml_safe import YamlError, load_yaml_file
 
 from .kernels import holes_on_segments
 
 Point = tuple[float, float]
+# A board is a table-top game (the BRIO labyrinth: 28 x 23.5 cm): at most 2 m a side, so the
+# reachability and progress grids (0.25 cm cells) stay a few hundred MB at worst.
+MAX_BOARD_CM = 200.0
+Length = Annotated[float, Field(gt=0, le=MAX_BOARD_CM)]
+MAX_ITEMS = 1000  # walls, rects, holes, route steps (the labyrinth: 17 holes, 20 walls)
 
 
 class BoardError(ValueError):
@@ -34,7 +40,7 @@ class GoalSpec(Params):
     """Goal region: a disc the marble centre must enter."""
 
     center: Point
-    radius: float = Field(gt=0)
+    radius: Length
 
 
 class RouteStep(Params):
@@ -51,22 +57,24 @@ class RouteStep(Params):
 class BoardSpec(Params):
     """The YAML schema of a board."""
 
-    name: str
-    size_cm: tuple[PositiveFloat, PositiveFloat] = (28.0, 23.5)
-    wall_thickness_cm: float = Field(0.5, gt=0)
-    marble_radius_cm: float = Field(0.6, gt=0)
-    hole_radius_cm: float = Field(0.75, gt=0)
+    name: str = Field(max_length=200)
+    size_cm: tuple[Length, Length] = (28.0, 23.5)
+    wall_thickness_cm: float = Field(0.5, gt=0, le=10)
+    marble_radius_cm: float = Field(0.6, gt=0, le=10)
+    hole_radius_cm: float = Field(0.75, gt=0, le=10)
     walls: list[tuple[float, float, float, float]] = Field(
-        default_factory=list, description="capsule walls: x0, y0, x1, y1 of the centre line"
+        default_factory=list, max_length=MAX_ITEMS,
+        description="capsule walls: x0, y0, x1, y1 of the centre line"
     )
     rects: list[tuple[float, float, float, float]] = Field(
-        default_factory=list, description="rectangular walls: x0, y0, x1, y1 corners"
+        default_factory=list, max_length=MAX_ITEMS,
+        description="rectangular walls: x0, y0, x1, y1 corners"
     )
-    holes: list[Point] = Field(default_factory=list)
+    holes: list[Point] = Field(default_factory=list, max_length=MAX_ITEMS)
     start: Point
     goal: GoalSpec
-    path: list[Point] | None = None
-    teacher_route: list[RouteStep] | None = None
+    path: list[Point] | None = Field(None, max_length=10 * MAX_ITEMS)
+    teacher_route: list[RouteStep] | None = Field(None, max_length=MAX_ITEMS)
     # The window of playing times (s) a teacher game needs to enter the database on this
     # board (``maze demos``); None: relative to the teacher's own median time here.
     teacher_window_s: tuple[float, float] | None = None
@@ -133,8 +141,14 @@ def board_problem(board: Board) -> tuple[str, str] | None:
             if not inside(p, closed=True):
                 return f"{kind}.{i}", f"{_fmt(p)} lies outside {field}"
     lo, hi = s.teacher_window_s or (0.0, 1.0)
-    if not 0 <= lo < hi:
-        return "teacher_window_s", f"expected 0 <= min < max, got {_fmt((lo, hi))}"
+    if not 0 <= lo < hi <= 86_400:
+        return "teacher_window_s", f"expected 0 <= min < max <= 86400, got {_fmt((lo, hi))}"
+    # A start inside (or touching) the goal makes one-step "games": nothing to learn from.
+    gap = float(np.linalg.norm(board.start - board.goal_center)) - s.goal.radius
+    if gap <= r_m:
+        return "start", (f"{_fmt(s.start)} is inside or against the goal (goal.center "
+                         f"{_fmt(s.goal.center)}, radius {s.goal.radius:g} cm): a game would "
+                         "end at once")
     if not _reachable(board):
         return "goal", (f"not reachable from the start for a {r_m:g} cm marble (walls and "
                         "holes close every way)")
@@ -176,23 +190,28 @@ class Board:
         """Read and validate a board YAML file; raises BoardError with file and key."""
         path = Path(path)
         try:
-            raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+            # Duplicate keys, deep nesting, aliases and size bounded (common.yaml_safe).
+            raw, _ = load_yaml_file(path)
         except FileNotFoundError:
             raise BoardError(f"{path}: board file not found") from None
         except IsADirectoryError:
             raise BoardError(f"{path}: is a directory, not a board file") from None
+        except YamlError as exc:
+            raise BoardError(f"{path}: {exc}") from None
         except (OSError, UnicodeDecodeError) as exc:
             raise BoardError(f"{path}: cannot read: {' '.join(str(exc).split())}") from None
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            line = f"line {mark.line + 1}: " if mark else ""
-            raise BoardError(f"{path}: {line}{getattr(exc, 'problem', exc)}") from None
+        if not isinstance(raw, dict):
+            raise BoardError(f"{path}: (top level): expected a mapping of board keys, got "
+                             f"{type(raw).__name__}")
         try:
             spec = BoardSpec.model_validate(raw)
         except ValidationError as exc:
             err = exc.errors()[0]
             key = ".".join(str(p) for p in err["loc"]) or "(top level)"
-            msg = "unknown key" if err.get("type") == "extra_forbidden" else err["msg"]
+            msg = err["msg"]
+            if err.get("type") == "extra_forbidden":
+                holder = GoalSpec if err["loc"][:1] == ("goal",) else BoardSpec
+                msg = "unknown key" + did_you_mean(str(err["loc"][-1]), holder.model_fields)
             raise BoardError(f"{path}: {key}: {msg}") from None
         board = cls(spec, str(path))
         problem = board_problem(board)

@@ -156,7 +156,7 @@ CASES: list[tuple] = [
     ("practice-observed-many", [*PRACTICE, "--set", "n_observed=[6]"], "teacher database"),
     ("practice-curves-many", [*PRACTICE, "--set", "curves.n_observed=99"], "curves.n_observed"),
     ("practice-q-lwpr-unknown", [*PRACTICE, "--set", "practice.q.lwpr.bogus=1"],
-     "--set practice.q.lwpr: bogus: unknown key"),
+     "--set practice.q.lwpr.bogus: unknown key"),
     ("practice-q-lwpr-unsupported", [*PRACTICE, "--set", "practice.q.lwpr={diag_only: false}"],
      "LWPR-encoded Q needs diag_only"),
     ("practice-db-cut", [*PRACTICE, "--set", "demos_dir={db:cut}"], "cut short"),

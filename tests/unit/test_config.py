@@ -82,7 +82,8 @@ def test_malformed_yaml_names_file_and_line(tmp_path: Path) -> None:
 
 def test_unknown_key_names_path_and_line(tmp_path: Path) -> None:
     path = write(tmp_path, BASE.replace("  delay_s: 0.5", "  delay_s: 0.5\n  dealy: 3"))
-    assert error_of(path) == f"{path}: teacher.dealy (line 5): unknown key"
+    assert error_of(path) == \
+        f"{path}: teacher.dealy (line 5): unknown key (did you mean delay_s?)"
 
 
 def test_wrong_type(tmp_path: Path) -> None:
@@ -132,7 +133,7 @@ def test_bad_set(tmp_path: Path, override: str, expected: str) -> None:
 def test_preset_typo_caught_in_unchosen_scale(tmp_path: Path) -> None:
     path = write(tmp_path, BASE.replace("      name: paper-expert", "      nmae: paper-expert"))
     msg = error_of(path, scale="smoke")
-    assert msg == f"{path}: scales.paper.teacher.nmae (line 11): unknown key"
+    assert msg == f"{path}: scales.paper.teacher.nmae (line 11): unknown key (did you mean name?)"
 
 
 def test_preset_bad_value_attributed_to_preset(tmp_path: Path) -> None:
