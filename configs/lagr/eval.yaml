@@ -37,12 +37,7 @@ protocol:
   max_collisions: 10
   back_s: 1.0
   back_m_s: 0.4
-  shift_m: 1.0
-  # the side the shift tries first: `open` (the more open one) or always `left` / `right`;
-  # the paper says only "a consistent maneuver to shift the robot sideways"
-  shift_side: open
-  # the shift's end pose keeps the footprint this far from every obstacle (0: only clear)
-  shift_clearance_m: 0.0
+  shift_m: 1.0           # first to the more open side (the paper: "shift ... sideways")
   start_jitter_m: 0.2
 # Hand-coded voting behaviour: tuned once (README "Choices and deviations"), then frozen.
 # Tuning: obstacle fields from rng seeds 1000-1001 only (4 courses x 5 starts), a handful of

@@ -3,8 +3,8 @@
 A run drives from a start until the finish line, the run cap or leaving the mapped area. On every
 collision the timer stops and the robot stops with it; it backs straight off (forward off what
 it touched behind its centre) and is shifted sideways (first to the side whose perceived rays
-are more open, or always to one side: ``shift_side``; the move must be clear all the way, as a
-driven manoeuvre's would be), then robot and timer restart. The run's
+are more open; the move must be clear all the way, as a driven manoeuvre's would be), then
+robot and timer restart. The run's
 time is the timed driving only; an unfinished run scores the cap (so it can be averaged), and
 one that drove out of the mapped area is marked ``left_area``. A collision is what
 ``collision`` names: by default any contact of the robot with an obstacle, since in the paper's
@@ -18,7 +18,6 @@ the robot approached them (:func:`approach_kind`, the paper's known failure mode
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -38,18 +37,12 @@ class Protocol(StrictModel):
     back_m_s: float = Field(0.4, gt=0)
     shift_m: float = Field(1.0, ge=0)  # then move this far sideways
     # The sideways move must be clear all the way (the footprint checked every shift_step_m),
-    # as a driven manoeuvre's would be; false lets the shift jump through obstacles.
-    shift_clear_path: bool = True
+    # as a driven manoeuvre's would be. It tries the more open side first (ranges left vs
+    # right); the paper says only "a consistent maneuver to shift the robot sideways".
     shift_step_m: float = Field(0.05, gt=0)
     # When no sideways move is clear, back off again and retry, up to this many back-offs in
     # all: restarting where the shift failed would repeat the same collision.
     shift_backoffs: int = Field(3, ge=1)
-    # Which side the shift tries first: the more open one (ranges left vs right), or always
-    # the same side. The paper says only "a consistent maneuver to shift the robot sideways".
-    shift_side: Literal["open", "left", "right"] = "open"
-    # The shift's end pose keeps the footprint this far from every obstacle (0: only clear of
-    # them), as a person restarting the robot would not leave it against the next bin.
-    shift_clearance_m: float = Field(0.0, ge=0)
     start_jitter_m: float = Field(0.2, ge=0)  # runs from one start differ by this much (+-)
     # How a collision was approached (approach_kind), judged over the last approach_s before it
     # from the turn rates of at least approach_turn_rad_s (a report only; the paper names the
@@ -88,10 +81,10 @@ def approach_kind(d: Drive, window_s: float, turn_rad_s: float) -> str:
 
 def shift_manoeuvre(sim: LagrSim, p: Protocol) -> str:
     """Back off (forward, when what it touched is behind its centre), then shift sideways to
-    the ``shift_side`` (the other side, half as far, if the footprint would overlap an
-    obstacle on the way, other than one it already touches and slides off; only at the end
-    without ``shift_clear_path``); if none is clear, back off again (``shift_backoffs`` in
-    all). Returns the side taken ('left', 'right', 'none': it stays at the last back-off)."""
+    the more open side (the other side, half as far, if the footprint would overlap an
+    obstacle on the way, other than one it already touches and slides off); if none is clear,
+    back off again (``shift_backoffs`` in all). Returns the side taken ('left', 'right',
+    'none': it stays at the last back-off)."""
     robot = sim.robot
     robot.halt()  # the collision stopped it
     away = -1.0 if robot.contact_ahead() else 1.0  # a rear corner that swung into it: forward
@@ -101,11 +94,8 @@ def shift_manoeuvre(sim: LagrSim, p: Protocol) -> str:
             robot.halt()
         x, y, th = robot.pose
         start = robot.obstacles_touched()  # what it still touches it may slide off
-        if p.shift_side == "open":
-            ranges, angles = sim.ranges(), sim.p.rays.angles()
-            first = 1.0 if ranges[angles > 0].mean() >= ranges[angles < 0].mean() else -1.0
-        else:
-            first = 1.0 if p.shift_side == "left" else -1.0
+        ranges, angles = sim.ranges(), sim.p.rays.angles()
+        first = 1.0 if ranges[angles > 0].mean() >= ranges[angles < 0].mean() else -1.0
         for side, frac in ((first, 1.0), (-first, 1.0), (first, 0.5), (-first, 0.5)):
             if _shift_clear(sim, (x, y, th), side * frac * p.shift_m, start, p):
                 return "left" if side > 0 else "right"
@@ -113,32 +103,19 @@ def shift_manoeuvre(sim: LagrSim, p: Protocol) -> str:
     return "none"
 
 
-def footprint_clearance(sim: LagrSim) -> float:
-    """The distance (m) from the robot's footprint to the nearest true obstacle cell."""
-    g, (x, y, th) = sim.grid, sim.robot.pose
-    ii, jj = np.nonzero(sim.truth)
-    px, py = g.x0 + (ii + 0.5) * g.cell - x, g.y0 + (jj + 0.5) * g.cell - y
-    c, s = np.cos(th), np.sin(th)
-    ahead, left = np.abs(c * px + s * py), np.abs(-s * px + c * py)
-    rp = sim.robot.p
-    d = np.hypot(np.maximum(ahead - rp.length_m / 2, 0), np.maximum(left - rp.width_m / 2, 0))
-    return float(d.min() - g.cell / 2) if len(d) else float("inf")
-
-
 def _shift_clear(sim: LagrSim, pose: tuple[float, float, float], d: float, start: set,
                  p: Protocol) -> bool:
     """Move the robot *d* m sideways (left positive) from *pose*, checking the footprint on
-    the way (every ``shift_step_m``; only at the end without ``shift_clear_path``): on the way
-    it may still touch what it touched at the start (*start*), at the end nothing, and there
-    it keeps ``shift_clearance_m`` from every obstacle. True if the move was clear; the robot
-    is then at its end, else somewhere on the way."""
+    the way (every ``shift_step_m``): on the way it may still touch what it touched at the
+    start (*start*), at the end nothing. True if the move was clear; the robot is then at its
+    end, else somewhere on the way."""
     robot, (x, y, th) = sim.robot, pose
-    n = max(1, int(np.ceil(abs(d) / p.shift_step_m))) if p.shift_clear_path else 1
+    n = max(1, int(np.ceil(abs(d) / p.shift_step_m)))
     for f in np.arange(1, n + 1) / n:  # the end pose last, so a clear move ends there
         robot.reset((x - f * d * np.sin(th), y + f * d * np.cos(th), th))
         if robot.obstacles_touched() - (start if f < 1 else set()):
             return False
-    return p.shift_clearance_m <= 0 or footprint_clearance(sim) >= p.shift_clearance_m
+    return True
 
 
 def timed_run(sim: LagrSim, policy: Policy, p: Protocol,

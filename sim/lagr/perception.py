@@ -3,11 +3,11 @@
 The sensor looks forward from the robot centre with a limited field of view and range. Each
 sensor frame casts fine rays through the *true* occupancy grid: cells up to and including the
 first obstacle along a ray are observed (so obstacles hide what is behind them), with optional
-false gaps (an obstacle cell reported free) and false obstacles (a free cell reported occupied).
-False gaps can come in patches (``gap_patch_m``). Observations enter the robot's map only
-``lag_s`` after they were taken, and cells keep their last observation when out of view, like
-the LAGR map. The learner's features are range rays cast in
-that perceived map (:func:`cast_rays`, vectorised numpy: every sample point of every ray at once).
+false gaps (an obstacle cell reported free) and false obstacles (a free cell reported occupied),
+drawn per cell and frame. Observations enter the robot's map only ``lag_s`` after they were
+taken, and cells keep their last observation when out of view, like the LAGR map. The
+learner's features are range rays cast in that perceived map (:func:`cast_rays`, vectorised
+numpy: every sample point of every ray at once).
 """
 
 from __future__ import annotations
@@ -33,10 +33,6 @@ class PerceptionParams(Params):
     lag_s: float = Field(0.4, ge=0)
     false_gap_p: float = Field(0.05, ge=0, le=1)  # per observed obstacle cell per frame
     false_obstacle_p: float = Field(0.0005, ge=0, le=1)  # per observed free cell per frame
-    # False gaps in square patches of this side (a stereo match fails over a patch of a uniform
-    # surface): per frame each patch of a randomly offset patch grid is missed with false_gap_p.
-    # One cell (the default) = independent cells; a measurement switch (deviations-lagr.md).
-    gap_patch_m: float = Field(0.1, gt=0)
 
     def noiseless(self) -> PerceptionParams:
         """The same sensor without lag, false gaps or false obstacles."""
@@ -135,17 +131,8 @@ class ObstacleMap:
         value = self.truth.ravel()[flat]
         p = self.p
         if p.false_gap_p > 0 or p.false_obstacle_p > 0:
-            u = self.rng.random(value.shape)
-            n = int(round(p.gap_patch_m / self.grid.cell))
-            if n > 1:  # one draw per patch for the gap decision (false obstacles stay per cell)
-                ny = self.grid.shape[1]
-                oi, oj = self.rng.integers(n, size=2)
-                patch = ((flat // ny + oi) // n) * (ny // n + 2) + (flat % ny + oj) // n
-                keys, inverse = np.unique(patch, return_inverse=True)
-                gap = self.rng.random(len(keys))[inverse] < p.false_gap_p
-            else:
-                gap = u < p.false_gap_p
-            value = np.where(value, ~gap, u < p.false_obstacle_p)
+            u = self.rng.random(value.shape)  # one draw per cell: a gap or a false obstacle
+            value = np.where(value, ~(u < p.false_gap_p), u < p.false_obstacle_p)
         return flat, value
 
     def rays(self, pose: tuple[float, float, float], rays: RayParams) -> np.ndarray:

@@ -130,56 +130,22 @@ def test_timer_stops_on_collision_and_shift_clears_the_obstacle() -> None:
     assert row["approach_straight"] == 1 and row["approach_turning"] == 0  # w = 0 into it
 
 
-@pytest.mark.parametrize("side, want", [("open", 1.0), ("left", 1.0), ("right", -1.0)])
-def test_shift_side_open_or_always_the_same(side: str, want: float) -> None:
-    # The wall of the test above, just right of the line: the open side is the left one, and
-    # "right" shifts into the clear space on the right all the same.
-    sim = LagrSim(_course([rect(4.0, -0.4, 0.4, 1.4)]), NOISELESS, np.random.default_rng(0))
-    sim.reset((0.0, 0.0, 0.0))
-    drive(sim, lambda s: (1.0, 0.0), control_hz=8.0, until_s=10.0, stop_on="contact")
-    taken = shift_manoeuvre(sim, Protocol(shift_side=side))
-    assert taken == ("left" if want > 0 else "right") and not sim.robot.touching()
-    assert sim.robot.pose[1] == pytest.approx(want, abs=0.02)
-
-
-def test_shift_clearance_keeps_the_end_pose_off_the_next_obstacle() -> None:
-    # The wall of the tests above, and a bar just beyond the robot's left flank where the
-    # 1 m left shift ends: with no clearance asked it ends there; asked for 0.25 m it does not.
-    from experiments.lagr.protocol import footprint_clearance
-
-    sim = LagrSim(_course([rect(2.5, 0.0, 0.4, 1.0)]), NOISELESS, np.random.default_rng(0))
-    sim.reset((0.0, 0.0, 0.0))  # the bin's face 2.3 m ahead, the nose 0.6 m ahead of the centre
-    assert footprint_clearance(sim) == pytest.approx(1.7, abs=0.1)
-    wall, bar = rect(4.0, -0.4, 0.4, 1.4), rect(2.9, 1.5, 1.8, 0.1)
-    out = {}
-    for margin in (0.0, 0.25):
-        sim = LagrSim(_course([wall, bar]), NOISELESS, np.random.default_rng(0))
-        sim.reset((0.0, 0.0, 0.0))
-        drive(sim, lambda s: (1.0, 0.0), control_hz=8.0, until_s=10.0, stop_on="contact")
-        side = shift_manoeuvre(sim, Protocol(shift_clearance_m=margin))
-        out[margin] = (side, footprint_clearance(sim))
-    assert out[0.0][0] == "left" and out[0.0][1] < 0.15
-    assert out[0.25][0] == "right" and out[0.25][1] >= 0.25  # the other side, 0.30 m off the wall
-
-
 def test_the_manoeuvre_backs_off_from_rest_and_never_shifts_through_an_obstacle() -> None:
     # Driving at cruise into the wall, then: a bar along the robot's left flank (its left end
     # pose is clear, the way there is not) and a block where the right shift would end.
     wall, bar = rect(4.0, -0.4, 0.4, 1.4), rect(2.9, 0.5, 1.8, 0.1)
     block = rect(2.9, -1.3, 1.8, 0.6)
-    ends = {}
-    for clear in (True, False):
-        sim = LagrSim(_course([wall, bar, block]), NOISELESS, np.random.default_rng(0))
-        sim.reset((0.0, 0.0, 0.0))
-        d = drive(sim, lambda s: (1.0, 0.0), control_hz=8.0, until_s=10.0, stop_on="contact")
-        assert d.collided("contact") and sim.robot.speed_m_s == pytest.approx(0.0, abs=0.05)
-        x_hit = sim.robot.pose[0]
-        side = shift_manoeuvre(sim, Protocol(shift_clear_path=clear))
-        ends[clear] = (side, x_hit - sim.robot.pose[0], sim.robot.pose[1])
+    sim = LagrSim(_course([wall, bar, block]), NOISELESS, np.random.default_rng(0))
+    sim.reset((0.0, 0.0, 0.0))
+    d = drive(sim, lambda s: (1.0, 0.0), control_hz=8.0, until_s=10.0, stop_on="contact")
+    assert d.collided("contact") and sim.robot.speed_m_s == pytest.approx(0.0, abs=0.05)
+    x_hit = sim.robot.pose[0]
+    side = shift_manoeuvre(sim, Protocol())
     # 1 s at 0.4 m/s from rest (1 m/s^2): ~0.32 m back, although it hit at 1 m/s.
-    assert ends[True][1] == pytest.approx(0.32, abs=0.03)
-    assert ends[True][0] == "right" and ends[True][2] == pytest.approx(-0.5, abs=0.02)  # half
-    assert ends[False][0] == "left" and ends[False][2] == pytest.approx(1.0, abs=0.02)  # jumped
+    assert x_hit - sim.robot.pose[0] == pytest.approx(0.32, abs=0.03)
+    # The open left side's end pose is clear but the way there crosses the bar; the right
+    # side's 1 m ends in the block: half of it, to the right.
+    assert side == "right" and sim.robot.pose[1] == pytest.approx(-0.5, abs=0.02)
 
 
 def test_a_rear_corner_in_contact_moves_the_robot_forward_off_it() -> None:

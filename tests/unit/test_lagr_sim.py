@@ -246,35 +246,30 @@ def test_env_passes_check_env_and_runs() -> None:
     assert np.array_equal(again, first)
 
 
-def test_false_gaps_in_patches_miss_neighbouring_cells_together() -> None:
-    """With gap_patch_m a missed face cell's neighbours are mostly missed too; with one-cell
-    patches (the default) gaps are independent; the share of missed cells is false_gap_p."""
+def test_false_gaps_are_independent_cells_at_false_gap_p() -> None:
+    """A missed face cell's neighbour is missed no more often than any cell (gaps drawn per
+    cell), and the share of missed cells is false_gap_p."""
     course = make_course("obstacles", Worlds(), np.random.default_rng(3))
     grid = Grid.over(course.bounds, CELL)
     truth = rasterise(course.obstacles, grid)
     pose = (6.0, 3.0, 0.0)
-    stats = {}
-    for patch in (CELL, 0.5):
-        missed = together = seen = 0
-        for seed in range(20):
-            p = PerceptionParams(lag_s=0.0, false_gap_p=0.2, false_obstacle_p=0.0,
-                                 fov_deg=360.0, gap_patch_m=patch)
-            clean = ObstacleMap(truth, grid, p.noiseless(), np.random.default_rng(seed))
-            clean.observe(pose, 0.0)
-            noisy = ObstacleMap(truth, grid, p, np.random.default_rng(seed))
-            noisy.observe(pose, 0.0)
-            gap = clean.occ & ~noisy.occ
-            # neighbour along the grid (either axis) that is also a seen face cell
-            for shift in ((1, 0), (0, 1)):
-                both_seen = clean.occ & np.roll(clean.occ, shift, axis=(0, 1))
-                together += int((gap & np.roll(gap, shift, axis=(0, 1)) & both_seen).sum())
-                seen += int((gap & both_seen).sum())
-            missed += int(gap.sum())
-            total = int(clean.occ.sum())
-        stats[patch] = (together / max(seen, 1), missed / (20 * total))
-    assert stats[CELL][0] < 0.35 < 0.6 < stats[0.5][0]  # independent vs clustered
-    for _, share in stats.values():
-        assert 0.1 < share < 0.3  # ~ false_gap_p either way
+    p = PerceptionParams(lag_s=0.0, false_gap_p=0.2, false_obstacle_p=0.0, fov_deg=360.0)
+    missed = together = seen = total = 0
+    for seed in range(20):
+        clean = ObstacleMap(truth, grid, p.noiseless(), np.random.default_rng(seed))
+        clean.observe(pose, 0.0)
+        noisy = ObstacleMap(truth, grid, p, np.random.default_rng(seed))
+        noisy.observe(pose, 0.0)
+        gap = clean.occ & ~noisy.occ
+        # neighbour along the grid (either axis) that is also a seen face cell
+        for shift in ((1, 0), (0, 1)):
+            both_seen = clean.occ & np.roll(clean.occ, shift, axis=(0, 1))
+            together += int((gap & np.roll(gap, shift, axis=(0, 1)) & both_seen).sum())
+            seen += int((gap & both_seen).sum())
+        missed += int(gap.sum())
+        total += int(clean.occ.sum())
+    assert together / max(seen, 1) < 0.35  # ~ false_gap_p: independent, not clustered
+    assert 0.1 < missed / total < 0.3  # ~ false_gap_p
 
 
 def test_edge_distance_and_out_of_bounds() -> None:
