@@ -6,20 +6,24 @@ evaluation runs, can read the config without importing the evaluation back.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import Field, NonNegativeInt, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
-from experiments.config import StrictModel
+from experiments.config import StrictModel, distinct
 from experiments.lagr.protocol import Protocol
 from experiments.lagr.train_config import (
+    SEED,
     BehaviourConfig,
     Behaviours,
     Corrective,
     LearnerConfig,
     TrainConfig,
 )
+from experiments.schema import limit
 from sim.lagr.voting import VotingParams
+
+limit(VotingParams, n_directions=(3, 1000), lookahead_m=(None, 100.0), cruise_m_s=(None, 10.0))
 
 SCORECARD_BEHAVIOURS = ("slalom", "stealth", "path", "general")
 FIRST_MEASURED = 3  # the paper's Table II starts at course 3
@@ -45,11 +49,14 @@ class ScorecardConfig(StrictModel):
 
     behaviours: list[str] = Field(default_factory=lambda: ["slalom", "stealth", "path",
                                                            "general"])
-    courses: int = Field(3, ge=1)
-    run_cap_s: float = Field(120.0, gt=0)
-    slalom_max_skips: int = Field(2, ge=0)  # paper: skip at most one or two, non-consecutive
+    courses: int = Field(3, ge=1, le=100)
+    run_cap_s: float = Field(120.0, gt=0, le=3600)
+    slalom_max_skips: int = Field(2, ge=0, le=100)  # paper: skip at most one or two,
+    # non-consecutive
     stealth_near_m: float = Field(1.5, gt=0)  # "near a large obstacle": within this clearance
     culdesac_escape_m: float = Field(4.0, gt=0)  # escaped: this far past the start in x
+
+    check_behaviours = field_validator("behaviours")(distinct)
 
     @model_validator(mode="after")
     def _check(self) -> ScorecardConfig:
@@ -63,12 +70,12 @@ class ScorecardConfig(StrictModel):
 class EvalConfig(StrictModel):
     """``lagr eval``."""
 
-    seed: int = Field(0, ge=0)
+    seed: int = SEED
     worlds: str = "configs/lagr/worlds.yaml"
-    training_courses: int = Field(4, ge=0)  # corrective courses after the 2 initial ones
-    test_courses: int = Field(2, ge=0)  # measured, no further training
-    runs_per_start: int = Field(2, ge=1)
-    starts: int | None = Field(None, ge=1)  # use only the first N starts (smoke runs)
+    training_courses: int = Field(4, ge=0, le=100)  # corrective courses after the 2 initial
+    test_courses: int = Field(2, ge=0, le=100)  # measured, no further training
+    runs_per_start: int = Field(2, ge=1, le=100)
+    starts: int | None = Field(None, ge=1, le=100)  # use only the first N starts (smoke runs)
     obstacles: BehaviourConfig = BehaviourConfig(
         record_hz=3.0, max_session_s=90.0, corrective=Corrective())
     learner: LearnerConfig = LearnerConfig()
@@ -76,23 +83,18 @@ class EvalConfig(StrictModel):
     run_variants: list[str] | None = None  # run only these variants (None: all)
     protocol: Protocol = Protocol()
     voting: VotingParams = VotingParams()
-    bootstrap_resamples: int = Field(2000, ge=100)
+    bootstrap_resamples: int = Field(2000, ge=100, le=1_000_000)
     confidence: float = Field(0.9, gt=0, lt=1)
     scorecards: ScorecardConfig = ScorecardConfig()
     # The paper's learner and the hand-coded robot on the obstacle fields again with each of
     # these seeds (courses, training and runs all drawn anew, as `lagr eval --seed S` would),
     # reported beside `seed` (which is skipped here): how much the headline depends on the draw.
-    more_seeds: list[NonNegativeInt] = Field(default_factory=list)
+    more_seeds: list[Annotated[int, Field(ge=0, le=2**32 - 1)]] = Field(default_factory=list)
     # Beyond the paper: other drivers of the measured runs, on the paper's learner's training
     # (the same runs, on `seed` and every more_seeds seed; experiments/lagr/drivers.py).
     drivers: list[Literal["operator_rays", "raw", "boost"]] = Field(default_factory=list)
 
-    @field_validator("more_seeds", "drivers")
-    @classmethod
-    def _distinct(cls, items: list) -> list:
-        if len(set(items)) < len(items):
-            raise ValueError("each entry once")
-        return items
+    check_lists = field_validator("more_seeds", "drivers", "run_variants")(distinct)
 
     @model_validator(mode="after")
     def _check_variants(self) -> EvalConfig:
@@ -108,6 +110,13 @@ class EvalConfig(StrictModel):
                 # its requests are judged by the 1-NN's distance to its nearest example
                 raise ValueError(f"variants.{name}.request_quantile: needs the 1-NN learner "
                                  "(kind nearest)")
+            try:  # what its training's config checks (the learner against the rays)
+                self.train_config(v)
+            except ValidationError as exc:
+                err = exc.errors()[0]
+                where = "".join(f"{p}." for p in err["loc"])
+                msg = str(err["msg"]).removeprefix("Value error, ")
+                raise ValueError(f"variants.{name}.{where}{msg}") from None
         for name in self.run_variants or []:
             if name not in self.variants:
                 raise ValueError(f"run_variants: {name!r} is not in variants")

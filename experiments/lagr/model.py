@@ -10,6 +10,12 @@ Format ``lfo-lab/lagr-model`` version 1 (numpy ``.npz``, no pickles):
 - ``meta``: a JSON string: format, version, behaviour, learner parameters, ray parameters,
   record rate, seed, and the full resolved experiment config
 
+Loading checks everything the loader and ``lagr eval`` use: the arrays (numeric, finite,
+consistent shapes), the learner parameters against them (the rule ``lagr train``'s config
+checks too: :func:`~experiments.lagr.train_config.learner_problem`), the behaviour, and the
+config that made the file (a valid ``lagr train`` config whose learner, rays and record rate
+are the file's), so a file either loads whole or is refused with one line.
+
 Loading refits the learner (PCA + KD-trees) from the stored data, which is deterministic and
 takes milliseconds, so the file never holds fitted objects.
 """
@@ -21,10 +27,13 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+from pydantic import ValidationError
 
 from experiments.engine import atomic_path
+from experiments.lagr.train_config import TrainConfig, learner_problem
 from learn.boosted import BoostedCommands
 from learn.example_nn import ExampleNN
+from sim.lagr.world import BEHAVIOURS
 
 FORMAT = "lfo-lab/lagr-model"
 VERSION = 1
@@ -70,27 +79,47 @@ def save_model(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> None:
 
 
 def _check_learner(path: Path, learner: dict, n: int, n_rays: int) -> None:
-    """The learner parameters against the arrays: types, ranges, and n_components no more
-    than the ranges it projects (the learner would quietly cap it and report the cap)."""
-    for key in ("n_components", "n_bins", "n_neighbors"):
-        value = learner[key]
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ModelFileError(f"{path}: meta.learner.{key}: {value!r} is not a positive "
-                                 "integer")
-    if learner["n_components"] > n_rays:
-        raise ModelFileError(f"{path}: meta.learner.n_components: {learner['n_components']} is "
-                             f"more than the {n_rays} range rays it projects (ranges_m)")
-    if learner["n_neighbors"] > n:
-        raise ModelFileError(f"{path}: meta.learner.n_neighbors: {learner['n_neighbors']} is "
-                             f"more than the {n} training instances")
-    if not isinstance(learner["use_speed"], bool):
-        raise ModelFileError(f"{path}: meta.learner.use_speed: {learner['use_speed']!r} is not "
-                             "true or false")
-    scale = learner["speed_scale"]
-    if isinstance(scale, bool) or not isinstance(scale, int | float) or not (
-            np.isfinite(scale) and scale > 0):
-        raise ModelFileError(f"{path}: meta.learner.speed_scale: {scale!r} is not a positive "
-                             "number")
+    """The learner parameters against the arrays (types, ranges, n_components no more than the
+    ranges it projects)."""
+    found = learner_problem(learner, n_rays, n)
+    if found is not None:
+        what = found[1].replace("range rays it projects", "range rays it projects (ranges_m)")
+        raise ModelFileError(f"{path}: meta.learner.{found[0]}: {what}")
+
+
+def _check_config(path: Path, meta: dict, arrays: dict[str, np.ndarray]) -> None:
+    """The behaviour and the config that made the file: what ``lagr eval`` drives it with."""
+    behaviour = meta.get("behaviour")
+    if behaviour not in BEHAVIOURS:
+        raise ModelFileError(f"{path}: meta.behaviour: {behaviour!r} is not one of "
+                             f"{', '.join(BEHAVIOURS)}")
+    if not isinstance(meta.get("config"), dict):
+        raise ModelFileError(f"{path}: meta.config: missing (the lagr train config that made "
+                             "the file)")
+    try:
+        cfg = TrainConfig.model_validate(meta["config"])
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        key = ".".join(str(p) for p in err["loc"])
+        msg = str(err["msg"]).removeprefix("Value error, ")
+        raise ModelFileError(f"{path}: meta.config{'.' + key if key else ''}: "
+                             f"{' '.join(msg.split())}") from None
+    own = cfg.learner.model_dump()
+    differs = [k for k in LEARNER_KEYS if meta["learner"][k] != own[k]]
+    if differs:
+        raise ModelFileError(f"{path}: meta.learner.{differs[0]}: {meta['learner'][differs[0]]!r}"
+                             f", but meta.config.learner.{differs[0]} is {own[differs[0]]!r}")
+    bcfg = getattr(cfg.behaviours, behaviour)
+    angles = bcfg.sim.rays.angles()
+    given = arrays["ray_angles_rad"]
+    if given.shape != angles.shape or not np.allclose(given, angles, atol=1e-9):
+        raise ModelFileError(f"{path}: ray_angles_rad: {len(given)} rays, but meta.config's "
+                             f"behaviours.{behaviour}.sim.rays gives {len(angles)} over "
+                             f"{bcfg.sim.rays.spread_deg:g} deg (the rays the robot would see)")
+    if meta.get("record_hz") != bcfg.record_hz:
+        raise ModelFileError(f"{path}: meta.record_hz: {meta.get('record_hz')!r}, but "
+                             f"meta.config's behaviours.{behaviour}.record_hz is "
+                             f"{bcfg.record_hz:g}")
 
 
 def load_model(path: str | Path) -> tuple[ExampleNN, dict, dict[str, np.ndarray]]:
@@ -100,14 +129,19 @@ def load_model(path: str | Path) -> tuple[ExampleNN, dict, dict[str, np.ndarray]
     """
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as data:
-            contents = {k: data[k] for k in data.files}
+        data = np.load(path, allow_pickle=False)
+        if isinstance(data, np.lib.npyio.NpzFile):
+            with data:
+                contents = {k: data[k] for k in data.files}
     except FileNotFoundError:
         raise ModelFileError(f"{path}: file not found") from None
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
         # np.load takes anything that is not an .npz or .npy for a pickle, which it refuses.
         why = "not a numpy .npz archive" if "pickle" in str(exc) else " ".join(str(exc).split())
         raise ModelFileError(f"{path}: not a model file ({why})") from None
+    if not isinstance(data, np.lib.npyio.NpzFile):  # a .npy file: one array
+        raise ModelFileError(f"{path}: not a model file (a single numpy array, not the .npz "
+                             "archive lagr train writes)")
     if "meta" not in contents:
         raise ModelFileError(f"{path}: meta: missing")
     try:
@@ -155,6 +189,7 @@ def load_model(path: str | Path) -> tuple[ExampleNN, dict, dict[str, np.ndarray]
     if not isinstance(learner, dict) or any(k not in learner for k in LEARNER_KEYS):
         raise ModelFileError(f"{path}: meta.learner: expected keys {', '.join(LEARNER_KEYS)}")
     _check_learner(path, learner, n, ranges.shape[1])
+    _check_config(path, meta, arrays)
     try:
         model = build_learner(arrays, learner)
     except (ValueError, TypeError) as exc:

@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 from pydantic import Field, ValidationError
 
 from common.params import Params
+from common.yaml_safe import YamlError, load_yaml_file
 
 BEHAVIOURS: tuple[str, ...] = ("slalom", "stealth", "path", "obstacles", "general")
 
@@ -165,9 +165,9 @@ class Worlds(Params):
     @classmethod
     def load(cls, path: str | Path) -> Worlds:
         """Read and validate a world file (errors: :class:`WorldError`, one line)."""
-        try:
-            data = yaml.safe_load(Path(path).read_text(encoding="utf-8")) or {}
-        except (OSError, yaml.YAMLError) as exc:
+        try:  # duplicate keys, depth, aliases and size bounded, like configs and boards
+            data = load_yaml_file(path)[0] or {}
+        except (OSError, UnicodeDecodeError, YamlError) as exc:
             raise WorldError(f"{path}: cannot read: {' '.join(str(exc).split())}") from None
         try:
             return cls.model_validate(data)

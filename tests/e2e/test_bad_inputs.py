@@ -275,15 +275,28 @@ def _damaged_db(root: Path, name: str) -> Path:
 
 def _model_arrays(n: int = 12, n_rays: int = 8) -> dict[str, np.ndarray]:
     rng = np.random.default_rng(0)
+    from sim.lagr.perception import RayParams
+
     return {"ranges_m": rng.uniform(0.5, 5, (n, n_rays)), "goal_heading_rad": rng.uniform(-3, 3, n),
             "v_m_s": rng.uniform(0, 1, n), "w_rad_s": rng.uniform(-1, 1, n),
             "speed_m_s": rng.uniform(0, 1, n), "session": np.zeros(n, dtype=int),
-            "ray_angles_rad": np.linspace(-1.5, 1.5, n_rays)}
+            "ray_angles_rad": RayParams(n_rays=n_rays).angles()}
 
 
-GOOD_META = {"behaviour": "slalom", "record_hz": 3.0,
-             "learner": {"n_components": 3, "n_bins": 8, "n_neighbors": 1, "use_speed": False,
-                         "speed_scale": 1.0}}
+def _good_meta(n_rays: int = 8) -> dict:
+    """What lagr train writes beside the arrays: the learner, the rays, the whole config."""
+    from experiments.lagr.train_config import TrainConfig
+
+    cfg = TrainConfig(learner={"n_components": 3}, loo_components=[1, 2],
+                      behaviours={"slalom": {"sim": {"rays": {"n_rays": n_rays}}}})
+    bcfg = cfg.behaviours.slalom
+    return {"behaviour": "slalom", "record_hz": bcfg.record_hz,
+            "learner": {"n_components": 3, "n_bins": 8, "n_neighbors": 1, "use_speed": False,
+                        "speed_scale": 1.0},
+            "rays": bcfg.sim.rays.model_dump(), "config": cfg.model_dump(mode="json")}
+
+
+GOOD_META = _good_meta()
 
 
 def _bad_model(path: Path, name: str) -> Path:
