@@ -123,7 +123,8 @@ def test_relative_links_resolve() -> None:
             path = target.split("#", 1)[0]
             if not (page.parent / path).exists():
                 broken.append(f"{page.relative_to(ROOT)}: {target}")
-    assert not broken, "\n".join(broken)
+    assert not broken, ("broken links (results/reference/ is made by `make reference` and "
+                        "committed):\n" + "\n".join(broken))
 
 
 def _report_strings() -> list[tuple[Path, int, str]]:
