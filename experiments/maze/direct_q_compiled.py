@@ -24,6 +24,7 @@ from sim.maze.compiled import (
     GameArrays,
     game_arrays,
     game_step,
+    new_contacts,
     new_game,
     new_record,
 )
@@ -32,20 +33,17 @@ from sim.maze.game import MazeGames
 
 @njit(cache=True)  # the cache is keyed by all the project's source (common.jit_cache)
 def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: int,
-          stall_terminal: bool, trace: np.ndarray
+          stall_terminal: bool, fall_terminal: bool, trace: np.ndarray
           ) -> tuple[QTable, np.ndarray, np.ndarray, int]:
     """Play and learn n_games games; per game: time (s, with penalties) and falls; and the
     number of control steps played. The first len(trace) actions are written to trace."""
     times = np.empty(n_games)
     falls = np.empty(n_games, dtype=np.int64)
-    n_w = ga.walls.shape[0]
     state, rec = np.zeros(6), new_record(1)  # one lane: lane 0
-    vbias, jacc = np.zeros(2), np.zeros((n_w, 2))
-    age = np.full(n_w, 1 << 30, dtype=np.int64)
-    work, iwork = np.empty((n_w, 6)), np.empty(n_w, dtype=np.int64)
+    cs = new_contacts(1, ga.physics.walls.shape[0])
     cum = np.empty(lr.rates.shape[0])
     draws = 0
-    new_game(state, rec, 0, ga)
+    new_game(state, rec, 0, ga.rules)
     t, row = state_row(t, state, lr)
     for game in range(n_games):
         while True:
@@ -54,14 +52,14 @@ def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: in
                 trace[draws] = a
             draws += 1
             progress, fell, stalled, done, timed_out = game_step(
-                state, lr.rates[a, 0], lr.rates[a, 1], rec, 0, vbias, jacc, age, work, iwork, ga)
+                state, lr.rates[a, 0], lr.rates[a, 1], rec, cs, 0, ga)
             t, row = learn_step(t, lr, row, a, state, progress, fell, stalled, done, timed_out,
-                                stall_terminal)
+                                stall_terminal, fall_terminal)
             if done:
                 break
         times[game] = rec.t_s[0] + rec.penalty_s[0]
         falls[game] = rec.falls[0]
-        new_game(state, rec, 0, ga)
+        new_game(state, rec, 0, ga.rules)
         t, row = state_row(t, state, lr)
     return t, times, falls, draws
 
@@ -79,13 +77,13 @@ class Trial(NamedTuple):
 
 def play_trial(games: MazeGames, p: DirectQParams, stream: np.uint64, n_games: int,
                demos: list[pd.DataFrame] | None, passes: int, stall_terminal: bool = False,
-               n_trace: int = 0) -> Trial:
+               fall_terminal: bool = True, n_trace: int = 0) -> Trial:
     """One trial. *games* (one lane) only supplies the board, its progress field, the rules and
     physics."""
     lr = learner(tuple(games.board.spec.size_cm), p, games.dt)
     t = start_table(games, p, lr, demos, passes)
     trace = np.full(n_trace, -1, dtype=np.int64)
     t, times, falls, steps = _play(t, lr, game_arrays(games), np.uint64(stream), n_games,
-                                   stall_terminal, trace)
+                                   stall_terminal, fall_terminal, trace)
     return Trial(times, falls, int(t.n_rows[0]), t.slots.nbytes + t.values.nbytes, steps,
                  trace)

@@ -44,6 +44,7 @@ from sim.maze.compiled import (
     GameArrays,
     game_arrays,
     game_step,
+    new_contacts,
     new_game,
     new_record,
 )
@@ -105,12 +106,9 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
     over the first K steps (for tests; K may be 0)."""
     n_games = offsets.shape[0]
     L = la.kind.shape[0]
-    n_w = ga.walls.shape[0]
     dt = ag.contact.dt
     state, rec = np.zeros((L, 6)), new_record(L)
-    vbias, jacc = np.zeros((L, 2)), np.zeros((L, n_w, 2))
-    age = np.full((L, n_w), 1 << 30, dtype=np.int64)
-    work, iwork = np.empty((n_w, 6)), np.empty(n_w, dtype=np.int64)
+    cs = new_contacts(L, ga.physics.walls.shape[0])
     lane_game = np.full(L, -1, dtype=np.int64)
     live = np.zeros(L, dtype=np.bool_)
     act, activation, rates = np.zeros((L, 2)), np.zeros(L), np.zeros((L, 2))
@@ -121,14 +119,14 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
     finished = np.zeros(n_games, dtype=np.bool_)
     cap = 1
     if path_every > 0:
-        rules = ga.rules
+        rules = ga.rules.consts
         cap = n_games * (int(rules.max_game_s / dt) // path_every
                          + int(rules.max_game_s / rules.penalty_s) + 4)
     path = np.zeros((cap, 5))
     n_path, started, step = 0, 0, 0
 
     for i in range(min(L, n_games)):
-        new_game(state[i], rec, i, ga)
+        new_game(state[i], rec, i, ga.rules)
         state[i, 0] += offsets[i, 0]
         state[i, 1] += offsets[i, 1]
         lane_game[i] = i
@@ -152,8 +150,7 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
                 continue
             x0, y0 = state[i, 0], state[i, 1]
             res_p[i], res_f[i], res_s[i], res_d[i], res_to[i] = game_step(
-                state[i], rates[i, 0], rates[i, 1], rec, i, vbias[i], jacc[i], age[i], work,
-                iwork, ga)
+                state[i], rates[i, 0], rates[i, 1], rec, cs, i, ga)
             if path_every > 0:
                 steps = int(np.round(rec.t_s[i] / dt))
                 if steps % path_every == 0 or res_f[i]:
@@ -172,7 +169,7 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
             end_game(la, i)
             if started < n_games:
                 lane_game[i] = started
-                new_game(state[i], rec, i, ga)
+                new_game(state[i], rec, i, ga.rules)
                 state[i, 0] += offsets[started, 0]
                 state[i, 1] += offsets[started, 1]
                 started += 1

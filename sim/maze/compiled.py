@@ -11,7 +11,9 @@ README also compares the teacher's games on both engines). It is not bit-identic
 arbiters in its broadphase order, we in wall order, and pymunk's lanes sit on tiles far from
 the origin where floats round coarser.
 
-Everything here is per lane (scalar numba code); ``CompiledMarbleLanes`` wraps it behind the
+Everything here is per lane (scalar numba code) over named tuples: the constants
+(``PhysicsConsts``) and the board's arrays (``PhysicsArrays``), and what each lane's contacts
+carry between steps (``Contacts``). ``CompiledMarbleLanes`` wraps it behind the
 ``MarbleLanes`` interface so ``MazeGames`` can run on either engine (``physics.engine``).
 The game rules are not here: ``game_step`` (a whole lane step, for the compiled whole-run loops)
 is this physics followed by ``kernels.rules_step``, the rules written once that ``MazeGames``
@@ -42,30 +44,70 @@ from .physics import G_CM_S2, ROLLING, PhysicsParams
 COLLISION_BIAS = 0.0017970074436457143
 COLLISION_PERSISTENCE = 3  # pymunk steps (our substeps) a separated contact keeps its impulses
 
-# Layout of the per-lane physics constants vector (one float64 array, see ``constants``).
-(C_DT, C_SUBSTEPS, C_MAX_TILT, C_MAX_RATE, C_MU_RR, C_E, C_U, C_ITER, C_SLOP, C_RADIUS,
- C_ROLL_G, C_BIAS_COEF, C_HOLE_REACH) = range(13)
+
+class PhysicsConsts(NamedTuple):
+    """The constants the compiled step reads: ``PhysicsParams``', the board's and Chipmunk's
+    (``constants``). They reach the kernels as an argument, not as globals: numba would freeze
+    a global into its on-disk cache."""
+
+    dt: float  # control period (s)
+    substeps: int
+    max_tilt_rad: float
+    max_rate_rad_s: float  # tilt rate limit
+    mu_rr: float  # rolling resistance
+    restitution: float  # marble x wall, as pymunk multiplies the shapes' values
+    friction: float  # marble x wall
+    iterations: int  # solver iterations per substep
+    slop_cm: float  # collision slop
+    radius_cm: float  # the marble's
+    roll_g: float  # (5/7) g, cm/s^2
+    bias_coef: float  # Chipmunk's per-substep position correction
+    hole_reach_cm: float  # ``Board.HOLE_REACH_CM``
 
 
-def constants(board: Board, p: PhysicsParams) -> np.ndarray:
-    """The physics constants the kernels read, packed in one float64 vector."""
+def constants(board: Board, p: PhysicsParams) -> PhysicsConsts:
+    """The physics constants the kernels read."""
     if len(board.rects):
         raise ValueError(f"{board.source}: rects: the compiled engine supports capsule walls "
                          "only; use physics.engine: pymunk")
-    # Every constant reaches the kernels through this vector, not as a global: numba would
-    # freeze a global into its on-disk cache and miss a later edit in another file.
-    c = np.zeros(13)
-    c[C_DT], c[C_SUBSTEPS] = p.dt, p.substeps
-    c[C_ROLL_G] = ROLLING * G_CM_S2
-    c[C_BIAS_COEF] = 1.0 - COLLISION_BIAS ** (p.dt / p.substeps)
-    c[C_HOLE_REACH] = board.HOLE_REACH_CM
-    c[C_MAX_TILT], c[C_MAX_RATE], c[C_MU_RR] = p.max_tilt_rad, p.max_tilt_rate_rad_s, \
-        p.rolling_resistance
-    c[C_E] = 1.0 * p.wall_restitution  # pymunk multiplies the two shapes' values
-    c[C_U] = 1.0 * p.wall_friction
-    c[C_ITER], c[C_SLOP] = p.iterations, p.collision_slop_cm
-    c[C_RADIUS] = board.spec.marble_radius_cm
-    return c
+    return PhysicsConsts(
+        dt=float(p.dt), substeps=int(p.substeps), max_tilt_rad=float(p.max_tilt_rad),
+        max_rate_rad_s=float(p.max_tilt_rate_rad_s), mu_rr=float(p.rolling_resistance),
+        restitution=1.0 * p.wall_restitution, friction=1.0 * p.wall_friction,
+        iterations=int(p.iterations), slop_cm=float(p.collision_slop_cm),
+        radius_cm=float(board.spec.marble_radius_cm), roll_g=ROLLING * G_CM_S2,
+        bias_coef=1.0 - COLLISION_BIAS ** (p.dt / p.substeps),
+        hole_reach_cm=float(board.HOLE_REACH_CM))
+
+
+class PhysicsArrays(NamedTuple):
+    """Everything the compiled physics reads about a board (``physics_arrays``)."""
+
+    consts: PhysicsConsts
+    walls: np.ndarray  # (W, 10), see ``wall_table``
+    holes: np.ndarray  # (H, 2)
+    hole_r: float
+    hole_near: np.ndarray  # Board.hole_grid: cells a short move ending there may cross a hole
+    hole_inv_cell: float
+
+
+class Contacts(NamedTuple):
+    """Each lane's state carried between steps like Chipmunk's body and cached arbiters, and
+    the solver's scratch (``new_contacts``)."""
+
+    vbias: np.ndarray  # (L, 2) the pending bias velocity
+    jacc: np.ndarray  # (L, W, 2) accumulated normal / tangent impulse per wall
+    age: np.ndarray  # (L, W) int64, substeps since that wall last touched
+    work: np.ndarray  # (W, 6) scratch: this substep's contacts
+    iwork: np.ndarray  # (W,) int64 scratch: their walls
+
+
+@njit(cache=True)
+def new_contacts(n_lanes: int, n_walls: int) -> Contacts:
+    """Lanes that have touched no wall."""
+    return Contacts(vbias=np.zeros((n_lanes, 2)), jacc=np.zeros((n_lanes, n_walls, 2)),
+                    age=np.full((n_lanes, n_walls), 1 << 30, dtype=np.int64),
+                    work=np.empty((n_walls, 6)), iwork=np.empty(n_walls, dtype=np.int64))
 
 
 def wall_table(board: Board) -> np.ndarray:
@@ -97,30 +139,29 @@ def tilt_acc(tilt: float, v: float, roll_g: float, mu_rr: float, dt: float) -> f
 # compiling it; a call per control step costs nothing measurable (DIRECT's compiled step
 # 0.78-0.99 us either way, bench.direct_q).
 @njit(cache=True)
-def lane_step(state: np.ndarray, rate_x: float, rate_y: float, walls: np.ndarray,
-              vbias: np.ndarray, jacc: np.ndarray, age: np.ndarray, c: np.ndarray,
-              work: np.ndarray, iwork: np.ndarray) -> bool:
-    """Advance one marble one control period in place; True if it touched a wall.
+def lane_step(state: np.ndarray, rate_x: float, rate_y: float, cs: Contacts, i: int,
+              ph: PhysicsArrays) -> bool:
+    """Advance lane i's marble one control period in place; True if it touched a wall.
 
-    state: [x, y, vx, vy, bx, by] (cm, cm/s, rad); walls (W, 10) from ``wall_table``.
-    Carried between calls like Chipmunk's body and cached arbiters: vbias (2,) the pending
-    bias velocity, jacc (W, 2) accumulated normal / tangent impulse per wall, age (W,) substeps
-    since that wall last touched. work (W, 6) and iwork (W,) are scratch.
+    state: its [x, y, vx, vy, bx, by] (cm, cm/s, rad); cs: what its contacts carry between
+    calls (lane i's rows), and scratch.
     """
-    dt = c[C_DT]
-    n_sub = int(c[C_SUBSTEPS])
-    r_max, t_max = c[C_MAX_RATE], c[C_MAX_TILT]
+    c, walls = ph.consts, ph.walls
+    vbias, jacc, age, work, iwork = cs.vbias[i], cs.jacc[i], cs.age[i], cs.work, cs.iwork
+    dt = c.dt
+    n_sub = c.substeps
+    r_max, t_max = c.max_rate_rad_s, c.max_tilt_rad
     rx = min(max(rate_x, -r_max), r_max)
     ry = min(max(rate_y, -r_max), r_max)
     bx = min(max(state[4] + rx * dt, -t_max), t_max)
     by = min(max(state[5] + ry * dt, -t_max), t_max)
     state[4], state[5] = bx, by
-    ax = tilt_acc(bx, state[2], c[C_ROLL_G], c[C_MU_RR], dt)
-    ay = tilt_acc(by, state[3], c[C_ROLL_G], c[C_MU_RR], dt)
+    ax = tilt_acc(bx, state[2], c.roll_g, c.mu_rr, dt)
+    ay = tilt_acc(by, state[3], c.roll_g, c.mu_rr, dt)
     h = dt / n_sub
-    bias_coef = c[C_BIAS_COEF]
-    e, u, slop, r = c[C_E], c[C_U], c[C_SLOP], c[C_RADIUS]
-    n_iter = int(c[C_ITER])
+    bias_coef = c.bias_coef
+    e, u, slop, r = c.restitution, c.friction, c.slop_cm, c.radius_cm
+    n_iter = c.iterations
     n_w = walls.shape[0]
     x, y, vx, vy = state[0], state[1], state[2], state[3]
     bvx, bvy = vbias[0], vbias[1]
@@ -216,23 +257,33 @@ def lane_step(state: np.ndarray, rate_x: float, rate_y: float, walls: np.ndarray
     return touched
 
 
+@njit(cache=True, inline="always")
+def lane_hole(x0: float, y0: float, state: np.ndarray, ph: PhysicsArrays) -> int:
+    """The hole the marble crossed moving from (x0, y0) to where state is, or -1."""
+    return hole_on_segment(x0, y0, state[0], state[1], ph.holes, ph.hole_r, ph.hole_near,
+                           ph.hole_inv_cell, ph.consts.hole_reach_cm)
+
+
 @njit(cache=True)
-def lanes_step(states: np.ndarray, rates: np.ndarray, walls: np.ndarray, vbias: np.ndarray,
-               jacc: np.ndarray, age: np.ndarray, c: np.ndarray, holes: np.ndarray, hole_r: float,
-               near: np.ndarray, inv_cell: float, applied: np.ndarray, contact: np.ndarray,
-               hole: np.ndarray) -> None:
+def lanes_step(states: np.ndarray, rates: np.ndarray, cs: Contacts, ph: PhysicsArrays,
+               applied: np.ndarray, contact: np.ndarray, hole: np.ndarray) -> None:
     """``lane_step`` for every lane, writing applied rates, contact and hole index per lane."""
-    dt = c[C_DT]
-    work = np.empty((walls.shape[0], 6))
-    iwork = np.empty(walls.shape[0], dtype=np.int64)
+    dt = ph.consts.dt
     for i in range(states.shape[0]):
         x0, y0, b0x, b0y = states[i, 0], states[i, 1], states[i, 4], states[i, 5]
-        contact[i] = lane_step(states[i], rates[i, 0], rates[i, 1], walls, vbias[i], jacc[i],
-                               age[i], c, work, iwork)
+        contact[i] = lane_step(states[i], rates[i, 0], rates[i, 1], cs, i, ph)
         applied[i, 0] = (states[i, 4] - b0x) / dt
         applied[i, 1] = (states[i, 5] - b0y) / dt
-        hole[i] = hole_on_segment(x0, y0, states[i, 0], states[i, 1], holes, hole_r, near,
-                                  inv_cell, c[C_HOLE_REACH])
+        hole[i] = lane_hole(x0, y0, states[i], ph)
+
+
+def physics_arrays(board: Board, p: PhysicsParams) -> PhysicsArrays:
+    """The compiled physics' view of a board."""
+    near, inv_cell = board.hole_grid
+    return PhysicsArrays(consts=constants(board, p), walls=wall_table(board),
+                         holes=np.ascontiguousarray(board.holes, dtype=float).reshape(-1, 2),
+                         hole_r=float(board.spec.hole_radius_cm), hole_near=near,
+                         hole_inv_cell=inv_cell)
 
 
 class CompiledMarbleLanes:
@@ -243,16 +294,10 @@ class CompiledMarbleLanes:
         self.board = board
         self.params = p = params or PhysicsParams()
         self.n = n_lanes
-        self.consts = constants(board, p)
-        self.walls = wall_table(board)
-        self.holes = np.ascontiguousarray(board.holes, dtype=float).reshape(-1, 2)
-        self.hole_near, self.hole_inv_cell = board.hole_grid
+        self.arrays = physics_arrays(board, p)
         self._s = np.zeros((n_lanes, 6))
         self._s[:, 0:2] = board.start
-        n_w = len(self.walls)
-        self._vbias = np.zeros((n_lanes, 2))
-        self._jacc = np.zeros((n_lanes, n_w, 2))
-        self._age = np.full((n_lanes, n_w), 1 << 30, dtype=np.int64)
+        self._contacts = new_contacts(n_lanes, len(self.arrays.walls))
 
     # Copies, as MarbleLanes' arrays are replaced (not changed in place) by each step.
     @property
@@ -286,50 +331,35 @@ class CompiledMarbleLanes:
         contact = np.empty(self.n, dtype=np.bool_)
         hole = np.empty(self.n, dtype=np.int64)
         rates = np.ascontiguousarray(np.broadcast_to(rates, (self.n, 2)), dtype=float)
-        lanes_step(self._s, rates, self.walls, self._vbias, self._jacc, self._age, self.consts,
-                   self.holes, float(self.board.spec.hole_radius_cm), self.hole_near,
-                   self.hole_inv_cell, applied, contact, hole)
+        lanes_step(self._s, rates, self._contacts, self.arrays, applied, contact, hole)
         return applied, contact, hole
 
 
 # --- a whole game step: the physics above, then the game's kernels ----------------------------
 
-# Everything ``game_step`` reads about a board, its rules and its physics, taken from a
-# ``MazeGames`` so both engines use the same preprocessed board (field, safe path points): the
-# physics' arrays, then ``kernels.RuleArrays``' fields, taken from it so that the rule kernels
-# read either tuple.
-GameArrays = NamedTuple("GameArrays", [
-    ("consts", np.ndarray),  # physics, see ``constants``
-    ("walls", np.ndarray),  # see ``wall_table``
-    ("holes", np.ndarray),  # (H, 2)
-    ("hole_r", float),
-    ("hole_near", np.ndarray),  # Board.hole_grid: cells a short move ending there may cross a hole
-    ("hole_inv_cell", float),
-    *RuleArrays.__annotations__.items()])
+class GameArrays(NamedTuple):
+    """Everything ``game_step`` reads about a board, its rules and its physics, taken from a
+    ``MazeGames`` so both engines use the same preprocessed board (field, safe path points)."""
+
+    physics: PhysicsArrays
+    rules: RuleArrays
 
 
 def game_arrays(games) -> GameArrays:  # games: MazeGames (import would be circular)
-    """Pack a ``MazeGames``' physics, with its rule arrays, for the compiled kernels."""
-    b = games.board
-    ra: RuleArrays = games.arrays
-    near, inv_cell = b.hole_grid
-    return GameArrays(
-        constants(b, games.physics.params), wall_table(b),
-        np.ascontiguousarray(b.holes, dtype=float).reshape(-1, 2), float(b.spec.hole_radius_cm),
-        near, inv_cell, *ra)
+    """A ``MazeGames``' physics and rule arrays, for the compiled kernels."""
+    return GameArrays(physics=physics_arrays(games.board, games.physics.params),
+                      rules=games.arrays)
 
 
 @njit(cache=True)
-def game_step(state: np.ndarray, rate_x: float, rate_y: float, rec: GameRecord, i: int,
-              vbias: np.ndarray, jacc: np.ndarray, age: np.ndarray, work: np.ndarray,
-              iwork: np.ndarray, ga: GameArrays) -> tuple[float, bool, bool, bool, bool]:
-    """One control step of lane i's game (its state (6,), its entries of rec): physics, then
-    the paper's rules (``kernels.rules_step``, as ``MazeGames.step`` applies them per lane).
+def game_step(state: np.ndarray, rate_x: float, rate_y: float, rec: GameRecord, cs: Contacts,
+              i: int, ga: GameArrays) -> tuple[float, bool, bool, bool, bool]:
+    """One control step of lane i's game (its state (6,), its entries of rec and cs): physics,
+    then the paper's rules (``kernels.rules_step``, as ``MazeGames.step`` applies them per
+    lane).
 
     Returns (progress cm along the path before any move, fell, stalled, done, timed out).
     """
     x0, y0 = state[0], state[1]
-    lane_step(state, rate_x, rate_y, ga.walls, vbias, jacc, age, ga.consts, work, iwork)
-    hole = hole_on_segment(x0, y0, state[0], state[1], ga.holes, ga.hole_r, ga.hole_near,
-                           ga.hole_inv_cell, ga.consts[C_HOLE_REACH])
-    return rules_step(state, hole, rec, i, ga)
+    lane_step(state, rate_x, rate_y, cs, i, ga.physics)
+    return rules_step(state, lane_hole(x0, y0, state, ga.physics), rec, i, ga.rules)

@@ -77,10 +77,10 @@ def rule_arrays(board: Board, rules: RuleParams, field: ProgressField, path: np.
         path_d=np.ascontiguousarray(field(path)), safe=np.ascontiguousarray(safe),
         past_hole_d=np.ascontiguousarray(field(board.holes) - r.hole_radius_cm).reshape(-1),
         goal=np.array([*board.goal_center, r.goal.radius], dtype=float),
-        rules=Rules(no_progress_s=float(rules.no_progress_s), penalty_s=float(rules.penalty_s),
-                    progress_eps_cm=float(rules.progress_eps_cm),
-                    advance_cm=float(rules.advance_cm), max_game_s=float(rules.max_game_s),
-                    forward_from_best=rules.forward_from == "best", dt=float(dt)),
+        consts=Rules(no_progress_s=float(rules.no_progress_s), penalty_s=float(rules.penalty_s),
+                     progress_eps_cm=float(rules.progress_eps_cm),
+                     advance_cm=float(rules.advance_cm), max_game_s=float(rules.max_game_s),
+                     forward_from_best=rules.forward_from == "best", dt=float(dt)),
         start=board.start.copy())
 
 

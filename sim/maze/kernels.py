@@ -45,7 +45,7 @@ class RuleArrays(NamedTuple):
     safe: np.ndarray  # (P,) bool, a marble may be put down there
     past_hole_d: np.ndarray  # (H,) field value "past" each hole
     goal: np.ndarray  # cx, cy, radius
-    rules: Rules
+    consts: Rules
     start: np.ndarray  # (2,)
 
 
@@ -157,7 +157,7 @@ def new_game(state: np.ndarray, rec: GameRecord, i: int, ra: RuleArrays) -> None
 def forward_point(ra: RuleArrays, d_trouble: float) -> int:
     """Index of the first safe path point at least advance_cm closer to the goal than
     d_trouble (the last point if none is)."""
-    target = d_trouble - ra.rules.advance_cm
+    target = d_trouble - ra.consts.advance_cm
     for k in range(ra.path.shape[0]):
         if ra.path_d[k] <= target and ra.safe[k]:
             return k
@@ -175,7 +175,7 @@ def rules_step(state: np.ndarray, hole: int, rec: GameRecord, i: int, ra: RuleAr
     physics. Returns (progress cm along the path before any move, fell, stalled, done, timed
     out).
     """
-    rules = ra.rules
+    rules = ra.consts
     rec.t_s[i] += rules.dt
     d_new = field_at(ra.field, ra.inv_cell, state[0], state[1])
     progress = rec.d[i] - d_new

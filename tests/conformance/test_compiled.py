@@ -93,20 +93,17 @@ def test_game_step_matches_maze_games() -> None:
     # Short stall and game caps, so stalls, time-outs and new games all happen.
     ref = MazeGames(BOARD, n, COMPILED, RuleParams(no_progress_s=5.0, max_game_s=12.0))
     ga = compiled.game_arrays(ref)
-    n_w = len(ga.walls)
     state, rec = np.zeros((n, 6)), compiled.new_record(n)
-    vbias, jacc = np.zeros((n, 2)), np.zeros((n, n_w, 2))
-    age = np.full((n, n_w), 1 << 30, dtype=np.int64)
-    work, iwork = np.empty((n_w, 6)), np.empty(n_w, dtype=np.int64)
+    cs = compiled.new_contacts(n, len(ga.physics.walls))
     for i in range(n):
-        compiled.new_game(state[i], rec, i, ga)
+        compiled.new_game(state[i], rec, i, ga.rules)
     events, ends = 0, 0
     rng = np.random.default_rng(5)
     for r in _random_rates(rng, n, steps, hold=20) * 0.5:
         res = ref.step(r)
         for i in range(n):
             prog, fell, stalled, done, timed_out = compiled.game_step(
-                state[i], r[i, 0], r[i, 1], rec, i, vbias[i], jacc[i], age[i], work, iwork, ga)
+                state[i], r[i, 0], r[i, 1], rec, cs, i, ga)
             assert (fell, stalled, done, timed_out) == (res.fell[i], res.stalled[i],
                                                          res.done[i], res.timed_out[i])
             assert prog == pytest.approx(res.progress_cm[i], abs=1e-9)
@@ -117,7 +114,7 @@ def test_game_step_matches_maze_games() -> None:
         ends += len(ended)
         ref.reset(ended)
         for i in ended:
-            compiled.new_game(state[i], rec, i, ga)
+            compiled.new_game(state[i], rec, i, ga.rules)
     assert events > 0 and ends > 0  # the rules were exercised
 
 
@@ -130,16 +127,14 @@ def test_game_step_reaches_the_goal_like_maze_games() -> None:
     ref.physics.set_lanes(np.array([0]), start)
     ref.d[:] = ref.field(start[None])
     state, rec = np.zeros(6), compiled.new_record(1)
-    compiled.new_game(state, rec, 0, ga)
+    compiled.new_game(state, rec, 0, ga.rules)
     state[0:2] = start
     rec.d[0] = rec.best_d[0] = ref.d[0]
-    n_w = len(ga.walls)
-    scratch = (np.zeros(2), np.zeros((n_w, 2)), np.full(n_w, 1 << 30, dtype=np.int64),
-               np.empty((n_w, 6)), np.empty(n_w, dtype=np.int64))
+    cs = compiled.new_contacts(1, len(ga.physics.walls))
     rate = np.array([[0.0, -0.6]])  # tilt toward -y, where the goal is
     for _ in range(120):
         res = ref.step(rate)
-        out = compiled.game_step(state, 0.0, -0.6, rec, 0, *scratch, ga)
+        out = compiled.game_step(state, 0.0, -0.6, rec, cs, 0, ga)
         assert out[3] == res.done[0] and out[4] == res.timed_out[0]
         if res.done[0]:
             break
@@ -209,14 +204,16 @@ def _demo_db(tmp_path) -> str:
     return str(folder)
 
 
-@pytest.mark.parametrize(("variant", "stall"), [("direct", "bootstrap"), ("direct", "terminal"),
-                                                ("direct_demo", "bootstrap")])
-def test_fused_trial_equals_lockstep_lanes(tmp_path, variant: str, stall: str) -> None:
+@pytest.mark.parametrize(("variant", "stall", "fall"),
+                         [("direct", "bootstrap", "terminal"), ("direct", "terminal", "terminal"),
+                          ("direct", "bootstrap", "bootstrap"),
+                          ("direct_demo", "bootstrap", "terminal")])
+def test_fused_trial_equals_lockstep_lanes(tmp_path, variant: str, stall: str, fall: str) -> None:
     """On the same (compiled) physics, a trial in one compiled loop, the kernels' Python loop
     over lanes and the numpy oracle's lockstep lanes play the same games (to the last bit here),
     whichever block a trial runs in, and visit the same states."""
     cfg = DirectQConfig(n_trials=3, n_games=2, demo_games=2, demo_passes=2, stall=stall,
-                        demos_dir=_demo_db(tmp_path),
+                        fall=fall, demos_dir=_demo_db(tmp_path),
                         rules={"max_game_s": 60.0, "no_progress_s": 5.0})
     ref, q = oracle.play_trials(cfg, variant, [0, 1, 2])
     lanes = play_trials(cfg, variant, [0, 1, 2])
@@ -227,6 +224,7 @@ def test_fused_trial_equals_lockstep_lanes(tmp_path, variant: str, stall: str) -
     assert lanes.memory.visited_states.tolist() == q.visited().tolist()
     assert fused.memory.visited_states.tolist() == q.visited()[1:].tolist()
     assert fused.memory.steps.tolist() == lanes.memory.steps[1:].tolist()
+    assert ref.falls.sum() > 0  # the fall rule was exercised
 
 
 PYMUNK = PhysicsParams(engine="pymunk")
