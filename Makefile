@@ -39,6 +39,7 @@ lint: $(STAMP) ## ruff
 
 bench: $(STAMP) ## speed measurements (against bare pymunk and the LWPR reference, printed)
 	$(BIN)/python -m bench
+	$(BIN)/python -m bench.env
 	$(BIN)/python -m bench.lwpr
 	$(BIN)/python -m bench.direct_q
 	$(BIN)/python -m bench.practice
