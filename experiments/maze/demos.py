@@ -11,6 +11,8 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import sys
+from collections.abc import Mapping
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -34,7 +36,13 @@ SUMMARY_COLUMNS = ["game", "time_s", "falls", "attempts"]
 DATABASE_FILES = {"games.csv": GAME_COLUMNS, "games_summary.csv": SUMMARY_COLUMNS}
 META_FILE = "games.meta.json"
 META_FORMAT = "lfo-lab/maze-games"
-META_VERSION = 1
+# 2: the record carries the board's content hash, the physics and the rules (provenance).
+META_VERSION = 2
+# What a game in the database depends on besides the teacher: the board's content, the
+# physics and the rules, apart from choices that do not change a game (which engine steps
+# the physics, how lanes are laid out, the cap on a game's length: accepted games are short).
+PHYSICS_FREE = ("engine", "tile_lanes")
+RULES_FREE = ("max_game_s",)
 
 
 class DatabaseError(ConfigError):
@@ -113,7 +121,8 @@ def run_demos(cfg: DemosConfig, resolved: dict, out: Path, *, config_file: Path,
     games = concat_tables(results, "games")
     summary = concat_tables(results, "summary")
     attempts = concat_tables(results, "attempts")
-    write_database(out, games[GAME_COLUMNS], summary[SUMMARY_COLUMNS], board=cfg.board)
+    write_database(out, games[GAME_COLUMNS], summary[SUMMARY_COLUMNS], board=cfg.board,
+                   physics=cfg.physics, rules=cfg.rules)
     write_csv_atomic(out / "attempts.csv", attempts)
 
     from experiments.maze.plots import animate_game, plot_games  # matplotlib: only now
@@ -270,11 +279,19 @@ def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+def board_digest(board: str) -> str:
+    """sha256 of a board file's bytes (a config names the board by path; the games depend on
+    its content)."""
+    return _sha256(resolve_path(board).read_bytes())
+
+
 def write_database(out: Path, games: pd.DataFrame, summary: pd.DataFrame, *,
-                   board: str) -> None:
-    """games.csv, games_summary.csv and games.meta.json (their columns, rows and sha256),
-    so every reader can tell a damaged or cut-short database from the one maze demos wrote.
-    The meta file is written last: a run killed before it leaves no valid-looking record."""
+                   board: str, physics: PhysicsParams, rules: RuleParams) -> None:
+    """games.csv, games_summary.csv and games.meta.json (their columns, rows and sha256; the
+    board, its content hash, the physics and the rules the games were played with), so every
+    reader can tell a damaged or cut-short database from the one maze demos wrote, and a
+    database from another board or physics from its own. The meta file is written last: a
+    run killed before it leaves no valid-looking record."""
     from experiments.engine import write_bytes_atomic, write_json_atomic
     from experiments.engine.atomic import csv_bytes
 
@@ -284,18 +301,16 @@ def write_database(out: Path, games: pd.DataFrame, summary: pd.DataFrame, *,
         write_bytes_atomic(out / name, data)
         files[name] = {"columns": list(df.columns), "rows": len(df), "sha256": _sha256(data)}
     write_json_atomic(out / META_FILE, {"format": META_FORMAT, "version": META_VERSION,
-                                        "board": board, "n_games": int(summary.game.nunique()),
+                                        "board": board, "board_sha256": board_digest(board),
+                                        "physics": physics.model_dump(mode="json"),
+                                        "rules": rules.model_dump(mode="json"),
+                                        "n_games": int(summary.game.nunique()),
                                         "files": files})
 
 
-def check_database(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Read and check a teacher database: the meta record, every file's columns, numbers
-    (finite), row count and sha256; the games the summary lists are the games played.
-
-    Raises :class:`DatabaseError` (one line naming the file) on the first problem.
-    """
+def _read_meta(folder: Path, rerun: str) -> dict:
+    """games.meta.json, checked for the keys every reader relies on."""
     meta_path = folder / META_FILE
-    rerun = f"rerun: maze demos --out {folder}"
     try:
         meta = json.loads(meta_path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -309,10 +324,28 @@ def check_database(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
         raise DatabaseError(f"{meta_path}: format: expected {META_FORMAT!r}; {rerun}")
     if meta.get("version") != META_VERSION:
         raise DatabaseError(f"{meta_path}: version: {meta.get('version')!r} is not "
-                            f"{META_VERSION}; {rerun}")
+                            f"{META_VERSION} (a database from an older maze demos); {rerun}")
+    for key, kind in (("files", dict), ("board", str), ("board_sha256", str),
+                      ("physics", dict), ("rules", dict)):
+        if not isinstance(meta.get(key), kind):
+            raise DatabaseError(f"{meta_path}: {key}: expected a "
+                                f"{'mapping' if kind is dict else 'string'}, got "
+                                f"{type(meta.get(key)).__name__}; {rerun}")
+    return meta
+
+
+def check_database(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Read and check a teacher database: the meta record, every file's columns, numbers
+    (finite), row count and sha256; the games the summary lists are the games played.
+
+    Raises :class:`DatabaseError` (one line naming the file) on the first problem.
+    """
+    meta_path = folder / META_FILE
+    rerun = f"rerun: maze demos --out {folder}"
+    meta = _read_meta(folder, rerun)
     frames = []
     for name, columns in DATABASE_FILES.items():
-        record = (meta.get("files") or {}).get(name)
+        record = meta["files"].get(name)
         if not isinstance(record, dict) or not {"rows", "sha256"} <= set(record):
             raise DatabaseError(f"{meta_path}: files.{name}: missing rows or sha256; {rerun}")
         frames.append(_check_table(folder / name, columns, record, rerun))
@@ -323,6 +356,65 @@ def check_database(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
         raise DatabaseError(f"{folder / 'games_summary.csv'}: game: lists games "
                             f"{listed[:5]}..., games.csv holds {played[:5]}...; {rerun}")
     return games, summary
+
+
+def _differs(recorded: Mapping[str, Any], own: Mapping[str, Any], free: tuple[str, ...]
+             ) -> str | None:
+    return next((k for k in own if k not in free and recorded.get(k) != own[k]), None)
+
+
+def make_command(expect: Any, folder: Path, scale: str | None) -> str:
+    """The ``maze demos`` command line that makes the database *expect* needs in *folder*:
+    its board, the physics and rules that shape a game where they differ from the demos
+    config's, at the command's own scale."""
+    from experiments.config import load_config
+
+    cfg_path = resolve_path(DEFAULT_DEMOS_CONFIG)
+    args = ["maze demos"] + ([f"--scale {scale}"] if scale else [])
+    try:
+        base, _ = load_config(cfg_path, DemosConfig, scale=scale)
+    except ConfigError:
+        base = DemosConfig()
+    if expect.board != base.board:
+        args.append(f"--set board={expect.board}")
+    for section, free in (("physics", PHYSICS_FREE), ("rules", RULES_FREE)):
+        theirs = getattr(base, section).model_dump(mode="json")
+        for key, value in getattr(expect, section).model_dump(mode="json").items():
+            if key not in free and theirs.get(key) != value:
+                args.append(f"--set {section}.{key}={json.dumps(value)}")
+    return " ".join([*args, f"--out {folder}"])
+
+
+def check_provenance(folder: Path, expect: Any, config_file: Path | None,
+                     scale: str | None) -> None:
+    """The database in *folder* was played on *expect*'s board (by content), physics and rules
+    (those that shape a game): else a :class:`DatabaseError` naming both."""
+    meta = _read_meta(folder, f"rerun: maze demos --out {folder}")
+    where = folder / META_FILE
+
+    def hint(suffix: str) -> str:
+        other = folder.with_name(f"{folder.name}-{suffix}")
+        return f"make one with: {make_command(expect, other, scale)} and set demos_dir={other}"
+
+    try:
+        own = board_digest(expect.board)
+    except OSError as exc:
+        raise ConfigError(f"{config_file}: board: cannot read {expect.board}: "
+                          f"{exc.strerror or exc}") from None
+    if own != meta["board_sha256"]:
+        same_path = resolve_path(meta["board"]) == resolve_path(expect.board)
+        why = "the board file changed since" if same_path else "another board"
+        raise DatabaseError(f"{where}: board: the teacher database was played on "
+                            f"{meta['board']} (sha256 {meta['board_sha256'][:12]}), this "
+                            f"command's board is {expect.board} (sha256 {own[:12]}): {why}; "
+                            f"{hint(Path(expect.board).stem)}")
+    for section, free in (("physics", PHYSICS_FREE), ("rules", RULES_FREE)):
+        mine = getattr(expect, section).model_dump(mode="json")
+        key = _differs(meta[section], mine, free)
+        if key is not None:
+            raise DatabaseError(f"{where}: {section}.{key}: the teacher database was played "
+                                f"with {json.dumps(meta[section].get(key))}, this command "
+                                f"runs with {json.dumps(mine[key])}; {hint(key)}")
 
 
 def _check_table(path: Path, columns: list[str], record: dict, rerun: str) -> pd.DataFrame:
@@ -363,17 +455,35 @@ def _check_table(path: Path, columns: list[str], record: dict, rerun: str) -> pd
 
 
 def load_database(folder: Path = DEFAULT_DEMOS_DIR, *, scale: str = "quick",
-                  workers: int | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """The teacher's games (games.csv, games_summary.csv), generated first if missing, and
-    checked against their record (:func:`check_database`, a :class:`DatabaseError` if bad).
+                  workers: int | None = None, expect: Any = None,
+                  config_file: Path | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The teacher's games (games.csv, games_summary.csv), checked against their record
+    (:func:`check_database`, a :class:`DatabaseError` if bad).
+
+    With *expect* (a command's config: ``board``, ``physics``, ``rules``) the database must
+    exist (else an error naming the ``maze demos`` command that makes it, at *scale*) and
+    have been played on that board with that physics and rules (:func:`check_provenance`).
+    Without it a missing database is played first, at *scale*, saying so in one line.
 
     Learners must not read the ``contact`` column (ground truth kept for scoring only).
     """
     from experiments.config import load_config
 
+    where = f"{config_file}: demos_dir: " if config_file is not None else ""
+    if folder.is_file():
+        raise DatabaseError(f"{where}{folder} is a file, not a teacher database folder")
+    if expect is not None:
+        if not (folder / META_FILE).exists() and not (folder / "games.csv").exists():
+            raise DatabaseError(f"{where}no teacher database in {folder}; make it with: "
+                                f"{make_command(expect, folder, scale)}")
+        games, summary = check_database(folder)
+        check_provenance(folder, expect, config_file, scale)
+        return games, summary
     if not (folder / "games.csv").exists() or not (folder / "games_summary.csv").exists():
         cfg_path = resolve_path(DEFAULT_DEMOS_CONFIG)
         cfg, resolved = load_config(cfg_path, DemosConfig, scale=scale)
+        print(f"no teacher database in {folder}: playing one "
+              f"(maze demos --scale {scale} --out {folder})", file=sys.stderr, flush=True)
         run_demos(cfg, resolved, folder, config_file=cfg_path, scale=scale,
                   engine={"workers": workers},
                   manifest_extra={"config": resolved, "config_path": str(cfg_path),

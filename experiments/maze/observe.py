@@ -155,7 +155,8 @@ def run_observe(cfg: ObserveConfig, resolved: dict, out, *, config_file, scale: 
 
     load_board(cfg.board, config_file)  # bad board: a config error before anything is written
     check_engine(config_file, cfg)
-    _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"))
+    _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"),
+                               expect=cfg, config_file=config_file, scale=scale)
     check_n_observed(config_file, cfg, len(teacher))
     units = [Unit(("n", n, "trial", t), {"config": resolved, "n_games": n, "trial": t})
              for n in cfg.n_observed for t in range(cfg.n_trials)]

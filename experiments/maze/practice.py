@@ -164,7 +164,8 @@ def run_practice(cfg: PracticeConfig, resolved: dict, out, *, config_file, scale
     """Run (or resume) every unit; write fig7.csv/.png, practice.csv, curves.csv, report.md."""
     load_board(cfg.board, config_file)  # bad board: a config error before anything is written
     check_engine(config_file, cfg)
-    _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"))
+    _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"),
+                               expect=cfg, config_file=config_file, scale=scale)
     check_observed(config_file, cfg, len(teacher))
     results = run_units(practice_units(cfg, resolved), run_unit, out, seed=cfg.seed,
                         config_hash=config_hash(resolved), label="maze practice",

@@ -174,14 +174,16 @@ def load_sweep(config_file: Path, grid: Grid | None, *, scale: str) -> tuple[Swe
                       f"(as a practice config: {errors['practice']})")
 
 
-def check_inputs(config_file: Path, cfgs: list[Any], workers: int | None) -> None:
+def check_inputs(config_file: Path, cfgs: list[Any], workers: int | None,
+                 scale: str | None = None) -> None:
     """The board and the teacher database that points sharing them read (one line, exit 2
     if bad), and each point's observed games against the database's size."""
     from experiments.maze.demos import load_board, load_database
     from experiments.maze.lfo import check_n_observed
 
     load_board(cfgs[0].board, config_file)
-    _, teacher = load_database(resolve_path(cfgs[0].demos_dir), workers=workers)
+    _, teacher = load_database(resolve_path(cfgs[0].demos_dir), workers=workers,
+                               expect=cfgs[0], config_file=config_file, scale=scale)
     for cfg in cfgs:
         check_n_observed(config_file, cfg, len(teacher))
 
@@ -223,7 +225,7 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
                 units.append(Unit(("p", label, *u.key), u.params))
         per_point.append((point, label))
     for cfgs in inputs.values():  # then the files the units will read, once each
-        check_inputs(base, cfgs, engine.get("workers"))
+        check_inputs(base, cfgs, engine.get("workers"), scale)
     if shard is not None:
         k, n = shard
         units = units[k - 1::n]

@@ -27,8 +27,13 @@ from cli.lagr import main as lagr_main
 from cli.maze import main as maze_main
 from experiments.lagr.model import save_model
 from experiments.maze.demos import GAME_COLUMNS, write_database
+from sim.maze.game import RuleParams
+from sim.maze.physics import PhysicsParams
 
 REPO = Path(__file__).resolve().parents[2]
+# What the synthetic databases below record as their provenance: the default board and physics.
+PLAYED_ON = {"board": "configs/mazes/labyrinth.yaml", "physics": PhysicsParams(),
+             "rules": RuleParams()}
 EASY = yaml.safe_load((REPO / "configs/mazes/easy.yaml").read_text())
 
 # Boards: the easy board with one thing wrong.
@@ -244,7 +249,7 @@ def _damaged_db(root: Path, name: str) -> Path:
     games, summary = _games()
     if name == "nan":  # a producer that wrote NaN and recorded it faithfully
         games.loc[3, "x_cm"] = np.nan
-    write_database(folder, games, summary, board="configs/mazes/labyrinth.yaml")
+    write_database(folder, games, summary, **PLAYED_ON)
     csv = folder / "games.csv"
     data = csv.read_bytes()
     if name == "cut":
@@ -332,7 +337,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("inputs")
     db = root / "db"
     db.mkdir()
-    write_database(db, *_games(), board="configs/mazes/labyrinth.yaml")
+    write_database(db, *_games(), **PLAYED_ON)
     out: dict[str, Path] = {"db": db}
     for name in ("cut", "random", "no_column", "nan", "no_meta", "bad_meta", "edited",
                  "summary"):
