@@ -56,9 +56,10 @@ def pymunk_lanes(cfg: DirectQConfig, n: int = 30, game_s: float = 25.0) -> float
 def compiled_trial(cfg: DirectQConfig, board: Board, n_games: int) -> tuple[float, float, int]:
     """(seconds per control step, control steps per game, table bytes) of one compiled trial."""
     games = MazeGames(board, 1, cfg.physics, cfg.rules)
-    play_trial(games, cfg.learner, np.uint64(1), 1, None, 0)  # compile outside the timing
+    rules = cfg.stall == "terminal", cfg.fall == "terminal"
+    play_trial(games, cfg.learner, np.uint64(1), 1, None, 0, *rules)  # compile outside timing
     t0 = time.perf_counter()
-    r = play_trial(games, cfg.learner, np.uint64(2), n_games, None, 0)
+    r = play_trial(games, cfg.learner, np.uint64(2), n_games, None, 0, *rules)
     return (time.perf_counter() - t0) / r.steps, r.steps / n_games, r.nbytes
 
 

@@ -225,21 +225,23 @@ def reward(progress_cm: float, fell: bool, done: bool, timed_out: bool) -> float
 
 
 @njit(cache=True, inline="always")
-def terminal(fell: bool, stalled: bool, done: bool, stall_terminal: bool) -> bool:
-    """No bootstrapping across a game's end or a fall (which teleports the marble); across a
-    stall's move only with ``stall: terminal``."""
-    return done or fell or (stalled and stall_terminal)
+def terminal(fell: bool, stalled: bool, done: bool, stall_terminal: bool,
+             fall_terminal: bool) -> bool:
+    """No bootstrapping across a game's end; across a fall's move (the marble is put down
+    further on) only with ``fall: bootstrap``, across a stall's only with ``stall: bootstrap``;
+    a bootstrap is from the put-down state."""
+    return done or (fell and fall_terminal) or (stalled and stall_terminal)
 
 
 @njit(cache=True, inline="always")
 def learn_step(t: QTable, lr: Learner, row: int, a: int, state: np.ndarray, progress_cm: float,
-               fell: bool, stalled: bool, done: bool, timed_out: bool, stall_terminal: bool
-               ) -> tuple[QTable, int]:
+               fell: bool, stalled: bool, done: bool, timed_out: bool, stall_terminal: bool,
+               fall_terminal: bool) -> tuple[QTable, int]:
     """After action a in the state of *row*, the game step's outcome and the state it left:
     the Q update. Returns the table (grown if it had to) and the row of *state*."""
     t, nxt = state_row(t, state, lr)
     q_update(t.values, row, a, reward(progress_cm, fell, done, timed_out), nxt,
-             terminal(fell, stalled, done, stall_terminal), lr)
+             terminal(fell, stalled, done, stall_terminal, fall_terminal), lr)
     return t, nxt
 
 
@@ -289,10 +291,10 @@ def lanes_act(tables: List, rows: np.ndarray, streams: np.ndarray, draws: np.nda
 def lanes_learn(tables: List, lr: Learner, rows: np.ndarray, a: np.ndarray, states: np.ndarray,
                 progress_cm: np.ndarray, fell: np.ndarray, stalled: np.ndarray,
                 done: np.ndarray, timed_out: np.ndarray, lanes: np.ndarray,
-                stall_terminal: bool) -> None:
+                stall_terminal: bool, fall_terminal: bool) -> None:
     """``learn_step`` for each lane in *lanes* (one game step's outcome per lane); rows[i]
     becomes the row of states[i]."""
     for i in lanes:
         tables[i], rows[i] = learn_step(tables[i], lr, rows[i], a[i], states[i], progress_cm[i],
                                         fell[i], stalled[i], done[i], timed_out[i],
-                                        stall_terminal)
+                                        stall_terminal, fall_terminal)

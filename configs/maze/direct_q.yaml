@@ -14,6 +14,7 @@ demo_passes: 20
 demos_dir: results/maze-demos
 running_window: 100
 stall: bootstrap  # see README, "Choices and deviations"
+fall: terminal  # or bootstrap: the fall's target adds the put-down state's value
 rules: {max_game_s: 3600.0}  # early DIRECT games are long; the paper sets no cap
 scales:
   smoke: {n_trials: 2, n_games: 2, demo_games: 3, demo_passes: 1, running_window: 1}  # 3 smoke games

@@ -201,6 +201,9 @@ class DirectQConfig(StrictModel):
     # 15 s of -1 per step are its cost), or "terminal" (no bootstrap; then the stall's Q is ~-1,
     # far above Q_init, and DIRECT learns to sit still; see README).
     stall: Literal["bootstrap", "terminal"] = "bootstrap"
+    # After a fall: "terminal" (the target is the fall's -1000 alone) or "bootstrap" (-1000 plus
+    # the discounted value of the state the marble is put down in, further on; see README).
+    fall: Literal["terminal", "bootstrap"] = "terminal"
     # `maze practice`'s learning curves to overlay ("" for none).
     practice_curves: str = "results/maze-practice/curves.csv"
 

@@ -101,7 +101,7 @@ def play_trials(cfg: DirectQConfig, variant: str, trials: list[int], n_trace: in
     streams, gens = trial_streams(cfg.seed, variant, trials)
     tables = lane_tables([start_table(games, cfg.learner, lr, d, cfg.demo_passes)
                           for d in demo_picks(cfg, variant, gens)])
-    stall_terminal = cfg.stall == "terminal"
+    stall_terminal, fall_terminal = cfg.stall == "terminal", cfg.fall == "terminal"
     rows = np.zeros(n, dtype=np.int64)
     live = np.arange(n)
     lanes_rows(tables, games.state(), live, lr, rows)
@@ -116,7 +116,7 @@ def play_trials(cfg: DirectQConfig, variant: str, trials: list[int], n_trace: in
         trace[tracing, draws[tracing] - 1] = a[tracing]
         res = games.step(lr.rates[a])
         lanes_learn(tables, lr, rows, a, games.state(), res.progress_cm, res.fell, res.stalled,
-                    res.done, res.timed_out, live, stall_terminal)
+                    res.done, res.timed_out, live, stall_terminal, fall_terminal)
         ended = live[res.done[live]]
         if len(ended):
             records.append(np.stack([ended, played[ended], games.game_time_s[ended],
@@ -152,7 +152,7 @@ def play_trials_compiled(cfg: DirectQConfig, variant: str, trials: list[int], n_
     for trial, stream, demos in zip(trials, streams, demo_picks(cfg, variant, gens),
                                     strict=True):
         r = play_trial(games, cfg.learner, stream, cfg.n_games, demos, cfg.demo_passes,
-                       cfg.stall == "terminal", n_trace)
+                       cfg.stall == "terminal", cfg.fall == "terminal", n_trace)
         frames.append(pd.DataFrame({"method": variant, "trial": trial,
                                     "game": np.arange(cfg.n_games), "time_s": r.times,
                                     "falls": r.falls}))

@@ -216,19 +216,21 @@ def rewards(res: StepResult) -> np.ndarray:
     return np.where(res.done & ~res.timed_out, 0.0, reward)
 
 
-def terminals(res: StepResult, stall_terminal: bool) -> np.ndarray:
-    """Per lane: no bootstrap across a game's end, a fall's move, a stall's with ``terminal``."""
-    return res.done | res.fell | (res.stalled & stall_terminal)
+def terminals(res: StepResult, stall_terminal: bool, fall_terminal: bool = True) -> np.ndarray:
+    """Per lane: no bootstrap across a game's end, a fall's move or a stall's when they are
+    ``terminal``."""
+    return res.done | (res.fell & fall_terminal) | (res.stalled & stall_terminal)
 
 
 def q_step(q: DirectQ, games: MazeGames, rows: np.ndarray, rates_of: np.ndarray,
-           learning: np.ndarray, stall_terminal: bool = False) -> tuple[np.ndarray, StepResult]:
+           learning: np.ndarray, stall_terminal: bool = False, fall_terminal: bool = True
+           ) -> tuple[np.ndarray, StepResult]:
     """One control step in every lane: softmax action, game step, the paper's reward (10 x cm
     along the path - 1, -1000 for a fall, 0 at the goal) and the Q update on the *learning*
     lanes. Returns the next states' rows and the step result (ended games not reset)."""
     a = q.act(rows)
     res = games.step(rates_of[a])
-    reward, terminal = rewards(res), terminals(res, stall_terminal)
+    reward, terminal = rewards(res), terminals(res, stall_terminal, fall_terminal)
     next_rows = rows.copy()  # rows for learning lanes only: a finished trial must not grow it
     next_rows[learning] = q.rows(games.state()[learning], learning)
     q.learn(rows[learning], a[learning], reward[learning], next_rows[learning],
@@ -255,7 +257,7 @@ def play_trials(cfg: DirectQConfig, variant: str, trials: list[int]
     active = np.ones(n, dtype=bool)
     while active.any():
         next_rows, res = q_step(q, games, rows, rates_of, np.flatnonzero(active),
-                                cfg.stall == "terminal")
+                                cfg.stall == "terminal", cfg.fall == "terminal")
         ended = np.flatnonzero(res.done & active)
         if len(ended):
             records.append(np.stack([ended, played[ended], games.game_time_s[ended],

@@ -149,11 +149,17 @@ def test_reward_and_terminal_kernels_match_the_oracle() -> None:
     res = StepResult(np.zeros((n, 2)), np.zeros(n, bool), progress, fell, stalled, done,
                      timed_out)
     for stall_terminal in (False, True):
-        want_r, want_t = rewards(res), terminals(res, stall_terminal)
-        for i in range(n):
-            assert jit.reward(progress[i], fell[i], done[i], timed_out[i]) == want_r[i]
-            assert jit.terminal(fell[i], stalled[i], done[i], stall_terminal) == want_t[i]
-    assert set(want_r) > {0.0, -1000.0} and want_t.any() and not want_t.all()
+        for fall_terminal in (False, True):
+            want_r = rewards(res)
+            want_t = terminals(res, stall_terminal, fall_terminal)
+            for i in range(n):
+                assert jit.reward(progress[i], fell[i], done[i], timed_out[i]) == want_r[i]
+                assert jit.terminal(fell[i], stalled[i], done[i], stall_terminal,
+                                    fall_terminal) == want_t[i]
+            assert want_t.any() and not want_t.all()
+            # a fall that is not done ends the bootstrap exactly when falls are terminal
+            assert (want_t[fell & ~done & ~stalled] == fall_terminal).all()
+    assert set(want_r) > {0.0, -1000.0}
 
 
 def test_reward_per_step_in_play() -> None:
@@ -164,9 +170,9 @@ def test_reward_per_step_in_play() -> None:
 
     env = gym.make("MarbleMaze-v0").unwrapped
     env.reset(seed=0)
-    d0 = float(env.games.field(env.games.physics.pos)[0])
+    d0 = float(env.games.field(env.games.state()[:, :2])[0])
     _, r, *_ = env.step(np.array([0.6, 0.0]))
-    d1 = float(env.games.field(env.games.physics.pos)[0])
+    d1 = float(env.games.field(env.games.state()[:, :2])[0])
     assert r == pytest.approx(10 * (d0 - d1) - 1)
 
 

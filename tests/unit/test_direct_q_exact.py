@@ -12,8 +12,8 @@ rest, the board level), so the kernels key them exactly as in a game.
 Mutants of ``learn.direct_q_jit`` tried once (not committed), each failing these tests:
 - the update bootstrapping from the mean of the next state's row instead of its max, or
   without the ``- Q`` term (the learned values leave Q* by 10^4-10^5); a discount of 1 or
-  0.99 in the update instead of ``lr.discount`` (by 0.17-0.19 and 1.6-1.7); a fall that
-  bootstraps (by 28, the put-down cell's value);
+  0.99 in the update instead of ``lr.discount`` (by 0.17-0.19 and 1.6-1.7); the terminal
+  rule ignoring ``fall`` either way (by 28, the put-down cell's value);
 - the softmax dividing by 2 t, or taking exp(-(Q - Q_init) / t) (the choice frequencies' chi^2
   p-value below 1e-50; the sign flip also leaves the grid's values off Q*).
 """
@@ -21,6 +21,7 @@ Mutants of ``learn.direct_q_jit`` tried once (not committed), each failing these
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from numba import njit
 from scipy.stats import chisquare
 
@@ -113,7 +114,7 @@ def optimal_q(p: Problem, fall_terminal: bool = True, gamma: float = GAMMA) -> n
 @njit(cache=True)
 def _learn(t: QTable, lr: Learner, states: np.ndarray, nxt: np.ndarray, progress: np.ndarray,
            fell: np.ndarray, done: np.ndarray, starts: np.ndarray, stream: np.uint64,
-           n_games: int, max_steps: int) -> QTable:
+           n_games: int, max_steps: int, fall_terminal: bool) -> QTable:
     """Games from the given start cells (one per game), each action chosen by ``act`` and
     learned from by ``learn_step``, as ``experiments.maze.direct_q_compiled`` plays a game
     around the marble's physics; a game ends at the goal or after max_steps."""
@@ -126,14 +127,15 @@ def _learn(t: QTable, lr: Learner, states: np.ndarray, nxt: np.ndarray, progress
             a = act(t, row, stream, draws, lr, cum)
             draws += 1
             t, row = learn_step(t, lr, row, a, states[nxt[c, a]], progress[c, a], fell[c, a],
-                                False, done[c, a], False, False)
+                                False, done[c, a], False, False, fall_terminal)
             if done[c, a]:
                 break
             c = nxt[c, a]
     return t
 
 
-def learned_q(p: Problem, temperature: float, n_games: int, seed: int = 7) -> np.ndarray:
+def learned_q(p: Problem, temperature: float, n_games: int, fall_terminal: bool = True,
+              seed: int = 7) -> np.ndarray:
     """Q of every cell after n_games games of the kernels at the given temperature, each from a
     random playable cell (so that every cell is learned); NaN for cells never visited."""
     lr = jit.learner((float(p.width), float(p.height)), DirectQParams(temperature=temperature),
@@ -141,7 +143,7 @@ def learned_q(p: Problem, temperature: float, n_games: int, seed: int = 7) -> np
     t = new_table(Q_INIT, capacity=4, n_values=p.nxt.shape[1])  # tiny: the table must grow
     starts = np.random.default_rng(seed).choice(np.flatnonzero(p.playable), n_games)
     t = _learn(t, lr, p.states, p.nxt, p.progress, p.fell, p.done, starts, np.uint64(seed),
-               n_games, 200)
+               n_games, 200, fall_terminal)
     q = np.full(p.nxt.shape, np.nan)
     for c, s in enumerate(p.states):
         row = jit.table_find(t, jit.state_key(s, lr))
@@ -184,17 +186,24 @@ def test_chain_learns_the_optimal_q() -> None:
         assert np.abs(optimal_q(p, gamma=gamma) - want)[ok].max() > 100 * TOL
 
 
-def test_grid_with_a_hole_learns_the_optimal_q() -> None:
-    """The grid's hole puts the marble down further on with -1000: a fall ends the bootstrap,
-    so its Q* is -1000 exactly, and the learner's table (grown from 4 slots) reaches Q* for
-    every action of every cell."""
+@pytest.mark.parametrize("fall", ["terminal", "bootstrap"])
+def test_grid_with_a_hole_learns_the_optimal_q(fall: str) -> None:
+    """The grid's hole puts the marble down further on with -1000. With ``fall: terminal`` the
+    fall ends the bootstrap, so a fall's Q* is -1000 exactly; with ``bootstrap`` it is -1000
+    plus the discounted value of the put-down cell. Either way the learner's table (grown from
+    4 slots) reaches Q* for every action of every cell."""
     p = holed_grid()
-    want = optimal_q(p)
-    q = learned_q(p, 1000.0, 2000)
+    fall_terminal = fall == "terminal"
+    want = optimal_q(p, fall_terminal)
+    q = learned_q(p, 1000.0, 2000, fall_terminal)
     _assert_learned(q, want, p)
-    assert np.allclose(q[p.fell], -1000.0)
+    put_down = want[p.cell(3, 1)].max()
+    assert np.allclose(q[p.fell], -1000.0 + (0.0 if fall_terminal else GAMMA * put_down))
+    # The tolerance tells the two fall rules apart, and the discount from its neighbours.
+    assert np.abs(optimal_q(p, not fall_terminal) - want)[p.playable].max() > 100 * TOL
     for gamma in (0.9999, 0.99):
-        assert np.abs(optimal_q(p, gamma=gamma) - want)[p.playable].max() > 100 * TOL
+        gq = optimal_q(p, fall_terminal, gamma=gamma)
+        assert np.abs(gq - want)[p.playable].max() > 100 * TOL
 
 
 def _chi2_p(draws: np.ndarray, probs: np.ndarray) -> float:
@@ -223,7 +232,7 @@ def test_choices_follow_the_softmax() -> None:
     lr = jit.learner((6.0, 4.0), DirectQParams(temperature=1000.0), 1 / 60)
     starts = np.random.default_rng(7).choice(np.flatnonzero(p.playable), 2000)
     t = _learn(new_table(Q_INIT, 4, 9), lr, p.states, p.nxt, p.progress, p.fell, p.done,
-               starts, np.uint64(7), 2000, 200)
+               starts, np.uint64(7), 2000, 200, True)
     assert DirectQParams().temperature == 10.0 and DirectQParams().q_init == Q_INIT
     for temperature in (10.0, 2.0):
         draw_lr = jit.learner((6.0, 4.0), DirectQParams(temperature=temperature), 1 / 60)
