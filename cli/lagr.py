@@ -96,5 +96,58 @@ def inspect(model: str, debug: bool) -> None:
     click.echo(summary)
 
 
+@main.command("export-minari", help="Export lagr train's demonstrations as Minari datasets "
+                                     "(one per behaviour; needs the minari extra).")
+@click.option("--models", default="results/lagr-train", show_default=True, metavar="DIR",
+              help="lagr train's --out (model_<behaviour>.npz, <behaviour>/instances.csv).")
+@click.option("--behaviour", "behaviours", multiple=True, metavar="NAME",
+              help="Behaviours to export. Repeatable [default: every model file in --models].")
+@click.option("--dataset-id", default="lfo-lab/lagr-{behaviour}/trainer-v0", show_default=True,
+              metavar="ID", help="Minari id; {behaviour} is the behaviour's name.")
+@click.option("--root", default=None, metavar="DIR",
+              help="Minari's datasets folder [default: $MINARI_DATASETS_PATH, else "
+                   "~/.minari/datasets].")
+@click.option("--force", is_flag=True, help="Replace datasets with those ids.")
+@click.option("--debug", is_flag=True, help="Also print the full traceback of a failure.")
+def export_minari(models: str, behaviours: tuple[str, ...], dataset_id: str, root: str | None,
+                  force: bool, debug: bool) -> None:
+    from pathlib import Path
+
+    from experiments.config import ConfigError
+    from experiments.lagr.minari_export import export_behaviour
+    from sim.lagr.world import BEHAVIOURS
+
+    folder = Path(models)
+    names = list(behaviours) or [b for b in BEHAVIOURS if (folder / f"model_{b}.npz").exists()]
+    if not names:
+        fail(f"--models {folder}: no model_<behaviour>.npz (train with: lagr train --out "
+             f"{folder})")
+    for name in names:
+        if name not in BEHAVIOURS:
+            fail(f"--behaviour: unknown behaviour {name!r} (expected one of "
+                 f"{', '.join(BEHAVIOURS)})")
+    if len(names) > 1 and "{behaviour}" not in dataset_id:
+        fail(f"--dataset-id {dataset_id}: several behaviours need {{behaviour}} in the id")
+    from experiments.minari_io import check_dataset_id, default_root
+
+    where = f" with MINARI_DATASETS_PATH={root}" if root is not None else ""
+    for name in names:  # every id checked before anything is written
+        try:
+            check_dataset_id(dataset_id.replace("{behaviour}", name),
+                             default_root() if root is None else Path(root), force)
+        except ConfigError as exc:
+            fail(str(exc))
+    for name in names:
+        try:
+            ds, path, episodes, steps = export_behaviour(
+                folder, name, dataset_id, root=None if root is None else Path(root), force=force)
+        except ConfigError as exc:
+            fail(str(exc))
+        except Exception as exc:
+            raise run_failed(exc, debug, context=name) from None
+        click.echo(f"wrote {path} ({episodes} episodes, {steps} steps): "
+                   f"minari.load_dataset({ds!r}){where}")
+
+
 if __name__ == "__main__":
     main()

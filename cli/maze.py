@@ -136,3 +136,32 @@ def sweep(opts: RunOptions, grids: tuple[str, ...], shard: str | None) -> None:
                          overrides=opts.all_overrides, engine=opts.engine_kwargs(),
                          manifest_extra=opts.manifest_extra({}), from_grid=grid is not None,
                          shard=shard_kn))
+
+
+@main.command("export-minari", cls=OneLineCommand,
+              help="Export a teacher database as a Minari dataset (one episode per game; "
+                   "needs the minari extra).")
+@click.option("--demos", default="results/maze-demos/", show_default=True, metavar="DIR",
+              type=click.Path(file_okay=False, path_type=Path),
+              help="The teacher database (maze demos' or maze record's --out).")
+@click.option("--dataset-id", default="lfo-lab/maze-{board}/teacher-v0", show_default=True,
+              metavar="ID", help="Minari id; {board} is the board's name.")
+@click.option("--root", default=None, metavar="DIR", type=click.Path(path_type=Path),
+              help="Minari's datasets folder [default: $MINARI_DATASETS_PATH, else "
+                   "~/.minari/datasets].")
+@click.option("--force", is_flag=True, help="Replace a dataset with that id.")
+@click.option("--debug", is_flag=True, help="Also print the full traceback of a failure.")
+def export_minari(demos: Path, dataset_id: str, root: Path | None, force: bool,
+                  debug: bool) -> None:
+    from experiments.config import ConfigError
+    from experiments.maze.minari_export import export_teacher
+
+    try:
+        name, path, episodes, steps = export_teacher(demos, dataset_id, root=root, force=force)
+    except ConfigError as exc:
+        raise CliError(str(exc)) from None
+    except Exception as exc:
+        raise run_failed(exc, debug) from None
+    where = f" with MINARI_DATASETS_PATH={root}" if root is not None else ""
+    click.echo(f"wrote {path} ({episodes} episodes, {steps} steps): "
+               f"minari.load_dataset({name!r}){where}")
