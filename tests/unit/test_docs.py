@@ -1,8 +1,9 @@
 """The docs stay in their three kinds: reference pages short and current, results generated,
 history in dated journal pages; and the reports never cite issue or commit numbers.
 
-Reference pages are README.md and docs/*.md. In their prose (outside code blocks, code spans,
-HTML comments and generated blocks) there are no decimal numbers or percentages: a measured
+Reference pages are README.md and every docs/ page outside docs/journal/. In their prose
+(outside code blocks, code spans, HTML comments and generated blocks) there are no decimal
+numbers or percentages: a measured
 figure belongs to a report (and reaches a page through a generated block) or to the journal, and
 a parameter is written as code, next to its key. Nor are there dates or "Nth session"
 mentions, which mark history. Every relative link in README.md and docs/ (journal included)
@@ -20,7 +21,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
 JOURNAL = DOCS / "journal"
-REFERENCE = [ROOT / "README.md", *sorted(DOCS.glob("*.md"))]
+REFERENCE = [ROOT / "README.md",
+             *sorted(p for p in DOCS.rglob("*.md") if JOURNAL not in p.parents)]
 ALL_PAGES = [*REFERENCE, *sorted(JOURNAL.glob("*.md"))]
 
 GENERATED = re.compile(r"<!-- generated:(?P<name>[\w-]+) -->.*?<!-- /generated:(?P=name) -->",
