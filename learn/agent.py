@@ -20,11 +20,16 @@ steps pymunk call the same phases, in this order, every control step:
 What the agent sees is the observed state (marble position and velocity, board angles) and the
 walls' geometry; contact is inferred from two observed states (:func:`learn.agent_jit.
 online_contact`), never read from the simulator.
+
+Everything the phases read and write is a named tuple built by keyword: the fitted agent
+(:class:`AgentArrays`, packed from learned skills by :func:`agent_arrays`; its execution
+constants ``learn.execution.Execution``), the learner (:class:`Learner`), each lane's state
+(:class:`Lanes`) and what a step of the games did (:class:`GameEvents`).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from numba import njit
@@ -34,9 +39,11 @@ from common.jit_copy import copy_row
 
 from .agent_jit import (
     ContactParams,
+    CornerArrival,
     Memory,
     QModels,
     QParams,
+    contact_params,
     corner_id,
     lwpr_q_update,
     online_contact,
@@ -46,13 +53,9 @@ from .agent_jit import (
     wall_normal,
 )
 from .direct_q_jit import QTable
-from .lwpr_jit import Packed, predict
-
-# Execution constants vector (``AgentArrays.ex``), ``ExecutionParams`` in this order.
-E_MAX_S, E_NEAR, E_MARGIN, E_RANGE, E_SLOW, E_RATE, E_STUCK, E_MIN_ACT, E_HOLD, E_LAG = range(10)
-# Reward terms vector (``Learner.rw``), ``PrimitiveReward`` in this order, then the
-# no-progress threshold (NaN: none).
-R_CM, R_S, R_NO_PROGRESS, R_TIMEOUT, R_CORNER, R_HOLE, R_GOAL, R_CUT = range(8)
+from .execution import PRIMITIVES, WALL_KINDS, Execution, ExecutionParams
+from .lwpr_jit import Packed, pack, predict
+from .segmentation import WallGeometry
 
 
 class AgentArrays(NamedTuple):
@@ -67,13 +70,26 @@ class AgentArrays(NamedTuple):
     wall_kind: np.ndarray  # (5,) bool
     frame: np.ndarray  # (5,) bool, the policy sees the state in the wall frame (wall_frame)
     caps: np.ndarray  # (W, 5) capsule walls
-    ex: np.ndarray  # execution constants, E_*
+    ex: Execution
     contact: ContactParams
-    corner: np.ndarray  # resting corner arrival: speed cm/s, gap cm, normals' dot
+    corner: CornerArrival
     # (5,) per primitive outside the wall frame: 0, its policy gives tilt rates; > 0, it gives
     # the tilt to hold, from its input without the board's tilt, and a servo of this time
     # constant (s) reaches it
     servo: np.ndarray = np.zeros(5)
+
+
+class RewardTerms(NamedTuple):
+    """``learn.practice.PrimitiveReward`` for the kernels (``reward``)."""
+
+    per_cm: float
+    per_second: float
+    no_progress: float
+    timeout: float
+    corner: float
+    hole: float
+    goal: float
+    no_progress_cm: float  # NaN: none
 
 
 class Learner(NamedTuple):
@@ -84,7 +100,7 @@ class Learner(NamedTuple):
     q_max: np.ndarray  # (M,) the largest Q its cells ever held
     qm: QModels
     qp: QParams
-    rw: np.ndarray  # reward terms, R_*
+    rw: RewardTerms
     lwpr: bool  # Q from the models (else the tables)
     scaled: bool  # selection reshapes distances by Q
     learn: bool  # update Q from the games
@@ -133,32 +149,90 @@ class Lanes(NamedTuple):
     nrm: np.ndarray  # (W, 2)
 
 
+class GameEvents(NamedTuple):
+    """What a step of the games did to each lane, as the learner hears it (``after_step``):
+    (L,) arrays."""
+
+    progress_cm: np.ndarray  # along the path toward the goal
+    fell: np.ndarray  # bool, into a hole (the marble was moved)
+    stalled: np.ndarray  # bool, no progress for long (the marble was moved)
+    done: np.ndarray  # bool, the game ended
+    timed_out: np.ndarray  # bool, at the time cap
+
+
 def new_lanes(n_lanes: int, ag: AgentArrays) -> Lanes:
     """Lanes doing nothing yet."""
     L, M, N, W = n_lanes, ag.mem.X.shape[0], ag.mem.n_neighbours, ag.caps.shape[0]
-    b = np.bool_
+    b, i8 = np.bool_, np.int64
     return Lanes(
-        np.full(L, -1, dtype=np.int64), np.zeros((L, 6)), np.zeros((L, 2)), np.zeros(L),
-        np.zeros(L, dtype=b), np.zeros(L, dtype=b), np.zeros((L, 6)), np.zeros(L, dtype=b),
-        np.zeros((L, W), dtype=b), np.zeros(L, dtype=b), np.zeros(L), np.zeros(L, dtype=b),
-        np.zeros(L, dtype=b), np.zeros((L, 6)), np.zeros((L, N), dtype=np.int64),
-        np.zeros((L, N)), np.zeros(L), np.zeros(L), np.full((L, W * W), -1, dtype=np.int64),
-        np.zeros(L, dtype=np.int64), np.full(L, -1, dtype=np.int64), np.zeros(1, np.int64),
-        np.zeros(L, dtype=b), np.zeros((L, N), dtype=np.int64), np.zeros((L, N)),
-        np.zeros((L, 6)), np.zeros(L), np.empty((3, M)), np.zeros(6), np.zeros(6),
-        np.zeros(6), np.zeros(6), np.zeros(N), np.zeros(W, dtype=np.int64), np.zeros((W, 2)))
+        kind=np.full(L, -1, dtype=i8), goal=np.zeros((L, 6)), start_pos=np.zeros((L, 2)),
+        elapsed=np.zeros(L), c_start=np.zeros(L, dtype=b), c_known=np.zeros(L, dtype=b),
+        prev=np.zeros((L, 6)), known=np.zeros(L, dtype=b), walls=np.zeros((L, W), dtype=b),
+        timed_out=np.zeros(L, dtype=b), slow_s=np.zeros(L), contact=np.zeros(L, dtype=b),
+        pending=np.zeros(L, dtype=b), query=np.zeros((L, 6)), idx=np.zeros((L, N), dtype=i8),
+        wt=np.zeros((L, N)), progress_cm=np.zeros(L), duration_s=np.zeros(L),
+        corners=np.full((L, W * W), -1, dtype=i8), n_corners=np.zeros(L, dtype=i8),
+        in_corner=np.full(L, -1, dtype=i8), n_updates=np.zeros(1, i8),
+        need=np.zeros(L, dtype=b), new_idx=np.zeros((L, N), dtype=i8), new_wt=np.zeros((L, N)),
+        theta=np.zeros((L, 6)), future=np.zeros(L), d=np.empty((3, M)), x=np.zeros(6),
+        z=np.zeros(6), qx=np.zeros(6), qz=np.zeros(6), qv=np.zeros(N),
+        near=np.zeros(W, dtype=i8), nrm=np.zeros((W, 2)))
 
 
+# --- packing fitted skills --------------------------------------------------------------------
+class FittedSkills(Protocol):
+    """What learning from observation hands the agent (``experiments.maze.lfo.LearnedSkills``)."""
+
+    memory: Any  # learn.memory.PrimitiveMemory, fitted
+    policies: dict  # primitive name -> policy (learn.execution.Policy)
+    start_range: dict  # primitive name -> cm
+    press_tilt: dict  # primitive name -> rad
+    wall_frame: tuple  # primitive names whose policies see the wall frame
+
+
+class CornerSettings(Protocol):
+    """Practice's corner arrival settings (``learn.practice.PracticeParams``)."""
+
+    corner_speed_cm_s: float
+    corner_gap_cm: float
+
+
+def is_lwpr(policy: Any) -> bool:
+    """Whether a policy is a fitted LWPR (its predictions then run in the compiled kernel)."""
+    return hasattr(getattr(policy, "regressor", None), "models_")
+
+
+def agent_arrays(skills: FittedSkills, walls: WallGeometry, execution: ExecutionParams,
+                 q: CornerSettings, dt: float) -> AgentArrays:
+    """Pack learned skills for the kernels, on the walls' geometry, with control period dt.
+    LWPR policies are packed for :func:`lwpr_actions`; others stay in Python (``has_policy``
+    only). Contact is inferred with segmentation's constants."""
+    pol, first = pack([skills.policies[k].regressor
+                       if k in skills.policies and is_lwpr(skills.policies[k]) else None
+                       for k in PRIMITIVES], 6)
+    return AgentArrays(
+        mem=skills.memory.packed(PRIMITIVES), pol=pol, first=first,
+        has_policy=np.array([k in skills.policies for k in PRIMITIVES]),
+        start_range=np.array([skills.start_range.get(k, 0.0) for k in PRIMITIVES]),
+        press=np.array([skills.press_tilt.get(k, 0.0) for k in PRIMITIVES]),
+        wall_kind=np.array([k in WALL_KINDS for k in PRIMITIVES]),
+        frame=np.array([k in skills.wall_frame for k in PRIMITIVES]),
+        caps=np.ascontiguousarray(walls.capsules, dtype=float), ex=execution.kernel(),
+        contact=contact_params(walls.spec.marble_radius_cm, dt),
+        corner=CornerArrival(speed_cm_s=q.corner_speed_cm_s, gap_cm=q.corner_gap_cm, dot=0.5))
+
+
+# --- the control step -------------------------------------------------------------------------
 @njit(inline="always")
-def reward(rw: np.ndarray, progress: float, duration: float, no_progress: bool,
+def reward(rw: RewardTerms, progress: float, duration: float, no_progress: bool,
            timeout: bool, corner_first: bool, hole: bool, goal: bool) -> float:
     """An ended primitive's reward (paper Sec. 3): the sum of its terms; one that moved at
-    most ``rw[R_CUT]`` cm along the path made no progress."""
-    if not np.isnan(rw[R_CUT]) and progress <= rw[R_CUT]:
+    most ``rw.no_progress_cm`` cm along the path made no progress."""
+    if not np.isnan(rw.no_progress_cm) and progress <= rw.no_progress_cm:
         no_progress = True
-    return (rw[R_CM] * progress + rw[R_S] * duration + rw[R_NO_PROGRESS] * no_progress
-            + rw[R_TIMEOUT] * timeout + rw[R_CORNER] * corner_first + rw[R_HOLE] * hole
-            + rw[R_GOAL] * goal)
+    return (rw.per_cm * progress + rw.per_second * duration + rw.no_progress * no_progress
+            + rw.timeout * timeout + rw.corner * corner_first + rw.hole * hole
+            + rw.goal * goal)
 
 
 @njit(inline="always")
@@ -193,14 +267,15 @@ def begin_step(ag: AgentArrays, lr: Learner, t: QTable, la: Lanes, state: np.nda
             px, py, vx, vy = state[i, 0], state[i, 1], state[i, 2], state[i, 3]
             gx, gy = la.goal[i, 0], la.goal[i, 1]
             # Paper: within half a marble radius of the subgoal, or there by the next step.
-            arrived = np.sqrt((px - gx) ** 2 + (py - gy) ** 2) < ex[E_NEAR]
+            arrived = np.sqrt((px - gx) ** 2 + (py - gy) ** 2) < ex.arrive_cm
             nx, ny = px + vx * dt - gx, py + vy * dt - gy
-            reach_next = np.sqrt(nx * nx + ny * ny) < ex[E_NEAR]
+            reach_next = np.sqrt(nx * nx + ny * ny) < ex.arrive_cm
             sx, sy = la.start_pos[i, 0], la.start_pos[i, 1]
-            outside = (px < min(sx, gx) - ex[E_MARGIN] or px > max(sx, gx) + ex[E_MARGIN]
-                       or py < min(sy, gy) - ex[E_MARGIN] or py > max(sy, gy) + ex[E_MARGIN])
+            margin = ex.bbox_margin_cm
+            outside = (px < min(sx, gx) - margin or px > max(sx, gx) + margin
+                       or py < min(sy, gy) - margin or py > max(sy, gy) + margin)
             change = la.c_known[i] and la.contact[i] != la.c_start[i]
-            timeout = la.elapsed[i] >= ex[E_MAX_S]
+            timeout = la.elapsed[i] >= ex.max_duration_s
             if arrived or reach_next or outside or change or timeout:
                 la.kind[i] = -1
                 la.timed_out[i] = timeout
@@ -358,23 +433,24 @@ def finish_step(ag: AgentArrays, la: Lanes, state: np.ndarray, live: np.ndarray,
         k = la.kind[i]
         rx, ry = state[i, 0] - la.goal[i, 0], state[i, 1] - la.goal[i, 1]
         failed = k >= 0 and la.elapsed[i] == 0.0 and (np.sqrt(rx * rx + ry * ry)
-                                                      > ex[E_RANGE] * ag.start_range[k])
+                                                      > ex.start_range_scale * ag.start_range[k])
         speed = np.sqrt(state[i, 2] ** 2 + state[i, 3] ** 2)
-        slow = speed < ex[E_SLOW]
+        slow = speed < ex.default_speed_cm_s
         la.slow_s[i] = la.slow_s[i] + dt if slow else 0.0
-        stuck = ex[E_STUCK] > 0 and la.slow_s[i] > ex[E_STUCK]
+        stuck = ex.stuck_s > 0 and la.slow_s[i] > ex.stuck_s
         if k >= 0 and not failed and ag.has_policy[k]:
-            if activation[i] > ex[E_MIN_ACT] and not stuck:
+            if activation[i] > ex.min_activation and not stuck:
                 rates[i, 0], rates[i, 1] = act[i, 0], act[i, 1]
             elif slow:  # the default policy: tilt slightly toward the subgoal
                 tx, ty = -rx, -ry
                 inv = 1.0 / max(np.sqrt(tx * tx + ty * ty), 1e-9)
-                rates[i, 0], rates[i, 1] = ex[E_RATE] * tx * inv, ex[E_RATE] * ty * inv
-        if k >= 0 and ex[E_HOLD] > 0 and ag.wall_kind[k] and la.contact[i] and not failed:
+                rate = ex.default_rate_rad_s
+                rates[i, 0], rates[i, 1] = rate * tx * inv, rate * ty * inv
+        if k >= 0 and ex.wall_hold and ag.wall_kind[k] and la.contact[i] and not failed:
             nx, ny = wall_normal(ag.caps, state[i, 0], state[i, 1])
             # Keep the learned rate along the wall; restore the press tilt into it.
             normal_rate = rates[i, 0] * nx + rates[i, 1] * ny
-            into = (ag.press[k] - (state[i, 4] * nx + state[i, 5] * ny)) / ex[E_LAG]
+            into = (ag.press[k] - (state[i, 4] * nx + state[i, 5] * ny)) / ex.hold_lag_s
             rates[i, 0] += (into - normal_rate) * nx
             rates[i, 1] += (into - normal_rate) * ny
         if failed:
@@ -386,17 +462,17 @@ def finish_step(ag: AgentArrays, la: Lanes, state: np.ndarray, live: np.ndarray,
 
 @njit(cache=True)
 def after_step(ag: AgentArrays, lr: Learner, t: QTable, la: Lanes, state: np.ndarray,
-               live: np.ndarray, progress: np.ndarray, fell: np.ndarray, stalled: np.ndarray,
-               done: np.ndarray, timed_out: np.ndarray) -> QTable:
+               live: np.ndarray, ev: GameEvents) -> QTable:
     """The step's events, for the live lanes: progress and time accrue to the running
     primitive; a hole or no progress (the marble was moved) ends it with its penalty and the
     agent starts afresh; the goal ends it with the goal's reward; a first stable arrival in a
     corner ends it with the corner's. Returns the (possibly grown) table."""
     L = la.kind.shape[0]
     X, dt = ag.mem.X, ag.contact.dt
+    fell, stalled, done = ev.fell, ev.stalled, ev.done
     for i in range(L):
         if live[i]:
-            la.progress_cm[i] += progress[i]
+            la.progress_cm[i] += ev.progress_cm[i]
             la.duration_s[i] += dt
     for i in range(L):
         if live[i] and (fell[i] or stalled[i]):
@@ -407,7 +483,7 @@ def after_step(ag: AgentArrays, lr: Learner, t: QTable, la: Lanes, state: np.nda
             la.pending[i] = False
             la.kind[i], la.slow_s[i], la.known[i] = -1, 0.0, False
     for i in range(L):
-        if live[i] and done[i] and not timed_out[i]:
+        if live[i] and done[i] and not ev.timed_out[i]:
             if lr.learn and la.pending[i]:
                 r = reward(lr.rw, la.progress_cm[i], la.duration_s[i], False, False, False,
                            False, True)
@@ -418,8 +494,8 @@ def after_step(ag: AgentArrays, lr: Learner, t: QTable, la: Lanes, state: np.nda
     for i in range(L):
         cid = -1
         if live[i] and not done[i]:
-            cid = corner_id(ag.caps, state[i], ag.contact.marble_radius_cm, ag.corner[0],
-                            ag.corner[1], ag.corner[2], la.near, la.nrm)
+            cid = corner_id(ag.caps, state[i], ag.contact.marble_radius_cm, ag.corner, la.near,
+                            la.nrm)
         if cid >= 0 and cid != la.in_corner[i]:
             first = True
             for j in range(la.n_corners[i]):

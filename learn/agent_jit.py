@@ -49,7 +49,7 @@ from .lwpr_jit import (
     update,
     write_local,
 )
-from .segmentation import ROLL_ACC_CM_S2
+from .segmentation import DEFAULT_PARAMS, ROLL_ACC_CM_S2, SegmentParams
 
 N_CELLS = 5
 N_CELLS_6 = N_CELLS**6
@@ -83,6 +83,14 @@ class ContactParams(NamedTuple):
     dt: float
 
 
+def contact_params(marble_radius_cm: float, dt: float, sp: SegmentParams = DEFAULT_PARAMS
+                   ) -> ContactParams:
+    """Segmentation's contact constants (``sp``) for the online kernel."""
+    return ContactParams(near_tol_cm=sp.near_tol_cm, res_tol_cm_s2=sp.res_tol_cm_s2,
+                         mu_rr=sp.mu_rr, sep_speed_cm_s=sp.sep_speed_cm_s, jump_cm=sp.jump_cm,
+                         marble_radius_cm=float(marble_radius_cm), dt=float(dt))
+
+
 @njit(cache=True)
 def online_contact(caps: np.ndarray, prev: np.ndarray, now: np.ndarray, walls: np.ndarray,
                    p: ContactParams) -> bool:
@@ -112,12 +120,21 @@ def online_contact(caps: np.ndarray, prev: np.ndarray, now: np.ndarray, walls: n
     return anyc
 
 
+class CornerArrival(NamedTuple):
+    """When a resting marble has arrived in a corner (practice's corner reward)."""
+
+    speed_cm_s: float  # slower than this
+    gap_cm: float  # within this of two walls' surfaces
+    dot: float  # whose inward normals' dot product is below this
+
+
 @njit(cache=True)
-def corner_id(caps: np.ndarray, s: np.ndarray, radius: float, speed_cm_s: float,
-              gap_cm: float, corner_dot: float, near: np.ndarray, nrm: np.ndarray) -> int:
+def corner_id(caps: np.ndarray, s: np.ndarray, radius: float, ca: CornerArrival,
+              near: np.ndarray, nrm: np.ndarray) -> int:
     """``corner_contact`` for one state: the corner's id (two surfaces as one int) when the
-    marble rests slower than ``speed_cm_s`` within ``gap_cm`` of two differently oriented
-    walls, else -1. ``near`` (W,) int64 and ``nrm`` (W, 2): scratch."""
+    marble has arrived in a corner by ``ca``, else -1. ``near`` (W,) int64 and ``nrm`` (W, 2):
+    scratch."""
+    speed_cm_s, gap_cm, corner_dot = ca.speed_cm_s, ca.gap_cm, ca.dot
     if np.sqrt(s[2] * s[2] + s[3] * s[3]) >= speed_cm_s:
         return -1
     n_near = 0

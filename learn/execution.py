@@ -13,6 +13,8 @@ holds its constants and the interface a policy offers.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from pydantic import Field
 
@@ -41,6 +43,32 @@ class ExecutionParams(Params):
     min_activation: float = Field(0.1, ge=0)
     wall_hold: bool = True  # paper: wall rolling holds a constant tilt toward the wall
     hold_lag_s: float = Field(0.1, gt=0)  # ours: how fast the held tilt is restored
+
+    def kernel(self) -> Execution:
+        """These constants as the agent's kernels read them."""
+        return Execution(
+            max_duration_s=self.max_duration_s,
+            arrive_cm=self.arrive_fraction * self.marble_radius_cm,
+            bbox_margin_cm=self.bbox_margin_cm, start_range_scale=self.start_range_scale,
+            default_speed_cm_s=self.default_speed_cm_s,
+            default_rate_rad_s=self.default_rate_rad_s, stuck_s=self.stuck_s,
+            min_activation=self.min_activation, wall_hold=self.wall_hold,
+            hold_lag_s=self.hold_lag_s)
+
+
+class Execution(NamedTuple):
+    """``ExecutionParams`` for the agent's kernels (``learn.agent``), named as there."""
+
+    max_duration_s: float
+    arrive_cm: float  # arrive_fraction x marble_radius_cm
+    bbox_margin_cm: float
+    start_range_scale: float
+    default_speed_cm_s: float
+    default_rate_rad_s: float
+    stuck_s: float
+    min_activation: float
+    wall_hold: bool
+    hold_lag_s: float
 
 
 class Policy:

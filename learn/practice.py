@@ -31,7 +31,7 @@ import numpy as np
 from pydantic import Field, field_validator
 
 from common.params import Params
-from learn.agent import Learner
+from learn.agent import Learner, RewardTerms
 from learn.agent_jit import QModels, QParams, new_q_models, no_q_models
 from learn.direct_q_jit import QTable, new_table
 
@@ -131,15 +131,14 @@ def q_params(q: PracticeParams) -> QParams:
     """The Q tables' constants for the kernels."""
     edges = np.array([q.position_edges_cm] * 2 + [q.velocity_edges_cm_s] * 2
                      + [q.angle_edges_rad] * 2, dtype=float)
-    return QParams(q.version, q.C, q.b, q.discount, edges)
+    return QParams(version=q.version, C=q.C, b=q.b, discount=q.discount, edges=edges)
 
 
-def reward_vector(r: PrimitiveReward) -> np.ndarray:
-    """The reward terms in ``learn.agent.R_*`` order, then the no-progress threshold (NaN:
-    none)."""
-    cut = np.nan if r.no_progress_cm is None else r.no_progress_cm
-    return np.array([r.per_cm, r.per_second, r.no_progress, r.timeout, r.corner, r.hole, r.goal,
-                     cut])
+def reward_terms(r: PrimitiveReward) -> RewardTerms:
+    """The reward terms for the kernels (no no-progress threshold: NaN)."""
+    return RewardTerms(per_cm=r.per_cm, per_second=r.per_second, no_progress=r.no_progress,
+                       timeout=r.timeout, corner=r.corner, hole=r.hole, goal=r.goal,
+                       no_progress_cm=np.nan if r.no_progress_cm is None else r.no_progress_cm)
 
 
 def learner_arrays(state: QState, reward: PrimitiveReward, *, learn: bool, scaled: bool
@@ -148,5 +147,5 @@ def learner_arrays(state: QState, reward: PrimitiveReward, *, learn: bool, scale
     reshapes the memory's distances (both off: observation alone)."""
     lwpr = state.models is not None
     models = state.models if lwpr else no_q_models()
-    return Learner(state.has_cells, state.q_max, models, q_params(state.q),
-                   reward_vector(reward), lwpr, scaled, learn)
+    return Learner(has_cells=state.has_cells, q_max=state.q_max, qm=models, qp=q_params(state.q),
+                   rw=reward_terms(reward), lwpr=lwpr, scaled=scaled, learn=learn)

@@ -15,30 +15,29 @@ next); game g starts at the board's start moved by ``offsets[g]``.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pandas as pd
 from numba import njit
 
 from learn.agent import (
     AgentArrays,
+    GameEvents,
     Lanes,
     Learner,
     after_step,
+    agent_arrays,
     begin_step,
     end_game,
     finish_step,
+    is_lwpr,
     lwpr_actions,
     new_lanes,
     policy_actions,
     policy_inputs,
     start,
 )
-from learn.agent_jit import ContactParams
 from learn.direct_q_jit import QTable
-from learn.execution import PRIMITIVES, WALL_KINDS, ExecutionParams
-from learn.lwpr_jit import pack
+from learn.execution import PRIMITIVES
 from learn.practice import PracticeParams, PrimitiveReward, QState, learner_arrays
 from sim.maze.compiled import (
     GameArrays,
@@ -49,13 +48,6 @@ from sim.maze.compiled import (
     new_record,
 )
 from sim.maze.game import MazeGames
-
-WALL_KIND = np.array([k in WALL_KINDS for k in PRIMITIVES])
-
-
-def is_lwpr(policy: Any) -> bool:
-    """Whether a policy is a fitted LWPR (its predictions then run in the compiled kernel)."""
-    return hasattr(getattr(policy, "regressor", None), "models_")
 
 
 def python_policies(policies: dict | None) -> dict | None:
@@ -69,32 +61,6 @@ def observation_only(ag: AgentArrays) -> tuple[Learner, QTable]:
     (empty) table."""
     state = QState.new("table", len(ag.mem.X), PracticeParams())
     return learner_arrays(state, PrimitiveReward(), learn=False, scaled=False), state.table
-
-
-def agent_arrays(skills, board, execution: ExecutionParams, q: PracticeParams,
-                 dt: float) -> AgentArrays:
-    """Pack learning-from-observation skills (``experiments.maze.lfo.LearnedSkills``). LWPR
-    policies are packed for :func:`learn.agent.lwpr_actions`; others stay in Python
-    (``has_policy`` only)."""
-    from learn.segmentation import DEFAULT_PARAMS as sp
-
-    mem = skills.memory.packed(PRIMITIVES)
-    pol, first = pack([skills.policies[k].regressor
-                       if k in skills.policies and is_lwpr(skills.policies[k]) else None
-                       for k in PRIMITIVES], 6)
-    e = execution
-    ex = np.array([e.max_duration_s, e.arrive_fraction * e.marble_radius_cm, e.bbox_margin_cm,
-                   e.start_range_scale, e.default_speed_cm_s, e.default_rate_rad_s, e.stuck_s,
-                   e.min_activation, float(e.wall_hold), e.hold_lag_s])
-    return AgentArrays(
-        mem, pol, first, np.array([k in skills.policies for k in PRIMITIVES]),
-        np.array([skills.start_range.get(k, 0.0) for k in PRIMITIVES]),
-        np.array([skills.press_tilt.get(k, 0.0) for k in PRIMITIVES]), WALL_KIND.copy(),
-        np.array([k in skills.wall_frame for k in PRIMITIVES]),
-        np.ascontiguousarray(board.capsules, dtype=float), ex,
-        ContactParams(sp.near_tol_cm, sp.res_tol_cm_s2, sp.mu_rr, sp.sep_speed_cm_s,
-                      sp.jump_cm, float(board.spec.marble_radius_cm), dt),
-        np.array([q.corner_speed_cm_s, q.corner_gap_cm, 0.5]))
 
 
 @njit(cache=True)  # the cache is keyed by the compiled sources (common.jit_cache)
@@ -112,9 +78,9 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
     lane_game = np.full(L, -1, dtype=np.int64)
     live = np.zeros(L, dtype=np.bool_)
     act, activation, rates = np.zeros((L, 2)), np.zeros(L), np.zeros((L, 2))
-    res_p, res_f = np.zeros(L), np.zeros(L, dtype=np.bool_)
-    res_s, res_d = np.zeros(L, dtype=np.bool_), np.zeros(L, dtype=np.bool_)
-    res_to = np.zeros(L, dtype=np.bool_)
+    ev = GameEvents(progress_cm=np.zeros(L), fell=np.zeros(L, dtype=np.bool_),
+                    stalled=np.zeros(L, dtype=np.bool_), done=np.zeros(L, dtype=np.bool_),
+                    timed_out=np.zeros(L, dtype=np.bool_))
     times, falls = np.zeros(n_games), np.zeros(n_games, dtype=np.int64)
     finished = np.zeros(n_games, dtype=np.bool_)
     cap = 1
@@ -149,23 +115,24 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
             if not live[i]:
                 continue
             x0, y0 = state[i, 0], state[i, 1]
-            res_p[i], res_f[i], res_s[i], res_d[i], res_to[i] = game_step(
+            (ev.progress_cm[i], ev.fell[i], ev.stalled[i], ev.done[i],
+             ev.timed_out[i]) = game_step(
                 state[i], rates[i, 0], rates[i, 1], rec, cs, i, ga)
             if path_every > 0:
                 steps = int(np.round(rec.t_s[i] / dt))
-                if steps % path_every == 0 or res_f[i]:
+                if steps % path_every == 0 or ev.fell[i]:
                     path[n_path, 0], path[n_path, 1] = lane_game[i], rec.t_s[i]
                     path[n_path, 2], path[n_path, 3] = x0, y0
-                    path[n_path, 4] = res_f[i]
+                    path[n_path, 4] = ev.fell[i]
                     n_path += 1
-        t = after_step(ag, lr, t, la, state, live, res_p, res_f, res_s, res_d, res_to)
+        t = after_step(ag, lr, t, la, state, live, ev)
         for i in range(L):
-            if not live[i] or not res_d[i]:
+            if not live[i] or not ev.done[i]:
                 continue
             k = lane_game[i]
             times[k] = rec.t_s[i] + rec.penalty_s[i]
             falls[k] = rec.falls[i]
-            finished[k] = not res_to[i]
+            finished[k] = not ev.timed_out[i]
             end_game(la, i)
             if started < n_games:
                 lane_game[i] = started
@@ -240,11 +207,12 @@ class SteppedAgent:
 
     def events(self, states: np.ndarray, live: np.ndarray, res) -> None:
         """The learner's view of one game step's result (``sim.maze.game.StepResult``)."""
+        ev = GameEvents(progress_cm=np.ascontiguousarray(res.progress_cm, dtype=float),
+                        fell=res.fell, stalled=res.stalled, done=res.done,
+                        timed_out=res.timed_out)
         self.table = after_step(self.ag, self.lr, self.table, self.la,
                                 np.ascontiguousarray(states, dtype=float),
-                                np.ascontiguousarray(live, dtype=np.bool_),
-                                np.ascontiguousarray(res.progress_cm, dtype=float),
-                                res.fell, res.stalled, res.done, res.timed_out)
+                                np.ascontiguousarray(live, dtype=np.bool_), ev)
 
     def end_game(self, lanes: np.ndarray) -> None:
         """The lanes' games ended (or they restart): forget what they were doing."""

@@ -10,9 +10,10 @@ import pytest
 
 from experiments.maze.config import LfoConfig, PracticeSettings
 from experiments.maze.lfo import learn_from_observation, wall_normals
-from experiments.maze.play import SteppedAgent, agent_arrays, run_games, run_stepped
+from experiments.maze.play import SteppedAgent, run_games, run_stepped
 from experiments.paths import resolve_path
 from learn import agent_jit as aj
+from learn.agent import agent_arrays
 from learn.direct_q_jit import new_table
 from learn.execution import PRIMITIVES
 from learn.lwpr import LWPR
@@ -92,7 +93,8 @@ def test_compact_local_models_give_the_same_bits() -> None:
 
 
 def test_online_contact_matches_numpy(teacher_games) -> None:
-    p = aj.ContactParams(0.05, 2.0, 0.0012, 0.1, 0.5, BOARD.spec.marble_radius_cm, 1 / 60)
+    p = aj.ContactParams(near_tol_cm=0.05, res_tol_cm_s2=2.0, mu_rr=0.0012, sep_speed_cm_s=0.1,
+                         jump_cm=0.5, marble_radius_cm=BOARD.spec.marble_radius_cm, dt=1 / 60)
     oc = OnlineContact(BOARD, 1, 1 / 60)
     walls = np.zeros(len(BOARD.capsules), dtype=np.bool_)
     states = teacher_games[0][:, 1:7]
@@ -112,8 +114,9 @@ def test_corners_and_wall_normals_match_numpy(teacher_games) -> None:
     want = corner_contact(BOARD, slow, q, BOARD.spec.marble_radius_cm)
     W = len(BOARD.capsules)
     near, nrm = np.zeros(W, dtype=np.int64), np.zeros((W, 2))
-    got = [aj.corner_id(BOARD.capsules, s, BOARD.spec.marble_radius_cm, q.corner_speed_cm_s,
-                        q.corner_gap_cm, 0.5, near, nrm) for s in slow]
+    arrival = aj.CornerArrival(speed_cm_s=q.corner_speed_cm_s, gap_cm=q.corner_gap_cm, dot=0.5)
+    got = [aj.corner_id(BOARD.capsules, s, BOARD.spec.marble_radius_cm, arrival, near, nrm)
+           for s in slow]
     assert got == want.tolist() and (want >= 0).sum() > 10
     assert (corner_contact(BOARD, states, q, 0.6) == -1).sum() > 0.5 * len(states)
     n = np.array([aj.wall_normal(BOARD.capsules, x, y) for x, y in states[::7, 0:2]])
@@ -270,10 +273,10 @@ def test_practice_follows_the_numpy_learner(skills, representation: str) -> None
 @pytest.mark.parametrize("cut", [0.0, 0.5, None])
 def test_reward_matches_numpy(cut: float | None) -> None:
     from learn.agent import reward
-    from learn.practice import reward_vector
+    from learn.practice import reward_terms
 
     r = PrimitiveReward(no_progress_cm=cut)
-    rw = reward_vector(r)
+    rw = reward_terms(r)
     rng = np.random.default_rng(3)
     for _ in range(200):
         progress, duration = rng.choice([-2.0, 0.0, 0.3, 0.5, 4.0]), rng.uniform(0, 4)
@@ -404,11 +407,9 @@ def test_online_contact_kernel_is_the_offline_segmentation_rule(teacher_games) -
     """Segmentation's contact (``learn.segmentation.infer_contact``, vectorised over a game,
     for boards with rectangles too) and the agent's online kernel are one rule: on a capsule
     board the contact of step k -> k + 1 is the same."""
-    from learn.segmentation import DEFAULT_PARAMS as sp
     from learn.segmentation import infer_contact
 
-    p = aj.ContactParams(sp.near_tol_cm, sp.res_tol_cm_s2, sp.mu_rr, sp.sep_speed_cm_s,
-                         sp.jump_cm, BOARD.spec.marble_radius_cm, 1 / 60)
+    p = aj.contact_params(BOARD.spec.marble_radius_cm, 1 / 60)  # the agent's: segmentation's
     for steps in teacher_games:
         states = np.ascontiguousarray(steps[:, 1:7])
         offline = infer_contact(states, 1 / 60, BOARD)

@@ -63,10 +63,10 @@ def test_q_update_against_hand_computation_and_sparse_growth() -> None:
 def test_reward_terms() -> None:
     """The kernel's reward (``learn.agent.reward``) against the paper's terms by hand."""
     from learn.agent import reward
-    from learn.practice import reward_vector
+    from learn.practice import reward_terms
 
     def r_of(r: PrimitiveReward):
-        return lambda progress, duration, *flags: reward(reward_vector(r), progress, duration,
+        return lambda progress, duration, *flags: reward(reward_terms(r), progress, duration,
                                                          *flags)
 
     r = r_of(PrimitiveReward())
