@@ -15,13 +15,13 @@ config key, as ``maze practice --set``), e.g. a Fig 9 point.
 
 from __future__ import annotations
 
-import argparse
 import os
 import time
 
+import click
 import numpy as np
 
-from experiments.config import load_config
+from experiments.config import ConfigError, load_config
 from experiments.maze.config import PracticeConfig
 from experiments.maze.lfo import play_test_games
 from experiments.maze.practice import observed_skills, practice_trial
@@ -29,18 +29,23 @@ from experiments.paths import resolve_path
 from sim.maze.board import Board
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config value (repeatable)")
-    args = parser.parse_args()
+@click.command()
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override a config value (repeatable).")
+def main(overrides: tuple[str, ...]) -> None:
+    """Practice speed: game-seconds per CPU-second, unit costs, paper-scale projection."""
     cores = os.cpu_count() or 1
-    cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
-                         scale="paper", overrides=args.set)
+    try:
+        cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
+                             scale="paper", overrides=list(overrides))
+    except ConfigError as exc:  # one line, exit 2, as the CLI does
+        click.echo(f"error: {exc}", err=True)
+        raise SystemExit(2) from None
     board = Board.load(resolve_path(cfg.board))
     n_games = cfg.practice.n_games
+    extra = "; " + ", ".join(overrides) if overrides else ""
     print(f"Learning from practice (compiled engine; one trial, 5 observed games, {n_games} "
-          f"games, {cfg.practice.lanes} in lanes{'; ' + ', '.join(args.set) if args.set else ''})")
+          f"games, {cfg.practice.lanes} in lanes{extra})")
     t0 = time.process_time()
     observed_skills(cfg, 5, 0, board)  # the teacher database is segmented once per process
     first = time.process_time() - t0

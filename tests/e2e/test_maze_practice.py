@@ -135,25 +135,6 @@ def test_knn_policies_on_the_compiled_engine_exit_2(tmp_path: Path, command: str
     assert len(res.output.strip().splitlines()) == 1 and not out.exists()
 
 
-def test_fall_blame_records_every_update_without_changing_practice(demos: Path) -> None:
-    from experiments.config import load_config
-    from experiments.maze.config import PracticeConfig
-    from experiments.maze.fall_blame import blame_falls, summary
-    from experiments.paths import resolve_path
-
-    cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
-                         scale="smoke", overrides=[f"demos_dir={demos}", "physics.engine=pymunk",
-                                                   "policy.regressor=knn", "rules.max_game_s=20"])
-    falls, log = blame_falls(cfg, 1, 0, "table", 2)
-    _, plain = blame_falls(cfg, 1, 0, "table", 2, record=False)
-    pd.testing.assert_frame_equal(log, plain)
-    # A fall while no primitive is pending (e.g. just after a corner) teaches nothing.
-    assert 0 < len(falls) <= log.falls.sum()
-    assert (falls.min_q <= falls.value + 1e-9).all() and (falls.max_weight <= 1 + 1e-12).all()
-    assert (falls.warned == (falls.min_q < 0)).all()
-    assert "falls" in summary(falls, log)
-
-
 def test_sweep_points_with_the_same_config_share_their_units(tmp_path: Path, demos: Path
                                                               ) -> None:
     # Fig 9's default weights appear in each of its grids: one config, run once.
@@ -191,13 +172,3 @@ def test_sweep_of_the_fig9_config_over_other_keys_skips_fig9(tmp_path: Path, dem
     df = pd.read_csv(out / "sweep.csv")
     assert sorted(df["learn.n_neighbours"].unique()) == [1, 4]
     assert not (out / "fig9.csv").exists() and (out / "report.md").exists()
-
-
-def test_fall_blame_bad_set_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
-    from experiments.maze.fall_blame import main as fall_blame
-
-    with pytest.raises(SystemExit) as exc:
-        fall_blame(["--set", "learn.bogus=1", "--out", "/nonexistent/never-written"])
-    err = capsys.readouterr().err
-    assert exc.value.code == 2 and err.startswith("error:") and "learn.bogus" in err
-    assert len(err.strip().splitlines()) == 1

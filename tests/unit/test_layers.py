@@ -1,14 +1,19 @@
-"""The layers hold (issue 18): checked on the source with ``ast``, nothing is imported.
+"""The layers hold: checked on the source with ``ast``, nothing is imported.
 
-Rules, over every ``.py`` file under cli/ common/ sim/ learn/ experiments/ and every import in
-it (also those inside functions, and relative imports resolved):
+Rules, over every ``.py`` file under the product (cli/ common/ sim/ learn/ experiments/), the
+tools beside it (bench/: speed measurements; diagnostics/) and tests/, and every import in it
+(also those inside functions, and relative imports resolved; the tests' helper modules, on their
+path as ``oracles``, ``engine_toy``, are named ``tests.*`` here):
 
 * ``sim`` and ``learn`` never import each other; ``common`` imports no other layer;
-* nothing imports ``cli`` (except ``cli`` itself);
+* nothing imports ``cli`` (except ``cli`` itself and the tests);
+* the product imports no tool and no test; bench/ and diagnostics/ import neither each other
+  nor the tests;
 * no import cycles between modules (a function-level import is an edge like any other);
-* no private names (leading underscore) imported from another module;
+* no private names (leading underscore) imported from another module (the tests may: they
+  exercise private helpers directly);
 * one strict pydantic config base: ``extra="forbid"`` is set in the listed base classes only;
-* every folder of a package has an ``__init__.py``.
+* every folder of a package (product and tools) has an ``__init__.py``.
 
 Each failing rule prints its offending edges as ``importer -> imported``.
 """
@@ -20,7 +25,14 @@ from functools import cache
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGES = ("cli", "common", "sim", "learn", "experiments")
+PRODUCT = ("cli", "common", "sim", "learn", "experiments")
+TOOLS = ("bench", "diagnostics")
+TESTS = "tests"
+PACKAGES = (*PRODUCT, *TOOLS)
+# What tests/conftest.py puts on the path: the top-level names of the modules and packages in
+# tests/ (``import oracles.lwpr_numpy`` is tests/oracles/lwpr_numpy.py).
+TEST_TOPS = {p.stem for p in (ROOT / TESTS).glob("*.py")} | {
+    p.name for p in (ROOT / TESTS).iterdir() if (p / "__init__.py").exists()}
 
 # Known violations not fixed yet, as (importer, imported) module pairs. Each is a debt: remove the
 # entry when the code is fixed (test_allow_list_is_current fails on a stale entry). A violation
@@ -41,7 +53,7 @@ def _module_name(path: Path) -> str:
 @cache
 def _sources() -> dict[str, tuple[Path, ast.Module]]:
     out = {}
-    for pkg in PACKAGES:
+    for pkg in (*PACKAGES, TESTS):
         for path in sorted((ROOT / pkg).rglob("*.py")):
             out[_module_name(path)] = (path, ast.parse(path.read_text(), filename=str(path)))
     return out
@@ -63,7 +75,15 @@ def _resolve(importer: str, node: ast.ImportFrom) -> str:
 
 
 def _project(name: str) -> bool:
-    return name.split(".")[0] in PACKAGES
+    return name.split(".")[0] in PACKAGES or name.split(".")[0] in TEST_TOPS
+
+
+def _canonical(importer: str, name: str) -> str:
+    """*name* as this test names modules: a test helper imported by its path name gets the
+    ``tests.`` prefix (only the tests import them so)."""
+    if _top(importer) == TESTS and name.split(".")[0] in TEST_TOPS:
+        return f"{TESTS}.{name}"
+    return name
 
 
 @cache
@@ -76,11 +96,13 @@ def _imports() -> list[tuple[str, str, str | None, int]]:
             if isinstance(node, ast.Import):
                 for alias in node.names:
                     if _project(alias.name):
-                        out.append((importer, alias.name, None, node.lineno))
+                        out.append((importer, _canonical(importer, alias.name), None,
+                                    node.lineno))
             elif isinstance(node, ast.ImportFrom):
                 target = _resolve(importer, node)
                 if not _project(target):
                     continue
+                target = _canonical(importer, target)
                 for alias in node.names:
                     sub = f"{target}.{alias.name}"
                     if sub in mods:  # ``from pkg import module``
@@ -127,8 +149,19 @@ def test_common_imports_no_layer():
 
 
 def test_nothing_imports_cli():
-    bad = {(a, b) for a, b in _edges() if _top(b) == "cli" and _top(a) != "cli"}
+    bad = {(a, b) for a, b in _edges() if _top(b) == "cli" and _top(a) not in ("cli", TESTS)}
     assert not bad - ALLOWED_EDGES, _report(bad, "imports of cli/")
+
+
+def test_the_product_imports_no_tool_and_no_test():
+    bad = {(a, b) for a, b in _edges() if _top(a) in PRODUCT and _top(b) not in PRODUCT}
+    assert not bad - ALLOWED_EDGES, _report(bad, "the product importing bench/diagnostics/tests")
+
+
+def test_tools_import_neither_each_other_nor_the_tests():
+    bad = {(a, b) for a, b in _edges()
+           if _top(a) in TOOLS and _top(b) != _top(a) and _top(b) in (*TOOLS, TESTS)}
+    assert not bad - ALLOWED_EDGES, _report(bad, "bench/diagnostics importing each other or tests")
 
 
 def test_sim_and_learn_import_no_experiments():
@@ -139,8 +172,9 @@ def test_sim_and_learn_import_no_experiments():
 
 def test_no_private_names_from_another_module():
     bad = {(a, f"{b}.{name}") for a, b, name, _line in _imports()
-           if a != b and name is not None and name.startswith("_")}
-    bad |= {(a, b) for a, b in _edges() if any(p.startswith("_") for p in b.split("."))}
+           if a != b and name is not None and name.startswith("_") and _top(a) != TESTS}
+    bad |= {(a, b) for a, b in _edges()
+            if any(p.startswith("_") for p in b.split(".")) and _top(a) != TESTS}
     assert not bad - ALLOWED_EDGES, _report(bad, "private names imported from another module")
 
 

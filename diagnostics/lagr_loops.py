@@ -1,5 +1,5 @@
-"""LAGR obstacle fields: where the learned robot's collisions come from. A diagnostic, not part
-of ``make figures`` (docs/lagr.md, "Most learned collisions are loops after the shift").
+"""LAGR obstacle fields: where the learned robot's collisions come from (the journal's "Most
+learned collisions are loops after the shift").
 
 Reruns ``lagr eval``'s unit of one learner variant (same config, seed and unit stream, so the
 same runs) with every control tick logged: pose, goal heading, command, the latent distance to
@@ -9,19 +9,20 @@ collision's shift manoeuvre, later), the median latent distance, how often an ob
 within 1.5 m ahead and the mean speed command; and how many collisions come from runs caught
 in a loop (at least 5 collisions)::
 
-    .venv/bin/python -m bench.lagr_loops [--scale paper] [--variant paper] [--set KEY=VALUE]
+    .venv/bin/python -m diagnostics lagr-loops [--scale paper] [--variant paper] [--set K=V]
 """
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
+import click
 import numpy as np
 import pandas as pd
 
 import experiments.lagr.evaluate as E
-from experiments.config import load_config
+from diagnostics.config import fail, load, set_option
+from experiments.config import SCALES
 from experiments.engine.seeds import seed_sequence
 from experiments.lagr.eval_config import EvalConfig
 from experiments.lagr.train_config import load_worlds, single_threaded_blas
@@ -75,7 +76,7 @@ def logged_unit(cfg: EvalConfig, resolved: dict, worlds, variant: str
 
 
 def summary(log: pd.DataFrame, kind: np.ndarray, runs: pd.DataFrame) -> None:
-    """Print the figures docs/lagr.md quotes."""
+    """Print the figures the journal quotes."""
     new_run = (log.t.diff() < 0) | (log.course != log.course.shift())
     restart = (log.t.diff() > 0.5) & ~new_run  # back-off and shift between two ticks
     seg = (restart | new_run).cumsum()
@@ -107,20 +108,23 @@ def summary(log: pd.DataFrame, kind: np.ndarray, runs: pd.DataFrame) -> None:
           f"shift: {int(total - (runs.collisions > 0).sum())}")
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--config", default="configs/lagr/eval.yaml")
-    ap.add_argument("--scale", default="paper")
-    ap.add_argument("--variant", default="paper")
-    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    ap.add_argument("--out", default=None, help="CSV of the tick log")
-    a = ap.parse_args()
+@click.command()
+@click.option("--config", default="configs/lagr/eval.yaml", show_default=True)
+@click.option("--scale", type=click.Choice(SCALES), default="paper", show_default=True)
+@click.option("--variant", default="paper", show_default=True, help="lagr eval's variant")
+@set_option
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="CSV of the tick log.")
+def main(config: str, scale: str, variant: str, overrides: tuple[str, ...],
+         out: Path | None) -> None:
+    """Where the learned robot's collisions come from: lagr eval's unit, every tick logged."""
+    cfg, resolved = load(config, EvalConfig, scale, list(overrides))
+    if variant not in cfg.variants:
+        fail(f"--variant: {variant!r} is not in {config}'s variants")
     single_threaded_blas()
-    cfg, resolved = load_config(Path(a.config), EvalConfig, scale=a.scale, overrides=a.overrides)
-    log, kind, runs = logged_unit(cfg, resolved, load_worlds(cfg.worlds, Path(a.config)),
-                                  a.variant)
-    if a.out:
-        log.to_csv(a.out, index=False)
+    log, kind, runs = logged_unit(cfg, resolved, load_worlds(cfg.worlds, Path(config)), variant)
+    if out:
+        log.to_csv(out, index=False)
     summary(log, kind, runs)
 
 

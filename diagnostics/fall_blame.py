@@ -10,7 +10,7 @@ penalty (hole, no progress, the 4 s limit), received there or discounted from a 
 takes Q below 0, since the other reward terms are tens per primitive against C = 10,000. An
 unwarned fall is one the learner had learned nothing against at that query.
 
-    python -m experiments.maze.fall_blame --games 200 --out results/maze-fall-blame
+    .venv/bin/python -m diagnostics fall-blame --games 200 --out results/maze-fall-blame
 
 writes ``falls.csv`` (one row per fall) and prints a summary. ``--set`` takes the keys of
 ``configs/maze/practice.yaml`` (``physics.engine`` is always ``pymunk`` here).
@@ -18,15 +18,15 @@ writes ``falls.csv`` (one row per fall) and prints a summary. ``--set`` takes th
 
 from __future__ import annotations
 
-import argparse
-import sys
 from collections import Counter
 from pathlib import Path
 
+import click
 import numpy as np
 import pandas as pd
 
-from experiments.config import ConfigError, load_config
+from diagnostics.config import fail, load, set_option
+from experiments.config import SCALES, ConfigError
 from experiments.engine.atomic import write_csv_atomic
 from experiments.maze.config import PracticeConfig
 from experiments.maze.demos import load_board, load_database
@@ -113,31 +113,37 @@ def summary(falls: pd.DataFrame, log: pd.DataFrame) -> str:
     ])
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--games", type=int, default=200, help="practice games")
-    parser.add_argument("--observed", type=int, default=5, help="observed teacher games")
-    parser.add_argument("--trial", type=int, default=0)
-    parser.add_argument("--q", choices=["table", "lwpr"], default="table")
-    parser.add_argument("--guide", choices=["learned", "law"], default="learned",
-                        help="law: guide_probe's hand-written Guide law in place of the learned")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    parser.add_argument("--out", type=Path, default=Path("results/maze-fall-blame"))
-    args = parser.parse_args(argv)
+@click.command()
+@click.option("--games", type=click.IntRange(min=1), default=200, show_default=True,
+              help="Practice games.")
+@click.option("--observed", type=click.IntRange(min=1), default=5, show_default=True,
+              help="Observed teacher games.")
+@click.option("--trial", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--q", "representation", type=click.Choice(["table", "lwpr"]), default="table",
+              show_default=True)
+@click.option("--guide", type=click.Choice(["learned", "law"]), default="learned",
+              show_default=True,
+              help="law: guide_probe's hand-written Guide law in place of the learned one.")
+@click.option("--scale", type=click.Choice(SCALES), default="paper", show_default=True)
+@set_option
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("results/maze-fall-blame"), show_default=True)
+def main(games: int, observed: int, trial: int, representation: str, guide: str, scale: str,
+         overrides: tuple[str, ...], out: Path) -> None:
+    """Which experiences practice blames for a fall (practice.yaml, pymunk, stepped)."""
+    config = "configs/maze/practice.yaml"
+    cfg, _ = load(config, PracticeConfig, scale, [*overrides, "physics.engine=pymunk"])
     try:
-        cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
-                             scale="paper", overrides=[*args.set, "physics.engine=pymunk"])
-        load_board(cfg.board, resolve_path("configs/maze/practice.yaml"))
+        load_board(cfg.board, resolve_path(config))
         load_database(resolve_path(cfg.demos_dir), workers=1)  # checked before it is read
-    except ConfigError as exc:  # one line, exit 2, as the CLI does
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
-    guide = GuideLaw() if args.guide == "law" else None
-    falls, log = blame_falls(cfg, args.observed, args.trial, args.q, args.games, guide=guide)
-    args.out.mkdir(parents=True, exist_ok=True)
-    write_csv_atomic(args.out / "falls.csv", falls)
-    write_csv_atomic(args.out / "games.csv", log)
-    print(summary(falls, log))
+    except ConfigError as exc:
+        fail(str(exc))
+    law = GuideLaw() if guide == "law" else None
+    falls, log = blame_falls(cfg, observed, trial, representation, games, guide=law)
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv_atomic(out / "falls.csv", falls)
+    write_csv_atomic(out / "games.csv", log)
+    click.echo(summary(falls, log))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,5 @@
+"""``python -m diagnostics NAME ...``."""
+
+from diagnostics.commands import main
+
+main()

@@ -1,0 +1,17 @@
+"""Every diagnostic as one command of a click group (``python -m diagnostics NAME ...``)."""
+
+from __future__ import annotations
+
+import click
+
+from diagnostics import fall_blame, lagr_loops, lagr_protocol
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+def main() -> None:
+    """Diagnostics: instrumented reruns that print the figures the journal quotes."""
+
+
+main.add_command(lagr_loops.main, "lagr-loops")
+main.add_command(lagr_protocol.main, "lagr-protocol")
+main.add_command(fall_blame.main, "fall-blame")
