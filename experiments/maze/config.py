@@ -14,6 +14,7 @@ from pydantic import (
 )
 
 from experiments.config import StrictModel, distinct
+from experiments.maze.variant_config import VariantName, VariantSettings
 from experiments.schema import cross_check, limit
 from learn.direct_q import DirectQParams
 from learn.execution import ExecutionParams
@@ -102,8 +103,13 @@ class LfoConfig(StrictModel):
     execution: ExecutionParams = ExecutionParams()
     physics: PhysicsParams = PhysicsParams()
     rules: RuleParams = RuleParams()
+    # Beyond the paper: variants of the Guide's learning run beside the paper's learner
+    # (experiments.maze.variants), on its observed games, test starts and seeds.
+    variants: list[VariantName] = []
+    variant: VariantSettings = VariantSettings()
 
     check_observed = field_validator("n_observed")(distinct)
+    check_guide_variants = field_validator("variants")(distinct)
 
 
 class Fig5Config(StrictModel):

@@ -1,0 +1,47 @@
+"""The config of the Guide's learning variants (beyond the paper; ``experiments.maze.variants``):
+which run beside the paper's learner, and their settings. Where the methods' papers leave a
+value open it is ours, and a config value."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from experiments.config import StrictModel
+
+VARIANT_NAMES = ("dagger", "dart", "servo")
+VariantName = Literal["dagger", "dart", "servo"]
+
+
+class DaggerSettings(StrictModel):
+    """DAgger (Ross, Gordon and Bagnell 2011): rounds of learner games labelled by the teacher."""
+
+    rounds: int = Field(3, ge=1, le=100)
+    games: int = Field(3, ge=1, le=100)  # learner games per round, played at once
+    # A labelled game stops here (simulated s): its states so far are labelled all the same.
+    max_game_s: float = Field(120.0, gt=0, le=3600.0)
+
+
+class DartSettings(StrictModel):
+    """DART (Laskey et al. 2017): noise on the teacher's executed rates while it plays again."""
+
+    # alpha: the noise's covariance is this x the covariance of the paper's learner's Guide
+    # errors on its own training rows (the paper's choice of noise, at its alpha = 1)
+    scale: float = Field(1.0, gt=0, le=100.0)
+
+
+class ServoSettings(StrictModel):
+    """A Guide that gives the tilt to hold, a servo of time constant ``lag_s`` producing the
+    rate; the tilt it learns is the teacher's ``lag_s`` later (so on the teacher's own states
+    the servo's rate is about the teacher's)."""
+
+    lag_s: float = Field(0.15, gt=0, le=2.0)  # the teacher's hand: 0.12-0.22 s
+
+
+class VariantSettings(StrictModel):
+    """Every variant's settings (each used only when the variant runs)."""
+
+    dagger: DaggerSettings = DaggerSettings()
+    dart: DartSettings = DartSettings()
+    servo: ServoSettings = ServoSettings()
