@@ -32,9 +32,10 @@ from experiments.maze.config import PracticeConfig
 from experiments.maze.demos import load_board, load_database
 from experiments.maze.guide_probe import GuideLaw
 from experiments.maze.lfo import start_offsets
-from experiments.maze.play import SteppedAgent, agent_arrays, run_stepped
+from experiments.maze.play import SteppedAgent, run_stepped
 from experiments.maze.practice import observed_skills
 from experiments.paths import resolve_path
+from learn.agent import agent_arrays
 from learn.agent_jit import q_of
 from learn.practice import QState, learner_arrays
 from sim.maze.board import Board
