@@ -32,13 +32,6 @@ from .direct_q_jit import QTable, grown, table_find, table_row
 from .lwpr import ACTIVE_W, LWPR
 from .lwpr_jit import (
     ACTIVE_R2,
-    F_BETA,
-    F_BETA0,
-    F_C,
-    F_M,
-    F_P,
-    F_UN,
-    F_X0,
     FitParams,
     compact_diagonal,
     fit_params,
@@ -49,6 +42,7 @@ from .lwpr_jit import (
     update,
     write_local,
 )
+from .lwpr_layout import Columns
 from .segmentation import DEFAULT_PARAMS, ROLL_ACC_CM_S2, SegmentParams
 
 N_CELLS = 5
@@ -343,7 +337,7 @@ def lwpr_q_at(qm: QModels, q: np.ndarray, X: np.ndarray, i: int, C: float, x: np
 
 
 @njit(cache=True)
-def field_bound(rf: np.ndarray, k: int, lay: np.ndarray, r2: float, g: np.ndarray) -> float:
+def field_bound(rf: np.ndarray, k: int, lay: Columns, r2: float, g: np.ndarray) -> float:
     """An upper bound of receptive field k's local model where it is active.
 
     Its prediction is linear in the (normalised) input, y_k = beta0 + g . (x - x0), and the
@@ -357,16 +351,16 @@ def field_bound(rf: np.ndarray, k: int, lay: np.ndarray, r2: float, g: np.ndarra
         return -np.inf
     g[:] = 0.0
     for r in range(n_use - 1, -1, -1):  # dy/dz_{r-1} from dy/dz_r
-        un, p = lay[F_UN] + r * d, lay[F_P] + r * d
+        un, p = lay.Un + r * d, lay.P + r * d
         pg = 0.0
         for i in range(d):
             pg += rf[k, p + i] * g[i]
         for i in range(d):
-            g[i] += rf[k, un + i] * (rf[k, lay[F_BETA] + r] - pg)
-    top, spread = rf[k, lay[F_BETA0]], 0.0
+            g[i] += rf[k, un + i] * (rf[k, lay.beta + r] - pg)
+    top, spread = rf[k, lay.beta0], 0.0
     for i in range(d):
-        m = rf[k, lay[F_M] + i * d + i]
-        top += g[i] * (rf[k, lay[F_C] + i] - rf[k, lay[F_X0] + i])
+        m = rf[k, lay.M + i * d + i]
+        top += g[i] * (rf[k, lay.c + i] - rf[k, lay.x0 + i])
         spread += g[i] * g[i] / (m * m) if m != 0 else (np.inf if g[i] != 0 else 0.0)
     top += np.sqrt((r2 + 1e-6) * spread)
     return top + 1e-6 + 1e-9 * abs(top)
@@ -408,8 +402,8 @@ def lwpr_q_update(qm: QModels, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
         for r in range(n):
             if r >= n_old or work[r, 2 * d] > ACTIVE_W:  # only these fields changed
                 for k in range(d):
-                    a[r, k] = rf[r, lay[F_C] + k]
-                    m = a[r, d + k] = rf[r, lay[F_M] + k * d + k]
+                    a[r, k] = rf[r, lay.c + k]
+                    m = a[r, d + k] = rf[r, lay.M + k * d + k]
                     # Its box: |dx_k| < sqrt(r2 / D_kk) around the centre.
                     half = np.sqrt(ACTIVE_R2 * (1.0 / (m * m))) if m != 0 else np.inf
                     a[r, A_LO + k] = (a[r, k] - half) * qm.norm_in[k]

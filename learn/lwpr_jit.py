@@ -24,17 +24,12 @@ from numba import njit
 from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
 from common.jit_copy import copy_rows
 
-from .lwpr_layout import ACTIVE_W, TINY, state_layout
+from .lwpr_layout import ACTIVE_W, TINY, Columns, columns, state_layout
 
 # A field takes part (w = exp(-q / 2) > ACTIVE_W) only where q < ACTIVE_R2; above INACTIVE_Q
 # it surely does not, whatever the rounding of exp.
 ACTIVE_R2 = float(-2.0 * np.log(ACTIVE_W))
 INACTIVE_Q = ACTIVE_R2 + 1e-6
-# Column offsets of the fields of an ``LWPRModel`` row (``offsets``), in this order.
-FIELDS = ("c", "M", "alpha", "lam", "x0", "beta0", "E", "sum_e2", "n_reg", "stats", "beta",
-          "H", "Rs", "U", "Un", "P", "SZ", "meta_b", "SSp", "trust", "meta_h")
-(F_C, F_M, F_ALPHA, F_LAM, F_X0, F_BETA0, F_E, F_SUM_E2, F_NREG, F_STATS, F_BETA, F_H, F_RS,
- F_U, F_UN, F_P, F_SZ, F_META_B, F_SSP, F_TRUST, F_META_H) = range(len(FIELDS))
 S_SS, S_SR, S_MSE, S_W, S_N = range(5)  # the columns of a projection's ``stats``
 
 
@@ -42,8 +37,8 @@ class Packed(NamedTuple):
     """Receptive fields of several single-output models, stacked.
 
     Model m owns rows ``start[m]:start[m + 1]`` of ``rf``; its inputs are divided by
-    ``norm_in[m]`` and its output multiplied by ``norm_out[m]``. ``layout`` holds the column
-    offsets of ``FIELDS``; ``diag`` whether each model's metric is diagonal.
+    ``norm_in[m]`` and its output multiplied by ``norm_out[m]``. ``layout`` holds the rows'
+    columns; ``diag`` whether each model's metric is diagonal.
     """
 
     rf: np.ndarray  # (rows, fields)
@@ -53,16 +48,8 @@ class Packed(NamedTuple):
     norm_in: np.ndarray  # (models, d)
     norm_out: np.ndarray  # (models,)
     diag: np.ndarray  # (models,) bool
-    layout: np.ndarray  # (len(FIELDS),) int64
+    layout: Columns
     n_in: int
-
-
-def offsets(n_in: int) -> np.ndarray:
-    """Column offsets of ``FIELDS`` in the rows of an ``LWPRModel`` with *n_in* inputs (its
-    rows are laid out by ``state_layout(n_in)``)."""
-    where = {name: a for name, a, _, _ in state_layout(n_in)}
-    return np.array([where[f] for f in FIELDS], dtype=np.int64)
-
 
 
 def pack(estimators: Sequence[Any], n_in: int) -> tuple[Packed, np.ndarray]:
@@ -76,26 +63,26 @@ def pack(estimators: Sequence[Any], n_in: int) -> tuple[Packed, np.ndarray]:
             continue
         first.append(len(nin))
         for j, m in enumerate(est.models_):
-            layout = offsets(m.n_in) if layout is None else layout
+            layout = columns(m.n_in) if layout is None else layout
             rows.append(m.state)
             start.append(start[-1] + m.n_rf)
             nin.append(est.norm_in_)
             nout.append(est.norm_out_[j])
             diag.append(m.diag_only)
     if layout is None:  # nothing fitted: an empty pack of the right shape
-        layout = offsets(n_in)
+        layout = columns(n_in)
         width = state_layout(n_in)[-1][2]
     else:
         width = rows[0].shape[1]
     rf = np.concatenate(rows) if rows else np.zeros((0, width))
     d = n_in
-    c, m = layout[F_C], layout[F_M]
+    c, m = layout.c, layout.M
     act = np.concatenate([rf[:, c:c + d], rf[:, m:m + d * d:d + 1]], axis=1)
-    return (Packed(np.ascontiguousarray(rf), np.ascontiguousarray(act),
-                   compact_local(rf, layout, d),
-                   np.array(start, dtype=np.int64),
-                   np.array(nin, dtype=float).reshape(-1, n_in), np.array(nout, dtype=float),
-                   np.array(diag, dtype=np.bool_), layout, n_in),
+    return (Packed(rf=np.ascontiguousarray(rf), act=np.ascontiguousarray(act),
+                   local=compact_local(rf, layout, d), start=np.array(start, dtype=np.int64),
+                   norm_in=np.array(nin, dtype=float).reshape(-1, n_in),
+                   norm_out=np.array(nout, dtype=float), diag=np.array(diag, dtype=np.bool_),
+                   layout=layout, n_in=n_in),
             np.array(first, dtype=np.int64))
 
 
@@ -104,11 +91,11 @@ def local_width(d: int, n_proj: int) -> int:
     return d + 2 + n_proj * (2 * d + 1)
 
 
-def compact_local(rf: np.ndarray, layout: np.ndarray, d: int) -> np.ndarray:
+def compact_local(rf: np.ndarray, layout: Columns, d: int) -> np.ndarray:
     """Each field's local model in the order :func:`local_prediction` reads it (see
     :func:`write_local`). Prediction reads ~40 contiguous numbers per field instead of four
     runs scattered over a 317-column row."""
-    n_reg = rf[:, layout[F_NREG]]
+    n_reg = rf[:, layout.n_reg]
     out = np.zeros((len(rf), local_width(d, max(int(n_reg.max()) if len(rf) else 0, 1))))
     for k in range(len(rf)):
         write_local(rf, k, layout, d, out, 0)
@@ -116,33 +103,33 @@ def compact_local(rf: np.ndarray, layout: np.ndarray, d: int) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
-def n_predict(rf: np.ndarray, k: int, lay: np.ndarray, d: int) -> int:
+def n_predict(rf: np.ndarray, k: int, lay: Columns, d: int) -> int:
     """The number of projections field k's prediction uses, -1 if it does not predict
     (``LWPRModel.n_predict``)."""
-    st = lay[F_STATS]
-    if not rf[k, lay[F_TRUST]] > 0:
+    st = lay.stats
+    if not rf[k, lay.trust] > 0:
         return -1
-    n_reg = int(rf[k, lay[F_NREG]])
+    n_reg = int(rf[k, lay.n_reg])
     return n_reg if rf[k, st + (n_reg - 1) * 5 + S_N] > 2 * d else n_reg - 1
 
 
 @njit(cache=True)
-def write_local(rf: np.ndarray, k: int, lay: np.ndarray, d: int, out: np.ndarray, o0: int
+def write_local(rf: np.ndarray, k: int, lay: Columns, d: int, out: np.ndarray, o0: int
                 ) -> None:
     """Field k's local model (d inputs) into row k of *out* from column o0 on: x0 (d), beta0,
     the number of projections R its prediction uses (:func:`n_predict`; -1: the field does
     not predict), then per projection u (d), beta, p (d) (the row must have room for them,
     :func:`local_width`)."""
     for i in range(d):
-        out[k, o0 + i] = rf[k, lay[F_X0] + i]
+        out[k, o0 + i] = rf[k, lay.x0 + i]
     n_use = n_predict(rf, k, lay, d)
-    out[k, o0 + d], out[k, o0 + d + 1] = rf[k, lay[F_BETA0]], n_use
+    out[k, o0 + d], out[k, o0 + d + 1] = rf[k, lay.beta0], n_use
     for r in range(n_use):
         o = o0 + d + 2 + r * (2 * d + 1)
         for i in range(d):
-            out[k, o + i] = rf[k, lay[F_UN] + r * d + i]
-            out[k, o + d + 1 + i] = rf[k, lay[F_P] + r * d + i]
-        out[k, o + d] = rf[k, lay[F_BETA] + r]
+            out[k, o + i] = rf[k, lay.Un + r * d + i]
+            out[k, o + d + 1 + i] = rf[k, lay.P + r * d + i]
+        out[k, o + d] = rf[k, lay.beta + r]
 
 
 @njit(cache=True, inline="always")
@@ -168,14 +155,14 @@ def local_prediction(local: np.ndarray, k: int, o0: int, xn: np.ndarray, z: np.n
 
 
 @njit(cache=True, inline="always")
-def local_model_lev(rf: np.ndarray, k: int, lay: np.ndarray, xn: np.ndarray, z: np.ndarray
+def local_model_lev(rf: np.ndarray, k: int, lay: Columns, xn: np.ndarray, z: np.ndarray
                     ) -> tuple[float, float]:
     """Receptive field k's local linear (PLS) prediction at the normalised input xn, and its
     leverage ``sum_r s_r^2 / SS_r`` over the projections it predicts with (z: scratch of the
     same length; it may be xn itself, which is then overwritten)."""
     d = xn.shape[0]
-    x0, b0 = lay[F_X0], lay[F_BETA0]
-    un, beta, pp, st = lay[F_UN], lay[F_BETA], lay[F_P], lay[F_STATS]
+    x0, b0 = lay.x0, lay.beta0
+    un, beta, pp, st = lay.Un, lay.beta, lay.P, lay.stats
     for i in range(d):
         z[i] = xn[i] - rf[k, x0 + i]
     yk, lev = rf[k, b0], 0.0
@@ -191,7 +178,7 @@ def local_model_lev(rf: np.ndarray, k: int, lay: np.ndarray, xn: np.ndarray, z: 
 
 
 @njit(cache=True, inline="always")
-def local_model(rf: np.ndarray, k: int, lay: np.ndarray, xn: np.ndarray, z: np.ndarray
+def local_model(rf: np.ndarray, k: int, lay: Columns, xn: np.ndarray, z: np.ndarray
                 ) -> float:
     """Receptive field k's local linear (PLS) prediction at the normalised input xn
     (:func:`local_model_lev` without the leverage)."""
@@ -199,14 +186,14 @@ def local_model(rf: np.ndarray, k: int, lay: np.ndarray, xn: np.ndarray, z: np.n
 
 
 @njit(cache=True, inline="always")
-def activation_q(rf: np.ndarray, k: int, lay: np.ndarray, diag: bool, xn: np.ndarray,
+def activation_q(rf: np.ndarray, k: int, lay: Columns, diag: bool, xn: np.ndarray,
                  out: np.ndarray, row: int) -> float:
     """The exponent q of field k's activation w = exp(-q / 2) at the normalised input xn,
     q = |M (xn - c)|^2 (M upper triangular, or diagonal with *diag*); row ``row`` of out
     receives dx = xn - c (columns 0:d) and M dx (d:2 d). (A row index, not views: slices of
     the caller's scratch cost the update's loop a third of its speed.)"""
     d = xn.shape[0]
-    c, mm = lay[F_C], lay[F_M]
+    c, mm = lay.c, lay.M
     q = 0.0
     for i in range(d):
         out[row, i] = xn[i] - rf[k, c + i]
@@ -222,7 +209,7 @@ def activation_q(rf: np.ndarray, k: int, lay: np.ndarray, diag: bool, xn: np.nda
 
 
 @njit(cache=True, error_model="numpy")
-def predict_one(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
+def predict_one(rf: np.ndarray, k0: int, k1: int, lay: Columns, diag: bool,
                 xn: np.ndarray, z: np.ndarray, keep: np.ndarray) -> tuple[float, float, float]:
     """(y, largest activation, standard deviation) of the model whose receptive fields are
     rows k0:k1 of rf at the normalised input xn (``LWPR.predict_unchecked`` for one row and
@@ -233,7 +220,7 @@ def predict_one(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
     field sigma^2 = MSE / (W - SSp) (1 + w sum_r s_r^2 / SS_r) of its last predicting
     projection, combined as sqrt(sum w (sigma^2 + (y_k - y)^2)) / sum w."""
     d = xn.shape[0]
-    st = lay[F_STATS]
+    st = lay.stats
     w_max, sw, swy, n = 0.0, 0.0, 0.0, 0
     for k in range(k0, k1):
         w = np.exp(-0.5 * activation_q(rf, k, lay, diag, xn, z, 0))
@@ -246,7 +233,7 @@ def predict_one(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
         swy += w * yk
         last = st + max(n_use - 1, 0) * 5
         keep[n, 0], keep[n, 1], keep[n, 2] = w, yk, lev
-        keep[n, 3] = rf[k, last + S_MSE] / (rf[k, last + S_W] - rf[k, lay[F_SSP]])
+        keep[n, 3] = rf[k, last + S_MSE] / (rf[k, last + S_W] - rf[k, lay.SSp])
         n += 1
     if sw <= 0.0:
         return 0.0, w_max, np.inf
@@ -259,7 +246,7 @@ def predict_one(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
 
 
 @njit(cache=True)
-def predict_table(rf: np.ndarray, lay: np.ndarray, diag: bool, X: np.ndarray
+def predict_table(rf: np.ndarray, lay: Columns, diag: bool, X: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`predict_one` for every row of the normalised inputs X (n, d) of the model whose
     fields are the rows of rf (``LWPRModel.predict``): (y, largest activation, std), each (n,)."""
@@ -274,11 +261,11 @@ def predict_table(rf: np.ndarray, lay: np.ndarray, diag: bool, X: np.ndarray
 
 
 @njit(cache=True)
-def predict_rows(rf: np.ndarray, k0: int, k1: int, lay: np.ndarray, diag: bool,
+def predict_rows(rf: np.ndarray, k0: int, k1: int, lay: Columns, diag: bool,
                  norm_in: np.ndarray, x: np.ndarray, z: np.ndarray) -> tuple[float, float]:
     """(y, largest activation) of the model whose receptive fields are rows k0:k1 of rf, at
     input x (d,) before normalisation by norm_in (:func:`predict_one`); y is 0 where no
-    trusted receptive field is active. ``lay``: offsets of FIELDS; z: scratch (d,)."""
+    trusted receptive field is active. ``lay``: the rows' columns; z: scratch (d,)."""
     d = x.shape[0]
     for i in range(d):
         z[i] = x[i] / norm_in[i]
@@ -359,9 +346,8 @@ class FitParams(NamedTuple):
     init_S2: float
     init_M: np.ndarray  # (d, d)
     init_alpha: np.ndarray  # (d, d)
-    layout: np.ndarray  # offsets of FIELDS
-    # After the fields above, so that older positional construction still works: a diagonal
-    # metric, no meta learning, no pruning unless set.
+    layout: Columns
+    # Defaults: a diagonal metric, no meta learning, no pruning unless set.
     diag: bool = True
     meta: bool = False
     meta_rate: float = 250.0
@@ -378,13 +364,15 @@ def compact_diagonal(model: Any) -> bool:
 
 def fit_params(model: Any) -> FitParams:
     """An ``LWPRModel``'s constants for :func:`update`."""
-    return FitParams(model.n_in, model.init_reg, model.w_gen, model.penalty, model.update_D,
-                     model.init_lambda, model.final_lambda, model.tau_lambda,
-                     model.add_threshold, model.init_S2,
-                     np.ascontiguousarray(model.init_M, dtype=float),
-                     np.ascontiguousarray(model.init_alpha, dtype=float), offsets(model.n_in),
-                     bool(model.diag_only), bool(model.meta), float(model.meta_rate),
-                     float(model.w_prune))
+    return FitParams(d=model.n_in, init_reg=model.init_reg, w_gen=model.w_gen,
+                     penalty=model.penalty, update_D=model.update_D,
+                     init_lambda=model.init_lambda, final_lambda=model.final_lambda,
+                     tau_lambda=model.tau_lambda, add_threshold=model.add_threshold,
+                     init_S2=model.init_S2, init_M=np.ascontiguousarray(model.init_M, dtype=float),
+                     init_alpha=np.ascontiguousarray(model.init_alpha, dtype=float),
+                     layout=columns(model.n_in), diag=bool(model.diag_only),
+                     meta=bool(model.meta), meta_rate=float(model.meta_rate),
+                     w_prune=float(model.w_prune))
 
 
 @njit(cache=True, inline="always")
@@ -410,32 +398,32 @@ def _add_rf(rf: np.ndarray, n: int, x: np.ndarray, y: float, template: int, fp: 
         copy_rows(bigger, rf, n)
         rf = bigger
     lay, d = fp.layout, fp.d
-    st = lay[F_STATS]
+    st = lay.stats
     rf[n, :] = 0.0
     for i in range(d):
-        rf[n, lay[F_C] + i] = x[i]
-        rf[n, lay[F_X0] + i] = x[i]
+        rf[n, lay.c + i] = x[i]
+        rf[n, lay.x0 + i] = x[i]
         for j in range(d):
             if template < 0:
-                rf[n, lay[F_M] + i * d + j] = fp.init_M[i, j]
-                rf[n, lay[F_ALPHA] + i * d + j] = fp.init_alpha[i, j]
+                rf[n, lay.M + i * d + j] = fp.init_M[i, j]
+                rf[n, lay.alpha + i * d + j] = fp.init_alpha[i, j]
             else:
-                rf[n, lay[F_M] + i * d + j] = rf[template, lay[F_M] + i * d + j]
-                rf[n, lay[F_ALPHA] + i * d + j] = rf[template, lay[F_ALPHA] + i * d + j]
-    rf[n, lay[F_BETA0]] = y
+                rf[n, lay.M + i * d + j] = rf[template, lay.M + i * d + j]
+                rf[n, lay.alpha + i * d + j] = rf[template, lay.alpha + i * d + j]
+    rf[n, lay.beta0] = y
     # Meta learning adapts log rates, starting from the rates the field starts with.
     for i in range(d):
         for j in range(i, free_end(fp.diag, i, d)):
             o = i * d + j
-            rf[n, lay[F_META_B] + o] = np.log(rf[n, lay[F_ALPHA] + o] + 1e-10)
+            rf[n, lay.meta_b + o] = np.log(rf[n, lay.alpha + o] + 1e-10)
     for r in range(d):
-        rf[n, lay[F_LAM] + r] = fp.init_lambda
+        rf[n, lay.lam + r] = fp.init_lambda
         rf[n, st + r * 5 + S_SS] = fp.init_S2
         rf[n, st + r * 5 + S_W] = TINY
         rf[n, st + r * 5 + S_N] = TINY
-        rf[n, lay[F_UN] + r * d + r] = 1.0
-        rf[n, lay[F_P] + r * d + r] = 1.0
-    rf[n, lay[F_NREG]] = fp.init_reg if template < 0 else rf[template, lay[F_NREG]]
+        rf[n, lay.Un + r * d + r] = 1.0
+        rf[n, lay.P + r * d + r] = 1.0
+    rf[n, lay.n_reg] = fp.init_reg if template < 0 else rf[template, lay.n_reg]
     return rf
 
 
@@ -456,8 +444,8 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
     where the last one still helps (:func:`_maybe_add_projection`); then the counts and
     forgetting factors (so each step uses those from before this sample)."""
     lay, d = fp.layout, fp.d
-    st, lm = lay[F_STATS], lay[F_LAM]
-    n_reg = int(rf[k, lay[F_NREG]])
+    st, lm = lay.stats, lay.lam
+    n_reg = int(rf[k, lay.n_reg])
     # scratch: xres (R d), s_old, e_cv, ytarget, s_new (R each), xmz / z (d), metric (3 d d)
     xres = tmp[0:d * d]
     s_old, e_cv = tmp[d * d:d * d + d], tmp[d * d + d:d * d + 2 * d]
@@ -468,17 +456,17 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
     w_old = lam0 * rf[k, st + S_W]
     w_new = w_old + w
     for i in range(d):
-        o = lay[F_X0] + i
+        o = lay.x0 + i
         rf[k, o] = (w_old * rf[k, o] + w * x[i]) / w_new
-    b0 = lay[F_BETA0]
+    b0 = lay.beta0
     rf[k, b0] = (w_old * rf[k, b0] + w * y) / w_new
     ymz = y - rf[k, b0]
     # --- old projections and leave-one-out errors
     for i in range(d):
-        z[i] = x[i] - rf[k, lay[F_X0] + i]
+        z[i] = x[i] - rf[k, lay.x0 + i]
     cum = 0.0
     for r in range(n_reg):
-        un, p = lay[F_UN] + r * d, lay[F_P] + r * d
+        un, p = lay.Un + r * d, lay.P + r * d
         s = 0.0
         for i in range(d):
             xres[r * d + i] = z[i]
@@ -486,7 +474,7 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
         for i in range(d):
             z[i] = z[i] - s * rf[k, p + i]
         s_old[r] = s
-        cum += rf[k, lay[F_BETA] + r] * s
+        cum += rf[k, lay.beta + r] * s
         e_cv[r] = ymz - cum
         ytarget[r] = ymz if r == 0 else e_cv[r - 1]
     # --- sufficient statistics
@@ -494,7 +482,7 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
     for r in range(n_reg):
         lam = rf[k, lm + r]
         slow = 0.9 + 0.1 * lam  # the directions forget more slowly (reference)
-        u, un, sz, p = lay[F_U] + r * d, lay[F_UN] + r * d, lay[F_SZ] + r * d, lay[F_P] + r * d
+        u, un, sz, p = lay.U + r * d, lay.Un + r * d, lay.SZ + r * d, lay.P + r * d
         wyt = w * ytarget[r]
         norm2 = 0.0
         for i in range(d):
@@ -513,18 +501,18 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
         for i in range(d):
             rf[k, sz + i] = rf[k, sz + i] * lam + ws * xres[r * d + i]
             rf[k, p + i] = rf[k, sz + i] / ss
-        rf[k, lay[F_BETA] + r] = rf[k, o + S_SR] / ss
+        rf[k, lay.beta + r] = rf[k, o + S_SR] / ss
         ssp += ws * ws / ss
     # SSp: forgetting sum of sum_r (w s_r)^2 / SS_r, for the confidence bounds.
-    rf[k, lay[F_SSP]] = rf[k, lm + n_reg - 1] * rf[k, lay[F_SSP]] + ssp
+    rf[k, lay.SSp] = rf[k, lm + n_reg - 1] * rf[k, lay.SSp] + ssp
     # --- new projections; the last one counts once trusted
     for i in range(d):
-        z[i] = x[i] - rf[k, lay[F_X0] + i]
+        z[i] = x[i] - rf[k, lay.x0 + i]
     last = n_reg - 1
     last_ok = rf[k, st + last * 5 + S_N] > 2 * d
     e = ymz
     for r in range(n_reg):
-        un, p = lay[F_UN] + r * d, lay[F_P] + r * d
+        un, p = lay.Un + r * d, lay.P + r * d
         s = 0.0
         for i in range(d):
             s += rf[k, un + i] * z[i]
@@ -532,7 +520,7 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
             z[i] = z[i] - s * rf[k, p + i]
         s_new[r] = s
         if r < last or last_ok:
-            e -= rf[k, lay[F_BETA] + r] * s
+            e -= rf[k, lay.beta + r] * s
     r_cv = last if last_ok else max(last - 1, 0)
     e_cv_r = e_cv[r_cv]
     # --- error sums, once the field has learned from 10% of its memory length (reference)
@@ -540,11 +528,11 @@ def _update_rf(rf: np.ndarray, k: int, x: np.ndarray, y: float, w: float, dx: np
         for r in range(n_reg):
             o = st + r * 5
             rf[k, o + S_MSE] = rf[k, lm + r] * rf[k, o + S_MSE] + w * (e_cv[r] * e_cv[r])
-        rf[k, lay[F_SUM_E2]] = rf[k, lm + last] * rf[k, lay[F_SUM_E2]] + w * (e * e)
+        rf[k, lay.sum_e2] = rf[k, lm + last] * rf[k, lay.sum_e2] + w * (e * e)
     if rf[k, st + S_N] > 2 * d:  # trusted for good
-        rf[k, lay[F_TRUST]] = 1.0
+        rf[k, lay.trust] = 1.0
     # E: the leave-one-out error sum of the last trusted projection.
-    E = rf[k, lay[F_E]] = rf[k, st + r_cv * 5 + S_MSE]
+    E = rf[k, lay.E] = rf[k, st + r_cv * 5 + S_MSE]
     if fp.update_D and rf[k, st + S_N] * (1.0 - lam0) > 0.1:
         _update_metric(rf, k, w, dx, mdx, fp, s_new, e_cv_r, e, E, n_reg, lam0,
                        tmp[d * (d + 5):])
@@ -565,7 +553,7 @@ def _maybe_add_projection(rf: np.ndarray, k: int, n_reg: int, fp: FitParams) -> 
     the last one has seen enough data (``n_R > 0.99 n_1``, ``n_R (1 - lam_R) > 0.5``).
     Returns the number of projections."""
     lay = fp.layout
-    st, lm = lay[F_STATS], lay[F_LAM]
+    st, lm = lay.stats, lay.lam
     r = n_reg - 1
     o, o1 = st + r * 5, st + (r - 1) * 5
     mse_last = rf[k, o + S_MSE] / rf[k, o + S_W] + 1e-10
@@ -574,8 +562,8 @@ def _maybe_add_projection(rf: np.ndarray, k: int, n_reg: int, fp: FitParams) -> 
               and rf[k, o + S_N] * (1.0 - rf[k, lm + r]) > 0.5)
     if mse_last < fp.add_threshold * mse_prev and enough:
         n_reg += 1
-        rf[k, lay[F_NREG]] = n_reg
-        rf[k, lay[F_SSP]] = 0.0  # restarts with the new projection (reference)
+        rf[k, lay.n_reg] = n_reg
+        rf[k, lay.SSp] = 0.0  # restarts with the new projection (reference)
     return n_reg
 
 
@@ -606,18 +594,18 @@ def _update_metric(rf: np.ndarray, k: int, w: float, dx: np.ndarray, mdx: np.nda
     ``s``: projected inputs with the updated projections; ``e_cv``: the leave-one-out error
     of the last trusted projection; ``e``: the error after the update; tmp: scratch (3 d d)."""
     lay, d, diag = fp.layout, fp.d, fp.diag
-    st, mm = lay[F_STATS], lay[F_M]
+    st, mm = lay.stats, lay.M
     h, acc = 0.0, 0.0
     for r in range(n_reg):
         o = st + r * 5
         if rf[k, o + S_N] * (1.0 - lam0) > 0.1:
             ps = s[r] / rf[k, o + S_SS]
             h += ps * s[r]
-            acc += 2 * ps * e * rf[k, lay[F_H] + r] + 2 * ps * ps * rf[k, lay[F_RS] + r]
+            acc += 2 * ps * e * rf[k, lay.H + r] + 2 * ps * ps * rf[k, lay.Rs + r]
     h *= w
     W = rf[k, st + S_W]
     dj1dw = (-E / W + e_cv * e_cv - acc) / W
-    trans = min(1.0, (rf[k, lay[F_SUM_E2]] / (E + 1e-10)) ** 4)
+    trans = min(1.0, (rf[k, lay.sum_e2] / (E + 1e-10)) ** 4)
     w_w = w / W
     m_max = 0.0
     for i in range(d):
@@ -647,7 +635,7 @@ def _update_metric(rf: np.ndarray, k: int, w: float, dx: np.ndarray, mdx: np.nda
                    djdm, tmp[2 * d * d:3 * d * d])
     for i in range(d):
         for j in range(i, free_end(diag, i, d)):
-            mi, ai = mm + i * d + j, lay[F_ALPHA] + i * d + j
+            mi, ai = mm + i * d + j, lay.alpha + i * d + j
             delta = rf[k, ai] * (djdm[i * d + j] * trans)
             if delta > 0.1 * m_max:
                 rf[k, ai] *= 0.5
@@ -659,9 +647,9 @@ def _update_metric(rf: np.ndarray, k: int, w: float, dx: np.ndarray, mdx: np.nda
     for r in range(n_reg):
         o = st + r * 5
         if rf[k, o + S_N] * (1.0 - lam0) > 0.1:
-            lam = rf[k, lay[F_LAM] + r]
-            rf[k, lay[F_H] + r] = lam * rf[k, lay[F_H] + r] + c * we * s[r]
-            rf[k, lay[F_RS] + r] = lam * rf[k, lay[F_RS] + r] + c * (we * we) * (s[r] * s[r])
+            lam = rf[k, lay.lam + r]
+            rf[k, lay.H + r] = lam * rf[k, lay.H + r] + c * we * s[r]
+            rf[k, lay.Rs + r] = lam * rf[k, lay.Rs + r] + c * (we * we) * (s[r] * s[r])
 
 
 @njit(cache=True, error_model="numpy")
@@ -676,7 +664,7 @@ def _meta_step(rf: np.ndarray, k: int, w: float, dx: np.ndarray, mdx: np.ndarray
     the transient multiplier t), per free element. Arguments as in :func:`_update_metric`
     (H before its update); ddjdm: scratch (d d)."""
     lay, d, diag = fp.layout, fp.d, fp.diag
-    st, mm = lay[F_STATS], lay[F_M]
+    st, mm = lay.stats, lay.M
     # d2J1/dw2
     spse = 0.0
     for r in range(n_reg):
@@ -689,7 +677,7 @@ def _meta_step(rf: np.ndarray, k: int, w: float, dx: np.ndarray, mdx: np.ndarray
         o = st + r * 5
         if rf[k, o + S_N] * (1.0 - lam0) > 0.1:
             ps = s[r] / rf[k, o + S_SS]
-            acc += 4.0 * ((e * ps) / W + ps * spse) * rf[k, lay[F_H] + r]
+            acc += 4.0 * ((e * ps) / W + ps * spse) * rf[k, lay.H + r]
     dd1 = (2.0 * (e * e * h / w - e_cv * e_cv / W) + E / W ** 2 + acc) / W
     pen = 4.0 * fp.penalty / d
     for n in range(d):
@@ -712,7 +700,7 @@ def _meta_step(rf: np.ndarray, k: int, w: float, dx: np.ndarray, mdx: np.ndarray
         for m in range(n, free_end(diag, n, d)):
             o = n * d + m
             g = djdm[o]
-            mh, mb, ai = lay[F_META_H] + o, lay[F_META_B] + o, lay[F_ALPHA] + o
+            mh, mb, ai = lay.meta_h + o, lay.meta_b + o, lay.alpha + o
             aux = min(max(fp.meta_rate * trans * g * rf[k, mh], -0.1), 0.1)
             b = min(max(rf[k, mb] - aux, -10.0), 10.0)
             alpha = np.exp(b)
@@ -741,9 +729,9 @@ def _prune(rf: np.ndarray, n: int, work: np.ndarray, fp: FitParams) -> int:
             a = k
     if not work[a, 2 * d] > fp.w_prune:
         return n
-    st = lay[F_STATS]
-    err_a = rf[a, lay[F_E]] / (rf[a, st + S_W] + TINY)
-    err_b = rf[b, lay[F_E]] / (rf[b, st + S_W] + TINY)
+    st = lay.stats
+    err_a = rf[a, lay.E] / (rf[a, st + S_W] + TINY)
+    err_b = rf[b, lay.E] / (rf[b, st + S_W] + TINY)
     gone = a if err_a >= err_b else b
     for k in range(gone, n - 1):  # the rows after it move up
         for j in range(rf.shape[1]):
@@ -789,7 +777,7 @@ def update(rf: np.ndarray, n: int, x: np.ndarray, y: float, fp: FitParams, work:
         if w > ACTIVE_W:
             _update_rf(rf, k, x, y, w, work[k, 0:d], work[k, d:2 * d], fp, tmp)
     if w_max <= fp.w_gen:  # a new field, which does not learn from this sample
-        near = w_max > 0.1 * fp.w_gen and rf[arg, lay[F_TRUST]] > 0
+        near = w_max > 0.1 * fp.w_gen and rf[arg, lay.trust] > 0
         rf = _add_rf(rf, n, x, y, arg if near else -1, fp)
         work[n, :] = 0.0
         n += 1

@@ -1,9 +1,12 @@
 """What the numpy LWPR (:mod:`learn.lwpr`) and its compiled kernels (:mod:`learn.lwpr_jit`)
 share: the activation threshold, the division guard and the column layout of a receptive
-field's row. Apart from both so that neither imports the other.
+field's row (``state_layout``; the kernels read it as ``Columns``). Apart from both so that
+neither imports the other.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
@@ -42,3 +45,35 @@ def state_layout(d: int) -> Layout:
         layout.append((name, start, start + size, shape))
         start += size
     return layout
+
+
+class Columns(NamedTuple):
+    """The first column of each per-RF field in an ``LWPRModel``'s rows (``columns``), named
+    as in ``state_layout``, for the kernels."""
+
+    c: int
+    M: int
+    alpha: int
+    meta_h: int
+    meta_b: int
+    lam: int
+    x0: int
+    beta0: int
+    E: int
+    sum_e2: int
+    n_reg: int
+    SSp: int
+    trust: int
+    stats: int
+    beta: int
+    H: int
+    Rs: int
+    U: int
+    Un: int
+    P: int
+    SZ: int
+
+
+def columns(d: int) -> Columns:
+    """``Columns`` of a model with ``d`` inputs."""
+    return Columns(**{name: start for name, start, _, _ in state_layout(d)})

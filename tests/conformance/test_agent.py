@@ -18,7 +18,6 @@ from learn.direct_q_jit import new_table
 from learn.execution import PRIMITIVES
 from learn.lwpr import LWPR
 from learn.lwpr_jit import (
-    F_NREG,
     local_model,
     local_prediction,
     pack,
@@ -80,7 +79,7 @@ def test_compact_local_models_give_the_same_bits() -> None:
     X = rng.normal(size=(400, 6))
     est = LWPR(init_D=0.5, w_gen=0.2, diag_only=True).fit(X, X[:, 0] * X[:, 1] + X[:, 2])
     p, _ = pack([est], 6)
-    assert p.rf[:, p.layout[F_NREG]].max() >= 2  # fields with more than one projection
+    assert p.rf[:, p.layout.n_reg].max() >= 2  # fields with more than one projection
     z1, z2 = np.zeros(6), np.zeros(6)
     rows = np.zeros((len(p.rf), 3 + p.local.shape[1]))  # the Q models' way: at an offset
     for k in range(len(p.rf)):
