@@ -49,6 +49,9 @@ from sim.maze.compiled import (
 )
 from sim.maze.game import MazeGames
 
+# Columns of a (K, L, 11) trace beyond rates and primitive: the state, the subgoal's position.
+TRACE_STATE, TRACE_GOAL = slice(3, 9), slice(9, 11)
+
 
 def python_policies(policies: dict | None) -> dict | None:
     """The policies if some must predict from Python (not LWPR), else None (the kernel
@@ -69,7 +72,8 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
     """The compiled engine: play len(offsets) games in la's lanes. Returns the table, per game
     time s (with penalties), falls and finished, and, with path_every > 0, the sampled path
     rows (game, t_s, x, y, fell). ``trace`` (K, L, 3) receives each lane's rates and primitive
-    over the first K steps (for tests; K may be 0)."""
+    over the first K steps (for tests; K may be 0); (K, L, 11) also the state acted on and the
+    subgoal's position (TRACE_STATE, TRACE_GOAL)."""
     n_games = offsets.shape[0]
     L = la.kind.shape[0]
     dt = ag.contact.dt
@@ -110,6 +114,10 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
             for i in range(L):
                 trace[step, i, 0], trace[step, i, 1] = rates[i, 0], rates[i, 1]
                 trace[step, i, 2] = la.kind[i]
+                if trace.shape[2] > 3:  # also the state acted on and the subgoal's position
+                    for j in range(6):
+                        trace[step, i, 3 + j] = state[i, j]
+                    trace[step, i, 9], trace[step, i, 10] = la.goal[i, 0], la.goal[i, 1]
         step += 1
         for i in range(L):
             if not live[i]:
@@ -220,10 +228,11 @@ class SteppedAgent:
             end_game(self.la, int(i))
 
 
-def run_stepped(games: MazeGames, agent: SteppedAgent, offsets: np.ndarray, path_every: int
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def run_stepped(games: MazeGames, agent: SteppedAgent, offsets: np.ndarray, path_every: int,
+                trace: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`_run` with the world stepped from Python (pymunk): the same phases in the same
-    order."""
+    order (and the same *trace*)."""
     n_games, L, board = len(offsets), games.n, games.board
     lanes = np.arange(L)
     games.reset()
@@ -234,9 +243,16 @@ def run_stepped(games: MazeGames, agent: SteppedAgent, offsets: np.ndarray, path
     times, falls = np.zeros(n_games), np.zeros(n_games, dtype=np.int64)
     finished = np.zeros(n_games, dtype=bool)
     path: list[np.ndarray] = []
+    step = 0
     while (live := lane_game >= 0).any():
         state = games.state()
         rates = agent.act(state, live)
+        if trace is not None and step < len(trace):
+            trace[step, :, 0:2], trace[step, :, 2] = rates, agent.kind
+            if trace.shape[2] > 3:
+                trace[step, :, TRACE_STATE] = state
+                trace[step, :, TRACE_GOAL] = agent.la.goal[:, 0:2]
+        step += 1
         res = games.step(rates)
         if path_every:
             sample = np.round(games.t_s / games.dt) % path_every == 0
@@ -270,8 +286,8 @@ def run_games(games: MazeGames, ag: AgentArrays, offsets: np.ndarray, *,
     *reward*. With ``learn=False`` and *learned*, the games use what it learned (test games
     after practice); without it, observation alone. *policies* (name -> Policy) are needed
     only when some are not LWPR (then only pymunk games can use them). Returns (times s,
-    falls, finished, updates, path rows); ``trace`` (K, n_lanes, 3), if given, receives the
-    first K steps' rates and primitives (compiled engine).
+    falls, finished, updates, path rows); ``trace`` (K, n_lanes, 3 or 11), if given,
+    receives the first K steps' rates and primitives (and states and subgoals, see _run).
     """
     state = learned if learned is not None else \
         QState.new("table", len(ag.mem.X), PracticeParams())
@@ -289,7 +305,7 @@ def run_games(games: MazeGames, ag: AgentArrays, offsets: np.ndarray, *,
         if games.n != n_lanes:
             raise ValueError(f"games have {games.n} lanes, n_lanes is {n_lanes}")
         agent = SteppedAgent(ag, n_lanes, policies, lr, state.table)
-        times, falls, finished, path = run_stepped(games, agent, offsets, path_every)
+        times, falls, finished, path = run_stepped(games, agent, offsets, path_every, trace)
         table, la = agent.table, agent.la
     state.table = table
     return times, falls, finished, int(la.n_updates[0]), path
