@@ -21,6 +21,7 @@ Many lanes at once: ``sim.maze.vector_env.MarbleMazeVectorEnv``.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Literal
 
@@ -44,6 +45,7 @@ from .lanes import (
     start_states,
 )
 from .physics import PhysicsParams
+from .progress import ProgressField
 from .teacher import TeacherParams
 
 DEFAULT_BOARD = Path(__file__).resolve().parents[2] / "configs" / "mazes" / "labyrinth.yaml"
@@ -57,6 +59,24 @@ def board_path(board: str | Path) -> Path:
     path = Path(board)
     in_repo = DEFAULT_BOARD.parents[2] / path
     return in_repo if not path.is_absolute() and not path.exists() and in_repo.exists() else path
+
+
+@lru_cache(maxsize=16)
+def _board_and_field(path: str, mtime_ns: int, size: int) -> tuple[Board, ProgressField]:
+    return (board := Board.load(path)), ProgressField(board)
+
+
+def board_and_field(board: str | Path) -> tuple[Board, ProgressField]:
+    """A board file loaded and its progress field, once per file version (building them takes
+    a fifth of a second; envs made by the dozen, as a synchronous vector env makes them, share
+    them: both are only read)."""
+    path = board_path(board)
+    try:
+        st = path.stat()
+    except OSError:
+        Board.load(path)  # raises the board's own one-line error
+        raise
+    return _board_and_field(str(path.resolve()), st.st_mtime_ns, st.st_size)
 
 
 def env_params(physics: PhysicsParams | dict | None, rules: RuleParams | dict | None,
@@ -146,8 +166,8 @@ class MarbleMazeEnv(gym.Env):
         self._load(board)
 
     def _load(self, board: str | Path | Board) -> None:
-        self.board = board if isinstance(board, Board) else Board.load(board_path(board))
-        self.games: GameLanes = make_lanes(self.board, 1, self._physics, self._rules)
+        self.board, field = (board, None) if isinstance(board, Board) else board_and_field(board)
+        self.games: GameLanes = make_lanes(self.board, 1, self._physics, self._rules, field)
         self.games.scale[:] = action_scale(self._physics, self.normalize_actions)
         self.observation_space = observation_space(self.games.bounds)
         self._painter = None

@@ -20,14 +20,13 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .board import Board
 from .env import (
     DEFAULT_BOARD,
     Engine,
     Frames,
     action_scale,
     action_space,
-    board_path,
+    board_and_field,
     env_params,
     observation_space,
 )
@@ -62,8 +61,8 @@ class MarbleMazeVectorEnv(VectorEnv):
         self.start_noise_cm = (TeacherParams().start_noise_cm if start_noise_cm is None
                                else float(start_noise_cm))
         self.max_episode_steps = max_episode_steps
-        self.board = Board.load(board_path(board))
-        self.games = make_lanes(self.board, num_envs, self._physics, self._rules)
+        self.board, field = board_and_field(board)
+        self.games = make_lanes(self.board, num_envs, self._physics, self._rules, field)
         self.single_observation_space = observation_space(self.games.bounds)
         self.single_action_space = action_space(self._physics, normalize_actions)
         self.observation_space = batch_space(self.single_observation_space, num_envs)

@@ -25,7 +25,11 @@ def test_checkers_are_silent_with_normalised_actions() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env.unwrapped, skip_render_check=True)
+
+
+def test_stable_baselines3_checker_is_silent() -> None:
     sb3 = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = gym.make("LagrNav-v0", behaviour="slalom", max_time_s=3.0, normalize_actions=True)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         sb3.check_env(env.unwrapped)
