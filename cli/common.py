@@ -23,11 +23,13 @@ until the command has written its last file.
 from __future__ import annotations
 
 import functools
+import importlib
+import math
 import os
 import shlex
 import sys
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any, TypeVar
@@ -51,9 +53,10 @@ from experiments.engine import (
 from experiments.engine.runner import CONNECT_TIMEOUT_S, WORKER_RESTARTS, WORKER_WAIT_S
 from experiments.engine.session import RunSession
 from experiments.engine.workers import check_scheduler_address
-from experiments.paths import resolve_path
+from experiments.paths import REPO_ROOT, resolve_path
 
 M = TypeVar("M", bound=pydantic.BaseModel)
+MAX_WAIT_S = 86_400.0  # a day: longer waits for a scheduler are typos
 _OPTION_NAMES = ("config", "scale", "overrides", "seed", "out", "workers", "scheduler", "force",
                  "debug", "connect_timeout", "worker_wait", "worker_restarts", "formats")
 
@@ -163,8 +166,21 @@ class RunOptions:
         return self.overrides + seed
 
     def load(self, model: type[M]) -> tuple[M, dict]:
-        """Load and validate the config with *model* (raises ConfigError)."""
-        return load_config(self.config, model, scale=self.scale, overrides=self.all_overrides)
+        """Load and validate the config with *model* (raises ConfigError), and refuse an
+        ``--out`` that is one of the folders the config reads (``demos_dir``, the board's,
+        ...): the run would write over its own inputs."""
+        cfg, resolved = load_config(self.config, model, scale=self.scale,
+                                    overrides=self.all_overrides)
+        self.refuse_inputs(config_inputs(resolved, self.config))
+        return cfg, resolved
+
+    def refuse_inputs(self, inputs: Mapping[str, str | Path]) -> None:
+        """``fail`` if ``--out`` is one of *inputs* (label -> folder), before anything runs."""
+        out = os.path.realpath(self.out)
+        for label, folder in inputs.items():
+            if out == os.path.realpath(folder):
+                fail(f"--out {self.out}: is {label}, an input of this run (writing there would "
+                     "overwrite it); use another --out")
 
     def engine_kwargs(self) -> dict[str, Any]:
         """The executor options for :func:`experiments.engine.run_units` (pass as ``**``)."""
@@ -182,6 +198,45 @@ def _command_line() -> str:
     return shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
 
 
+# Config keys that name inputs: a folder, or a file (whose folder is then an input folder).
+INPUT_KEYS = {"demos_dir": False, "board": True, "worlds": True, "base": True,
+              "practice_curves": True}
+
+
+def config_inputs(resolved: Mapping[str, Any], config_file: Path) -> dict[str, Path]:
+    """The folders a resolved config reads from, by the key that names them."""
+    found = {f"the folder of --config {config_file}": Path(config_file).parent}
+    for key, is_file in INPUT_KEYS.items():
+        value = resolved.get(key)
+        if isinstance(value, str) and value:
+            path = resolve_path(value)
+            label = f"the folder of {key} ({value})" if is_file else f"{key} ({value})"
+            found[label] = path.parent if is_file else path
+    return found
+
+
+def check_out_place(out: Path) -> None:
+    """Refuse an ``--out`` that is no place for results: the current folder (``--out ''``
+    or ``.``), the repository itself, or anything inside ``configs/``."""
+    real = Path(os.path.realpath(out))
+    if not str(out).strip() or real == Path(os.getcwd()).resolve():
+        fail(f"--out {str(out)!r}: is the current folder; name a folder for the results")
+    if real == REPO_ROOT:
+        fail(f"--out {out}: is the repository itself; results go under results/")
+    configs = REPO_ROOT / "configs"
+    if real == configs or configs in real.parents:
+        fail(f"--out {out}: is inside configs/ (the project's configs and boards); results go "
+             "under results/")
+
+
+def _finite_seconds(ctx: click.Context, param: click.Parameter, value: float) -> float:
+    # click's FloatRange lets nan through (every comparison with nan is false).
+    if not math.isfinite(value):
+        raise click.BadParameter(f"{value} is not a finite number of seconds", ctx=ctx,
+                                 param=param)
+    return value
+
+
 def _check_scheduler(ctx: click.Context, param: click.Parameter, value: str | None
                      ) -> str | None:
     # Checked while parsing, so a malformed address is refused before anything runs.
@@ -190,6 +245,15 @@ def _check_scheduler(ctx: click.Context, param: click.Parameter, value: str | No
             check_scheduler_address(value)
         except SchedulerAddressError as exc:
             raise click.BadParameter(str(exc), ctx=ctx, param=param) from None
+        if value.strip().startswith("inproc://"):
+            # Only a scheduler inside this very process answers there (a test's in-process
+            # cluster); any other is refused now, not after a timeout and a client's traceback.
+            inproc = sys.modules.get("distributed.comm.inproc")
+            listening = getattr(getattr(inproc, "global_manager", None), "listeners", {})
+            if value.strip().removeprefix("inproc://") not in listening:
+                raise click.BadParameter(f"{value!r}: no scheduler in this process listens "
+                                         "there; give the cluster's tcp://HOST:PORT", ctx=ctx,
+                                         param=param)
     return value
 
 
@@ -272,6 +336,7 @@ def experiment_options(default_config: str, default_out: str | None = None
             out = common["out"]
             if out is None:
                 out = default_out or f"results/{ctx.info_name}/"
+            check_out_place(Path(out))
             opts = RunOptions(
                 command=_command_line(),
                 config=resolve_config_path(common["config"]),
@@ -331,20 +396,22 @@ def experiment_options(default_config: str, default_out: str | None = None
             click.option("--out", type=click.Path(file_okay=False, path_type=str),
                          default=None, metavar="DIR",
                          help=f"Output folder [default: {default_out or 'results/<command>/'}]"),
-            click.option("--workers", type=click.IntRange(min=1), default=None, metavar="N",
+            click.option("--workers", type=click.IntRange(min=1, max=1024), default=None,
+                         metavar="N",
                          help="Worker processes [default: all cores]; 1 = in-process."),
             click.option("--scheduler", default=None, metavar="ADDRESS",
                          callback=_check_scheduler,
                          help="dask scheduler address, e.g. tcp://127.0.0.1:8786."),
             click.option("--connect-timeout", "connect_timeout", default=CONNECT_TIMEOUT_S,
-                         type=click.FloatRange(min=0, min_open=True), metavar="SECONDS",
-                         show_default=True, help="Give up connecting to --scheduler after this."),
+                         type=click.FloatRange(min=0, min_open=True, max=MAX_WAIT_S),
+                         callback=_finite_seconds, metavar="SECONDS", show_default=True,
+                         help="Give up connecting to --scheduler after this."),
             click.option("--worker-wait", "worker_wait", default=WORKER_WAIT_S,
-                         type=click.FloatRange(min=0, min_open=True), metavar="SECONDS",
-                         show_default=True,
+                         type=click.FloatRange(min=0, min_open=True, max=MAX_WAIT_S),
+                         callback=_finite_seconds, metavar="SECONDS", show_default=True,
                          help="Fail if --scheduler has had no workers for this long."),
             click.option("--worker-restarts", "worker_restarts", default=WORKER_RESTARTS,
-                         type=click.IntRange(min=0), metavar="N", show_default=True,
+                         type=click.IntRange(min=0, max=1000), metavar="N", show_default=True,
                          help="Times a dead worker process is replaced before the run fails."),
             click.option("--force", is_flag=True, help="Recompute units already done."),
             click.option("--debug", is_flag=True,
@@ -374,3 +441,98 @@ def experiment_command(group: click.Group, name: str, default_config: str, help:
         return group.command(name, help=help, cls=OneLineCommand)(wrapped)
 
     return decorator
+
+
+# --------------------------------------------------------------------------- config show/keys
+def _option_default(command: click.Command, name: str) -> Any:
+    return next(p.default for p in command.params if p.name == name)
+
+
+def config_group(experiments: click.Group, models: Mapping[str, str]) -> click.Group:
+    """``config show|keys COMMAND``: the resolved config of an experiment command, or every key
+    of its schema with type, default and bounds. *models* maps each command of *experiments*
+    to its config model (``"module:Class"``, imported when used); the default config is the
+    command's own ``--config`` default."""
+    names = list(models)
+
+    def model_of(command: str) -> type[pydantic.BaseModel]:
+        module, _, cls = models[command].partition(":")
+        return getattr(importlib.import_module(module), cls)
+
+    @click.group("config", cls=OneLineGroup,
+                 help="Show a command's resolved config, or list every key it takes.")
+    def group() -> None:
+        """Config inspection."""
+
+    @group.command("show", cls=OneLineCommand,
+                   help="Print COMMAND's config as the run would use it (--scale, --set and "
+                        "--seed applied, every default filled in), as YAML.")
+    @click.argument("command", type=click.Choice(names))
+    @click.option("--config", "config", default=None, metavar="PATH",
+                  help="YAML config [default: the command's].")
+    @click.option("--scale", type=click.Choice(SCALES), default=DEFAULT_SCALE, show_default=True)
+    @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE")
+    @click.option("--seed", type=int, default=None)
+    def show(command: str, config: str | None, scale: str, overrides: tuple[str, ...],
+             seed: int | None) -> None:
+        import yaml
+
+        path = resolve_config_path(config or _option_default(experiments.commands[command],
+                                                             "config"))
+        over = tuple(overrides) + ((Override(f"seed={seed}", "--seed"),) if seed is not None
+                                   else ())
+        try:
+            _, resolved = load_config(path, model_of(command), scale=scale, overrides=over)
+        except ConfigError as exc:
+            raise CliError(str(exc)) from None
+        prog = click.get_current_context().find_root().info_name
+        click.echo(f"# {prog} {command}: {path}, scale {scale}")
+        click.echo(yaml.safe_dump(resolved, sort_keys=False, default_flow_style=None,
+                                  width=100).rstrip())
+
+    @group.command("keys", cls=OneLineCommand,
+                   help="List every key COMMAND's config takes (those starting with PREFIX): "
+                        "type, default and bounds.")
+    @click.argument("command", type=click.Choice(names))
+    @click.argument("prefix", required=False, default="")
+    def keys(command: str, prefix: str) -> None:
+        import json
+
+        from experiments.schema import describe
+
+        rows = [r for r in describe(model_of(command)) if r["key"].startswith(prefix)]
+        if not rows:
+            raise CliError(f"{prefix}: no key of {command}'s config starts so")
+        width = max(len(r["key"]) for r in rows)
+        for r in rows:
+            default = "" if r["type"].startswith("section") else json.dumps(r["default"])
+            text = f"{r['key']:<{width}}  {r['type']}"
+            if default:
+                text += f"  default {default}"
+            if r["bounds"]:
+                text += f"  ({r['bounds']})"
+            click.echo(text)
+
+    return group
+
+
+def refuse_grid_conflicts(overrides: Iterable[str], grids: list[dict[str, list[Any]]],
+                          from_grid: bool) -> None:
+    """``fail`` on options that contradict a sweep: a ``--set`` (or ``--seed``) of a key a
+    grid sweeps (every point would run with the ``--set`` value, labelled with its own), and
+    a ``--grid`` value given twice (two points with one label)."""
+    swept = list(dict.fromkeys(k for g in grids for k in g))
+    for text in overrides:
+        key = text.partition("=")[0].strip()
+        blame = getattr(text, "blame", None) or f"--set {key}"
+        for g in swept:
+            if key == g or key.startswith(g + ".") or g.startswith(key + "."):
+                where = f"--grid {g}" if from_grid else f"the sweep config's grids ({g})"
+                fail(f"{blame}: also swept by {where}; every point would run with this "
+                     "value under its own label (drop one of them)")
+    if from_grid:
+        for g in grids:
+            for key, values in g.items():
+                for i, v in enumerate(values):
+                    if v in values[:i]:
+                        fail(f"--grid {key}: {v!r} given twice")

@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import click
 
-from cli.common import OneLineGroup, RunOptions, experiment_command, fail, run_failed
+from cli.common import (
+    OneLineGroup,
+    RunOptions,
+    config_group,
+    experiment_command,
+    fail,
+    run_failed,
+)
 
 
 @click.group(cls=OneLineGroup, help="LAGR robot learning-by-example experiments.")
@@ -61,8 +68,11 @@ def eval_(opts: RunOptions, models: str, behaviours: tuple[str, ...],
     from experiments.lagr.model import ModelFileError
 
     cfg, resolved = opts.load(EvalConfig)
+    opts.refuse_inputs({f"--models ({models})": Path(models)})
     names = list(behaviours) or list(cfg.scorecards.behaviours)
-    for name in names:
+    for i, name in enumerate(names):
+        if name in names[:i]:
+            fail(f"--behaviour: {name!r} given twice")
         if name not in SCORECARD_BEHAVIOURS:
             fail(f"--behaviour: unknown scorecard behaviour {name!r} (expected one of "
                  f"{', '.join(SCORECARD_BEHAVIOURS)})")
@@ -148,6 +158,9 @@ def export_minari(models: str, behaviours: tuple[str, ...], dataset_id: str, roo
         click.echo(f"wrote {path} ({episodes} episodes, {steps} steps): "
                    f"minari.load_dataset({ds!r}){where}")
 
+
+main.add_command(config_group(main, {"train": "experiments.lagr.train_config:TrainConfig",
+                                     "eval": "experiments.lagr.eval_config:EvalConfig"}))
 
 if __name__ == "__main__":
     main()

@@ -13,7 +13,9 @@ from cli.common import (
     OneLineCommand,
     OneLineGroup,
     RunOptions,
+    config_group,
     experiment_command,
+    refuse_grid_conflicts,
     resolve_config_path,
     run_failed,
 )
@@ -131,6 +133,7 @@ def sweep(opts: RunOptions, grids: tuple[str, ...], shard: str | None) -> None:
     grid = parse_grid(grids) if grids else None
     shard_kn = parse_shard(shard) if shard else None
     sweep_cfg, base = load_sweep(opts.config, grid, scale=opts.scale)
+    refuse_grid_conflicts(opts.all_overrides, sweep_cfg.grids, from_grid=grid is not None)
     # The manifest's "config" is the base config as resolved, which run_sweep fills in.
     click.echo(run_sweep(sweep_cfg, base, opts.out, config_file=opts.config, scale=opts.scale,
                          overrides=opts.all_overrides, engine=opts.engine_kwargs(),
@@ -165,3 +168,11 @@ def export_minari(demos: Path, dataset_id: str, root: Path | None, force: bool,
     where = f" with MINARI_DATASETS_PATH={root}" if root is not None else ""
     click.echo(f"wrote {path} ({episodes} episodes, {steps} steps): "
                f"minari.load_dataset({name!r}){where}")
+
+
+main.add_command(config_group(main, {
+    "demos": "experiments.maze.config:DemosConfig",
+    "observe": "experiments.maze.config:ObserveConfig",
+    "practice": "experiments.maze.config:PracticeConfig",
+    "direct-q": "experiments.maze.config:DirectQConfig",
+    "sweep": "experiments.maze.config:SweepConfig"}))

@@ -83,7 +83,7 @@ import pandas as pd
 
 from .atomic import csv_bytes, remove_stale_temps, write_bytes_atomic, write_json_atomic
 from .code_key import current_code_key
-from .errors import EngineError, OutDirError, ended_by, exception_line
+from .errors import EngineError, OutDirError, ended_by, exception_line, one_line
 from .progress import LABEL_ENV
 from .seeds import KeyPart, seed_sequence
 from .session import current_session, hold_out_dir
@@ -597,10 +597,62 @@ def _make_out_dir(out_dir: Path) -> None:
         raise OutDirError(out_dir, f"cannot create it ({exc.strerror or exc})") from None
 
 
+def _first_difference(a: Any, b: Any, path: str = "") -> str | None:
+    """``key: <a> there, <b> here`` at the first dotted key where two resolved configs differ
+    (None: equal)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in sorted(set(a) | set(b), key=str):
+            found = _first_difference(a.get(key), b.get(key), f"{path}{key}.")
+            if found is not None:
+                return found
+        return None
+    if a == b:
+        return None
+    there, here = (one_line(json.dumps(v, default=str), 40) for v in (a, b))
+    return f"{path.rstrip('.')}: {there} there, {here} here"
+
+
+def _check_same_run(out_dir: Path, label: str, chash: str, seed: int, force: bool,
+                    config: Any) -> None:
+    """A command's --out may hold only its own results: refuse (RunRefused, nothing touched)
+    a folder another command made, and one made with another config or seed unless *force*
+    (which recomputes every unit). Either record may match: a forced run that was killed has
+    its config in run.json while manifest.json still holds the older results."""
+    records = [r for r in (_read_json(out_dir / MANIFEST_FILE), _read_json(out_dir / RUN_FILE))
+               if isinstance(r, dict) and "config_hash" in r]
+    if not records or any(r.get("label") == label and r.get("config_hash") == chash
+                          and r.get("seed") == seed for r in records):
+        return
+    other = records[0]
+    if other.get("label") and other["label"] != label:
+        raise OutDirError(out_dir, f"holds the results of {other['label']} "
+                                   f"({MANIFEST_FILE}), not {label}; use another --out")
+    if force:
+        return
+    what = []
+    theirs = other.get("config")
+    if isinstance(theirs, dict) and isinstance(config, dict):  # the seed is said apart
+        diff = _first_difference({k: v for k, v in theirs.items() if k != "seed"},
+                                 {k: v for k, v in config.items() if k != "seed"})
+        if diff:
+            what.append(f"another config ({diff})")
+    elif other.get("config_hash") != chash:
+        what.append("another config")
+    if other.get("seed") != seed:
+        what.append(f"seed {other.get('seed')} (this run: {seed})")
+    if not what:  # configs that differ only where the record does not show it
+        what.append("another config")
+    raise OutDirError(out_dir, f"holds results made with {' and '.join(what)}; rerun with "
+                               "--force to replace them, or use another --out")
+
+
 def _run_locked(units: list[Unit], fn: UnitFn, out_dir: Path, *, seed: int, chash: str,
                 code: str, workers: int | None, scheduler: str | None, client: Any,
                 force: bool, label: str, extra: dict[str, Any], worker_wait_s: float,
                 worker_restarts: int) -> dict[Key, dict[str, pd.DataFrame]]:
+    session = current_session()
+    if session is not None and session.is_output(out_dir):  # a command's own --out
+        _check_same_run(out_dir, label, chash, seed, force, extra.get("config"))
     units_dir = out_dir / UNITS_DIR
     if units_dir.is_symlink() or (units_dir.exists() and not units_dir.is_dir()):
         raise OutDirError(out_dir, f"{UNITS_DIR} is not a folder (remove it to start afresh)")

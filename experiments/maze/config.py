@@ -270,3 +270,22 @@ class SweepConfig(StrictModel):
     figure: Literal["fig9", "none"] = "none"  # fig9: also write fig9.csv/.png
     set: dict[str, Any] = {}  # dotted key -> value, applied to every point
     grids: Grid = []
+
+    @model_validator(mode="after")
+    def _consistent(self) -> SweepConfig:
+        # A key both fixed and swept runs every point with the swept value under a label
+        # that hides the fixed one; a value twice gives two points one label.
+        def leaves(tree: dict[str, Any], prefix: str = "") -> list[str]:
+            return [k for key, v in tree.items() for k in (
+                leaves(v, f"{prefix}{key}.") if isinstance(v, dict) and v else [prefix + key])]
+
+        fixed = leaves(self.set)
+        for grid in self.grids:
+            for key, values in grid.items():
+                for i, value in enumerate(values):
+                    if value in values[:i]:
+                        raise ValueError(f"grids: {key}: {value!r} given twice")
+                for f in fixed:
+                    if f == key or f.startswith(key + ".") or key.startswith(f + "."):
+                        raise ValueError(f"set: {f} is also swept by grids ({key})")
+        return self

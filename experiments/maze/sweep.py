@@ -23,8 +23,15 @@ from typing import Any
 import pandas as pd
 import yaml
 
+from common.yaml_safe import YamlError, parse_yaml
 from experiments.claims import write_claims
-from experiments.config import ConfigError, Override, config_hash, load_config
+from experiments.config import (
+    ConfigError,
+    Override,
+    config_hash,
+    load_config,
+    read_config_data,
+)
 from experiments.engine import Unit, run_units, write_csv_atomic, write_text_atomic
 from experiments.maze.config import Grid, SweepConfig
 from experiments.maze.sweep_report import (
@@ -63,10 +70,10 @@ def parse_grid(specs: tuple[str, ...] | list[str]) -> Grid:
             raise ConfigError(f"--grid {spec!r}: expected KEY=V1,V2,...")
         if key in grid:
             raise ConfigError(f"--grid {spec!r}: key {key} given twice")
-        try:
-            grid[key] = [yaml.safe_load(v) for v in _split_values(values)]
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"--grid {spec!r}: bad value ({exc.__class__.__name__})") from None
+        try:  # read as --set values are (YAML limits, 1e-3 a number)
+            grid[key] = [parse_yaml(v)[0] for v in _split_values(values)]
+        except YamlError as exc:
+            raise ConfigError(f"--grid {spec!r}: bad value ({exc})") from None
         if any(v is None for v in grid[key]):
             raise ConfigError(f"--grid {spec!r}: empty value")
     return [grid]
@@ -144,13 +151,8 @@ def _experiment(name: str):
 def load_sweep(config_file: Path, grid: Grid | None, *, scale: str) -> tuple[SweepConfig, Path]:
     """The sweep config and its base config file, or a synthetic sweep when *config_file* is
     an experiment config (then *grid*, from --grid, is required)."""
-    if not Path(config_file).is_file():
-        raise ConfigError(f"{config_file}: config file not found")
-    try:
-        data = yaml.safe_load(Path(config_file).read_text(encoding="utf-8"))
-    except yaml.YAMLError:
-        data = None  # load_config below names the line of the syntax error
-        load_config(config_file, SweepConfig, scale=scale)
+    # Read as load_config reads it (a pipe, --config <(...), once; errors name the file).
+    data = read_config_data(config_file)
     if isinstance(data, dict) and "experiment" in data:
         sweep, _ = load_config(config_file, SweepConfig, scale=scale)
         if grid is not None:

@@ -68,7 +68,9 @@ def test_failed_rerun_leaves_a_finished_result_untouched(tmp_path: Path) -> None
     before = {p.name: p.read_bytes() for p in (out / "manifest.json", out / "summary.csv")}
     assert manifest(out)["status"] == "complete"
 
-    bad = run(tmp_path, "--out", str(out), "--workers", "1", config="n_units: 4\nfail: [1]\n")
+    # Another config into a finished folder needs --force (else refused before anything runs).
+    bad = run(tmp_path, "--out", str(out), "--workers", "1", "--force",
+              config="n_units: 4\nfail: [1]\n")
     assert_one_error_line(bad, 1, "game-0001", "run.json")
     assert {p.name: p.read_bytes() for p in (out / "manifest.json", out / "summary.csv")} \
         == before
