@@ -17,7 +17,6 @@ through the very loop a person does.
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 from collections.abc import Callable
@@ -35,6 +34,7 @@ from experiments.maze.demos import (
     META_FILE,
     SUMMARY_COLUMNS,
     check_database,
+    check_provenance,
     load_board,
     write_database,
 )
@@ -274,13 +274,15 @@ def background_for(rec: Recorder, view: BoardView) -> pygame.Surface:
 # --- the window -----------------------------------------------------------------------------
 def import_pygame() -> Any:
     """pygame, or :class:`RecordUnavailable` naming the extra to install."""
-    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    from gymnasium.error import DependencyNotInstalled
+
+    from sim.viewer import require_pygame
+
     try:
-        import pygame
-    except ImportError:
+        return require_pygame()
+    except DependencyNotInstalled:
         raise RecordUnavailable(f"maze record needs pygame, which is not installed: "
                                 f"{INSTALL}") from None
-    return pygame
 
 
 def open_window(size: tuple[int, int], title: str) -> pygame.Surface:
@@ -352,7 +354,7 @@ def run_loop(screen: pygame.Surface, rec: Recorder, view: BoardView, cfg: Record
 
 
 # --- the database ---------------------------------------------------------------------------
-def _previous(out: Path, append: bool, board: str) -> Previous:
+def _previous(out: Path, append: bool, cfg: RecordConfig, config_file: Path) -> Previous:
     """The database already in *out* to add to (``--append``), checked; None for a new one."""
     present = [n for n in (META_FILE, "games.csv", "games_summary.csv") if (out / n).exists()]
     if not append:
@@ -363,11 +365,7 @@ def _previous(out: Path, append: bool, board: str) -> Previous:
     if not present:
         return None
     games, summary = check_database(out)
-    meta = json.loads((out / META_FILE).read_text(encoding="utf-8"))
-    if not isinstance(meta.get("board"), str) or \
-            resolve_path(meta["board"]).resolve() != resolve_path(board).resolve():
-        raise ConfigError(f"{out / META_FILE}: board: the database was played on "
-                          f"{meta.get('board')}, the config plays {board}")
+    check_provenance(out, cfg, config_file, None)  # the same board, physics and rules
     attempts = pd.DataFrame(columns=ATTEMPT_COLUMNS)
     if (out / "attempts.csv").exists():
         try:
@@ -404,7 +402,8 @@ def save(out: Path, rec: Recorder, previous: Previous,
     from experiments.engine import write_csv_atomic
 
     games, summary, attempts = tables(rec, previous)
-    write_database(out, games, summary, board=board)
+    write_database(out, games, summary, board=board, physics=rec.games.physics.params,
+                   rules=rec.games.rules)
     write_csv_atomic(out / "attempts.csv", attempts)
 
 
@@ -462,7 +461,7 @@ def run_record(cfg: RecordConfig, out: Path, *, config_file: Path, append: bool 
     from experiments.engine.session import LOCK_FILE, hold_out_dir
 
     board = load_board(cfg.board, config_file)
-    previous = _previous(out, append, cfg.board)
+    previous = _previous(out, append, cfg, config_file)
     first = int(previous[1].game.max()) + 1 if previous is not None else 0
     pygame = import_pygame()  # before sim.maze.render, which needs it
     from sim.maze.render import BoardView

@@ -6,6 +6,7 @@ display, a database in --out) on their own."""
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -14,6 +15,7 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 pygame = pytest.importorskip("pygame")
 
 from cli.maze import main  # noqa: E402
@@ -155,8 +157,11 @@ def test_recorded_database_is_maze_demos_format(recorded: tuple[Path, ScriptedPl
 def test_recorded_database_goes_through_observe_and_practice(
         recorded: tuple[Path, ScriptedPlayer], tmp_path: Path) -> None:
     out, _ = recorded
+    # Through, not how well: two observed games, one short test game (a game's cap is no
+    # part of the database's provenance).
     common = ["--scale", "smoke", "--workers", "1", "--set", f"demos_dir={out}",
-              "--set", "rules.max_game_s=20"]
+              "--set", "rules.max_game_s=5", "--set", "n_observed=[2]",
+              "--set", "n_test_games=1"]
     res = CliRunner().invoke(main, ["observe", "--out", str(tmp_path / "observe"), *common,
                                     "--set", "fig5.n_trials=0", "--set", "tracking.n_trials=0",
                                     "--set", "fit_rows=0"], catch_exceptions=False)
@@ -180,6 +185,9 @@ def test_append_adds_games_and_refuses_without_it(recorded: tuple[Path, Scripted
     before = (out / "games.csv").read_bytes()
     res = CliRunner().invoke(main, ["record", "--out", str(out)])
     assert res.exit_code == 2 and "--append" in res.output
+    res = CliRunner().invoke(main, ["record", "--out", str(out), "--append",
+                                    "--set", "board=configs/mazes/easy.yaml"])
+    assert res.exit_code == 2 and "games.meta.json: board:" in res.output, res.output
     assert (out / "games.csv").read_bytes() == before
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
     view = BoardView.of(Board.load(BOARD), CFG.window.px_per_cm, top_px=58)
