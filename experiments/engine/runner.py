@@ -86,7 +86,7 @@ from .code_key import current_code_key
 from .errors import EngineError, OutDirError, ended_by, exception_line, one_line
 from .progress import LABEL_ENV
 from .seeds import KeyPart, seed_sequence
-from .session import current_session, hold_out_dir
+from .session import current_session, hold_out_dir, in_use
 from .workers import (
     connect,
     hard_stop,
@@ -569,6 +569,12 @@ def run_units(
             # Connect first: an unreachable scheduler must leave nothing behind in out_dir.
             client = connect(scheduler, connect_timeout_s, worker_wait_s)
             stack.callback(client.close)
+        session = current_session()
+        if session is not None and session.is_output(out_dir) and not in_use(out_dir):
+            # Refused here, a folder of other results is left exactly as it was (taking the
+            # lock would write to it); a folder in use is the lock's to refuse.
+            _check_same_run(out_dir, label, config_hash, seed, force,
+                            (manifest_extra or {}).get("config"))
         _make_out_dir(out_dir)
         with hold_out_dir(out_dir):
             return _run_locked(units, fn, out_dir, seed=seed, chash=config_hash, code=code,

@@ -91,6 +91,26 @@ def holds(out_dir: str | Path) -> bool:
         return _key(Path(out_dir)) in _held
 
 
+def in_use(out_dir: str | Path) -> bool:
+    """True if some run (this process included) holds *out_dir*'s lock; changes nothing
+    (a check that must leave a refused run's folder as it was cannot take the lock)."""
+    if holds(out_dir):
+        return True
+    if fcntl is None:
+        return False
+    try:
+        fh = open(Path(out_dir) / LOCK_FILE)  # noqa: SIM115 -- closed below
+    except OSError:
+        return False  # every run creates the file before locking it
+    with fh:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            return True
+        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+        return False
+
+
 class RunSession:
     """Folders locked until the end of the session, and what to do when it ends."""
 
