@@ -175,4 +175,5 @@ main.add_command(config_group(main, {
     "observe": "experiments.maze.config:ObserveConfig",
     "practice": "experiments.maze.config:PracticeConfig",
     "direct-q": "experiments.maze.config:DirectQConfig",
+    "record": "experiments.maze.record:RecordConfig",
     "sweep": "experiments.maze.config:SweepConfig"}))
