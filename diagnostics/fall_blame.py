@@ -36,7 +36,7 @@ from experiments.maze.play import SteppedAgent, run_stepped
 from experiments.maze.practice import observed_skills
 from experiments.paths import resolve_path
 from learn.agent import agent_arrays
-from learn.agent_jit import q_of
+from learn.agent_jit import new_scratch, q_of
 from learn.practice import QState, learner_arrays
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
@@ -55,10 +55,10 @@ class _Recording(SteppedAgent):
 
     def events(self, states, live, res) -> None:
         la, lr, X = self.la, self.lr, self.ag.mem.X
-        x, z = np.zeros(6), np.zeros(6)
+        sc = new_scratch(len(X), la.idx.shape[1])
         for k in np.flatnonzero(live & res.fell & la.pending) if self.record else []:
-            q = np.array([q_of(lr.lwpr, self.table, lr.has_cells, lr.qm, la.query[k], X, int(i),
-                               lr.qp, x, z) for i in la.idx[k]])
+            q = np.array([q_of(self.table, lr.q, la.query[k], X, int(i), sc)
+                          for i in la.idx[k]])
             w = la.wt[k]
             q_min = q[w > 0].min()
             self.rows.append((len(self.rows), str(self.kinds[la.idx[k, 0]]), la.duration_s[k],

@@ -41,11 +41,12 @@ from .agent_jit import (
     ContactParams,
     CornerArrival,
     Memory,
-    QModels,
-    QParams,
+    QScratch,
+    QValues,
     contact_params,
     corner_id,
     lwpr_q_update,
+    new_scratch,
     online_contact,
     q_update,
     q_value,
@@ -93,15 +94,11 @@ class RewardTerms(NamedTuple):
 
 
 class Learner(NamedTuple):
-    """What practice learns into and how: Q as tables (``has_cells``, ``q_max``; the table
-    itself is passed apart, as growing it replaces it) or as LWPR models ``qm``."""
+    """What practice learns into (Q, with the table passed apart as growing it replaces it)
+    and how."""
 
-    has_cells: np.ndarray  # (M,) bool, experience has a table cell
-    q_max: np.ndarray  # (M,) the largest Q its cells ever held
-    qm: QModels
-    qp: QParams
+    q: QValues
     rw: RewardTerms
-    lwpr: bool  # Q from the models (else the tables)
     scaled: bool  # selection reshapes distances by Q
     learn: bool  # update Q from the games
 
@@ -139,12 +136,9 @@ class Lanes(NamedTuple):
     new_wt: np.ndarray  # (L, N)
     theta: np.ndarray  # (L, 6)
     future: np.ndarray  # (L,)
-    d: np.ndarray  # (3, M)
-    x: np.ndarray  # (6,)
+    sc: QScratch  # the memory's query and the Q lookups'
+    x: np.ndarray  # (6,) a policy's input
     z: np.ndarray  # (6,)
-    qx: np.ndarray  # (6,)
-    qz: np.ndarray  # (6,)
-    qv: np.ndarray  # (N,)
     near: np.ndarray  # (W,) int64
     nrm: np.ndarray  # (W, 2)
 
@@ -174,9 +168,8 @@ def new_lanes(n_lanes: int, ag: AgentArrays) -> Lanes:
         corners=np.full((L, W * W), -1, dtype=i8), n_corners=np.zeros(L, dtype=i8),
         in_corner=np.full(L, -1, dtype=i8), n_updates=np.zeros(1, i8),
         need=np.zeros(L, dtype=b), new_idx=np.zeros((L, N), dtype=i8), new_wt=np.zeros((L, N)),
-        theta=np.zeros((L, 6)), future=np.zeros(L), d=np.empty((3, M)), x=np.zeros(6),
-        z=np.zeros(6), qx=np.zeros(6), qz=np.zeros(6), qv=np.zeros(N),
-        near=np.zeros(W, dtype=i8), nrm=np.zeros((W, 2)))
+        theta=np.zeros((L, 6)), future=np.zeros(L), sc=new_scratch(M, N), x=np.zeros(6),
+        z=np.zeros(6), near=np.zeros(W, dtype=i8), nrm=np.zeros((W, 2)))
 
 
 # --- packing fitted skills --------------------------------------------------------------------
@@ -244,12 +237,10 @@ def _learn(t: QTable, lr: Learner, X: np.ndarray, la: Lanes, i: int, r: float, f
     """Paper eqs. 5-6 for lane i's pending primitive: every experience X[idx] its subgoal came
     from moves toward r + discount * future by its kernel weight (tables or models)."""
     la.n_updates[0] += 1
-    if lr.lwpr:
-        lwpr_q_update(lr.qm, la.query[i], X, la.idx[i], la.wt[i], r, future, lr.qp, la.qv,
-                      la.x, la.z)
+    if lr.q.lwpr:
+        lwpr_q_update(lr.q, la.query[i], X, la.idx[i], la.wt[i], r, future, la.sc)
         return t
-    return q_update(t, lr.has_cells, lr.q_max, la.query[i], X, la.idx[i], la.wt[i], r,
-                    future, lr.qp)
+    return q_update(t, lr.q, la.query[i], X, la.idx[i], la.wt[i], r, future)
 
 
 @njit(cache=True)
@@ -290,15 +281,14 @@ def begin_step(ag: AgentArrays, lr: Learner, t: QTable, la: Lanes, state: np.nda
     for i in range(L):
         la.need[i] = live[i] and la.kind[i] < 0
         if la.need[i]:
-            la.kind[i] = subgoal(ag.mem, lr.scaled, lr.lwpr, t, lr.has_cells, lr.q_max, lr.qm,
-                                 lr.qp, state[i], la.d, la.new_idx[i], la.new_wt[i],
-                                 la.theta[i], la.qx, la.qz)
+            la.kind[i] = subgoal(ag.mem, t, lr.q, lr.scaled, state[i], la.new_idx[i],
+                                 la.new_wt[i], la.theta[i], la.sc)
     if lr.learn:
         # Every lane's future value first, from Q before any of this step's updates.
         for i in range(L):
             if la.need[i] and la.pending[i]:
-                la.future[i] = q_value(lr.lwpr, t, lr.has_cells, lr.qm, state[i], X,
-                                       la.new_idx[i], la.new_wt[i], lr.qp, la.qx, la.qz)
+                la.future[i] = q_value(t, lr.q, state[i], X, la.new_idx[i], la.new_wt[i],
+                                       la.sc)
         for i in range(L):
             if not la.need[i]:
                 continue

@@ -8,8 +8,10 @@ at a time; :mod:`learn.agent` puts them together into one control step.
 - :func:`relative_cell`, :func:`q_at`, :func:`q_update`: Q tables over the query's state
   relative to each experience;
 - :func:`lwpr_q_at`, :func:`lwpr_q_update`: Q as one LWPR model per experience (``QModels``);
-- :func:`q_value`: the kernel-weighted Q of either;
+- :func:`q_of`, :func:`q_value`: the Q of one experience, and the kernel-weighted Q, of either;
 - :func:`subgoal`: the memory's selection and kernel-regression subgoal, distances reshaped by Q.
+
+Q travels as one ``QValues`` (tables or models, and their constants) with a ``QScratch``.
 
 The numpy versions they replaced are the oracles in ``tests/oracles/``;
 ``tests/conformance/test_agent.py`` checks each against its oracle. Walls are capsules
@@ -214,12 +216,12 @@ def scale_factor(qv: float, qp: QParams) -> float:
 
 
 @njit(cache=True)
-def q_update(t: QTable, has_cells: np.ndarray, q_max: np.ndarray, q: np.ndarray,
-             X: np.ndarray, idx: np.ndarray, weight: np.ndarray, reward: float, future: float,
-             qp: QParams) -> QTable:
+def q_update(t: QTable, qv: QValues, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
+             weight: np.ndarray, reward: float, future: float) -> QTable:
     """``QTables.update`` for one query: Q += weight (reward + discount future - Q) for the
     experiences idx (cells created on first update). ``q_max[i]`` keeps the largest Q ever
     stored for experience i (C at first). Returns the (possibly grown) table."""
+    has_cells, q_max, qp = qv.has_cells, qv.q_max, qv.qp
     target = reward + qp.discount * future
     for j in range(idx.shape[0]):
         i = idx[j]
@@ -283,6 +285,33 @@ def no_q_models() -> QModels:
     """Models for no experience: what the kernels take where Q lives in tables, or nowhere
     (never read)."""
     return new_q_models(0, {}, np.ones(6))
+
+
+class QValues(NamedTuple):
+    """Q as practice holds it, for the lookups and updates: tables (``has_cells``,
+    ``q_max``; the table is passed apart, as growing it replaces it) or, with ``lwpr``, the
+    models ``qm``; ``qp`` the constants."""
+
+    lwpr: bool
+    has_cells: np.ndarray  # (M,) bool, experience has a table cell
+    q_max: np.ndarray  # (M,) the largest Q its cells ever held
+    qm: QModels
+    qp: QParams
+
+
+class QScratch(NamedTuple):
+    """Scratch of the memory's query and the Q lookups (``new_scratch``)."""
+
+    d: np.ndarray  # (3, M) distances
+    x: np.ndarray  # (6,)
+    z: np.ndarray  # (6,)
+    v: np.ndarray  # (N,)
+
+
+def new_scratch(n_experiences: int, n_neighbours: int) -> QScratch:
+    """Scratch for a memory of n_experiences, n_neighbours per subgoal."""
+    return QScratch(d=np.empty((3, n_experiences)), x=np.zeros(6), z=np.zeros(6),
+                    v=np.zeros(n_neighbours))
 
 
 @njit(cache=True)
@@ -367,12 +396,12 @@ def field_bound(rf: np.ndarray, k: int, lay: Columns, r2: float, g: np.ndarray) 
 
 
 @njit(cache=True)
-def lwpr_q_update(qm: QModels, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
-                  weight: np.ndarray, reward: float, future: float, qp: QParams,
-                  v: np.ndarray, x: np.ndarray, z: np.ndarray) -> None:
+def lwpr_q_update(qv: QValues, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
+                  weight: np.ndarray, reward: float, future: float, sc: QScratch) -> None:
     """``QLwpr.update`` for one query: each experience with weight > 0 learns its updated
     value v + weight (reward + discount future - v) at q (its model created by the first),
-    then its box is refreshed. v: scratch (N,); x, z: scratch (6,)."""
+    then its box is refreshed."""
+    qm, qp, v, x, z = qv.qm, qv.qp, sc.v, sc.x, sc.z
     target = reward + qp.discount * future
     for j in range(idx.shape[0]):
         v[j] = lwpr_q_at(qm, q, X, idx[j], qp.C, x, z)
@@ -421,23 +450,21 @@ def lwpr_q_update(qm: QModels, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
 
 
 @njit(cache=True, inline="always")
-def q_of(lwpr: bool, t: QTable, has_cells: np.ndarray, qm: QModels, q: np.ndarray,
-         X: np.ndarray, i: int, qp: QParams, x: np.ndarray, z: np.ndarray) -> float:
-    """Q(q, x_i) from the tables, or with *lwpr* from the models."""
-    if lwpr:
-        return lwpr_q_at(qm, q, X, i, qp.C, x, z)
-    return q_at(t, has_cells, q, X, i, qp)
+def q_of(t: QTable, qv: QValues, q: np.ndarray, X: np.ndarray, i: int, sc: QScratch) -> float:
+    """Q(q, x_i) from the tables, or with ``qv.lwpr`` from the models."""
+    if qv.lwpr:
+        return lwpr_q_at(qv.qm, q, X, i, qv.qp.C, sc.x, sc.z)
+    return q_at(t, qv.has_cells, q, X, i, qv.qp)
 
 
 @njit(cache=True)
-def q_value(lwpr: bool, t: QTable, has_cells: np.ndarray, qm: QModels, q: np.ndarray,
-            X: np.ndarray, idx: np.ndarray, weight: np.ndarray, qp: QParams, x: np.ndarray,
-            z: np.ndarray) -> float:
+def q_value(t: QTable, qv: QValues, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
+            weight: np.ndarray, sc: QScratch) -> float:
     """``QTables.value`` / ``QLwpr.value``: the kernel-weighted average Q of the experiences
     selected at q."""
     acc = 0.0
     for j in range(idx.shape[0]):
-        acc += weight[j] * q_of(lwpr, t, has_cells, qm, q, X, idx[j], qp, x, z)
+        acc += weight[j] * q_of(t, qv, q, X, idx[j], sc)
     return acc
 
 
@@ -465,14 +492,12 @@ def _reshaped(lwpr: bool, t: QTable, has_cells: np.ndarray, acts: List, n_rf: np
 
 
 @njit(cache=True)
-def subgoal(mem: Memory, scaled: bool, lwpr: bool, t: QTable, has_cells: np.ndarray,
-            q_max: np.ndarray, qm: QModels, qp: QParams, q: np.ndarray, d: np.ndarray,
-            idx: np.ndarray, weight: np.ndarray, theta: np.ndarray, x: np.ndarray,
-            z: np.ndarray) -> int:
+def subgoal(mem: Memory, t: QTable, qv: QValues, scaled: bool, q: np.ndarray, idx: np.ndarray,
+            weight: np.ndarray, theta: np.ndarray, sc: QScratch) -> int:
     """Primitive type for query q (nearest experience under the reshaped distance) and the
     kernel-regression subgoal over the N nearest of that type: fills ``idx``, ``weight`` (N,)
     and ``theta`` (6,); returns the type. With ``scaled`` the distances are multiplied by the
-    scale factors of Q from the tables or (*lwpr*) the models. d (3, M), x, z (6,): scratch.
+    scale factors of Q from the tables or (``qv.lwpr``) the models.
 
     With scale version 2 only experiences that can matter are looked up: ``q_max[i]`` (tables)
     or C + ``qm.y_max[i]`` (models) bounds experience i's Q from above, so
@@ -480,6 +505,8 @@ def subgoal(mem: Memory, scaled: bool, lwpr: bool, t: QTable, has_cells: np.ndar
     exceeds the best found so far is skipped (the same choice as looking all up, ties
     included). A query outside a model's box needs no bound: its Q is C."""
     M = mem.X.shape[0]
+    lwpr, has_cells, q_max, qm, qp = qv.lwpr, qv.has_cells, qv.q_max, qv.qm, qv.qp
+    d, x, z = sc.d, sc.x, sc.z
     prune = scaled and qp.version == 2
     # The models' arrays once, not per lookup (see ``model_q``).
     acts, n_rf, lo, hi = qm.act, qm.n_rf, qm.lo, qm.hi

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from sklearn.base import BaseEstimator
 
-from learn.agent_jit import Memory, QParams, no_q_models, subgoal
+from learn.agent_jit import Memory, QParams, QValues, new_scratch, no_q_models, subgoal
 from learn.direct_q_jit import new_table
 
 
@@ -99,15 +99,15 @@ class PrimitiveMemory(BaseEstimator):
         """(types (k,), subgoals (k, 6), neighbours) for each query row of Q (k, 6)."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         mem, M, N = self.packed(), len(self.X_), int(self.n_neighbours)
-        t, has, q_max, qm, qp = _no_q(M)
-        d, x, z = np.empty((3, M)), np.zeros(6), np.zeros(6)
+        t, qv = new_table(1.0, 8, 1), _no_q(M)  # Q never read: nothing reshapes the distances
+        sc = new_scratch(M, N)
         k = len(Q)
         kinds, theta = np.zeros(k, dtype=np.int64), np.zeros((k, 6))
         idx, weight, dist = np.zeros((k, N), np.int64), np.zeros((k, N)), np.zeros((k, N))
         for i, q in enumerate(Q):
-            kinds[i] = subgoal(mem, False, False, t, has, q_max, qm, qp,
-                               np.ascontiguousarray(q), d, idx[i], weight[i], theta[i], x, z)
-            dist[i] = d[2, idx[i]]
+            kinds[i] = subgoal(mem, t, qv, False, np.ascontiguousarray(q), idx[i], weight[i],
+                               theta[i], sc)
+            dist[i] = sc.d[2, idx[i]]
         return self.kind_names_[kinds], theta, Neighbours(idx, dist, weight)
 
     def select(self, Q: np.ndarray) -> np.ndarray:
@@ -115,8 +115,8 @@ class PrimitiveMemory(BaseEstimator):
         return self.subgoal(Q)[0]
 
 
-def _no_q(n_experiences: int):
-    """Q arguments of the kernel for a query that practice does not reshape (never read)."""
-    return (new_table(1.0, 8, 1), np.zeros(n_experiences, dtype=np.bool_),
-            np.zeros(n_experiences), no_q_models(),
-            QParams(2, 1.0, 1.0, 0.0, np.zeros((6, 4))))
+def _no_q(n_experiences: int) -> QValues:
+    """Q for a query that practice does not reshape (never read)."""
+    return QValues(lwpr=False, has_cells=np.zeros(n_experiences, dtype=np.bool_),
+                   q_max=np.zeros(n_experiences), qm=no_q_models(),
+                   qp=QParams(version=2, C=1.0, b=1.0, discount=0.0, edges=np.zeros((6, 4))))

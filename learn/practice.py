@@ -32,7 +32,7 @@ from pydantic import Field, field_validator
 
 from common.params import Params
 from learn.agent import Learner, RewardTerms
-from learn.agent_jit import QModels, QParams, new_q_models, no_q_models
+from learn.agent_jit import QModels, QParams, QValues, new_q_models, no_q_models
 from learn.direct_q_jit import QTable, new_table
 
 
@@ -146,6 +146,6 @@ def learner_arrays(state: QState, reward: PrimitiveReward, *, learn: bool, scale
     """The kernels' view of *state*: with *learn* the games update it, with *scaled* its Q
     reshapes the memory's distances (both off: observation alone)."""
     lwpr = state.models is not None
-    models = state.models if lwpr else no_q_models()
-    return Learner(has_cells=state.has_cells, q_max=state.q_max, qm=models, qp=q_params(state.q),
-                   rw=reward_terms(reward), lwpr=lwpr, scaled=scaled, learn=learn)
+    q = QValues(lwpr=lwpr, has_cells=state.has_cells, q_max=state.q_max,
+                qm=state.models if lwpr else no_q_models(), qp=q_params(state.q))
+    return Learner(q=q, rw=reward_terms(reward), scaled=scaled, learn=learn)

@@ -127,19 +127,19 @@ def test_q_tables_match_numpy() -> None:
     p = PracticeParams(C=1000.0)
     X = rng.normal(size=(30, 6)) * [1, 1, 3, 3, 0.01, 0.01]
     ref = QTables(X, p)
-    t, has = new_table(p.C, capacity=8, n_values=1), np.zeros(len(X), dtype=np.bool_)  # will grow
-    q_max = np.full(len(X), p.C)
-    qp = q_params(p)
-    x, z, no_models = np.zeros(6), np.zeros(6), aj.no_q_models()
+    t = new_table(p.C, capacity=8, n_values=1)  # will grow
+    qv = aj.QValues(lwpr=False, has_cells=np.zeros(len(X), dtype=np.bool_),
+                    q_max=np.full(len(X), p.C), qm=aj.no_q_models(), qp=q_params(p))
+    has, q_max, qp, sc = qv.has_cells, qv.q_max, qv.qp, aj.new_scratch(len(X), 4)
     for _ in range(300):
         e = rng.choice(len(X), 4, replace=False)
         q = X[e[0]] + rng.normal(size=6) * [0.3, 0.3, 2, 2, 0.01, 0.01]
         w = rng.dirichlet(np.ones(4))
         r, f = rng.normal() * 100, rng.normal() * 500
-        assert aj.q_value(False, t, has, no_models, q, X, e, w, qp, x, z) == pytest.approx(
+        assert aj.q_value(t, qv, q, X, e, w, sc) == pytest.approx(
             ref.value(q[None], e[None], w[None])[0], rel=1e-12)
         ref.update(q[None], e[None], w[None], np.array([r]), np.array([f]))
-        t = aj.q_update(t, has, q_max, q, X, e, w, r, f, qp)
+        t = aj.q_update(t, qv, q, X, e, w, r, f)
     assert t.n_rows[0] == ref.table.n_rows
     probe = X[3] + np.array([0.2, -0.05, 0.5, -3.0, 0.0, 0.004])
     assert aj.relative_cell(probe, X, 3, qp.edges) == ref.cells.index(probe - X[3])
@@ -155,23 +155,23 @@ def test_memory_subgoal_with_q_scale_matches_numpy(skills) -> None:
     p = PracticeParams()
     qt = QTables(mem.X_, p)
     ag = agent_arrays(skills, BOARD, LfoConfig().execution, p, 1 / 60)
-    t, has, qp = new_table(p.C, n_values=1), np.zeros(len(mem.X_), dtype=np.bool_), q_params(p)
-    q_max = np.full(len(mem.X_), p.C)
+    t = new_table(p.C, n_values=1)
+    qv = aj.QValues(lwpr=False, has_cells=np.zeros(len(mem.X_), dtype=np.bool_),
+                    q_max=np.full(len(mem.X_), p.C), qm=aj.no_q_models(), qp=q_params(p))
     Q = mem.X_[rng.integers(len(mem.X_), size=200)] + rng.normal(size=(200, 6)) * 0.05
     for q in Q[:100]:  # Q values far from C near half the queries' experiences
         e = rng.choice(len(mem.X_), 4, replace=False)
         w = np.full(4, 0.25)
         r = rng.choice([-50_000.0, 30_000.0])
         qt.update(q[None], e[None], w[None], np.array([r]), np.zeros(1))
-        t = aj.q_update(t, has, q_max, q, mem.X_, e, w, r, 0.0, qp)
+        t = aj.q_update(t, qv, q, mem.X_, e, w, r, 0.0)
     kinds, theta, nb = mem.set_scale(qt.scale).subgoal(Q)
     N = mem.n_neighbours
-    d, idx, wt, th = np.empty((3, len(mem.X_))), np.zeros(N, np.int64), np.zeros(N), np.zeros(6)
-    x, z = np.zeros(6), np.zeros(6)
-    names, no_models = np.array(sorted(set(mem.kinds_))), aj.no_q_models()
+    idx, wt, th = np.zeros(N, np.int64), np.zeros(N), np.zeros(6)
+    sc = aj.new_scratch(len(mem.X_), N)
+    names = np.array(sorted(set(mem.kinds_)))
     for k, q in enumerate(Q):
-        kind = aj.subgoal(ag.mem, True, False, t, has, q_max, no_models, qp, q, d, idx, wt, th,
-                          x, z)
+        kind = aj.subgoal(ag.mem, t, qv, True, q, idx, wt, th, sc)
         assert PRIMITIVES[kind] == kinds[k]
         np.testing.assert_array_equal(idx, nb.index[k])
         np.testing.assert_allclose(wt, nb.weight[k], rtol=1e-9, atol=1e-300)
@@ -289,7 +289,10 @@ def test_lwpr_q_matches_numpy() -> None:
     p = PracticeParams(C=1000.0)
     X = rng.normal(size=(20, 6)) * [1, 1, 3, 3, 0.01, 0.01]
     ref, qm, qp = QLwpr(X, p), aj.new_q_models(len(X), p.lwpr, p.lwpr_input_scale), q_params(p)
-    v, x, z = np.zeros(4), np.zeros(6), np.zeros(6)
+    qv = aj.QValues(lwpr=True, has_cells=np.zeros(len(X), dtype=np.bool_),
+                    q_max=np.full(len(X), p.C), qm=qm, qp=qp)
+    sc = aj.new_scratch(len(X), 4)
+    x, z = sc.x, sc.z
     probes = []
     for _ in range(200):
         e = rng.choice(len(X), 4, replace=False)
@@ -297,7 +300,7 @@ def test_lwpr_q_matches_numpy() -> None:
         w = rng.dirichlet(np.ones(4)) * (rng.random(4) > 0.2)  # some weights 0
         r, f = rng.normal() * 3000, rng.normal() * 3000
         ref.update(q[None], e[None], w[None], np.array([r]), np.array([f]))
-        aj.lwpr_q_update(qm, q, X, e, w, r, f, qp, v, x, z)
+        aj.lwpr_q_update(qv, q, X, e, w, r, f, sc)
         probes.append((q, e))
     for q, e in probes:
         want = ref.values(q[None], e[None])[0]
