@@ -13,6 +13,7 @@ from cli.common import (
     OneLineCommand,
     OneLineGroup,
     RunOptions,
+    check_out_place,
     config_group,
     experiment_command,
     refuse_grid_conflicts,
@@ -107,6 +108,7 @@ def record(config: str, overrides: tuple[str, ...], out: Path, append: bool,
         write_text_atomic(out / ERROR_LOG, text)
         return out / ERROR_LOG
 
+    check_out_place(out)
     config_file = resolve_config_path(config)
     try:
         cfg, _ = load_config(config_file, RecordConfig, overrides=overrides)

@@ -263,3 +263,5 @@ def test_no_display_or_no_pygame_one_line_exit_2(tmp_path: Path,
     assert not out.exists()
     res = CliRunner().invoke(main, ["record", "--set", "mouse.full_tilt_cm=0"])
     assert res.exit_code == 2 and "mouse.full_tilt_cm" in res.output
+    res = CliRunner().invoke(main, ["record", "--out", "configs/mazes"])
+    assert res.exit_code == 2 and "inside configs/" in res.output
