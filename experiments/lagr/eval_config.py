@@ -30,13 +30,11 @@ FIRST_MEASURED = 3  # the paper's Table II starts at course 3
 
 
 class Variant(StrictModel):
-    """A learner variant: learner overrides, whether corrective training is DAgger-style, what
-    follows a collision in corrective training (``Corrective.after_collision``) and whether the
-    learner requests demonstrations when unsure (``Corrective.request_quantile``)."""
+    """A learner variant: learner overrides, whether corrective training is DAgger-style and
+    whether the learner requests demonstrations when unsure (``Corrective.request_quantile``)."""
 
     learner: dict = Field(default_factory=dict)
     dagger: bool = False
-    after_collision: Literal["back_away", "shift"] = "back_away"
     request_quantile: float | None = Field(None, gt=0, lt=1)  # Corrective.request_quantile
 
 
@@ -145,11 +143,10 @@ class EvalConfig(StrictModel):
     def train_config(self, variant: Variant) -> TrainConfig:
         """The part-1 training config for one variant's obstacle-field training."""
         learner = LearnerConfig.model_validate({**self.learner.model_dump(), **variant.learner})
-        corrective = (self.obstacles.corrective or Corrective()).model_copy(
-            update={"dagger": variant.dagger, "after_collision": variant.after_collision,
-                    "request_quantile": variant.request_quantile, "starts": self.starts})
+        corrective = self.obstacles.corrective.model_copy(
+            update={"dagger": variant.dagger, "request_quantile": variant.request_quantile,
+                    "starts": self.starts})
         bcfg = self.obstacles.model_copy(update={"corrective": corrective})
-        # protocol: the measured runs' manoeuvre, for after_collision "shift"
         return TrainConfig(seed=self.seed, worlds=self.worlds,
                            behaviours=Behaviours(obstacles=bcfg),
                            learner=learner, protocol=self.protocol)

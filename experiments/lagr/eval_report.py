@@ -335,8 +335,6 @@ def _variant_text(cfg, name: str) -> str:
     if v.request_quantile is not None:
         parts.append(f"requests a demonstration beyond the {v.request_quantile:.0%} quantile "
                      "of its examples' spacing")
-    if v.after_collision != "back_away":
-        parts.append(f"corrective training's {v.after_collision} after a collision")
     return ", ".join(parts) or "as the paper"
 
 

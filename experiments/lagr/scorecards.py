@@ -24,7 +24,7 @@ from experiments.engine import Unit
 from experiments.lagr.eval_config import EvalConfig
 from experiments.lagr.model import ModelFileError, load_model
 from experiments.lagr.train import autonomous_run, make_controller
-from experiments.lagr.train_config import Corrective, TrainConfig, unit_inputs
+from experiments.lagr.train_config import TrainConfig, unit_inputs
 from sim.lagr.sim import Drive, LagrSim, drive
 from sim.lagr.trainer import Trainer
 from sim.lagr.world import Course, Worlds, make_course, on_corridors
@@ -106,7 +106,7 @@ def scorecard_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
     model, meta, _ = load_model(params["model"])
     tcfg = TrainConfig.model_validate(meta["config"])
     b = getattr(tcfg.behaviours, behaviour)
-    c = b.corrective or Corrective()
+    c = b.corrective
     # Courses from their own stream, each run's perception and trainer from one of its own, so
     # how one run drives never changes the courses or the runs after it (the comparisons
     # between learners stay paired).

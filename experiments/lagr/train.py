@@ -1,16 +1,14 @@
 """``lagr train``: train each behaviour with the synthetic trainer, save models, Table I.
 
 One run-engine unit per behaviour. After every session the instances are appended and the
-learner (PCA + heading-bin KD-trees) is rebuilt on all of them. A behaviour with ``corrective``
-settings (every behaviour in ``configs/lagr/train.yaml``) follows the paper's protocol: trainer
-sessions from every start on a few courses, then corrective training on fresh ones (autonomous
-runs; on a collision the robot backs away and the trainer demonstrates the way round; with
-``off_route_m`` / ``edge_m`` it also takes over off its slalom zigzag or near the course's
-edge), moving on after enough successes or attempts per start. Without ``corrective`` the
-trainer drives freshly generated courses until ``target_instances``. Either way,
-``recovery_sessions`` per (initial) course start beside an obstacle facing it. Every other
-course-start session starts turned nearly away from the course (``turned_starts_deg``), so the
-demonstrations cover large heading errors and the goal-heading bins.
+learner (PCA + heading-bin KD-trees) is rebuilt on all of them. Every behaviour follows the
+paper's corrective protocol (``corrective``): trainer sessions from every start on a few
+courses, then corrective training on fresh ones (autonomous runs; on a collision the robot backs
+away and the trainer demonstrates the way round; with ``off_route_m`` / ``edge_m`` it also takes
+over off its slalom zigzag or near the course's edge), moving on after enough successes or
+attempts per start. Every other course-start session starts turned nearly away from the course
+(``turned_starts_deg``), so the demonstrations cover large heading errors and the goal-heading
+bins.
 After training, the final model drives from every start of a few fresh courses, beside the
 trainer on the same courses (the trajectory figure shows the first).
 
@@ -34,12 +32,13 @@ from experiments.config import ConfigError, config_hash
 from experiments.engine import Unit, run_units, write_csv_atomic, write_text_atomic
 from experiments.lagr.model import LEARNER_KEYS, build_learner, save_model
 from experiments.lagr.plots import plot_components, plot_loo, plot_runs
-from experiments.lagr.protocol import Protocol, shift_manoeuvre, timed_run
+from experiments.lagr.protocol import Protocol, timed_run
 from experiments.lagr.train_config import (
     BehaviourConfig,
     Corrective,
     LearnerConfig,
     TrainConfig,
+    learner_problem,
     load_worlds,
     single_threaded_blas,
     unit_inputs,
@@ -49,7 +48,7 @@ from learn.boosted import BoostedCommands, BoostedController
 from learn.example_nn import ExampleController, ExampleNN, heading_bins, loo_curve
 from sim.lagr.robot import RobotParams
 from sim.lagr.sim import Drive, LagrSim, drive
-from sim.lagr.trainer import Trainer, recovery_pose
+from sim.lagr.trainer import Trainer
 from sim.lagr.world import Course, Worlds, make_course
 
 # --------------------------------------------------------------------------- one behaviour
@@ -140,21 +139,17 @@ def autonomous_run(sim: LagrSim, controller: ExampleController, control_hz: floa
 
 
 def trainer_session(t: Training, rng: np.random.Generator, course_id: int, course: Course,
-                     start: int, setup: bool, recovery: bool = False) -> None:
-    """The trainer drives one course from (near) one start, recording instances; with
-    *recovery*, from a random spot near an obstacle facing anywhere (:func:`recovery_pose`)."""
+                    start: int, setup: bool) -> None:
+    """The trainer drives one course from (near) one start, recording instances."""
     b = t.bcfg
     sim = LagrSim(course, b.sim, rng)
-    if recovery:
-        pose = recovery_pose(course, rng, b.recovery_clearance_m, b.recovery_facing_deg)
-    else:
-        x, y, th = course.starts[start]
-        jx, jy, jth = rng.uniform(-1, 1, 3)
-        turned = b.turned_starts_deg[t.course_starts % len(b.turned_starts_deg)] \
-            if b.turned_starts_deg else 0.0
-        t.course_starts += 1
-        pose = (x + b.start_jitter_m * jx, y + b.start_jitter_m * jy,
-                th + np.radians(turned + b.start_jitter_deg * jth))
+    x, y, th = course.starts[start]
+    jx, jy, jth = rng.uniform(-1, 1, 3)
+    turned = b.turned_starts_deg[t.course_starts % len(b.turned_starts_deg)] \
+        if b.turned_starts_deg else 0.0
+    t.course_starts += 1
+    pose = (x + b.start_jitter_m * jx, y + b.start_jitter_m * jy,
+            th + np.radians(turned + b.start_jitter_deg * jth))
     sim.reset(pose)
     trainer = Trainer(course, b.trainer, rng, pose)
     d = drive(sim, trainer.command, control_hz=b.trainer.control_hz,
@@ -167,20 +162,15 @@ def trainer_session(t: Training, rng: np.random.Generator, course_id: int, cours
 def initial_course(t: Training, rng: np.random.Generator, course_id: int, course: Course,
                    starts: range) -> None:
     """The corrective protocol's initial training on one course: a trainer session from each
-    start (the first pays the course set-up), then ``recovery_sessions`` started beside an
-    obstacle (the paper: "starting the robot in the bad regions, such as ... prior to
-    colliding with an obstacle")."""
+    start (the first pays the course set-up)."""
     for s in starts:
         trainer_session(t, rng, course_id, course, s, s == starts[0])
-    for _ in range(t.bcfg.recovery_sessions):
-        trainer_session(t, rng, course_id, course, 0, False, recovery=True)
 
 
 def _corrective_attempt(t: Training, rng: np.random.Generator, course_id: int, course: Course,
                         start: int) -> bool:
     """One autonomous attempt with interruptions; True if it finished without a collision."""
     b, c, lc = t.bcfg, t.bcfg.corrective, t.cfg.learner
-    assert c is not None
     sim = LagrSim(course, b.sim, rng)
     pose = course.starts[start]
     sim.reset(pose)
@@ -213,10 +203,7 @@ def _corrective_attempt(t: Training, rng: np.random.Generator, course_id: int, c
         drives.append(d)
         if d.collided(c.collision):
             collisions += 1
-            if c.after_collision == "shift":
-                shift_manoeuvre(sim, t.cfg.protocol)
-            else:
-                back_away(sim, c)
+            back_away(sim, c)
         elif d.stopped:
             interventions += 1  # off the zigzag or the course: take over where the robot is
         else:
@@ -237,13 +224,10 @@ def corrective_course(t: Training, rng: np.random.Generator, course_id: int, cou
     """Corrective training on one course: from each start, autonomous attempts until enough
     clean runs or the attempt limit; the course set-up goes on the operator's time."""
     c = t.bcfg.corrective
-    assert c is not None
     first = len(t.sessions)
     for s in starts:
         successes = 0
         for _attempt in range(c.max_attempts):
-            if c.until_target and len(t.records) >= t.bcfg.target_instances:
-                break
             successes += _corrective_attempt(t, rng, course_id, course, s)
             if successes >= c.successes:
                 break
@@ -280,29 +264,14 @@ def train_behaviour(params: dict, seedseq: np.random.SeedSequence) -> dict[str, 
     rng = np.random.default_rng(session_seq)
     courses = 0
     c = t.bcfg.corrective
-    if c is None:
-        while len(t.records) < t.bcfg.target_instances:
-            course = make_course(behaviour, worlds, course_rng)
-            # Courses with several starts (general: cul-de-sac mouths) rotate through them.
-            trainer_session(t, rng, courses, course, courses % len(course.starts), True)
-            for _ in range(t.bcfg.recovery_sessions):
-                if len(t.records) >= t.bcfg.target_instances:
-                    break
-                trainer_session(t, rng, courses, course, 0, False, recovery=True)
-            courses += 1
-            if len(t.sessions) > 10 * t.bcfg.target_instances:
-                raise RuntimeError("training sessions record no instances")
-    else:
-        for _ in range(c.initial_courses):
-            course = make_course(behaviour, worlds, course_rng)
-            initial_course(t, rng, courses, course, range(c.starts or len(course.starts)))
-            courses += 1
-        for _ in range(c.courses):
-            if c.until_target and len(t.records) >= t.bcfg.target_instances:
-                break
-            course = make_course(behaviour, worlds, course_rng)
-            corrective_course(t, rng, courses, course, range(c.starts or len(course.starts)))
-            courses += 1
+    for _ in range(c.initial_courses):
+        course = make_course(behaviour, worlds, course_rng)
+        initial_course(t, rng, courses, course, range(c.starts or len(course.starts)))
+        courses += 1
+    for _ in range(c.courses):
+        course = make_course(behaviour, worlds, course_rng)
+        corrective_course(t, rng, courses, course, range(c.starts or len(course.starts)))
+        courses += 1
     tables = _tables(t)
     tables.update(_demo(t, worlds, demo_seq))
     return tables
@@ -434,6 +403,10 @@ def run_train(cfg: TrainConfig, resolved: dict, out: Path, *, behaviours: list[s
         tables = results[("behaviour", b)]
         bcfg: BehaviourConfig = getattr(cfg.behaviours, b)
         arrays = arrays_from_instances(tables["instances"], bcfg)
+        found = learner_problem(learner, bcfg.sim.rays.n_rays, len(arrays["v_m_s"]))
+        if found is not None:  # e.g. more neighbours than the protocol gathered instances
+            key, msg = found
+            raise ConfigError(f"{config_file}: learner.{key}: {msg} (behaviours.{b})")
         save_behaviour_model(out / f"model_{b}.npz", arrays, cfg, resolved, b)
         for name in ("instances", "sessions", "demo_paths", "demo_runs"):
             write_csv_atomic(out / b / f"{name}.csv", tables[name])

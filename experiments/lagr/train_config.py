@@ -83,7 +83,8 @@ class LearnerConfig(StrictModel):
 
 
 class Corrective(StrictModel):
-    """Obstacle-field protocol: initial courses, then corrective training courses."""
+    """The paper's corrective protocol: trainer sessions on initial courses, then corrective
+    training courses (``courses: 0``: the trainer's sessions only)."""
 
     initial_courses: int = Field(2, ge=1, le=100)
     courses: int = Field(6, ge=0, le=1000)
@@ -100,11 +101,6 @@ class Corrective(StrictModel):
     # DAgger-style (beyond the paper): the trainer also labels every state the learner visits
     # on its autonomous runs (at record_hz), not only the demonstrations after collisions.
     dagger: bool = False
-    # What follows a collision before the trainer's demonstration: the paper's training backs
-    # the robot straight away ("back_away"); "shift" (beyond the paper) makes the measured
-    # runs' manoeuvre instead (``protocol``: back off, shift sideways), so the demonstration
-    # starts where a measured run would restart.
-    after_collision: Literal["back_away", "shift"] = "back_away"
     # Confidence-based requests (beyond the paper; its future work: "recognize online when the
     # current training is insufficient and ... [request] additional training examples", after
     # Chernova & Veloso 2007): the learner also hands over (no back-away) when its latent
@@ -117,17 +113,12 @@ class Corrective(StrictModel):
     # The trainer also takes over (no back-away) when the robot comes this close (m) to the
     # edge of the course's mapped area, about to drive off the course. None: never.
     edge_m: float | None = Field(None, gt=0)
-    # Corrective courses go on (up to `courses`) only until the behaviour has its
-    # target_instances (the paper's Table I amount); false: all `courses` are driven.
-    until_target: bool = False
 
 
 class BehaviourConfig(StrictModel):
     """Training of one behaviour."""
 
     record_hz: float = Field(3.0, gt=0, le=MAX_RATE_HZ)
-    # keep adding sessions until at least this many
-    target_instances: int = Field(600, ge=1, le=100_000)
     max_session_s: float = Field(180.0, gt=0, le=3600)
     # Trainer sessions start this far (uniformly, +-) from the course's start pose, so the
     # examples cover more than one line through the state space (the paper's "grooves").
@@ -139,18 +130,9 @@ class BehaviourConfig(StrictModel):
     # robot can face anywhere). Issue 16: with [0] slalom's bins 2-6 stayed empty.
     turned_starts_deg: list[Annotated[float, Field(ge=-360, le=360)]] = Field(
         default_factory=lambda: [0.0, 165.0, 0.0, -165.0], min_length=1)
-    # Extra trainer sessions per course from where a learner ends up after a collision: a
-    # random spot recovery_clearance_m from an obstacle, facing it to within
-    # +-recovery_facing_deg (the operator puts the robot there and drives on). Behaviours
-    # without the corrective protocol need them, or the learner's back-away-and-carry-on
-    # queries states no demonstration came near; with it they follow each initial course's
-    # trainer sessions (measured for obstacle fields and path, not adopted: docs/lagr.md).
-    recovery_sessions: int = Field(0, ge=0, le=100)
-    recovery_clearance_m: tuple[float, float] = (0.9, 1.8)
-    recovery_facing_deg: float = Field(60.0, ge=0, le=180)
     sim: SimParams = SimParams()
     trainer: TrainerParams = TrainerParams()
-    corrective: Corrective | None = None
+    corrective: Corrective = Corrective()
 
 
 class Behaviours(StrictModel):
@@ -165,8 +147,7 @@ class Behaviours(StrictModel):
     @model_validator(mode="after")
     def _zigzag_only(self) -> Behaviours:
         for name in ("stealth", "path", "obstacles", "general"):
-            c = getattr(self, name).corrective
-            if c is not None and c.off_route_m is not None:
+            if getattr(self, name).corrective.off_route_m is not None:
                 raise ValueError(f"{name}.corrective.off_route_m: only slalom has a zigzag to "
                                  "be off")
         return self
@@ -200,13 +181,13 @@ class TrainConfig(StrictModel):
         # lagr train must not write a model it cannot read.
         for name in BEHAVIOURS:
             b: BehaviourConfig = getattr(self.behaviours, name)
-            found = learner_problem(self.learner.model_dump(), b.sim.rays.n_rays,
-                                    b.target_instances)
+            # (the instances are an outcome of the protocol: their count is checked after
+            # training, before the model file is written)
+            found = learner_problem(self.learner.model_dump(), b.sim.rays.n_rays, None)
             if found is not None:
                 key, msg = found
                 raise ValueError(f"learner.{key}: {msg} (behaviours.{name}: "
-                                 f"{b.sim.rays.n_rays} rays, target_instances "
-                                 f"{b.target_instances})")
+                                 f"{b.sim.rays.n_rays} rays)")
             if max(self.loo_components) > b.sim.rays.n_rays:
                 raise ValueError(f"loo_components: {max(self.loo_components)} components, more "
                                  f"than the {b.sim.rays.n_rays} rays of behaviours.{name}")

@@ -84,9 +84,9 @@ def train_report(cfg: TrainConfig, table1: pd.DataFrame, loo: pd.DataFrame, scal
              "## The paper's claims and ours", "",
              *claims_table(train_claims(table1, loo), scale), "",
              "## Table I", "", table1_markdown(table1), ""]
-    lines.append("Instances and minutes in training mode follow from the configured amount of "
-                 "training (`target_instances`; obstacle fields: the paper's corrective protocol), "
-                 "so they match the paper by construction except for obstacle fields. Operator "
+    lines.append("Instances and minutes in training mode are an outcome of the paper's corrective "
+                 "protocol (its courses, attempts and demonstrations), as for the paper's "
+                 "obstacle fields. Operator "
                  f"time is simulated: driving + {cfg.run_reset_s:g} s per reset + "
                  f"{cfg.course_setup_s:g} s per course set-up (our assumptions) + corrective "
                  "runs. Processing and recall are measured on this machine (median of "

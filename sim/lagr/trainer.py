@@ -456,29 +456,3 @@ class Trainer:
             x, y, th = pose = (x + r.v * np.cos(mid) * d, y + r.v * np.sin(mid) * d, th + r.w * d)
         aim = float(wrap(np.arctan2(target[1] - y, target[0] - x) - th))
         return self.driver.command(sim, aim, self.cruise, pose)
-
-
-def recovery_pose(course: Course, rng: np.random.Generator, clearance_m: tuple[float, float],
-                  facing_deg: float = 60.0) -> tuple[float, float, float]:
-    """Where the operator puts the robot to demonstrate a recovery: a random spot between
-    *clearance_m* from the nearest obstacle (on a path course: on a path), facing that obstacle
-    to within +-*facing_deg* -- the state a learner is in after bumping and backing away."""
-    grid = Grid.over(course.bounds, 0.1)
-    clear, (ni, nj) = ndimage.distance_transform_edt(~rasterise(course.obstacles, grid),
-                                                     return_indices=True)
-    clear = clear * grid.cell
-    gx, gy = grid.centres()
-    ok = (clear >= clearance_m[0]) & (clear <= clearance_m[1]) \
-        & (gx >= course.starts[0][0]) & (gx <= course.finish_x_m - 3.0)
-    ok &= in_arena(course, gx, gy)
-    if course.behaviour == "path":
-        pts = np.column_stack([gx.ravel(), gy.ravel()])
-        ok &= on_corridors(course, pts).reshape(grid.shape)
-    cells = np.flatnonzero(ok)
-    if not len(cells):
-        return course.starts[0]
-    k = int(cells[int(rng.integers(len(cells)))])
-    x, y = float(gx.ravel()[k]), float(gy.ravel()[k])
-    ox, oy = gx[ni.ravel()[k], nj.ravel()[k]], gy[ni.ravel()[k], nj.ravel()[k]]
-    heading = np.arctan2(oy - y, ox - x) + np.radians(facing_deg) * rng.uniform(-1, 1)
-    return x, y, float(wrap(heading))

@@ -11,7 +11,7 @@ from experiments.lagr.train import Training, consistency, initial_course, traine
 from experiments.lagr.train_config import TrainConfig
 from learn.example_nn import heading_bins
 from sim.lagr.sim import LagrSim, drive
-from sim.lagr.trainer import Trainer, recovery_pose
+from sim.lagr.trainer import Trainer
 from sim.lagr.world import BEHAVIOURS, Course, Obstacle, Worlds, make_course
 
 CFG, _ = load_config("configs/lagr/train.yaml", TrainConfig)
@@ -77,8 +77,8 @@ def test_trainer_decides_from_the_scene_the_same_way_every_session() -> None:
 
 
 def test_trainer_sessions_populate_every_heading_bin() -> None:
-    """Turned starts (and recovery starts) give demonstrations in all 8 goal-heading bins,
-    where the old trainer's slalom left bins 2-6 empty."""
+    """Turned starts give demonstrations in all 8 goal-heading bins, where the old trainer's
+    slalom left bins 2-6 empty."""
     bc = CFG.behaviours.slalom.model_copy(update={"max_session_s": 10.0,
                                                   "start_jitter_deg": 0.0})
     cfg = CFG.model_copy(update={"behaviours": CFG.behaviours.model_copy(
@@ -86,46 +86,24 @@ def test_trainer_sessions_populate_every_heading_bin() -> None:
     t = Training(cfg, "slalom")
     rng = np.random.default_rng(3)
     course = make_course("slalom", WORLDS, rng)
-    for _ in range(4):  # turned_starts_deg cycles 0, +, 0, - (recovery sessions in between)
+    for _ in range(4):  # turned_starts_deg cycles 0, +, 0, -
         trainer_session(t, rng, 0, course, 0, False)
-        trainer_session(t, rng, 0, course, 0, False, recovery=True)
     counts = np.bincount(heading_bins(t.arrays()["goal_heading_rad"], 8), minlength=8)
     assert (counts > 0).all(), counts
-    pose = recovery_pose(course, rng, bc.recovery_clearance_m)
-    sim = LagrSim(course, bc.sim, rng)
-    sim.reset(pose)
-    assert not sim.robot.touching()
 
 
-def test_initial_course_adds_recovery_sessions_beside_an_obstacle() -> None:
-    """The corrective protocol's initial training: a trainer session per start (the first pays
-    the course set-up), then `recovery_sessions` started beside an obstacle."""
+def test_initial_course_drives_every_start_and_pays_the_set_up_once() -> None:
+    """The corrective protocol's initial training: a trainer session per start, the first
+    paying the course set-up."""
     course = make_course("obstacles", WORLDS, np.random.default_rng(5))
-    for n in (0, 1):
-        bc = CFG.behaviours.obstacles.model_copy(update={"max_session_s": 4.0,
-                                                         "recovery_sessions": n})
-        cfg = CFG.model_copy(update={"behaviours": CFG.behaviours.model_copy(
-            update={"obstacles": bc})})
-        t = Training(cfg, "obstacles")
-        initial_course(t, np.random.default_rng(1), 0, course, range(2))
-        assert [s["start"] for s in t.sessions] == [0, 1] + [0] * n
-        setup = [s["operator_s"] - s["duration_s"] - cfg.run_reset_s for s in t.sessions]
-        assert setup == pytest.approx([cfg.course_setup_s] + [0.0] * (1 + n))
-    # Where a recovery session starts: within the configured clearance of an obstacle.
-    lo, hi = bc.recovery_clearance_m
-    for seed in range(5):
-        x, y, _ = recovery_pose(course, np.random.default_rng(seed), bc.recovery_clearance_m)
-        assert lo - 0.15 <= min(_gap(ob, x, y) for ob in course.obstacles) <= hi + 0.15
-
-
-def _gap(ob: Obstacle, x: float, y: float) -> float:
-    """Distance from (x, y) to a convex polygon's boundary (brute force over its edges)."""
-    a = ob.vertices
-    b = np.roll(a, -1, axis=0)
-    t = np.clip(((x - a[:, 0]) * (b[:, 0] - a[:, 0]) + (y - a[:, 1]) * (b[:, 1] - a[:, 1]))
-                / ((b - a) ** 2).sum(axis=1), 0, 1)
-    return float(np.hypot(a[:, 0] + t * (b[:, 0] - a[:, 0]) - x,
-                          a[:, 1] + t * (b[:, 1] - a[:, 1]) - y).min())
+    bc = CFG.behaviours.obstacles.model_copy(update={"max_session_s": 4.0})
+    cfg = CFG.model_copy(update={"behaviours": CFG.behaviours.model_copy(
+        update={"obstacles": bc})})
+    t = Training(cfg, "obstacles")
+    initial_course(t, np.random.default_rng(1), 0, course, range(2))
+    assert [s["start"] for s in t.sessions] == [0, 1]
+    setup = [s["operator_s"] - s["duration_s"] - cfg.run_reset_s for s in t.sessions]
+    assert setup == pytest.approx([cfg.course_setup_s, 0.0])
 
 
 def test_consistency_figure() -> None:
@@ -282,11 +260,10 @@ def _one_trainer_session(behaviour: str, course: Course, session_s: float, corre
     return t, g
 
 
-def test_corrective_after_collision_backs_away_or_shifts(monkeypatch: pytest.MonkeyPatch
-                                                         ) -> None:
-    """What follows a collision in corrective training: by default the paper's straight
-    back-away; with ``after_collision: shift`` the measured runs' manoeuvre (back off, shift
-    sideways), so the demonstration starts beside the bin, not straight in front of it."""
+def test_corrective_training_backs_away_straight_before_the_demonstration(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """What follows a collision in corrective training: the paper's straight back-away, so the
+    demonstration starts straight in front of the bin, 0.6 m off its face."""
     import experiments.lagr.train as train
 
     course = _one_bin_course(0.0)  # the bin's near face 3.65 m ahead of the start
@@ -298,22 +275,14 @@ def test_corrective_after_collision_backs_away_or_shifts(monkeypatch: pytest.Mon
             demo_starts.append(sim.robot.pose)
         return real_drive(sim, policy, **kw)
 
-    seen = {}
-    for after in ("back_away", "shift"):
-        t, g = _one_trainer_session("obstacles", course, 12.0,
-                                    f"{{max_attempts: 1, after_collision: {after}}}")
-        demo_starts.clear()
-        with monkeypatch.context() as m:
-            m.setattr(train, "drive", spy)
-            m.setattr(train, "learner_policy", lambda controller: lambda sim: (1.0, 0.0))
-            train._corrective_attempt(t, g, 1, course, 0)  # the "learner" drives straight on
-        assert t.sessions[-1]["collisions"] >= 1 and demo_starts
-        seen[after] = demo_starts[0]
-    x_back, y_back, _ = seen["back_away"]
-    x_shift, y_shift, _ = seen["shift"]
+    t, g = _one_trainer_session("obstacles", course, 12.0, "{max_attempts: 1}")
+    with monkeypatch.context() as m:
+        m.setattr(train, "drive", spy)
+        m.setattr(train, "learner_policy", lambda controller: lambda sim: (1.0, 0.0))
+        train._corrective_attempt(t, g, 1, course, 0)  # the "learner" drives straight on
+    assert t.sessions[-1]["collisions"] >= 1 and demo_starts
+    x_back, y_back, _ = demo_starts[0]
     assert abs(y_back) < 0.1 and x_back < 3.65 - 0.6 - 0.4  # straight back, 0.6 m off the face
-    assert abs(abs(y_shift) - 1.0) < 0.05  # shifted 1 m sideways
-    assert x_shift > x_back  # after a shorter back-off (0.4 m)
 
 
 def test_slalom_corrective_takes_over_off_the_zigzag() -> None:
