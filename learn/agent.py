@@ -188,6 +188,7 @@ class CornerSettings(Protocol):
 
     corner_speed_cm_s: float
     corner_gap_cm: float
+    corner_dot: float
 
 
 def is_lwpr(policy: Any) -> bool:
@@ -212,7 +213,8 @@ def agent_arrays(skills: FittedSkills, walls: WallGeometry, execution: Execution
         frame=np.array([k in skills.wall_frame for k in PRIMITIVES]),
         caps=np.ascontiguousarray(walls.capsules, dtype=float), ex=execution.kernel(),
         contact=contact_params(walls.spec.marble_radius_cm, dt),
-        corner=CornerArrival(speed_cm_s=q.corner_speed_cm_s, gap_cm=q.corner_gap_cm, dot=0.5),
+        corner=CornerArrival(speed_cm_s=q.corner_speed_cm_s, gap_cm=q.corner_gap_cm,
+                             dot=q.corner_dot),
         # a policy that gives the tilt to hold says so by its servo_lag_s
         servo=np.array([getattr(skills.policies.get(k), "servo_lag_s", 0.0)
                         for k in PRIMITIVES]))

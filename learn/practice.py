@@ -81,6 +81,9 @@ class PracticeParams(Params):
             raise ValueError("norm_in: set by lwpr_input_scale")
         return value
     corner_gap_cm: float = Field(0.3, ge=0)
+    # Ours: two walls make a corner when their inward normals' dot product is below this (0.5:
+    # they differ by more than 60 degrees, as segmentation's corners).
+    corner_dot: float = Field(0.5, ge=-1, le=1)
 
 
 class PrimitiveReward(Params):

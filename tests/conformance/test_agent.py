@@ -105,19 +105,23 @@ def test_online_contact_matches_numpy(teacher_games) -> None:
     assert got == want and 0.1 < np.mean(got) < 0.9  # contact both made and lost
 
 
-def test_corners_and_wall_normals_match_numpy(teacher_games) -> None:
-    q = PracticeParams()
+def test_corners_and_wall_normals_match_numpy(teacher_games, skills) -> None:
     states = np.concatenate([g[:, 1:7] for g in teacher_games])
     slow = states.copy()
     slow[:, 2:4] *= 0.01  # many resting states, some of them in corners
-    want = corner_contact(BOARD, slow, q, BOARD.spec.marble_radius_cm)
     W = len(BOARD.capsules)
     near, nrm = np.zeros(W, dtype=np.int64), np.zeros((W, 2))
-    arrival = aj.CornerArrival(speed_cm_s=q.corner_speed_cm_s, gap_cm=q.corner_gap_cm, dot=0.5)
-    got = [aj.corner_id(BOARD.capsules, s, BOARD.spec.marble_radius_cm, arrival, near, nrm)
-           for s in slow]
-    assert got == want.tolist() and (want >= 0).sum() > 10
-    assert (corner_contact(BOARD, states, q, 0.6) == -1).sum() > 0.5 * len(states)
+    corners = []
+    for dot in (0.5, -0.3):  # the default; then walls more than 107 degrees apart (no right angle)
+        q = PracticeParams(corner_dot=dot)
+        want = corner_contact(BOARD, slow, q, BOARD.spec.marble_radius_cm)
+        arrival = agent_arrays(skills, BOARD, LfoConfig().execution, q, 1 / 60).corner
+        got = [aj.corner_id(BOARD.capsules, s, BOARD.spec.marble_radius_cm, arrival, near, nrm)
+               for s in slow]
+        assert got == want.tolist()
+        corners.append((want >= 0).sum())
+    assert corners[0] > 10 and corners[1] < corners[0]
+    assert (corner_contact(BOARD, states, PracticeParams(), 0.6) == -1).sum() > 0.5 * len(states)
     n = np.array([aj.wall_normal(BOARD.capsules, x, y) for x, y in states[::7, 0:2]])
     np.testing.assert_allclose(n, wall_normals(BOARD, states[::7, 0:2]), atol=1e-12)
 

@@ -198,9 +198,9 @@ class QLwpr:
 
 
 def corner_contact(geometry, states: np.ndarray, p: PracticeParams,
-                   marble_radius_cm: float, corner_dot: float = 0.5) -> np.ndarray:
+                   marble_radius_cm: float) -> np.ndarray:
     """Per state: resting in a corner, i.e. slower than ``corner_speed_cm_s`` and within
-    ``corner_gap_cm`` of two wall surfaces whose normals differ (dot below corner_dot).
+    ``corner_gap_cm`` of two wall surfaces whose normals differ (dot below ``corner_dot``).
     Returns the corner's id (the two surfaces, as one int) or -1."""
     out = np.full(len(states), -1, dtype=np.int64)
     slow = np.flatnonzero(np.linalg.norm(states[:, 2:4], axis=1) < p.corner_speed_cm_s)
@@ -216,7 +216,7 @@ def corner_contact(geometry, states: np.ndarray, p: PracticeParams,
         walls = np.flatnonzero(near[row])
         dots = normal[row, walls] @ normal[row, walls].T
         a, b = np.unravel_index(np.argmin(dots), dots.shape)
-        if dots[a, b] < corner_dot:
+        if dots[a, b] < p.corner_dot:
             lo, hi = sorted((walls[a], walls[b]))
             out[slow[row]] = lo * n_surf + hi
     return out
