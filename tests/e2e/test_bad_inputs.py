@@ -14,26 +14,27 @@ file; ``{cfg:NAME}`` a bad config; ``{models:NAME}`` a folder holding a bad
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 import yaml
-from click.testing import CliRunner
+from bad_input_kit import (
+    PLAYED_ON,
+    REPO,
+    SMOKE,
+    E,
+    S,
+    assert_refused,
+    fill,
+    good_meta,
+    model_arrays,
+    synthetic_games,
+)
 
-from cli.lagr import main as lagr_main
-from cli.maze import main as maze_main
 from experiments.lagr.model import save_model
 from experiments.maze.demos import GAME_COLUMNS, write_database
-from sim.maze.game import RuleParams
-from sim.maze.physics import PhysicsParams
 
-REPO = Path(__file__).resolve().parents[2]
-# What the synthetic databases below record as their provenance: the default board and physics.
-PLAYED_ON = {"board": "configs/mazes/labyrinth.yaml", "physics": PhysicsParams(),
-             "rules": RuleParams()}
 EASY = yaml.safe_load((REPO / "configs/mazes/easy.yaml").read_text())
 
 # Boards: the easy board with one thing wrong.
@@ -67,8 +68,6 @@ CONFIGS: dict[str, str] = {
                       "scales: {smoke: {}, quick: {}, paper: {}}\n",
 }
 
-E, S = "maze", "lagr"  # which CLI group a case runs in
-SMOKE = ["--scale", "smoke", "--workers", "1", "--out", "{out}"]
 DEMOS = [E, "demos", *SMOKE]
 OBSERVE = [E, "observe", *SMOKE, "--set", "demos_dir={db}"]
 PRACTICE = [E, "practice", *SMOKE, "--set", "demos_dir={db}"]
@@ -229,24 +228,10 @@ CASES: list[tuple] = [
 
 
 # --- fixtures: a tiny valid database, damaged copies, boards, configs, models --------------
-def _games(n_games: int = 5, steps: int = 30) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """A synthetic database in games.csv form (nothing here reads the values as games)."""
-    rng = np.random.default_rng(0)
-    rows = []
-    for g in range(n_games):
-        t = np.arange(steps) / 60
-        data = {"game": g, "t_s": t, **{c: rng.normal(size=steps) for c in GAME_COLUMNS[2:-1]},
-                "contact": rng.integers(0, 2, steps)}
-        rows.append(pd.DataFrame(data)[GAME_COLUMNS])
-    games = pd.concat(rows, ignore_index=True)
-    summary = pd.DataFrame({"game": range(n_games), "time_s": 21.0, "falls": 0, "attempts": 1})
-    return games, summary
-
-
 def _damaged_db(root: Path, name: str) -> Path:
     folder = root / f"db-{name}"
     folder.mkdir()
-    games, summary = _games()
+    games, summary = synthetic_games()
     if name == "nan":  # a producer that wrote NaN and recorded it faithfully
         games.loc[3, "x_cm"] = np.nan
     write_database(folder, games, summary, **PLAYED_ON)
@@ -278,34 +263,8 @@ def _damaged_db(root: Path, name: str) -> Path:
     return folder
 
 
-def _model_arrays(n: int = 12, n_rays: int = 8) -> dict[str, np.ndarray]:
-    rng = np.random.default_rng(0)
-    from sim.lagr.perception import RayParams
-
-    return {"ranges_m": rng.uniform(0.5, 5, (n, n_rays)), "goal_heading_rad": rng.uniform(-3, 3, n),
-            "v_m_s": rng.uniform(0, 1, n), "w_rad_s": rng.uniform(-1, 1, n),
-            "speed_m_s": rng.uniform(0, 1, n), "session": np.zeros(n, dtype=int),
-            "ray_angles_rad": RayParams(n_rays=n_rays).angles()}
-
-
-def _good_meta(n_rays: int = 8) -> dict:
-    """What lagr train writes beside the arrays: the learner, the rays, the whole config."""
-    from experiments.lagr.train_config import TrainConfig
-
-    cfg = TrainConfig(learner={"n_components": 3}, loo_components=[1, 2],
-                      behaviours={"slalom": {"sim": {"rays": {"n_rays": n_rays}}}})
-    bcfg = cfg.behaviours.slalom
-    return {"behaviour": "slalom", "record_hz": bcfg.record_hz,
-            "learner": {"n_components": 3, "n_bins": 8, "n_neighbors": 1, "use_speed": False,
-                        "speed_scale": 1.0},
-            "rays": bcfg.sim.rays.model_dump(), "config": cfg.model_dump(mode="json")}
-
-
-GOOD_META = _good_meta()
-
-
 def _bad_model(path: Path, name: str) -> Path:
-    arrays, meta = _model_arrays(), json.loads(json.dumps(GOOD_META))
+    arrays, meta = model_arrays(), good_meta()
     if name == "strings":
         arrays["v_m_s"] = np.array(["fast"] * 12)
     elif name == "components":
@@ -337,7 +296,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("inputs")
     db = root / "db"
     db.mkdir()
-    write_database(db, *_games(), **PLAYED_ON)
+    write_database(db, *synthetic_games(), **PLAYED_ON)
     out: dict[str, Path] = {"db": db}
     for name in ("cut", "random", "no_column", "nan", "no_meta", "bad_meta", "edited",
                  "summary"):
@@ -358,14 +317,6 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return out
 
 
-def _fill(arg: str, inputs: dict[str, Path], out: Path) -> str:
-    arg = arg.replace("{out}", str(out))
-    for key, path in inputs.items():
-        arg = arg.replace("{" + key + "}", str(path))
-    assert not re.search(r"\{(out|db|board|cfg|models?)\b", arg), arg  # all replaced
-    return arg
-
-
 def test_corpus_is_large_and_covers_every_command() -> None:
     assert len(CASES) >= 60
     assert len({c[0] for c in CASES}) == len(CASES)
@@ -379,25 +330,13 @@ def test_bad_input(case: tuple, inputs: dict[str, Path], tmp_path: Path) -> None
     name, argv, expected, *flags = case
     out = tmp_path / "out"
     # The sweep's damaged-database case: the sweep reads the database its points name.
-    fill = dict(inputs, db=inputs["db:cut"]) if name == "sweep-db-cut" else inputs
-    args = [_fill(a, fill, out) for a in argv]
-    before = None
+    inputs_for = dict(inputs, db=inputs["db:cut"]) if name == "sweep-db-cut" else inputs
+    args = [fill(a, inputs_for, out) for a in argv]
     if "existing" in flags:  # an earlier result in --out: must come through untouched
         out.mkdir()
         (out / "manifest.json").write_text('{"status": "done"}\n')
         (out / "games.csv").write_text("earlier result\n")
-        before = {p.name: p.read_bytes() for p in out.iterdir()}
-    group = maze_main if args[0] == E else lagr_main
-    result = CliRunner().invoke(group, args[1:])
-    assert result.exit_code == 2, (result.output, result.exception)
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), lines
-    assert expected in lines[0], lines[0]
-    assert "Traceback" not in result.output
-    if before is None:
-        assert not out.exists(), sorted(p.name for p in out.rglob("*"))
-    else:
-        assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert_refused(args, [expected], out)
 
 
 def test_fig5_without_the_primitive_says_so(monkeypatch: pytest.MonkeyPatch) -> None:
