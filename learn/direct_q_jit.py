@@ -218,10 +218,12 @@ def act(t: QTable, row: int, stream: np.uint64, draw: int, lr: Learner, cum: np.
 @njit(cache=True, inline="always")
 def reward(progress_cm: float, fell: bool, done: bool, timed_out: bool) -> float:
     """The paper's reward of one step: 10 x cm along the path - 1, -1000 for a fall, 0 at the
-    goal (a time-out is not the goal)."""
-    if done and not timed_out:
-        return 0.0
-    return -1000.0 if fell else 10.0 * progress_cm - 1.0
+    goal (a time-out is not the goal). A fall whose put-down lands in the goal is a fall: the
+    rules end that game, but the marble fell (earning the goal's 0 made the holes near the goal
+    the table's best moves)."""
+    if fell:
+        return -1000.0
+    return 0.0 if done and not timed_out else 10.0 * progress_cm - 1.0
 
 
 @njit(cache=True, inline="always")

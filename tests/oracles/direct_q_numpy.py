@@ -212,8 +212,8 @@ def replay_demos(q: DirectQ, games: MazeGames, demos: list[list[pd.DataFrame]],
 
 def rewards(res: StepResult) -> np.ndarray:
     """The paper's reward per lane: 10 x cm along the path - 1, -1000 for a fall, 0 at the goal."""
-    reward = np.where(res.fell, -1000.0, 10.0 * res.progress_cm - 1.0)
-    return np.where(res.done & ~res.timed_out, 0.0, reward)
+    reward = np.where(res.done & ~res.timed_out, 0.0, 10.0 * res.progress_cm - 1.0)
+    return np.where(res.fell, -1000.0, reward)  # a fall put down in the goal is still a fall
 
 
 def terminals(res: StepResult, stall_terminal: bool, fall_terminal: bool = True) -> np.ndarray:

@@ -140,7 +140,8 @@ def test_softmax_probabilities_and_sampling() -> None:
 
 def test_reward_and_terminal_kernels_match_the_oracle() -> None:
     """Every combination of a step's outcome flags: the kernels' reward and terminal rule are the
-    oracle's (-1000 on a fall, 10 x progress - 1, 0 at the goal but not on a time-out)."""
+    oracle's (-1000 on a fall, also one put down in the goal; 10 x progress - 1; 0 at the goal
+    but not on a time-out)."""
     flags = np.array(np.meshgrid(*[[False, True]] * 4, indexing="ij")).reshape(4, -1)
     fell, stalled, done, timed_out = flags
     timed_out = timed_out & done  # a time-out ends the game
@@ -159,7 +160,7 @@ def test_reward_and_terminal_kernels_match_the_oracle() -> None:
             assert want_t.any() and not want_t.all()
             # a fall that is not done ends the bootstrap exactly when falls are terminal
             assert (want_t[fell & ~done & ~stalled] == fall_terminal).all()
-    assert set(want_r) > {0.0, -1000.0}
+    assert set(want_r) > {0.0, -1000.0} and (want_r[fell] == -1000.0).all()
 
 
 def test_reward_per_step_in_play() -> None:

@@ -92,7 +92,7 @@ def optimal_q(p: Problem, fall_terminal: bool = True, gamma: float = GAMMA) -> n
     """Q* by policy iteration (exact linear solves): the paper's reward (10 x cm along the path
     - 1 per step, -1000 for a fall, 0 at the goal), no future after the goal, nor after a fall
     when falls are terminal."""
-    r = np.where(p.done, 0.0, np.where(p.fell, -1000.0, 10.0 * p.progress - 1.0))
+    r = np.where(p.fell, -1000.0, np.where(p.done, 0.0, 10.0 * p.progress - 1.0))
     go_on = ~p.done & ~(p.fell & fall_terminal) & p.playable[:, None]
     n = len(r)
     policy = np.zeros(n, dtype=np.int64)
