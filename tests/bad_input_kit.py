@@ -26,6 +26,14 @@ from sim.maze.physics import PhysicsParams
 REPO = Path(__file__).resolve().parents[1]
 E, S = "maze", "lagr"  # which CLI group a case runs in
 SMOKE = ["--scale", "smoke", "--workers", "1", "--out", "{out}"]
+# Each command at smoke scale into the case's --out (the LfO commands on the valid database).
+DEMOS = [E, "demos", *SMOKE]
+OBSERVE = [E, "observe", *SMOKE, "--set", "demos_dir={db}"]
+PRACTICE = [E, "practice", *SMOKE, "--set", "demos_dir={db}"]
+DIRECT = [E, "direct-q", *SMOKE, "--set", "demos_dir={db}"]
+SWEEP = [E, "sweep", *SMOKE, "--set", "demos_dir={db}"]
+TRAIN = [S, "train", *SMOKE]
+INSPECT = [S, "inspect"]
 # What the synthetic databases record as their provenance: the default board and physics.
 PLAYED_ON = {"board": "configs/mazes/labyrinth.yaml", "physics": PhysicsParams(),
              "rules": RuleParams()}

@@ -16,25 +16,19 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import bad_input_kit as kit
 import numpy as np
 import pytest
 import yaml
-from bad_input_kit import (
-    PLAYED_ON,
-    REPO,
-    SMOKE,
-    E,
-    S,
-    assert_refused,
-    fill,
-    good_meta,
-    model_arrays,
-    synthetic_games,
-)
+from bad_input_kit import assert_refused, fill, good_meta, model_arrays, synthetic_games
 
 from experiments.lagr.model import save_model
 from experiments.maze.demos import GAME_COLUMNS, write_database
 
+# The commands at smoke scale, the valid database's provenance (tests/bad_input_kit.py).
+E, S, SMOKE, REPO, PLAYED_ON = kit.E, kit.S, kit.SMOKE, kit.REPO, kit.PLAYED_ON
+DEMOS, OBSERVE, PRACTICE, DIRECT = kit.DEMOS, kit.OBSERVE, kit.PRACTICE, kit.DIRECT
+SWEEP, TRAIN, INSPECT = kit.SWEEP, kit.TRAIN, kit.INSPECT
 EASY = yaml.safe_load((REPO / "configs/mazes/easy.yaml").read_text())
 
 # Boards: the easy board with one thing wrong.
@@ -68,14 +62,7 @@ CONFIGS: dict[str, str] = {
                       "scales: {smoke: {}, quick: {}, paper: {}}\n",
 }
 
-DEMOS = [E, "demos", *SMOKE]
-OBSERVE = [E, "observe", *SMOKE, "--set", "demos_dir={db}"]
-PRACTICE = [E, "practice", *SMOKE, "--set", "demos_dir={db}"]
-DIRECT = [E, "direct-q", *SMOKE, "--set", "demos_dir={db}"]
-SWEEP = [E, "sweep", *SMOKE, "--set", "demos_dir={db}"]
-TRAIN = [S, "train", *SMOKE]
 EVAL = [S, "eval", *SMOKE, "--behaviour", "slalom"]
-INSPECT = [S, "inspect"]
 
 # (id, argv, what the error line must contain[, "existing"]): one bad input per line.
 CASES: list[tuple] = [
