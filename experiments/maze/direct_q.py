@@ -19,6 +19,7 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 
+from experiments.claims import write_claims
 from experiments.config import ConfigError, config_hash
 from experiments.engine import (
     Unit,
@@ -31,7 +32,12 @@ from experiments.engine import (
 from experiments.maze.config import DirectQConfig
 from experiments.maze.demos import load_board, load_database
 from experiments.maze.direct_q_demos import start_table
-from experiments.maze.direct_q_report import fig10_report, plot_fig10, running_average
+from experiments.maze.direct_q_report import (
+    fig10_claims,
+    fig10_report,
+    plot_fig10,
+    running_average,
+)
 from experiments.paths import resolve_path
 from learn.direct_q import StateGrid
 from learn.direct_q_jit import (
@@ -173,7 +179,8 @@ def run_block(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.Dat
 
 def run_direct_q(cfg: DirectQConfig, resolved: dict, out: Path, *, config_file: Path,
                  scale: str, engine: dict, manifest_extra: dict) -> Path:
-    """Run (or resume) every block of trials and write fig10.csv, fig10.png, report.md."""
+    """Run (or resume) every block of trials and write fig10.csv, fig10.png, claims.csv,
+    report.md."""
 
     board = load_board(cfg.board, config_file)  # bad board: a config error before any write
     if cfg.physics.engine == "compiled" and len(board.rects):
@@ -210,5 +217,7 @@ def run_direct_q(cfg: DirectQConfig, resolved: dict, out: Path, *, config_file: 
         curves = pd.concat([curves, running_average(practice, cfg.running_window)])
     write_csv_atomic(out / "fig10_curves.csv", curves)
     plot_fig10(curves, out / "fig10.png", practice)
-    write_text_atomic(out / "report.md", fig10_report(cfg, df, curves, memory, scale))
+    claims = fig10_claims(cfg, df, practice)
+    write_claims(out, claims, scale)
+    write_text_atomic(out / "report.md", fig10_report(cfg, df, curves, memory, scale, claims))
     return out

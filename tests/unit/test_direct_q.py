@@ -201,12 +201,55 @@ def test_cli_smoke(tmp_path: Path) -> None:
     df = pd.read_csv(tmp_path / "dq" / "fig10.csv")
     assert list(df.columns) == ["method", "trial", "game", "time_s", "falls"]
     assert len(df) == 4 and set(df.method) == {"direct"}
-    for f in ("fig10.png", "report.md", "manifest.json", "memory.csv"):
+    for f in ("fig10.png", "report.md", "manifest.json", "memory.csv", "claims.csv"):
         assert (tmp_path / "dq" / f).exists()
     curves = pd.read_csv(tmp_path / "dq" / "fig10_curves.csv")
     prim = curves[curves.method == "primitives"].set_index("game")
     assert prim.mean_s[0] == pytest.approx(80.0)  # game 1 = DIRECT's game index 0
     assert "| primitives |" in (tmp_path / "dq" / "report.md").read_text()
+    claims = pd.read_csv(tmp_path / "dq" / "claims.csv", keep_default_na=False)
+    assert set(claims.verdict) <= {"agrees", "disagrees", "unclear", "n/a"}
+    assert (claims.scale == "smoke").all() and "primitives learn much faster early" in set(
+        claims.claim)
+
+
+def _games(rng: np.random.Generator, method: str, trials: int, n: int, start: float,
+           end: float) -> pd.DataFrame:
+    """Synthetic games: time falling linearly from start to end, noise 5 s."""
+    game = np.tile(np.arange(n), trials)
+    mean = start + (end - start) * game / (n - 1)
+    return pd.DataFrame({"method": method, "trial": np.repeat(np.arange(trials), n),
+                         "game": game, "time_s": mean + rng.normal(0, 5, len(game)),
+                         "falls": 0})
+
+
+def test_fig10_claims_follow_the_data() -> None:
+    """The verdicts come from the games: DIRECT that improves and catches up, demos that help,
+    agree; DIRECT that gets slower and demos that do nothing disagree (30 trials as at paper
+    scale)."""
+    from experiments.maze.direct_q_report import fig10_claims
+
+    rng = np.random.default_rng(0)
+    cfg = DirectQConfig(n_trials=30, n_games=1200)
+    prim = _games(rng, "primitives", 30, 300, 100.0, 60.0)
+    good = pd.concat([_games(rng, "direct", 30, 1200, 180.0, 50.0),
+                      _games(rng, "direct_demo", 30, 1200, 150.0, 50.0)])
+    flat = pd.concat([_games(rng, "direct", 30, 1200, 180.0, 185.0),
+                      _games(rng, "direct_demo", 30, 1200, 180.0, 185.0)])
+    verdicts = {}
+    for name, df in (("good", good), ("flat", flat)):
+        verdicts[name] = {c.claim: c.verdict for c in fig10_claims(cfg, df, prim)}
+    assert set(verdicts["good"].values()) == {"agrees"}
+    assert verdicts["flat"] == {
+        "primitives learn much faster early": "agrees",
+        "`direct` improves with practice": "disagrees",
+        "`direct_demo` improves with practice": "disagrees",
+        "DIRECT catches up after more than 1,000 games": "disagrees",
+        "human games help DIRECT start": "disagrees"}
+    without = fig10_claims(cfg, flat, None)  # no primitive curves: those claims are not made
+    assert {c.claim for c in without} == {"`direct` improves with practice",
+                                          "`direct_demo` improves with practice",
+                                          "human games help DIRECT start"}
 
 
 def test_cli_rejects_unknown_variant(tmp_path: Path) -> None:
