@@ -39,7 +39,7 @@ protocol:
   back_m_s: 0.4
   shift_m: 1.0           # first to the more open side (the paper: "shift ... sideways")
   start_jitter_m: 0.2
-# Hand-coded voting behaviour: tuned once (README "Choices and deviations"), then frozen.
+# Hand-coded voting behaviour: tuned once (docs/deviations-lagr.md), then frozen.
 # Tuning: obstacle fields from rng seeds 1000-1001 only (4 courses x 5 starts), a handful of
 # settings tried by hand; the evaluation's courses come from other seeds.
 voting: {n_directions: 37, goal_weight: 1.0, avoid_weight: 1.0, avoid_window_deg: 20.0,

@@ -13,7 +13,7 @@ demo_games: 5
 demo_passes: 20
 demos_dir: results/maze-demos
 running_window: 100
-stall: bootstrap  # see README, "Choices and deviations"
+stall: bootstrap  # docs/deviations.md
 fall: terminal  # or bootstrap: the fall's target adds the put-down state's value
 rules: {max_game_s: 3600.0}  # early DIRECT games are long; the paper sets no cap
 scales:

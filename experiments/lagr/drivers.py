@@ -1,5 +1,5 @@
 """Other drivers of ``lagr eval``'s measured runs on the paper's learner's training (beyond the
-paper; docs/lagr.md, "Who drives the measured runs").
+paper; docs/journal/2026-12-18-lagr-drivers.md).
 
 The paper's learner copies one example; these drivers make the same measured runs (same starts,
 jitter, perception noise and shift manoeuvre), each course with the paper's learner's instances

@@ -34,7 +34,7 @@ from .progress import ProgressField, ProgressParams
 
 
 class RuleParams(Params):
-    """Paper's failure rule and our choices where it is silent (see README)."""
+    """Paper's failure rule and our choices where it is silent (docs/deviations.md)."""
 
     no_progress_s: float = Field(15.0, gt=0)
     penalty_s: float = Field(10.0, ge=0)

@@ -41,7 +41,7 @@ _ARB = (pb.ArbiterFields.BODY_A_ID | pb.ArbiterFields.BODY_B_ID
 
 
 class PhysicsParams(Params):
-    """Physical constants (stand-ins from measured BRIO boards, see README)."""
+    """Physical constants (stand-ins from measured BRIO boards, docs/deviations.md)."""
 
     # Bounds: what the step arithmetic needs (dt = 1 / control_hz, dt / substeps) and what is
     # physical; a tilt limit above 90 degrees is not a board.
