@@ -159,28 +159,22 @@ def ray_bench() -> None:
 
 def eval_bench() -> None:
     """Wall time of ``lagr eval``'s pieces at paper scale, and the projection for 2 cores."""
-    from experiments.lagr.eval_config import EvalConfig
-    from experiments.lagr.evaluate import (
-        eval_units,
-        handcoded_unit,
-        variant_unit,
-    )
+    from experiments.registry import experiment
 
-    cfg, resolved = load_config(ROOT / "configs" / "lagr" / "eval.yaml", EvalConfig,
-                                scale="paper")
-    worlds = Worlds.load(ROOT / "configs" / "lagr" / "worlds.yaml")
-    units = {u.key: u for u in eval_units(cfg, resolved, worlds)}
-    start = time.perf_counter()
-    handcoded_unit(units[("handcoded", 3)].params, np.random.SeedSequence(0))
-    hand_s = time.perf_counter() - start
-    start = time.perf_counter()
-    variant_unit(units[("variant", "paper")].params, np.random.SeedSequence(0))
-    variant_s = time.perf_counter() - start
-    driver_s = {}
-    for d in cfg.drivers:  # the paper's learner's training again, another driver's runs
+    exp = experiment("lagr-eval")  # its units and how one runs, as a sweep would run them
+    config = ROOT / "configs" / "lagr" / "eval.yaml"
+    cfg, resolved = load_config(config, exp.config, scale="paper")
+    units = {u.key: u for u in exp.units(cfg, resolved, config)}
+
+    def unit_s(key: tuple) -> float:
         start = time.perf_counter()
-        variant_unit(units[("driver", d)].params, np.random.SeedSequence(0))
-        driver_s[d] = time.perf_counter() - start
+        exp.run_unit(units[key].params, np.random.SeedSequence(0))
+        return time.perf_counter() - start
+
+    hand_s = unit_s(("handcoded", 3))
+    variant_s = unit_s(("variant", "paper"))
+    # the paper's learner's training again, another driver's runs
+    driver_s = {d: unit_s(("driver", d)) for d in cfg.drivers}
     n_courses = len(cfg.course_numbers())
     n_variants = len(cfg.selected())
     n_seeds = len(cfg.other_seeds())  # each: the paper's learner, hand-coded courses, drivers

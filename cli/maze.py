@@ -130,7 +130,7 @@ def record(config: str, overrides: tuple[str, ...], out: Path, append: bool,
               help="Run only the K-th of N deterministic slices of the units (CI matrix jobs); "
                    "a later run without --shard aggregates.")
 def sweep(opts: RunOptions, grids: tuple[str, ...], shard: str | None) -> None:
-    from experiments.maze.sweep import load_sweep, parse_grid, parse_shard, run_sweep
+    from experiments.sweep import load_sweep, parse_grid, parse_shard, run_sweep
 
     grid = parse_grid(grids) if grids else None
     shard_kn = parse_shard(shard) if shard else None
@@ -178,4 +178,4 @@ main.add_command(config_group(main, {
     "practice": "experiments.maze.config:PracticeConfig",
     "direct-q": "experiments.maze.config:DirectQConfig",
     "record": "experiments.maze.record:RecordConfig",
-    "sweep": "experiments.maze.config:SweepConfig"}))
+    "sweep": "experiments.sweep:SweepConfig"}))

@@ -3,7 +3,7 @@ when it loads (``experiments.config.load_config``), apart from the protocols tha
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
 from pydantic import (
     Field,
@@ -257,35 +257,3 @@ class DemosConfig(StrictModel):
     gif_game: int = Field(0, ge=0, le=10_000)
     # learnability report: rows of each primitive the held-out fits use (0: no report)
     learnability_rows: int = Field(8000, ge=0, le=1_000_000)
-
-
-Grid = list[dict[str, list[Any]]]
-
-
-class SweepConfig(StrictModel):
-    """A named sweep: which experiment, its base config, fixed overrides, the grids."""
-
-    experiment: Literal["practice", "observe"] = "practice"
-    base: str = "configs/maze/practice.yaml"
-    figure: Literal["fig9", "none"] = "none"  # fig9: also write fig9.csv/.png
-    set: dict[str, Any] = {}  # dotted key -> value, applied to every point
-    grids: Grid = []
-
-    @model_validator(mode="after")
-    def _consistent(self) -> SweepConfig:
-        # A key both fixed and swept runs every point with the swept value under a label
-        # that hides the fixed one; a value twice gives two points one label.
-        def leaves(tree: dict[str, Any], prefix: str = "") -> list[str]:
-            return [k for key, v in tree.items() for k in (
-                leaves(v, f"{prefix}{key}.") if isinstance(v, dict) and v else [prefix + key])]
-
-        fixed = leaves(self.set)
-        for grid in self.grids:
-            for key, values in grid.items():
-                for i, value in enumerate(values):
-                    if value in values[:i]:
-                        raise ValueError(f"grids: {key}: {value!r} given twice")
-                for f in fixed:
-                    if f == key or f.startswith(key + ".") or key.startswith(f + "."):
-                        raise ValueError(f"set: {f} is also swept by grids ({key})")
-        return self

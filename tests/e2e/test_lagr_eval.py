@@ -548,3 +548,30 @@ def test_dagger_labels_every_visited_state() -> None:
             times = [r[1] for r in t.records[before:before + 5]]
             assert np.allclose(np.diff(times), 1 / 3.0, atol=1 / 8.0 + 1e-9)
     assert counts[True] > counts[False]
+
+
+def test_maze_sweep_runs_a_grid_over_lagr_eval(tmp_path: Path) -> None:
+    """The sweep is generic: a grid over ``lagr eval``'s obstacle fields (its config given as
+    the sweep's), every point's runs gathered with the point's value, summarised per
+    behaviour; the experiments a sweep config may name are the registry's."""
+    from typing import get_args
+
+    from cli.maze import main as maze
+    from experiments.registry import CONFIGS, EXPERIMENTS
+    from experiments.sweep import SweepConfig
+
+    assert set(get_args(SweepConfig.model_fields["experiment"].annotation)) == set(EXPERIMENTS)
+    assert set(CONFIGS) == set(EXPERIMENTS)
+    out = tmp_path / "sweep"
+    res = CliRunner().invoke(maze, [
+        "sweep", "--config", "configs/lagr/eval.yaml", "--scale", "smoke", "--out", str(out),
+        "--grid", "protocol.run_cap_s=20,30", "--set", "run_variants=[paper]",
+        "--set", "drivers=[]", "--workers", "1"], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    df = pd.read_csv(out / "sweep.csv")
+    assert sorted(df["protocol.run_cap_s"].unique()) == [20, 30]
+    assert set(df.behaviour) == {"paper", "handcoded"}
+    assert (df.time_s <= df["protocol.run_cap_s"] + 1e-9).all()  # each point's own cap
+    report = (out / "report.md").read_text()
+    assert "Experiment `lagr-eval`" in report and "mean collisions per run" in report
+    assert "| 30 | handcoded |" in report

@@ -1,11 +1,14 @@
-"""``maze sweep``: parameter sweeps over an experiment's validated config (Fig 9 by default).
+"""``maze sweep``: parameter sweeps over any experiment's validated config (Fig 9 by default).
 
-A sweep config names the experiment and its base config, overrides applied to every point, and
-a list of grids: each grid is a cartesian product of ``key: [values]``, the sweep is their union
-(Fig 9 varies one weight at a time, so it has three one-key grids). ``--grid KEY=V1,V2`` on the
-command line replaces the grids with one cartesian grid. ``--config`` may also be an experiment
-config itself (``configs/maze/practice.yaml``, ``configs/maze/observe.yaml``); then ``--grid``
-is required.
+A sweep config names the experiment (one of :data:`experiments.registry.EXPERIMENTS`: maze
+practice and observe, LAGR's obstacle-field evaluation) and its base config, overrides applied
+to every point, and a list of grids: each grid is a cartesian product of ``key: [values]``, the
+sweep is their union (Fig 9 varies one weight at a time, so it has three one-key grids).
+``--grid KEY=V1,V2`` on the command line replaces the grids with one cartesian grid.
+``--config`` may also be an experiment config itself (``configs/maze/practice.yaml``,
+``configs/lagr/eval.yaml``, ...); then ``--grid`` is required. The experiment's declaration
+(:class:`experiments.engine.experiment.Experiment`) gives the units of each point, how they run
+and what the summary reports; nothing here knows an experiment by name.
 
 Every point's units run in one engine call, keyed by the point, so the sweep resumes unit by
 unit, runs on a local pool or Dask, and splits into ``--shard K/N`` slices for CI matrix jobs;
@@ -18,22 +21,24 @@ from __future__ import annotations
 
 import itertools
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import pandas as pd
 import yaml
+from pydantic import model_validator
 
 from common.yaml_safe import YamlError, parse_yaml
 from experiments.claims import write_claims
 from experiments.config import (
     ConfigError,
     Override,
+    StrictModel,
     config_hash,
     load_config,
     read_config_data,
 )
 from experiments.engine import Unit, run_units, write_csv_atomic, write_text_atomic
-from experiments.maze.config import Grid, SweepConfig
+from experiments.engine.experiment import Experiment, Measure
 from experiments.maze.sweep_report import (
     fig9_claims,
     fig9_frame,
@@ -42,6 +47,40 @@ from experiments.maze.sweep_report import (
     teacher_mean,
 )
 from experiments.paths import resolve_path
+from experiments.registry import EXPERIMENTS, config_model, experiment
+
+Grid = list[dict[str, list[Any]]]
+
+
+class SweepConfig(StrictModel):
+    """A named sweep: which experiment (:data:`experiments.registry.EXPERIMENTS`), its base
+    config, fixed overrides, the grids."""
+
+    experiment: Literal["practice", "observe", "lagr-eval"] = "practice"  # EXPERIMENTS
+    base: str = "configs/maze/practice.yaml"
+    figure: Literal["fig9", "none"] = "none"  # fig9: also write fig9.csv/.png
+    set: dict[str, Any] = {}  # dotted key -> value, applied to every point
+    grids: Grid = []
+
+    @model_validator(mode="after")
+    def _consistent(self) -> SweepConfig:
+        # A key both fixed and swept runs every point with the swept value under a label
+        # that hides the fixed one; a value twice gives two points one label.
+        def leaves(tree: dict[str, Any], prefix: str = "") -> list[str]:
+            return [k for key, v in tree.items() for k in (
+                leaves(v, f"{prefix}{key}.") if isinstance(v, dict) and v else [prefix + key])]
+
+        fixed = leaves(self.set)
+        for grid in self.grids:
+            for key, values in grid.items():
+                for i, value in enumerate(values):
+                    if value in values[:i]:
+                        raise ValueError(f"grids: {key}: {value!r} given twice")
+                for f in fixed:
+                    if f == key or f.startswith(key + ".") or key.startswith(f + "."):
+                        raise ValueError(f"set: {f} is also swept by grids ({key})")
+        return self
+
 
 
 # --- parsing ----------------------------------------------------------------------------------
@@ -128,26 +167,6 @@ def point_label(point: dict[str, Any]) -> str:
 
 
 # --- experiments ------------------------------------------------------------------------------
-def _experiment(name: str):
-    """(config model, units(cfg, resolved), unit fn, results table, engine check(file, cfg))
-    per experiment."""
-    if name == "practice":
-        from experiments.maze.config import PracticeConfig
-        from experiments.maze.practice import check_engine, practice_units, run_unit
-
-        return (PracticeConfig, lambda c, r: practice_units(c, r, curves=False), run_unit,
-                "fig7", check_engine)
-    from experiments.maze.config import ObserveConfig
-    from experiments.maze.lfo import check_engine
-    from experiments.maze.observe import run_unit
-
-    def units(cfg, resolved):
-        return [Unit(("n", n, "trial", t), {"config": resolved, "n_games": n, "trial": t})
-                for n in cfg.n_observed for t in range(cfg.n_trials)]
-
-    return ObserveConfig, units, run_unit, "fig7_observe", check_engine
-
-
 def load_sweep(config_file: Path, grid: Grid | None, *, scale: str) -> tuple[SweepConfig, Path]:
     """The sweep config and its base config file, or a synthetic sweep when *config_file* is
     an experiment config (then *grid*, from --grid, is required)."""
@@ -161,33 +180,21 @@ def load_sweep(config_file: Path, grid: Grid | None, *, scale: str) -> tuple[Swe
     if grid is None:
         raise ConfigError(f"{config_file}: not a sweep config (no experiment key); give --grid")
     errors = {}
-    for name in ("practice", "observe"):
-        model = _experiment(name)[0]
+    for name in EXPERIMENTS:
         try:
-            load_config(config_file, model, scale=scale)
+            load_config(config_file, config_model(name), scale=scale)
         except ConfigError as exc:
             errors[name] = exc
             continue
         return SweepConfig(experiment=name, base=str(config_file), grids=grid), Path(config_file)
-    # Neither loads: report what is wrong with it as the experiment it most looks like.
+    # None loads: report what is wrong with it as the experiment it most looks like.
     if isinstance(data, dict) and ("fig5" in data or "methods" in data):
         raise errors["observe" if "fig5" in data else "practice"]
-    raise ConfigError(f"{config_file}: neither a sweep config nor a practice/observe config "
-                      f"(as a practice config: {errors['practice']})")
-
-
-def check_inputs(config_file: Path, cfgs: list[Any], workers: int | None,
-                 scale: str | None = None) -> None:
-    """The board and the teacher database that points sharing them read (one line, exit 2
-    if bad), and each point's observed games against the database's size."""
-    from experiments.maze.demos import load_board, load_database
-    from experiments.maze.lfo import check_n_observed
-
-    load_board(cfgs[0].board, config_file)
-    _, teacher = load_database(resolve_path(cfgs[0].demos_dir), workers=workers,
-                               expect=cfgs[0], config_file=config_file, scale=scale)
-    for cfg in cfgs:
-        check_n_observed(config_file, cfg, len(teacher))
+    if isinstance(data, dict) and ("variants" in data or "voting" in data):
+        raise errors["lagr-eval"]
+    raise ConfigError(f"{config_file}: neither a sweep config nor the config of an experiment "
+                      f"a sweep runs ({', '.join(EXPERIMENTS)}; as a practice config: "
+                      f"{errors['practice']})")
 
 
 def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, scale: str,
@@ -201,14 +208,14 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
     base config as resolved, the sweep and the shard."""
     if not sweep.grids or not any(sweep.grids):
         raise ConfigError(f"{config_file}: grids: the sweep has no points")
-    model, make_units, unit_fn, table, check_engine = _experiment(sweep.experiment)
+    exp = experiment(sweep.experiment)
+    model = exp.config
     fixed = tuple(Override(_override(k, v), f"{config_file}: set.{k}")
                   for k, v in _leaves(sweep.set))
     base_cfg, base_resolved = load_config(base, model, scale=scale,
                                           overrides=fixed + overrides)
     points = grid_points(sweep.grids)
-    units, per_point = [], []
-    inputs: dict[tuple[str, str], list[Any]] = {}
+    units, per_point, configs = [], [], []
     # Points whose configs resolve the same (Fig 9's default weights, one per swept key) run
     # once, under the first such point's label, and share its results.
     first: dict[str, str] = {}
@@ -218,20 +225,21 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
         over = fixed + tuple(Override(_override(k, v), where.format(k))
                              for k, v in point.items()) + overrides
         cfg, resolved = load_config(base, model, scale=scale, overrides=over)
-        check_engine(base, cfg)
-        inputs.setdefault((cfg.board, cfg.demos_dir), []).append(cfg)
+        exp.check_config(base, cfg)
+        configs.append(cfg)
         own = point_label(point)
         label = first.setdefault(config_hash(resolved), own)
         if label == own:
-            for u in make_units(cfg, resolved):
+            for u in exp.units(cfg, resolved, base):
                 units.append(Unit(("p", label, *u.key), u.params))
         per_point.append((point, label))
-    for cfgs in inputs.values():  # then the files the units will read, once each
-        check_inputs(base, cfgs, engine.get("workers"), scale)
+    # then the files the units will read, once for the configs sharing them
+    for cfgs in _sharing_inputs(configs).values():
+        exp.check_inputs(base, cfgs, engine.get("workers"), scale)
     if shard is not None:
         k, n = shard
         units = units[k - 1::n]
-    results = run_units(units, unit_fn, out, seed=base_cfg.seed,
+    results = run_units(units, exp.run_unit, out, seed=base_cfg.seed,
                         config_hash=config_hash(base_resolved), label="maze sweep",
                         manifest_extra={**manifest_extra, "config": base_resolved,
                                         "sweep": sweep.model_dump(mode="json"),
@@ -241,7 +249,7 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
         return f"shard {shard[0]}/{shard[1]}: {len(units)} units done in {out}"
     frames = []
     for point, label in per_point:
-        tabs = [v[table] for key, v in results.items() if key[1] == label and table in v]
+        tabs = [v[exp.table] for key, v in results.items() if key[1] == label and exp.table in v]
         if not tabs:
             continue
         df = pd.concat(tabs, ignore_index=True)
@@ -256,7 +264,7 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
             if shared else "")
     report = [f"# Sweep over `{base}` (`maze sweep`)", "",
               f"Experiment `{sweep.experiment}`, scale `{scale}`, {len(points)} points{same}, "
-              f"{len(units)} units.", "", *_summary(df, points, table), ""]
+              f"{len(units)} units.", "", *_summary(df, points, exp), ""]
     is_fig9 = sweep.figure == "fig9" and sweep.experiment == "practice"
     fig9 = fig9_frame(df, swept_keys(points)) if is_fig9 else pd.DataFrame()
     if len(fig9):  # a --grid without the weights has no Fig 9 to draw
@@ -280,14 +288,47 @@ def swept_keys(points: list[dict]) -> list[str]:
     return list(dict.fromkeys(k for p in points for k in p))
 
 
-def _summary(df: pd.DataFrame, points: list[dict], table: str) -> list[str]:
+def _sharing_inputs(cfgs: list[Any]) -> dict[tuple, list[Any]]:
+    """The configs grouped by the input files they name (board and database, worlds)."""
+    groups: dict[tuple, list[Any]] = {}
+    for cfg in cfgs:
+        key = tuple(getattr(cfg, k, None) for k in ("board", "demos_dir", "worlds"))
+        groups.setdefault(key, []).append(cfg)
+    return groups
+
+
+def _summary(df: pd.DataFrame, points: list[dict], exp: Experiment) -> list[str]:
+    """Per point (and group: method, behaviour), the mean of each measure; with a replicate
+    column (trials), the mean over replicates of their means and the spread between them."""
     keys = swept_keys(points)
-    by = keys + (["method"] if "method" in df else [])
-    per = df.groupby([*by, "trial"], dropna=False).time_s.mean().reset_index()
-    g = per.groupby(by, dropna=False).time_s
-    rows = [f"| {' | '.join(str(x) for x in (i if isinstance(i, tuple) else (i,)))} | "
-            f"{m:.1f} | {s:.1f} |"
-            for i, m, s in zip(g.mean().index, g.mean(), g.std(ddof=1).fillna(0), strict=True)]
-    head = "| " + " | ".join(by) + " | mean time (s) | std over trials (s) |"
-    return [head, "|" + "---|" * (len(by) + 2), *rows]
+    by = keys + [g for g in exp.groups if g in df]
+    cols = [m.column for m in exp.measures]
+    per = df.groupby([*by, exp.replicate], dropna=False)[cols].mean().reset_index() \
+        if exp.replicate else df
+    g = per.groupby(by, dropna=False)[cols]
+    # rows by position: a key may be NaN (a point that leaves a key unset), which .loc misses
+    mean, std, size = g.mean(), g.std(ddof=1).fillna(0), g.size()
+    head = list(by)
+    for m in exp.measures:
+        head.append(m.label("mean"))
+        if exp.replicate:  # "std over trials (s)"; several measures: "std of ... over"
+            what = "std" if len(exp.measures) == 1 else f"std of {m.name}"
+            head.append(f"{what} over {exp.replicate}s" + (f" ({m.unit})" if m.unit else ""))
+    if not exp.replicate:
+        head.append("runs")
+    rows = []
+    for k, idx in enumerate(mean.index):
+        cells = [str(x) for x in (idx if isinstance(idx, tuple) else (idx,))]
+        for m in exp.measures:
+            cells.append(_fmt(mean[m.column].iloc[k], m))
+            if exp.replicate:
+                cells.append(_fmt(std[m.column].iloc[k], m))
+        if not exp.replicate:
+            cells.append(str(int(size.iloc[k])))
+        rows.append("| " + " | ".join(cells) + " |")
+    return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head), *rows]
+
+
+def _fmt(x: float, m: Measure) -> str:
+    return f"{x:.1f}" if m.unit == "s" else f"{x:.2f}"  # seconds to a tenth, counts to 0.01
 
