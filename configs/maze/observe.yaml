@@ -16,9 +16,15 @@ policy:
   lwpr: {init_D: 2.0, w_gen: 0.2, norm_in: [2.0, 2.0, 5.0, 5.0, 0.01, 0.01]}
 execution: {min_activation: 0.1, stuck_s: 0.5}
 rules: {max_game_s: 600.0}
+# Beyond the paper: variants of the Guide's learning beside the paper's learner (the same observed
+# games, test starts and seeds; docs/maze.md); dagger and dart need the database's teacher.
+variants: [dagger, dart, servo]
+variant: {dagger: {rounds: 3, games: 3, max_game_s: 120.0}, dart: {scale: 1.0},
+          servo: {lag_s: 0.15}}
 scales:
   smoke: {n_observed: [1, 2], n_trials: 1, n_test_games: 2, policy: {regressor: knn}, fit_rows: 300,
           fig5: {n_trials: 1, n_test: 3, n_train: [0, 2]},
-          tracking: {n_trials: 1, n_test: 3, n_train: [0, 10]}}
+          tracking: {n_trials: 1, n_test: 3, n_train: [0, 10]},
+          variant: {dagger: {rounds: 1, games: 1, max_game_s: 10.0}}}
   quick: {n_trials: 2, n_test_games: 2, fig5: {n_trials: 3}, tracking: {n_trials: 3}}  # the agent is slow (see README)
   paper: {n_trials: 30, n_test_games: 5, fig5: {n_trials: 10}, tracking: {n_trials: 10}}

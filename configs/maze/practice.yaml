@@ -17,6 +17,11 @@ policy:
   lwpr: {init_D: 2.0, w_gen: 0.2, norm_in: [2.0, 2.0, 5.0, 5.0, 0.01, 0.01]}
 execution: {min_activation: 0.1, stuck_s: 0.5}
 rules: {max_game_s: 600.0}
+# Beyond the paper: variants of the Guide's learning beside the paper's learner (the same observed
+# games, test starts and seeds; docs/maze.md); dagger and dart need the database's teacher.
+variants: [dagger, dart, servo]
+variant: {dagger: {rounds: 3, games: 3, max_game_s: 120.0}, dart: {scale: 1.0},
+          servo: {lag_s: 0.15}}
 # compiled: test games and practice (Q tables or LWPR-encoded Q) run in one numba loop per
 # trial (LWPR policies only); pymunk: the same agent, stepped from Python, on pymunk physics.
 physics: {engine: compiled}
@@ -28,7 +33,8 @@ curves: {n_trials: 30, n_observed: 5, n_games: 300, methods: [primitives, primit
 scales:
   smoke: {n_observed: [1], n_trials: 1, n_test_games: 2,
           practice: {n_games: 2, lanes: 2}, curves: {n_trials: 1, n_games: 2, n_observed: 2},
-          rules: {max_game_s: 120.0}}
+          rules: {max_game_s: 120.0},
+          variant: {dagger: {rounds: 1, games: 1, max_game_s: 10.0}}}
   quick: {n_observed: [1, 3, 5], n_trials: 5, n_test_games: 5, practice: {n_games: 300},
           curves: {n_trials: 5, n_games: 300}}
   paper: {n_trials: 30, n_test_games: 5}

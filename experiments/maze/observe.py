@@ -12,11 +12,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from experiments.claims import write_claims
 from experiments.config import config_hash
 from experiments.engine import (
     Unit,
     concat_tables,
     run_units,
+    seed_sequence,
     write_csv_atomic,
     write_text_atomic,
 )
@@ -36,12 +38,15 @@ from experiments.maze.lfo import (
 )
 from experiments.maze.observe_report import (
     fig5_report,
+    observe_claims,
     observe_report,
     plot_fig5,
     plot_fig7_observe,
     plot_test_games,
     tracking_report,
+    variants_report,
 )
+from experiments.maze.variants import PAPER, check_variants, info_rows, variant_skills
 from experiments.paths import resolve_path
 from learn.memory import PrimitiveMemory
 from learn.segmentation import STATE_COLS
@@ -50,33 +55,66 @@ from sim.maze.game import MazeGames
 
 FIG5_COLUMNS = ["n_train", "trial", "test", "velocity_error_cm_s"]
 TRACKING_COLUMNS = ["n_train", "trial", "test", "position_error_cm", "fell"]
-FIG7_COLUMNS = ["n_games", "trial", "test_game", "time_s", "falls", "finished"]
+FIG7_COLUMNS = ["n_games", "variant", "trial", "test_game", "time_s", "falls", "finished"]
+INFO_COLUMNS = ["n_games", "variant", "trial", "measure", "value"]
 
 
 def run_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
-    """Dispatch a unit: a Fig 7 trial or a Fig 5 trial."""
-    return run_fig5_trial(params, seedseq) if "n_games" not in params else \
+    """Dispatch a unit: a Fig 7 trial (the paper's learner or a variant) or a Fig 5 trial."""
+    if "n_games" not in params:
+        return run_fig5_trial(params, seedseq)
+    return run_variant_trial(params, seedseq) if "variant" in params else \
         run_trial(params, seedseq)
+
+
+def observe_trial(cfg: ObserveConfig, n: int, rng: np.random.Generator):
+    """A trial's learning from observation: n games drawn by *rng*, their instances, the
+    skills learned from them (the rest of *rng* draws the test starts)."""
+    board_file = str(resolve_path(cfg.board))
+    _, per_game = segmented_database(str(resolve_path(cfg.demos_dir) / "games.csv"), board_file)
+    picks = rng.choice(sorted(per_game), size=n, replace=False)
+    instances = [i for g in picks for i in per_game[int(g)]]
+    board = Board.load(board_file)
+    return picks, instances, board, learn_from_observation(cfg, instances, board, rng)
 
 
 def run_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
     """Unit: one trial with n observed games."""
     cfg = ObserveConfig.model_validate(params["config"])
     n, trial = params["n_games"], params["trial"]
-    board_file = str(resolve_path(cfg.board))
-    _, per_game = segmented_database(str(resolve_path(cfg.demos_dir) / "games.csv"), board_file)
     rng = np.random.default_rng(seedseq)
-    picks = rng.choice(sorted(per_game), size=n, replace=False)
-    instances = [i for g in picks for i in per_game[int(g)]]
-    board = Board.load(board_file)
-    skills = learn_from_observation(cfg, instances, board, rng)
+    picks, _, board, skills = observe_trial(cfg, n, rng)
     # Paths only for trial 0 (the Fig 6 picture).
     df, paths = play_test_games(cfg, skills, board, rng, paths=trial == 0)
     df.insert(0, "trial", trial)
+    df.insert(0, "variant", PAPER)
     df.insert(0, "n_games", n)
     paths.insert(0, "n_games", n)
     return {"fig7_observe": df[FIG7_COLUMNS], "paths": paths,
             "picks": pd.DataFrame({"n_games": n, "trial": trial, "game": picks})}
+
+
+def run_variant_trial(params: dict, seedseq: np.random.SeedSequence
+                      ) -> dict[str, pd.DataFrame]:
+    """Unit: a variant of the Guide's learning on one trial: the paper's trial again (its
+    unit's seed: the same observed games, skills and test starts), the Guide learned by the
+    variant (with this unit's own generator), the test games."""
+    cfg = ObserveConfig.model_validate(params["config"])
+    n, trial, name = params["n_games"], params["trial"], params["variant"]
+    paper = np.random.default_rng(seed_sequence(cfg.seed, paper_key(n, trial)))
+    picks, instances, board, skills = observe_trial(cfg, n, paper)
+    skills, info = variant_skills(name, cfg, skills, instances, picks, board,
+                                  np.random.default_rng(seedseq))
+    df, _ = play_test_games(cfg, skills, board, paper, paths=False)
+    for col, val in (("trial", trial), ("variant", name), ("n_games", n)):
+        df.insert(0, col, val)
+    return {"fig7_observe": df[FIG7_COLUMNS],
+            "variant_info": info_rows(info, n_games=n, variant=name, trial=trial)}
+
+
+def paper_key(n: int, trial: int) -> tuple:
+    """The unit key of the paper's learner's trial (its seed is the variants' too)."""
+    return ("n", n, "trial", trial)
 
 
 def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
@@ -158,18 +196,30 @@ def run_observe(cfg: ObserveConfig, resolved: dict, out, *, config_file, scale: 
     _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"),
                                expect=cfg, config_file=config_file, scale=scale)
     check_n_observed(config_file, cfg, len(teacher))
-    units = [Unit(("n", n, "trial", t), {"config": resolved, "n_games": n, "trial": t})
+    check_variants(config_file, cfg)
+    units = [Unit(paper_key(n, t), {"config": resolved, "n_games": n, "trial": t})
              for n in cfg.n_observed for t in range(cfg.n_trials)]
+    units += [Unit((*paper_key(n, t), "variant", v),
+                   {"config": resolved, "n_games": n, "trial": t, "variant": v})
+              for v in cfg.variants for n in cfg.n_observed for t in range(cfg.n_trials)]
     units += [Unit(("fig5", t), {"config": resolved, "trial": t})
               for t in range(cfg.fig5.n_trials)]
     units += [Unit(("tracking", t), {"config": resolved, "trial": t, "part": "tracking"})
               for t in range(cfg.tracking.n_trials)]
     results = run_units(units, run_unit, out, seed=cfg.seed, config_hash=config_hash(resolved),
                         label="maze observe", manifest_extra=manifest_extra, **engine)
-    fig7 = {k: v for k, v in results.items() if k[0] == "n"}
-    df = concat_tables(fig7, "fig7_observe")
+    fig7 = {k: v for k, v in results.items() if k[0] == "n" and "variant" not in k}
+    variants = {k: v for k, v in results.items() if k[0] == "n" and "variant" in k}
+    df = concat_tables({**fig7, **variants}, "fig7_observe")
     write_csv_atomic(out / "fig7_observe.csv", df)
     write_csv_atomic(out / "picks.csv", concat_tables(fig7, "picks"))
+    info = concat_tables(variants, "variant_info") if variants else \
+        pd.DataFrame(columns=INFO_COLUMNS)
+    if cfg.variants:
+        from experiments.maze.variants_report import summary
+
+        write_csv_atomic(out / "variants.csv", summary(df, ["n_games", "variant"]))
+        write_csv_atomic(out / "variant_info.csv", info[INFO_COLUMNS])
     paths = concat_tables(fig7, "paths")
     write_csv_atomic(out / "test_paths.csv", paths)
     n_show = max(cfg.n_observed)
@@ -177,7 +227,7 @@ def run_observe(cfg: ObserveConfig, resolved: dict, out, *, config_file, scale: 
                     out / "fig6_observe.png",
                     f"Test games after learning from {n_show} observed games (trial 0); "
                     "falls circled")
-    extra = ""
+    extra, f5 = "", None
     if cfg.fig5.n_trials:
         f5 = concat_tables({k: v for k, v in results.items() if k[0] == "fig5"}, "fig5")
         write_csv_atomic(out / "fig5.csv", f5)
@@ -193,11 +243,23 @@ def run_observe(cfg: ObserveConfig, resolved: dict, out, *, config_file, scale: 
                       "distance to the subgoal at primitive end (cm)",
                       "Guide tracking: position error when a Guide ends")
         extra += tracking_report(tr)
-    plot_fig7_observe(df, float(teacher.time_s.mean()), out / "fig7_observe.png")
-    seg = write_segmentation(cfg, out)
+    teacher_mean = float(teacher.time_s.mean())
+    paper = df[df.variant == PAPER]
+    plot_fig7_observe(paper, teacher_mean, out / "fig7_observe.png")
+    seg, score = write_segmentation(cfg, out)
     fit = write_policy_fit(cfg, out) if cfg.fit_rows else ""
+    var = ""
+    if cfg.variants:
+        from experiments.maze.plots import plot_variants
+
+        plot_variants(df, teacher_mean, out / "fig7_variants.png",
+                      "Fig 7 (LfO) beside variants of the Guide's learning")
+        var = variants_report(df, info, teacher_mean, cfg)
+    claims = observe_claims(df, teacher_mean, score, f5 if cfg.fig5.n_trials else None)
+    write_claims(out, claims, scale)
     write_text_atomic(out / "report.md",
-                      observe_report(cfg, df, teacher, scale) + extra + seg + fit)
+                      observe_report(cfg, paper, teacher, scale, claims) + var + extra + seg
+                      + fit)
     return out
 
 
@@ -220,7 +282,7 @@ def write_policy_fit(cfg: ObserveConfig, out) -> str:
              f"Held-out R^2 of the teacher's tilt rates from the policy input, whole games held "
              f"out (5 folds over the database), up to {cfg.fit_rows} rows per primitive: the "
              f"policies' regressor (`{cfg.policy.regressor}`) against a linear fit and "
-             f"gradient boosting (the issue asks for the policy within 0.1 of boosting)."
+             f"gradient boosting (a policy within 0.1 of boosting learns what the data hold)."
              + (f" {', '.join(framed)}: in the wall frame, the rate along the wall "
                 f"(`policy.wall_frame`)." if framed else ""), "",
              "| primitive | rows | R^2 policy | R^2 linear | R^2 boosting |",
@@ -230,9 +292,10 @@ def write_policy_fit(cfg: ObserveConfig, out) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_segmentation(cfg: ObserveConfig, out) -> str:
+def write_segmentation(cfg: ObserveConfig, out) -> tuple[str, dict]:
     """segmentation.csv (contact precision/recall against pymunk's ground truth and instance
-    counts per kind), fig3.png (one segmented game); returns the report section."""
+    counts per kind), fig3.png (one segmented game); returns the report section and the
+    scores."""
     from experiments.maze.plots import plot_segmented_game
     from learn.segmentation import infer_contact, score_contact, segment_game
 
@@ -256,4 +319,4 @@ def write_segmentation(cfg: ObserveConfig, out) -> str:
         f"truth over {len(score['per_game'])} games: precision {score['precision']:.3f}, "
         f"recall {score['recall']:.3f} (target >= 0.9; {score['tp'] + score['fn']} steps "
         f"in contact, {score['tp'] + score['fp']} inferred). Instances: {counts}.", "",
-        "![fig3](fig3.png)", ""])
+        "![fig3](fig3.png)", ""]), score

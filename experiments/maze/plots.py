@@ -135,3 +135,42 @@ def plot_segmented_game(board: Board, states: np.ndarray, contact: np.ndarray, i
     fig.tight_layout()
     save_figure(fig, out_png)
     plt.close(fig)
+
+
+def plot_variants(df, teacher_mean_s: float, out_png, title: str) -> None:
+    """Fig 7's companion: falls per game, fall-free share and time against the observed
+    games, the paper's learner beside each variant of the Guide's learning, 90% bootstrap
+    intervals over the trials; with a ``method`` column one row of panels per method."""
+    from experiments.maze.variants_report import LABELS, order, summary
+
+    methods = list(dict.fromkeys(df.method)) if "method" in df else [None]
+    by = ["n_games", "variant"] + (["method"] if methods[0] is not None else [])
+    s = summary(df, by)
+    panels = (("falls", "falls per game", 1.0), ("fall_free", "fall-free test games (%)", 100.0),
+              ("time_s", "time to goal (s)", 1.0))
+    fig, axes = plt.subplots(len(methods), 3, figsize=(12, 3.4 * len(methods)), squeeze=False)
+    for row, method in enumerate(methods):
+        sel = s if method is None else s[s.method == method]
+        for ax, (m, label, k) in zip(axes[row], panels, strict=True):
+            for j, v in enumerate(order(sel.variant)):
+                g = sel[sel.variant == v].sort_values("n_games")
+                x = g.n_games.to_numpy() + (j - 1.5) * 0.06
+                y = g[m].to_numpy() * k
+                err = np.abs(np.vstack([y - g[f"{m}_lo"].to_numpy() * k,
+                                        g[f"{m}_hi"].to_numpy() * k - y]))
+                ax.errorbar(x, y, yerr=np.nan_to_num(err), marker="o", capsize=3,
+                            color=f"C{j}", ls="-" if v == "paper" else "--",
+                            label=LABELS.get(v, v))
+            if m == "time_s":
+                ax.axhline(teacher_mean_s, color="k", ls=":", lw=1,
+                           label=f"teacher {teacher_mean_s:.1f} s")
+            ax.set_xlabel("observed games")
+            ax.set_ylabel(label)
+            ax.set_xticks(sorted(sel.n_games.unique()))
+            if method is not None:
+                ax.set_title(method, fontsize=9)
+        axes[row, 2].legend(fontsize=7)
+    fig.suptitle(f"{title} (90% bootstrap intervals over trials)", fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, out_png)
+    plt.close(fig)

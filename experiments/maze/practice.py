@@ -42,14 +42,23 @@ from experiments.maze.lfo import (
 )
 from experiments.maze.lfo import check_engine as check_lfo_engine
 from experiments.maze.observe_report import plot_test_games
-from experiments.maze.practice_report import plot_fig7, practice_claims, practice_report
+from experiments.maze.practice_report import (
+    plot_fig7,
+    practice_claims,
+    practice_report,
+    variant_claims,
+    variants_section,
+)
+from experiments.maze.variants import PAPER, check_variants, info_rows, variant_skills
 from experiments.paths import resolve_path
 from learn.policies import LwprParams
 from learn.practice import PrimitiveReward
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
 
-FIG7_COLUMNS = ["n_games", "method", "trial", "test_game", "time_s", "falls", "finished"]
+FIG7_COLUMNS = ["n_games", "variant", "method", "trial", "test_game", "time_s", "falls",
+                "finished"]
+LOG_COLUMNS = ["n_games", "variant", "method", "trial", "game", "time_s", "falls"]
 CURVE_COLUMNS = ["method", "trial", "game", "time_s", "falls"]
 # PRIMITIVES2: the DIRECT baseline's reward (10 x distTrav - 1 per 60 Hz step, -1000 for a
 # hole, 0 at the goal) summed over each primitive.
@@ -62,12 +71,19 @@ def observed_skills(cfg: LfoConfig, n: int, trial: int, board: Board
                     ) -> tuple[LearnedSkills, np.ndarray]:
     """LfO on n teacher games drawn for (seed, n, trial): every method of the trial gets the
     same games and the same fitted policies."""
+    skills, picks, _ = observed_trial(cfg, n, trial, board)
+    return skills, picks
+
+
+def observed_trial(cfg: LfoConfig, n: int, trial: int, board: Board
+                   ) -> tuple[LearnedSkills, np.ndarray, list]:
+    """:func:`observed_skills` and the observed games' instances."""
     _, per_game = segmented_database(str(resolve_path(cfg.demos_dir) / "games.csv"),
                                      str(resolve_path(cfg.board)))
     rng = np.random.default_rng(seed_sequence(cfg.seed, ("lfo", n, trial)))
     picks = rng.choice(sorted(per_game), size=n, replace=False)
     instances = [i for g in picks for i in per_game[int(g)]]
-    return learn_from_observation(cfg, instances, board, rng), picks
+    return learn_from_observation(cfg, instances, board, rng), picks, instances
 
 
 def practice_trial(cfg: PracticeConfig, skills: LearnedSkills, board: Board,
@@ -86,8 +102,10 @@ def practice_trial(cfg: PracticeConfig, skills: LearnedSkills, board: Board,
 
 # --- units ------------------------------------------------------------------------------------
 def run_unit(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
-    """Dispatch: a Fig 7 unit or a learning-curve unit."""
-    return run_curve(params, seedseq) if "curve" in params else run_fig7(params, seedseq)
+    """Dispatch: a Fig 7 unit, a variant's Fig 7 unit or a learning-curve unit."""
+    if "curve" in params:
+        return run_curve(params, seedseq)
+    return run_variant(params, seedseq) if "variant" in params else run_fig7(params, seedseq)
 
 
 def run_fig7(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
@@ -96,20 +114,54 @@ def run_fig7(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.Data
     n, method, trial = params["n_games"], params["method"], params["trial"]
     board = Board.load(resolve_path(cfg.board))
     skills, _ = observed_skills(cfg, n, trial, board)
-    rng = np.random.default_rng(seedseq)
+    return method_trial(cfg, skills, board, n, PAPER, method, trial,
+                        np.random.default_rng(seedseq), paths=trial == 0)
+
+
+def method_trial(cfg: PracticeConfig, skills: LearnedSkills, board: Board, n: int,
+                 variant: str, method: str, trial: int, rng: np.random.Generator,
+                 paths: bool) -> dict[str, pd.DataFrame]:
+    """Practice with the method (none for ``observe``) from *skills*, then the test games;
+    *rng* the method unit's (the practice games' and the test games' starts)."""
     out, learned = {}, None
+    keys = (("trial", trial), ("method", method), ("variant", variant), ("n_games", n))
     if method != "observe":
         log, learned = practice_trial(cfg, skills, board, method.removeprefix("practice_"),
                                       cfg.practice.reward, cfg.practice.n_games, rng)
-        log.insert(0, "trial", trial)
-        log.insert(0, "method", method)
-        log.insert(0, "n_games", n)
-        out["practice"] = log
-    df, paths = play_test_games(cfg, skills, board, rng, paths=trial == 0, learned=learned)
-    for col, val in (("trial", trial), ("method", method), ("n_games", n)):
+        for col, val in keys:
+            log.insert(0, col, val)
+        out["practice"] = log[LOG_COLUMNS]
+    df, path = play_test_games(cfg, skills, board, rng, paths=paths, learned=learned)
+    for col, val in keys:
         df.insert(0, col, val)
-        paths.insert(0, col, val)
-    return {**out, "fig7": df[FIG7_COLUMNS], "paths": paths}
+        path.insert(0, col, val)
+    return {**out, "fig7": df[FIG7_COLUMNS], "paths": path}
+
+
+def run_variant(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
+    """Unit: a variant of the Guide's learning on one trial, every method: the paper's LfO of
+    the trial, the Guide learned by the variant (this unit's generator), then each method as
+    the paper's learner's unit of that method plays it (its seed: the same practice and test
+    starts)."""
+    cfg = PracticeConfig.model_validate(params["config"])
+    n, name, trial = params["n_games"], params["variant"], params["trial"]
+    board = Board.load(resolve_path(cfg.board))
+    skills, picks, instances = observed_trial(cfg, n, trial, board)
+    skills, info = variant_skills(name, cfg, skills, instances, picks, board,
+                                  np.random.default_rng(seedseq))
+    tables: dict[str, list[pd.DataFrame]] = {}
+    for m in cfg.methods:
+        rng = np.random.default_rng(seed_sequence(cfg.seed, fig7_key(n, m, trial)))
+        for k, v in method_trial(cfg, skills, board, n, name, m, trial, rng,
+                                 paths=False).items():
+            tables.setdefault(k, []).append(v)
+    out = {k: pd.concat(v, ignore_index=True) for k, v in tables.items() if k != "paths"}
+    return out | {"variant_info": info_rows(info, n_games=n, variant=name, trial=trial)}
+
+
+def fig7_key(n: int, method: str, trial: int) -> tuple:
+    """The unit key of the paper's learner's Fig 7 unit (its seed is the variants' too)."""
+    return ("fig7", n, method, trial)
 
 
 def run_curve(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
@@ -135,10 +187,16 @@ def check_observed(config_file, cfg: PracticeConfig, n_database: int) -> None:
                               f"database {cfg.demos_dir} has {n_database}")
 
 
-def practice_units(cfg: PracticeConfig, resolved: dict, curves: bool = True) -> list[Unit]:
-    """Fig 7 units (n, method, trial) and, with *curves*, the learning-curve units."""
-    units = [Unit(("fig7", n, m, t), {"config": resolved, "n_games": n, "method": m, "trial": t})
+def practice_units(cfg: PracticeConfig, resolved: dict, curves: bool = True,
+                   variants: bool = False) -> list[Unit]:
+    """Fig 7 units (n, method, trial), with *variants* the variants' units (n, variant,
+    trial) and with *curves* the learning-curve units."""
+    units = [Unit(fig7_key(n, m, t), {"config": resolved, "n_games": n, "method": m, "trial": t})
              for n in cfg.n_observed for t in range(cfg.n_trials) for m in cfg.methods]
+    if variants:
+        units += [Unit(("variant", n, v, t),
+                       {"config": resolved, "n_games": n, "variant": v, "trial": t})
+                  for v in cfg.variants for n in cfg.n_observed for t in range(cfg.n_trials)]
     if curves:
         units += [Unit(("curve", m, t), {"config": resolved, "curve": m, "trial": t})
                   for m in cfg.curves.methods for t in range(cfg.curves.n_trials)]
@@ -167,16 +225,22 @@ def run_practice(cfg: PracticeConfig, resolved: dict, out, *, config_file, scale
     _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"),
                                expect=cfg, config_file=config_file, scale=scale)
     check_observed(config_file, cfg, len(teacher))
-    results = run_units(practice_units(cfg, resolved), run_unit, out, seed=cfg.seed,
+    check_variants(config_file, cfg)
+    results = run_units(practice_units(cfg, resolved, variants=True), run_unit, out,
+                        seed=cfg.seed,
                         config_hash=config_hash(resolved), label="maze practice",
                         manifest_extra=manifest_extra, **engine)
     fig7 = {k: v for k, v in results.items() if k[0] == "fig7"}
-    df = concat_tables(fig7, "fig7")
-    write_csv_atomic(out / "fig7.csv", df)
-    log = concat_tables({k: v for k, v in fig7.items() if "practice" in v}, "practice") \
-        if any("practice" in v for v in fig7.values()) else None
-    if log is not None:
-        write_csv_atomic(out / "practice.csv", log)
+    variants = {k: v for k, v in results.items() if k[0] == "variant"}
+    every = {**fig7, **variants}
+    df_all = concat_tables(every, "fig7")
+    write_csv_atomic(out / "fig7.csv", df_all)
+    df = df_all[df_all.variant == PAPER]
+    log_all = concat_tables({k: v for k, v in every.items() if "practice" in v}, "practice") \
+        if any("practice" in v for v in every.values()) else None
+    if log_all is not None:
+        write_csv_atomic(out / "practice.csv", log_all)
+    log = log_all[log_all.variant == PAPER] if log_all is not None else None
     curves = None
     if cfg.curves.n_trials and cfg.curves.methods:
         curves = concat_tables({k: v for k, v in results.items() if k[0] == "curve"}, "curves")
@@ -189,7 +253,19 @@ def run_practice(cfg: PracticeConfig, resolved: dict, out, *, config_file, scale
     plot_test_games(Board.load(resolve_path(cfg.board)), paths, out / "fig6_practice.png",
                     f"Test games after {max(cfg.n_observed)} observed games and "
                     f"{cfg.practice.n_games} practice games ({show}, trial 0); falls circled")
-    write_claims(out, practice_claims(df, teacher_mean), scale)
+    claims, var = practice_claims(df, teacher_mean), ""
+    if cfg.variants:
+        from experiments.maze.plots import plot_variants
+        from experiments.maze.variants_report import summary
+
+        info = concat_tables(variants, "variant_info")
+        write_csv_atomic(out / "variants.csv", summary(df_all, ["n_games", "variant", "method"]))
+        write_csv_atomic(out / "variant_info.csv", info)
+        plot_variants(df_all, teacher_mean, out / "fig7_variants.png",
+                      "Fig 7 beside variants of the Guide's learning, then practice")
+        claims += variant_claims(df_all, teacher_mean)
+        var = variants_section(cfg, df_all, info, log_all, teacher_mean)
+    write_claims(out, claims, scale)
     write_text_atomic(out / "report.md",
-                      practice_report(cfg, df, curves, log, teacher_mean, scale))
+                      practice_report(cfg, df, curves, log, teacher_mean, scale, claims) + var)
     return out

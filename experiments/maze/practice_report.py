@@ -8,7 +8,9 @@ import pandas as pd
 
 from experiments.claims import Claim, claims_table, fmt
 from experiments.engine import atomic_path
+from experiments.maze import variants_report as vr
 from experiments.maze.config import METHODS, PracticeConfig
+from experiments.maze.variants import PAPER
 
 # --- outputs ----------------------------------------------------------------------------------
 LABELS = {"observe": "learning from observation", "practice_table": "practice, tables",
@@ -140,8 +142,9 @@ def practice_claims(df: pd.DataFrame, teacher_mean_s: float) -> list[Claim]:
 
 def practice_report(cfg: PracticeConfig, df: pd.DataFrame, curves: pd.DataFrame | None,
                     practice_log: pd.DataFrame | None, teacher_mean_s: float,
-                    scale: str) -> str:
-    """report.md: the paper's Fig 7 claims beside ours, with numbers."""
+                    scale: str, claims: list[Claim] | None = None) -> str:
+    """report.md: the paper's Fig 7 claims beside ours (*claims*, by default the paper's
+    learner's), with numbers."""
     per = trial_means(df, ["n_games", "method"])
     means = per.groupby(["method"]).time_s.mean()
     stds = per.groupby(["n_games", "method"]).time_s.std(ddof=1).groupby("method").mean()
@@ -154,7 +157,8 @@ def practice_report(cfg: PracticeConfig, df: pd.DataFrame, curves: pd.DataFrame 
         f"`{cfg.policy.regressor}`, Q version {cfg.practice.q.version}.", "",
         f"Paper: {PAPER_FIG7}", "",
         f"Teacher (human stand-in) mean time: {teacher_mean_s:.1f} s.", "",
-        *claims_table(practice_claims(df, teacher_mean_s), scale), "",
+        *claims_table(claims if claims is not None else practice_claims(df, teacher_mean_s),
+                      scale), "",
         "| observed games | method | mean time (s) | std over trials (s) | falls per game | "
         "reached goal |", "|---|---|---|---|---|---|", *summary_rows(df, "n_games"), "",
         "Over all n: " + ", ".join(f"`{m}` {means[m]:.1f} s (mean std {stds[m]:.1f} s)"
@@ -192,4 +196,55 @@ def practice_report(cfg: PracticeConfig, df: pd.DataFrame, curves: pd.DataFrame 
     lines += [f"Test games of trial 0 after {max(cfg.n_observed)} observed games and practice "
               "with tables (paper Fig 6 style), falls circled:", "", "![fig6](fig6_practice.png)",
               ""]
+    return "\n".join(lines)
+
+
+# --- the variants of the Guide's learning -----------------------------------------------------
+def variant_claims(df_all: pd.DataFrame, teacher_mean_s: float) -> list[Claim]:
+    """The paper's practice claims judged again for each variant of the Guide's learning (its
+    practice with tables, as the paper's hardware, against its own observation alone)."""
+    out = []
+    for v in vr.order(df_all.variant):
+        if v == PAPER:
+            continue
+        for c in practice_claims(df_all[(df_all.variant == v)
+                                        & df_all.method.isin(["observe", "practice_table"])],
+                                 teacher_mean_s):
+            out.append(Claim(f"beyond the paper, {vr.LABELS.get(v, v)}: {c.claim}", c.paper,
+                             c.ours, c.verdict, c.n, c.unit))
+    return out
+
+
+def variants_section(cfg: PracticeConfig, df_all: pd.DataFrame, info: pd.DataFrame,
+                     log: pd.DataFrame | None, teacher_mean_s: float) -> str:
+    """The variants' section: per variant and method over all n and at each n, falls, the
+    fall-free share and time with 90% bootstrap intervals; the spread over trials; the last
+    practice games; the variants' own measurements."""
+
+    over = vr.summary(df_all.assign(n_games="all"), ["n_games", "variant", "method"])
+    per_n = vr.summary(df_all, ["n_games", "variant", "method"])
+    stds = trial_means(df_all, ["n_games", "variant", "method"]).groupby(
+        ["variant", "method", "n_games"]).time_s.std(ddof=1).groupby(
+        ["variant", "method"]).mean()
+    lines = ["", "## Variants of the Guide's learning, then practice (`variants.csv`, "
+             "`variant_info.csv`)", "", vr.method_text(cfg) + " Practice then runs on top of "
+             "each, as on the paper's learner: the same practice games' and test games' "
+             "starts.", "", "Over all n:", "",
+             *vr.summary_table(over, ["variant", "method"]), "",
+             "Spread of the mean time over trials (std, mean over n): " + "; ".join(
+                 f"`{v}` " + ", ".join(f"{m} {fmt(stds.get((v, m), np.nan))} s"
+                                       for m in cfg.methods)
+                 for v in vr.order(df_all.variant)) + ".", "",
+             f"Teacher: {teacher_mean_s:.1f} s. Time from the fewest to the most observed "
+             "games, observation alone: " + "; ".join(
+                 f"`{v}` {vr.time_trend(per_n, v, 'observe')}" for v in vr.order(df_all.variant)
+                 if "observe" in cfg.methods) + ".", ""]
+    if log is not None and len(log):
+        last = log[log.game > log.game.max() - 100]
+        g = last.groupby(["variant", "method"])
+        lines += ["Last 100 practice games of each trial: " + "; ".join(
+            f"`{v}` {m} {100 * (d.falls == 0).mean():.0f}% fall-free, {d.time_s.mean():.1f} s"
+            for (v, m), d in g) + ".", ""]
+    lines += ["Per n:", "", *vr.summary_table(per_n, ["n_games", "variant", "method"]), "",
+              *vr.info_table(info), "", "![variants](fig7_variants.png)", ""]
     return "\n".join(lines)

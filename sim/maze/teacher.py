@@ -293,8 +293,8 @@ class Teacher:
         (2 x 2, (rad/s)^2) drawn from *rng* is added to the executed rate; the teacher does
         not know it (it sees the board move and corrects), and ``intended_rate`` keeps the
         rate its hand gave."""
-        self.perturb = (np.linalg.cholesky(np.asarray(cov, dtype=float) + 1e-18 * np.eye(2)),
-                        rng)
+        w, v = np.linalg.eigh(np.asarray(cov, dtype=float))
+        self.perturb = (v @ np.diag(np.sqrt(np.maximum(w, 0.0))), rng)  # none for cov 0
 
     def intended(self, state: np.ndarray) -> np.ndarray:
         """The rate the teacher would command at *state*, seen at once and exactly (no delay,

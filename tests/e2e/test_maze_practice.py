@@ -29,12 +29,25 @@ def test_practice_smoke_writes_fig7_and_curves(tmp_path: Path, demos: Path) -> N
                              catch_exceptions=False)
     assert res.exit_code == 0, res.output
     fig7 = pd.read_csv(out / "fig7.csv")
-    assert list(fig7.columns) == ["n_games", "method", "trial", "test_game", "time_s", "falls",
-                                  "finished"]
+    assert list(fig7.columns) == ["n_games", "variant", "method", "trial", "test_game",
+                                  "time_s", "falls", "finished"]
     assert set(fig7.method) == {"observe", "practice_table", "practice_lwpr"}
-    assert len(fig7) == 3 * 2 and (fig7.time_s > 0).all()
+    # every method on the paper's learner and on each variant of the Guide's learning
+    assert fig7.groupby(["variant", "method"]).size().to_dict() == {
+        (v, m): 2 for v in ("paper", "dagger", "dart", "servo")
+        for m in ("observe", "practice_table", "practice_lwpr")}
+    assert (fig7.time_s > 0).all()
     log = pd.read_csv(out / "practice.csv")
-    assert sorted(log[log.method == "practice_table"].game) == [1, 2]
+    assert list(log.columns) == ["n_games", "variant", "method", "trial", "game", "time_s",
+                                 "falls"]
+    table = log[log.method == "practice_table"]
+    assert sorted(table[table.variant == "paper"].game) == [1, 2]
+    assert sorted(table[table.variant == "servo"].game) == [1, 2]
+    summary = pd.read_csv(out / "variants.csv")
+    assert len(summary) == 4 * 3 and {"fall_free_lo", "time_s_hi"} <= set(summary.columns)
+    assert (out / "fig7_variants.png").exists() and (out / "variant_info.csv").exists()
+    claims = pd.read_csv(out / "claims.csv")
+    assert any(c.startswith("beyond the paper, DAgger:") for c in claims.claim)
     curves = pd.read_csv(out / "curves.csv")
     assert list(curves.columns) == ["method", "trial", "game", "time_s", "falls"]
     assert set(curves.method) == {"primitives", "primitives2"}
@@ -42,6 +55,7 @@ def test_practice_smoke_writes_fig7_and_curves(tmp_path: Path, demos: Path) -> N
         assert (out / f).exists()
     report = (out / "report.md").read_text()
     assert "Paper:" in report and "| 1 | practice_table |" in report
+    assert "## Variants of the Guide's learning, then practice" in report
 
 
 def test_grid_parsing() -> None:

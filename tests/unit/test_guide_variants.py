@@ -1,0 +1,146 @@
+"""experiments.maze.variants: the servo Guide, its rows, the teacher as DAgger's labeller and
+DART's perturbed player, and the trace DAgger reads, on both engines."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from experiments.maze.config import LfoConfig
+from experiments.maze.lfo import learn_from_observation
+from experiments.maze.play import TRACE_GOAL, TRACE_STATE, SteppedAgent, run_games, run_stepped
+from experiments.maze.variants import ServoPolicy, servo_guide, servo_pairs, with_guide
+from experiments.paths import resolve_path
+from learn.agent import agent_arrays
+from learn.execution import PRIMITIVES
+from learn.practice import PracticeParams
+from learn.segmentation import segment_game
+from sim.maze.board import Board
+from sim.maze.game import MazeGames, RuleParams
+from sim.maze.physics import PhysicsParams
+from sim.maze.teacher import Teacher, TeacherParams, play_game
+
+BOARD = Board.load(resolve_path("configs/mazes/labyrinth.yaml"))
+COMPILED = PhysicsParams(engine="compiled")
+GUIDE = PRIMITIVES.index("guide")
+
+
+class Constant:
+    """A stand-in policy: the same output everywhere; it records the inputs it was asked."""
+
+    def __init__(self, out):
+        self.out, self.seen = np.asarray(out, dtype=float), []
+
+    def predict_with_activation(self, X):
+        self.seen.append(np.array(X))
+        return np.tile(self.out, (len(X), 1)), np.ones(len(X))
+
+
+def test_the_servo_turns_the_tilt_to_hold_into_the_rate_without_seeing_the_tilt() -> None:
+    inner = Constant([0.02, -0.01])
+    policy = ServoPolicy(inner, lag_s=0.1)
+    X = np.array([[1.0, 2.0, 3.0, 4.0, 0.05, 0.0], [0.0, 0.0, 0.0, 0.0, 0.02, -0.03]])
+    rates, activation = policy.predict_with_activation(X)
+    np.testing.assert_allclose(rates, [[-0.3, -0.1], [0.0, 0.2]])
+    assert (inner.seen[0][:, 4:6] == 0).all() and (inner.seen[0][:, :4] == X[:, :4]).all()
+    assert (activation == 1).all()
+
+
+def test_servo_rows_are_the_tilt_held_later_in_the_same_game() -> None:
+    states = {7: np.column_stack([np.zeros((10, 4)), np.arange(10.0), -np.arange(10.0)])}
+    inst = SimpleNamespace(kind="guide", game=7, start=2, states=states[7][2:6],
+                           actions=np.zeros((4, 2)), subgoal=np.zeros(6))
+    X, y = servo_pairs([inst], states, ahead=3)
+    assert (X[:, 4:6] == 0).all() and len(X) == 4
+    np.testing.assert_array_equal(y[:, 0], [5.0, 6.0, 7.0, 8.0])
+    X, y = servo_pairs([inst], states, ahead=6)  # past the game's end: its last row
+    np.testing.assert_array_equal(y[:, 0], [8.0, 9.0, 9.0, 9.0])
+
+
+def test_the_teachers_label_is_its_servo_toward_the_tilt_it_wants() -> None:
+    """DAgger's label (Teacher.intended): the wanted tilt depends on the marble only, so a
+    board tilted further by d gets a rate lower by d / lag (the hand's servo), within the hand's
+    speed."""
+    games = MazeGames(BOARD, 1)
+    state = games.state()[0].copy()
+    state[2:4] = [3.0, -1.0]
+    rates = []
+    for tilt in (0.0, 0.004):
+        teacher = Teacher(games, TeacherParams(), np.random.default_rng(3), start=state)
+        s = state.copy()
+        s[4:6] = tilt
+        rates.append(teacher.intended(s))
+    np.testing.assert_allclose(rates[1] - rates[0], -0.004 / teacher.lag, rtol=1e-9)
+    assert np.abs(rates).max() <= teacher.rate
+
+
+def test_darts_noise_is_unknown_to_the_teacher_and_of_the_given_covariance() -> None:
+    games = MazeGames(BOARD, 1)
+    plain = play_game(BOARD, TeacherParams(), np.random.default_rng(5), games=games)
+    zero = play_game(BOARD, TeacherParams(), np.random.default_rng(5), games=games,
+                     perturb=(np.zeros((2, 2)), np.random.default_rng(9)))
+    assert zero["steps"].tobytes() == plain["steps"].tobytes()  # no noise, the same game
+    np.testing.assert_allclose(plain["intended"], plain["steps"][:, 7:9], rtol=0, atol=1e-12)
+    cov = np.diag([0.05 ** 2, 0.1 ** 2])
+    noisy = play_game(BOARD, TeacherParams(), np.random.default_rng(5), games=games,
+                      perturb=(cov, np.random.default_rng(9)))
+    noise = noisy["steps"][:, 7:9] - noisy["intended"]  # the physics clips none of these
+    assert len(noise) > 1000 and not np.array_equal(noisy["steps"], plain["steps"])
+    np.testing.assert_allclose(noise.std(0), [0.05, 0.1], rtol=0.1)
+    assert abs(np.corrcoef(noise.T)[0, 1]) < 0.1
+
+
+@pytest.fixture(scope="module")
+def skills():
+    """LfO on two teacher games played on the compiled engine (LWPR policies)."""
+    games = MazeGames(BOARD, 1, COMPILED)
+    steps = [play_game(BOARD, TeacherParams(), np.random.default_rng(s), games=games)["steps"]
+             for s in (1, 2)]
+    instances = [i for g, st in enumerate(steps)
+                 for i in segment_game(st[:, 1:7], 1 / 60, BOARD, actions=st[:, 7:9], game=g)]
+    return learn_from_observation(LfoConfig(), instances, BOARD, np.random.default_rng(0)), \
+        instances, {g: st[:, 1:7] for g, st in enumerate(steps)}
+
+
+def _stepped_trace(agent: SteppedAgent, offsets: np.ndarray, steps: int) -> np.ndarray:
+    trace = np.zeros((steps, 2, 11))
+    run_stepped(MazeGames(BOARD, 2, COMPILED, RuleParams(max_game_s=steps / 60)), agent,
+                offsets, 0, trace)
+    return trace
+
+
+def test_the_servo_guide_and_the_trace_are_the_same_in_the_kernel_and_from_python(
+        skills, monkeypatch) -> None:
+    """A servo Guide fitted with LWPR runs in the compiled kernel (AgentArrays.servo) as its
+    Python ServoPolicy does; the (K, L, 11) trace DAgger reads holds the state acted on and the
+    subgoal on both loops."""
+    sk, instances, states = skills
+    import experiments.maze.variants as variants
+
+    monkeypatch.setattr(variants, "game_states", lambda *_: states)
+    cfg = SimpleNamespace(variant=SimpleNamespace(servo=SimpleNamespace(lag_s=0.15)),
+                          demos_dir="", board="", physics=COMPILED, policy=LfoConfig().policy)
+    policy, info = servo_guide(cfg, instances, np.random.default_rng(1))
+    assert isinstance(policy, ServoPolicy) and info["rows"] > 100
+    sk = with_guide(sk, policy)
+    ag = agent_arrays(sk, BOARD, LfoConfig().execution, PracticeParams(), 1 / 60)
+    assert ag.servo[GUIDE] == 0.15 and ag.first[GUIDE] >= 0 and ag.servo.sum() == 0.15
+    offsets, steps = np.array([[0.1, -0.2], [-0.3, 0.1]]), 900
+    kernel = np.zeros((steps, 2, 11))
+    run_games(MazeGames(BOARD, 2, COMPILED, RuleParams(max_game_s=steps / 60)), ag, offsets,
+              n_lanes=2, trace=kernel)
+    python = SteppedAgent(ag, 2)
+    python.policies = sk.policies  # the same policies, predicted from Python
+    stepped = _stepped_trace(python, offsets, steps)
+    same = np.isclose(kernel, stepped, rtol=0, atol=1e-9).all(axis=2)
+    agree = np.where(same.all(0), steps, (~same).argmax(0))
+    guide_steps = [(kernel[: agree[i], i, 2] == GUIDE).sum() for i in range(2)]
+    assert min(agree) >= 200 and min(guide_steps) >= 50, (agree, guide_steps)
+    # the trace's state is the one acted on: the next step's follows it by the physics
+    i = 0
+    moved = np.linalg.norm(np.diff(kernel[:agree[i], i, TRACE_STATE][:, 0:2], axis=0), axis=1)
+    assert np.median(moved) < 0.2 and moved.max() > 0  # cm per 60 Hz step; it rolls
+    live = kernel[:agree[i], i, 2] >= 0
+    assert np.abs(kernel[:agree[i], i, TRACE_GOAL][live]).max() > 1  # subgoals on the board
