@@ -399,8 +399,8 @@ CASES: list[tuple] = [
      ["--out", "holds results made with seed 1 (this run: 0)", "--force"], []),
     ("outputs", "demos-out-other-config", [*DEMOS, "--prefill", "other_config"],
      ["holds results made with another config (n_games: 2 there, 3 here)"], []),
-    ("outputs", "observe-out-other-command", [*OBSERVE, "--prefill", "other_seed"],
-     ["holds the results of maze demos", "not maze observe"], []),
+    ("outputs", "direct-out-other-command", [*DIRECT, "--prefill", "other_seed"],
+     ["holds the results of maze demos", "not maze direct-q"], []),
     # --- model files ---------------------------------------------------------------------
     ("models", "inspect-no-config", [*INSPECT, "{model:no_config}"],
      ["model-no_config.npz: meta.config: missing"], []),
