@@ -3,7 +3,8 @@ replay) inside one numba loop. ``maze direct-q`` uses this when ``physics.engine
 ``compiled``.
 
 Per control step the loop calls the learner's kernels (``learn.direct_q_jit``: ``act``, then
-``learn_step``) around the compiled physics and game rules (``sim.maze.compiled.game_step``):
+``learn_step``) around the compiled physics and game rules (``sim.maze.compiled.game_step``,
+inlined):
 the same kernels the pymunk engine's loop (``experiments.maze.direct_q.play_trials``) calls, so
 the engine chooses the physics only. A trial depends only on its own seed, so it gives the
 same games in any block, process or executor.
@@ -21,14 +22,30 @@ from experiments.maze.direct_q_demos import start_table
 from learn.direct_q import DirectQParams
 from learn.direct_q_jit import Learner, QTable, act, learn_step, learner, state_row
 from sim.maze.compiled import (
+    Contacts,
     GameArrays,
     game_arrays,
-    game_step,
+    lane_hole,
+    lane_step,
     new_contacts,
     new_game,
     new_record,
 )
 from sim.maze.game import MazeGames
+from sim.maze.kernels import GameRecord, rules_step
+
+# The marble's step inlined into the loop (the same source as sim.maze.compiled.game_step:
+# lane_step, the hole test, the rules): called, passing the board's and the contacts' arrays
+# cost ~0.3 us of DIRECT's 1.3 us per step (bench.direct_q); the games are the same to the bit.
+_lane_step = njit(inline="always")(lane_step.py_func)
+
+
+@njit(inline="always")
+def _game_step(state: np.ndarray, rate_x: float, rate_y: float, rec: GameRecord, cs: Contacts,
+               ga: GameArrays) -> tuple[float, bool, bool, bool, bool]:
+    x0, y0 = state[0], state[1]
+    _lane_step(state, rate_x, rate_y, cs, 0, ga.physics)
+    return rules_step(state, lane_hole(x0, y0, state, ga.physics), rec, 0, ga.rules)
 
 
 @njit(cache=True)  # the cache is keyed by all the project's source (common.jit_cache)
@@ -51,8 +68,8 @@ def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: in
             if draws < trace.shape[0]:
                 trace[draws] = a
             draws += 1
-            progress, fell, stalled, done, timed_out = game_step(
-                state, lr.rates[a, 0], lr.rates[a, 1], rec, cs, 0, ga)
+            progress, fell, stalled, done, timed_out = _game_step(
+                state, lr.rates[a, 0], lr.rates[a, 1], rec, cs, ga)
             t, row = learn_step(t, lr, row, a, state, progress, fell, stalled, done, timed_out,
                                 stall_terminal, fall_terminal)
             if done:
