@@ -4,6 +4,11 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 SCALE  ?= quick
+# Each scale writes its own folders (quick: results/, smoke: results/smoke/, paper:
+# results/paper/), so a tour does not stand in the way of a quick run: a run refuses an --out
+# made with another config.
+OUT    := results$(if $(filter quick,$(SCALE)),,/$(SCALE))
+DEMOS  := --set demos_dir=$(OUT)/maze-demos
 # PIN=1 (default) installs the versions in requirements.lock; PIN=0 whatever pyproject.toml allows.
 PIN    ?= 1
 ifeq ($(PIN),1)
@@ -46,19 +51,20 @@ bench: $(STAMP) ## speed measurements (against bare pymunk and the LWPR referenc
 	$(BIN)/python -m bench.lagr
 
 demos: $(STAMP) ## teacher game database for the default board -> results/maze-demos/
-	$(BIN)/maze demos --scale $(SCALE)
+	$(BIN)/maze demos --scale $(SCALE) --out $(OUT)/maze-demos
 
 fig7: demos ## Fig 7: LfO then practice (tables, LWPR), Fig 10's primitive curves -> results/maze-practice/
-	$(BIN)/maze practice --scale $(SCALE)
+	$(BIN)/maze practice --scale $(SCALE) $(DEMOS) --out $(OUT)/maze-practice
 
 fig9: demos ## Fig 9: the distance weights swept one at a time -> results/maze-sweep/
-	$(BIN)/maze sweep --scale $(SCALE)
+	$(BIN)/maze sweep --scale $(SCALE) $(DEMOS) --out $(OUT)/maze-sweep
 
 fig10: demos ## Fig 10: DIRECT Q-learning baseline (+ curves from fig7 when present) -> results/maze-direct-q/
-	$(BIN)/maze direct-q --scale $(SCALE)
+	$(BIN)/maze direct-q --scale $(SCALE) $(DEMOS) \
+	  --set practice_curves=$(OUT)/maze-practice/curves.csv --out $(OUT)/maze-direct-q
 
 observe: demos ## Figs 3, 5, 7 (LfO): segmentation, wall-rolling error, LfO -> results/maze-observe/
-	$(BIN)/maze observe --scale $(SCALE)
+	$(BIN)/maze observe --scale $(SCALE) $(DEMOS) --out $(OUT)/maze-observe
 
 HELDOUT := zigzag open
 # The held-out practice runs: the labyrinth's practice settings, 3 observed games, no Fig 10
@@ -67,23 +73,23 @@ HELDOUT_PRACTICE := --set curves.n_trials=0 $(if $(filter quick,$(SCALE)),--set 
 heldout: $(STAMP) ## LfO and practice (3 observed games) on the held-out boards -> results/maze-{demos,observe,practice}-heldout-*/
 	for b in $(HELDOUT); do \
 	  $(BIN)/maze demos --scale $(SCALE) --set board=configs/mazes/heldout-$$b.yaml \
-	    --out results/maze-demos-heldout-$$b && \
+	    --out $(OUT)/maze-demos-heldout-$$b && \
 	  $(BIN)/maze observe --scale $(SCALE) --set board=configs/mazes/heldout-$$b.yaml \
-	    --set demos_dir=results/maze-demos-heldout-$$b --set 'n_observed=[3]' \
-	    --set n_test_games=5 --out results/maze-observe-heldout-$$b && \
+	    --set demos_dir=$(OUT)/maze-demos-heldout-$$b --set 'n_observed=[3]' \
+	    --set n_test_games=5 --out $(OUT)/maze-observe-heldout-$$b && \
 	  $(BIN)/maze practice --scale $(SCALE) --set board=configs/mazes/heldout-$$b.yaml \
-	    --set demos_dir=results/maze-demos-heldout-$$b --set 'n_observed=[3]' \
+	    --set demos_dir=$(OUT)/maze-demos-heldout-$$b --set 'n_observed=[3]' \
 	    --set n_test_games=5 $(HELDOUT_PRACTICE) \
-	    --out results/maze-practice-heldout-$$b || exit 1; \
+	    --out $(OUT)/maze-practice-heldout-$$b || exit 1; \
 	done
 
 lagr-train: $(STAMP) ## LAGR: train all five behaviours, models + Table I, Fig 11 -> results/lagr-train/
-	$(BIN)/lagr train --behaviour all --scale $(SCALE)
+	$(BIN)/lagr train --behaviour all --scale $(SCALE) --out $(OUT)/lagr-train
 
 table1: lagr-train ## LAGR Table I (results/lagr-train/table1.csv, table1.md)
 
 lagr-eval: lagr-train ## LAGR: obstacle fields learned vs hand-coded, fixes, scorecards -> results/lagr-eval/
-	$(BIN)/lagr eval --scale $(SCALE)
+	$(BIN)/lagr eval --scale $(SCALE) --models $(OUT)/lagr-train --out $(OUT)/lagr-eval
 
 table2: lagr-eval ## LAGR Table II: collision-free runs, collisions per run (results/lagr-eval/table2.*)
 
@@ -100,12 +106,12 @@ figures: $(STAMP) ## regenerate every figure and table at quick scale into resul
 	$(MAKE) heldout SCALE=$(SCALE)
 	$(MAKE) lagr-train SCALE=$(SCALE)
 	$(MAKE) lagr-eval SCALE=$(SCALE)
-	$(MAKE) report
+	$(MAKE) report SCALE=$(SCALE)
 
-report: $(STAMP) ## gather every results/*/report.md into results/REPORT.md
-	$(BIN)/python -m experiments.report results
+report: $(STAMP) ## gather every report.md of the scale's folders into their REPORT.md
+	$(BIN)/python -m experiments.report $(OUT)
 
-tour: ## every figure and table end to end at smoke scale (a few minutes) into results/
+tour: ## every figure and table end to end at smoke scale (a few minutes) into results/smoke/
 	$(MAKE) figures SCALE=smoke
 
 reference: ## regenerate results/reference/ (quick scale) and the docs' generated status tables
