@@ -37,7 +37,7 @@ def _practice() -> Experiment:
     return Experiment(
         "practice", "maze practice", PracticeConfig,
         lambda cfg, resolved, _file: practice_units(cfg, resolved, curves=False), run_unit,
-        table="fig7", measures=(TIME,), groups=("method",), replicate="trial",
+        table="fig7", measures=(TIME,), groups=("variant", "method"), replicate="trial",
         check_config=check_engine, check_inputs=_maze_inputs)
 
 
@@ -51,7 +51,8 @@ def _observe() -> Experiment:
                 for n in cfg.n_observed for t in range(cfg.n_trials)]
 
     return Experiment("observe", "maze observe", ObserveConfig, units, run_unit,
-                      table="fig7_observe", measures=(TIME,), replicate="trial",
+                      table="fig7_observe", measures=(TIME,), groups=("variant",),
+                      replicate="trial",
                       check_config=check_engine, check_inputs=_maze_inputs)
 
 

@@ -2,7 +2,7 @@
 experiment: practice
 base: configs/maze/practice.yaml
 figure: fig9
-set: {n_observed: [5], curves: {n_trials: 0}}  # applied to every point
+set: {n_observed: [5], curves: {n_trials: 0}, variants: []}  # applied to every point
 grids:  # each grid a cartesian product; the sweep is their union (defaults 100 / 10 / 1)
   - {learn.weights.position: [1.0, 10.0, 100.0, 1000.0, 10000.0]}
   - {learn.weights.velocity: [0.1, 1.0, 10.0, 100.0, 1000.0]}

@@ -21,7 +21,10 @@ FIG9_COLUMNS = ["param", "value", "method", "trial", "test_game", "time_s", "fal
 
 def fig9_frame(df: pd.DataFrame, swept: list[str]) -> pd.DataFrame:
     """fig9.csv: (param, value, method, trial, test_game, time_s, falls, finished) from the
-    points that vary one weight and no other swept key (none: no rows)."""
+    points that vary one weight and no other swept key (none: no rows); the paper's learner
+    only (Fig 9 is the paper's; variants of the Guide's learning are not in it)."""
+    if "variant" in df:
+        df = df[df.variant == "paper"]
     frames = []
     for key, param in WEIGHT_KEYS.items():
         if key not in df:
