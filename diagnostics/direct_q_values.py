@@ -3,7 +3,7 @@ game, measured inside the learner's own loop.
 
 One trial plays and learns as ``experiments.maze.direct_q_compiled`` does (the same kernels,
 the same compiled physics and rules, the same draws: its games are that trial's, tested), and
-per game it also records, over the game's control steps:
+per game (time, falls, stalls, control steps) it also records, over the game's control steps:
 
 - ``v_mean``: the value V(s) = max_a Q(s, a) of the states visited (Q_init -500; the value of
   -1 per step for ever is -1/(1 - 0.999) = -1000);
@@ -13,8 +13,8 @@ per game it also records, over the game's control steps:
 - ``novel_frac``: the share of steps that entered a state never visited before;
 - at each fall: V(s) of the state it fell from (``fall_v``), the fall's target (``fall_target``:
   -1000, plus 0.999 V(put-down) with ``fall: bootstrap``), V(put-down) (``putdown_v``), whether
-  the falling action was the greedy one (``fall_greedy``) and its softmax probability
-  (``fall_p``).
+  the falling action was the greedy one (``fall_greedy``), its softmax probability
+  (``fall_p``), and whether the put-down ended the game in the goal (``fall_done``).
 
 Every ``--eval-every`` games it also plays ``--eval-games`` games with the greedy policy of the
 table as it stands (argmax, ties at random; learning off; states never visited: uniform), whose
@@ -44,6 +44,7 @@ from experiments.engine.atomic import write_csv_atomic
 from experiments.maze.config import DirectQConfig
 from experiments.maze.demos import load_board
 from experiments.maze.direct_q import demo_picks, trial_streams
+from experiments.maze.direct_q_compiled import marble_step
 from experiments.maze.direct_q_demos import start_table
 from experiments.paths import resolve_path
 from learn.direct_q_jit import (
@@ -60,13 +61,13 @@ from learn.direct_q_jit import (
     uniform,
 )
 from sim.maze.board import Board
-from sim.maze.compiled import GameArrays, game_arrays, game_step, new_contacts, new_game, new_record
+from sim.maze.compiled import GameArrays, game_arrays, new_contacts, new_game, new_record
 from sim.maze.game import MazeGames
 
 CONFIG = "configs/maze/direct_q.yaml"
 GAME_COLUMNS = ["time_s", "falls", "steps", "v_mean", "spread_mean", "p_greedy", "greedy_frac",
                 "novel_frac", "fall_v", "fall_target", "putdown_v", "fall_greedy", "fall_p",
-                "visited"]
+                "fall_done", "visited", "stalls"]
 GREEDY_COLUMNS = ["after_games", "time_s", "falls", "steps"]
 
 
@@ -111,8 +112,8 @@ def _measured(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games
             a = softmax_action(t.values, row, u, lr.q_init, lr.temperature, cum)
             draws += 1
             p_a = np.exp((t.values[row, a] - v) / lr.temperature) * p_arg
-            progress, fell, stalled, done, timed_out = game_step(
-                state, lr.rates[a, 0], lr.rates[a, 1], rec, cs, 0, ga)
+            progress, fell, stalled, done, timed_out = marble_step(
+                state, lr.rates[a, 0], lr.rates[a, 1], rec, cs, ga)
             t, nxt = learn_step(t, lr, row, a, state, progress, fell, stalled, done, timed_out,
                                 stall_terminal, fall_terminal)
             steps += 1
@@ -131,6 +132,7 @@ def _measured(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games
                 acc[10] += vn
                 acc[11] += a == arg
                 acc[12] += p_a
+                acc[13] += done
             row = nxt
             if done:
                 break
@@ -138,10 +140,11 @@ def _measured(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games
         out[game, 1] = rec.falls[0]
         out[game, 2] = steps
         out[game, 3:8] = acc[3:8] / steps
-        out[game, 8:13] = acc[8:13] / max(n_fall, 1)
+        out[game, 8:14] = acc[8:14] / max(n_fall, 1)
         if n_fall == 0:
-            out[game, 8:13] = np.nan
-        out[game, 13] = t.n_rows[0]
+            out[game, 8:14] = np.nan
+        out[game, 14] = t.n_rows[0]
+        out[game, 15] = rec.stalls[0]
         if eval_every > 0 and (game + 1) % eval_every == 0:
             for _ in range(eval_games):
                 g_steps = _greedy_game(t, lr, ga, greedy_stream, g_draws, g_state, g_rec, g_cs,
@@ -170,7 +173,7 @@ def _greedy_game(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, draw
         else:  # argmax, ties at random: the softmax in the limit t -> 0
             a = softmax_action(t.values, row, u, lr.q_init, 1e-9, cum)
         steps += 1
-        done = game_step(state, lr.rates[a, 0], lr.rates[a, 1], rec, cs, 0, ga)[3]
+        done = marble_step(state, lr.rates[a, 0], lr.rates[a, 1], rec, cs, ga)[3]
         if done:
             return steps
 
@@ -215,15 +218,16 @@ def blocks(n_games: int) -> list[tuple[int, int]]:
 
 def summary(games: pd.DataFrame, greedy: pd.DataFrame) -> str:
     """Per block of games: the measures' means over trials and games."""
-    lines = ["games      time_s falls steps  V(s)   spread p_greedy greedy novel  "
-             "V(fall) target V(put) fall_greedy fall_p"]
+    lines = ["games      time_s falls stalls steps  V(s)   spread p_greedy greedy novel  "
+             "V(fall) target V(put) fall_greedy fall_p in_goal"]
     for a, b in blocks(int(games.game.max()) + 1):
         m = games[(games.game >= a) & (games.game < b)].mean(numeric_only=True)
-        lines.append(f"{a:>5}-{b:<5} {m.time_s:6.1f} {m.falls:5.1f} {m.steps:5.0f} "
+        lines.append(f"{a:>5}-{b:<5} {m.time_s:6.1f} {m.falls:5.1f} {m.stalls:6.2f} "
+                     f"{m.steps:5.0f} "
                      f"{m.v_mean:7.1f} {m.spread_mean:6.2f} {m.p_greedy:8.3f} "
                      f"{m.greedy_frac:6.3f} {m.novel_frac:5.3f} {m.fall_v:7.1f} "
                      f"{m.fall_target:6.0f} {m.putdown_v:6.1f} {m.fall_greedy:11.3f} "
-                     f"{m.fall_p:6.3f}")
+                     f"{m.fall_p:6.3f} {m.fall_done:7.3f}")
     if len(greedy):
         lines.append("greedy policy (learning off): after games, time_s, falls per game")
         for after, g in greedy.groupby("after_games"):

@@ -41,8 +41,9 @@ _lane_step = njit(inline="always")(lane_step.py_func)
 
 
 @njit(inline="always")
-def _game_step(state: np.ndarray, rate_x: float, rate_y: float, rec: GameRecord, cs: Contacts,
-               ga: GameArrays) -> tuple[float, bool, bool, bool, bool]:
+def marble_step(state: np.ndarray, rate_x: float, rate_y: float, rec: GameRecord, cs: Contacts,
+                ga: GameArrays) -> tuple[float, bool, bool, bool, bool]:
+    """``sim.maze.compiled.game_step`` of lane 0, inlined into the caller."""
     x0, y0 = state[0], state[1]
     _lane_step(state, rate_x, rate_y, cs, 0, ga.physics)
     return rules_step(state, lane_hole(x0, y0, state, ga.physics), rec, 0, ga.rules)
@@ -68,7 +69,7 @@ def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: in
             if draws < trace.shape[0]:
                 trace[draws] = a
             draws += 1
-            progress, fell, stalled, done, timed_out = _game_step(
+            progress, fell, stalled, done, timed_out = marble_step(
                 state, lr.rates[a, 0], lr.rates[a, 1], rec, cs, ga)
             t, row = learn_step(t, lr, row, a, state, progress, fell, stalled, done, timed_out,
                                 stall_terminal, fall_terminal)
