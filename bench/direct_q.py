@@ -1,12 +1,13 @@
 """`make bench`, DIRECT section: cost per control step against the bare pymunk step, table
 memory, and the paper-scale projection of Fig 10.
 
-Three measurements of the same scene (the labyrinth, 4 physics substeps per 60 Hz step):
-the bare pymunk step (``space.step`` only, 30 marbles on tiles), DIRECT on the compiled engine
-(one trial in one numba loop: physics, rules, learner), and DIRECT on pymunk lanes (30 trials in
-lockstep, the same learner kernels called per lane from Python). The projection multiplies the
-compiled cost by the control steps the paper's 2 x 30 x 20,000 games take if every game is as
-long as the measured ones.
+Measurements of the same scene (the labyrinth, 4 physics substeps per 60 Hz step): the bare
+pymunk step (``space.step`` only, 30 marbles on tiles), DIRECT on the compiled engine (one trial
+in one numba loop: physics, rules, learner), the same loop's physics and rules alone (uniform
+random actions, no table: what the learner adds is the difference), and DIRECT on pymunk lanes
+(30 trials in lockstep, the same learner kernels called per lane from Python). All costs are
+CPU time (the machine is shared). The projection multiplies the compiled cost by the control
+steps the paper's 2 x 30 x 20,000 games take if every game is as long as the measured ones.
 """
 
 from __future__ import annotations
@@ -15,12 +16,15 @@ import os
 import time
 
 import numpy as np
+from numba import njit
 
 from experiments.maze.config import DirectQConfig
 from experiments.maze.direct_q import play_trials
-from experiments.maze.direct_q_compiled import play_trial
+from experiments.maze.direct_q_compiled import marble_step, play_trial
 from experiments.paths import resolve_path
+from learn.direct_q_jit import learner, uniform
 from sim.maze.board import Board
+from sim.maze.compiled import GameArrays, game_arrays, new_contacts, new_game, new_record
 from sim.maze.game import MazeGames
 from sim.maze.physics import MarbleLanes, PhysicsParams
 
@@ -33,11 +37,11 @@ def bare_pymunk(board: Board, n: int = 30, steps: int = 600) -> float:
     for _ in range(60):
         lanes.step(rng.uniform(-2, 2, (n, 2)))
     p = lanes.params
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for _ in range(steps):
         for _ in range(p.substeps):
             lanes.space.step(p.dt / p.substeps)
-    return (time.perf_counter() - t0) / (steps * n)
+    return (time.process_time() - t0) / (steps * n)
 
 
 def pymunk_lanes(cfg: DirectQConfig, n: int = 30, game_s: float = 25.0) -> float:
@@ -48,19 +52,46 @@ def pymunk_lanes(cfg: DirectQConfig, n: int = 30, game_s: float = 25.0) -> float
                                  "rules": cfg.rules.model_copy(update={"max_game_s": game_s}),
                                  "n_games": 1, "variants": ["direct"]})
     play_trials(cfg, "direct", [0])  # load the kernels outside the timing
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     steps = play_trials(cfg, "direct", list(range(n))).memory.steps.max()
-    return (time.perf_counter() - t0) / (n * steps)
+    return (time.process_time() - t0) / (n * steps)
 
 
 def compiled_trial(cfg: DirectQConfig, board: Board, n_games: int) -> tuple[float, float, int]:
-    """(seconds per control step, control steps per game, table bytes) of one compiled trial."""
+    """(CPU seconds per control step, control steps per game, table bytes) of one compiled
+    trial."""
     games = MazeGames(board, 1, cfg.physics, cfg.rules)
     rules = cfg.stall == "terminal", cfg.fall == "terminal"
     play_trial(games, cfg.learner, np.uint64(1), 1, None, 0, *rules)  # compile outside timing
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     r = play_trial(games, cfg.learner, np.uint64(2), n_games, None, 0, *rules)
-    return (time.perf_counter() - t0) / r.steps, r.steps / n_games, r.nbytes
+    return (time.process_time() - t0) / r.steps, r.steps / n_games, r.nbytes
+
+
+@njit(cache=True)
+def _physics_only(ga: GameArrays, rates: np.ndarray, n_steps: int, stream: np.uint64) -> int:
+    """n_steps of the compiled loop's marble step with uniform random actions; games played."""
+    state, rec = np.zeros(6), new_record(1)
+    cs = new_contacts(1, ga.physics.walls.shape[0])
+    new_game(state, rec, 0, ga.rules)
+    n_games = 0
+    for k in range(n_steps):
+        a = min(int(uniform(stream, k) * rates.shape[0]), rates.shape[0] - 1)
+        if marble_step(state, rates[a, 0], rates[a, 1], rec, cs, ga)[3]:
+            n_games += 1
+            new_game(state, rec, 0, ga.rules)
+    return n_games
+
+
+def physics_only(cfg: DirectQConfig, board: Board, n_steps: int = 2_000_000) -> float:
+    """CPU seconds per control step of the compiled loop's physics and rules alone."""
+    games = MazeGames(board, 1, cfg.physics, cfg.rules)
+    rates = learner(tuple(board.spec.size_cm), cfg.learner, games.dt).rates
+    ga = game_arrays(games)
+    _physics_only(ga, rates, 10, np.uint64(1))
+    t0 = time.process_time()
+    _physics_only(ga, rates, n_steps, np.uint64(2))
+    return (time.process_time() - t0) / n_steps
 
 
 def main() -> None:
@@ -73,6 +104,9 @@ def main() -> None:
     per, steps_game, nbytes = compiled_trial(cfg, board, 1000)
     print(f"  DIRECT, compiled engine:         {per * 1e6:6.2f} us per step "
           f"({1 / per:,.0f} steps/s, {per / bare:.2f}x the bare pymunk step; goal <= 3x)")
+    phys = physics_only(cfg, board)
+    print(f"    of which physics and rules:    {phys * 1e6:6.2f} us (the learner: "
+          f"{(per - phys) * 1e6:.2f} us)")
     lanes = pymunk_lanes(cfg)
     print(f"  DIRECT, 30 pymunk lanes:         {lanes * 1e6:6.2f} us per lane-step "
           f"({lanes / bare:.1f}x the bare pymunk step)")
@@ -80,7 +114,7 @@ def main() -> None:
           f"{steps_game:,.0f} control steps per game (the rest of a game's time is penalties)")
     total = 2 * 30 * 20_000 * steps_game
     print(f"  paper scale at that game length: {total:.2e} steps -> "
-          f"{total * per / cores / 60:,.0f} min on {cores} cores (goal: 60 min); "
+          f"{total * per / cores / 60:,.0f} min on {cores} cores (goal: 30 min); "
           f"bare pymunk alone would take {total * bare / cores / 60:,.0f} min")
 
 
