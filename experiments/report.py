@@ -6,7 +6,8 @@ a summary of every claim (from each folder's ``claims.csv``) and each report und
 ``python -m experiments.report results --reference results/reference`` — run by
 ``make reference``: copies ``REPORT.md``, the figures and the claims into the reference folder,
 stamped with commit, date and machine, and rewrites every ``<!-- generated:status -->`` block of
-README.md and docs/ from it.
+README.md and docs/ from it. ``python -m experiments.report results/reference --status``
+rewrites the status blocks alone.
 """
 
 from __future__ import annotations
@@ -160,9 +161,13 @@ def fill_status(reference: Path, root: Path) -> list[Path]:
 
 def main(argv: list[str]) -> None:
     results = Path(argv[0] if argv else "results")
+    root = Path(__file__).resolve().parent.parent
+    if "--status" in argv:  # the status blocks only, from a reference folder made elsewhere
+        pages = [str(p.relative_to(root)) for p in fill_status(results, root)]
+        print(f"status blocks in {', '.join(pages) or 'no page'}")
+        return
     if "--reference" in argv:
         reference = Path(argv[argv.index("--reference") + 1])
-        root = Path(__file__).resolve().parent.parent
         write_reference(results, reference, root)
         changed = fill_status(reference, root)
         print(f"wrote {reference / REPORT_MD}; status blocks in "
