@@ -15,7 +15,7 @@ import pandas as pd
 from scipy import stats
 
 from experiments.claims import Claim, claims_table, fmt
-from experiments.engine import atomic_path
+from experiments.figures import save_figure
 from experiments.maze.config import DirectQConfig
 
 PAPER_CLAIMS = [
@@ -63,8 +63,7 @@ def plot_fig10(curves: pd.DataFrame, out_png: Path, practice: pd.DataFrame | Non
     ax.legend()
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
-    with atomic_path(out_png) as tmp:
-        fig.savefig(tmp, dpi=110)
+    save_figure(fig, out_png)
     plt.close(fig)
 
 

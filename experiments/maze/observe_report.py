@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 
 from experiments.claims import Claim, claims_table, fmt
-from experiments.engine import atomic_path
+from experiments.figures import save_figure
 from experiments.maze import variants_report as vr
 from experiments.maze.config import ObserveConfig
 from experiments.maze.variants import PAPER
@@ -28,14 +28,14 @@ def plot_fig5(df: pd.DataFrame, out_png, column: str = "velocity_error_cm_s",
     g = df.groupby("n_train")[column]
     labels = ["default" if n == 0 else str(n) for n in g.mean().index]
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.bar(labels, g.mean().to_numpy(), yerr=g.std(ddof=1).fillna(0).to_numpy(), capsize=4)
+    # A NaN spread (one trial) draws no bar rather than one of length 0.
+    ax.bar(labels, g.mean().to_numpy(), yerr=g.std(ddof=1).to_numpy(), capsize=4)
     ax.axhline(0, color="k", lw=0.8)
     ax.set_xlabel(f"training instances of {what} (first bar: default policy)")
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    with atomic_path(out_png) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    save_figure(fig, out_png)
     plt.close(fig)
 
 
@@ -105,8 +105,7 @@ def plot_test_games(board: Board, paths: pd.DataFrame, out_png, title: str) -> N
     ax.legend(loc="upper right")
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    with atomic_path(out_png) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    save_figure(fig, out_png)
     plt.close(fig)
 
 
@@ -121,16 +120,16 @@ def plot_fig7_observe(df: pd.DataFrame, teacher_mean_s: float, out_png) -> None:
     per_trial = df.groupby(["n_games", "trial"]).time_s.mean().reset_index()
     g = per_trial.groupby("n_games").time_s
     fig, ax = plt.subplots(figsize=(6, 4.2))
-    ax.bar(g.mean().index, g.mean().to_numpy(), yerr=g.std(ddof=1).fillna(0).to_numpy(),
+    ax.bar(g.mean().index, g.mean().to_numpy(), yerr=g.std(ddof=1).to_numpy(),
            capsize=4, color="tab:blue", alpha=0.8, label="learning from observation")
     ax.axhline(teacher_mean_s, color="k", ls="--", label=f"teacher {teacher_mean_s:.1f} s")
+    ax.set_xticks(list(g.mean().index))  # whole games
     ax.set_xlabel("observed games")
     ax.set_ylabel("time to goal (s), mean +- std over trials")
     ax.set_title("Fig 7 (LfO): time to goal vs observed games", fontsize=10)
     ax.legend()
     fig.tight_layout()
-    with atomic_path(out_png) as tmp:
-        fig.savefig(tmp, dpi=110)
+    save_figure(fig, out_png)
     plt.close(fig)
 
 
@@ -139,7 +138,7 @@ def observe_report(cfg: ObserveConfig, df: pd.DataFrame, teacher: pd.DataFrame,
     """The report's head: the claims table, Fig 7's LfO bars of the paper's learner (*df*)."""
     per_trial = df.groupby(["n_games", "trial"]).time_s.mean().reset_index()
     g = per_trial.groupby("n_games").time_s
-    rows = [f"| {n} | {g.mean()[n]:.1f} | {g.std(ddof=1).fillna(0)[n]:.1f} | "
+    rows = [f"| {n} | {g.mean()[n]:.1f} | {fmt(g.std(ddof=1)[n])} | "
             f"{df[df.n_games == n].falls.mean():.2f} | "
             f"{(df[df.n_games == n].falls == 0).mean() * 100:.0f}% | "
             f"{df[df.n_games == n].finished.mean() * 100:.0f}% |" for n in g.mean().index]

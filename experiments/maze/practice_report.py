@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 
 from experiments.claims import Claim, claims_table, fmt
-from experiments.engine import atomic_path
+from experiments.figures import save_figure
 from experiments.maze import variants_report as vr
 from experiments.maze.config import METHODS, PracticeConfig
 from experiments.maze.variants import PAPER
@@ -30,7 +30,7 @@ def plot_bars(df: pd.DataFrame, group: str, teacher_mean_s: float, ax, xlabel: s
     width = 0.8 / len(methods)
     for j, m in enumerate(methods):
         g = per[per.method == m].groupby(group).time_s
-        mean, std = g.mean().reindex(values), g.std(ddof=1).reindex(values).fillna(0)
+        mean, std = g.mean().reindex(values), g.std(ddof=1).reindex(values)  # NaN: no bar
         x = np.arange(len(values)) + (j - (len(methods) - 1) / 2) * width
         ax.bar(x, mean.to_numpy(), width, yerr=std.to_numpy(), capsize=3, label=LABELS[m],
                color=f"C{j}", alpha=0.85)
@@ -54,8 +54,7 @@ def plot_fig7(df: pd.DataFrame, teacher_mean_s: float, out_png) -> None:
     ax.set_ylim(top=ax.get_ylim()[1] * 1.25)
     ax.legend(fontsize=8, ncol=2, loc="upper center")
     fig.tight_layout()
-    with atomic_path(out_png) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    save_figure(fig, out_png)
     plt.close(fig)
 
 
