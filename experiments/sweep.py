@@ -1,6 +1,6 @@
 """``maze sweep``: parameter sweeps over any experiment's validated config (Fig 9 by default).
 
-A sweep config names the experiment (one of :data:`experiments.registry.EXPERIMENTS`: maze
+A sweep config names the experiment (one of :data:`experiments.registry.SWEEPABLE`: maze
 practice and observe, LAGR's obstacle-field evaluation) and its base config, overrides applied
 to every point, and a list of grids: each grid is a cartesian product of ``key: [values]``, the
 sweep is their union (Fig 9 varies one weight at a time, so it has three one-key grids).
@@ -47,16 +47,16 @@ from experiments.maze.sweep_report import (
     teacher_mean,
 )
 from experiments.paths import resolve_path
-from experiments.registry import EXPERIMENTS, config_model, experiment
+from experiments.registry import SWEEPABLE, config_model, experiment
 
 Grid = list[dict[str, list[Any]]]
 
 
 class SweepConfig(StrictModel):
-    """A named sweep: which experiment (:data:`experiments.registry.EXPERIMENTS`), its base
+    """A named sweep: which experiment (:data:`experiments.registry.SWEEPABLE`), its base
     config, fixed overrides, the grids."""
 
-    experiment: Literal["practice", "observe", "lagr-eval"] = "practice"  # EXPERIMENTS
+    experiment: Literal[SWEEPABLE] = "practice"
     base: str = "configs/maze/practice.yaml"
     figure: Literal["fig9", "none"] = "none"  # fig9: also write fig9.csv/.png
     set: dict[str, Any] = {}  # dotted key -> value, applied to every point
@@ -180,7 +180,7 @@ def load_sweep(config_file: Path, grid: Grid | None, *, scale: str) -> tuple[Swe
     if grid is None:
         raise ConfigError(f"{config_file}: not a sweep config (no experiment key); give --grid")
     errors = {}
-    for name in EXPERIMENTS:
+    for name in SWEEPABLE:
         try:
             load_config(config_file, config_model(name), scale=scale)
         except ConfigError as exc:
@@ -193,7 +193,7 @@ def load_sweep(config_file: Path, grid: Grid | None, *, scale: str) -> tuple[Swe
     if isinstance(data, dict) and ("variants" in data or "voting" in data):
         raise errors["lagr-eval"]
     raise ConfigError(f"{config_file}: neither a sweep config nor the config of an experiment "
-                      f"a sweep runs ({', '.join(EXPERIMENTS)}; as a practice config: "
+                      f"a sweep runs ({', '.join(SWEEPABLE)}; as a practice config: "
                       f"{errors['practice']})")
 
 
@@ -209,6 +209,8 @@ def run_sweep(sweep: SweepConfig, base: Path, out: Path, *, config_file: Path, s
     if not sweep.grids or not any(sweep.grids):
         raise ConfigError(f"{config_file}: grids: the sweep has no points")
     exp = experiment(sweep.experiment)
+    # SweepConfig names sweepable experiments only
+    assert exp.units is not None and exp.run_unit is not None and exp.table is not None
     model = exp.config
     fixed = tuple(Override(_override(k, v), f"{config_file}: set.{k}")
                   for k, v in _leaves(sweep.set))

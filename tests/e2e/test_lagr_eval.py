@@ -557,11 +557,10 @@ def test_maze_sweep_runs_a_grid_over_lagr_eval(tmp_path: Path) -> None:
     from typing import get_args
 
     from cli.maze import main as maze
-    from experiments.registry import CONFIGS, EXPERIMENTS
+    from experiments.registry import SWEEPABLE
     from experiments.sweep import SweepConfig
 
-    assert set(get_args(SweepConfig.model_fields["experiment"].annotation)) == set(EXPERIMENTS)
-    assert set(CONFIGS) == set(EXPERIMENTS)
+    assert get_args(SweepConfig.model_fields["experiment"].annotation) == SWEEPABLE
     out = tmp_path / "sweep"
     res = CliRunner().invoke(maze, [
         "sweep", "--config", "configs/lagr/eval.yaml", "--scale", "smoke", "--out", str(out),
