@@ -443,6 +443,65 @@ def experiment_command(group: click.Group, name: str, default_config: str, help:
     return decorator
 
 
+# --------------------------------------------------------------------------- registered experiments
+def registered_command(group: click.Group, name: str
+                       ) -> Callable[[Callable[..., Any]], click.Command]:
+    """:func:`experiment_command` for the experiment *name* of :mod:`experiments.registry`:
+    its command name, help, default config and ``--out``. For a command with options of its
+    own; the body calls :func:`run_registered`."""
+    from experiments.registry import EXPERIMENTS
+
+    entry = EXPERIMENTS[name]
+    return experiment_command(group, entry.name, entry.default_config, help=entry.help,
+                              default_out=entry.default_out)
+
+
+def run_registered(opts: RunOptions, name: str, *,
+                   options: Callable[[Any], Mapping[str, Any]] | None = None,
+                   before_run: Callable[[], None] | None = None) -> None:
+    """Run the experiment *name*: load and validate its config, then ``options(cfg)`` (the
+    command's own options, checked against the config, as keywords of its run), then
+    *before_run*; run it; say what it wrote and the run's claims."""
+    from experiments.claims import closing_lines
+    from experiments.registry import EXPERIMENTS, experiment
+
+    exp = experiment(name)
+    cfg, resolved = opts.load(exp.config)
+    own = options(cfg) if options is not None else {}
+    if before_run is not None:
+        before_run()
+    out = exp.run(cfg, resolved, opts.out, config_file=opts.config, scale=opts.scale,
+                  engine=opts.engine_kwargs(), manifest_extra=opts.manifest_extra(resolved),
+                  **own)
+    click.echo(f"wrote {out}/{EXPERIMENTS[name].wrote}")
+    for line in closing_lines(out):
+        click.echo(line)
+
+
+def add_registered(group: click.Group, cli: str,
+                   before_run: Callable[[], None] | None = None) -> None:
+    """A command on *group* for each registered experiment of *cli* that it lacks (those with
+    no options of their own): adding an experiment to the registry adds its command."""
+    from experiments.registry import commands
+
+    def command_for(name: str) -> Callable[[RunOptions], None]:
+        def command(opts: RunOptions) -> None:
+            run_registered(opts, name, before_run=before_run)
+        return command
+
+    for command, name in commands(cli).items():
+        if command not in group.commands:
+            registered_command(group, name)(command_for(name))
+
+
+def registered_configs(cli: str) -> dict[str, str]:
+    """Command name -> config model (``"module:Class"``) of *cli*'s registered experiments,
+    for :func:`config_group`."""
+    from experiments.registry import EXPERIMENTS, commands
+
+    return {command: EXPERIMENTS[name].config for command, name in commands(cli).items()}
+
+
 # --------------------------------------------------------------------------- config show/keys
 def _option_default(command: click.Command, name: str) -> Any:
     return next(p.default for p in command.params if p.name == name)

@@ -7,10 +7,13 @@ import click
 from cli.common import (
     OneLineGroup,
     RunOptions,
+    add_registered,
     config_group,
-    experiment_command,
     fail,
+    registered_command,
+    registered_configs,
     run_failed,
+    run_registered,
 )
 
 
@@ -20,40 +23,20 @@ def main() -> None:
     """LAGR robot learning-by-example experiments."""
 
 
-def _headline(out) -> None:
-    """The run's claims, ours beside the paper's, after the "wrote" line."""
-    from experiments.claims import closing_lines
-
-    for line in closing_lines(out):
-        click.echo(line)
-
-
-@experiment_command(main, "train", "configs/lagr/train.yaml",
-                    help="Train behaviours with the synthetic trainer; models and Table I.",
-                    default_out="results/lagr-train/")
+@registered_command(main, "lagr-train")
 @click.option("--behaviour", "behaviours", multiple=True, default=("all",), show_default=True,
               metavar="NAME", help="slalom, stealth, path, obstacles, general or all. Repeatable.")
 def train(opts: RunOptions, behaviours: tuple[str, ...]) -> None:
-    from experiments.lagr.train import run_train
-    from experiments.lagr.train_config import TrainConfig, check_behaviours
+    from experiments.lagr.train_config import check_behaviours
 
     try:
         names = check_behaviours(list(behaviours))
     except ValueError as exc:
         fail(f"--behaviour: {exc}")
-    cfg, resolved = opts.load(TrainConfig)
-    out = run_train(cfg, resolved, opts.out, behaviours=names, config_file=opts.config,
-                    scale=opts.scale, engine=opts.engine_kwargs(),
-                    manifest_extra=opts.manifest_extra(resolved))
-    click.echo(f"wrote {out}/{{table1.csv,table1.md,model_*.npz,trajectories.png,fig11.png,"
-               f"loo.csv,report.md}}")
-    _headline(out)
+    run_registered(opts, "lagr-train", options=lambda _cfg: {"behaviours": names})
 
 
-@experiment_command(main, "eval", "configs/lagr/eval.yaml",
-                    help="Random obstacle fields: learned vs hand-coded (Tables II-IV, Figs 8-9), "
-                         "the proposed fixes, and scorecards of saved models.",
-                    default_out="results/lagr-eval/")
+@registered_command(main, "lagr-eval")
 @click.option("--models", default="results/lagr-train", show_default=True, metavar="DIR",
               help="Folder with lagr train's model_<behaviour>.npz files (scorecards).")
 @click.option("--behaviour", "behaviours", multiple=True, default=None, metavar="NAME",
@@ -64,27 +47,23 @@ def eval_(opts: RunOptions, models: str, behaviours: tuple[str, ...],
     from pathlib import Path
 
     from experiments.lagr.eval_config import SCORECARD_BEHAVIOURS, EvalConfig
-    from experiments.lagr.evaluate import run_eval
     from experiments.lagr.model import ModelFileError
 
-    cfg, resolved = opts.load(EvalConfig)
-    opts.refuse_inputs({f"--models ({models})": Path(models)})
-    names = list(behaviours) or list(cfg.scorecards.behaviours)
-    for i, name in enumerate(names):
-        if name in names[:i]:
-            fail(f"--behaviour: {name!r} given twice")
-        if name not in SCORECARD_BEHAVIOURS:
-            fail(f"--behaviour: unknown scorecard behaviour {name!r} (expected one of "
-                 f"{', '.join(SCORECARD_BEHAVIOURS)})")
+    def options(cfg: EvalConfig) -> dict:
+        opts.refuse_inputs({f"--models ({models})": Path(models)})
+        names = list(behaviours) or list(cfg.scorecards.behaviours)
+        for i, name in enumerate(names):
+            if name in names[:i]:
+                fail(f"--behaviour: {name!r} given twice")
+            if name not in SCORECARD_BEHAVIOURS:
+                fail(f"--behaviour: unknown scorecard behaviour {name!r} (expected one of "
+                     f"{', '.join(SCORECARD_BEHAVIOURS)})")
+        return {"models": Path(models), "scorecards": [] if no_scorecards else names}
+
     try:
-        out = run_eval(cfg, resolved, opts.out, config_file=opts.config, models=Path(models),
-                       scorecards=[] if no_scorecards else names, scale=opts.scale,
-                       engine=opts.engine_kwargs(), manifest_extra=opts.manifest_extra(resolved))
+        run_registered(opts, "lagr-eval", options=options)
     except ModelFileError as exc:
         fail(f"{exc} (train it with: lagr train --behaviour NAME, or pass --models DIR)")
-    click.echo(f"wrote {out}/{{table2,table3,table4}}.{{csv,md}}, fig8.png, fig9.png, fixes.md, "
-               "scorecards.csv, report.md")
-    _headline(out)
 
 
 @main.command("inspect", help="Load a saved model file and summarise it (checks the file).")
@@ -159,8 +138,8 @@ def export_minari(models: str, behaviours: tuple[str, ...], dataset_id: str, roo
                    f"minari.load_dataset({ds!r}){where}")
 
 
-main.add_command(config_group(main, {"train": "experiments.lagr.train_config:TrainConfig",
-                                     "eval": "experiments.lagr.eval_config:EvalConfig"}))
+add_registered(main, "lagr")  # any registered lagr experiment without options of its own
+main.add_command(config_group(main, registered_configs("lagr")))
 
 if __name__ == "__main__":
     main()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
 from pathlib import Path
 
 import click
@@ -13,10 +12,12 @@ from cli.common import (
     OneLineCommand,
     OneLineGroup,
     RunOptions,
+    add_registered,
     check_out_place,
     config_group,
     experiment_command,
     refuse_grid_conflicts,
+    registered_configs,
     resolve_config_path,
     run_failed,
 )
@@ -28,61 +29,13 @@ def main() -> None:
     """Marble-maze experiments: learning from observation and practice with primitives."""
 
 
-def _run(opts: RunOptions, config_model: type, run: Callable[..., Path], wrote: str) -> None:
-    """Load and validate the config, run the experiment, say what it wrote."""
+def _compile_notice() -> None:
+    """Before a run: say that the first one after a change compiles (to a person only)."""
     from common.jit_cache import is_cold
-    from experiments.claims import closing_lines
 
-    cfg, resolved = opts.load(config_model)
     if is_cold() and sys.stderr.isatty():  # chatter for a person; logs and tests stay clean
         click.echo("compiling the simulator and learner kernels: the first run after install "
                    "or a code change, about a minute on 2 cores", err=True)
-    out = run(cfg, resolved, opts.out, config_file=opts.config, scale=opts.scale,
-              engine=opts.engine_kwargs(), manifest_extra=opts.manifest_extra(resolved))
-    click.echo(f"wrote {out}/{{{wrote}}}")
-    for line in closing_lines(out):
-        click.echo(line)
-
-
-@experiment_command(main, "demos", "configs/maze/demos.yaml",
-                    help="Record the simulated teacher's game database.",
-                    default_out="results/maze-demos/")
-def demos(opts: RunOptions) -> None:
-    from experiments.maze.config import DemosConfig
-    from experiments.maze.demos import run_demos
-
-    _run(opts, DemosConfig, run_demos, "games.csv,games_summary.csv,games.png,game.gif,report.md")
-
-
-@experiment_command(main, "direct-q", "configs/maze/direct_q.yaml",
-                    help="Fig 10: direct state-to-action Q-learning baseline (DIRECT).",
-                    default_out="results/maze-direct-q/")
-def direct_q(opts: RunOptions) -> None:
-    from experiments.maze.config import DirectQConfig
-    from experiments.maze.direct_q import run_direct_q
-
-    _run(opts, DirectQConfig, run_direct_q, "fig10.csv,fig10.png,report.md")
-
-
-@experiment_command(main, "observe", "configs/maze/observe.yaml",
-                    help="Figs 3, 5, 7 (LfO): learning from observation with primitives.",
-                    default_out="results/maze-observe/")
-def observe(opts: RunOptions) -> None:
-    from experiments.maze.config import ObserveConfig
-    from experiments.maze.observe import run_observe
-
-    _run(opts, ObserveConfig, run_observe, "fig7_observe.csv,fig5.csv,fig3.png,report.md")
-
-
-@experiment_command(main, "practice", "configs/maze/practice.yaml",
-                    help="Fig 7: learning from observation, then practice (tables, LWPR); "
-                         "Fig 10's primitive curves.",
-                    default_out="results/maze-practice/")
-def practice(opts: RunOptions) -> None:
-    from experiments.maze.config import PracticeConfig
-    from experiments.maze.practice import run_practice
-
-    _run(opts, PracticeConfig, run_practice, "fig7.csv,fig7.png,curves.csv,report.md")
 
 
 @main.command("record", cls=OneLineCommand,
@@ -172,10 +125,8 @@ def export_minari(demos: Path, dataset_id: str, root: Path | None, force: bool,
                f"minari.load_dataset({name!r}){where}")
 
 
-main.add_command(config_group(main, {
-    "demos": "experiments.maze.config:DemosConfig",
-    "observe": "experiments.maze.config:ObserveConfig",
-    "practice": "experiments.maze.config:PracticeConfig",
-    "direct-q": "experiments.maze.config:DirectQConfig",
-    "record": "experiments.maze.record:RecordConfig",
-    "sweep": "experiments.sweep:SweepConfig"}))
+# demos, observe, practice, direct-q: the registry's maze experiments, none with options of its own
+add_registered(main, "maze", before_run=_compile_notice)
+main.add_command(config_group(main, {**registered_configs("maze"),
+                                     "record": "experiments.maze.record:RecordConfig",
+                                     "sweep": "experiments.sweep:SweepConfig"}))
