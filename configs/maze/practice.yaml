@@ -19,9 +19,9 @@ execution: {min_activation: 0.1, stuck_s: 0.5}
 rules: {max_game_s: 600.0}
 # Beyond the paper: variants of the Guide's learning beside the paper's learner (the same observed
 # games, test starts and seeds; docs/maze.md); dagger and dart need the database's teacher.
-variants: [dagger, dart, servo]
+variants: [dagger, dart, servo, servo_dagger]
 variant: {dagger: {rounds: 3, games: 3, max_game_s: 120.0}, dart: {scale: 1.0},
-          servo: {lag_s: 0.15}}
+          servo: {lag_s: 0.05}}
 # compiled: test games and practice (Q tables or LWPR-encoded Q) run in one numba loop per
 # trial (LWPR policies only); pymunk: the same agent, stepped from Python, on pymunk physics.
 physics: {engine: compiled}

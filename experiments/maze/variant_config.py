@@ -10,12 +10,13 @@ from pydantic import Field
 
 from experiments.config import StrictModel
 
-VARIANT_NAMES = ("dagger", "dart", "servo")
-VariantName = Literal["dagger", "dart", "servo"]
+VARIANT_NAMES = ("dagger", "dart", "servo", "servo_dagger")
+VariantName = Literal["dagger", "dart", "servo", "servo_dagger"]
 
 
 class DaggerSettings(StrictModel):
-    """DAgger (Ross, Gordon and Bagnell 2011): rounds of learner games labelled by the teacher."""
+    """DAgger (Ross, Gordon and Bagnell 2011): rounds of learner games labelled by the teacher
+    (``dagger``: with the rates it would command; ``servo_dagger``: the tilts it wants)."""
 
     rounds: int = Field(3, ge=1, le=100)
     games: int = Field(3, ge=1, le=100)  # learner games per round, played at once
@@ -36,7 +37,8 @@ class ServoSettings(StrictModel):
     rate; the tilt it learns is the teacher's ``lag_s`` later (so on the teacher's own states
     the servo's rate is about the teacher's)."""
 
-    lag_s: float = Field(0.15, gt=0, le=2.0)  # the teacher's hand: 0.12-0.22 s
+    # tuning database (seed 100): 0.05 s fell least of 0.017-0.15 s (docs/journal)
+    lag_s: float = Field(0.05, gt=0, le=2.0)
 
 
 class VariantSettings(StrictModel):

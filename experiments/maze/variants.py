@@ -21,6 +21,8 @@ test starts are the paper's learner's of the same trial.
   from the relative position and velocity only, and a servo of time constant ``lag_s`` turns
   it into the rate (``learn.agent.AgentArrays.servo``): the tilt leaves the regression's
   input and the feedback on it is built in.
+- ``servo_dagger``: the servo Guide, then DAgger's rounds with the tilts the teacher wants at
+  the learner's Guide states as labels (:meth:`sim.maze.teacher.Teacher.wanted`).
 
 DAgger and DART need the simulated teacher: the one in the database's ``manifest.json``
 (``maze demos``); a database without one (a person's) runs the servo variant only.
@@ -46,7 +48,7 @@ from sim.maze.board import Board
 from sim.maze.game import MazeGames
 
 PAPER = "paper"  # the paper's learner's rows
-NEEDS_TEACHER = ("dagger", "dart")
+NEEDS_TEACHER = ("dagger", "dart", "servo_dagger")
 GUIDE = PRIMITIVES.index("guide")
 
 
@@ -135,27 +137,41 @@ def servo_pairs(instances: list, states: dict[int, np.ndarray], ahead: int
     return X, (np.concatenate(later) if later else np.zeros((0, 2)))
 
 
-def servo_guide(cfg, instances: list, rng: np.random.Generator
-                ) -> tuple[ServoPolicy | None, dict]:
-    s = cfg.variant.servo
+def servo_rows(cfg, instances: list) -> tuple[np.ndarray, np.ndarray]:
+    """The servo Guide's rows of the observed games (:func:`servo_pairs`)."""
     states = game_states(str(resolve_path(cfg.demos_dir) / "games.csv"),
                          str(resolve_path(cfg.board)))
-    X, y = servo_pairs(guides(instances), states, max(1, round(s.lag_s * cfg.physics.control_hz)))
+    ahead = max(1, round(cfg.variant.servo.lag_s * cfg.physics.control_hz))
+    return servo_pairs(guides(instances), states, ahead)
+
+
+def fit_servo(cfg, X: np.ndarray, y: np.ndarray, rng: np.random.Generator
+              ) -> ServoPolicy | None:
+    """A servo Guide fitted on (X without the tilt, the tilts to hold)."""
+    lag = cfg.variant.servo.lag_s
     # LWPR sees the tilt divided by the lag: the scale of the rates the paper's Guide learns
     policy_cfg = cfg.policy.model_copy(update={"lwpr": cfg.policy.lwpr.model_copy(
-        update={"norm_out": s.lag_s})})
+        update={"norm_out": lag})})
     tilt = fit_guide(cfg, X, y, rng, policy_cfg)
-    return (ServoPolicy(tilt, s.lag_s) if tilt else None), {"rows": len(X)}
+    return ServoPolicy(tilt, lag) if tilt else None
+
+
+def servo_guide(cfg, instances: list, rng: np.random.Generator
+                ) -> tuple[ServoPolicy | None, dict]:
+    X, y = servo_rows(cfg, instances)
+    return fit_servo(cfg, X, y, rng), {"rows": len(X)}
 
 
 # --- DAgger -----------------------------------------------------------------------------------
 def labelled_games(cfg, skills: LearnedSkills, board: Board, teacher_params, n_games: int,
-                   max_s: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, dict]:
+                   max_s: float, rng: np.random.Generator, tilts: bool = False
+                   ) -> tuple[np.ndarray, np.ndarray, dict]:
     """The learner plays *n_games* games at once (at most *max_s* each; on the compiled
     engine when its policies are LWPR, the same physics to ~1e-6 cm and ~50x faster than
     stepping pymunk from Python, else on pymunk); then a simulated teacher per game goes
     through its states in order and labels every state of a Guide: (relative states (k, 6),
-    the rates it would command there (k, 2), the games' falls and time)."""
+    the rates it would command there (k, 2; with *tilts* the tilts it wants there), the
+    games' falls and time)."""
     from experiments.maze.play import TRACE_GOAL, TRACE_STATE, python_policies, run_games
     from learn.agent import agent_arrays
     from learn.practice import PracticeParams
@@ -180,25 +196,35 @@ def labelled_games(cfg, skills: LearnedSkills, board: Board, teacher_params, n_g
             rel = state.copy()
             rel[0:2] -= trace[step, k, TRACE_GOAL]
             X.append(rel)
-            y.append(teacher.intended(state))
+            y.append(teacher.wanted(state) if tilts else teacher.intended(state))
     info = {"falls_per_game": float(falls.mean()), "time_s": float(times.mean())}
     return np.asarray(X).reshape(-1, 6), np.asarray(y).reshape(-1, 2), info
 
 
 def dagger_guide(cfg, skills: LearnedSkills, instances: list, board: Board,
-                 rng: np.random.Generator) -> tuple[RegressorPolicy | None, dict]:
-    """DAgger's rounds from the paper's Guide: each round's learner games labelled, the Guide
-    fitted again on the teacher's rows and every label so far."""
+                 rng: np.random.Generator, servo: bool = False
+                 ) -> tuple[RegressorPolicy | ServoPolicy | None, dict]:
+    """DAgger's rounds from the paper's Guide (with *servo*, from the servo Guide, labelled
+    with the tilts the teacher wants): each round's learner games labelled, the Guide fitted
+    again on the teacher's rows and every label so far."""
     s = cfg.variant.dagger
     teacher = database_demos_config(cfg.demos_dir).teacher
-    X, y = training_pairs(guides(instances))
-    Xs, ys, policy, info = [X], [y], skills.policies.get("guide"), {}
+    if servo:
+        policy, _ = servo_guide(cfg, instances, rng)
+        X, y = servo_rows(cfg, instances)
+    else:
+        policy = skills.policies.get("guide")
+        X, y = training_pairs(guides(instances))
+    Xs, ys, info = [X], [y], {}
     for r in range(1, s.rounds + 1):
         Xr, yr, played = labelled_games(cfg, with_guide(skills, policy), board, teacher,
-                                        s.games, s.max_game_s, rng)
+                                        s.games, s.max_game_s, rng, tilts=servo)
+        if servo:
+            Xr[:, 4:6] = 0.0
         Xs.append(Xr)
         ys.append(yr)
-        policy = fit_guide(cfg, np.concatenate(Xs), np.concatenate(ys), rng)
+        policy = fit_servo(cfg, np.concatenate(Xs), np.concatenate(ys), rng) if servo else \
+            fit_guide(cfg, np.concatenate(Xs), np.concatenate(ys), rng)
         info |= {f"round{r}_rows": len(Xr), f"round{r}_falls_per_game": played["falls_per_game"]}
     return policy, info | {"rows": sum(map(len, Xs))}
 
@@ -276,8 +302,9 @@ def variant_skills(name: str, cfg, skills: LearnedSkills, instances: list, picks
     with the Guide learned by variant *name*; and what the variant measured on the way."""
     if name == "servo":
         policy, info = servo_guide(cfg, instances, rng)
-    elif name == "dagger":
-        policy, info = dagger_guide(cfg, skills, instances, board, rng)
+    elif name in ("dagger", "servo_dagger"):
+        policy, info = dagger_guide(cfg, skills, instances, board, rng,
+                                    servo=name == "servo_dagger")
     elif name == "dart":
         policy, info = dart_guide(cfg, skills, instances, picks, board, rng)
     else:

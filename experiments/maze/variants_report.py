@@ -13,6 +13,7 @@ from experiments.maze.variants import PAPER
 
 MEASURES = ("falls", "fall_free", "time_s")
 LABELS = {PAPER: "the paper's learner", "dagger": "DAgger", "dart": "DART",
+          "servo_dagger": "tilt policy + servo, DAgger",
           "servo": "tilt policy + servo"}
 
 
@@ -89,7 +90,9 @@ METHOD_TEXT = (
     "covariance of the paper's Guide's held-out errors), and the Guide learns the rates its "
     "hand gave; `servo`: the Guide gives the tilt the teacher held {lag:g} s later, from the "
     "relative position and velocity only, and a servo of time constant {lag:g} s turns it into "
-    "the rate. Intervals: 90% percentile bootstrap over the trials.")
+    "the rate; `servo_dagger`: that Guide, then DAgger's rounds labelled with the tilt the "
+    "teacher wants at the learner's states. Intervals: 90% percentile bootstrap over the "
+    "trials.")
 
 
 def method_text(cfg) -> str:

@@ -89,10 +89,11 @@ class TeacherParams(Params):
     # apart it picks a tilt from what it sees, moves there in one minimum-jerk submovement of
     # submovement_s (longer if the hand's speed needs it), and holds it until the next one.
     control: Literal["continuous", "intermittent"] = "continuous"
-    decision_s: tuple[float, float] = (0.25, 0.45)  # intermittent: between decisions, per decision
+    decision_s: tuple[float, float] = (0.20, 0.35)  # intermittent: between decisions, each
     submovement_s: tuple[float, float] = (0.12, 0.20)  # intermittent: per submovement
     aim_error: float = 0.08  # intermittent: a submovement's end misses by this x its size (std)
     hold_gain: float = 1.0  # intermittent: speed errors corrected at most at this / hold (1/s)
+    lead: bool = True  # intermittent: decide for the marble as it will be when the move acts
 
     @field_validator("*")
     @classmethod
@@ -206,6 +207,7 @@ class Teacher:
         self.intermittent = self.motion and p.control == "intermittent"
         self.next_decision = 0.0  # intermittent: s until the next decision
         self.hold_s = u(*p.decision_s) if self.intermittent else 0.0  # ... and the hold after it
+        self.last_state: np.ndarray | None = None  # intermittent: to see the marble moved
         self.move = np.zeros(2)  # intermittent: the submovement's size (rad) ...
         self.move_s, self.move_t = 0.0, 0.0  # ... its duration and how far into it (s)
         # DART (set_perturbation): noise added to the executed rate, unknown to the teacher
@@ -232,12 +234,20 @@ class Teacher:
         p = self.p
         noisy = state.copy()
         noisy[0:2] += self.rng.normal(0.0, self.eye_noise, 2)
+        if self.intermittent and self._moved(state):
+            self._restart(noisy)
         self.seen.append(noisy)
         seen = self.seen[0]  # what reached the eye `delay` steps ago
         pos, vel = self._predict(seen)
         # The intermittent hand holds a tilt until its next decision, so it asks of the tilt
         # only what that hold can give: the speed error made good over the hold, not faster.
         gain = min(self.kv, self.p.hold_gain / self.hold_s) if self.intermittent else self.kv
+        if self.intermittent and self.p.lead:
+            # ... and it chooses for the marble as it will be once the move takes effect,
+            # halfway through it: rolling on under the tilt it holds now
+            lead = 0.5 * float(np.mean(self.p.submovement_s))
+            vel = vel + ROLLING * G_CM_S2 * np.sin(self.tilt) * lead
+            pos = pos + vel * lead
         want_tilt = self._want_tilt(pos, vel, seen[2:4], gain)
         if not self.motion:
             self.shake = 0.9 * self.shake + self.rng.normal(0.0, self.hand_noise, 2)
@@ -267,6 +277,25 @@ class Teacher:
             chol, noise = self.perturb
             rate = rate + chol @ noise.standard_normal(2)
         return rate
+
+    def _moved(self, state: np.ndarray) -> bool:
+        """Whether the rules moved the marble since the last step (a fall or a stall)."""
+        last, self.last_state = self.last_state, state.copy()
+        return last is not None and float(np.linalg.norm(
+            state[0:2] - last[0:2] - last[2:4] * self.dt)) > 1.0
+
+    def _restart(self, noisy: np.ndarray) -> None:
+        """After the marble was moved, the intermittent hand starts afresh, as a person who
+        watched the fall does: it sees the marble where it was put down and the board as it
+        is, holds still for its reaction delay, then decides (a choice made before the fall
+        would otherwise be held on a level board's marble)."""
+        self.seen.clear()
+        self.seen.extend([noisy] * self.delay)
+        self.tilts.clear()
+        self.meant.clear()
+        self.tilt = noisy[4:6].copy()
+        self.move_t, self.move_s = 0.0, 0.0
+        self.next_decision = self.delay * self.dt
 
     def _submovement(self, want_tilt: np.ndarray, believed: np.ndarray) -> np.ndarray:
         """The intermittent hand's rate this step: at a decision, one minimum-jerk movement from
@@ -301,9 +330,13 @@ class Teacher:
         eye noise or hand error): its law's wanted tilt, reached by its hand's servo, at most
         its hand speed. DAgger's label for a state another player's game visits: call it at
         every step of that game (it follows the route as the marble goes)."""
-        want = self._want_tilt(state[0:2], state[2:4], state[2:4], self.kv)
         lag = self.lag if self.motion else self.p.tilt_lag_s
-        return np.clip((want - state[4:6]) / lag, -self.rate, self.rate)
+        return np.clip((self.wanted(state) - state[4:6]) / lag, -self.rate, self.rate)
+
+    def wanted(self, state: np.ndarray) -> np.ndarray:
+        """The tilt the teacher wants at *state*, seen at once and exactly: DAgger's label for
+        a policy that gives the tilt to hold (as :meth:`intended`, call it at every step)."""
+        return self._want_tilt(state[0:2], state[2:4], state[2:4], self.kv)
 
     def _want_tilt(self, pos: np.ndarray, vel: np.ndarray, seen_vel: np.ndarray,
                    kv: float) -> np.ndarray:

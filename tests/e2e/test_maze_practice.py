@@ -34,7 +34,7 @@ def test_practice_smoke_writes_fig7_and_curves(tmp_path: Path, demos: Path) -> N
     assert set(fig7.method) == {"observe", "practice_table", "practice_lwpr"}
     # every method on the paper's learner and on each variant of the Guide's learning
     assert fig7.groupby(["variant", "method"]).size().to_dict() == {
-        (v, m): 2 for v in ("paper", "dagger", "dart", "servo")
+        (v, m): 2 for v in ("paper", "dagger", "dart", "servo", "servo_dagger")
         for m in ("observe", "practice_table", "practice_lwpr")}
     assert (fig7.time_s > 0).all()
     log = pd.read_csv(out / "practice.csv")
@@ -44,7 +44,7 @@ def test_practice_smoke_writes_fig7_and_curves(tmp_path: Path, demos: Path) -> N
     assert sorted(table[table.variant == "paper"].game) == [1, 2]
     assert sorted(table[table.variant == "servo"].game) == [1, 2]
     summary = pd.read_csv(out / "variants.csv")
-    assert len(summary) == 4 * 3 and {"fall_free_lo", "time_s_hi"} <= set(summary.columns)
+    assert len(summary) == 5 * 3 and {"fall_free_lo", "time_s_hi"} <= set(summary.columns)
     assert (out / "fig7_variants.png").exists() and (out / "variant_info.csv").exists()
     claims = pd.read_csv(out / "claims.csv")
     assert any(c.startswith("beyond the paper, DAgger:") for c in claims.claim)
@@ -118,7 +118,8 @@ def test_practice_is_byte_identical_across_worker_counts(tmp_path: Path, demos: 
             "practice", "--scale", "smoke", "--out", str(out), "--workers", workers,
             "--set", f"demos_dir={demos}", "--set", "rules.max_game_s=10",
             "--set", "physics.engine=pymunk", "--set", "policy.regressor=knn",
-            "--set", "methods=[observe,practice_table]", "--set", "curves.n_trials=0"],
+            "--set", "methods=[observe,practice_table]", "--set", "curves.n_trials=0",
+            "--set", "variants=[servo_dagger]"],  # its own seeds, the teacher's labels
             catch_exceptions=False)
         assert res.exit_code == 0, res.output
         outs.append(out)

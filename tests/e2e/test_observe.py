@@ -25,7 +25,7 @@ def test_observe_smoke_writes_fig7_files(smoke_demos: Path, tmp_path: Path) -> N
                                 "finished"]
     # the paper's learner and each variant of the config, on the same 2 test games
     assert df.groupby("variant").size().to_dict() == {"paper": 2, "dagger": 2, "dart": 2,
-                                                      "servo": 2}
+                                                      "servo": 2, "servo_dagger": 2}
     assert (df.time_s > 0).all()
     picks = pd.read_csv(out / "picks.csv")
     assert len(picks) == 1 and 0 <= picks.game.iloc[0] < 3
@@ -56,10 +56,11 @@ def test_observe_smoke_writes_fig7_files(smoke_demos: Path, tmp_path: Path) -> N
     assert "## Variants of the Guide's learning" in report and "fig7_variants.png" in report
     assert (out / "fig7_variants.png").exists()
     summary = pd.read_csv(out / "variants.csv")
-    assert list(summary.variant) == ["paper", "dagger", "dart", "servo"]
+    assert list(summary.variant) == ["paper", "dagger", "dart", "servo", "servo_dagger"]
     assert {"falls_lo", "fall_free_hi", "time_s"} <= set(summary.columns)
     info = pd.read_csv(out / "variant_info.csv").set_index(["variant", "measure"]).value
     assert info["dagger", "round1_rows"] > 0 and info["servo", "rows"] > 0
+    assert info["servo_dagger", "round1_rows"] > 0
     assert info["dart", "noise_x_rad_s"] > 0  # the paper's Guide errs, so DART's noise is not 0
     claims = pd.read_csv(out / "claims.csv")
     assert {"segmentation finds the primitives", "LfO: 3 observed games, about half fall-free"
@@ -92,7 +93,8 @@ def test_dagger_and_dart_need_the_databases_teacher(smoke_demos: Path, tmp_path:
     res = CliRunner().invoke(main, ["observe", "--scale", "smoke", "--out", str(out),
                                     "--set", f"demos_dir={demos}", "--set", "n_observed=[1]"])
     assert res.exit_code == 2, res.output
-    assert res.output.startswith("error:") and "variants: dagger, dart" in res.output
+    assert res.output.startswith("error:") and "variants: dagger, dart, servo_dagger" in \
+        res.output
     assert len(res.output.strip().splitlines()) == 1 and not out.exists()
 
 

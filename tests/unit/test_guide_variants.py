@@ -74,6 +74,12 @@ def test_the_teachers_label_is_its_servo_toward_the_tilt_it_wants() -> None:
         rates.append(teacher.intended(s))
     np.testing.assert_allclose(rates[1] - rates[0], -0.004 / teacher.lag, rtol=1e-9)
     assert np.abs(rates).max() <= teacher.rate
+    # the tilt it wants (servo_dagger's label) is the one its servo drives toward
+    teacher = Teacher(games, TeacherParams(), np.random.default_rng(3), start=state)
+    want = teacher.wanted(state)
+    at_want = state.copy()
+    at_want[4:6] = want
+    np.testing.assert_allclose(teacher.intended(at_want), 0.0, atol=1e-12)
 
 
 def test_darts_noise_is_unknown_to_the_teacher_and_of_the_given_covariance() -> None:

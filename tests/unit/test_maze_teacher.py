@@ -161,3 +161,31 @@ def test_point_guide_and_slipping_hand_still_play_like_the_database(board: Board
     expected = p.slip_hz * sum(len(o["steps"]) for o in out) * games.dt
     excess = fast_steps(out) - fast_steps(plain)
     assert 0.6 * expected < excess < 1.4 * expected, (excess, expected)
+
+
+def test_intermittent_hand_decides_moves_once_and_holds(board: Board, games: MazeGames) -> None:
+    """``control: intermittent``: decisions 0.2-0.35 s apart, each one submovement, the tilt
+    held between (without tremor or gain error the hand's rate is exactly 0 in a hold); the
+    games still reach the goal in about the database's time, falling now and then."""
+    still = TeacherParams(control="intermittent", brake_cm_s2=8.0, tremor_rad_s=(0.0, 0.0),
+                          hand_gain_error=0.0)
+    out = play_game(board, still, np.random.default_rng(4), games=games)
+    moving = np.abs(out["intended"]).max(1) > 0
+    assert 0.3 < 1 - moving.mean() < 0.8, moving.mean()  # held a good part of the time
+    starts = np.flatnonzero(np.diff(moving.astype(int)) == 1) + 1
+    gaps = np.diff(starts) * games.dt
+    assert np.median(gaps) > 0.15 and gaps.min() >= 0.1, gaps  # one move per decision
+    p = TeacherParams(control="intermittent", brake_cm_s2=8.0)
+    played = [play_game(board, p, np.random.default_rng(200 + s), games=games) for s in range(6)]
+    assert all(o["finished"] for o in played)
+    assert np.mean([o["falls"] for o in played]) <= 1.0
+    assert np.median([o["time_s"] for o in played]) < 35.0, [o["time_s"] for o in played]
+
+
+def test_the_continuous_hand_is_unchanged_by_the_intermittent_option(
+        board: Board, games: MazeGames, played: dict) -> None:
+    """The default teacher draws nothing for the intermittent hand: its games stay as they were
+    (the databases do not move)."""
+    again = play_game(board, TeacherParams(control="continuous", decision_s=(0.3, 0.5)),
+                      np.random.default_rng(0), games=games)
+    assert again["steps"].tobytes() == played[0]["steps"].tobytes()
