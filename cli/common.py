@@ -564,7 +564,9 @@ def config_group(experiments: click.Group, models: Mapping[str, str]) -> click.G
             raise CliError(f"{prefix}: no key of {command}'s config starts so")
         width = max(len(r["key"]) for r in rows)
         for r in rows:
-            default = "" if r["type"].startswith("section") else json.dumps(r["default"])
+            # a default may hold models (lagr eval's variants: name -> Variant)
+            default = "" if r["type"].startswith("section") else json.dumps(
+                r["default"], default=lambda m: m.model_dump(mode="json"))
             text = f"{r['key']:<{width}}  {r['type']}"
             if default:
                 text += f"  default {default}"

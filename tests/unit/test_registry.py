@@ -107,3 +107,18 @@ def test_a_new_entry_makes_a_command(tmp_path: Path, monkeypatch: pytest.MonkeyP
     assert len((out / "summary.csv").read_text().splitlines()) == 1 + 2  # the smoke preset
     bad = CliRunner().invoke(toy, ["run", "--set", "n_unit=2", "--out", str(tmp_path / "b")])
     assert bad.exit_code == 2 and "n_unit" in bad.stderr and not (tmp_path / "b").exists()
+
+
+def test_config_keys_of_every_experiment() -> None:
+    """``config keys`` lists every registered experiment's keys (lagr eval's variants default
+    to models, which once made it fail)."""
+    from cli.lagr import main as lagr
+    from cli.maze import main as maze
+
+    for entry in EXPERIMENTS.values():
+        group = {"maze": maze, "lagr": lagr}[entry.cli]
+        res = CliRunner().invoke(group, ["config", "keys", entry.name])
+        assert res.exit_code == 0, (entry.command, res.output)
+        assert res.stdout.splitlines()[0].startswith("seed ")
+    res = CliRunner().invoke(lagr, ["config", "keys", "eval", "variants"])
+    assert '"paper"' in res.stdout.splitlines()[0]
