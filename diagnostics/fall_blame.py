@@ -26,11 +26,11 @@ import numpy as np
 import pandas as pd
 
 from diagnostics.config import fail, load, set_option
+from diagnostics.guide_probe import GuideLaw
 from experiments.config import SCALES, ConfigError
 from experiments.engine.atomic import write_csv_atomic
 from experiments.maze.config import PracticeConfig
 from experiments.maze.demos import load_board, load_database
-from experiments.maze.guide_probe import GuideLaw
 from experiments.maze.lfo import start_offsets
 from experiments.maze.play import SteppedAgent, run_stepped
 from experiments.maze.practice import observed_skills

@@ -144,3 +144,20 @@ def test_dart_plays_the_observed_games_again(smoke_demos: Path) -> None:
     got = noisy[["x_cm", "y_cm"]].to_numpy()
     assert len(got) != len(want) or np.abs(got - want).max() > 0.1
     assert np.abs(noisy[["dbx_rad_s", "dby_rad_s"]].to_numpy()).max() < 2.0
+
+
+def test_guide_probe_starts(smoke_demos: Path) -> None:
+    """``python -m diagnostics guide-probe`` at a small size (the diagnostic that traced the
+    cloned Guide's falls; the variants are the user-facing answer)."""
+    import sys
+
+    repo = Path(__file__).resolve().parents[2]
+    if str(repo) not in sys.path:  # diagnostics/ is not an installed package
+        sys.path.insert(0, str(repo))
+    from diagnostics.commands import main as diagnostics
+
+    res = CliRunner().invoke(diagnostics, ["guide-probe", "--demos", str(smoke_demos),
+                                           "--n-observed", "1", "--trials", "1", "--games", "1",
+                                           "--max-game-s", "5"], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    assert {"learned", "law", "relabelled"} <= set(res.output.split())

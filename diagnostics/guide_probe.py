@@ -1,7 +1,10 @@
-"""Diagnostic: is the learned Guide what makes learning from observation fall (issue 15)?
+"""Is the learned Guide what makes learning from observation fall? (a diagnostic)
 
-Three Guide policies, the rest of learning from observation left as it is (the same
-observed games, memory, subgoals, other policies and execution rules, the same test starts):
+The variants of the Guide's learning (``experiments.maze.variants``: DAgger, DART, a tilt
+policy with a servo) answer it for a user of ``maze observe`` and ``maze practice``; this
+probe keeps the instruments that found the cause (docs/journal): three Guide policies, the rest
+of learning from observation left as it is (the same observed games, memory, subgoals, other
+policies and execution rules, the same test starts):
 
 - ``learned``: LWPR fitted on the teacher's Guide instances (the paper's learner);
 - ``law``: a hand-written feedback law that sees only the paper's policy input (the state with
@@ -17,7 +20,8 @@ execution rules can carry a Guide, and what ``learned`` lacks is in the teacher'
 if ``relabelled`` falls like ``learned``, LWPR cannot learn even a law the input determines;
 if ``boosting`` falls like ``learned``, a better fit of the teacher's rates would not help.
 
-``python -m experiments.maze.guide_probe [--demos DIR] [--trials N] [--games N] [--n-observed N]``
+    .venv/bin/python -m diagnostics guide-probe --demos DIR --trials 3 --games 5
+
 prints falls and times per policy (pymunk engine, numpy agent) and each policy's tilt gain
 (``tilt_gain``) on the teacher's Guide states.
 
@@ -26,20 +30,21 @@ relabelled Guide (both LWPR, so the compiled engine plays them) and, with ``--wi
 (on pymunk), the test games before and after N practice games with Q tables, everything else as
 ``configs/maze/practice.yaml`` at paper scale. If practice with the law as Guide reaches the
 teacher's level and practice with the learned Guide does not, what practice lacks is the Guide,
-not the practice (docs/maze.md, "Practice works once the Guide does").
+not the practice.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 
+import click
 import numpy as np
 import pandas as pd
 from sklearn.base import clone
 from sklearn.ensemble import HistGradientBoostingRegressor
 from sklearn.multioutput import MultiOutputRegressor
 
+from diagnostics.config import set_option
 from experiments.config import load_config
 from experiments.maze.config import LfoConfig, PracticeConfig
 from experiments.maze.lfo import (
@@ -104,13 +109,13 @@ def observe_trial(cfg: LfoConfig, per_game: dict, board: Board, n_observed: int,
 
 def probe(demos_dir: str, n_observed: int, trials: int, games: int, seed: int = 0,
           law: GuideLaw | None = None, lwpr: dict | None = None, boosting: bool = False,
-          per_game: dict | None = None) -> pd.DataFrame:
+          per_game: dict | None = None, max_game_s: float = 600.0) -> pd.DataFrame:
     """Per (trial, policy): mean falls and time over the trial's test games (*lwpr*: LWPR
     settings over the config's defaults, for every learned policy; *per_game*: instances per
     game to learn from instead of the database's segmentation, e.g. oracle Guides)."""
     policy = {"lwpr": {**LfoConfig().policy.lwpr.model_dump(), **(lwpr or {})}}
     cfg = LfoConfig.model_validate({"demos_dir": demos_dir, "n_test_games": games,
-                                    "rules": {"max_game_s": 600.0}, "policy": policy})
+                                    "rules": {"max_game_s": max_game_s}, "policy": policy})
     board_file = str(resolve_path(cfg.board))
     if per_game is None:
         _, per_game = segmented_database(str(resolve_path(demos_dir) / "games.csv"), board_file)
@@ -190,35 +195,35 @@ def print_results(df: pd.DataFrame) -> None:
     print(df.groupby(keys)[cols].mean().round(2))
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--demos", default="results/maze-demos")
-    ap.add_argument("--n-observed", type=int, default=3)
-    ap.add_argument("--trials", type=int, default=3)
-    ap.add_argument("--games", type=int, default=5)
-    ap.add_argument("--speed", type=float, default=5.0, help="the law's top speed (cm/s)")
-    ap.add_argument("--lwpr", default="{}", help="LWPR settings as JSON, e.g. "
-                    "'{\"norm_in\": [2, 2, 5, 5, 0.05, 0.05]}'")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--boosting", action="store_true", help="also gradient boosting as Guide")
-    ap.add_argument("--with-law", action="store_true",
-                    help="with --practice: the law as Guide too (pymunk, slow)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="with --practice: a practice config value (repeatable)")
-    ap.add_argument("--practice", type=int, default=0, metavar="N",
-                    help="instead: test games before and after N practice games (Q tables), "
-                    "learned and relabelled Guide, compiled engine")
-    a = ap.parse_args(argv)
-    if a.practice:
-        print_results(practice_probe(a.demos, a.n_observed, a.trials, a.games, a.practice,
-                                     seed=a.seed, law=GuideLaw(speed=a.speed),
-                                     with_law=a.with_law, overrides=a.set))
-        return 0
-    print_results(probe(a.demos, a.n_observed, a.trials, a.games, seed=a.seed,
-                        law=GuideLaw(speed=a.speed), lwpr=json.loads(a.lwpr),
-                        boosting=a.boosting))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+@click.command()
+@click.option("--demos", default="results/maze-demos", show_default=True,
+              help="The teacher database.")
+@click.option("--n-observed", type=click.IntRange(min=1), default=3, show_default=True)
+@click.option("--trials", type=click.IntRange(min=1), default=3, show_default=True)
+@click.option("--games", type=click.IntRange(min=1), default=5, show_default=True)
+@click.option("--speed", type=float, default=5.0, show_default=True,
+              help="The law's top speed (cm/s).")
+@click.option("--lwpr", default="{}", show_default=True,
+              help="LWPR settings as JSON, e.g. '{\"norm_in\": [2, 2, 5, 5, 0.05, 0.05]}'.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--max-game-s", type=click.FloatRange(min=1.0), default=600.0, show_default=True,
+              help="Test games stop at this game time (s).")
+@click.option("--boosting", is_flag=True, help="Also gradient boosting as Guide.")
+@click.option("--with-law", is_flag=True, help="With --practice: the law as Guide too (pymunk, "
+              "slow).")
+@set_option
+@click.option("--practice", type=click.IntRange(min=0), default=0, metavar="N",
+              help="Instead: test games before and after N practice games (Q tables), the "
+              "learned and the relabelled Guide, compiled engine.")
+def main(demos: str, n_observed: int, trials: int, games: int, speed: float, lwpr: str,
+         seed: int, max_game_s: float, boosting: bool, with_law: bool,
+         overrides: tuple[str, ...], practice: int) -> None:
+    """Falls of learning from observation with the learned, a hand-written and a relabelled
+    Guide (and, with --practice, after practice)."""
+    if practice:
+        print_results(practice_probe(demos, n_observed, trials, games, practice, seed=seed,
+                                     law=GuideLaw(speed=speed), with_law=with_law,
+                                     overrides=list(overrides)))
+        return
+    print_results(probe(demos, n_observed, trials, games, seed=seed, law=GuideLaw(speed=speed),
+                        lwpr=json.loads(lwpr), boosting=boosting, max_game_s=max_game_s))

@@ -1,12 +1,20 @@
-"""experiments.maze.guide_probe: the hand-written Guide law, and LWPR learning it."""
+"""diagnostics guide-probe: the hand-written Guide law, and LWPR learning it (its start is
+in tests/e2e/test_observe.py, beside the maze tests that share its teacher database)."""
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 
-from experiments.maze.config import PolicyConfig
-from experiments.maze.guide_probe import GuideLaw, tilt_gain
-from experiments.maze.lfo import make_regressor
+REPO = Path(__file__).resolve().parents[2]
+if str(REPO) not in sys.path:  # diagnostics/ is not an installed package: run from the repo
+    sys.path.insert(0, str(REPO))
+
+from diagnostics.guide_probe import GuideLaw, tilt_gain  # noqa: E402
+from experiments.maze.config import PolicyConfig  # noqa: E402
+from experiments.maze.lfo import make_regressor  # noqa: E402
 
 
 def test_the_law_steers_toward_the_subgoal() -> None:
