@@ -258,16 +258,19 @@ def dart_games(cfg, picks: np.ndarray, cov: np.ndarray, rng: np.random.Generator
     its traits, start and route), with noise of covariance *cov* on the executed rates; the
     frame's actions are the rates its hand gave."""
     from experiments.engine import seed_sequence
-    from experiments.maze.demos import _games
+    from sim.maze.progress import ProgressField
     from sim.maze.teacher import play_game
 
     demos = database_demos_config(cfg.demos_dir)
     summary = pd.read_csv(Path(resolve_path(cfg.demos_dir)) / "games_summary.csv")
     attempts = dict(zip(summary.game.astype(int), summary.attempts.astype(int), strict=True))
+    board = Board.load(resolve_path(demos.board))
+    field = ProgressField(board)
     frames, falls, times = [], [], []
     for g in picks:
-        games = _games(str(resolve_path(demos.board)), demos.physics.model_dump_json(),
-                       demos.rules.model_dump_json())
+        # a fresh scene per game, as maze demos plays each slot (a pymunk scene carries state
+        # from the games it played; a slot's later attempts followed its earlier ones there)
+        games = MazeGames(board, 1, demos.physics, demos.rules, field=field)
         slot = seed_sequence(demos.seed, ("game", int(g))).spawn(demos.max_attempts)
         noise = np.random.default_rng(rng.integers(2**63))
         out = play_game(games.board, demos.teacher, np.random.default_rng(
