@@ -29,6 +29,7 @@ from experiments.engine import (
     write_csv_atomic,
     write_text_atomic,
 )
+from experiments.engine.progress import unit_progress
 from experiments.maze.config import DirectQConfig
 from experiments.maze.demos import load_board, load_database
 from experiments.maze.direct_q_demos import start_table
@@ -155,10 +156,14 @@ def play_trials_compiled(cfg: DirectQConfig, variant: str, trials: list[int], n_
     games = MazeGames(board, 1, cfg.physics, cfg.rules)
     streams, gens = trial_streams(cfg.seed, variant, trials)
     frames, mem, traces = [], [], []
-    for trial, stream, demos in zip(trials, streams, demo_picks(cfg, variant, gens),
-                                    strict=True):
+    tick = unit_progress(f"{variant} trials {trials[0]}-{trials[-1]}")
+    for k, (trial, stream, demos) in enumerate(zip(trials, streams,
+                                                   demo_picks(cfg, variant, gens),
+                                                   strict=True)):
         r = play_trial(games, cfg.learner, stream, cfg.n_games, demos, cfg.demo_passes,
                        cfg.stall == "terminal", cfg.fall == "terminal", n_trace)
+        tick(f"{k + 1} of {len(trials)} trials played; trial {trial}'s last 100 games "
+             f"{np.mean(r.times[-100:]):.1f} s, {np.mean(r.falls[-100:]):.1f} falls per game")
         frames.append(pd.DataFrame({"method": variant, "trial": trial,
                                     "game": np.arange(cfg.n_games), "time_s": r.times,
                                     "falls": r.falls}))
