@@ -1,4 +1,4 @@
-"""How learnable the teacher's games are (issue: a feedback law visible in the data).
+"""How learnable the teacher's games are: is its feedback law visible in the data?
 
 A learner of paper A maps the policy input (the state with the subgoal position subtracted,
 ``learn.execution.relative_state``) to the teacher's tilt rates, one regressor per primitive.
