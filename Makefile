@@ -114,9 +114,12 @@ report: $(STAMP) ## gather every report.md of the scale's folders into their REP
 tour: ## every figure and table end to end at smoke scale (a few minutes) into results/smoke/
 	$(MAKE) figures SCALE=smoke
 
+# REF_SCALE=smoke makes it from the tour instead (minutes rather than the quick run's).
+REF_SCALE ?= quick
+REF_OUT   := results$(if $(filter quick,$(REF_SCALE)),,/$(REF_SCALE))
 reference: ## regenerate results/reference/ (quick scale) and the docs' generated status tables
-	$(MAKE) figures SCALE=quick
-	$(BIN)/python -m experiments.report results --reference results/reference
+	$(MAKE) figures SCALE=$(REF_SCALE)
+	$(BIN)/python -m experiments.report $(REF_OUT) --reference results/reference
 
 figures-paper: ## regenerate every figure and table at paper scale
 	$(MAKE) figures SCALE=paper
