@@ -229,9 +229,9 @@ def reward(progress_cm: float, fell: bool, done: bool, timed_out: bool) -> float
 @njit(cache=True, inline="always")
 def terminal(fell: bool, stalled: bool, done: bool, stall_terminal: bool,
              fall_terminal: bool) -> bool:
-    """No bootstrapping across a game's end; across a fall's move (the marble is put down
-    further on) only with ``fall: bootstrap``, across a stall's only with ``stall: bootstrap``;
-    a bootstrap is from the put-down state."""
+    """Whether the update must not bootstrap: at a game's end, after a fall with
+    ``fall: terminal`` and after a stall with ``stall: terminal``. Otherwise a fall's or a
+    stall's update bootstraps from the state the marble is put down in, further on."""
     return done or (fell and fall_terminal) or (stalled and stall_terminal)
 
 
