@@ -161,7 +161,10 @@ def test_recorded_database_goes_through_observe_and_practice(
     # part of the database's provenance).
     common = ["--scale", "smoke", "--workers", "1", "--set", f"demos_dir={out}",
               "--set", "rules.max_game_s=5", "--set", "n_observed=[2]",
-              "--set", "n_test_games=1"]
+              "--set", "n_test_games=1",
+              # A person's database has no simulated teacher to label (DAgger) or replay with
+              # noise (DART): the servo variant is the one that learns from it alone.
+              "--set", "variants=[servo]"]
     res = CliRunner().invoke(main, ["observe", "--out", str(tmp_path / "observe"), *common,
                                     "--set", "fig5.n_trials=0", "--set", "tracking.n_trials=0",
                                     "--set", "fit_rows=0"], catch_exceptions=False)
