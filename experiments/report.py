@@ -101,7 +101,15 @@ def gather(results: Path, stamp: str | None = None) -> str:
     return "\n".join(parts)
 
 
-def _machine_stamp(root: Path) -> str:
+def _scales(results: Path) -> str:
+    """The scales the folders' manifests record ("smoke", "quick and paper", ...)."""
+    found = set()
+    for m in results.glob("*/manifest.json"):
+        found.add(str(json.loads(m.read_text()).get("scale")))
+    return " and ".join(sorted(found)) or "unknown"
+
+
+def _machine_stamp(root: Path, scales: str = "unknown") -> str:
     """Commit (with a mark if the tree had changes), date and machine of a reference report."""
     def git(*args: str) -> str:
         try:
@@ -113,7 +121,8 @@ def _machine_stamp(root: Path) -> str:
     dirty = " (with uncommitted changes)" if git("status", "--porcelain", "--untracked-files=no") \
         else ""
     cpu = platform.processor() or platform.machine()
-    return (f"_Reference report: code `{commit}`{dirty}, made "
+    return (f"_Reference report at {scales} scale, gathered by code `{commit}`{dirty} (each "
+            f"section names the code that ran it), made "
             f"{dt.date.today().isoformat()} on {os.cpu_count()} cores ({cpu}, "
             f"{platform.system()}), Python {platform.python_version()}._")
 
@@ -129,7 +138,8 @@ def write_reference(results: Path, reference: Path, root: Path) -> None:
         for f in [report, *folder.glob("*.png"), *folder.glob(CLAIMS_CSV),
                   *folder.glob("manifest.json")]:
             shutil.copy2(f, dest / f.name)
-    write_text_atomic(reference / REPORT_MD, gather(reference, _machine_stamp(root)))
+    write_text_atomic(reference / REPORT_MD,
+                      gather(reference, _machine_stamp(root, _scales(results))))
 
 
 def status_block(reference: Path, link: str) -> str:

@@ -26,6 +26,7 @@ def _folder(root: Path, name: str, claims: list[tuple[str, str, int]], scale: st
     (root / name).mkdir(parents=True)
     (root / name / "report.md").write_text(f"# Report of {name}\n\n![f](f.png)\n")
     (root / name / "f.png").write_bytes(b"png")
+    (root / name / "manifest.json").write_text(f'{{"scale": "{scale}", "seed": 0}}')
     write_claims(root / name, [Claim(c, "p", "o", v, n, "trials") for c, v, n in claims], scale)
 
 
@@ -57,7 +58,7 @@ def test_reference_copies_figures_and_fills_status_blocks(tmp_path: Path) -> Non
     write_reference(results, reference, root)
     assert (reference / "maze-practice" / "f.png").read_bytes() == b"png"
     report = (reference / "REPORT.md").read_text()
-    assert "_Reference report: code" in report and "cores" in report
+    assert "_Reference report at quick scale, gathered by code" in report and "cores" in report
     assert fill_status(reference, root) == [root / "README.md"]
     readme = (root / "README.md").read_text()
     assert "old" not in readme and readme.startswith("intro\n") and readme.endswith("end\n")
