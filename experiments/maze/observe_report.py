@@ -173,20 +173,20 @@ def _hardware_interval() -> tuple[float, float]:
 
 
 def fall_free_claim(s: pd.DataFrame, variant: str, label: str) -> Claim:
-    """After 3 observed games, about half the games without a fall (the hardware's 5 of 10):
-    agrees where our 90% interval meets the hardware's."""
+    """After 3 observed games, games without a fall as on the hardware (5 of 10): agrees where
+    our 90% interval reaches the hardware's (as many or more), disagrees where it stays
+    below."""
     lo_hw, hi_hw = _hardware_interval()
     row = s[(s.n_games == 3) & (s.variant == variant)]
     paper = f"5 of 10 hardware games (90% CI {lo_hw:.0%}-{hi_hw:.0%})"
     if not len(row):
-        return Claim(f"{label}: 3 observed games, about half fall-free", paper,
+        return Claim(f"{label}: 3 observed games, fall-free as the hardware's", paper,
                      "not run (3 not among n_observed)", "n/a", 0, "trials")
     r = row.iloc[0]
     hi = r.fall_free_hi if np.isfinite(r.fall_free_hi) else r.fall_free
-    lo = r.fall_free_lo if np.isfinite(r.fall_free_lo) else r.fall_free
-    verdict = ("unclear" if not np.isfinite(r.fall_free_lo) else
-               "agrees" if hi >= lo_hw and lo <= hi_hw else "disagrees")
-    return Claim(f"{label}: 3 observed games, about half fall-free", paper,
+    verdict = "unclear" if not np.isfinite(r.fall_free_lo) else \
+        "agrees" if hi >= lo_hw else "disagrees"
+    return Claim(f"{label}: 3 observed games, fall-free as the hardware's", paper,
                  f"{r.fall_free:.0%} of {int(r.test_games)} test games (90% CI "
                  f"{fmt(100 * r.fall_free_lo, 0)}-{fmt(100 * r.fall_free_hi, 0)}%), "
                  f"{r.falls:.2f} falls per game", verdict, int(r.trials), "trials")

@@ -63,8 +63,9 @@ def test_observe_smoke_writes_fig7_files(smoke_demos: Path, tmp_path: Path) -> N
     assert info["servo_dagger", "round1_rows"] > 0
     assert info["dart", "noise_x_rad_s"] > 0  # the paper's Guide errs, so DART's noise is not 0
     claims = pd.read_csv(out / "claims.csv")
-    assert {"segmentation finds the primitives", "LfO: 3 observed games, about half fall-free"
-            } <= set(claims.claim) and set(claims.scale) == {"smoke"}
+    assert {"segmentation finds the primitives",
+            "LfO: 3 observed games, fall-free as the hardware's"} <= set(claims.claim)
+    assert set(claims.scale) == {"smoke"}
     assert "| claim | paper | ours | verdict |" in report
     # the paper's learner's rows are those of a run without variants (its units ignore them)
     from experiments.config import load_config

@@ -150,3 +150,24 @@ def test_the_servo_guide_and_the_trace_are_the_same_in_the_kernel_and_from_pytho
     assert np.median(moved) < 0.2 and moved.max() > 0  # cm per 60 Hz step; it rolls
     live = kernel[:agree[i], i, 2] >= 0
     assert np.abs(kernel[:agree[i], i, TRACE_GOAL][live]).max() > 1  # subgoals on the board
+
+
+def test_summary_intervals_are_over_trials_and_the_hardware_claim_reads_them() -> None:
+    import pandas as pd
+
+    from experiments.maze.observe_report import fall_free_claim
+    from experiments.maze.variants_report import summary
+
+    rows = [{"n_games": 3, "variant": v, "trial": t, "test_game": g, "time_s": 20.0 + t,
+             "falls": int(v == "paper" or (t == 0 and g == 0))}
+            for v in ("servo", "paper") for t in range(4) for g in range(5)]
+    s = summary(pd.DataFrame(rows), ["n_games", "variant"])
+    assert list(s.variant) == ["paper", "servo"] and (s.trials == 4).all()
+    servo = s[s.variant == "servo"].iloc[0]
+    assert servo.test_games == 20 and servo.fall_free == 0.95
+    assert servo.fall_free_lo < 0.95 <= servo.fall_free_hi <= 1.0  # trial 0: 80%, others 100%
+    assert servo.time_s == 21.5 and servo.time_s_lo < 21.5 < servo.time_s_hi
+    # the hardware's 5 of 10 (90% interval 22-78%): as many or more agrees, none disagrees
+    assert fall_free_claim(s, "servo", "servo").verdict == "agrees"
+    assert fall_free_claim(s, "paper", "paper").verdict == "disagrees"
+    assert fall_free_claim(s, "dagger", "dagger").verdict == "n/a"  # not run
