@@ -48,6 +48,22 @@ def test_practice_smoke_writes_fig7_and_curves(tmp_path: Path, demos: Path) -> N
     assert (out / "fig7_variants.png").exists() and (out / "variant_info.csv").exists()
     claims = pd.read_csv(out / "claims.csv")
     assert any(c.startswith("beyond the paper, DAgger:") for c in claims.claim)
+    # the paper's learner's rows are a run's without variants (its units do not read them)
+    from experiments.config import load_config
+    from experiments.engine import seed_sequence
+    from experiments.maze.config import PracticeConfig
+    from experiments.maze.practice import fig7_key, run_fig7
+    from experiments.paths import resolve_path
+
+    cfg, _ = load_config(resolve_path("configs/maze/practice.yaml"), PracticeConfig,
+                         scale="smoke", overrides=[f"demos_dir={demos}", "rules.max_game_s=20",
+                                                   "variants=[]"])
+    alone = run_fig7({"config": cfg.model_dump(mode="json"), "n_games": 1,
+                      "method": "practice_table", "trial": 0},
+                     seed_sequence(0, fig7_key(1, "practice_table", 0)))["fig7"]
+    paper = fig7[(fig7.variant == "paper") & (fig7.method == "practice_table")]
+    pd.testing.assert_frame_equal(alone.reset_index(drop=True), paper.reset_index(drop=True),
+                                  check_dtype=False)
     curves = pd.read_csv(out / "curves.csv")
     assert list(curves.columns) == ["method", "trial", "game", "time_s", "falls"]
     assert set(curves.method) == {"primitives", "primitives2"}
