@@ -44,7 +44,6 @@ from experiments.engine.atomic import write_csv_atomic
 from experiments.maze.config import DirectQConfig
 from experiments.maze.demos import load_board
 from experiments.maze.direct_q import demo_picks, trial_streams
-from experiments.maze.direct_q_compiled import marble_step
 from experiments.maze.direct_q_demos import start_table
 from experiments.paths import resolve_path
 from learn.direct_q_jit import (
@@ -61,7 +60,7 @@ from learn.direct_q_jit import (
     uniform,
 )
 from sim.maze.board import Board
-from sim.maze.compiled import GameArrays, game_arrays, new_contacts, new_game, new_record
+from sim.maze.compiled import GameArrays, game_arrays, game_step, new_contacts, new_game, new_record
 from sim.maze.game import MazeGames
 
 CONFIG = "configs/maze/direct_q.yaml"
@@ -112,8 +111,9 @@ def _measured(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games
             a = softmax_action(t.values, row, u, lr.q_init, lr.temperature, cum)
             draws += 1
             p_a = np.exp((t.values[row, a] - v) / lr.temperature) * p_arg
-            progress, fell, stalled, done, timed_out = marble_step(
-                state, lr.rates[a, 0], lr.rates[a, 1], rec, cs, ga)
+            # called, not inlined as in direct_q_compiled: slower, but compiled once for all
+            progress, fell, stalled, done, timed_out = game_step(
+                state, lr.rates[a, 0], lr.rates[a, 1], rec, cs, 0, ga)
             t, nxt = learn_step(t, lr, row, a, state, progress, fell, stalled, done, timed_out,
                                 stall_terminal, fall_terminal)
             steps += 1
@@ -173,7 +173,7 @@ def _greedy_game(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, draw
         else:  # argmax, ties at random: the softmax in the limit t -> 0
             a = softmax_action(t.values, row, u, lr.q_init, 1e-9, cum)
         steps += 1
-        done = marble_step(state, lr.rates[a, 0], lr.rates[a, 1], rec, cs, ga)[3]
+        done = game_step(state, lr.rates[a, 0], lr.rates[a, 1], rec, cs, 0, ga)[3]
         if done:
             return steps
 
