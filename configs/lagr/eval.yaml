@@ -25,7 +25,7 @@ variants:               # the paper's learner, then its proposed fixes one at a 
   # also asks for a demonstration when farther from its nearest example than 95% of its
   # examples are from theirs (Corrective.request_quantile)
   confident: {request_quantile: 0.95}
-  # beyond the paper: a learner that generalises (gradient-boosted commands, learn/boosted.py)
+  # beyond the paper: a learner that generalises (gradient-boosted commands, learn/lagr/boosted.py)
   # trained by the same protocol, its corrective demonstrations following its own failures
   boost: {learner: {kind: boost}}
 protocol:

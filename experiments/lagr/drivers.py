@@ -10,7 +10,7 @@ as they stand when it is laid out, so the two questions they answer are paired w
   stick noise (``sees: rays``).
 - ``raw``: is it the six components? Exact 1-NN in the same heading bins on every ray.
 - ``boost``: is it the copying? A learner that generalises, on the same data
-  (:class:`learn.boosted.BoostedCommands`).
+  (:class:`learn.lagr.boosted.BoostedCommands`).
 """
 
 from __future__ import annotations

@@ -31,8 +31,8 @@ from pydantic import ValidationError
 
 from experiments.engine import atomic_path
 from experiments.lagr.train_config import TrainConfig, learner_problem
-from learn.boosted import BoostedCommands
-from learn.example_nn import ExampleNN
+from learn.lagr.boosted import BoostedCommands
+from learn.lagr.example_nn import ExampleNN
 from sim.lagr.world import BEHAVIOURS
 
 FORMAT = "lfo-lab/lagr-model"
@@ -56,7 +56,7 @@ def learner_inputs(ranges: np.ndarray, heading: np.ndarray, speed: np.ndarray | 
 def build_learner(arrays: dict[str, np.ndarray], learner: dict
                   ) -> ExampleNN | BoostedCommands:
     """Fit the learner on a model's arrays with the given learner parameters (``kind``
-    ``boost``: :class:`learn.boosted.BoostedCommands` on ranges and goal heading)."""
+    ``boost``: :class:`learn.lagr.boosted.BoostedCommands` on ranges and goal heading)."""
     y = np.column_stack([arrays["v_m_s"], arrays["w_rad_s"]])
     if learner.get("kind", "nearest") == "boost":
         X = learner_inputs(arrays["ranges_m"], arrays["goal_heading_rad"], None, False)

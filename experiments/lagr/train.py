@@ -44,8 +44,8 @@ from experiments.lagr.train_config import (
     unit_inputs,
 )
 from experiments.lagr.train_report import OLD_LOO, table1_markdown, train_claims, train_report
-from learn.boosted import BoostedCommands, BoostedController
-from learn.example_nn import ExampleController, ExampleNN, heading_bins, loo_curve
+from learn.lagr.boosted import BoostedCommands, BoostedController
+from learn.lagr.example_nn import ExampleController, ExampleNN, heading_bins, loo_curve
 from sim.lagr.robot import RobotParams
 from sim.lagr.sim import Drive, LagrSim, drive
 from sim.lagr.trainer import Trainer

@@ -78,7 +78,7 @@ class LearnerConfig(StrictModel):
     hysteresis_candidates: int = Field(5, ge=1, le=1000)
     control_hz: float = Field(8.0, gt=0, le=MAX_RATE_HZ)
     # The paper's exact k-NN ("nearest"; the fields above) or, beyond the paper and for
-    # lagr eval's variants only, gradient-boosted commands (learn/boosted.py; "boost").
+    # lagr eval's variants only, gradient-boosted commands (learn/lagr/boosted.py; "boost").
     kind: Literal["nearest", "boost"] = "nearest"
 
 

@@ -179,7 +179,7 @@ def test_the_learner_running_autonomously_makes_the_same_shift_after_a_collision
     # only ever saw "straight on" hits the wall, is shifted left, then finishes; backing
     # straight off instead would meet the same scene and the same command again.
     from experiments.lagr.train import autonomous_run
-    from learn.example_nn import ExampleController, ExampleNN
+    from learn.lagr.example_nn import ExampleController, ExampleNN
 
     rng = np.random.default_rng(0)
     X = np.column_stack([rng.uniform(0.5, 5.0, (40, 60)), rng.uniform(-np.pi, np.pi, 40)])

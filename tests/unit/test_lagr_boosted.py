@@ -1,11 +1,11 @@
-"""The boosted-commands yardstick (learn/boosted.py)."""
+"""The boosted-commands yardstick (learn/lagr/boosted.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 from sklearn.utils.estimator_checks import check_estimator
 
-from learn.boosted import BoostedCommands
+from learn.lagr.boosted import BoostedCommands
 
 
 def test_sklearn_estimator_checks() -> None:

@@ -7,7 +7,7 @@ import pytest
 from sklearn.decomposition import PCA
 from sklearn.utils.estimator_checks import check_estimator
 
-from learn.example_nn import ExampleController, ExampleNN, heading_bins, loo_curve
+from learn.lagr.example_nn import ExampleController, ExampleNN, heading_bins, loo_curve
 
 
 def data(n: int = 400, rays: int = 30, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

@@ -9,7 +9,7 @@ import pytest
 from experiments.config import load_config
 from experiments.lagr.train import Training, consistency, initial_course, trainer_session
 from experiments.lagr.train_config import TrainConfig
-from learn.example_nn import heading_bins
+from learn.lagr.example_nn import heading_bins
 from sim.lagr.sim import LagrSim, drive
 from sim.lagr.trainer import Trainer
 from sim.lagr.world import BEHAVIOURS, Course, Obstacle, Worlds, make_course
