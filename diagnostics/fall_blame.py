@@ -35,9 +35,9 @@ from experiments.maze.lfo import start_offsets
 from experiments.maze.play import SteppedAgent, run_stepped
 from experiments.maze.practice import observed_skills
 from experiments.paths import resolve_path
-from learn.agent import agent_arrays
-from learn.agent_jit import new_scratch, q_of
-from learn.practice import QState, learner_arrays
+from learn.maze.agent import agent_arrays
+from learn.maze.agent_jit import new_scratch, q_of
+from learn.maze.practice import QState, learner_arrays
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
 

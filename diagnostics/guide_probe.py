@@ -54,7 +54,7 @@ from experiments.maze.lfo import (
     segmented_database,
 )
 from experiments.paths import resolve_path
-from learn.policies import RegressorPolicy, training_pairs
+from learn.maze.policies import RegressorPolicy, training_pairs
 from sim.maze.board import Board
 from sim.maze.physics import G_CM_S2, ROLLING
 

@@ -17,9 +17,9 @@ from experiments.config import StrictModel, distinct
 from experiments.maze.variant_config import VariantName, VariantSettings
 from experiments.schema import cross_check, limit
 from learn.direct_q import DirectQParams
-from learn.execution import ExecutionParams
-from learn.policies import LwprParams
-from learn.practice import PracticeParams, PrimitiveReward
+from learn.maze.execution import ExecutionParams
+from learn.maze.policies import LwprParams
+from learn.maze.practice import PracticeParams, PrimitiveReward
 from sim.maze.board import MAX_BOARD_CM
 from sim.maze.game import RuleParams
 from sim.maze.physics import PhysicsParams

@@ -138,7 +138,7 @@ def run_demos(cfg: DemosConfig, resolved: dict, out: Path, *, config_file: Path,
     learn_table = None
     if cfg.learnability_rows:
         from experiments.maze.learnability import learnability, linear_gains
-        from learn.segmentation import segment_frame
+        from learn.maze.segmentation import segment_frame
 
         instances = [i for g in segment_frame(games, board).values() for i in g]
         rows = learnability(instances, seed=cfg.seed, max_rows=cfg.learnability_rows)

@@ -1,7 +1,7 @@
 """How learnable the teacher's games are: is its feedback law visible in the data?
 
 A learner of paper A maps the policy input (the state with the subgoal position subtracted,
-``learn.execution.relative_state``) to the teacher's tilt rates, one regressor per primitive.
+``learn.maze.execution.relative_state``) to the teacher's tilt rates, one regressor per primitive.
 If the teacher's rates are not a function of that input (a stiff servo that holds the tilt
 at a target moving in time, noise on the target rather than on the motion), no regressor can
 learn them. This module measures it on a database of games:
@@ -29,8 +29,8 @@ from sklearn.linear_model import LinearRegression
 from sklearn.model_selection import GroupKFold
 from threadpoolctl import threadpool_limits
 
-from learn.policies import training_pairs
-from learn.segmentation import Instance, segment_frame
+from learn.maze.policies import training_pairs
+from learn.maze.segmentation import Instance, segment_frame
 from sim.maze.board import Board
 
 # A primitive's policy training data: (kind, instances) -> (inputs (n, 6), targets (n, 2)).
@@ -40,7 +40,7 @@ Pairs = Callable[[str, list], tuple[np.ndarray, np.ndarray]]
 def policy_data(instances: list[Instance], pairs: Pairs | None = None
                 ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Per primitive: (policy inputs (n, 6), rates (n, 2), game of each row): the policies'
-    own training pairs (``pairs(kind, instances)``, default ``learn.policies.training_pairs``)
+    own training pairs (``pairs(kind, instances)``, default ``learn.maze.policies.training_pairs``)
     and the games to hold out by."""
     out = {}
     for kind in sorted({i.kind for i in instances}):

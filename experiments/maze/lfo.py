@@ -17,8 +17,8 @@ import pandas as pd
 
 from experiments.config import ConfigError
 from experiments.maze.config import LfoConfig, PolicyConfig
-from learn.memory import PrimitiveMemory
-from learn.policies import fit_policies, start_ranges
+from learn.maze.memory import PrimitiveMemory
+from learn.maze.policies import fit_policies, start_ranges
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
 
@@ -29,7 +29,7 @@ def segmented_database(games_csv: str, board_file: str) -> tuple[pd.DataFrame, d
 
     The ``contact`` column is dropped before segmentation: the learner never sees it.
     """
-    from learn.segmentation import segment_frame
+    from learn.maze.segmentation import segment_frame
 
     games = pd.read_csv(games_csv).drop(columns=["contact"])
     return games, segment_frame(games, Board.load(board_file))
@@ -61,7 +61,7 @@ class LearnedSkills:
 def learn_from_observation(cfg: LfoConfig, instances: list, board: Board,
                            rng: np.random.Generator) -> LearnedSkills:
     """Memory (instances and their shorter versions) and policies from observed instances."""
-    from learn.segmentation import expand_instances
+    from learn.maze.segmentation import expand_instances
 
     all_inst = expand_instances(instances, cfg.learn.shorter_stride)
     memory = PrimitiveMemory(cfg.learn.weights.as_tuple(), cfg.learn.n_neighbours,
@@ -77,7 +77,7 @@ def learn_from_observation(cfg: LfoConfig, instances: list, board: Board,
 
 def framed_kinds(cfg: PolicyConfig) -> tuple[str, ...]:
     """The primitives whose policies see the wall frame under this config."""
-    from learn.execution import WALL_KINDS
+    from learn.maze.execution import WALL_KINDS
 
     return WALL_KINDS if cfg.wall_frame == "along" else ()
 
@@ -85,10 +85,10 @@ def framed_kinds(cfg: PolicyConfig) -> tuple[str, ...]:
 def policy_pairs(kind: str, instances: list, board: Board, framed: tuple[str, ...]
                  ) -> tuple[np.ndarray, np.ndarray]:
     """A primitive's policy training data: the relative states and actions, or for a framed
-    wall primitive its states in the wall frame (``learn.agent.wall_frame``, the agent's own
+    wall primitive its states in the wall frame (``learn.maze.agent.wall_frame``, the agent's own
     kernel) and the tilt rate along the wall (the second output 0: the hold does the rest)."""
-    from learn.agent import wall_frame_rows
-    from learn.policies import training_pairs
+    from learn.maze.agent import wall_frame_rows
+    from learn.maze.policies import training_pairs
 
     if kind not in framed:
         return training_pairs(instances)
@@ -120,7 +120,7 @@ def play_test_games(cfg: LfoConfig, skills: LearnedSkills, board: Board,
                     rng: np.random.Generator, paths: bool, learned=None
                     ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """cfg.n_test_games test games in lanes (no learning), starts jittered by start_noise_cm,
-    using what practice *learned* (``learn.practice.QState``) if given; with *paths*, the
+    using what practice *learned* (``learn.maze.practice.QState``) if given; with *paths*, the
     marble paths sampled at 10 Hz (for the Fig 6 picture)."""
     from experiments.maze.play import play
 
@@ -138,7 +138,7 @@ def wall_normals(board: Board, pos: np.ndarray) -> np.ndarray:
 
 def press_tilts(instances: list, board: Board) -> dict[str, float]:
     """Per wall primitive, the median tilt toward the wall the teacher held (from data)."""
-    from learn.execution import WALL_KINDS
+    from learn.maze.execution import WALL_KINDS
 
     out = {}
     for kind in WALL_KINDS:

@@ -48,8 +48,8 @@ from experiments.maze.observe_report import (
 )
 from experiments.maze.variants import PAPER, check_variants, info_rows, variant_skills
 from experiments.paths import resolve_path
-from learn.memory import PrimitiveMemory
-from learn.segmentation import STATE_COLS
+from learn.maze.memory import PrimitiveMemory
+from learn.maze.segmentation import STATE_COLS
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
 
@@ -124,8 +124,8 @@ def run_fig5_trial(params: dict, seedseq: np.random.SeedSequence) -> dict[str, p
     is final speed minus the subgoal's speed (cm/s), tracking's the distance from the end
     position to the subgoal's (cm), and whether the marble fell on the way."""
     from experiments.maze.play import SteppedAgent, agent_arrays
-    from learn.policies import RegressorPolicy
-    from learn.practice import PracticeParams
+    from learn.maze.policies import RegressorPolicy
+    from learn.maze.practice import PracticeParams
 
     cfg = ObserveConfig.model_validate(params["config"])
     part = params.get("part", "fig5")
@@ -297,7 +297,7 @@ def write_segmentation(cfg: ObserveConfig, out) -> tuple[str, dict]:
     counts per kind), fig3.png (one segmented game); returns the report section and the
     scores."""
     from experiments.maze.plots import plot_segmented_game
-    from learn.segmentation import infer_contact, score_contact, segment_game
+    from learn.maze.segmentation import infer_contact, score_contact, segment_game
 
     board = Board.load(resolve_path(cfg.board))
     games = pd.read_csv(resolve_path(cfg.demos_dir) / "games.csv")

@@ -1,6 +1,6 @@
 """Games of the primitive agent, with or without practice, on either physics.
 
-One implementation of the agent and its learner (:mod:`learn.agent`) and two ways to step the
+One implementation of the agent and its learner (:mod:`learn.maze.agent`) and two ways to step the
 world, chosen by ``physics.engine`` and nothing else:
 
 - ``compiled``: the whole run of games (every lane, every control step, the agent, the learner,
@@ -19,7 +19,8 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
-from learn.agent import (
+from learn.direct_q_jit import QTable
+from learn.maze.agent import (
     AgentArrays,
     GameEvents,
     Lanes,
@@ -36,9 +37,8 @@ from learn.agent import (
     policy_inputs,
     start,
 )
-from learn.direct_q_jit import QTable
-from learn.execution import PRIMITIVES
-from learn.practice import PracticeParams, PrimitiveReward, QState, learner_arrays
+from learn.maze.execution import PRIMITIVES
+from learn.maze.practice import PracticeParams, PrimitiveReward, QState, learner_arrays
 from sim.maze.compiled import (
     GameArrays,
     game_arrays,
@@ -155,8 +155,8 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
 
 def _python_actions(ag: AgentArrays, policies: dict, la: Lanes, state: np.ndarray,
                     live: np.ndarray, act: np.ndarray, activation: np.ndarray) -> None:
-    """``lwpr_actions`` for policies of any kind (``learn.execution.Policy``), from Python:
-    the same inputs and actions (``learn.agent.policy_inputs`` / ``policy_actions``)."""
+    """``lwpr_actions`` for policies of any kind (``learn.maze.execution.Policy``), from Python:
+    the same inputs and actions (``learn.maze.agent.policy_inputs`` / ``policy_actions``)."""
     L = len(state)
     X, T, out = np.zeros((L, 6)), np.zeros((L, 2)), np.zeros((L, 2))
     policy_inputs(ag, la, state, live, X, T)
@@ -171,7 +171,7 @@ def _python_actions(ag: AgentArrays, policies: dict, la: Lanes, state: np.ndarra
 class SteppedAgent:
     """The agent (and learner) for a Python loop that steps the world itself: pymunk's games,
     or one primitive run alone (Fig 5). ``act(states)`` is one step's phases 1-3 of
-    :mod:`learn.agent`; ``events(...)`` phase 5; ``end_game(lanes)`` phase 6."""
+    :mod:`learn.maze.agent`; ``events(...)`` phase 5; ``end_game(lanes)`` phase 6."""
 
     def __init__(self, ag: AgentArrays, n_lanes: int, policies: dict | None = None,
                  lr: Learner | None = None, table: QTable | None = None):

@@ -51,8 +51,8 @@ from experiments.maze.practice_report import (
 )
 from experiments.maze.variants import PAPER, check_variants, info_rows, variant_skills
 from experiments.paths import resolve_path
-from learn.policies import LwprParams
-from learn.practice import PrimitiveReward
+from learn.maze.policies import LwprParams
+from learn.maze.practice import PrimitiveReward
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
 
@@ -90,7 +90,7 @@ def practice_trial(cfg: PracticeConfig, skills: LearnedSkills, board: Board,
                    representation: str, reward: PrimitiveReward, n_games: int,
                    rng: np.random.Generator):
     """Practice n_games games from the LfO skills. Returns the games' log and what was learned
-    (``learn.practice.QState``, for the test games)."""
+    (``learn.maze.practice.QState``, for the test games)."""
     from experiments.maze.play import practise
 
     s = cfg.practice

@@ -19,7 +19,7 @@ test starts are the paper's learner's of the same trial.
   the paper's Guide's errors on its training rows (DART's choice).
 - ``servo``: the Guide gives the tilt the teacher went on to hold (its tilt ``lag_s`` later),
   from the relative position and velocity only, and a servo of time constant ``lag_s`` turns
-  it into the rate (``learn.agent.AgentArrays.servo``): the tilt leaves the regression's
+  it into the rate (``learn.maze.agent.AgentArrays.servo``): the tilt leaves the regression's
   input and the feedback on it is built in.
 - ``servo_dagger``: the servo Guide, then DAgger's rounds with the tilts the teacher wants at
   the learner's Guide states as labels (:meth:`sim.maze.teacher.Teacher.wanted`).
@@ -41,9 +41,9 @@ import pandas as pd
 from experiments.config import ConfigError
 from experiments.maze.lfo import LearnedSkills, make_regressor, segmented_database, start_offsets
 from experiments.paths import resolve_path
-from learn.execution import PRIMITIVES
-from learn.policies import RegressorPolicy, training_pairs
-from learn.segmentation import STATE_COLS
+from learn.maze.execution import PRIMITIVES
+from learn.maze.policies import RegressorPolicy, training_pairs
+from learn.maze.segmentation import STATE_COLS
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
 
@@ -82,7 +82,7 @@ def guides(instances: list) -> list:
     return [i for i in instances if i.kind == "guide"]
 
 
-MIN_ROWS = 10  # learn.policies.fit_policies' least rows for a policy
+MIN_ROWS = 10  # learn.maze.policies.fit_policies' least rows for a policy
 
 
 def fit_guide(cfg, X: np.ndarray, y: np.ndarray, rng: np.random.Generator,
@@ -111,7 +111,7 @@ def game_states(games_csv: str, board_file: str) -> dict[int, np.ndarray]:
 class ServoPolicy:
     """A policy that gives the tilt to hold, from its input without the board's tilt, and the
     servo that turns it into the rate (tilt wanted - tilt) / lag. ``regressor`` is the tilt's
-    (so an LWPR one runs in the compiled kernel, ``learn.agent.AgentArrays.servo``)."""
+    (so an LWPR one runs in the compiled kernel, ``learn.maze.agent.AgentArrays.servo``)."""
 
     def __init__(self, tilt: RegressorPolicy, lag_s: float):
         self.tilt, self.servo_lag_s = tilt, float(lag_s)
@@ -173,8 +173,8 @@ def labelled_games(cfg, skills: LearnedSkills, board: Board, teacher_params, n_g
     the rates it would command there (k, 2; with *tilts* the tilts it wants there), the
     games' falls and time)."""
     from experiments.maze.play import TRACE_GOAL, TRACE_STATE, python_policies, run_games
-    from learn.agent import agent_arrays
-    from learn.practice import PracticeParams
+    from learn.maze.agent import agent_arrays
+    from learn.maze.practice import PracticeParams
     from sim.maze.teacher import Teacher
 
     rules = cfg.rules.model_copy(update={"max_game_s": min(max_s, cfg.rules.max_game_s)})
@@ -287,7 +287,7 @@ def dart_games(cfg, picks: np.ndarray, cov: np.ndarray, rng: np.random.Generator
 
 def dart_guide(cfg, skills: LearnedSkills, instances: list, picks: np.ndarray, board: Board,
                rng: np.random.Generator) -> tuple[RegressorPolicy | None, dict]:
-    from learn.segmentation import segment_frame
+    from learn.maze.segmentation import segment_frame
 
     cov = dart_covariance(cfg, instances, cfg.variant.dart.scale, rng)
     frame, info = dart_games(cfg, picks, cov, rng)

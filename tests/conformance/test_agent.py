@@ -1,6 +1,6 @@
-"""The primitive agent's kernels (``learn.agent``, ``learn.agent_jit``) against the numpy oracles
-(``tests/oracles``): LWPR prediction, online contact, corners, wall normals, Q tables, memory
-selection, and whole runs of test and practice games (the same rates and primitives, step by
+"""The primitive agent's kernels (``learn.maze.agent``, ``learn.maze.agent_jit``) against the numpy
+oracles (``tests/oracles``): LWPR prediction, online contact, corners, wall normals, Q tables,
+memory selection, and whole runs of test and practice games (the same rates and primitives, step by
 step, on the same physics); and the Python-stepped loop against the compiled one."""
 
 from __future__ import annotations
@@ -12,10 +12,7 @@ from experiments.maze.config import LfoConfig, PracticeSettings
 from experiments.maze.lfo import learn_from_observation, wall_normals
 from experiments.maze.play import SteppedAgent, run_games, run_stepped
 from experiments.paths import resolve_path
-from learn import agent_jit as aj
-from learn.agent import agent_arrays
 from learn.direct_q_jit import new_table
-from learn.execution import PRIMITIVES
 from learn.lwpr import LWPR
 from learn.lwpr_jit import (
     local_model,
@@ -24,8 +21,11 @@ from learn.lwpr_jit import (
     predict,
     write_local,
 )
-from learn.practice import PracticeParams, PrimitiveReward, QState, learner_arrays, q_params
-from learn.segmentation import segment_game
+from learn.maze import agent_jit as aj
+from learn.maze.agent import agent_arrays
+from learn.maze.execution import PRIMITIVES
+from learn.maze.practice import PracticeParams, PrimitiveReward, QState, learner_arrays, q_params
+from learn.maze.segmentation import segment_game
 from oracles.execution_numpy import OnlineContact, make_agent, make_learner, play_agent, practise
 from oracles.lwpr_numpy import NumpyLWPR
 from oracles.memory_numpy import NumpyMemory
@@ -275,8 +275,8 @@ def test_practice_follows_the_numpy_learner(skills, representation: str) -> None
 
 @pytest.mark.parametrize("cut", [0.0, 0.5, None])
 def test_reward_matches_numpy(cut: float | None) -> None:
-    from learn.agent import reward
-    from learn.practice import reward_terms
+    from learn.maze.agent import reward
+    from learn.maze.practice import reward_terms
 
     r = PrimitiveReward(no_progress_cm=cut)
     rw = reward_terms(r)
@@ -388,7 +388,7 @@ def test_stepped_loop_follows_the_compiled_loop(skills, learn: bool) -> None:
 
 def test_python_policy_path_acts_as_the_kernel_path_in_wall_frames(teacher_games) -> None:
     """Policies predicting from Python (``SteppedAgent`` with stand-ins) get the inputs and give
-    the actions of the compiled path (``learn.agent.policy_inputs`` / ``policy_actions``): the
+    the actions of the compiled path (``learn.maze.agent.policy_inputs`` / ``policy_actions``): the
     same LWPR policies both ways, wall frames on, give the same steps."""
     cfg = LfoConfig.model_validate({"policy": {"wall_frame": "along"}})
     instances = [i for g, st in enumerate(teacher_games)
@@ -410,10 +410,10 @@ def test_python_policy_path_acts_as_the_kernel_path_in_wall_frames(teacher_games
 
 
 def test_online_contact_kernel_is_the_offline_segmentation_rule(teacher_games) -> None:
-    """Segmentation's contact (``learn.segmentation.infer_contact``, vectorised over a game,
+    """Segmentation's contact (``learn.maze.segmentation.infer_contact``, vectorised over a game,
     for boards with rectangles too) and the agent's online kernel are one rule: on a capsule
     board the contact of step k -> k + 1 is the same."""
-    from learn.segmentation import infer_contact
+    from learn.maze.segmentation import infer_contact
 
     p = aj.contact_params(BOARD.spec.marble_radius_cm, 1 / 60)  # the agent's: segmentation's
     for steps in teacher_games:

@@ -1,4 +1,4 @@
-"""The primitive agent in numpy, vectorised across lanes: the test oracle of ``learn.agent``
+"""The primitive agent in numpy, vectorised across lanes: the test oracle of ``learn.maze.agent``
 (execution rules, selection through the memory's numpy query, the default policy, the wall
 hold, online contact), with the loops that played it on pymunk lanes (``play_agent``,
 ``practise``)."""
@@ -12,10 +12,10 @@ import numpy as np
 import pandas as pd
 
 from experiments.maze.lfo import wall_normals
-from learn.execution import PRIMITIVES, WALL_KINDS, ExecutionParams, Policy, relative_state
-from learn.memory import Neighbours, PrimitiveMemory
-from learn.practice import PracticeParams, PrimitiveReward
-from learn.segmentation import DEFAULT_PARAMS, ROLL_ACC_CM_S2, SegmentParams, WallGeometry
+from learn.maze.execution import PRIMITIVES, WALL_KINDS, ExecutionParams, Policy, relative_state
+from learn.maze.memory import Neighbours, PrimitiveMemory
+from learn.maze.practice import PracticeParams, PrimitiveReward
+from learn.maze.segmentation import DEFAULT_PARAMS, ROLL_ACC_CM_S2, SegmentParams, WallGeometry
 from oracles.memory_numpy import NumpyMemory
 from oracles.practice_numpy import PracticeLearner, QLwpr, QTables, corner_contact
 from sim.maze.game import MazeGames
@@ -24,7 +24,7 @@ _INDEX = {name: k for k, name in enumerate(PRIMITIVES)}
 
 
 class SelectionObserver:
-    """What learning from practice needs to see of the agent (:mod:`learn.practice`)."""
+    """What learning from practice needs to see of the agent (:mod:`learn.maze.practice`)."""
 
     def selected(self, lanes: np.ndarray, states: np.ndarray, neighbours: Neighbours,
                  timed_out: np.ndarray) -> None:

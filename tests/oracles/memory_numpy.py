@@ -1,5 +1,5 @@
 """The memory's query in numpy (weighted distances, selection, neighbours, kernel regression,
-with a per-experience scale hook): the test oracle of ``learn.agent_jit.subgoal``."""
+with a per-experience scale hook): the test oracle of ``learn.maze.agent_jit.subgoal``."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from learn.memory import Neighbours, PrimitiveMemory, WeightedDistance
+from learn.maze.memory import Neighbours, PrimitiveMemory, WeightedDistance
 
 # Per-experience distance scale factors: (queries (k, 6), experience indices (k, n)) -> (k, n).
 ScaleFn = Callable[[np.ndarray, np.ndarray], np.ndarray]

@@ -1,12 +1,13 @@
 """The practice learner in numpy, vectorised across lanes: the test oracle of the kernels in
-``learn.agent`` / ``learn.agent_jit`` (Q tables, LWPR-encoded Q, rewards, corner arrival)."""
+``learn.maze.agent`` / ``learn.maze.agent_jit`` (Q tables, LWPR-encoded Q, rewards, corner
+arrival)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from learn.lwpr import ACTIVE_W, LWPR
-from learn.practice import PracticeParams, PrimitiveReward
+from learn.maze.practice import PracticeParams, PrimitiveReward
 from oracles.direct_q_numpy import SparseQTable
 
 N_CELLS = 5
@@ -73,7 +74,7 @@ class QTables:
         return vals.reshape(keys.shape)
 
     def scale(self, Q: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        """The memory's scale hook (see :meth:`learn.memory.PrimitiveMemory.set_scale`)."""
+        """The memory's scale hook (see :meth:`learn.maze.memory.PrimitiveMemory.set_scale`)."""
         return scale_factor(self.values(Q, idx), self.p)
 
     def update(self, Q: np.ndarray, idx: np.ndarray, weight: np.ndarray, reward: np.ndarray,
@@ -172,7 +173,7 @@ class QLwpr:
         return out
 
     def scale(self, Q: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        """The memory's scale hook (see :meth:`learn.memory.PrimitiveMemory.set_scale`)."""
+        """The memory's scale hook (see :meth:`learn.maze.memory.PrimitiveMemory.set_scale`)."""
         return scale_factor(self.values(Q, idx), self.p)
 
     def update(self, Q: np.ndarray, idx: np.ndarray, weight: np.ndarray, reward: np.ndarray,
@@ -224,7 +225,7 @@ def corner_contact(geometry, states: np.ndarray, p: PracticeParams,
 
 class PracticeLearner:
     """Learning from practice, vectorised across lanes (plugs into the agent as its
-    :class:`learn.execution.SelectionObserver`).
+    :class:`learn.maze.execution.SelectionObserver`).
 
     Each lane's running primitive is remembered with the query and the experiences (and
     kernel weights) its subgoal came from. Its reward accumulates while it runs (progress

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from learn.execution import PRIMITIVES, ExecutionParams, relative_state
-from learn.memory import PrimitiveMemory
+from learn.maze.execution import PRIMITIVES, ExecutionParams, relative_state
+from learn.maze.memory import PrimitiveMemory
 from oracles.execution_numpy import PrimitiveAgent
 
 DT = 1 / 60

@@ -13,10 +13,10 @@ from experiments.maze.lfo import learn_from_observation
 from experiments.maze.play import TRACE_GOAL, TRACE_STATE, SteppedAgent, run_games, run_stepped
 from experiments.maze.variants import ServoPolicy, servo_guide, servo_pairs, with_guide
 from experiments.paths import resolve_path
-from learn.agent import agent_arrays
-from learn.execution import PRIMITIVES
-from learn.practice import PracticeParams
-from learn.segmentation import segment_game
+from learn.maze.agent import agent_arrays
+from learn.maze.execution import PRIMITIVES
+from learn.maze.practice import PracticeParams
+from learn.maze.segmentation import segment_game
 from sim.maze.board import Board
 from sim.maze.game import MazeGames, RuleParams
 from sim.maze.physics import PhysicsParams

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from learn.segmentation import ACTION_COLS, STATE_COLS
+from learn.maze.segmentation import ACTION_COLS, STATE_COLS
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
 from sim.maze.teacher import TeacherParams, play_game
@@ -118,7 +118,7 @@ def test_the_feedback_law_shows_in_the_games(board: Board, games: MazeGames,
     on the executed motion (and the eye correcting it), a linear fit predicts held-out games'
     Guide rates far better than for the stiff servo that errs on its target."""
     from experiments.maze.learnability import linear_r2, policy_data
-    from learn.segmentation import segment_frame
+    from learn.maze.segmentation import segment_frame
 
     def guide_r2(results: list[dict]) -> float:
         frames = []

@@ -1,4 +1,4 @@
-"""learn.memory: scaled weighted distance, nearest-type selection, kernel-regression subgoals
+"""learn.maze.memory: scaled weighted distance, nearest-type selection, kernel-regression subgoals
 (the kernel behind ``PrimitiveMemory``, and the numpy oracle by hand and against it)."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learn.memory import PrimitiveMemory, WeightedDistance
+from learn.maze.memory import PrimitiveMemory, WeightedDistance
 from oracles.memory_numpy import NumpyMemory, kernel, pairwise
 
 

@@ -1,4 +1,4 @@
-"""learn.policies: training pairs on relative states, activation, invocation ranges."""
+"""learn.maze.policies: training pairs on relative states, activation, invocation ranges."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from sklearn.neighbors import KNeighborsRegressor
 
-from learn.policies import RegressorPolicy, fit_policies, start_ranges, training_pairs
+from learn.maze.policies import RegressorPolicy, fit_policies, start_ranges, training_pairs
 
 
 @dataclass

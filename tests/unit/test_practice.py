@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learn.practice import PracticeParams, PrimitiveReward
+from learn.maze.practice import PracticeParams, PrimitiveReward
 from oracles.memory_numpy import NumpyMemory
 from oracles.practice_numpy import QTables, RelativeCells, scale_factor
 
@@ -61,9 +61,9 @@ def test_q_update_against_hand_computation_and_sparse_growth() -> None:
 
 
 def test_reward_terms() -> None:
-    """The kernel's reward (``learn.agent.reward``) against the paper's terms by hand."""
-    from learn.agent import reward
-    from learn.practice import reward_terms
+    """The kernel's reward (``learn.maze.agent.reward``) against the paper's terms by hand."""
+    from learn.maze.agent import reward
+    from learn.maze.practice import reward_terms
 
     def r_of(r: PrimitiveReward):
         return lambda progress, duration, *flags: reward(reward_terms(r), progress, duration,
@@ -87,7 +87,7 @@ def test_reward_terms() -> None:
 
 
 class _Nb:
-    """Stand-in for learn.memory.Neighbours."""
+    """Stand-in for learn.maze.memory.Neighbours."""
 
     def __init__(self, index, weight):
         self.index, self.weight = np.asarray(index), np.asarray(weight, dtype=float)

@@ -1,4 +1,5 @@
-"""learn.segmentation: wall contact inference from observed states and primitive segmentation."""
+"""learn.maze.segmentation: wall contact inference from observed states and primitive
+segmentation."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from learn.segmentation import (
+from learn.maze.segmentation import (
     KINDS,
     ROLL_ACC_CM_S2,
     STATE_COLS,

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learn.agent import policy_action, wall_frame, wall_frame_rows
+from learn.maze.agent import policy_action, wall_frame, wall_frame_rows
 
 # Two walls of one corner: along y = 0 (x from 0 to 20) and along x = 0 (y from 0 to 20).
 CAPS = np.array([[0.0, 0.0, 20.0, 0.0, 0.0], [0.0, 0.0, 0.0, 20.0, 0.0]])

@@ -1,8 +1,8 @@
 """The primitive agent's and its practice learner's pieces as scalar numba code, for one lane
-at a time; :mod:`learn.agent` puts them together into one control step.
+at a time; :mod:`learn.maze.agent` puts them together into one control step.
 
 - :func:`online_contact`: contact inferred from two observed states and the wall geometry,
-  with per-wall hysteresis (the online form of ``learn.segmentation.infer_contact``);
+  with per-wall hysteresis (the online form of ``learn.maze.segmentation.infer_contact``);
 - :func:`corner_id`: resting in a corner (the practice reward's arrival);
 - :func:`wall_normal`: the unit vector toward the nearest wall (the wall hold);
 - :func:`relative_cell`, :func:`q_at`, :func:`q_update`: Q tables over the query's state
@@ -29,10 +29,9 @@ from numba.typed import List
 
 from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
 from common.jit_copy import copy_rows
-
-from .direct_q_jit import QTable, grown, table_find, table_row
-from .lwpr import ACTIVE_W, LWPR
-from .lwpr_jit import (
+from learn.direct_q_jit import QTable, grown, table_find, table_row
+from learn.lwpr import ACTIVE_W, LWPR
+from learn.lwpr_jit import (
     ACTIVE_R2,
     FitParams,
     compact_diagonal,
@@ -44,7 +43,8 @@ from .lwpr_jit import (
     update,
     write_local,
 )
-from .lwpr_layout import Columns
+from learn.lwpr_layout import Columns
+
 from .segmentation import DEFAULT_PARAMS, ROLL_ACC_CM_S2, SegmentParams
 
 N_CELLS = 5

@@ -19,8 +19,9 @@ eqs. 5-6) for every experience x_m used in a subgoal computation:
 with Q(q', x') the kernel-weighted average of Q over the experiences selected at the next state
 (0 for a hole), or an LWPR model per experience (``QModels``) over the same relative state,
 so the discretisation is learned. The learner itself runs inside the agent's step
-(:mod:`learn.agent`: the reward when a primitive ends, the update of eqs. 5-6) on the kernels of
-:mod:`learn.agent_jit`; this module holds its constants and what it learns (:class:`QState`).
+(:mod:`learn.maze.agent`: the reward when a primitive ends, the update of eqs. 5-6) on the
+kernels of
+:mod:`learn.maze.agent_jit`; this module holds its constants and what it learns (:class:`QState`).
 """
 
 from __future__ import annotations
@@ -31,9 +32,9 @@ import numpy as np
 from pydantic import Field, field_validator
 
 from common.params import Params
-from learn.agent import Learner, RewardTerms
-from learn.agent_jit import QModels, QParams, QValues, new_q_models, no_q_models
 from learn.direct_q_jit import QTable, new_table
+from learn.maze.agent import Learner, RewardTerms
+from learn.maze.agent_jit import QModels, QParams, QValues, new_q_models, no_q_models
 
 
 class PracticeParams(Params):
@@ -67,7 +68,7 @@ class PracticeParams(Params):
         # so the models are made exactly as before. norm_in is lwpr_input_scale's.
         from pydantic import ValidationError
 
-        from learn.policies import LwprParams
+        from learn.maze.policies import LwprParams
 
         try:
             LwprParams.model_validate(value)

@@ -1,14 +1,14 @@
 """Executing behavioural primitives (paper A, Sec. 2.3): the constants and interfaces.
 
-An agent repeatedly (1) selects a primitive type and a subgoal for the current state from the
-memory of observed instances (:mod:`learn.memory`), (2) checks the state relative to the subgoal
+An agent repeatedly (1) selects a primitive type and a subgoal for the current state from the memory
+of observed instances (:mod:`learn.maze.memory`), (2) checks the state relative to the subgoal
 against a primitive-specific range (outside it the invocation fails and the action is zero tilt
 velocity), (3) acts with the learned policy of that type on the relative state (state with the
-subgoal position subtracted), or with the default policy where the policy has no nearby data,
-and (4) ends the primitive when the marble is within half a marble radius of the subgoal, would
-reach it on the next step, falls into a hole, leaves a bounding box around start and subgoal,
-makes or loses wall contact, or after 4 s. The agent's step is :mod:`learn.agent`; this module
-holds its constants and the interface a policy offers.
+subgoal position subtracted), or with the default policy where the policy has no nearby data, and
+(4) ends the primitive when the marble is within half a marble radius of the subgoal, would reach it
+on the next step, falls into a hole, leaves a bounding box around start and subgoal, makes or loses
+wall contact, or after 4 s. The agent's step is :mod:`learn.maze.agent`; this module holds its
+constants and the interface a policy offers.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ class ExecutionParams(Params):
 
 
 class Execution(NamedTuple):
-    """``ExecutionParams`` for the agent's kernels (``learn.agent``), named as there."""
+    """``ExecutionParams`` for the agent's kernels (``learn.maze.agent``), named as there."""
 
     max_duration_s: float
     arrive_cm: float  # arrive_fraction x marble_radius_cm

@@ -9,7 +9,7 @@ steps pymunk call the same phases, in this order, every control step:
    over the memory, distances reshaped by Q), and, when learning, finish each lane's previous
    primitive (reward, Q update with the value of the new selection).
 2. The policies' actions for the lanes' relative states: :func:`lwpr_actions` for LWPR
-   policies, or any :class:`learn.execution.Policy` from Python.
+   policies, or any :class:`learn.maze.execution.Policy` from Python.
 3. :func:`finish_step`: the invocation range check, the default policy, the wall hold; the
    tilt rates to apply.
 4. The physics and the game rules step the lanes (not here: ``learn`` never sees the world).
@@ -18,12 +18,12 @@ steps pymunk call the same phases, in this order, every control step:
 6. :func:`end_game`: a lane whose game ended forgets what it was doing.
 
 What the agent sees is the observed state (marble position and velocity, board angles) and the
-walls' geometry; contact is inferred from two observed states (:func:`learn.agent_jit.
+walls' geometry; contact is inferred from two observed states (:func:`learn.maze.agent_jit.
 online_contact`), never read from the simulator.
 
 Everything the phases read and write is a named tuple built by keyword: the fitted agent
 (:class:`AgentArrays`, packed from learned skills by :func:`agent_arrays`; its execution
-constants ``learn.execution.Execution``), the learner (:class:`Learner`), each lane's state
+constants ``learn.maze.execution.Execution``), the learner (:class:`Learner`), each lane's state
 (:class:`Lanes`) and what a step of the games did (:class:`GameEvents`).
 """
 
@@ -36,6 +36,8 @@ from numba import njit
 
 from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
 from common.jit_copy import copy_row
+from learn.direct_q_jit import QTable
+from learn.lwpr_jit import Packed, pack, predict
 
 from .agent_jit import (
     ContactParams,
@@ -53,9 +55,7 @@ from .agent_jit import (
     subgoal,
     wall_normal,
 )
-from .direct_q_jit import QTable
 from .execution import PRIMITIVES, WALL_KINDS, Execution, ExecutionParams
-from .lwpr_jit import Packed, pack, predict
 from .segmentation import WallGeometry
 
 
@@ -81,7 +81,7 @@ class AgentArrays(NamedTuple):
 
 
 class RewardTerms(NamedTuple):
-    """``learn.practice.PrimitiveReward`` for the kernels (``reward``)."""
+    """``learn.maze.practice.PrimitiveReward`` for the kernels (``reward``)."""
 
     per_cm: float
     per_second: float
@@ -176,15 +176,15 @@ def new_lanes(n_lanes: int, ag: AgentArrays) -> Lanes:
 class FittedSkills(Protocol):
     """What learning from observation hands the agent (``experiments.maze.lfo.LearnedSkills``)."""
 
-    memory: Any  # learn.memory.PrimitiveMemory, fitted
-    policies: dict  # primitive name -> policy (learn.execution.Policy)
+    memory: Any  # learn.maze.memory.PrimitiveMemory, fitted
+    policies: dict  # primitive name -> policy (learn.maze.execution.Policy)
     start_range: dict  # primitive name -> cm
     press_tilt: dict  # primitive name -> rad
     wall_frame: tuple  # primitive names whose policies see the wall frame
 
 
 class CornerSettings(Protocol):
-    """Practice's corner arrival settings (``learn.practice.PracticeParams``)."""
+    """Practice's corner arrival settings (``learn.maze.practice.PracticeParams``)."""
 
     corner_speed_cm_s: float
     corner_gap_cm: float

@@ -17,8 +17,8 @@ from pydantic import Field, PositiveFloat, field_validator
 from scipy.spatial import cKDTree
 
 from common.params import Params
-from learn.execution import relative_state
 from learn.lwpr import LWPR
+from learn.maze.execution import relative_state
 
 N_IN, N_OUT = 6, 2  # the policy's relative state and its two tilt rates
 # LWPR's own defaults, the one place they are written (its __init__).
@@ -93,7 +93,7 @@ def training_pairs(instances: Sequence[Any]) -> tuple[np.ndarray, np.ndarray]:
 
 
 class RegressorPolicy:
-    """A fitted regressor as a :class:`learn.execution.Policy`.
+    """A fitted regressor as a :class:`learn.maze.execution.Policy`.
 
     Activation: the regressor's own (LWPR's, via ``predict_unchecked``) when it has one, else
     exp(-0.5 (d / length)^2) of the distance d to the nearest training input in per-dimension

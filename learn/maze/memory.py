@@ -12,7 +12,7 @@ state q:
 One :class:`WeightedDistance` object serves both steps. Learning from practice (paper Sec. 3)
 reshapes it per stored experience: each experience's distance is multiplied by a factor of its
 Q value at the query, and both selection and subgoal generation see the reshaped distances
-(:func:`learn.agent_jit.subgoal`, which is the one implementation of the query).
+(:func:`learn.maze.agent_jit.subgoal`, which is the one implementation of the query).
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from sklearn.base import BaseEstimator
 
-from learn.agent_jit import Memory, QParams, QValues, new_scratch, no_q_models, subgoal
 from learn.direct_q_jit import new_table
+from learn.maze.agent_jit import Memory, QParams, QValues, new_scratch, no_q_models, subgoal
 
 
 class WeightedDistance(BaseEstimator):
@@ -63,8 +63,8 @@ class PrimitiveMemory(BaseEstimator):
 
     Parameters: ``weights`` (position, velocity, board angle), ``n_neighbours`` N and
     ``kernel_width`` s of the subgoal regression. ``fit(start_states, kinds, subgoals)``.
-    Queries run the agent's kernel (:func:`learn.agent_jit.subgoal`), here without practice's
-    Q values; the agent passes them (``learn.agent``).
+    Queries run the agent's kernel (:func:`learn.maze.agent_jit.subgoal`), here without practice's
+    Q values; the agent passes them (``learn.maze.agent``).
     """
 
     def __init__(self, weights: tuple[float, float, float] = (100.0, 10.0, 1.0),
