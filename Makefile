@@ -9,6 +9,18 @@ SCALE  ?= quick
 # made with another config.
 OUT    := results$(if $(filter quick,$(SCALE)),,/$(SCALE))
 DEMOS  := --set demos_dir=$(OUT)/maze-demos
+# At smoke scale a unit lasts seconds and starting a worker process (each imports the whole
+# stack) costs more than it saves: each command runs in its own process, and `figures` runs two
+# chains of commands at once instead. Other scales: a pool of all cores per command, one at a time.
+ifeq ($(SCALE),smoke)
+RUN    := --workers 1
+JOBS   := 2
+else
+RUN    :=
+JOBS   := 1
+endif
+# Inside `figures` the teacher database is made once, first (NODEMOS=1 below).
+DEMOS_DEP := $(if $(NODEMOS),,demos)
 # PIN=1 (default) installs the versions in requirements.lock; PIN=0 whatever pyproject.toml allows.
 PIN    ?= 1
 ifeq ($(PIN),1)
@@ -16,7 +28,7 @@ CONSTRAINTS := -c requirements.lock
 endif
 
 .DEFAULT_GOAL := help
-.PHONY: help venv lock test test-all lint bench figures figures-paper demos fig7 fig9 fig10 observe heldout lagr-train table1 lagr-eval table2 table3 table4 report tour reference clean
+.PHONY: help venv lock test test-all lint bench figures figures-maze figures-side figures-paper demos fig7 fig9 fig10 observe heldout lagr-train table1 lagr-eval table2 table3 table4 report tour reference clean
 
 help: ## list targets
 	@grep -E '^[a-zA-Z0-9_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-15s %s\n", $$1, $$2}'
@@ -51,45 +63,48 @@ bench: $(STAMP) ## speed measurements (against bare pymunk and the LWPR referenc
 	$(BIN)/python -m bench.lagr
 
 demos: $(STAMP) ## teacher game database for the default board -> results/maze-demos/
-	$(BIN)/maze demos --scale $(SCALE) --out $(OUT)/maze-demos
+	$(BIN)/maze demos --scale $(SCALE) $(RUN) --out $(OUT)/maze-demos
 
-fig7: demos ## Fig 7: LfO then practice (tables, LWPR), Fig 10's primitive curves -> results/maze-practice/
-	$(BIN)/maze practice --scale $(SCALE) $(DEMOS) --out $(OUT)/maze-practice
+fig7: $(DEMOS_DEP) ## Fig 7: LfO then practice (tables, LWPR), Fig 10's primitive curves -> results/maze-practice/
+	$(BIN)/maze practice --scale $(SCALE) $(RUN) $(DEMOS) --out $(OUT)/maze-practice
 
-fig9: demos ## Fig 9: the distance weights swept one at a time -> results/maze-sweep/
-	$(BIN)/maze sweep --scale $(SCALE) $(DEMOS) --out $(OUT)/maze-sweep
+fig9: $(DEMOS_DEP) ## Fig 9: the distance weights swept one at a time -> results/maze-sweep/
+	$(BIN)/maze sweep --scale $(SCALE) $(RUN) $(DEMOS) --out $(OUT)/maze-sweep
 
-fig10: demos ## Fig 10: DIRECT Q-learning baseline (+ curves from fig7 when present) -> results/maze-direct-q/
-	$(BIN)/maze direct-q --scale $(SCALE) $(DEMOS) \
+fig10: $(DEMOS_DEP) ## Fig 10: DIRECT Q-learning baseline (+ curves from fig7 when present) -> results/maze-direct-q/
+	$(BIN)/maze direct-q --scale $(SCALE) $(RUN) $(DEMOS) \
 	  --set practice_curves=$(OUT)/maze-practice/curves.csv --out $(OUT)/maze-direct-q
 
-observe: demos ## Figs 3, 5, 7 (LfO): segmentation, wall-rolling error, LfO -> results/maze-observe/
-	$(BIN)/maze observe --scale $(SCALE) $(DEMOS) --out $(OUT)/maze-observe
+observe: $(DEMOS_DEP) ## Figs 3, 5, 7 (LfO): segmentation, wall-rolling error, LfO -> results/maze-observe/
+	$(BIN)/maze observe --scale $(SCALE) $(RUN) $(DEMOS) --out $(OUT)/maze-observe
 
 HELDOUT := zigzag open
-# The held-out practice runs: the labyrinth's practice settings, 3 observed games, no Fig 10
-# curves (those are the labyrinth's); 3 trials per method at quick scale, the scale's own else.
+# The held-out runs: the labyrinth's settings, 3 observed games, the paper's learner and the
+# best variant only (chosen on the labyrinth), no Fig 10 curves (those are the labyrinth's);
+# 5 test games (the scale's own at smoke), 3 practice trials per method at quick scale.
+HELDOUT_VARIANTS ?= servo_dagger
+HELDOUT_COMMON := --set 'n_observed=[3]' --set 'variants=[$(HELDOUT_VARIANTS)]' \
+  $(if $(filter smoke,$(SCALE)),,--set n_test_games=5)
 HELDOUT_PRACTICE := --set curves.n_trials=0 $(if $(filter quick,$(SCALE)),--set n_trials=3)
 heldout: $(STAMP) ## LfO and practice (3 observed games) on the held-out boards -> results/maze-{demos,observe,practice}-heldout-*/
 	for b in $(HELDOUT); do \
-	  $(BIN)/maze demos --scale $(SCALE) --set board=configs/mazes/heldout-$$b.yaml \
+	  $(BIN)/maze demos --scale $(SCALE) $(RUN) --set board=configs/mazes/heldout-$$b.yaml \
 	    --out $(OUT)/maze-demos-heldout-$$b && \
-	  $(BIN)/maze observe --scale $(SCALE) --set board=configs/mazes/heldout-$$b.yaml \
-	    --set demos_dir=$(OUT)/maze-demos-heldout-$$b --set 'n_observed=[3]' \
-	    --set n_test_games=5 --out $(OUT)/maze-observe-heldout-$$b && \
-	  $(BIN)/maze practice --scale $(SCALE) --set board=configs/mazes/heldout-$$b.yaml \
-	    --set demos_dir=$(OUT)/maze-demos-heldout-$$b --set 'n_observed=[3]' \
-	    --set n_test_games=5 $(HELDOUT_PRACTICE) \
+	  $(BIN)/maze observe --scale $(SCALE) $(RUN) --set board=configs/mazes/heldout-$$b.yaml \
+	    --set demos_dir=$(OUT)/maze-demos-heldout-$$b $(HELDOUT_COMMON) \
+	    --out $(OUT)/maze-observe-heldout-$$b && \
+	  $(BIN)/maze practice --scale $(SCALE) $(RUN) --set board=configs/mazes/heldout-$$b.yaml \
+	    --set demos_dir=$(OUT)/maze-demos-heldout-$$b $(HELDOUT_COMMON) $(HELDOUT_PRACTICE) \
 	    --out $(OUT)/maze-practice-heldout-$$b || exit 1; \
 	done
 
 lagr-train: $(STAMP) ## LAGR: train all five behaviours, models + Table I, Fig 11 -> results/lagr-train/
-	$(BIN)/lagr train --behaviour all --scale $(SCALE) --out $(OUT)/lagr-train
+	$(BIN)/lagr train --behaviour all --scale $(SCALE) $(RUN) --out $(OUT)/lagr-train
 
 table1: lagr-train ## LAGR Table I (results/lagr-train/table1.csv, table1.md)
 
 lagr-eval: lagr-train ## LAGR: obstacle fields learned vs hand-coded, fixes, scorecards -> results/lagr-eval/
-	$(BIN)/lagr eval --scale $(SCALE) --models $(OUT)/lagr-train --out $(OUT)/lagr-eval
+	$(BIN)/lagr eval --scale $(SCALE) $(RUN) --models $(OUT)/lagr-train --out $(OUT)/lagr-eval
 
 table2: lagr-eval ## LAGR Table II: collision-free runs, collisions per run (results/lagr-eval/table2.*)
 
@@ -99,14 +114,24 @@ table4: lagr-eval ## LAGR Table IV: mean times, collision-free runs (results/lag
 
 figures: $(STAMP) ## regenerate every figure and table at quick scale into results/ (+ REPORT.md)
 	$(MAKE) demos SCALE=$(SCALE)
+	$(MAKE) -j$(JOBS) figures-maze figures-side SCALE=$(SCALE) NODEMOS=1
+	$(MAKE) fig10 SCALE=$(SCALE) NODEMOS=1
+	$(MAKE) report SCALE=$(SCALE)
+
+# The two chains `figures` runs (at once at smoke scale), about equally long. Fig 10 may run
+# before Fig 7 has written the curves it draws, so `figures` runs it again at the end (its units
+# are done by then: it only redraws). In the side chain LAGR and DIRECT come first, so that the
+# held-out boards and the sweep find the learner's kernels compiled by the maze chain's observe
+# rather than compiling them a second time.
+figures-maze:
 	$(MAKE) observe SCALE=$(SCALE)
 	$(MAKE) fig7 SCALE=$(SCALE)
-	$(MAKE) fig9 SCALE=$(SCALE)
+
+figures-side:
+	$(MAKE) lagr-eval SCALE=$(SCALE)
 	$(MAKE) fig10 SCALE=$(SCALE)
 	$(MAKE) heldout SCALE=$(SCALE)
-	$(MAKE) lagr-train SCALE=$(SCALE)
-	$(MAKE) lagr-eval SCALE=$(SCALE)
-	$(MAKE) report SCALE=$(SCALE)
+	$(MAKE) fig9 SCALE=$(SCALE)
 
 report: $(STAMP) ## gather every report.md of the scale's folders into their REPORT.md
 	$(BIN)/python -m experiments.report $(OUT)

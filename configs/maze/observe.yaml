@@ -25,6 +25,7 @@ scales:
   smoke: {n_observed: [1, 2], n_trials: 1, n_test_games: 2, policy: {regressor: knn}, fit_rows: 300,
           fig5: {n_trials: 1, n_test: 3, n_train: [0, 2]},
           tracking: {n_trials: 1, n_test: 3, n_train: [0, 10]},
-          variant: {dagger: {rounds: 1, games: 1, max_game_s: 10.0}}}
+          variant: {dagger: {rounds: 1, games: 1, max_game_s: 10.0}},
+          rules: {max_game_s: 120.0}}  # a tour checks the pipeline: a lost learner's games are cut short
   quick: {n_trials: 2, n_test_games: 2, fig5: {n_trials: 3}, tracking: {n_trials: 3}}  # the agent is slow (see README)
   paper: {n_trials: 30, n_test_games: 5, fig5: {n_trials: 10}, tracking: {n_trials: 10}}
