@@ -65,3 +65,18 @@ def test_reference_copies_figures_and_fills_status_blocks(tmp_path: Path) -> Non
     assert "disagrees (quick scale, n = 3 trials)" in readme
     assert "(results/reference/REPORT.md)" in readme
     assert fill_status(reference, root) == []  # idempotent
+
+
+def test_status_block_keeps_the_papers_claims_and_counts_the_rest(tmp_path: Path) -> None:
+    from experiments.report import status_block
+
+    _folder(tmp_path, "maze-practice", [("human level", "disagrees", 5),
+                                        ("beyond the paper, DAgger: human level", "agrees", 5)],
+            "quick")
+    _folder(tmp_path, "maze-practice-heldout-open", [("human level", "agrees", 3)], "quick")
+    block = status_block(tmp_path, "REPORT.md")
+    assert "| `maze-practice` | human level |" in block
+    assert "DAgger" not in block and "heldout" not in block
+    assert "2 more claims" in block
+    full = gather(tmp_path)  # the report itself keeps every claim
+    assert "DAgger" in full and "| `maze-practice-heldout-open` | human level |" in full
