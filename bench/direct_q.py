@@ -22,7 +22,7 @@ from experiments.maze.config import DirectQConfig
 from experiments.maze.direct_q import play_trials
 from experiments.maze.direct_q_compiled import marble_step, play_trial
 from experiments.paths import resolve_path
-from learn.direct_q_jit import learner, uniform
+from learn.maze.direct_q import learner, uniform
 from sim.maze.board import Board
 from sim.maze.compiled import GameArrays, game_arrays, new_contacts, new_game, new_record
 from sim.maze.game import MazeGames

@@ -46,19 +46,18 @@ from experiments.maze.demos import load_board
 from experiments.maze.direct_q import demo_picks, trial_streams
 from experiments.maze.direct_q_demos import start_table
 from experiments.paths import resolve_path
-from learn.direct_q_jit import (
+from learn.maze.direct_q import (
     Learner,
-    QTable,
     learn_step,
     learner,
     reward,
     softmax_action,
     state_key,
     state_row,
-    table_find,
     terminal,
     uniform,
 )
+from learn.maze.q_values import QTable, table_find
 from sim.maze.board import Board
 from sim.maze.compiled import GameArrays, game_arrays, game_step, new_contacts, new_game, new_record
 from sim.maze.game import MazeGames

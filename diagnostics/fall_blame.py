@@ -36,8 +36,8 @@ from experiments.maze.play import SteppedAgent, run_stepped
 from experiments.maze.practice import observed_skills
 from experiments.paths import resolve_path
 from learn.maze.agent import agent_arrays
-from learn.maze.agent_jit import new_scratch, q_of
 from learn.maze.practice import QState, learner_arrays
+from learn.maze.q_values import new_scratch, q_of
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
 

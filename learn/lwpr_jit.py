@@ -357,7 +357,7 @@ class FitParams(NamedTuple):
 
 def compact_diagonal(model: Any) -> bool:
     """Whether the model's fields suit the compact diagonal paths (``Packed.act``,
-    :func:`surely_inactive`, ``learn.maze.agent_jit``'s Q models): a diagonal metric, and rows that
+    :func:`surely_inactive`, ``learn.maze.q_values``' Q models): a diagonal metric, and rows that
     never move (no pruning). ``model``: an ``LWPRModel`` or anything with its attributes."""
     return bool(model.diag_only and model.w_prune >= 1.0)
 
@@ -755,7 +755,7 @@ def update(rf: np.ndarray, n: int, x: np.ndarray, y: float, fp: FitParams, work:
     where it took no part) afterwards.
 
     Pruning (``w_prune < 1``) is :func:`fit_rows`' step after this one (:func:`_prune`), not
-    part of it: an agent that keeps per-field rows beside these (``learn.maze.agent_jit``) needs
+    part of it: an agent that keeps per-field rows beside these (``learn.maze.q_values``) needs
     rows that never move, and the update's loop runs ~10% faster without the call in it."""
     lay, d = fp.layout, fp.d
     if n == 0:  # the first sample only creates the first field

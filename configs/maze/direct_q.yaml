@@ -1,5 +1,5 @@
 # maze direct-q: paper A's DIRECT baseline (Fig 10). Learner constants are the paper's
-# (learn.direct_q.DirectQParams); override with e.g. --set learner.temperature=5.
+# (learn.maze.direct_q.DirectQParams); override with e.g. --set learner.temperature=5.
 # Engine: physics.engine compiled (default; a whole trial in one numba loop, ~1.3 us per control
 # step) or pymunk (trials in lockstep lanes of one pymunk Space, ~20x slower; use
 # trials_per_unit: 15 there so lanes share the per-step Python cost).

@@ -16,7 +16,7 @@ from pydantic import (
 from experiments.config import StrictModel, distinct
 from experiments.maze.variant_config import VariantName, VariantSettings
 from experiments.schema import cross_check, limit
-from learn.direct_q import DirectQParams
+from learn.maze.direct_q import DirectQParams
 from learn.maze.execution import ExecutionParams
 from learn.maze.policies import LwprParams
 from learn.maze.practice import PracticeParams, PrimitiveReward

@@ -2,7 +2,7 @@
 (``direct``) or after replaying 5 teacher games 20 times (``direct_demo``).
 
 A unit is a block of trials of one variant. Each trial learns alone (its own table) with the
-learner's kernels (``learn.direct_q_jit``); ``physics.engine`` chooses only the physics: the
+learner's kernels (``learn.maze.direct_q``); ``physics.engine`` chooses only the physics: the
 compiled engine runs a whole trial in one numba loop (``direct_q_compiled``), pymunk runs the
 block's trials as lanes of one pymunk Space, stepped from a Python loop that calls the same
 kernels per lane. Each trial's randomness (its demo games, its action draws) comes from
@@ -40,15 +40,8 @@ from experiments.maze.direct_q_report import (
     running_average,
 )
 from experiments.paths import resolve_path
-from learn.direct_q import StateGrid
-from learn.direct_q_jit import (
-    KEY_LIMIT,
-    lane_tables,
-    lanes_act,
-    lanes_learn,
-    lanes_rows,
-    learner,
-)
+from learn.maze.direct_q import StateGrid, lane_tables, lanes_act, lanes_learn, lanes_rows, learner
+from learn.maze.q_values import KEY_LIMIT
 from sim.maze.board import Board
 from sim.maze.game import MazeGames
 

@@ -2,7 +2,7 @@
 replay) inside one numba loop. ``maze direct-q`` uses this when ``physics.engine`` is
 ``compiled``.
 
-Per control step the loop calls the learner's kernels (``learn.direct_q_jit``: ``act``, then
+Per control step the loop calls the learner's kernels (``learn.maze.direct_q``: ``act``, then
 ``learn_step``) around the compiled physics and game rules (``sim.maze.compiled.game_step``,
 inlined):
 the same kernels the pymunk engine's loop (``experiments.maze.direct_q.play_trials``) calls, so
@@ -19,8 +19,8 @@ import pandas as pd
 from numba import njit
 
 from experiments.maze.direct_q_demos import start_table
-from learn.direct_q import DirectQParams
-from learn.direct_q_jit import Learner, QTable, act, learn_step, learner, state_row
+from learn.maze.direct_q import DirectQParams, Learner, act, learn_step, learner, state_row
+from learn.maze.q_values import QTable
 from sim.maze.compiled import (
     Contacts,
     GameArrays,

@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from learn.direct_q import DirectQParams, replay_actions
-from learn.direct_q_jit import Learner, QTable, new_table, replay
+from learn.maze.direct_q import DirectQParams, Learner, replay, replay_actions
+from learn.maze.q_values import QTable, new_table
 from sim.maze.game import MazeGames
 
 

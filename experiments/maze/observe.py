@@ -297,7 +297,8 @@ def write_segmentation(cfg: ObserveConfig, out) -> tuple[str, dict]:
     counts per kind), fig3.png (one segmented game); returns the report section and the
     scores."""
     from experiments.maze.plots import plot_segmented_game
-    from learn.maze.segmentation import infer_contact, score_contact, segment_game
+    from learn.maze.contact import infer_contact
+    from learn.maze.segmentation import score_contact, segment_game
 
     board = Board.load(resolve_path(cfg.board))
     games = pd.read_csv(resolve_path(cfg.demos_dir) / "games.csv")

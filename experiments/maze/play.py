@@ -19,12 +19,10 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
-from learn.direct_q_jit import QTable
 from learn.maze.agent import (
     AgentArrays,
     GameEvents,
     Lanes,
-    Learner,
     after_step,
     agent_arrays,
     begin_step,
@@ -38,7 +36,8 @@ from learn.maze.agent import (
     start,
 )
 from learn.maze.execution import PRIMITIVES
-from learn.maze.practice import PracticeParams, PrimitiveReward, QState, learner_arrays
+from learn.maze.practice import Learner, PracticeParams, PrimitiveReward, QState, learner_arrays
+from learn.maze.q_values import QTable
 from sim.maze.compiled import (
     GameArrays,
     game_arrays,

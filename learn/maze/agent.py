@@ -18,12 +18,15 @@ steps pymunk call the same phases, in this order, every control step:
 6. :func:`end_game`: a lane whose game ended forgets what it was doing.
 
 What the agent sees is the observed state (marble position and velocity, board angles) and the
-walls' geometry; contact is inferred from two observed states (:func:`learn.maze.agent_jit.
-online_contact`), never read from the simulator.
+walls' geometry; contact is inferred from two observed states
+(:func:`learn.maze.contact.online_contact`), never read from the simulator. The memory's query
+is :mod:`learn.maze.memory`'s, practice's reward, update and corner arrival
+:mod:`learn.maze.practice`'s, and Q :mod:`learn.maze.q_values`'.
 
 Everything the phases read and write is a named tuple built by keyword: the fitted agent
 (:class:`AgentArrays`, packed from learned skills by :func:`agent_arrays`; its execution
-constants ``learn.maze.execution.Execution``), the learner (:class:`Learner`), each lane's state
+constants ``learn.maze.execution.Execution``), the learner (``learn.maze.practice.Learner``),
+each lane's state
 (:class:`Lanes`) and what a step of the games did (:class:`GameEvents`).
 """
 
@@ -36,27 +39,21 @@ from numba import njit
 
 from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
 from common.jit_copy import copy_row
-from learn.direct_q_jit import QTable
 from learn.lwpr_jit import Packed, pack, predict
 
-from .agent_jit import (
-    ContactParams,
-    CornerArrival,
-    Memory,
-    QScratch,
-    QValues,
-    contact_params,
-    corner_id,
-    lwpr_q_update,
-    new_scratch,
-    online_contact,
-    q_update,
-    q_value,
-    subgoal,
-    wall_normal,
-)
+from .contact import ContactParams, WallGeometry, contact_params, online_contact, wall_normal
 from .execution import PRIMITIVES, WALL_KINDS, Execution, ExecutionParams
-from .segmentation import WallGeometry
+from .memory import Memory, subgoal
+from .practice import (
+    CornerArrival,
+    Learner,
+    PracticeParams,
+    corner_arrival,
+    corner_id,
+    reward,
+    update,
+)
+from .q_values import QScratch, QTable, new_scratch, q_value
 
 
 class AgentArrays(NamedTuple):
@@ -78,29 +75,6 @@ class AgentArrays(NamedTuple):
     # the tilt to hold, from its input without the board's tilt, and a servo of this time
     # constant (s) reaches it
     servo: np.ndarray = np.zeros(5)
-
-
-class RewardTerms(NamedTuple):
-    """``learn.maze.practice.PrimitiveReward`` for the kernels (``reward``)."""
-
-    per_cm: float
-    per_second: float
-    no_progress: float
-    timeout: float
-    corner: float
-    hole: float
-    goal: float
-    no_progress_cm: float  # NaN: none
-
-
-class Learner(NamedTuple):
-    """What practice learns into (Q, with the table passed apart as growing it replaces it)
-    and how."""
-
-    q: QValues
-    rw: RewardTerms
-    scaled: bool  # selection reshapes distances by Q
-    learn: bool  # update Q from the games
 
 
 class Lanes(NamedTuple):
@@ -183,21 +157,13 @@ class FittedSkills(Protocol):
     wall_frame: tuple  # primitive names whose policies see the wall frame
 
 
-class CornerSettings(Protocol):
-    """Practice's corner arrival settings (``learn.maze.practice.PracticeParams``)."""
-
-    corner_speed_cm_s: float
-    corner_gap_cm: float
-    corner_dot: float
-
-
 def is_lwpr(policy: Any) -> bool:
     """Whether a policy is a fitted LWPR (its predictions then run in the compiled kernel)."""
     return hasattr(getattr(policy, "regressor", None), "models_")
 
 
 def agent_arrays(skills: FittedSkills, walls: WallGeometry, execution: ExecutionParams,
-                 q: CornerSettings, dt: float) -> AgentArrays:
+                 q: PracticeParams, dt: float) -> AgentArrays:
     """Pack learned skills for the kernels, on the walls' geometry, with control period dt.
     LWPR policies are packed for :func:`lwpr_actions`; others stay in Python (``has_policy``
     only). Contact is inferred with segmentation's constants."""
@@ -213,8 +179,7 @@ def agent_arrays(skills: FittedSkills, walls: WallGeometry, execution: Execution
         frame=np.array([k in skills.wall_frame for k in PRIMITIVES]),
         caps=np.ascontiguousarray(walls.capsules, dtype=float), ex=execution.kernel(),
         contact=contact_params(walls.spec.marble_radius_cm, dt),
-        corner=CornerArrival(speed_cm_s=q.corner_speed_cm_s, gap_cm=q.corner_gap_cm,
-                             dot=q.corner_dot),
+        corner=corner_arrival(q),
         # a policy that gives the tilt to hold says so by its servo_lag_s
         servo=np.array([getattr(skills.policies.get(k), "servo_lag_s", 0.0)
                         for k in PRIMITIVES]))
@@ -222,27 +187,12 @@ def agent_arrays(skills: FittedSkills, walls: WallGeometry, execution: Execution
 
 # --- the control step -------------------------------------------------------------------------
 @njit(inline="always")
-def reward(rw: RewardTerms, progress: float, duration: float, no_progress: bool,
-           timeout: bool, corner_first: bool, hole: bool, goal: bool) -> float:
-    """An ended primitive's reward (paper Sec. 3): the sum of its terms; one that moved at
-    most ``rw.no_progress_cm`` cm along the path made no progress."""
-    if not np.isnan(rw.no_progress_cm) and progress <= rw.no_progress_cm:
-        no_progress = True
-    return (rw.per_cm * progress + rw.per_second * duration + rw.no_progress * no_progress
-            + rw.timeout * timeout + rw.corner * corner_first + rw.hole * hole
-            + rw.goal * goal)
-
-
-@njit(inline="always")
 def _learn(t: QTable, lr: Learner, X: np.ndarray, la: Lanes, i: int, r: float, future: float
            ) -> QTable:
-    """Paper eqs. 5-6 for lane i's pending primitive: every experience X[idx] its subgoal came
-    from moves toward r + discount * future by its kernel weight (tables or models)."""
+    """Lane i's pending primitive ended with reward r: practice's update (paper eqs. 5-6) of the
+    experiences its subgoal came from."""
     la.n_updates[0] += 1
-    if lr.q.lwpr:
-        lwpr_q_update(lr.q, la.query[i], X, la.idx[i], la.wt[i], r, future, la.sc)
-        return t
-    return q_update(t, lr.q, la.query[i], X, la.idx[i], la.wt[i], r, future)
+    return update(t, lr, X, la.query[i], la.idx[i], la.wt[i], r, future, la.sc)
 
 
 @njit(cache=True)

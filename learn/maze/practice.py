@@ -18,23 +18,40 @@ eqs. 5-6) for every experience x_m used in a subgoal computation:
 
 with Q(q', x') the kernel-weighted average of Q over the experiences selected at the next state
 (0 for a hole), or an LWPR model per experience (``QModels``) over the same relative state,
-so the discretisation is learned. The learner itself runs inside the agent's step
-(:mod:`learn.maze.agent`: the reward when a primitive ends, the update of eqs. 5-6) on the
-kernels of
-:mod:`learn.maze.agent_jit`; this module holds its constants and what it learns (:class:`QState`).
+so the discretisation is learned.
+
+This module holds practice whole: its constants (:class:`PracticeParams`,
+:class:`PrimitiveReward`), what it learns (:class:`QState`), and the kernels the agent's step
+calls (:mod:`learn.maze.agent`): the reward of an ended primitive (:func:`reward`), the update
+(:func:`update`) and the corner arrival that earns the corner's reward (:func:`corner_id`). The
+Q values themselves are :mod:`learn.maze.q_values`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 from pydantic import Field, field_validator
 
+from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
 from common.params import Params
-from learn.direct_q_jit import QTable, new_table
-from learn.maze.agent import Learner, RewardTerms
-from learn.maze.agent_jit import QModels, QParams, QValues, new_q_models, no_q_models
+
+from .contact import wall_surface
+from .q_values import (
+    QModels,
+    QParams,
+    QScratch,
+    QTable,
+    QValues,
+    lwpr_q_update,
+    new_q_models,
+    new_table,
+    no_q_models,
+    q_update,
+)
 
 
 class PracticeParams(Params):
@@ -99,8 +116,8 @@ class PrimitiveReward(Params):
     goal: float = 10_000.0
     # A primitive that ends having moved at most this far along the path (cm) made no
     # progress and earns ``no_progress`` (the paper's term, per primitive; its threshold is not
-    # given). None: only the game's 15 s stall earns it (before issue 15).
-    no_progress_cm: float | None = 0.0
+    # given), as does one the game's stall ends.
+    no_progress_cm: float = 0.0
 
 
 @dataclass
@@ -138,11 +155,48 @@ def q_params(q: PracticeParams) -> QParams:
     return QParams(version=q.version, C=q.C, b=q.b, discount=q.discount, edges=edges)
 
 
+# --- the reward, for the kernels ------------------------------------------------------------------
+class RewardTerms(NamedTuple):
+    """``PrimitiveReward`` for the kernels (:func:`reward`)."""
+
+    per_cm: float
+    per_second: float
+    no_progress: float
+    timeout: float
+    corner: float
+    hole: float
+    goal: float
+    no_progress_cm: float
+
+
 def reward_terms(r: PrimitiveReward) -> RewardTerms:
-    """The reward terms for the kernels (no no-progress threshold: NaN)."""
+    """The reward terms for the kernels."""
     return RewardTerms(per_cm=r.per_cm, per_second=r.per_second, no_progress=r.no_progress,
                        timeout=r.timeout, corner=r.corner, hole=r.hole, goal=r.goal,
-                       no_progress_cm=np.nan if r.no_progress_cm is None else r.no_progress_cm)
+                       no_progress_cm=r.no_progress_cm)
+
+
+@njit(inline="always")
+def reward(rw: RewardTerms, progress: float, duration: float, no_progress: bool,
+           timeout: bool, corner_first: bool, hole: bool, goal: bool) -> float:
+    """An ended primitive's reward (paper Sec. 3): the sum of its terms; one that moved at
+    most ``rw.no_progress_cm`` cm along the path made no progress."""
+    if progress <= rw.no_progress_cm:
+        no_progress = True
+    return (rw.per_cm * progress + rw.per_second * duration + rw.no_progress * no_progress
+            + rw.timeout * timeout + rw.corner * corner_first + rw.hole * hole
+            + rw.goal * goal)
+
+
+# --- the update -----------------------------------------------------------------------------------
+class Learner(NamedTuple):
+    """What practice learns into (Q, with the table passed apart as growing it replaces it)
+    and how."""
+
+    q: QValues
+    rw: RewardTerms
+    scaled: bool  # selection reshapes distances by Q
+    learn: bool  # update Q from the games
 
 
 def learner_arrays(state: QState, reward: PrimitiveReward, *, learn: bool, scaled: bool
@@ -153,3 +207,61 @@ def learner_arrays(state: QState, reward: PrimitiveReward, *, learn: bool, scale
     q = QValues(lwpr=lwpr, has_cells=state.has_cells, q_max=state.q_max,
                 qm=state.models if lwpr else no_q_models(), qp=q_params(state.q))
     return Learner(q=q, rw=reward_terms(reward), scaled=scaled, learn=learn)
+
+
+@njit(inline="always")
+def update(t: QTable, lr: Learner, X: np.ndarray, query: np.ndarray, idx: np.ndarray,
+           weight: np.ndarray, r: float, future: float, sc: QScratch) -> QTable:
+    """Paper eqs. 5-6 for a primitive selected at *query* that ended with reward r: every
+    experience X[idx] its subgoal came from moves toward r + discount * future by its kernel
+    weight (tables or models). Returns the (possibly grown) table."""
+    if lr.q.lwpr:
+        lwpr_q_update(lr.q, query, X, idx, weight, r, future, sc)
+        return t
+    return q_update(t, lr.q, query, X, idx, weight, r, future)
+
+
+# --- the corner arrival (the corner's reward) -----------------------------------------------------
+class CornerArrival(NamedTuple):
+    """When a resting marble has arrived in a corner (practice's corner reward)."""
+
+    speed_cm_s: float  # slower than this
+    gap_cm: float  # within this of two walls' surfaces
+    dot: float  # whose inward normals' dot product is below this
+
+
+def corner_arrival(q: PracticeParams) -> CornerArrival:
+    """The corner arrival's constants for the kernels."""
+    return CornerArrival(speed_cm_s=q.corner_speed_cm_s, gap_cm=q.corner_gap_cm, dot=q.corner_dot)
+
+
+@njit(cache=True)
+def corner_id(caps: np.ndarray, s: np.ndarray, radius: float, ca: CornerArrival,
+              near: np.ndarray, nrm: np.ndarray) -> int:
+    """``corner_contact`` for one state: the corner's id (two surfaces as one int) when the
+    marble has arrived in a corner by ``ca``, else -1. ``near`` (W,) int64 and ``nrm`` (W, 2):
+    scratch."""
+    speed_cm_s, gap_cm, corner_dot = ca.speed_cm_s, ca.gap_cm, ca.dot
+    if np.sqrt(s[2] * s[2] + s[3] * s[3]) >= speed_cm_s:
+        return -1
+    n_near = 0
+    for w in range(caps.shape[0]):
+        d, fx, fy = wall_surface(caps, w, s[0], s[1])
+        if d < radius + gap_cm:
+            vx, vy = s[0] - fx, s[1] - fy
+            inv = 1.0 / max(np.sqrt(vx * vx + vy * vy), 1e-12)
+            near[n_near] = w
+            nrm[n_near, 0], nrm[n_near, 1] = vx * inv, vy * inv
+            n_near += 1
+    if n_near < 2:
+        return -1
+    best, ba, bb = np.inf, 0, 0
+    for a in range(n_near):  # row-major first minimum, as np.argmin over the dot matrix
+        for b in range(n_near):
+            dot = nrm[a, 0] * nrm[b, 0] + nrm[a, 1] * nrm[b, 1]
+            if dot < best:
+                best, ba, bb = dot, a, b
+    if best >= corner_dot:
+        return -1
+    lo, hi = min(near[ba], near[bb]), max(near[ba], near[bb])
+    return lo * caps.shape[0] + hi

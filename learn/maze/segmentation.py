@@ -2,17 +2,11 @@
 
 Observed data only: a game is a sequence of 6-D states ``x, y, vx, vy, bx, by`` (cm, cm/s, rad)
 sampled every ``dt`` plus, optionally, the actions ``dbx, dby`` (rad/s). Wall contact is inferred
-per control step from geometry (the marble surface within a tolerance of a wall surface) and from
-violations of the free-rolling dynamic model (the wall holds the marble, so the acceleration the
-tilt asks for into the wall is missing, or an impact changes the velocity suddenly). Primitive
+per control step from the states and the walls' geometry (:mod:`learn.maze.contact`). Primitive
 instances are then found by searching the sequence of critical events: wall contact starting and
 ending, and corners (contact with one wall while touching a second, differently oriented one).
-
-Conventions. Row ``k`` of a game is the state before control step ``k``; row ``k + 1`` is the
-state after it, and the tilt in row ``k + 1`` is the tilt applied during step ``k``. The inferred
-contact flag ``k`` means "the marble touched a wall during step k" (the same convention as the
-simulator's ``contact`` column, which this module never reads; only :func:`score_contact` does,
-to score the inference).
+The simulator's ``contact`` column is never read here; only :func:`score_contact` does, to score
+the inference.
 
 An :class:`Instance` covers rows ``start..end`` inclusive; its subgoal is the state at ``end``,
 which is where the next primitive starts. Stretches that fit no primitive are left as gaps.
@@ -23,18 +17,22 @@ Thresholds live in :class:`SegmentParams` (defaults documented there). They were
 Nothing here imports pymunk or the simulator: the geometry is any :class:`WallGeometry` (the
 experiments pass a :class:`sim.maze.board.Board`).
 """
-
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Literal, Protocol
 
 import numpy as np
 import pandas as pd
-from scipy.signal import find_peaks
 
-G_CM_S2 = 981.0
-ROLL_ACC_CM_S2 = (5.0 / 7.0) * G_CM_S2  # solid sphere rolling without slipping
+from .contact import (
+    ContactAnalysis,
+    ContactThresholds,
+    WallGeometry,
+    analyse_contact,
+    as_states,
+    infer_contact,
+)
+
 KINDS = ("roll_to_corner", "corner", "roll_off_wall", "roll_from_wall", "guide")
 STATE_COLS = ("x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad")
 ACTION_COLS = ("dbx_rad_s", "dby_rad_s")
@@ -44,49 +42,10 @@ _ALIASES = {"t": "t_s", "x": "x_cm", "y": "y_cm", "vx": "vx_cm_s", "vy": "vy_cm_
 _PLAY_GAME_COLS = ("t", "x", "y", "vx", "vy", "bx", "by", "dbx", "dby", "contact")
 
 
-class MarbleSpec(Protocol):
-    """The board spec's one number segmentation reads."""
-
-    marble_radius_cm: float
-
-
-class WallGeometry(Protocol):
-    """The wall geometry segmentation reads (a :class:`sim.maze.board.Board` is one)."""
-
-    spec: MarbleSpec  # only ``marble_radius_cm`` is read
-    capsules: np.ndarray  # (C, 5) x0, y0, x1, y1, radius of every capsule wall, frame included
-    rects: np.ndarray  # (R, 4) x_min, y_min, x_max, y_max of rectangular walls
-
-    def wall_surfaces(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Signed distance (P, W) to each wall surface (capsules, then rects) and the nearest
-        points (P, W, 2), for points p (P, 2)."""
-        ...
-
-
 @dataclass(frozen=True)
-class SegmentParams:
-    """Thresholds of contact inference and segmentation (defaults tuned on games 0-9).
-
-    Contact inference:
-
-    - ``near_tol_cm`` (0.05): geometric gate. A wall is *near* during a step when the marble's
-      surface is within this distance of the wall's surface before or after the step. Contact is
-      only ever inferred with a near wall. (0.05 cm is well below the marble radius 0.6 cm.)
-    - ``res_tol_cm_s2`` (2.0): dynamic-model violation. Measured acceleration (finite difference
-      of the velocity over the step) minus the free-rolling model (5/7) g (sin(tilt) - mu_rr
-      cos(tilt) sign(v)) is projected on the direction toward each near wall. A residual below
-      ``-res_tol`` (the wall pushes back: acceleration into the wall missing while tilted toward
-      it, or an impact stopping the normal velocity) starts contact. 2 cm/s^2 is the acceleration
-      of a 0.003 rad tilt; free rolling residuals are ~0.
-    - ``mu_rr`` (0.0012): rolling resistance in the model (its 0.84 cm/s^2 is below res_tol, so
-      a wrong value does little harm).
-    - ``sep_speed_cm_s`` (0.1): contact, once started, persists while the wall stays near and the
-      marble does not move away from it faster than this (a held marble on a level board shows
-      no dynamic evidence, so contact is kept by hysteresis).
-    - ``jump_cm`` (0.5): a position change this far from velocity * dt is a teleport (a marble
-      moved after a fall); no evidence and no hysteresis across it.
-
-    Segmentation:
+class SegmentParams(ContactThresholds):
+    """Thresholds of contact inference (:class:`learn.maze.contact.ContactThresholds`, the first
+    fields) and of segmentation (defaults tuned on games 0-9):
 
     - ``merge_free_steps`` (6): contact runs separated by at most this many free steps (0.1 s at
       60 Hz; bounces) form one contact event; so do runs between which the marble stayed within
@@ -107,20 +66,13 @@ class SegmentParams:
     - ``heading_speed_cm_s`` (0.5): heading is only measured above this speed.
     """
 
-    near_tol_cm: float = 0.05
-    res_tol_cm_s2: float = 2.0
-    mu_rr: float = 0.0012
-    sep_speed_cm_s: float = 0.1
-    jump_cm: float = 0.5
     merge_free_steps: int = 6
     hover_cm: float = 0.1
     corner_dot: float = 0.5
     corner_tol_cm: float = 0.6
     end_tol_cm: float = 0.6
     min_roll_steps: int = 6
-    guide_split: Literal["turn", "slow"] = "turn"
     guide_turn_rad: float = 1.0
-    guide_slow_cm_s: float = 0.5
     guide_max_s: float = 2.0
     guide_min_s: float = 0.25
     heading_speed_cm_s: float = 0.5
@@ -150,79 +102,6 @@ class Instance:
     @property
     def n_steps(self) -> int:
         return self.end - self.start
-
-
-# --- contact inference -------------------------------------------------------------------------
-@dataclass(frozen=True)
-class ContactAnalysis:
-    """Per-step, per-wall quantities behind :func:`infer_contact` (W walls, board order)."""
-
-    contact_w: np.ndarray  # (n, W) bool: inferred contact with wall w during step k
-    gap_w: np.ndarray  # (n, W) marble surface to wall w surface after step k (cm)
-    near_w: np.ndarray  # (n, W) bool: wall w within near_tol during step k
-    normal_w: np.ndarray  # (n, W, 2) unit vector from the marble toward wall w (after step k)
-    foot_w: np.ndarray  # (n, W, 2) nearest point of wall w's surface (after step k)
-    jump: np.ndarray  # (n,) bool: step k is a teleport
-
-    @property
-    def contact(self) -> np.ndarray:
-        return self.contact_w.any(axis=1)
-
-
-def _as_states(states: np.ndarray) -> np.ndarray:
-    s = np.asarray(states, dtype=float)
-    if s.ndim != 2 or s.shape[1] != 6:
-        raise ValueError(f"states must be (n, 6) x, y, vx, vy, bx, by; got {s.shape}")
-    return s
-
-
-def analyse_contact(states: np.ndarray, dt: float, geometry: WallGeometry,
-                    params: SegmentParams = DEFAULT_PARAMS) -> ContactAnalysis:
-    """Geometry gate + dynamic-model violations + hysteresis, per wall (see SegmentParams)."""
-    s = _as_states(states)
-    p = params
-    n = len(s)
-    pos, vel, tilt = s[:, 0:2], s[:, 2:4], s[:, 4:6]
-    d, pts = geometry.wall_surfaces(pos)  # (n, W), (n, W, 2)
-    gap = d - geometry.spec.marble_radius_cm
-    nxt = np.minimum(np.arange(n) + 1, n - 1)
-    near = np.minimum(gap, gap[nxt]) < p.near_tol_cm
-    foot = pts[nxt]
-    vec = foot - pos[nxt][:, None, :]
-    normal = vec / np.maximum(np.linalg.norm(vec, axis=-1, keepdims=True), 1e-12)
-    if n < 2:
-        empty = np.zeros_like(near)
-        return ContactAnalysis(empty, gap[nxt], near, normal, foot, np.zeros(n, bool))
-
-    acc = np.zeros((n, 2))
-    acc[:-1] = (vel[1:] - vel[:-1]) / dt
-    t_next = tilt[nxt]
-    model = ROLL_ACC_CM_S2 * (np.sin(t_next) - p.mu_rr * np.cos(t_next) * np.sign(vel))
-    res = acc - model
-    res[-1] = 0.0  # no next state: no evidence
-    jump = np.zeros(n, bool)
-    jump[:-1] = np.linalg.norm(pos[1:] - pos[:-1] - vel[1:] * dt, axis=1) > p.jump_cm
-    res_n = np.einsum("nk,nwk->nw", res, normal)
-    v_n = np.einsum("nk,nwk->nw", vel[nxt], normal)  # velocity toward the wall after the step
-    evidence = near & (res_n < -p.res_tol_cm_s2) & ~jump[:, None]
-    keep = near & (v_n > -p.sep_speed_cm_s) & ~jump[:, None]
-    contact = np.zeros_like(near)
-    prev = np.zeros(near.shape[1], bool)
-    for k in range(n):  # hysteresis: started by evidence, kept while near and not separating
-        prev = evidence[k] | (prev & keep[k])
-        contact[k] = prev
-    return ContactAnalysis(contact, gap[nxt], near, normal, foot, jump)
-
-
-def infer_contact(states: np.ndarray, dt: float, geometry: WallGeometry,
-                  params: SegmentParams = DEFAULT_PARAMS) -> np.ndarray:
-    """(n,) bool: did the marble touch a wall during each step, inferred from states only.
-
-    ``states`` (n, 6) x, y, vx, vy, bx, by. Geometry gate (``near_tol_cm``), dynamic-model
-    violation (``res_tol_cm_s2``) starting contact, hysteresis (``sep_speed_cm_s``) keeping it;
-    see :class:`SegmentParams` for the defaults.
-    """
-    return analyse_contact(states, dt, geometry, params).contact
 
 
 # --- segmentation ------------------------------------------------------------------------------
@@ -311,36 +190,25 @@ def _wall_end_release(geometry: WallGeometry, ca: ContactAnalysis, states: np.nd
 
 def _split_guide(states: np.ndarray, a: int, b: int, dt: float,
                  p: SegmentParams) -> list[tuple[int, int]]:
-    """Split the free stretch a..b into guide pieces (at turns of the heading, or where the
-    marble slows and speeds up again; ``guide_split``) and by length."""
+    """Split the free stretch a..b into guide pieces at turns of the heading and by length."""
     max_steps = max(1, int(round(p.guide_max_s / dt)))
     min_steps = max(1, int(round(p.guide_min_s / dt)))
     vel = states[:, 2:4]
     speed = np.linalg.norm(vel, axis=1)
     cuts = [a]
-    if p.guide_split == "slow":
-        # A local minimum of speed at least guide_slow_cm_s below the maxima on either side:
-        # the marble has arrived somewhere and sets off again.
-        mins, _ = find_peaks(-speed[a:b + 1], prominence=p.guide_slow_cm_s)
-        for k in [*(a + mins), b]:
-            while k - cuts[-1] > max_steps:
-                cuts.append(cuts[-1] + max_steps)
-            if a < k < b:
-                cuts.append(int(k))
-    else:
-        ref = None
-        for k in range(a + 1, b):
-            if speed[k] > p.heading_speed_cm_s:
-                h = vel[k] / speed[k]
-                if ref is None:
-                    ref = h
-                elif np.arccos(np.clip(h @ ref, -1.0, 1.0)) > p.guide_turn_rad:
-                    cuts.append(k)
-                    ref = h
-                    continue
-            if k - cuts[-1] >= max_steps:
+    ref = None
+    for k in range(a + 1, b):
+        if speed[k] > p.heading_speed_cm_s:
+            h = vel[k] / speed[k]
+            if ref is None:
+                ref = h
+            elif np.arccos(np.clip(h @ ref, -1.0, 1.0)) > p.guide_turn_rad:
                 cuts.append(k)
-                ref = vel[k] / speed[k] if speed[k] > p.heading_speed_cm_s else None
+                ref = h
+                continue
+        if k - cuts[-1] >= max_steps:
+            cuts.append(k)
+            ref = vel[k] / speed[k] if speed[k] > p.heading_speed_cm_s else None
     cuts.append(b)
     pieces = [(cuts[i], cuts[i + 1]) for i in range(len(cuts) - 1)]
     merged: list[tuple[int, int]] = []
@@ -373,7 +241,7 @@ def segment_game(states: np.ndarray, dt: float, geometry: WallGeometry,
 
     Every instance ends at the row where the next primitive starts; ``subgoal`` is that row.
     """
-    s = _as_states(states)
+    s = as_states(states)
     n = len(s)
     p = params
     act = np.full((n, 2), np.nan) if actions is None else np.asarray(actions, dtype=float)

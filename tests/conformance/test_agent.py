@@ -1,4 +1,4 @@
-"""The primitive agent's kernels (``learn.maze.agent``, ``learn.maze.agent_jit``) against the numpy
+"""The primitive agent's kernels (``learn.maze.agent`` and the modules it calls) against the numpy
 oracles (``tests/oracles``): LWPR prediction, online contact, corners, wall normals, Q tables,
 memory selection, and whole runs of test and practice games (the same rates and primitives, step by
 step, on the same physics); and the Python-stepped loop against the compiled one."""
@@ -12,7 +12,6 @@ from experiments.maze.config import LfoConfig, PracticeSettings
 from experiments.maze.lfo import learn_from_observation, wall_normals
 from experiments.maze.play import SteppedAgent, run_games, run_stepped
 from experiments.paths import resolve_path
-from learn.direct_q_jit import new_table
 from learn.lwpr import LWPR
 from learn.lwpr_jit import (
     local_model,
@@ -21,10 +20,18 @@ from learn.lwpr_jit import (
     predict,
     write_local,
 )
-from learn.maze import agent_jit as aj
+from learn.maze import contact, q_values
 from learn.maze.agent import agent_arrays
 from learn.maze.execution import PRIMITIVES
-from learn.maze.practice import PracticeParams, PrimitiveReward, QState, learner_arrays, q_params
+from learn.maze.memory import subgoal
+from learn.maze.practice import (
+    PracticeParams,
+    PrimitiveReward,
+    QState,
+    corner_id,
+    learner_arrays,
+    q_params,
+)
 from learn.maze.segmentation import segment_game
 from oracles.execution_numpy import OnlineContact, make_agent, make_learner, play_agent, practise
 from oracles.lwpr_numpy import NumpyLWPR
@@ -92,7 +99,7 @@ def test_compact_local_models_give_the_same_bits() -> None:
 
 
 def test_online_contact_matches_numpy(teacher_games) -> None:
-    p = aj.ContactParams(near_tol_cm=0.05, res_tol_cm_s2=2.0, mu_rr=0.0012, sep_speed_cm_s=0.1,
+    p = contact.ContactParams(near_tol_cm=0.05, res_tol_cm_s2=2.0, mu_rr=0.0012, sep_speed_cm_s=0.1,
                          jump_cm=0.5, marble_radius_cm=BOARD.spec.marble_radius_cm, dt=1 / 60)
     oc = OnlineContact(BOARD, 1, 1 / 60)
     walls = np.zeros(len(BOARD.capsules), dtype=np.bool_)
@@ -100,7 +107,7 @@ def test_online_contact_matches_numpy(teacher_games) -> None:
     got, want = [], []
     for k in range(1, len(states)):
         want.append(bool(oc(states[k - 1:k], states[k:k + 1], np.array([0]))[0]))
-        got.append(aj.online_contact(BOARD.capsules, states[k - 1], states[k], walls, p))
+        got.append(contact.online_contact(BOARD.capsules, states[k - 1], states[k], walls, p))
         assert (walls == oc.state[0]).all()
     assert got == want and 0.1 < np.mean(got) < 0.9  # contact both made and lost
 
@@ -116,13 +123,13 @@ def test_corners_and_wall_normals_match_numpy(teacher_games, skills) -> None:
         q = PracticeParams(corner_dot=dot)
         want = corner_contact(BOARD, slow, q, BOARD.spec.marble_radius_cm)
         arrival = agent_arrays(skills, BOARD, LfoConfig().execution, q, 1 / 60).corner
-        got = [aj.corner_id(BOARD.capsules, s, BOARD.spec.marble_radius_cm, arrival, near, nrm)
+        got = [corner_id(BOARD.capsules, s, BOARD.spec.marble_radius_cm, arrival, near, nrm)
                for s in slow]
         assert got == want.tolist()
         corners.append((want >= 0).sum())
     assert corners[0] > 10 and corners[1] < corners[0]
     assert (corner_contact(BOARD, states, PracticeParams(), 0.6) == -1).sum() > 0.5 * len(states)
-    n = np.array([aj.wall_normal(BOARD.capsules, x, y) for x, y in states[::7, 0:2]])
+    n = np.array([contact.wall_normal(BOARD.capsules, x, y) for x, y in states[::7, 0:2]])
     np.testing.assert_allclose(n, wall_normals(BOARD, states[::7, 0:2]), atol=1e-12)
 
 
@@ -131,22 +138,22 @@ def test_q_tables_match_numpy() -> None:
     p = PracticeParams(C=1000.0)
     X = rng.normal(size=(30, 6)) * [1, 1, 3, 3, 0.01, 0.01]
     ref = QTables(X, p)
-    t = new_table(p.C, capacity=8, n_values=1)  # will grow
-    qv = aj.QValues(lwpr=False, has_cells=np.zeros(len(X), dtype=np.bool_),
-                    q_max=np.full(len(X), p.C), qm=aj.no_q_models(), qp=q_params(p))
-    has, q_max, qp, sc = qv.has_cells, qv.q_max, qv.qp, aj.new_scratch(len(X), 4)
+    t = q_values.new_table(p.C, capacity=8, n_values=1)  # will grow
+    qv = q_values.QValues(lwpr=False, has_cells=np.zeros(len(X), dtype=np.bool_),
+                          q_max=np.full(len(X), p.C), qm=q_values.no_q_models(), qp=q_params(p))
+    has, q_max, qp, sc = qv.has_cells, qv.q_max, qv.qp, q_values.new_scratch(len(X), 4)
     for _ in range(300):
         e = rng.choice(len(X), 4, replace=False)
         q = X[e[0]] + rng.normal(size=6) * [0.3, 0.3, 2, 2, 0.01, 0.01]
         w = rng.dirichlet(np.ones(4))
         r, f = rng.normal() * 100, rng.normal() * 500
-        assert aj.q_value(t, qv, q, X, e, w, sc) == pytest.approx(
+        assert q_values.q_value(t, qv, q, X, e, w, sc) == pytest.approx(
             ref.value(q[None], e[None], w[None])[0], rel=1e-12)
         ref.update(q[None], e[None], w[None], np.array([r]), np.array([f]))
-        t = aj.q_update(t, qv, q, X, e, w, r, f)
+        t = q_values.q_update(t, qv, q, X, e, w, r, f)
     assert t.n_rows[0] == ref.table.n_rows
     probe = X[3] + np.array([0.2, -0.05, 0.5, -3.0, 0.0, 0.004])
-    assert aj.relative_cell(probe, X, 3, qp.edges) == ref.cells.index(probe - X[3])
+    assert q_values.relative_cell(probe, X, 3, qp.edges) == ref.cells.index(probe - X[3])
     keys = ref.table.slot_key[ref.table.slot_key >= 0]
     assert np.flatnonzero(has).tolist() == sorted({int(k) // 5**6 for k in keys})
     rows = ref.table.slot_row[ref.table.slot_key >= 0]
@@ -159,23 +166,24 @@ def test_memory_subgoal_with_q_scale_matches_numpy(skills) -> None:
     p = PracticeParams()
     qt = QTables(mem.X_, p)
     ag = agent_arrays(skills, BOARD, LfoConfig().execution, p, 1 / 60)
-    t = new_table(p.C, n_values=1)
-    qv = aj.QValues(lwpr=False, has_cells=np.zeros(len(mem.X_), dtype=np.bool_),
-                    q_max=np.full(len(mem.X_), p.C), qm=aj.no_q_models(), qp=q_params(p))
+    t = q_values.new_table(p.C, n_values=1)
+    qv = q_values.QValues(lwpr=False, has_cells=np.zeros(len(mem.X_), dtype=np.bool_),
+                          q_max=np.full(len(mem.X_), p.C), qm=q_values.no_q_models(),
+                          qp=q_params(p))
     Q = mem.X_[rng.integers(len(mem.X_), size=200)] + rng.normal(size=(200, 6)) * 0.05
     for q in Q[:100]:  # Q values far from C near half the queries' experiences
         e = rng.choice(len(mem.X_), 4, replace=False)
         w = np.full(4, 0.25)
         r = rng.choice([-50_000.0, 30_000.0])
         qt.update(q[None], e[None], w[None], np.array([r]), np.zeros(1))
-        t = aj.q_update(t, qv, q, mem.X_, e, w, r, 0.0)
+        t = q_values.q_update(t, qv, q, mem.X_, e, w, r, 0.0)
     kinds, theta, nb = mem.set_scale(qt.scale).subgoal(Q)
     N = mem.n_neighbours
     idx, wt, th = np.zeros(N, np.int64), np.zeros(N), np.zeros(6)
-    sc = aj.new_scratch(len(mem.X_), N)
+    sc = q_values.new_scratch(len(mem.X_), N)
     names = np.array(sorted(set(mem.kinds_)))
     for k, q in enumerate(Q):
-        kind = aj.subgoal(ag.mem, t, qv, True, q, idx, wt, th, sc)
+        kind = subgoal(ag.mem, t, qv, True, q, idx, wt, th, sc)
         assert PRIMITIVES[kind] == kinds[k]
         np.testing.assert_array_equal(idx, nb.index[k])
         np.testing.assert_allclose(wt, nb.weight[k], rtol=1e-9, atol=1e-300)
@@ -273,10 +281,9 @@ def test_practice_follows_the_numpy_learner(skills, representation: str) -> None
     assert updates > 20 and state.size > 10 and len(times) == 4
 
 
-@pytest.mark.parametrize("cut", [0.0, 0.5, None])
-def test_reward_matches_numpy(cut: float | None) -> None:
-    from learn.maze.agent import reward
-    from learn.maze.practice import reward_terms
+@pytest.mark.parametrize("cut", [0.0, 0.5, -1.0])
+def test_reward_matches_numpy(cut: float) -> None:
+    from learn.maze.practice import reward, reward_terms
 
     r = PrimitiveReward(no_progress_cm=cut)
     rw = reward_terms(r)
@@ -292,10 +299,11 @@ def test_lwpr_q_matches_numpy() -> None:
     rng = np.random.default_rng(5)
     p = PracticeParams(C=1000.0)
     X = rng.normal(size=(20, 6)) * [1, 1, 3, 3, 0.01, 0.01]
-    ref, qm, qp = QLwpr(X, p), aj.new_q_models(len(X), p.lwpr, p.lwpr_input_scale), q_params(p)
-    qv = aj.QValues(lwpr=True, has_cells=np.zeros(len(X), dtype=np.bool_),
-                    q_max=np.full(len(X), p.C), qm=qm, qp=qp)
-    sc = aj.new_scratch(len(X), 4)
+    ref, qp = QLwpr(X, p), q_params(p)
+    qm = q_values.new_q_models(len(X), p.lwpr, p.lwpr_input_scale)
+    qv = q_values.QValues(lwpr=True, has_cells=np.zeros(len(X), dtype=np.bool_),
+                          q_max=np.full(len(X), p.C), qm=qm, qp=qp)
+    sc = q_values.new_scratch(len(X), 4)
     x, z = sc.x, sc.z
     probes = []
     for _ in range(200):
@@ -304,11 +312,11 @@ def test_lwpr_q_matches_numpy() -> None:
         w = rng.dirichlet(np.ones(4)) * (rng.random(4) > 0.2)  # some weights 0
         r, f = rng.normal() * 3000, rng.normal() * 3000
         ref.update(q[None], e[None], w[None], np.array([r]), np.array([f]))
-        aj.lwpr_q_update(qv, q, X, e, w, r, f, sc)
+        q_values.lwpr_q_update(qv, q, X, e, w, r, f, sc)
         probes.append((q, e))
     for q, e in probes:
         want = ref.values(q[None], e[None])[0]
-        got = [aj.lwpr_q_at(qm, q, X, i, p.C, x, z) for i in e]
+        got = [q_values.lwpr_q_at(qm, q, X, i, p.C, x, z) for i in e]
         np.testing.assert_allclose(got, want, rtol=1e-9)
     assert {int(i) for i in np.flatnonzero(qm.n_rf)} == set(ref.models)
     assert all(qm.n_rf[i] == ref.models[i].n_receptive_fields_ for i in ref.models)
@@ -318,8 +326,8 @@ def test_lwpr_q_matches_numpy() -> None:
     # y_max bounds every prediction (the selection's pruning relies on it), and not loosely.
     for q, e in probes:
         for i in e:
-            assert aj.lwpr_q_at(qm, q, X, i, p.C, x, z) - p.C <= qm.y_max[i]
-    tight = np.array([max(aj.lwpr_q_at(qm, q, X, i, p.C, x, z) for q, _ in probes) - p.C
+            assert q_values.lwpr_q_at(qm, q, X, i, p.C, x, z) - p.C <= qm.y_max[i]
+    tight = np.array([max(q_values.lwpr_q_at(qm, q, X, i, p.C, x, z) for q, _ in probes) - p.C
                       for i in ref.models])
     bound = qm.y_max[list(ref.models)]
     pos = bound > 0  # a model that predicts only negative values has the bound 0 (y = 0 outside)
@@ -410,17 +418,17 @@ def test_python_policy_path_acts_as_the_kernel_path_in_wall_frames(teacher_games
 
 
 def test_online_contact_kernel_is_the_offline_segmentation_rule(teacher_games) -> None:
-    """Segmentation's contact (``learn.maze.segmentation.infer_contact``, vectorised over a game,
+    """Segmentation's contact (``learn.maze.contact.infer_contact``, vectorised over a game,
     for boards with rectangles too) and the agent's online kernel are one rule: on a capsule
     board the contact of step k -> k + 1 is the same."""
-    from learn.maze.segmentation import infer_contact
+    from learn.maze.contact import infer_contact
 
-    p = aj.contact_params(BOARD.spec.marble_radius_cm, 1 / 60)  # the agent's: segmentation's
+    p = contact.contact_params(BOARD.spec.marble_radius_cm, 1 / 60)  # the agent's: segmentation's
     for steps in teacher_games:
         states = np.ascontiguousarray(steps[:, 1:7])
         offline = infer_contact(states, 1 / 60, BOARD)
         walls = np.zeros(len(BOARD.capsules), dtype=np.bool_)
-        online = [aj.online_contact(BOARD.capsules, states[k], states[k + 1], walls, p)
+        online = [contact.online_contact(BOARD.capsules, states[k], states[k + 1], walls, p)
                   for k in range(len(states) - 1)]
         assert (offline[:-1] == np.array(online)).all()
         assert 0.05 < np.mean(online) < 0.95

@@ -12,8 +12,9 @@ import pytest
 from experiments.maze.config import DirectQConfig
 from experiments.maze.direct_q import play_trials, play_trials_compiled
 from experiments.paths import resolve_path
-from learn import direct_q_jit as jit
-from learn.direct_q import DirectQParams, StateGrid
+from learn.maze import direct_q as jit
+from learn.maze import q_values
+from learn.maze.direct_q import DirectQParams, StateGrid
 from oracles import direct_q_numpy as oracle
 from oracles.direct_q_numpy import DirectQ, SparseQTable, softmax_choice, splitmix_uniform
 from sim.maze import compiled
@@ -166,14 +167,14 @@ def test_scalar_table_and_update_match_numpy() -> None:
     lr = jit.learner((28.0, 23.5), p, 1 / 60)
     rng = np.random.default_rng(1)
     keys = rng.integers(0, 52_684_800, 40_000)  # repeats and growth past the first capacity
-    t = jit.new_table(p.q_init, capacity=1 << 10)
+    t = q_values.new_table(p.q_init, capacity=1 << 10)
     ref = SparseQTable(9, p.q_init, capacity=1 << 10)
     rows = []
     for k in keys:
-        r = jit.table_row(t, int(k))
+        r = q_values.table_row(t, int(k))
         if r < 0:
-            t = jit.grown(t, p.q_init)
-            r = jit.table_row(t, int(k))
+            t = q_values.grown(t, p.q_init)
+            r = q_values.table_row(t, int(k))
         rows.append(r)
     ref_rows = [int(ref.rows(np.array([k]))[0]) for k in keys]
     assert rows == ref_rows and t.n_rows[0] == len(np.unique(keys))

@@ -1,5 +1,5 @@
 """Brute-force numpy reference of DIRECT's learner (the vectorised learner the project had
-before it was written once as kernels in ``learn.direct_q_jit``), with its lockstep driver.
+before it was written once as kernels in ``learn.maze.direct_q``), with its lockstep driver.
 
 Many independent trials learn at once as lanes: one ``SparseQTable`` shared by all trials of a
 process, keyed by (trial slot, state), every step vectorised across lanes. The tests compare
@@ -15,7 +15,7 @@ from experiments.maze.config import DirectQConfig
 from experiments.maze.direct_q import demo_picks, trial_streams
 from experiments.maze.direct_q_demos import padded_demos
 from experiments.paths import resolve_path
-from learn.direct_q import DirectQParams, StateGrid, action_deltas
+from learn.maze.direct_q import DirectQParams, StateGrid, action_deltas
 from sim.maze.board import Board
 from sim.maze.game import MazeGames, StepResult
 

@@ -12,10 +12,10 @@ import numpy as np
 import pandas as pd
 
 from experiments.maze.lfo import wall_normals
+from learn.maze.contact import DEFAULT_THRESHOLDS, ROLL_ACC_CM_S2, ContactThresholds, WallGeometry
 from learn.maze.execution import PRIMITIVES, WALL_KINDS, ExecutionParams, Policy, relative_state
 from learn.maze.memory import Neighbours, PrimitiveMemory
 from learn.maze.practice import PracticeParams, PrimitiveReward
-from learn.maze.segmentation import DEFAULT_PARAMS, ROLL_ACC_CM_S2, SegmentParams, WallGeometry
 from oracles.memory_numpy import NumpyMemory
 from oracles.practice_numpy import PracticeLearner, QLwpr, QTables, corner_contact
 from sim.maze.game import MazeGames
@@ -212,7 +212,7 @@ class OnlineContact:
     """
 
     def __init__(self, geometry: WallGeometry, n_lanes: int, dt: float,
-                 params: SegmentParams = DEFAULT_PARAMS):
+                 params: ContactThresholds = DEFAULT_THRESHOLDS):
         self.geometry, self.dt, self.p = geometry, dt, params
         self.state = np.zeros((n_lanes, len(geometry.capsules) + len(geometry.rects)), bool)
 

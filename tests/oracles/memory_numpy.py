@@ -1,5 +1,5 @@
 """The memory's query in numpy (weighted distances, selection, neighbours, kernel regression,
-with a per-experience scale hook): the test oracle of ``learn.maze.agent_jit.subgoal``."""
+with a per-experience scale hook): the test oracle of ``learn.maze.memory.subgoal``."""
 
 from __future__ import annotations
 

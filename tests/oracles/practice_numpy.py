@@ -1,6 +1,6 @@
 """The practice learner in numpy, vectorised across lanes: the test oracle of the kernels in
-``learn.maze.agent`` / ``learn.maze.agent_jit`` (Q tables, LWPR-encoded Q, rewards, corner
-arrival)."""
+``learn.maze.practice``, ``learn.maze.q_values`` and ``learn.maze.memory`` (Q tables, LWPR-encoded
+Q, rewards, corner arrival)."""
 
 from __future__ import annotations
 
@@ -18,8 +18,7 @@ def reward_of(rw: PrimitiveReward, progress_cm: np.ndarray, duration_s: np.ndarr
               hole: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """Reward per ended primitive (all arguments broadcast; flags are bool arrays)."""
     progress_cm = np.asarray(progress_cm)
-    if rw.no_progress_cm is not None:
-        no_progress = np.asarray(no_progress) | (progress_cm <= rw.no_progress_cm)
+    no_progress = np.asarray(no_progress) | (progress_cm <= rw.no_progress_cm)
     return (rw.per_cm * progress_cm + rw.per_second * np.asarray(duration_s)
             + rw.no_progress * no_progress + rw.timeout * timeout
             + rw.corner * corner_first + rw.hole * hole + rw.goal * goal)

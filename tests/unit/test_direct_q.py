@@ -1,4 +1,4 @@
-"""learn.direct_q(_jit) and maze direct-q: discretisation, sparse table, update, softmax, reward,
+"""learn.maze.direct_q and maze direct-q: discretisation, sparse table, update, softmax, reward,
 lanes; the kernels against the numpy oracle (tests/oracles/direct_q_numpy.py)."""
 
 from __future__ import annotations
@@ -13,8 +13,9 @@ from click.testing import CliRunner
 from cli.maze import main
 from experiments.maze.config import DirectQConfig
 from experiments.maze.direct_q import play_trials
-from learn import direct_q_jit as jit
-from learn.direct_q import DirectQParams, StateGrid, action_deltas, replay_actions
+from learn.maze import direct_q as jit
+from learn.maze import q_values
+from learn.maze.direct_q import DirectQParams, StateGrid, action_deltas, replay_actions
 from oracles.direct_q_numpy import (
     DirectQ,
     SparseQTable,
@@ -103,7 +104,7 @@ def test_sparse_table_inserts_once_and_grows() -> None:
 def test_q_update_against_hand_computation() -> None:
     q = DirectQ((28.0, 23.5), 1, np.array([1], dtype=np.uint64))
     lr = jit.learner((28.0, 23.5), P, 1 / 60)
-    t = jit.new_table(P.q_init)
+    t = q_values.new_table(P.q_init)
     s = np.array([[5.0, 5.0, 0.0, 0.0, 0.0, 0.0]])
     s2 = np.array([[6.0, 5.0, 0.0, 0.0, 0.0, 0.0]])
     r1, r2 = q.rows(s), q.rows(s2)

@@ -1,4 +1,4 @@
-"""DIRECT's learner against known answers: the real kernels (``learn.direct_q_jit``: the softmax
+"""DIRECT's learner against known answers: the real kernels (``learn.maze.direct_q``: the softmax
 choice ``act``, ``learn_step`` with the paper's reward, the terminal rule and the Q update, and
 the sparse table with its growth) learn small discrete problems whose optimal Q is computed
 exactly here, by policy iteration on the same transitions; and their choices follow the softmax
@@ -9,7 +9,7 @@ The problems: a chain (3 actions: back, stay, forward; the goal at the end), and
 on with the fall's -1000. States are cells of the learner's own grid (1 cm cells; the marble at
 rest, the board level), so the kernels key them exactly as in a game.
 
-Mutants of ``learn.direct_q_jit`` tried once (not committed), each failing these tests:
+Mutants of ``learn.maze.direct_q`` tried once (not committed), each failing these tests:
 - the update bootstrapping from the mean of the next state's row instead of its max, or
   without the ``- Q`` term (the learned values leave Q* by 10^4-10^5); a discount of 1 or
   0.99 in the update instead of ``lr.discount`` (by 0.17-0.19 and 1.6-1.7); the terminal
@@ -25,9 +25,9 @@ import pytest
 from numba import njit
 from scipy.stats import chisquare
 
-from learn import direct_q_jit as jit
-from learn.direct_q import DirectQParams
-from learn.direct_q_jit import Learner, QTable, act, learn_step, new_table, state_row
+from learn.maze import direct_q as jit
+from learn.maze.direct_q import DirectQParams, Learner, act, learn_step, state_row
+from learn.maze.q_values import QTable, new_table, table_find
 
 GAMMA = 0.999  # the paper's discount, written out (not read from the params under test)
 Q_INIT = -500.0
@@ -146,7 +146,7 @@ def learned_q(p: Problem, temperature: float, n_games: int, fall_terminal: bool 
                n_games, 200, fall_terminal)
     q = np.full(p.nxt.shape, np.nan)
     for c, s in enumerate(p.states):
-        row = jit.table_find(t, jit.state_key(s, lr))
+        row = table_find(t, jit.state_key(s, lr))
         if row >= 0:
             q[c] = t.values[row]
     return q
@@ -237,7 +237,7 @@ def test_choices_follow_the_softmax() -> None:
     for temperature in (10.0, 2.0):
         draw_lr = jit.learner((6.0, 4.0), DirectQParams(temperature=temperature), 1 / 60)
         for x, y in ((0, 1), (1, 1), (3, 2), (4, 2)):
-            row = jit.table_find(t, jit.state_key(p.states[p.cell(x, y)], lr))
+            row = table_find(t, jit.state_key(p.states[p.cell(x, y)], lr))
             z = (t.values[row] - Q_INIT) / temperature
             probs = np.exp(z - z.max()) / np.exp(z - z.max()).sum()
             draws = _choices(t, row, draw_lr, np.uint64(1000 + x * 10 + y), 20_000)

@@ -48,7 +48,7 @@ def test_key_follows_the_compiled_sources_only(tmp_path):
 def test_the_real_key_covers_every_compiled_module():
     files = {p.relative_to(jit_cache.ROOT).as_posix()
              for p in import_closure(jit_cache.ROOT, jit_cache.PACKAGES, "numba")}
-    assert {"sim/maze/compiled.py", "learn/lwpr_jit.py", "learn/maze/agent_jit.py",
+    assert {"sim/maze/compiled.py", "learn/lwpr_jit.py", "learn/maze/q_values.py",
             "experiments/maze/play.py", "learn/maze/agent.py", "common/jit_cache.py"} <= files
     assert "experiments/maze/plots.py" not in files
 

@@ -61,9 +61,8 @@ def test_q_update_against_hand_computation_and_sparse_growth() -> None:
 
 
 def test_reward_terms() -> None:
-    """The kernel's reward (``learn.maze.agent.reward``) against the paper's terms by hand."""
-    from learn.maze.agent import reward
-    from learn.maze.practice import reward_terms
+    """The kernel's reward (``learn.maze.practice.reward``) against the paper's terms by hand."""
+    from learn.maze.practice import reward, reward_terms
 
     def r_of(r: PrimitiveReward):
         return lambda progress, duration, *flags: reward(reward_terms(r), progress, duration,
@@ -77,9 +76,6 @@ def test_reward_terms() -> None:
     assert r(0.0, 0.5, t, f, f, f, f) == pytest.approx(-5 - 50_000)
     assert r(0.0, 0.5, f, f, f, f, f) == pytest.approx(-5 - 50_000)  # flagged or not
     assert r(0.01, 0.5, f, f, f, f, f) == pytest.approx(0.01 - 5)
-    stall_only = r_of(PrimitiveReward(no_progress_cm=None))  # before: only the 15 s stall
-    assert stall_only(-3.0, 4.0, f, t, f, f, f) == pytest.approx(-3 - 40 - 20_000)
-    assert stall_only(0.0, 0.5, t, f, f, f, f) == pytest.approx(-5 - 50_000)
     assert r_of(PrimitiveReward(no_progress_cm=0.5))(0.4, 0.0, f, f, f, f, f) == -49_999.6
     assert r(2.0, 1.0, f, f, t, f, f) == pytest.approx(2 - 10 + 30_000)
     assert r(1.0, 1.0, f, f, f, t, f) == pytest.approx(1 - 10 - 50_000)
@@ -124,8 +120,8 @@ def test_learner_corner_reward_only_on_first_visit_and_idle_lanes_do_not_learn()
 
     p = PracticeParams(C=1.0, discount=0.8)
     q = QTables(np.zeros((1, 6)), p)
-    # the corner rule alone: these primitives move nowhere (no per-primitive no-progress term)
-    learner = PracticeLearner(q, PrimitiveReward(no_progress_cm=None), n_lanes=2)
+    # the corner rule alone: these primitives move nowhere (their no-progress term costs 0)
+    learner = PracticeLearner(q, PrimitiveReward(no_progress=0.0), n_lanes=2)
     learner.enabled[1] = False
     nb = _Nb([[0], [0]], [[1.0], [1.0]])
     state = np.zeros((2, 6))

@@ -9,13 +9,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from learn.maze.contact import ROLL_ACC_CM_S2, infer_contact
 from learn.maze.segmentation import (
     KINDS,
-    ROLL_ACC_CM_S2,
     STATE_COLS,
-    SegmentParams,
     expand_instances,
-    infer_contact,
     score_contact,
     segment_database,
     segment_game,
@@ -188,26 +186,3 @@ def test_expand_instances(synthetic):
         assert len(e.states) == e.end - e.start + 1 == len(e.actions)
     with pytest.raises(ValueError):
         expand_instances(inst, 0)
-
-
-def test_slow_split_cuts_guides_where_the_marble_slows_and_sets_off_again():
-    """``guide_split: slow`` cuts a free stretch at each pronounced minimum of speed (the
-    marble arrived somewhere); ``turn`` does not, since the heading never turns."""
-    board = Board(BoardSpec(name="open", size_cm=(40.0, 10.0), start=(3.0, 5.0),
-                            goal={"center": (38.0, 5.0), "radius": 1.0}))
-    # along +x: speed up, slow to ~0.5 cm/s at two points, speed up again in between
-    t = np.arange(240) * DT
-    speed = 3.0 - 2.5 * np.cos(2 * np.pi * t / 1.3) ** 2 * (np.abs(t - 1.3) < 1.2)
-    speed = np.maximum(speed, 0.5)
-    s = np.zeros((len(t), 6))
-    s[:, 0] = 3.0 + np.cumsum(speed) * DT
-    s[:, 1] = 5.0
-    s[:, 2] = speed
-    s[:, 4] = np.gradient(speed, DT) / ROLL_ACC_CM_S2  # the tilt that accelerates it
-    slow = [i for i in segment_game(s, DT, board, params=SegmentParams(guide_split="slow"))
-            if i.kind == "guide"]
-    turn = [i for i in segment_game(s, DT, board) if i.kind == "guide"]
-    ends = [i.end for i in slow[:-1]]
-    minima = np.flatnonzero((speed[1:-1] < speed[:-2]) & (speed[1:-1] <= speed[2:])) + 1
-    assert len(ends) >= 2 and all(np.min(np.abs(minima - e)) <= 2 for e in ends), (ends, minima)
-    assert len(turn) < len(slow)

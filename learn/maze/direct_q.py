@@ -1,6 +1,13 @@
-"""DIRECT's Q-learner for one trial, written once as numba kernels (paper A's Fig 10).
+"""DIRECT (paper A's direct state-to-action baseline, Fig 10): Q-learning on a grid over the maze
+state, its constants, and its learner written once as numba kernels.
 
-Both physics engines' trial loops call these: the compiled engine's fused numba loop
+Sutton & Barto sec. 6.5 Q-learning on a grid over the 6-D maze state: marble position in 1 cm
+cells, velocity in 10 cm/s cells over +-50 cm/s, board angles in 0.01 rad cells over +-0.14 rad
+(52,684,800 states, 9 actions: each board angle changes by -0.01, 0 or +0.01 rad per step).
+Softmax action choice p(a) ~ exp((Q(a) - Q_init) / t), counter-based uniforms, one sparse table
+(``learn.maze.q_values.QTable``) per trial.
+
+Both physics engines' trial loops call the kernels: the compiled engine's fused numba loop
 (``experiments.maze.direct_q_compiled``) and the pymunk engine's Python loop over lanes
 (``experiments.maze.direct_q``). Per control step: ``act`` (softmax over Q - Q_init with a
 counter-based uniform), the game step (the engine's), then ``learn_step`` (the paper's reward,
@@ -9,10 +16,6 @@ updates before the first game. ``lanes_act`` / ``lanes_learn`` / ``lanes_rows`` 
 several trials' tables (a typed List, one per lane) in one call, because a call from Python
 costs more than a lane's step. ``tests/oracles/direct_q_numpy.py`` is the brute-force numpy
 reference the tests compare every kernel against.
-
-The sparse table is open addressing with linear probing over int64 state keys; ``QTable`` holds
-its arrays; ``table_row`` returns -1 when a new key needs a larger table (``grown``);
-``visit`` does both.
 """
 
 from __future__ import annotations
@@ -22,19 +25,82 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 from numba.typed import List
+from pydantic import Field
 
 from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
-from common.jit_copy import copy_rows
+from common.params import Params
 
-from .direct_q import DirectQParams, StateGrid, action_deltas
+from .q_values import QTable, visit
 
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)  # splitmix64's constants
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
-_EMPTY = -1
-KEY_LIMIT = 2**31  # state keys are stored as int32
 
 
+# --- the constants, the grid, the demos' actions -----------------------------------------------
+class DirectQParams(Params):
+    """The paper's constants for the DIRECT learner (paper A's direct mapping baseline)."""
+
+    position_cell_cm: float = Field(1.0, gt=0)
+    velocity_cell_cm_s: float = Field(10.0, gt=0)
+    velocity_max_cm_s: float = Field(50.0, gt=0)
+    angle_cell_rad: float = Field(0.01, gt=0)
+    angle_max_rad: float = Field(0.14, gt=0)
+    angle_step_rad: float = Field(0.01, gt=0)  # change of each board angle per action
+    step_size: float = Field(0.2, gt=0, le=1)
+    discount: float = Field(0.999, ge=0, le=1)
+    q_init: float = -500.0
+    temperature: float = Field(10.0, gt=0)
+
+
+class StateGrid:
+    """Discretisation of (mx, my, vx, vy, bx, by) into one integer per state: the constants
+    (:func:`state_key` maps a state to its index)."""
+
+    def __init__(self, board_size_cm: tuple[float, float], p: DirectQParams):
+        w, h = board_size_cm
+        self.lo = np.array([0.0, 0.0, -p.velocity_max_cm_s, -p.velocity_max_cm_s,
+                            -p.angle_max_rad, -p.angle_max_rad])
+        self.cell = np.array([p.position_cell_cm, p.position_cell_cm, p.velocity_cell_cm_s,
+                              p.velocity_cell_cm_s, p.angle_cell_rad, p.angle_cell_rad])
+        self.n = np.array([np.ceil(w / p.position_cell_cm), np.ceil(h / p.position_cell_cm),
+                           round(2 * p.velocity_max_cm_s / p.velocity_cell_cm_s),
+                           round(2 * p.velocity_max_cm_s / p.velocity_cell_cm_s),
+                           round(2 * p.angle_max_rad / p.angle_cell_rad),
+                           round(2 * p.angle_max_rad / p.angle_cell_rad)], dtype=np.int64)
+        self.n_states = int(np.prod(self.n))
+        # Mixed-radix strides: index = sum_j cell_j * stride_j.
+        self.stride = np.concatenate([np.cumprod(self.n[::-1])[::-1][1:], [1]]).astype(np.int64)
+        self.inv_cell = 1.0 / self.cell
+        self.top = self.n - 1
+
+
+def action_deltas(p: DirectQParams) -> np.ndarray:
+    """(9, 2) board-angle changes per step of the 9 joint actions (row = 3 * ix + iy)."""
+    steps = np.array([-1.0, 0.0, 1.0]) * p.angle_step_rad
+    return np.stack(np.meshgrid(steps, steps, indexing="ij"), -1).reshape(9, 2)
+
+
+def replay_actions(tilts_rad: np.ndarray, p: DirectQParams) -> np.ndarray:
+    """The 9-action sequence that follows an observed tilt path (n + 1, 2), one action per step
+    (teacher demos). A teacher turns the board by far less than one step per 60 Hz step, so
+    mapping each step's change to the nearest action on its own rounds 96-98% of them to "no
+    change" and a replay would teach "never tilt". Instead, per axis the board the actions would
+    have turned is kept, and a step of
+    ``angle_step_rad`` is taken whenever the observed tilt has moved a whole step away from it,
+    so the replayed board stays within one step of the teacher's."""
+    held = tilts_rad[0].astype(float).copy()
+    k = np.ones((len(tilts_rad) - 1, 2), dtype=np.int64)  # 1: no change
+    for i, tilt in enumerate(tilts_rad[1:]):
+        for j in range(2):
+            if tilt[j] - held[j] >= p.angle_step_rad:
+                k[i, j], held[j] = 2, held[j] + p.angle_step_rad
+            elif held[j] - tilt[j] >= p.angle_step_rad:
+                k[i, j], held[j] = 0, held[j] - p.angle_step_rad
+    return 3 * k[:, 0] + k[:, 1]
+
+
+# --- the learner, compiled --------------------------------------------------------------------
 class Learner(NamedTuple):
     """The learner's constants in arrays numba can take."""
 
@@ -52,25 +118,9 @@ class Learner(NamedTuple):
 def learner(board_size_cm: tuple[float, float], p: DirectQParams, dt: float) -> Learner:
     """Pack ``DirectQParams`` (and the control period, for the action rates)."""
     g = StateGrid(board_size_cm, p)
-    return Learner(g.lo.copy(), g.inv_cell.copy(), g.top.copy(), g.stride.copy(),
-                   action_deltas(p) / dt, p.q_init, p.temperature, p.step_size, p.discount)
-
-
-class QTable(NamedTuple):
-    """One trial's sparse table: slots (capacity, 2) of key and row (capacity a power of two;
-    key and row side by side in 32 bits each, so a probe touches one cache line and the slots
-    stay small: the probes are cache misses once the table is large), values (rows, 9).
-    Keys must be below 2^31 (``KEY_LIMIT``; the paper's grid has 52,684,800 states)."""
-
-    slots: np.ndarray
-    values: np.ndarray
-    n_rows: np.ndarray  # (1,) int64, rows in use
-
-
-def new_table(q_init: float, capacity: int = 1 << 16, n_values: int = 9) -> QTable:
-    """An empty table with n_values values per row (DIRECT: one per action)."""
-    return QTable(np.full((capacity, 2), _EMPTY, dtype=np.int32),
-                  np.full((capacity // 2, n_values), q_init), np.zeros(1, dtype=np.int64))
+    return Learner(lo=g.lo.copy(), inv_cell=g.inv_cell.copy(), top=g.top.copy(),
+                   stride=g.stride.copy(), rates=action_deltas(p) / dt, q_init=p.q_init,
+                   temperature=p.temperature, step_size=p.step_size, discount=p.discount)
 
 
 @njit(cache=True, inline="always")
@@ -84,67 +134,6 @@ def state_key(s: np.ndarray, lr: Learner) -> int:
         c = min(max(c, 0), lr.top[j])
         key += c * lr.stride[j]
     return key
-
-
-@njit(cache=True, inline="always")
-def _home(key: int, capacity: int) -> int:
-    bits = np.uint64(64 - int(np.log2(capacity)))
-    return np.int64((np.uint64(key) * _GOLDEN) >> bits)
-
-
-@njit(cache=True)
-def grown(t: QTable, q_init: float) -> QTable:
-    """A copy of the table with twice the slots (rows keep their numbers)."""
-    cap = t.slots.shape[0] * 2
-    slots = np.full((cap, 2), _EMPTY, dtype=np.int32)
-    mask = cap - 1
-    for s in range(t.slots.shape[0]):
-        k = t.slots[s, 0]
-        if k != _EMPTY:
-            h = _home(k, cap)
-            while slots[h, 0] != _EMPTY:
-                h = (h + 1) & mask
-            slots[h, 0], slots[h, 1] = k, t.slots[s, 1]
-    values = np.full((cap // 2, t.values.shape[1]), q_init)
-    copy_rows(values, t.values, t.n_rows[0])
-    return QTable(slots, values, t.n_rows)
-
-
-@njit(cache=True, inline="always")
-def table_row(t: QTable, key: int) -> int:
-    """The key's row, inserted (values at Q_init) if new; -1 if the key is new and inserting it
-    would push the load over one half: then retry on ``grown(t)`` (growing only on a miss).
-    Rows are numbered in insertion order."""
-    cap = t.slots.shape[0]
-    mask = cap - 1
-    h = _home(key, cap)
-    while True:
-        k = t.slots[h, 0]
-        if k == key:
-            return t.slots[h, 1]
-        if k == _EMPTY:
-            break
-        h = (h + 1) & mask
-    if 2 * (t.n_rows[0] + 1) > cap:
-        return -1
-    row = t.n_rows[0]
-    t.slots[h, 0], t.slots[h, 1] = key, row
-    t.n_rows[0] = row + 1
-    return row
-
-
-@njit(cache=True, inline="always")
-def table_find(t: QTable, key: int) -> int:
-    """The key's row, or -1 if it was never inserted (a lookup that inserts nothing)."""
-    mask = t.slots.shape[0] - 1
-    h = _home(key, t.slots.shape[0])
-    while True:
-        k = t.slots[h, 0]
-        if k == key:
-            return t.slots[h, 1]
-        if k == _EMPTY:
-            return -1
-        h = (h + 1) & mask
 
 
 @njit(cache=True, inline="always")
@@ -191,16 +180,6 @@ def q_update(values: np.ndarray, row: int, a: int, reward: float, next_row: int,
             future = max(future, values[next_row, b])
     q = values[row, a]
     values[row, a] = q + lr.step_size * (reward + lr.discount * future - q)
-
-
-@njit(cache=True, inline="always")
-def visit(t: QTable, key: int, q_init: float) -> tuple[QTable, int]:
-    """The key's table row, growing the table first when it must (rare)."""
-    row = table_row(t, key)
-    if row < 0:
-        t = grown(t, q_init)
-        row = table_row(t, key)
-    return t, row
 
 
 @njit(cache=True, inline="always")

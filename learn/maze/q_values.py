@@ -1,22 +1,21 @@
-"""The primitive agent's and its practice learner's pieces as scalar numba code, for one lane
-at a time; :mod:`learn.maze.agent` puts them together into one control step.
+"""Q values, the learning from practice's and DIRECT's: one sparse table, and Q over the state
+relative to each stored experience as tables or as LWPR models (numba, one query at a time).
 
-- :func:`online_contact`: contact inferred from two observed states and the wall geometry,
-  with per-wall hysteresis (the online form of ``learn.maze.segmentation.infer_contact``);
-- :func:`corner_id`: resting in a corner (the practice reward's arrival);
-- :func:`wall_normal`: the unit vector toward the nearest wall (the wall hold);
-- :func:`relative_cell`, :func:`q_at`, :func:`q_update`: Q tables over the query's state
-  relative to each experience;
-- :func:`lwpr_q_at`, :func:`lwpr_q_update`: Q as one LWPR model per experience (``QModels``);
-- :func:`q_of`, :func:`q_value`: the Q of one experience, and the kernel-weighted Q, of either;
-- :func:`subgoal`: the memory's selection and kernel-regression subgoal, distances reshaped by Q.
+- The sparse table (:class:`QTable`): open addressing with linear probing over int64 keys, rows
+  of values (DIRECT: a state's 9 actions; practice: one cell's Q); :func:`table_row` returns -1
+  when a new key needs a larger table (:func:`grown`), :func:`visit` does both,
+  :func:`table_find` looks up without inserting.
+- Practice's Q tables (paper A, Sec. 3): per experience, 5 cells per dimension of the query's
+  state relative to it (:func:`relative_cell`), Q = C where never updated (:func:`q_at`), the
+  update of eqs. 5-6 (:func:`q_update`), and the distance multiplier (:func:`scale_factor`).
+- Q as one LWPR model per experience (:class:`QModels`, :func:`lwpr_q_at`,
+  :func:`lwpr_q_update`), so the discretisation is learned.
+- Either: :func:`q_of` (one experience) and :func:`q_value` (the kernel-weighted Q).
 
-Q travels as one ``QValues`` (tables or models, and their constants) with a ``QScratch``.
-
-The numpy versions they replaced are the oracles in ``tests/oracles/``;
-``tests/conformance/test_agent.py`` checks each against its oracle. Walls are capsules
-(x0, y0, x1, y1, radius) rows, as ``Board.capsules``; the learner sees only observed states and
-the geometry.
+Practice's Q travels as one :class:`QValues` (tables or models, and their constants) with a
+:class:`QScratch`; the table is passed apart, as growing it replaces it. The numpy versions these
+replaced are the oracles in ``tests/oracles/`` (``practice_numpy``, ``direct_q_numpy``), and
+``tests/conformance/test_agent.py`` and ``tests/unit/test_direct_q.py`` check them.
 """
 
 from __future__ import annotations
@@ -29,7 +28,6 @@ from numba.typed import List
 
 from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
 from common.jit_copy import copy_rows
-from learn.direct_q_jit import QTable, grown, table_find, table_row
 from learn.lwpr import ACTIVE_W, LWPR
 from learn.lwpr_jit import (
     ACTIVE_R2,
@@ -45,131 +43,107 @@ from learn.lwpr_jit import (
 )
 from learn.lwpr_layout import Columns
 
-from .segmentation import DEFAULT_PARAMS, ROLL_ACC_CM_S2, SegmentParams
+# --- the sparse table ---------------------------------------------------------------------------
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing's multiplier
+_EMPTY = -1
+KEY_LIMIT = 2**31  # keys are stored as int32
 
+
+class QTable(NamedTuple):
+    """A sparse table (DIRECT: one per trial, keyed by state; practice: one, keyed by
+    experience and relative cell): slots (capacity, 2) of key and row (capacity a power of two;
+    key and row side by side in 32 bits each, so a probe touches one cache line and the slots
+    stay small: the probes are cache misses once the table is large), values (rows, n_values).
+    Keys must be below 2^31 (``KEY_LIMIT``; DIRECT's grid has 52,684,800 states)."""
+
+    slots: np.ndarray
+    values: np.ndarray
+    n_rows: np.ndarray  # (1,) int64, rows in use
+
+
+def new_table(q_init: float, capacity: int = 1 << 16, n_values: int = 9) -> QTable:
+    """An empty table with n_values values per row (DIRECT: one per action; practice: one)."""
+    return QTable(slots=np.full((capacity, 2), _EMPTY, dtype=np.int32),
+                  values=np.full((capacity // 2, n_values), q_init),
+                  n_rows=np.zeros(1, dtype=np.int64))
+
+
+@njit(cache=True, inline="always")
+def _home(key: int, capacity: int) -> int:
+    bits = np.uint64(64 - int(np.log2(capacity)))
+    return np.int64((np.uint64(key) * _GOLDEN) >> bits)
+
+
+@njit(cache=True)
+def grown(t: QTable, q_init: float) -> QTable:
+    """A copy of the table with twice the slots (rows keep their numbers)."""
+    cap = t.slots.shape[0] * 2
+    slots = np.full((cap, 2), _EMPTY, dtype=np.int32)
+    mask = cap - 1
+    for s in range(t.slots.shape[0]):
+        k = t.slots[s, 0]
+        if k != _EMPTY:
+            h = _home(k, cap)
+            while slots[h, 0] != _EMPTY:
+                h = (h + 1) & mask
+            slots[h, 0], slots[h, 1] = k, t.slots[s, 1]
+    values = np.full((cap // 2, t.values.shape[1]), q_init)
+    copy_rows(values, t.values, t.n_rows[0])
+    return QTable(slots, values, t.n_rows)  # positional: inside numba
+
+
+@njit(cache=True, inline="always")
+def table_row(t: QTable, key: int) -> int:
+    """The key's row, inserted (values at Q_init) if new; -1 if the key is new and inserting it
+    would push the load over one half: then retry on ``grown(t)`` (growing only on a miss).
+    Rows are numbered in insertion order."""
+    cap = t.slots.shape[0]
+    mask = cap - 1
+    h = _home(key, cap)
+    while True:
+        k = t.slots[h, 0]
+        if k == key:
+            return t.slots[h, 1]
+        if k == _EMPTY:
+            break
+        h = (h + 1) & mask
+    if 2 * (t.n_rows[0] + 1) > cap:
+        return -1
+    row = t.n_rows[0]
+    t.slots[h, 0], t.slots[h, 1] = key, row
+    t.n_rows[0] = row + 1
+    return row
+
+
+@njit(cache=True, inline="always")
+def table_find(t: QTable, key: int) -> int:
+    """The key's row, or -1 if it was never inserted (a lookup that inserts nothing)."""
+    mask = t.slots.shape[0] - 1
+    h = _home(key, t.slots.shape[0])
+    while True:
+        k = t.slots[h, 0]
+        if k == key:
+            return t.slots[h, 1]
+        if k == _EMPTY:
+            return -1
+        h = (h + 1) & mask
+
+
+@njit(cache=True, inline="always")
+def visit(t: QTable, key: int, q_init: float) -> tuple[QTable, int]:
+    """The key's table row, growing the table first when it must (rare)."""
+    row = table_row(t, key)
+    if row < 0:
+        t = grown(t, q_init)
+        row = table_row(t, key)
+    return t, row
+
+
+# --- Q tables over the state relative to each experience ---------------------------------------
 N_CELLS = 5
 N_CELLS_6 = N_CELLS**6
 
 
-# --- geometry and contact ---------------------------------------------------------------------
-@njit(cache=True, inline="always")
-def wall_surface(caps: np.ndarray, w: int, x: float, y: float) -> tuple[float, float, float]:
-    """``Board.wall_surfaces`` for one point and one capsule: (signed distance to the
-    surface, nearest surface point x, y)."""
-    ax, ay, bx, by, r = caps[w, 0], caps[w, 1], caps[w, 2], caps[w, 3], caps[w, 4]
-    abx, aby = bx - ax, by - ay
-    t = ((x - ax) * abx + (y - ay) * aby) / (abx * abx + aby * aby)
-    t = min(max(t, 0.0), 1.0)
-    fx, fy = ax + t * abx, ay + t * aby
-    vx, vy = x - fx, y - fy
-    dist = np.sqrt(vx * vx + vy * vy)
-    inv = 1.0 / max(dist, 1e-12)
-    return dist - r, fx - vx * inv * -r, fy - vy * inv * -r
-
-
-class ContactParams(NamedTuple):
-    """``SegmentParams``' contact constants, the marble radius and the control period."""
-
-    near_tol_cm: float
-    res_tol_cm_s2: float
-    mu_rr: float
-    sep_speed_cm_s: float
-    jump_cm: float
-    marble_radius_cm: float
-    dt: float
-
-
-def contact_params(marble_radius_cm: float, dt: float, sp: SegmentParams = DEFAULT_PARAMS
-                   ) -> ContactParams:
-    """Segmentation's contact constants (``sp``) for the online kernel."""
-    return ContactParams(near_tol_cm=sp.near_tol_cm, res_tol_cm_s2=sp.res_tol_cm_s2,
-                         mu_rr=sp.mu_rr, sep_speed_cm_s=sp.sep_speed_cm_s, jump_cm=sp.jump_cm,
-                         marble_radius_cm=float(marble_radius_cm), dt=float(dt))
-
-
-@njit(cache=True)
-def online_contact(caps: np.ndarray, prev: np.ndarray, now: np.ndarray, walls: np.ndarray,
-                   p: ContactParams) -> bool:
-    """Contact during the step from state prev to state now; ``walls`` (W,) bool is the lane's
-    per-wall contact state, updated in place (``OnlineContact.__call__``)."""
-    ax = (now[2] - prev[2]) / p.dt
-    ay = (now[3] - prev[3]) / p.dt
-    mx = ROLL_ACC_CM_S2 * (np.sin(now[4]) - p.mu_rr * np.cos(now[4]) * np.sign(prev[2]))
-    my = ROLL_ACC_CM_S2 * (np.sin(now[5]) - p.mu_rr * np.cos(now[5]) * np.sign(prev[3]))
-    jx = now[0] - prev[0] - now[2] * p.dt
-    jy = now[1] - prev[1] - now[3] * p.dt
-    jump = np.sqrt(jx * jx + jy * jy) > p.jump_cm
-    anyc = False
-    for w in range(caps.shape[0]):
-        d0, _, _ = wall_surface(caps, w, prev[0], prev[1])
-        d1, fx, fy = wall_surface(caps, w, now[0], now[1])
-        near = min(d0, d1) - p.marble_radius_cm < p.near_tol_cm
-        nx, ny = fx - now[0], fy - now[1]
-        inv = 1.0 / max(np.sqrt(nx * nx + ny * ny), 1e-12)
-        nx, ny = nx * inv, ny * inv
-        res_n = (ax - mx) * nx + (ay - my) * ny
-        v_n = now[2] * nx + now[3] * ny
-        evidence = near and res_n < -p.res_tol_cm_s2 and not jump
-        keep = near and v_n > -p.sep_speed_cm_s and not jump
-        walls[w] = evidence or (walls[w] and keep)
-        anyc = anyc or walls[w]
-    return anyc
-
-
-class CornerArrival(NamedTuple):
-    """When a resting marble has arrived in a corner (practice's corner reward)."""
-
-    speed_cm_s: float  # slower than this
-    gap_cm: float  # within this of two walls' surfaces
-    dot: float  # whose inward normals' dot product is below this
-
-
-@njit(cache=True)
-def corner_id(caps: np.ndarray, s: np.ndarray, radius: float, ca: CornerArrival,
-              near: np.ndarray, nrm: np.ndarray) -> int:
-    """``corner_contact`` for one state: the corner's id (two surfaces as one int) when the
-    marble has arrived in a corner by ``ca``, else -1. ``near`` (W,) int64 and ``nrm`` (W, 2):
-    scratch."""
-    speed_cm_s, gap_cm, corner_dot = ca.speed_cm_s, ca.gap_cm, ca.dot
-    if np.sqrt(s[2] * s[2] + s[3] * s[3]) >= speed_cm_s:
-        return -1
-    n_near = 0
-    for w in range(caps.shape[0]):
-        d, fx, fy = wall_surface(caps, w, s[0], s[1])
-        if d < radius + gap_cm:
-            vx, vy = s[0] - fx, s[1] - fy
-            inv = 1.0 / max(np.sqrt(vx * vx + vy * vy), 1e-12)
-            near[n_near] = w
-            nrm[n_near, 0], nrm[n_near, 1] = vx * inv, vy * inv
-            n_near += 1
-    if n_near < 2:
-        return -1
-    best, ba, bb = np.inf, 0, 0
-    for a in range(n_near):  # row-major first minimum, as np.argmin over the dot matrix
-        for b in range(n_near):
-            dot = nrm[a, 0] * nrm[b, 0] + nrm[a, 1] * nrm[b, 1]
-            if dot < best:
-                best, ba, bb = dot, a, b
-    if best >= corner_dot:
-        return -1
-    lo, hi = min(near[ba], near[bb]), max(near[ba], near[bb])
-    return lo * caps.shape[0] + hi
-
-
-@njit(cache=True)
-def wall_normal(caps: np.ndarray, x: float, y: float) -> tuple[float, float]:
-    """Unit vector from (x, y) toward the nearest wall surface."""
-    best, bx, by = np.inf, x, y
-    for w in range(caps.shape[0]):
-        d, fx, fy = wall_surface(caps, w, x, y)
-        if d < best:
-            best, bx, by = d, fx, fy
-    vx, vy = bx - x, by - y
-    inv = 1.0 / max(np.sqrt(vx * vx + vy * vy), 1e-12)
-    return vx * inv, vy * inv
-
-
-# --- Q tables over the state relative to each experience ---------------------------------------
 class QParams(NamedTuple):
     """``PracticeParams`` for the compiled loop: scale version and constants, cell edges."""
 
@@ -237,6 +211,7 @@ def q_update(t: QTable, qv: QValues, q: np.ndarray, X: np.ndarray, idx: np.ndarr
     return t
 
 
+# --- Q as one LWPR model per experience ---------------------------------------------------------
 # Columns of ``QModels.act`` after the 6 centres and 6 metric diagonals: the field's bound of
 # its local model (``field_bound``), its box (normalised offsets times norm_in), and its local
 # model, compact (``lwpr_jit.write_local``, room for all 6 projections).
@@ -275,10 +250,10 @@ def new_q_models(n_experiences: int, lwpr: dict, input_scale) -> QModels:
     for _ in range(n_experiences):
         rf.append(np.zeros((0, width)))
         act.append(np.zeros((0, ACT_COLS)))
-    return QModels(rf, act, np.zeros(n_experiences, dtype=np.int64),
-                   np.zeros(n_experiences),
-                   np.full((n_experiences, 6), np.inf), np.full((n_experiences, 6), -np.inf),
-                   fit_params(model), est.norm_in_.copy())
+    return QModels(rf=rf, act=act, n_rf=np.zeros(n_experiences, dtype=np.int64),
+                   y_max=np.zeros(n_experiences), lo=np.full((n_experiences, 6), np.inf),
+                   hi=np.full((n_experiences, 6), -np.inf), fp=fit_params(model),
+                   norm_in=est.norm_in_.copy())
 
 
 def no_q_models() -> QModels:
@@ -449,6 +424,7 @@ def lwpr_q_update(qv: QValues, q: np.ndarray, X: np.ndarray, idx: np.ndarray,
             qm.hi[e, k] += X[e, k]
 
 
+# --- either ---------------------------------------------------------------------------------------
 @njit(cache=True, inline="always")
 def q_of(t: QTable, qv: QValues, q: np.ndarray, X: np.ndarray, i: int, sc: QScratch) -> float:
     """Q(q, x_i) from the tables, or with ``qv.lwpr`` from the models."""
@@ -466,114 +442,3 @@ def q_value(t: QTable, qv: QValues, q: np.ndarray, X: np.ndarray, idx: np.ndarra
     for j in range(idx.shape[0]):
         acc += weight[j] * q_of(t, qv, q, X, idx[j], sc)
     return acc
-
-
-# --- memory: primitive selection and subgoal ----------------------------------------------------
-class Memory(NamedTuple):
-    """``PrimitiveMemory``'s fitted arrays."""
-
-    X: np.ndarray  # (M, 6) start states
-    w: np.ndarray  # (6,) distance weights in raw units (``WeightedDistance.w_``)
-    xwx: np.ndarray  # (M,) sum_j w_j X_ij^2
-    kinds: np.ndarray  # (M,) int64 primitive type index
-    subgoals: np.ndarray  # (M, 6)
-    n_neighbours: int
-    kernel_width: float
-
-
-@njit(cache=True, inline="always")
-def _reshaped(lwpr: bool, t: QTable, has_cells: np.ndarray, acts: List, n_rf: np.ndarray,
-              lo: np.ndarray, hi: np.ndarray, norm_in: np.ndarray, qp: QParams, q: np.ndarray,
-              X: np.ndarray, i: int, di: float, x: np.ndarray, z: np.ndarray) -> float:
-    """Distance di to experience i reshaped by its Q at q (``subgoal``'s one lookup)."""
-    qv = models_q(acts, n_rf, lo, hi, norm_in, q, X, i, qp.C, x, z) if lwpr \
-        else q_at(t, has_cells, q, X, i, qp)
-    return di * scale_factor(qv, qp)
-
-
-@njit(cache=True)
-def subgoal(mem: Memory, t: QTable, qv: QValues, scaled: bool, q: np.ndarray, idx: np.ndarray,
-            weight: np.ndarray, theta: np.ndarray, sc: QScratch) -> int:
-    """Primitive type for query q (nearest experience under the reshaped distance) and the
-    kernel-regression subgoal over the N nearest of that type: fills ``idx``, ``weight`` (N,)
-    and ``theta`` (6,); returns the type. With ``scaled`` the distances are multiplied by the
-    scale factors of Q from the tables or (``qv.lwpr``) the models.
-
-    With scale version 2 only experiences that can matter are looked up: ``q_max[i]`` (tables)
-    or C + ``qm.y_max[i]`` (models) bounds experience i's Q from above, so
-    d_i * exp((C - bound) / b) bounds its reshaped distance from below, and one whose bound
-    exceeds the best found so far is skipped (the same choice as looking all up, ties
-    included). A query outside a model's box needs no bound: its Q is C."""
-    M = mem.X.shape[0]
-    lwpr, has_cells, q_max, qm, qp = qv.lwpr, qv.has_cells, qv.q_max, qv.qm, qv.qp
-    d, x, z = sc.d, sc.x, sc.z
-    prune = scaled and qp.version == 2
-    # The models' arrays once, not per lookup (see ``model_q``).
-    acts, n_rf, lo, hi = qm.act, qm.n_rf, qm.lo, qm.hi
-    norm_in, y_max = qm.norm_in, qm.y_max
-    s_c = scale_factor(qp.C, qp)  # the scale where nothing was learned
-    wqq = 0.0
-    for j in range(6):
-        wqq += mem.w[j] * q[j] * q[j]
-    for i in range(M):  # d[0]: the distance; d[1]: a lower bound of the reshaped one
-        cross = 0.0
-        for j in range(6):
-            cross += mem.w[j] * q[j] * mem.X[i, j]
-        di = max(wqq - 2.0 * cross + mem.xwx[i], 0.0)
-        d[0, i] = di
-        d[2, i] = np.nan  # the reshaped distance, once known
-        if not scaled:
-            d[1, i] = d[2, i] = di
-        elif prune:
-            if lwpr:
-                known = n_rf[i] > 0 and in_box(lo, hi, i, q)
-                top = qp.C + y_max[i]
-            else:
-                known, top = has_cells[i], q_max[i]
-            d[1, i] = di * scale_factor(top, qp) if known else di * s_c
-            if not known:
-                d[2, i] = d[1, i]
-        else:
-            d[1, i] = d[2, i] = _reshaped(lwpr, t, has_cells, acts, n_rf, lo, hi, norm_in, qp,
-                                          q, mem.X, i, di, x, z)
-    best, arg = np.inf, 0
-    for i in range(M):
-        if d[1, i] > best:
-            continue
-        if np.isnan(d[2, i]):
-            d[2, i] = _reshaped(lwpr, t, has_cells, acts, n_rf, lo, hi, norm_in, qp, q, mem.X,
-                                i, d[0, i], x, z)
-        if d[2, i] < best:
-            best, arg = d[2, i], i
-    kind = mem.kinds[arg]
-    n = min(mem.n_neighbours, M)
-    # The n nearest of the type, in order of distance (ties: lower index first).
-    for j in range(n):
-        idx[j], weight[j] = -1, np.inf
-    for i in range(M):
-        if mem.kinds[i] != kind or d[1, i] > weight[n - 1]:
-            continue
-        if np.isnan(d[2, i]):
-            d[2, i] = _reshaped(lwpr, t, has_cells, acts, n_rf, lo, hi, norm_in, qp, q, mem.X,
-                                i, d[0, i], x, z)
-        di = d[2, i]
-        if di < weight[n - 1]:
-            j = n - 1
-            while j > 0 and weight[j - 1] > di:
-                weight[j], idx[j] = weight[j - 1], idx[j - 1]
-                j -= 1
-            weight[j], idx[j] = di, i
-    total = 0.0
-    for j in range(n):
-        if idx[j] < 0:  # fewer experiences of the type than N: weight 0
-            idx[j], weight[j] = idx[0], 0.0
-        else:
-            weight[j] = np.exp(-(weight[j] * weight[j]) / mem.kernel_width)
-        total += weight[j]
-    for j in range(n):
-        weight[j] = weight[j] / total if total > 0 else (1.0 if j == 0 else 0.0)
-    theta[:] = 0.0
-    for j in range(n):
-        for k in range(6):
-            theta[k] += weight[j] * mem.subgoals[idx[j], k]
-    return kind
