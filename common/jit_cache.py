@@ -39,7 +39,27 @@ def cache_dir(root: Path = ROOT) -> Path:
     base = root / ".numba_cache"
     if not os.access(root, os.W_OK):
         base = Path.home() / ".cache" / "lfo-lab" / "numba"
-    return base / source_key(root)
+    return base / _memo_key(base, root)
+
+
+def _memo_key(base: Path, root: Path) -> str:
+    """:func:`source_key`, remembered under *base* by the sources' stat stamp: parsing every
+    module costs most of a second per command, the stamp a few milliseconds (the stamp is the
+    same check a child process trusts, ``INHERITED``)."""
+    memo = base / "keys" / stat_stamp(py_files(root, PACKAGES))
+    try:
+        return memo.read_text().strip()
+    except OSError:
+        pass
+    key = source_key(root)
+    try:
+        memo.parent.mkdir(parents=True, exist_ok=True)
+        tmp = memo.with_name(f"{memo.name}.{os.getpid()}.tmp")
+        tmp.write_text(key)
+        os.replace(tmp, memo)
+    except OSError:  # a read-only cache only costs the parse next time
+        pass
+    return key
 
 
 def keyed_dir(environ: MutableMapping[str, str], root: Path = ROOT) -> str:

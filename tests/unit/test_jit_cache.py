@@ -73,3 +73,19 @@ def test_child_processes_take_the_folder_until_a_source_changes(tmp_path):
     (tmp_path / "sim" / "sub" / "b.py").write_text("def f():\n    return 30\n")
     assert jit_cache.keyed_dir(env, tmp_path) == str(jit_cache.cache_dir(tmp_path)) != folder
     assert not env[jit_cache.INHERITED].startswith(stamp)
+
+
+def test_the_folder_is_remembered_by_stamp_and_follows_edits(tmp_path):
+    _tree(tmp_path)
+    first = jit_cache.cache_dir(tmp_path)
+    assert first.name == jit_cache.source_key(tmp_path)
+    assert len(list((first.parent / "keys").iterdir())) == 1  # remembered
+    assert jit_cache.cache_dir(tmp_path) == first
+    # An edit of the same size: only the modification time tells the stamp.
+    b = tmp_path / "sim" / "sub" / "b.py"
+    b.write_text("def f():\n    return 7\n")
+    st = b.stat()
+    os.utime(b, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    edited = jit_cache.cache_dir(tmp_path)
+    assert edited != first and edited.name == jit_cache.source_key(tmp_path)
+    assert len(list((first.parent / "keys").iterdir())) == 2
