@@ -38,16 +38,7 @@ from experiments.minari_io import (
 from experiments.paths import resolve_path
 from sim.maze.board import Board, BoardError
 from sim.maze.game import RuleParams
-from sim.maze.lanes import (
-    O_CONTACT,
-    O_FELL,
-    O_PROGRESS,
-    O_STALLED,
-    O_TERMINATED,
-    GameLanes,
-    make_lanes,
-    step_reward,
-)
+from sim.maze.lanes import GameLanes, make_lanes, step_reward
 from sim.maze.physics import PhysicsParams
 
 STATE = ["x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "bx_rad", "by_rad"]
@@ -78,7 +69,7 @@ def game_episode(steps: np.ndarray, rates: np.ndarray, contact: np.ndarray, fall
     contact = contact.astype(bool).copy()
     put_down = np.append(np.all(steps[1:, 2:6] == 0.0, axis=1), False)  # at rest, level next
     fell = np.zeros(n, bool)
-    last = np.zeros(lanes.out.shape[1])
+    reached = False  # the last step ended at the goal
     final = steps[-1]
     replayed = [*np.flatnonzero(put_down), n - 1]
     progress = {}
@@ -86,12 +77,12 @@ def game_episode(steps: np.ndarray, rates: np.ndarray, contact: np.ndarray, fall
         lanes.place(np.zeros(1, dtype=np.int64), steps[t:t + 1])
         lanes.actions[0] = rates[t]
         lanes.step()
-        out = lanes.out[0]
-        progress[t], fell[t] = out[O_PROGRESS], out[O_FELL] > 0
+        out = lanes.out
+        progress[t], fell[t] = out.progress[0], out.fell[0] > 0
         if t == n - 1:
-            last, final = out.copy(), lanes.state()[0]
-            contact[t] = out[O_CONTACT] > 0
-            put_down[t] = fell[t] or out[O_STALLED] > 0
+            reached, final = bool(out.terminated[0] > 0), lanes.state()[0]
+            contact[t] = out.contact[0] > 0
+            put_down[t] = fell[t] or out.stalled[0] > 0
     # The summary counts the game's falls: where they account for every put-down (or none),
     # they settle fall or stall, not the replay.
     if falls == int(put_down.sum()) or falls == 0:
@@ -101,7 +92,7 @@ def game_episode(steps: np.ndarray, rates: np.ndarray, contact: np.ndarray, fall
     stalled = put_down & ~fell
     terminated = np.zeros(n, bool)
     truncated = np.zeros(n, bool)
-    terminated[-1] = last[O_TERMINATED] > 0
+    terminated[-1] = reached
     truncated[-1] = not terminated[-1]  # the time cap, or a record that stops short
     bounds = lanes.bounds
     obs = np.minimum(np.maximum(np.vstack([steps, final]), bounds[0]), bounds[1])

@@ -37,13 +37,14 @@ ROLL_ACC_CM_S2 = (5.0 / 7.0) * G_CM_S2  # solid sphere rolling without slipping
 
 
 class MarbleSpec(Protocol):
-    """The board spec's one number segmentation reads."""
+    """The board spec's one number contact inference reads."""
 
     marble_radius_cm: float
 
 
 class WallGeometry(Protocol):
-    """The wall geometry segmentation reads (a :class:`sim.maze.board.Board` is one)."""
+    """The wall geometry contact inference and segmentation read (a :class:`sim.maze.board.Board`
+    is one)."""
 
     spec: MarbleSpec  # only ``marble_radius_cm`` is read
     capsules: np.ndarray  # (C, 5) x0, y0, x1, y1, radius of every capsule wall, frame included

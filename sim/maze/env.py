@@ -34,16 +34,7 @@ from sim.viewer import Renderer, warn_no_mode
 from .board import Board
 from .game import RuleParams
 from .lanes import INFO_KEYS as INFO_KEYS
-from .lanes import (
-    O_REWARD,
-    O_SIZE,
-    O_TERMINATED,
-    O_TRUNCATED,
-    GameLanes,
-    info_of,
-    make_lanes,
-    start_states,
-)
+from .lanes import GameLanes, info_of, make_lanes, start_states, zero_info
 from .physics import PhysicsParams
 from .progress import ProgressField
 from .teacher import TeacherParams
@@ -192,17 +183,17 @@ class MarbleMazeEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         # The reset's info has the step's keys (Minari's collectors want them alike).
-        return self.games.obs[0].copy(), info_of([0.0] * O_SIZE)
+        return self.games.obs[0].copy(), zero_info()
 
     def step(self, action):
         self.games.actions[0] = action
         if not self.games.step():
             raise ValueError(f"action {action!r} is not finite")
-        out = self.games.out[0].tolist()
+        out = self.games.out
         if self.render_mode == "human":
             self.render()
-        return (self.games.obs[0].copy(), out[O_REWARD], out[O_TERMINATED] > 0,
-                out[O_TRUNCATED] > 0, info_of(out))
+        return (self.games.obs[0].copy(), float(out.reward[0]), bool(out.terminated[0] > 0),
+                bool(out.truncated[0] > 0), info_of(out, 0))
 
     def render(self):
         if self.render_mode is None:

@@ -17,6 +17,7 @@ there, so the first step's reward is the progress from that start.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -35,11 +36,32 @@ from .progress import ProgressField
 PROGRESS_REWARD, STEP_COST, FALL_REWARD = 10.0, 1.0, -1000.0
 MAX_SPEED_CM_S = 200.0  # the observation space's speed bound (the teacher stays below 30)
 
-# Columns of a step's outcome per lane (``out``), see ``write_outcome``.
-(O_REWARD, O_TERMINATED, O_TRUNCATED, O_FELL, O_STALLED, O_CONTACT, O_GAME_TIME, O_FALLS,
- O_PROGRESS) = range(9)
-O_SIZE = 9
 _FAR = 1 << 30  # contact age of a wall never touched (no cached impulse, as new_contacts)
+
+
+class Outcome(NamedTuple):
+    """A step's outcome, per lane (n,) float arrays (``write_outcome``); flags are 1.0 or 0.0."""
+
+    reward: np.ndarray
+    terminated: np.ndarray  # at the goal
+    truncated: np.ndarray  # at the rules' time cap
+    fell: np.ndarray
+    stalled: np.ndarray
+    contact: np.ndarray
+    game_time_s: np.ndarray  # the game record's time, penalties included
+    falls: np.ndarray
+    progress: np.ndarray  # cm along the path toward the goal
+
+
+def new_outcome(n: int) -> Outcome:
+    """Zero outcomes for n lanes."""
+    return Outcome(**{f: np.zeros(n) for f in Outcome._fields})
+
+
+def clear_outcome(out: Outcome, which: np.ndarray) -> None:
+    """Lanes *which* back to zero outcomes (their infos: zero, False)."""
+    for column in out:
+        column[which] = 0.0
 
 
 @njit(cache=True, inline="always")
@@ -49,19 +71,19 @@ def step_reward(progress: float, fell: bool) -> float:
 
 
 @njit(cache=True, inline="always")
-def write_outcome(out: np.ndarray, i: int, progress: float, fell: bool, stalled: bool,
+def write_outcome(out: Outcome, i: int, progress: float, fell: bool, stalled: bool,
                   done: bool, timed_out: bool, contact: bool, rec: GameRecord) -> None:
-    """Row *i* of *out*: reward, the episode's end (terminated at the goal, truncated at the
+    """Lane *i* of *out*: reward, the episode's end (terminated at the goal, truncated at the
     rules' time cap), what happened, and the game record's time and falls."""
-    out[i, O_REWARD] = step_reward(progress, fell)
-    out[i, O_TERMINATED] = 1.0 if done and not timed_out else 0.0
-    out[i, O_TRUNCATED] = 1.0 if timed_out else 0.0
-    out[i, O_FELL] = 1.0 if fell else 0.0
-    out[i, O_STALLED] = 1.0 if stalled else 0.0
-    out[i, O_CONTACT] = 1.0 if contact else 0.0
-    out[i, O_GAME_TIME] = rec.t_s[i] + rec.penalty_s[i]
-    out[i, O_FALLS] = rec.falls[i]
-    out[i, O_PROGRESS] = progress
+    out.reward[i] = step_reward(progress, fell)
+    out.terminated[i] = 1.0 if done and not timed_out else 0.0
+    out.truncated[i] = 1.0 if timed_out else 0.0
+    out.fell[i] = 1.0 if fell else 0.0
+    out.stalled[i] = 1.0 if stalled else 0.0
+    out.contact[i] = 1.0 if contact else 0.0
+    out.game_time_s[i] = rec.t_s[i] + rec.penalty_s[i]
+    out.falls[i] = rec.falls[i]
+    out.progress[i] = progress
 
 
 @njit(cache=True, inline="always")
@@ -74,7 +96,7 @@ def write_obs(state: np.ndarray, bounds: np.ndarray, obs: np.ndarray, i: int) ->
 @njit(cache=True)
 def step_lanes(states: np.ndarray, cs: Contacts, rec: GameRecord, actions: np.ndarray,
                scale: np.ndarray, ga: GameArrays, bounds: np.ndarray, obs: np.ndarray,
-               out: np.ndarray) -> bool:
+               out: Outcome) -> bool:
     """One control step of every compiled lane with tilt rates actions x scale (n, 2); False
     (nothing stepped) if an action is not finite. states (n, 6): [x, y, vx, vy, bx, by]."""
     n = states.shape[0]
@@ -114,7 +136,7 @@ def place_lanes(states: np.ndarray, cs: Contacts, rec: GameRecord, which: np.nda
 @njit(cache=True)
 def score_lanes(progress: np.ndarray, fell: np.ndarray, stalled: np.ndarray, done: np.ndarray,
                 timed_out: np.ndarray, contact: np.ndarray, rec: GameRecord,
-                out: np.ndarray) -> None:
+                out: Outcome) -> None:
     """``write_outcome`` for every lane of a ``MazeGames`` step (the pymunk engine)."""
     for i in range(progress.shape[0]):
         write_outcome(out, i, progress[i], fell[i], stalled[i], done[i], timed_out[i],
@@ -133,7 +155,7 @@ class GameLanes:
 
     ``step`` applies ``actions`` (n, 2) x ``scale`` (2,) as tilt rates (rad/s): the caller
     writes them in place. After ``step`` and ``place``, ``obs`` (n, 6) float32 holds the
-    observations and, after ``step``, ``out`` (n, O_SIZE) the outcome (``O_*`` columns); both
+    observations and, after ``step``, ``out`` the outcome (:class:`Outcome`, (n,) per field); both
     are overwritten by the next call. Also what ``sim.maze.teacher.Teacher`` reads of a game:
     board, field, path, dt, ``state()``.
     """
@@ -148,7 +170,7 @@ class GameLanes:
         self.field, self.path, self.dt = self.games.field, self.games.path, self.games.dt
         self.bounds = obs_bounds(board, physics)
         self.obs = np.zeros((n, 6), dtype=np.float32)
-        self.out = np.zeros((n, O_SIZE))
+        self.out = new_outcome(n)
         self.actions = np.zeros((n, 2))
         self.scale = np.ones(2)
 
@@ -248,21 +270,26 @@ def bound_call(fn, *args) -> Callable[[], bool]:
     return lambda: entry(*args)
 
 
-# The envs' infos: key -> (outcome column, type).
-INFO_COLUMNS: dict[str, tuple[int, type]] = {
-    "game_time_s": (O_GAME_TIME, float), "falls": (O_FALLS, int), "contact": (O_CONTACT, bool),
-    "fell": (O_FELL, bool), "stalled": (O_STALLED, bool), "is_success": (O_TERMINATED, bool)}
+# The envs' infos: key -> (outcome field, type).
+INFO_COLUMNS: dict[str, tuple[str, type]] = {
+    "game_time_s": ("game_time_s", float), "falls": ("falls", int), "contact": ("contact", bool),
+    "fell": ("fell", bool), "stalled": ("stalled", bool), "is_success": ("terminated", bool)}
 INFO_KEYS = tuple(INFO_COLUMNS)
 
 
-def infos(out: np.ndarray) -> dict[str, np.ndarray]:
-    """The vector env's info arrays (n,) from a step's outcome (n, O_SIZE)."""
-    return {k: out[:, c].astype(t) for k, (c, t) in INFO_COLUMNS.items()}
+def infos(out: Outcome) -> dict[str, np.ndarray]:
+    """The vector env's info arrays (n,) from a step's outcome."""
+    return {k: getattr(out, f).astype(t) for k, (f, t) in INFO_COLUMNS.items()}
 
 
-def info_of(row: list[float]) -> dict[str, float | int | bool]:
-    """The single env's info from one lane's outcome (a list: plain floats are quick)."""
-    return {k: t(row[c]) for k, (c, t) in INFO_COLUMNS.items()}
+def info_of(out: Outcome, i: int) -> dict[str, float | int | bool]:
+    """The single env's info from lane *i*'s outcome."""
+    return {k: t(getattr(out, f)[i]) for k, (f, t) in INFO_COLUMNS.items()}
+
+
+def zero_info() -> dict[str, float | int | bool]:
+    """The info of no step yet (a reset's: the step's keys, zero, False)."""
+    return {k: t(0.0) for k, (_, t) in INFO_COLUMNS.items()}
 
 
 def make_lanes(board: Board, n: int, physics: PhysicsParams, rules: RuleParams,

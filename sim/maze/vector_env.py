@@ -31,7 +31,7 @@ from .env import (
     observation_space,
 )
 from .game import RuleParams
-from .lanes import O_REWARD, O_TERMINATED, O_TRUNCATED, infos, make_lanes, start_states
+from .lanes import clear_outcome, infos, make_lanes, start_states
 from .physics import PhysicsParams
 from .teacher import TeacherParams
 
@@ -96,7 +96,7 @@ class MarbleMazeVectorEnv(VectorEnv):
         which = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
         self._place(which)
         self._autoreset[which] = False
-        self.games.out[which] = 0.0  # the reset lanes' infos: zero, False
+        clear_outcome(self.games.out, which)  # the reset lanes' infos: zero, False
         return self.games.obs.copy(), infos(self.games.out)
 
     def step(self, actions):
@@ -108,13 +108,13 @@ class MarbleMazeVectorEnv(VectorEnv):
         restart = np.flatnonzero(self._autoreset)
         if len(restart):  # ended last step: a new game instead of this step
             self._place(restart)
-            out[restart] = 0.0
-        terminated = out[:, O_TERMINATED] > 0
-        truncated = out[:, O_TRUNCATED] > 0
+            clear_outcome(out, restart)
+        terminated = out.terminated > 0
+        truncated = out.truncated > 0
         if self.max_episode_steps is not None:
             truncated |= (self._steps >= self.max_episode_steps) & ~terminated
         self._autoreset = terminated | truncated
-        return (self.games.obs.copy(), out[:, O_REWARD].copy(), terminated, truncated,
+        return (self.games.obs.copy(), out.reward.copy(), terminated, truncated,
                 infos(self.games.out))
 
     def render(self) -> tuple[np.ndarray, ...] | None:
