@@ -18,14 +18,16 @@ import time
 import numpy as np
 from numba import njit
 
+from common.jit_borrow import borrowed
 from experiments.maze.config import DirectQConfig
 from experiments.maze.direct_q import play_trials
-from experiments.maze.direct_q_compiled import marble_step, play_trial
+from experiments.maze.direct_q_compiled import borrowed_step_arrays, marble_step, play_trial
 from experiments.paths import resolve_path
-from learn.maze.direct_q import learner, uniform
+from learn.maze.direct_q import Learner, learner, uniform
 from sim.maze.board import Board
-from sim.maze.compiled import GameArrays, game_arrays, new_contacts, new_game, new_record
+from sim.maze.compiled import Contacts, GameArrays, game_arrays, new_contacts, new_game, new_record
 from sim.maze.game import MazeGames
+from sim.maze.kernels import GameRecord
 from sim.maze.physics import MarbleLanes, PhysicsParams
 
 
@@ -69,10 +71,13 @@ def compiled_trial(cfg: DirectQConfig, board: Board, n_games: int) -> tuple[floa
 
 
 @njit(cache=True)
-def _physics_only(ga: GameArrays, rates: np.ndarray, n_steps: int, stream: np.uint64) -> int:
-    """n_steps of the compiled loop's marble step with uniform random actions; games played."""
-    state, rec = np.zeros(6), new_record(1)
-    cs = new_contacts(1, ga.physics.walls.shape[0])
+def _physics_only(lr: Learner, ga: GameArrays, cs: Contacts, rec: GameRecord, state: np.ndarray,
+                  n_steps: int, stream: np.uint64) -> int:
+    """n_steps of the compiled loop's marble step with uniform random actions, on borrowed
+    views as DIRECT's loop steps; games played."""
+    lr, ga, cs, rec = borrowed_step_arrays(lr, ga, cs, rec)
+    state = borrowed(state)
+    rates = lr.rates
     new_game(state, rec, 0, ga.rules)
     n_games = 0
     for k in range(n_steps):
@@ -86,11 +91,16 @@ def _physics_only(ga: GameArrays, rates: np.ndarray, n_steps: int, stream: np.ui
 def physics_only(cfg: DirectQConfig, board: Board, n_steps: int = 2_000_000) -> float:
     """CPU seconds per control step of the compiled loop's physics and rules alone."""
     games = MazeGames(board, 1, cfg.physics, cfg.rules)
-    rates = learner(tuple(board.spec.size_cm), cfg.learner, games.dt).rates
+    lr = learner(tuple(board.spec.size_cm), cfg.learner, games.dt)
     ga = game_arrays(games)
-    _physics_only(ga, rates, 10, np.uint64(1))
+
+    def run(n: int, stream: int) -> None:
+        _physics_only(lr, ga, new_contacts(1, ga.physics.walls.shape[0]), new_record(1),
+                      np.zeros(6), n, np.uint64(stream))
+
+    run(10, 1)
     t0 = time.process_time()
-    _physics_only(ga, rates, n_steps, np.uint64(2))
+    run(n_steps, 2)
     return (time.process_time() - t0) / n_steps
 
 

@@ -18,12 +18,14 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
+from common.jit_borrow import borrowed
 from experiments.maze.direct_q_demos import start_table
 from learn.maze.direct_q import DirectQParams, Learner, act, learn_step, learner, state_row
 from learn.maze.q_values import QTable
 from sim.maze.compiled import (
     Contacts,
     GameArrays,
+    PhysicsArrays,
     game_arrays,
     lane_hole,
     lane_step,
@@ -32,7 +34,7 @@ from sim.maze.compiled import (
     new_record,
 )
 from sim.maze.game import MazeGames
-from sim.maze.kernels import GameRecord, rules_step
+from sim.maze.kernels import GameRecord, RuleArrays, rules_step
 
 # The marble's step inlined into the loop (the same source as sim.maze.compiled.game_step:
 # lane_step, the hole test, the rules): called, passing the board's and the contacts' arrays
@@ -49,22 +51,55 @@ def marble_step(state: np.ndarray, rate_x: float, rate_y: float, rec: GameRecord
     return rules_step(state, lane_hole(x0, y0, state, ga.physics), rec, 0, ga.rules)
 
 
-@njit(cache=True)  # the cache is keyed by all the project's source (common.jit_cache)
-def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: int,
-          stall_terminal: bool, fall_terminal: bool, trace: np.ndarray
-          ) -> tuple[QTable, np.ndarray, np.ndarray, int]:
-    """Play and learn n_games games; per game: time (s, with penalties) and falls; and the
-    number of control steps played. The first len(trace) actions are written to trace."""
-    times = np.empty(n_games)
-    falls = np.empty(n_games, dtype=np.int64)
-    state, rec = np.zeros(6), new_record(1)  # one lane: lane 0
-    cs = new_contacts(1, ga.physics.walls.shape[0])
-    cum = np.empty(lr.rates.shape[0])
+@njit(cache=True, inline="always")
+def borrowed_table(t: QTable) -> QTable:
+    """The table's arrays as borrowed views (``common.jit_borrow``): valid while *t* lives."""
+    return QTable(borrowed(t.slots), borrowed(t.values), borrowed(t.n_rows))
+
+
+@njit(cache=True)
+def borrowed_step_arrays(lr: Learner, ga: GameArrays, cs: Contacts, rec: GameRecord
+                         ) -> tuple[Learner, GameArrays, Contacts, GameRecord]:
+    """The named tuples a control step reads, their arrays as borrowed views (valid while the
+    originals live): numba's reference counts of them were ~40% of DIRECT's step."""
+    p, r = ga.physics, ga.rules
+    ph = PhysicsArrays(p.consts, borrowed(p.walls), borrowed(p.holes), p.hole_r,
+                       borrowed(p.hole_near), p.hole_inv_cell)
+    ra = RuleArrays(borrowed(r.field), r.inv_cell, borrowed(r.path), borrowed(r.path_d),
+                    borrowed(r.safe), borrowed(r.past_hole_d), borrowed(r.goal), r.consts,
+                    borrowed(r.start))
+    lv = Learner(borrowed(lr.lo), borrowed(lr.inv_cell), borrowed(lr.top), borrowed(lr.stride),
+                 borrowed(lr.rates), lr.q_init, lr.temperature, lr.step_size, lr.discount)
+    csv = Contacts(borrowed(cs.vbias), borrowed(cs.jacc), borrowed(cs.age), borrowed(cs.work),
+                   borrowed(cs.iwork))
+    rv = GameRecord(borrowed(rec.t_s), borrowed(rec.penalty_s), borrowed(rec.falls),
+                    borrowed(rec.stalls), borrowed(rec.best_d), borrowed(rec.last_progress_t),
+                    borrowed(rec.d))
+    return lv, GameArrays(ph, ra), csv, rv
+
+
+@njit(cache=True)
+def _games(t: QTable, lr: Learner, ga: GameArrays, cs: Contacts, rec: GameRecord,
+           state: np.ndarray, cum: np.ndarray, stream: np.uint64, stall_terminal: bool,
+           fall_terminal: bool, trace: np.ndarray, times: np.ndarray, falls: np.ndarray
+           ) -> tuple[QTable, int]:
+    """``_play``'s loop over len(times) games, on borrowed views of every array it is given
+    (``borrowed_step_arrays``; the arguments live for the whole call). The table grows
+    rarely: ``learn_step`` then returns new, owned slots and values, kept in ``owner`` while
+    the loop steps on their views; every table keeps the first one's row count (``grown``)."""
+    lr, ga, cs, rec = borrowed_step_arrays(lr, ga, cs, rec)
+    state, cum = borrowed(state), borrowed(cum)
+    n_rows, owner = t.n_rows, t
+    t = borrowed_table(owner)
+    capacity = t.slots.shape[0]
     draws = 0
     new_game(state, rec, 0, ga.rules)
     t, row = state_row(t, state, lr)
-    for game in range(n_games):
+    for game in range(times.shape[0]):
         while True:
+            if t.slots.shape[0] != capacity:  # grown: keep the new table, step on views
+                owner, capacity = t, t.slots.shape[0]
+                t = borrowed_table(owner)
             a = act(t, row, stream, draws, lr, cum)
             if draws < trace.shape[0]:
                 trace[draws] = a
@@ -79,6 +114,23 @@ def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: in
         falls[game] = rec.falls[0]
         new_game(state, rec, 0, ga.rules)
         t, row = state_row(t, state, lr)
+    if t.slots.shape[0] != capacity:
+        owner = t
+    return QTable(owner.slots, owner.values, n_rows), draws
+
+
+@njit(cache=True)  # the cache is keyed by all the project's source (common.jit_cache)
+def _play(t: QTable, lr: Learner, ga: GameArrays, stream: np.uint64, n_games: int,
+          stall_terminal: bool, fall_terminal: bool, trace: np.ndarray
+          ) -> tuple[QTable, np.ndarray, np.ndarray, int]:
+    """Play and learn n_games games; per game: time (s, with penalties) and falls; and the
+    number of control steps played. The first len(trace) actions are written to trace."""
+    times = np.empty(n_games)
+    falls = np.empty(n_games, dtype=np.int64)
+    cs = new_contacts(1, ga.physics.walls.shape[0])
+    # one lane (lane 0); the arrays live here while _games steps on views of them
+    t, draws = _games(t, lr, ga, cs, new_record(1), np.zeros(6), np.empty(lr.rates.shape[0]),
+                      stream, stall_terminal, fall_terminal, trace, times, falls)
     return t, times, falls, draws
 
 

@@ -1,0 +1,36 @@
+"""Borrowed array views for compiled hot loops: the same memory without reference counting.
+
+numba counts references to every array it passes, unpacks from a named tuple or returns, with
+an atomic increment and decrement each time; inside a loop that inlines kernels taking named
+tuples of arrays (DIRECT's step: the table, the learner, the board, the contacts, the game
+record) those atomics were about 40% of the step (``docs/journal/2026-12-25-direct-fix.md``).
+numba skips the count for an array whose meminfo is null, as it is for memory it does not own.
+``borrowed(a)`` is ``a`` with a null meminfo: the caller must keep ``a`` itself alive for as
+long as the view is used (a function's own arguments are, for the whole call).
+"""
+
+from __future__ import annotations
+
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
+
+
+@intrinsic
+def borrowed(typingctx, arr):
+    """A view of the array *arr* (the same data, shape and strides) that numba does not
+    reference-count; valid while *arr* is alive."""
+    if not isinstance(arr, types.Array):
+        return None
+
+    def codegen(context, builder, sig, args):
+        src = context.make_array(arr)(context, builder, value=args[0])
+        out = context.make_array(arr)(context, builder)
+        cgutils.copy_struct(out, src)
+        out.meminfo = cgutils.get_null_value(out.meminfo.type)
+        out.parent = cgutils.get_null_value(out.parent.type)
+        return out._getvalue()
+
+    return arr(arr), codegen
