@@ -15,6 +15,11 @@ demos_dir: results/maze-demos
 running_window: 100
 stall: bootstrap  # docs/deviations.md
 fall: terminal  # or bootstrap: the fall's target adds the put-down state's value
+# Beyond the paper: direct's trials again with one measured mechanism changed, beside Fig 10
+# (fig10_fixes.*; [] for none). q_scale_temperature: the softmax's t at the Q scale DIRECT's
+# rows hold (measured on tuning seeds; experiments/maze/direct_q_fix_config.py).
+fixes: [q_scale_temperature]
+fix: {q_scale_temperature: {temperature: 0.73}}
 rules: {max_game_s: 3600.0}  # early DIRECT games are long; the paper sets no cap
 scales:
   smoke: {n_trials: 2, n_games: 2, demo_games: 3, demo_passes: 1, running_window: 1}  # 3 smoke games

@@ -14,6 +14,7 @@ from pydantic import (
 )
 
 from experiments.config import StrictModel, distinct
+from experiments.maze.direct_q_fix_config import FixName, FixSettings
 from experiments.maze.variant_config import VariantName, VariantSettings
 from experiments.schema import cross_check, limit
 from learn.maze.direct_q import DirectQParams
@@ -212,8 +213,13 @@ class DirectQConfig(StrictModel):
     fall: Literal["terminal", "bootstrap"] = "terminal"
     # `maze practice`'s learning curves to overlay ("" for none).
     practice_curves: str = "results/maze-practice/curves.csv"
+    # Beyond the paper: `direct` again with one measured mechanism changed, beside Fig 10
+    # (experiments.maze.direct_q_fixes; [] for none).
+    fixes: list[FixName] = ["q_scale_temperature"]
+    fix: FixSettings = FixSettings()
 
     check_variants = field_validator("variants")(distinct)
+    check_fixes = field_validator("fixes")(distinct)
 
 
 class Acceptance(StrictModel):

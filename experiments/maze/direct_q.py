@@ -33,6 +33,7 @@ from experiments.engine.progress import unit_progress
 from experiments.maze.config import DirectQConfig
 from experiments.maze.demos import load_board, load_database
 from experiments.maze.direct_q_demos import start_table
+from experiments.maze.direct_q_fixes import fix_units, fixed, write_fixes
 from experiments.maze.direct_q_report import (
     fig10_claims,
     fig10_report,
@@ -170,15 +171,19 @@ def play_trials_compiled(cfg: DirectQConfig, variant: str, trials: list[int], n_
 def run_block(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
     """Unit: one block of trials of one variant (randomness per trial, see trial_streams)."""
     cfg = DirectQConfig.model_validate(params["config"])
+    if "fix" in params:  # a fix's unit: direct's trials (their streams too) with the fix
+        cfg = fixed(cfg, params["fix"])
     play = play_trials_compiled if cfg.physics.engine == "compiled" else play_trials
     r = play(cfg, params["variant"], params["trials"])
+    if "fix" in params:
+        return {"fixes": r.games.assign(fix=params["fix"])}
     return {"fig10": r.games, "memory": r.memory[MEMORY_COLUMNS]}
 
 
 def run_direct_q(cfg: DirectQConfig, resolved: dict, out: Path, *, config_file: Path,
                  scale: str, engine: dict, manifest_extra: dict) -> Path:
     """Run (or resume) every block of trials and write fig10.csv, fig10.png, claims.csv,
-    report.md."""
+    report.md; with ``fixes``, also direct's trials with each fix (``direct_q_fixes``)."""
 
     board = load_board(cfg.board, config_file)  # bad board: a config error before any write
     if cfg.physics.engine == "compiled" and len(board.rects):
@@ -200,10 +205,12 @@ def run_direct_q(cfg: DirectQConfig, resolved: dict, out: Path, *, config_file: 
             trials = list(range(start, min(start + cfg.trials_per_unit, cfg.n_trials)))
             units.append(Unit((variant, start), {"config": resolved, "variant": variant,
                                                  "trials": trials}))
-    results = run_units(units, run_block, out, seed=cfg.seed, config_hash=config_hash(resolved),
-                        label="maze direct-q", manifest_extra=manifest_extra, **engine)
-    df = concat_tables(results, "fig10")[FIG10_COLUMNS]
-    memory = concat_tables(results, "memory")
+    fixes = fix_units(cfg, resolved)
+    results = run_units(units + fixes, run_block, out, seed=cfg.seed,
+                        config_hash=config_hash(resolved), label="maze direct-q",
+                        manifest_extra=manifest_extra, **engine)
+    df = concat_tables(results, "fig10", units)[FIG10_COLUMNS]
+    memory = concat_tables(results, "memory", units)
     write_csv_atomic(out / "fig10.csv", df)
     write_csv_atomic(out / "memory.csv", memory)
     curves = running_average(df, cfg.running_window)
@@ -215,7 +222,12 @@ def run_direct_q(cfg: DirectQConfig, resolved: dict, out: Path, *, config_file: 
         curves = pd.concat([curves, running_average(practice, cfg.running_window)])
     write_csv_atomic(out / "fig10_curves.csv", curves)
     plot_fig10(curves, out / "fig10.png", practice)
-    claims = fig10_claims(cfg, df, practice)
+    claims, section = fig10_claims(cfg, df, practice), []
+    if fixes:
+        fix_claims, section = write_fixes(cfg, df, concat_tables(results, "fixes", fixes),
+                                          practice, out)
+        claims += fix_claims
     write_claims(out, claims, scale)
-    write_text_atomic(out / "report.md", fig10_report(cfg, df, curves, memory, scale, claims))
+    write_text_atomic(out / "report.md", "\n".join(
+        [fig10_report(cfg, df, curves, memory, scale, claims), *section]))
     return out
