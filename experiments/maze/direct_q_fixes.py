@@ -133,7 +133,7 @@ def fix_claims(cfg: DirectQConfig, df: pd.DataFrame, rows: pd.DataFrame,
     return out
 
 
-def plot_fixes(df: pd.DataFrame, rows: pd.DataFrame, window: int, out_png: Path,
+def plot_fixes(cfg: DirectQConfig, df: pd.DataFrame, rows: pd.DataFrame, out_png: Path,
                practice: pd.DataFrame | None) -> None:
     """Time per game (running average, log x) and falls per game, ``direct`` against each fix
     and the primitives' curve when present; std across trials as bars."""
@@ -142,9 +142,11 @@ def plot_fixes(df: pd.DataFrame, rows: pd.DataFrame, window: int, out_png: Path,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    frames = {"DIRECT (t = paper's)": df[df.method == PAPER]}
+    window = cfg.running_window
+    frames = {f"DIRECT, the paper's t = {cfg.learner.temperature:g}": df[df.method == PAPER]}
     for name, g in rows.groupby("fix", sort=False):
-        frames[f"DIRECT, {LABELS[name]}"] = g
+        t = fixed(cfg, name).learner.temperature
+        frames[f"DIRECT, {LABELS[name]} (t = {t:g})"] = g
     fig, (ax_t, ax_f) = plt.subplots(1, 2, figsize=(11, 4.5))
     for label, g in frames.items():
         for ax, col in ((ax_t, "time_s"), (ax_f, "falls")):
@@ -205,6 +207,6 @@ def write_fixes(cfg: DirectQConfig, df: pd.DataFrame, rows: pd.DataFrame,
     paper = df[df.method == PAPER].assign(fix="none (the paper's t)")
     s = summary(pd.concat([paper, rows], ignore_index=True), cfg.n_games)
     write_csv_atomic(out / "fixes_summary.csv", s)
-    plot_fixes(df, rows, cfg.running_window, out / "fig10_fixes.png", practice)
+    plot_fixes(cfg, df, rows, out / "fig10_fixes.png", practice)
     claims = fix_claims(cfg, df, rows, practice)
     return claims, fixes_section(cfg, s, claims)
