@@ -164,9 +164,10 @@ def is_lwpr(policy: Any) -> bool:
 
 def agent_arrays(skills: FittedSkills, walls: WallGeometry, execution: ExecutionParams,
                  q: PracticeParams, dt: float) -> AgentArrays:
-    """Pack learned skills for the kernels, on the walls' geometry, with control period dt.
-    LWPR policies are packed for :func:`lwpr_actions`; others stay in Python (``has_policy``
-    only). Contact is inferred with segmentation's constants."""
+    """Pack learned skills for the kernels, on the walls' geometry, with control period dt and
+    practice's constants *q* (its corner arrival). LWPR policies are packed for
+    :func:`lwpr_actions`; others stay in Python (``has_policy`` only). Contact is inferred
+    with the offline inference's thresholds (``learn.maze.contact``)."""
     pol, first = pack([skills.policies[k].regressor
                        if k in skills.policies and is_lwpr(skills.policies[k]) else None
                        for k in PRIMITIVES], 6)
