@@ -250,7 +250,7 @@ def demos_report(cfg: DemosConfig, games: pd.DataFrame, summary: pd.DataFrame,
             "Held-out R^2 of the teacher's tilt rates from the paper's policy input (state with "
             "the subgoal position subtracted), per primitive as segmented from the games, whole "
             "games held out (5 folds); a linear fit and gradient boosting (the data's ceiling). "
-            f"The teacher's hand errs on `{cfg.teacher.hand_error}`.",
+            "The teacher's hand errs on the executed tilt rate, and its eye corrects it.",
             "",
             "| primitive | rows used | games | R^2 linear | R^2 boosting |",
             "|---|---|---|---|---|",

@@ -12,7 +12,6 @@ kernels through ``compiled.game_step``. A lane whose game ends is reset by its o
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -43,10 +42,6 @@ class RuleParams(Params):
     advance_cm: float = Field(2.0, ge=0)  # how far past the trouble the marble is put back
     hole_clearance_cm: float = Field(0.5, ge=0)  # extra clearance from holes where put down
     max_game_s: float = Field(600.0, gt=0)  # safety cap on game time (simulated + penalties)
-    # Where "forward" is measured from after a fall or stall: past the trouble spot only
-    # ("trouble"), or also past the best progress of the game ("best"), so a player who
-    # wanders back and falls is not put down behind where it already was.
-    forward_from: Literal["trouble", "best"] = "best"
 
 
 @dataclass
@@ -80,7 +75,7 @@ def rule_arrays(board: Board, rules: RuleParams, field: ProgressField, path: np.
         consts=Rules(no_progress_s=float(rules.no_progress_s), penalty_s=float(rules.penalty_s),
                      progress_eps_cm=float(rules.progress_eps_cm),
                      advance_cm=float(rules.advance_cm), max_game_s=float(rules.max_game_s),
-                     forward_from_best=rules.forward_from == "best", dt=float(dt)),
+                     dt=float(dt)),
         start=board.start.copy())
 
 

@@ -31,7 +31,6 @@ class Rules(NamedTuple):
     progress_eps_cm: float  # a new best distance by this much is progress
     advance_cm: float  # how far past the trouble the marble is put down
     max_game_s: float  # time cap (simulated + penalties)
-    forward_from_best: bool  # ``forward_from: best``
     dt: float  # control period (s)
 
 
@@ -189,8 +188,9 @@ def rules_step(state: np.ndarray, hole: int, rec: GameRecord, i: int, ra: RuleAr
         # Past the hole itself for a fall, past the current position for a stall.
         d_trouble = ra.past_hole_d[hole] if fell else d_new
         d_trouble = min(d_trouble, d_new)
-        if rules.forward_from_best:
-            d_trouble = min(d_trouble, rec.best_d[i])
+        # ... and past the game's best progress, so a player who wandered back and fell is not
+        # put down behind where it already was
+        d_trouble = min(d_trouble, rec.best_d[i])
         k = forward_point(ra, d_trouble)
         state[0], state[1] = ra.path[k, 0], ra.path[k, 1]
         state[2:6] = 0.0

@@ -7,32 +7,22 @@ with a reaction delay of 0.1-0.2 s and some position noise, compensates the dela
 the marble forward with the tilt rates it meant to apply since (people do), turns the board at a
 limited rate, and plays at a pace that varies from game to game.
 
-Its feedback law is what a learner has to recover from its games, so it must show in them
-(``hand_error: motion``, the default): the hand turns the board at a rate proportional to the
+Its feedback law is what a learner has to recover from its games, so it must show in them:
+the hand turns the board at a rate proportional to the
 difference between the tilt it wants (from the marble's speed error) and the tilt it believes
 the board has (the delayed view of the board plus what it meant to do since), with a time
 constant of 0.12-0.22 s; the hand errs on the executed rate (a per-game gain error and a
 correlated tremor), and the eye then sees the board off and corrects it. Games start a little
 apart (``start_noise_cm``) and guide waypoints vary from game to game (``route_noise_cm``).
-``hand_error: target`` keeps the earlier teacher (a stiff 0.06 s servo with the tremor added to
-the wanted tilt, every game from the same start), whose games hold the tilt at its target and
-show almost no error -> correction pairs (``experiments.maze.learnability``).
-
-Variants for the question why the cloned Guide falls (``docs/maze.md``; none is the default):
-``guide_law: point`` steers a guide leg by a law of the marble's state relative to the
-waypoint alone (a wanted velocity ``aim_gain`` x the distance, at most the pace), the form the
-learner's policy input can express; ``feel_delay_s`` lets the hand feel the board's tilt sooner
-than the eye sees the marble; ``slip_hz`` adds slips of the hand, jerks of the board that the
-hand feels late and then corrects: tilt errors that its own rate noise did not cause, which
-is what makes the tilt feedback identifiable from the games (a tremor correlated in time
-biases a fitted tilt gain toward zero, since the rate that moved the tilt is still acting).
+(An earlier teacher, a stiff servo with the tremor on the wanted tilt, and variants of this one
+measured for why the cloned Guide falls are in the journal:
+``docs/journal/2026-12-25-removed-maze-knobs.md``.)
 """
 
 from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, replace
-from itertools import islice
 from typing import Literal
 
 import numpy as np
@@ -53,9 +43,7 @@ class TeacherParams(Params):
     wall_pace_cm_s: tuple[float, float] = (3.7, 5.1)
     velocity_gain: tuple[float, float] = (4.0, 5.5)  # 1/s: how hard speed errors are corrected
     tilt_rate_rad_s: tuple[float, float] = (0.8, 1.2)  # hand speed
-    tilt_lag_s: float = 0.06  # the hand follows the intended tilt with this time constant
     max_tilt_rad: float = 0.10  # people rarely use the full 0.14 rad
-    hand_noise_rad: tuple[float, float] = (0.001, 0.004)  # shaky hand (random-walk amplitude)
     eye_noise_cm: tuple[float, float] = (0.02, 0.08)
     brake_cm_s2: float = 12.0  # planned deceleration into a waypoint
     press_rad: float = 0.035  # tilt toward the wall on wall legs
@@ -64,27 +52,13 @@ class TeacherParams(Params):
     wall_reach_cm: float = 0.8  # a wall leg presses only once the marble is this close to a wall
     settle_speed_cm_s: float = 1.0  # corner: marble counts as still below this speed ...
     settle_s: float = 0.2  # ... for this long
-    hand_error: Literal["motion", "target"] = "motion"  # where the hand errs (module doc)
-    hand_lag_s: tuple[float, float] = (0.12, 0.22)  # motion: time constant of the tilt servo
-    hand_gain_error: float = 0.15  # motion: executed/intended rate - 1, per game, up to +-
-    tremor_rad_s: tuple[float, float] = (0.01, 0.03)  # motion: executed-rate tremor (std)
-    tremor_s: float = 0.15  # motion: correlation time of the tremor
-    start_noise_cm: float = 0.3  # motion: games start up to this far from the board's start
-    route_noise_cm: float = 0.25  # motion: guide waypoints moved up to this far, per game
-    # How a guide leg is steered (module doc): "route" follows the line from the leg's start
-    # with a planned speed profile; "point" wants a velocity that depends only on where the
-    # marble is relative to the waypoint it aims at (k (waypoint - position), at most its pace).
-    guide_law: Literal["route", "point"] = "route"
-    aim_gain_s: tuple[float, float] = (2.5, 3.5)  # point: 1/s, per game
-    aim_capture_cm: float = 1.0  # point: the next waypoint is aimed at once this close
-    # motion: the board's tilt is felt in the hands after this delay (proprioception), while
-    # the marble is seen after delay_s; None: the tilt too is only seen, after delay_s.
-    feel_delay_s: tuple[float, float] | None = None
-    # motion: slips of the hand: at this mean rate (1/s, Poisson) the board jerks by a tilt
-    # drawn from slip_rad in a random direction within one step; the hand feels it late.
-    slip_hz: float = 0.0
-    slip_rad: tuple[float, float] = (0.004, 0.010)
-    # motion: how the hand moves (module doc): "continuous", a servo of the believed tilt
+    hand_lag_s: tuple[float, float] = (0.12, 0.22)  # time constant of the tilt servo
+    hand_gain_error: float = 0.15  # executed/intended rate - 1, per game, up to +-
+    tremor_rad_s: tuple[float, float] = (0.01, 0.03)  # executed-rate tremor (std)
+    tremor_s: float = 0.15  # correlation time of the tremor
+    start_noise_cm: float = 0.3  # games start up to this far from the board's start
+    route_noise_cm: float = 0.25  # guide waypoints moved up to this far, per game
+    # How the hand moves (module doc): "continuous", a servo of the believed tilt
     # toward the wanted one at every step; "intermittent", at decision instants decision_s
     # apart it picks a tilt from what it sees, moves there in one minimum-jerk submovement of
     # submovement_s (longer if the hand's speed needs it), and holds it until the next one.
@@ -100,7 +74,7 @@ class TeacherParams(Params):
     def _range(cls, value: float | tuple[float, float]) -> float | tuple[float, float]:
         # Every trait is a non-negative amount and a range is (low, high): uniform(high, low)
         # would silently draw from the swapped range.
-        if value is None or isinstance(value, str):  # the optional and Literal choices
+        if isinstance(value, str):  # the Literal choices
             return value
         values = value if isinstance(value, tuple) else (value,)
         if any(v < 0 for v in values):
@@ -172,26 +146,20 @@ class Teacher:
         self.wall_pace = u(*p.wall_pace_cm_s)
         self.kv = u(*p.velocity_gain)
         self.rate = u(*p.tilt_rate_rad_s)
-        self.hand_noise = u(*p.hand_noise_rad)
+        u()  # once the stiff servo's shaky hand (removed): still drawn, so later draws stay
         self.eye_noise = u(*p.eye_noise_cm)
         self.rng = rng
         self.reach_cm = games.board.spec.marble_radius_cm + p.wall_reach_cm
         self.route = plan_route(games.board, games)
-        # drawn only when used, so the "route" teacher's games stay as they were
-        self.aim_gain = u(*p.aim_gain_s) if p.guide_law == "point" else 0.0
-        self.feel = self.delay if p.feel_delay_s is None else min(
-            self.delay, max(1, int(round(u(*p.feel_delay_s) / self.dt))))
-        self.motion = p.hand_error == "motion"
-        if self.motion:
-            self.lag = u(*p.hand_lag_s)
-            self.gain = 1.0 + u(-p.hand_gain_error, p.hand_gain_error)
-            self.tremor = u(*p.tremor_rad_s)
-            # The tremor is an AR(1) with correlation time tremor_s and stationary std tremor.
-            self.tremor_a = np.exp(-self.dt / p.tremor_s)
-            self.tremor_sd = self.tremor * np.sqrt(1 - self.tremor_a * self.tremor_a)
-            self.route = [replace(w, at=w.at + _in_disc(rng, p.route_noise_cm))
-                          if w.mode == "guide" and k < len(self.route) - 1 else w
-                          for k, w in enumerate(self.route)]
+        self.lag = u(*p.hand_lag_s)
+        self.gain = 1.0 + u(-p.hand_gain_error, p.hand_gain_error)
+        self.tremor = u(*p.tremor_rad_s)
+        # The tremor is an AR(1) with correlation time tremor_s and stationary std tremor.
+        self.tremor_a = np.exp(-self.dt / p.tremor_s)
+        self.tremor_sd = self.tremor * np.sqrt(1 - self.tremor_a * self.tremor_a)
+        self.route = [replace(w, at=w.at + _in_disc(rng, p.route_noise_cm))
+                      if w.mode == "guide" and k < len(self.route) - 1 else w
+                      for k, w in enumerate(self.route)]
         self.route_d = games.field(np.stack([w.at for w in self.route]))
         self.leg = 0
         # where this game starts (*start*: a game it watches rather than plays, see intended)
@@ -199,12 +167,11 @@ class Teacher:
             np.array(start[0:2], dtype=float)
         self.settled = 0.0
         self.tilt = np.zeros(2)  # what the hand currently holds (it knows its own hand)
-        self.shake = np.zeros(2)
         self.seen: deque[np.ndarray] = deque(maxlen=self.delay + 1)
         self.tilts: deque[np.ndarray] = deque(maxlen=self.delay)
         self.meant: deque[np.ndarray] = deque(maxlen=self.delay)  # intended rates since `seen`
         self.err = np.zeros(2)  # the hand's tremor on the executed rate
-        self.intermittent = self.motion and p.control == "intermittent"
+        self.intermittent = p.control == "intermittent"
         self.next_decision = 0.0  # intermittent: s until the next decision
         self.hold_s = u(*p.decision_s) if self.intermittent else 0.0  # ... and the hold after it
         self.last_state: np.ndarray | None = None  # intermittent: to see the marble moved
@@ -231,7 +198,6 @@ class Teacher:
 
     def act(self, state: np.ndarray) -> np.ndarray:
         """Tilt rates for this step given the true current state (the teacher sees it late)."""
-        p = self.p
         noisy = state.copy()
         noisy[0:2] += self.rng.normal(0.0, self.eye_noise, 2)
         if self.intermittent and self._moved(state):
@@ -249,18 +215,9 @@ class Teacher:
             vel = vel + ROLLING * G_CM_S2 * np.sin(self.tilt) * lead
             pos = pos + vel * lead
         want_tilt = self._want_tilt(pos, vel, seen[2:4], gain)
-        if not self.motion:
-            self.shake = 0.9 * self.shake + self.rng.normal(0.0, self.hand_noise, 2)
-            rate = (want_tilt + self.shake - self.tilt) / p.tilt_lag_s
-            rate = np.clip(rate, -self.rate, self.rate)
-            self.tilt = self.tilt + rate * self.dt
-            self.tilts.append(self.tilt.copy())
-            return rate
-        # The tilt it believes: the board as felt `feel` steps ago (by default as seen, `delay`
-        # steps ago), plus what it meant to do since.
-        felt = self.seen[max(len(self.seen) - 1 - self.feel, 0)][4:6]
-        since = islice(self.meant, max(len(self.meant) - self.feel, 0), None)
-        believed = felt + sum(since, np.zeros(2)) * self.dt
+        # The tilt it believes: the board as seen `delay` steps ago, plus what it meant to do
+        # since (``meant`` holds those steps).
+        believed = seen[4:6] + sum(self.meant, np.zeros(2)) * self.dt
         meant = self._submovement(want_tilt, believed) if self.intermittent else \
             np.clip((want_tilt - believed) / self.lag, -self.rate, self.rate)
         self.err = self.tremor_a * self.err + self.rng.normal(0.0, self.tremor_sd, 2)
@@ -268,10 +225,6 @@ class Teacher:
         self.tilt = believed + meant * self.dt
         self.tilts.append(self.tilt.copy())
         rate = self.gain * meant + self.err
-        if p.slip_hz > 0 and self.rng.uniform() < p.slip_hz * self.dt:
-            angle = self.rng.uniform(0, 2 * np.pi)
-            size = self.rng.uniform(*p.slip_rad) / self.dt  # the whole slip within this step
-            rate = rate + size * np.array([np.cos(angle), np.sin(angle)])
         self.intended_rate = rate
         if self.perturb is not None:
             chol, noise = self.perturb
@@ -330,8 +283,7 @@ class Teacher:
         eye noise or hand error): its law's wanted tilt, reached by its hand's servo, at most
         its hand speed. DAgger's label for a state another player's game visits: call it at
         every step of that game (it follows the route as the marble goes)."""
-        lag = self.lag if self.motion else self.p.tilt_lag_s
-        return np.clip((self.wanted(state) - state[4:6]) / lag, -self.rate, self.rate)
+        return np.clip((self.wanted(state) - state[4:6]) / self.lag, -self.rate, self.rate)
 
     def wanted(self, state: np.ndarray) -> np.ndarray:
         """The tilt the teacher wants at *state*, seen at once and exactly: DAgger's label for
@@ -359,11 +311,6 @@ class Teacher:
             still = np.linalg.norm(seen_vel) < p.settle_speed_cm_s and dist < p.capture_cm
             self.settled = self.settled + self.dt if still else 0.0
             if self.settled >= p.settle_s:
-                self._next_leg(pos)
-        elif wp.mode == "guide" and p.guide_law == "point":
-            speed = min(self.pace, self.aim_gain * dist)
-            acc = kv * (speed * to_wp / max(dist, 1e-9) - vel)
-            if dist < p.aim_capture_cm:
                 self._next_leg(pos)
         else:
             leg = wp.at - self.leg_start
@@ -443,7 +390,7 @@ def play_game(board: Board, params: TeacherParams, rng: np.random.Generator,
     (the executed ones, in ``steps``, differ by that noise and the physics' limits)."""
     games = games or MazeGames(board, 1)
     games.reset()
-    if params.hand_error == "motion" and params.start_noise_cm > 0:
+    if params.start_noise_cm > 0:
         games.physics.set_lanes(np.arange(1), board.start + _in_disc(rng, params.start_noise_cm))
     teacher = (teacher_class or Teacher)(games, params, rng)
     if perturb is not None:

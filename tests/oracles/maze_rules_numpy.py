@@ -140,9 +140,7 @@ class NumpyGames:
             lanes = np.flatnonzero(trouble)
             d_trouble = np.where(fell[lanes], self.past_hole_d[np.maximum(hole[lanes], 0)],
                                  d_new[lanes])
-            d_trouble = np.minimum(d_trouble, d_new[lanes])
-            if rules.forward_from == "best":
-                d_trouble = np.minimum(d_trouble, self.best_d[lanes])
+            d_trouble = np.minimum(np.minimum(d_trouble, d_new[lanes]), self.best_d[lanes])
             self.physics.set_lanes(lanes, self.forward_point(d_trouble), tilt=np.zeros(2))
             self.penalty_s[lanes] += rules.penalty_s
             self.falls[lanes] += fell[lanes]

@@ -99,11 +99,10 @@ def test_fall_moves_forward_with_penalty(board: Board) -> None:
     assert not res.fell[0] and games.falls[0] == 1
 
 
-@pytest.mark.parametrize("forward_from", ["best", "trouble"])
-def test_fall_behind_the_best_progress(board: Board, forward_from: str) -> None:
-    """A player that got far and then fell into a hole it had passed: with forward_from=best
-    it is put down past its best progress, with "trouble" only past the hole."""
-    games = MazeGames(board, 1, rules=RuleParams(forward_from=forward_from))
+def test_fall_behind_the_best_progress(board: Board) -> None:
+    """A player that got far and then fell into a hole it had passed is put down past its best
+    progress, not only past the hole."""
+    games = MazeGames(board, 1)
     hole = board.holes[0]
     d_hole = float(games.field(hole))
     games.best_d[:] = d_hole - 20.0  # it had got 20 cm further
@@ -111,10 +110,7 @@ def test_fall_behind_the_best_progress(board: Board, forward_from: str) -> None:
     res = games.step(np.zeros((1, 2)))
     assert res.fell[0]
     d_new = float(games.field(games.physics.pos[0]))
-    if forward_from == "best":
-        assert d_new < d_hole - 20.0 - games.rules.advance_cm + 0.5
-    else:
-        assert d_hole - 20.0 < d_new < d_hole - games.rules.advance_cm
+    assert d_new < d_hole - 20.0 - games.rules.advance_cm + 0.5
 
 
 def test_stall_after_15_s_without_progress(board: Board) -> None:

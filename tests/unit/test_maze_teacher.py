@@ -116,7 +116,8 @@ def test_the_feedback_law_shows_in_the_games(board: Board, games: MazeGames,
                                              played: dict) -> None:
     """The teacher's rates are learnable from the paper's policy input: with the hand erring
     on the executed motion (and the eye correcting it), a linear fit predicts held-out games'
-    Guide rates far better than for the stiff servo that errs on its target."""
+    Guide rates (R^2 above 0.08; the journal records 0.03 for the earlier stiff servo that
+    erred on its target)."""
     from experiments.maze.learnability import linear_r2, policy_data
     from learn.maze.segmentation import segment_frame
 
@@ -129,10 +130,8 @@ def test_the_feedback_law_shows_in_the_games(board: Board, games: MazeGames,
         X_, y, groups = policy_data([i for g in games.values() for i in g])["guide"]
         return linear_r2(X_, y, groups)
 
-    target = [play_game(board, TeacherParams(hand_error="target"), np.random.default_rng(s),
-                        games=games) for s in SEEDS]
-    motion, stiff = guide_r2(list(played.values())), guide_r2(target)
-    assert motion > stiff + 0.05 and motion > 0.08, (motion, stiff)
+    motion = guide_r2(list(played.values()))
+    assert motion > 0.08, motion
 
 
 def test_teacher_finishes_easy_board() -> None:
@@ -141,26 +140,6 @@ def test_teacher_finishes_easy_board() -> None:
     out = play_game(easy, TeacherParams(), np.random.default_rng(0))
     assert out["finished"] and out["falls"] == 0, (out["time_s"], out["falls"], out["stalls"])
     assert out["time_s"] < 60
-
-
-def test_point_guide_and_slipping_hand_still_play_like_the_database(board: Board,
-                                                                    games: MazeGames) -> None:
-    """The issue-15 variants (``guide_law: point``, slips felt after ``feel_delay_s``) still
-    finish the labyrinth without falls in about the database's time, and the slips show in
-    the rates: about ``slip_hz`` jerks per second (each one step of slip_rad / dt)."""
-    p = TeacherParams(guide_law="point", slip_hz=3.0, feel_delay_s=(0.03, 0.06), tremor_s=0.03)
-    out = [play_game(board, p, np.random.default_rng(100 + s), games=games) for s in range(4)]
-    assert sum(o["falls"] for o in out) <= 1
-    assert all(18.0 < o["time_s"] < 30.0 for o in out), [o["time_s"] for o in out]
-    def fast_steps(results: list[dict]) -> int:  # a slip's step turns >= 0.24 rad/s
-        steps = np.concatenate([o["steps"] for o in results])
-        return int((np.hypot(steps[:, DBX], steps[:, DBY]) > 0.2).sum())
-
-    plain = [play_game(board, TeacherParams(guide_law="point"), np.random.default_rng(100 + s),
-                       games=games) for s in range(4)]
-    expected = p.slip_hz * sum(len(o["steps"]) for o in out) * games.dt
-    excess = fast_steps(out) - fast_steps(plain)
-    assert 0.6 * expected < excess < 1.4 * expected, (excess, expected)
 
 
 def test_intermittent_hand_decides_moves_once_and_holds(board: Board, games: MazeGames) -> None:
