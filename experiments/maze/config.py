@@ -176,10 +176,19 @@ class PracticeConfig(LfoConfig):
 
     methods: list[Literal["observe", "practice_table", "practice_lwpr"]] = Field(
         list(METHODS), min_length=1)
+    # The methods each variant of the Guide's learning runs (of ``methods``): its claims are
+    # judged with tables, as on the paper's hardware; LWPR-encoded Q on top would double a
+    # variant's cost.
+    variant_methods: list[Literal["observe", "practice_table", "practice_lwpr"]] = Field(
+        ["observe", "practice_table"], min_length=1)
     practice: PracticeSettings = PracticeSettings()
     curves: CurvesConfig = CurvesConfig()
 
-    check_methods = field_validator("methods")(distinct)
+    check_methods = field_validator("methods", "variant_methods")(distinct)
+
+    def variant_methods_run(self) -> list[str]:
+        """``variant_methods`` that ``methods`` runs, in ``methods``' order."""
+        return [m for m in self.methods if m in self.variant_methods]
 
 
 VARIANTS = ("direct", "direct_demo")

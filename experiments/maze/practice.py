@@ -150,7 +150,7 @@ def run_variant(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.D
     skills, info = variant_skills(name, cfg, skills, instances, picks, board,
                                   np.random.default_rng(seedseq))
     tables: dict[str, list[pd.DataFrame]] = {}
-    for m in cfg.methods:
+    for m in cfg.variant_methods_run():
         rng = np.random.default_rng(seed_sequence(cfg.seed, fig7_key(n, m, trial)))
         for k, v in method_trial(cfg, skills, board, n, name, m, trial, rng,
                                  paths=False).items():
@@ -261,7 +261,8 @@ def run_practice(cfg: PracticeConfig, resolved: dict, out, *, config_file, scale
         info = concat_tables(variants, "variant_info")
         write_csv_atomic(out / "variants.csv", summary(df_all, ["n_games", "variant", "method"]))
         write_csv_atomic(out / "variant_info.csv", info)
-        plot_variants(df_all, teacher_mean, out / "fig7_variants.png",
+        plot_variants(df_all[df_all.method.isin(cfg.variant_methods_run())], teacher_mean,
+                      out / "fig7_variants.png",
                       "Fig 7 beside variants of the Guide's learning, then practice")
         claims += variant_claims(df_all, teacher_mean)
         var = variants_section(cfg, df_all, info, log_all, teacher_mean)

@@ -232,7 +232,7 @@ def variants_section(cfg: PracticeConfig, df_all: pd.DataFrame, info: pd.DataFra
              *vr.summary_table(over, ["variant", "method"]), "",
              "Spread of the mean time over trials (std, mean over n): " + "; ".join(
                  f"`{v}` " + ", ".join(f"{m} {fmt(stds.get((v, m), np.nan))} s"
-                                       for m in cfg.methods)
+                                       for m in cfg.methods if (v, m) in stds.index)
                  for v in vr.order(df_all.variant)) + ".", "",
              f"Teacher: {teacher_mean_s:.1f} s. Time from the fewest to the most observed "
              "games, observation alone: " + "; ".join(

@@ -32,10 +32,12 @@ def test_practice_smoke_writes_fig7_and_curves(tmp_path: Path, demos: Path) -> N
     assert list(fig7.columns) == ["n_games", "variant", "method", "trial", "test_game",
                                   "time_s", "falls", "finished"]
     assert set(fig7.method) == {"observe", "practice_table", "practice_lwpr"}
-    # every method on the paper's learner and on each variant of the Guide's learning
+    # every method on the paper's learner, `variant_methods` on each variant of the Guide's
+    # learning
     assert fig7.groupby(["variant", "method"]).size().to_dict() == {
-        (v, m): 2 for v in ("paper", "dagger", "dart", "servo", "servo_dagger")
-        for m in ("observe", "practice_table", "practice_lwpr")}
+        ("paper", m): 2 for m in ("observe", "practice_table", "practice_lwpr")} | {
+        (v, m): 2 for v in ("dagger", "dart", "servo", "servo_dagger")
+        for m in ("observe", "practice_table")}
     assert (fig7.time_s > 0).all()
     log = pd.read_csv(out / "practice.csv")
     assert list(log.columns) == ["n_games", "variant", "method", "trial", "game", "time_s",
@@ -44,7 +46,7 @@ def test_practice_smoke_writes_fig7_and_curves(tmp_path: Path, demos: Path) -> N
     assert sorted(table[table.variant == "paper"].game) == [1, 2]
     assert sorted(table[table.variant == "servo"].game) == [1, 2]
     summary = pd.read_csv(out / "variants.csv")
-    assert len(summary) == 5 * 3 and {"fall_free_lo", "time_s_hi"} <= set(summary.columns)
+    assert len(summary) == 3 + 4 * 2 and {"fall_free_lo", "time_s_hi"} <= set(summary.columns)
     assert (out / "fig7_variants.png").exists() and (out / "variant_info.csv").exists()
     claims = pd.read_csv(out / "claims.csv")
     assert any(c.startswith("beyond the paper, DAgger:") for c in claims.claim)
