@@ -47,10 +47,12 @@ class ConfigError(Exception):
 StrictModel = Params
 
 
-def distinct(cls: type, items: list) -> list:
+def distinct(cls: type, items: list | None) -> list | None:
     """A field validator (``field_validator("key")(distinct)``): each entry of a list once.
     A repeated entry would run the same units twice under one name, or label two sweep points
-    alike."""
+    alike. ``None`` (an optional list left unset) passes."""
+    if items is None:
+        return items
     seen: list[Any] = []
     for item in items:
         if item in seen:
