@@ -36,6 +36,8 @@ scales:
           practice: {n_games: 2, lanes: 2}, curves: {n_trials: 1, n_games: 2, n_observed: 2},
           rules: {max_game_s: 120.0},
           variant: {dagger: {rounds: 1, games: 1, max_game_s: 10.0}}}
+  # quick: practice on the best variant only (servo_dagger, chosen on the labyrinth): the four
+  # cost three times the paper's learner's practice; paper scale runs them all
   quick: {n_observed: [1, 3, 5], n_trials: 5, n_test_games: 5, practice: {n_games: 300},
-          curves: {n_trials: 5, n_games: 300}}
+          curves: {n_trials: 5, n_games: 300}, variants: [servo_dagger]}
   paper: {n_trials: 30, n_test_games: 5}
