@@ -42,7 +42,7 @@ from diagnostics.config import fail, load, set_option
 from experiments.config import SCALES, ConfigError
 from experiments.engine.atomic import write_csv_atomic
 from experiments.maze.config import DirectQConfig
-from experiments.maze.demos import load_board
+from experiments.maze.data import load_board
 from experiments.maze.direct_q import demo_picks, trial_streams
 from experiments.maze.direct_q_demos import start_table
 from experiments.paths import resolve_path

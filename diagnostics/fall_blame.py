@@ -30,7 +30,8 @@ from diagnostics.guide_probe import GuideLaw
 from experiments.config import SCALES, ConfigError
 from experiments.engine.atomic import write_csv_atomic
 from experiments.maze.config import PracticeConfig
-from experiments.maze.demos import load_board, load_database
+from experiments.maze.data import load_board
+from experiments.maze.demos import load_or_play
 from experiments.maze.lfo import start_offsets
 from experiments.maze.play import SteppedAgent, run_stepped
 from experiments.maze.practice import observed_skills
@@ -136,7 +137,7 @@ def main(games: int, observed: int, trial: int, representation: str, guide: str,
     cfg, _ = load(config, PracticeConfig, scale, [*overrides, "physics.engine=pymunk"])
     try:
         load_board(cfg.board, resolve_path(config))
-        load_database(resolve_path(cfg.demos_dir), workers=1)  # checked before it is read
+        load_or_play(resolve_path(cfg.demos_dir), workers=1)  # checked before it is read
     except ConfigError as exc:
         fail(str(exc))
     law = GuideLaw() if guide == "law" else None

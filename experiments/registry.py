@@ -50,17 +50,17 @@ class Entry:
         return self.command.split()[-1]
 
 
-def _maze_inputs(config_file: Path, cfgs: list[Any], workers: int | None,
+def _maze_inputs(config_file: Path, cfgs: list[Any], _workers: int | None,
                  scale: str | None) -> None:
     """The board and the teacher database that configs sharing them read, and each config's
     observed games against the database's size."""
-    from experiments.maze.demos import load_board, load_database
+    from experiments.maze.data import load_board, load_database
     from experiments.maze.lfo import check_n_observed
     from experiments.paths import resolve_path
 
     load_board(cfgs[0].board, config_file)
-    _, teacher = load_database(resolve_path(cfgs[0].demos_dir), workers=workers,
-                               expect=cfgs[0], config_file=config_file, scale=scale)
+    _, teacher = load_database(resolve_path(cfgs[0].demos_dir), expect=cfgs[0],
+                               config_file=config_file, scale=scale)
     for cfg in cfgs:
         check_n_observed(config_file, cfg, len(teacher))
 

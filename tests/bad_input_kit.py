@@ -19,7 +19,7 @@ from click.testing import CliRunner
 
 from cli.lagr import main as lagr_main
 from cli.maze import main as maze_main
-from experiments.maze.demos import GAME_COLUMNS
+from experiments.maze.data import GAME_COLUMNS
 from sim.maze.game import RuleParams
 from sim.maze.physics import PhysicsParams
 

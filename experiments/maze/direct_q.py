@@ -31,7 +31,7 @@ from experiments.engine import (
 )
 from experiments.engine.progress import unit_progress
 from experiments.maze.config import DirectQConfig
-from experiments.maze.demos import load_board, load_database
+from experiments.maze.data import load_board, load_database
 from experiments.maze.direct_q_demos import start_table
 from experiments.maze.direct_q_fixes import fix_units, fixed, write_fixes
 from experiments.maze.direct_q_report import (
@@ -194,8 +194,8 @@ def run_direct_q(cfg: DirectQConfig, resolved: dict, out: Path, *, config_file: 
         raise ConfigError(f"{config_file}: learner: the grid has {n_states:,} states; the "
                           "learner keys states in 32 bits (< 2^31); use coarser cells")
     if "direct_demo" in cfg.variants and cfg.demo_passes > 0:
-        _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"),
-                                   expect=cfg, config_file=config_file, scale=scale)
+        _, teacher = load_database(resolve_path(cfg.demos_dir), expect=cfg,
+                                   config_file=config_file, scale=scale)
         if cfg.demo_games > len(teacher):  # each trial draws demo_games distinct games
             raise ConfigError(f"{config_file}: demo_games: {cfg.demo_games}, but the teacher "
                               f"database {cfg.demos_dir} has {len(teacher)} games")

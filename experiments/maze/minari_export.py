@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from experiments.config import ConfigError
-from experiments.maze.demos import GAME_COLUMNS, META_FILE, check_database
+from experiments.maze.data import GAME_COLUMNS, META_FILE, check_database
 from experiments.minari_io import (
     check_dataset_id,
     default_root,

@@ -23,7 +23,7 @@ from experiments.engine import (
     write_text_atomic,
 )
 from experiments.maze.config import ObserveConfig
-from experiments.maze.demos import load_board, load_database
+from experiments.maze.data import load_board, load_database
 from experiments.maze.lfo import (
     LearnedSkills,
     check_engine,
@@ -193,8 +193,8 @@ def run_observe(cfg: ObserveConfig, resolved: dict, out, *, config_file, scale: 
 
     load_board(cfg.board, config_file)  # bad board: a config error before anything is written
     check_engine(config_file, cfg)
-    _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"),
-                               expect=cfg, config_file=config_file, scale=scale)
+    _, teacher = load_database(resolve_path(cfg.demos_dir), expect=cfg,
+                               config_file=config_file, scale=scale)
     check_n_observed(config_file, cfg, len(teacher))
     check_variants(config_file, cfg)
     units = [Unit(paper_key(n, t), {"config": resolved, "n_games": n, "trial": t})

@@ -32,7 +32,7 @@ from experiments.engine import (
     write_text_atomic,
 )
 from experiments.maze.config import LfoConfig, PracticeConfig
-from experiments.maze.demos import load_board, load_database
+from experiments.maze.data import load_board, load_database
 from experiments.maze.lfo import (
     LearnedSkills,
     learn_from_observation,
@@ -222,8 +222,8 @@ def run_practice(cfg: PracticeConfig, resolved: dict, out, *, config_file, scale
     """Run (or resume) every unit; write fig7.csv/.png, practice.csv, curves.csv, report.md."""
     load_board(cfg.board, config_file)  # bad board: a config error before anything is written
     check_engine(config_file, cfg)
-    _, teacher = load_database(resolve_path(cfg.demos_dir), workers=engine.get("workers"),
-                               expect=cfg, config_file=config_file, scale=scale)
+    _, teacher = load_database(resolve_path(cfg.demos_dir), expect=cfg,
+                               config_file=config_file, scale=scale)
     check_observed(config_file, cfg, len(teacher))
     check_variants(config_file, cfg)
     results = run_units(practice_units(cfg, resolved, variants=True), run_unit, out,

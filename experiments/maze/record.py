@@ -29,7 +29,7 @@ import pandas as pd
 from pydantic import Field
 
 from experiments.config import ConfigError, StrictModel
-from experiments.maze.demos import (
+from experiments.maze.data import (
     GAME_COLUMNS,
     META_FILE,
     SUMMARY_COLUMNS,

@@ -23,7 +23,7 @@ import yaml
 from bad_input_kit import assert_refused, fill, good_meta, model_arrays, synthetic_games
 
 from experiments.lagr.model import save_model
-from experiments.maze.demos import GAME_COLUMNS, write_database
+from experiments.maze.data import GAME_COLUMNS, write_database
 
 # The commands at smoke scale, the valid database's provenance (tests/bad_input_kit.py).
 E, S, SMOKE, REPO, PLAYED_ON = kit.E, kit.S, kit.SMOKE, kit.REPO, kit.PLAYED_ON
@@ -242,7 +242,7 @@ def _damaged_db(root: Path, name: str) -> Path:
         summary.assign(game=summary.game + 100).to_csv(folder / "games_summary.csv",
                                                          index=False)
         meta = json.loads((folder / "games.meta.json").read_text())
-        from experiments.maze.demos import _sha256
+        from experiments.maze.data import _sha256
 
         meta["files"]["games_summary.csv"]["sha256"] = _sha256(
             (folder / "games_summary.csv").read_bytes())

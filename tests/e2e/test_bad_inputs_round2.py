@@ -45,7 +45,7 @@ from bad_input_kit import (
 from experiments.config import config_hash, load_config
 from experiments.lagr.model import save_model
 from experiments.maze.config import DemosConfig
-from experiments.maze.demos import write_database
+from experiments.maze.data import write_database
 from sim.maze.game import RuleParams
 from sim.maze.physics import PhysicsParams
 

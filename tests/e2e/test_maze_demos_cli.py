@@ -176,16 +176,16 @@ def test_help() -> None:
     assert proc.returncode == 0 and "--scale" in proc.stdout
 
 
-def test_load_database_generates_when_missing(serial: Path, tmp_path: Path) -> None:
-    """Later experiments call load_database; it plays the database first if it is missing."""
-    from experiments.maze.demos import load_database
+def test_load_or_play_generates_when_missing(serial: Path, tmp_path: Path) -> None:
+    """Diagnostics call load_or_play; it plays the database first if it is missing."""
+    from experiments.maze.demos import load_or_play
 
     folder = tmp_path / "maze-demos"
-    games, summary = load_database(folder, scale="smoke", workers=1)
+    games, summary = load_or_play(folder, scale="smoke", workers=1)
     assert (folder / "games.csv").exists() and (folder / "manifest.json").exists()
     assert len(summary) == 3 and set(games.game) == {0, 1, 2}
     same_bytes(serial, folder)  # the games `maze demos --scale smoke` plays
-    again, _ = load_database(folder, scale="smoke", workers=1)  # now read from disk
+    again, _ = load_or_play(folder, scale="smoke", workers=1)  # now read from disk
     assert again.equals(games)
 
 
@@ -193,7 +193,7 @@ def test_database_record_and_check(serial: Path, tmp_path: Path) -> None:
     """maze demos records each file's rows and sha256; readers refuse a damaged copy."""
     import hashlib
 
-    from experiments.maze.demos import DatabaseError, check_database
+    from experiments.maze.data import DatabaseError, check_database
 
     meta = json.loads((serial / "games.meta.json").read_text())
     data = (serial / "games.csv").read_bytes()
@@ -213,7 +213,8 @@ def test_acceptance_window_scales_with_the_board(tmp_path: Path) -> None:
     teacher's own median time there, so its games qualify (an absolute 20-26 s took none)."""
     from experiments.config import load_config
     from experiments.maze.config import DemosConfig
-    from experiments.maze.demos import acceptance_window, load_board
+    from experiments.maze.data import load_board
+    from experiments.maze.demos import acceptance_window
 
     cfg_path = REPO / "configs/maze/demos.yaml"
     cfg, _ = load_config(cfg_path, DemosConfig, scale="smoke")

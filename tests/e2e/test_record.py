@@ -19,7 +19,7 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 pygame = pytest.importorskip("pygame")
 
 from cli.maze import main  # noqa: E402
-from experiments.maze.demos import check_database  # noqa: E402
+from experiments.maze.data import check_database  # noqa: E402
 from experiments.maze.record import (  # noqa: E402
     Phase,
     RecordConfig,

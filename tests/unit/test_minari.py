@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from cli.lagr import main as lagr_main
 from cli.maze import main as maze_main
-from experiments.maze.demos import GAME_COLUMNS, write_database
+from experiments.maze.data import GAME_COLUMNS, write_database
 from experiments.maze.minari_export import game_episode
 from sim.maze.board import Board
 from sim.maze.env import DEFAULT_BOARD, MarbleMazeEnv
