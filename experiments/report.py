@@ -190,7 +190,9 @@ def main(argv: list[str]) -> None:
     if "--reference" in argv:
         reference = Path(argv[argv.index("--reference") + 1])
         write_reference(results, reference, root)
-        changed = fill_status(reference, root)
+        # --no-status: a reference of another scale beside the committed one (the docs' status
+        # blocks stay the committed quick-scale report's)
+        changed = [] if "--no-status" in argv else fill_status(reference, root)
         print(f"wrote {reference / REPORT_MD}; status blocks in "
               f"{', '.join(str(p.relative_to(root)) for p in changed) or 'no page'}")
         return
