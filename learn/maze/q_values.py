@@ -89,7 +89,7 @@ def grown(t: QTable, q_init: float) -> QTable:
             slots[h, 0], slots[h, 1] = k, t.slots[s, 1]
     values = np.full((cap // 2, t.values.shape[1]), q_init)
     copy_rows(values, t.values, t.n_rows[0])
-    return QTable(slots, values, t.n_rows)  # positional: inside numba
+    return QTable(slots=slots, values=values, n_rows=t.n_rows)
 
 
 @njit(cache=True, inline="always")
