@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from pydantic import ValidationError
 
 from experiments.config import ConfigError
 from experiments.maze.lfo import LearnedSkills, make_regressor, segmented_database, start_offsets
@@ -61,16 +62,30 @@ def database_demos_config(demos_dir: str):
     path = Path(resolve_path(demos_dir)) / "manifest.json"
     try:
         config = json.loads(path.read_text(encoding="utf-8")).get("config", {})
-        return DemosConfig.model_validate(config) if "teacher" in config else None
     except (OSError, ValueError):
         return None
+    # A config this code does not accept (one with a teacher key since removed) raises: its
+    # teacher may not be the one this code would play.
+    return DemosConfig.model_validate(config) if "teacher" in config else None
 
 
 def check_variants(config_file, cfg) -> None:
     """DAgger and DART need the simulated teacher that played the database: a config error
-    (exit 2) naming ``variants`` when the database has none."""
+    (exit 2) naming ``variants`` when the database has none, or one this code cannot play."""
     need = [v for v in cfg.variants if v in NEEDS_TEACHER]
-    if need and database_demos_config(cfg.demos_dir) is None:
+    if not need:
+        return
+    try:
+        demos = database_demos_config(cfg.demos_dir)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        key = ".".join(str(k) for k in first["loc"])
+        raise ConfigError(f"{config_file}: variants: {', '.join(need)} need the simulated "
+                          f"teacher that played the database, and the maze demos config in "
+                          f"{cfg.demos_dir}/manifest.json is not one this code plays ({key}: "
+                          f"{first['msg']}; made by an older maze demos?); remake the "
+                          "database with maze demos, or run the servo variant only") from None
+    if demos is None:
         raise ConfigError(f"{config_file}: variants: {', '.join(need)} need the simulated "
                           f"teacher that played the database, and {cfg.demos_dir} names none "
                           "(its manifest.json has no maze demos config); run the servo "

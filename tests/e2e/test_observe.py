@@ -99,6 +99,27 @@ def test_dagger_and_dart_need_the_databases_teacher(smoke_demos: Path, tmp_path:
     assert len(res.output.strip().splitlines()) == 1 and not out.exists()
 
 
+def test_dagger_refuses_a_teacher_this_code_does_not_play(smoke_demos: Path,
+                                                          tmp_path: Path) -> None:
+    """A database whose maze demos config holds a teacher key since removed (an older maze
+    demos'): DAgger and DART are refused in one line naming the key, exit 2, nothing written."""
+    import json
+    import shutil
+
+    demos = tmp_path / "demos"
+    shutil.copytree(smoke_demos, demos)
+    manifest = json.loads((demos / "manifest.json").read_text())
+    manifest["config"]["teacher"]["hand_error"] = "target"
+    (demos / "manifest.json").write_text(json.dumps(manifest))
+    out = tmp_path / "obs"
+    res = CliRunner().invoke(main, ["observe", "--scale", "smoke", "--out", str(out),
+                                    "--set", f"demos_dir={demos}", "--set", "n_observed=[1]"])
+    assert res.exit_code == 2, res.output
+    assert res.output.startswith("error:") and "teacher.hand_error" in res.output
+    assert "remake the database" in res.output
+    assert len(res.output.strip().splitlines()) == 1 and not out.exists()
+
+
 def test_lwpr_policies_are_reproducible(smoke_demos: Path) -> None:
     """LWPR shuffles its data: the shuffle must come from the trial's seed."""
     import numpy as np
