@@ -10,15 +10,15 @@ SCALE  ?= quick
 OUT    := results$(if $(filter quick,$(SCALE)),,/$(SCALE))
 DEMOS  := --set demos_dir=$(OUT)/maze-demos
 # At smoke scale a unit lasts seconds and starting a worker process (each imports the whole
-# stack) costs more than it saves: each command runs in its own process, and `figures` runs two
-# chains of commands at once instead. Other scales: a pool of all cores per command, one at a time.
+# stack) costs more than it saves: each command runs in its own process. `figures` runs its two
+# chains of commands at once (JOBS=1: one after the other), so that one chain's last units do
+# not leave cores idle; paper scale runs them one after the other.
 ifeq ($(SCALE),smoke)
 RUN    := --workers 1
-JOBS   := 2
 else
 RUN    :=
-JOBS   := 1
 endif
+JOBS   ?= $(if $(filter paper,$(SCALE)),1,2)
 # Inside `figures` the teacher database is made once, first (NODEMOS=1 below).
 DEMOS_DEP := $(if $(NODEMOS),,demos)
 # PIN=1 (default) installs the versions in requirements.lock; PIN=0 whatever pyproject.toml allows.
@@ -118,7 +118,7 @@ figures: $(STAMP) ## regenerate every figure and table at quick scale into resul
 	$(MAKE) fig10 SCALE=$(SCALE) NODEMOS=1
 	$(MAKE) report SCALE=$(SCALE)
 
-# The two chains `figures` runs (at once at smoke scale), about equally long. Fig 10 may run
+# The two chains `figures` runs (at once but at paper scale), about equally long. Fig 10 may run
 # before Fig 7 has written the curves it draws, so `figures` runs it again at the end (its units
 # are done by then: it only redraws). In the side chain LAGR and DIRECT come first, so that the
 # held-out boards and the sweep find the learner's kernels compiled by the maze chain's observe

@@ -69,7 +69,7 @@ scales:
     scorecards: {courses: 1, run_cap_s: 25.0, behaviours: [slalom, path]}
   quick:
     runs_per_start: 1
-    more_seeds: [1, 2]
+    more_seeds: [1]   # one other draw at quick scale (each costs about a quarter of the run)
   paper:
     scorecards: {courses: 10}   # 10 slalom / stealth / path runs, 30 general
     more_seeds: [1, 2, 3, 4]

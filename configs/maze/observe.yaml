@@ -27,5 +27,6 @@ scales:
           tracking: {n_trials: 1, n_test: 3, n_train: [0, 10]},
           variant: {dagger: {rounds: 1, games: 1, max_game_s: 10.0}},
           rules: {max_game_s: 120.0}}  # a tour checks the pipeline: a lost learner's games are cut short
-  quick: {n_trials: 2, n_test_games: 2, fig5: {n_trials: 3}, tracking: {n_trials: 3}}  # the agent is slow (see README)
+  # quick: 1, 3 and 5 observed games, as quick practice (the agent is slow; see README)
+  quick: {n_observed: [1, 3, 5], n_trials: 2, n_test_games: 2, fig5: {n_trials: 3}, tracking: {n_trials: 3}}
   paper: {n_trials: 30, n_test_games: 5, fig5: {n_trials: 10}, tracking: {n_trials: 10}}
