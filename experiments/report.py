@@ -129,7 +129,9 @@ def _machine_stamp(root: Path, scales: str = "unknown") -> str:
         except (OSError, subprocess.CalledProcessError):
             return ""
     commit = git("rev-parse", "--short=10", "HEAD") or "unknown"
-    dirty = " (with uncommitted changes)" if git("status", "--porcelain", "--untracked-files=no") \
+    # The reference folder being written, and the status blocks it fills, are not the code.
+    dirty = " (with uncommitted changes)" if git(
+        "status", "--porcelain", "--untracked-files=no", "--", ".", ":!results", ":!*.md") \
         else ""
     cpu = platform.processor() or platform.machine()
     return (f"_Reference report at {scales} scale, gathered by code `{commit}`{dirty} (each "
