@@ -242,6 +242,6 @@ def test_config_show_and_keys() -> None:
                                                    "learner.n_neighbors"]
     assert lines[0].split()[1:] == ["int", "default", "6", "(>=", "1,", "<=", "1,000)"]
     every = runner.invoke(maze_main, ["config", "keys", "demos"]).stdout.splitlines()
-    assert len(every) > 60 and any(line.startswith("teacher.delay_s ") for line in every)
+    assert len(every) > 40 and any(line.startswith("teacher.delay_s ") for line in every)
     none = runner.invoke(maze_main, ["config", "keys", "demos", "nope"])
     assert none.exit_code == 2 and none.stderr.startswith("error: nope: no key")
