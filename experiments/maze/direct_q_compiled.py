@@ -54,28 +54,33 @@ def marble_step(state: np.ndarray, rate_x: float, rate_y: float, rec: GameRecord
 @njit(cache=True, inline="always")
 def borrowed_table(t: QTable) -> QTable:
     """The table's arrays as borrowed views (``common.jit_borrow``): valid while *t* lives."""
-    return QTable(borrowed(t.slots), borrowed(t.values), borrowed(t.n_rows))
+    return QTable(slots=borrowed(t.slots), values=borrowed(t.values), n_rows=borrowed(t.n_rows))
 
 
 @njit(cache=True)
 def borrowed_step_arrays(lr: Learner, ga: GameArrays, cs: Contacts, rec: GameRecord
                          ) -> tuple[Learner, GameArrays, Contacts, GameRecord]:
     """The named tuples a control step reads, their arrays as borrowed views (valid while the
-    originals live): numba's reference counts of them were ~40% of DIRECT's step."""
+    originals live): numba's reference counts of them were ~40% of DIRECT's step. Built by
+    keyword: a field added to one of them fails to compile here until it is passed on."""
     p, r = ga.physics, ga.rules
-    ph = PhysicsArrays(p.consts, borrowed(p.walls), borrowed(p.holes), p.hole_r,
-                       borrowed(p.hole_near), p.hole_inv_cell)
-    ra = RuleArrays(borrowed(r.field), r.inv_cell, borrowed(r.path), borrowed(r.path_d),
-                    borrowed(r.safe), borrowed(r.past_hole_d), borrowed(r.goal), r.consts,
-                    borrowed(r.start))
-    lv = Learner(borrowed(lr.lo), borrowed(lr.inv_cell), borrowed(lr.top), borrowed(lr.stride),
-                 borrowed(lr.rates), lr.q_init, lr.temperature, lr.step_size, lr.discount)
-    csv = Contacts(borrowed(cs.vbias), borrowed(cs.jacc), borrowed(cs.age), borrowed(cs.work),
-                   borrowed(cs.iwork))
-    rv = GameRecord(borrowed(rec.t_s), borrowed(rec.penalty_s), borrowed(rec.falls),
-                    borrowed(rec.stalls), borrowed(rec.best_d), borrowed(rec.last_progress_t),
-                    borrowed(rec.d))
-    return lv, GameArrays(ph, ra), csv, rv
+    ph = PhysicsArrays(consts=p.consts, walls=borrowed(p.walls), holes=borrowed(p.holes),
+                       hole_r=p.hole_r, hole_near=borrowed(p.hole_near),
+                       hole_inv_cell=p.hole_inv_cell)
+    ra = RuleArrays(field=borrowed(r.field), inv_cell=r.inv_cell, path=borrowed(r.path),
+                    path_d=borrowed(r.path_d), safe=borrowed(r.safe),
+                    past_hole_d=borrowed(r.past_hole_d), goal=borrowed(r.goal),
+                    consts=r.consts, start=borrowed(r.start))
+    lv = Learner(lo=borrowed(lr.lo), inv_cell=borrowed(lr.inv_cell), top=borrowed(lr.top),
+                 stride=borrowed(lr.stride), rates=borrowed(lr.rates), q_init=lr.q_init,
+                 temperature=lr.temperature, step_size=lr.step_size, discount=lr.discount)
+    csv = Contacts(vbias=borrowed(cs.vbias), jacc=borrowed(cs.jacc), age=borrowed(cs.age),
+                   work=borrowed(cs.work), iwork=borrowed(cs.iwork))
+    rv = GameRecord(t_s=borrowed(rec.t_s), penalty_s=borrowed(rec.penalty_s),
+                    falls=borrowed(rec.falls), stalls=borrowed(rec.stalls),
+                    best_d=borrowed(rec.best_d), last_progress_t=borrowed(rec.last_progress_t),
+                    d=borrowed(rec.d))
+    return lv, GameArrays(physics=ph, rules=ra), csv, rv
 
 
 @njit(cache=True)
@@ -116,7 +121,7 @@ def _games(t: QTable, lr: Learner, ga: GameArrays, cs: Contacts, rec: GameRecord
         t, row = state_row(t, state, lr)
     if t.slots.shape[0] != capacity:
         owner = t
-    return QTable(owner.slots, owner.values, n_rows), draws
+    return QTable(slots=owner.slots, values=owner.values, n_rows=n_rows), draws
 
 
 @njit(cache=True)  # the cache is keyed by all the project's source (common.jit_cache)
