@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy import stats
+
+from experiments.stats import bootstrap_ci
 
 LEARNED, HANDCODED = "paper", "handcoded"
 KEY = ["course", "start", "run"]
@@ -25,20 +26,6 @@ PAPER_TABLE3 = {3: (22.5, 22.5), 4: (23.5, 22.8), 5: (23.4, 22.1), 6: (22.5, 21.
                 7: (23.0, 21.4), 8: (21.7, 22.3)}
 PAPER_TABLE4 = {3: (20.2, 22.5), 4: (21.8, 22.6), 5: (22.4, 22.6), 6: (20.7, 21.2),
                 7: (23.6, 21.0), 8: (19.0, 20.9)}
-
-
-def bootstrap_ci(x: np.ndarray, confidence: float = 0.9, n_resamples: int = 2000,
-                 seed: int = 0) -> tuple[float, float, float]:
-    """Mean of *x* and its percentile-bootstrap confidence interval (NaN bounds below 2 values)."""
-    x = np.asarray(x, float)
-    if len(x) == 0:
-        return float("nan"), float("nan"), float("nan")
-    mean = float(x.mean())
-    if len(x) < 2 or np.all(x == x[0]):
-        return (mean, float("nan"), float("nan")) if len(x) < 2 else (mean, mean, mean)
-    res = stats.bootstrap((x,), np.mean, confidence_level=confidence, n_resamples=n_resamples,
-                          method="percentile", random_state=np.random.default_rng(seed))
-    return mean, float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
 def _paper(table: dict, course: int, i: int) -> float:

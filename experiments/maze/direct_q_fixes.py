@@ -26,8 +26,8 @@ import pandas as pd
 from experiments.claims import Claim, fmt
 from experiments.engine import Unit, write_csv_atomic
 from experiments.figures import save_figure
-from experiments.lagr.tables import bootstrap_ci
 from experiments.maze.direct_q_report import FIRST, LAST, RESAMPLES, block_means, running_average
+from experiments.stats import bootstrap_ci
 
 if TYPE_CHECKING:
     from experiments.maze.config import DirectQConfig

@@ -8,8 +8,8 @@ from __future__ import annotations
 import pandas as pd
 
 from experiments.claims import fmt
-from experiments.lagr.tables import bootstrap_ci
 from experiments.maze.variants import PAPER
+from experiments.stats import bootstrap_ci
 
 MEASURES = ("falls", "fall_free", "time_s")
 LABELS = {PAPER: "the paper's learner", "dagger": "DAgger", "dart": "DART",
