@@ -34,19 +34,20 @@ def source_key(root: Path = ROOT) -> str:
     return files_hash(root, import_closure(root, PACKAGES, "numba"))
 
 
-def cache_dir(root: Path = ROOT) -> Path:
-    """``.numba_cache/<source key>`` in the checkout (or the user's cache if read-only)."""
+def cache_dir(root: Path = ROOT, stamp: str | None = None) -> Path:
+    """``.numba_cache/<source key>`` in the checkout (or the user's cache if read-only);
+    *stamp*: the sources' stat stamp, if the caller has it."""
     base = root / ".numba_cache"
     if not os.access(root, os.W_OK):
         base = Path.home() / ".cache" / "lfo-lab" / "numba"
-    return base / _memo_key(base, root)
+    return base / _memo_key(base, root, stamp or stat_stamp(py_files(root, PACKAGES)))
 
 
-def _memo_key(base: Path, root: Path) -> str:
+def _memo_key(base: Path, root: Path, stamp: str) -> str:
     """:func:`source_key`, remembered under *base* by the sources' stat stamp: parsing every
     module costs most of a second per command, the stamp a few milliseconds (the stamp is the
     same check a child process trusts, ``INHERITED``)."""
-    memo = base / "keys" / stat_stamp(py_files(root, PACKAGES))
+    memo = base / "keys" / stamp
     try:
         return memo.read_text().strip()
     except OSError:
@@ -69,7 +70,7 @@ def keyed_dir(environ: MutableMapping[str, str], root: Path = ROOT) -> str:
     found, _, folder = environ.get(INHERITED, "").partition(" ")
     if found == stamp and folder:
         return folder
-    folder = str(cache_dir(root))
+    folder = str(cache_dir(root, stamp))
     environ[INHERITED] = f"{stamp} {folder}"
     return folder
 
