@@ -230,6 +230,11 @@ class DirectQConfig(StrictModel):
     check_variants = field_validator("variants")(distinct)
     check_fixes = field_validator("fixes")(distinct)
 
+    def trial_blocks(self) -> list[list[int]]:
+        """The trials in blocks of ``trials_per_unit``: one unit each (a variant's or a fix's)."""
+        return [list(range(start, min(start + self.trials_per_unit, self.n_trials)))
+                for start in range(0, self.n_trials, self.trials_per_unit)]
+
 
 class Acceptance(StrictModel):
     """Which teacher games enter the database (the paper: no failures, 20-26 s).

@@ -199,12 +199,9 @@ def run_direct_q(cfg: DirectQConfig, resolved: dict, out: Path, *, config_file: 
         if cfg.demo_games > len(teacher):  # each trial draws demo_games distinct games
             raise ConfigError(f"{config_file}: demo_games: {cfg.demo_games}, but the teacher "
                               f"database {cfg.demos_dir} has {len(teacher)} games")
-    units = []
-    for variant in cfg.variants:
-        for start in range(0, cfg.n_trials, cfg.trials_per_unit):
-            trials = list(range(start, min(start + cfg.trials_per_unit, cfg.n_trials)))
-            units.append(Unit((variant, start), {"config": resolved, "variant": variant,
-                                                 "trials": trials}))
+    units = [Unit((variant, trials[0]), {"config": resolved, "variant": variant,
+                                         "trials": trials})
+             for variant in cfg.variants for trials in cfg.trial_blocks()]
     fixes = fix_units(cfg, resolved)
     results = run_units(units + fixes, run_block, out, seed=cfg.seed,
                         config_hash=config_hash(resolved), label="maze direct-q",

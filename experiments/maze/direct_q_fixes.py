@@ -48,10 +48,9 @@ def fixed(cfg: DirectQConfig, name: str) -> DirectQConfig:
 
 def fix_units(cfg: DirectQConfig, resolved: dict) -> list[Unit]:
     """Per fix, ``direct``'s trials in blocks of ``trials_per_unit``."""
-    return [Unit(("fix", name, PAPER, start),
-                 {"config": resolved, "variant": PAPER, "fix": name,
-                  "trials": list(range(start, min(start + cfg.trials_per_unit, cfg.n_trials)))})
-            for name in cfg.fixes for start in range(0, cfg.n_trials, cfg.trials_per_unit)]
+    return [Unit(("fix", name, PAPER, trials[0]),
+                 {"config": resolved, "variant": PAPER, "fix": name, "trials": trials})
+            for name in cfg.fixes for trials in cfg.trial_blocks()]
 
 
 def summary(rows: pd.DataFrame, n_games: int) -> pd.DataFrame:
