@@ -6,8 +6,13 @@ first obstacle along a ray are observed (so obstacles hide what is behind them),
 false gaps (an obstacle cell reported free) and false obstacles (a free cell reported occupied),
 drawn per cell and frame. Observations enter the robot's map only ``lag_s`` after they were
 taken, and cells keep their last observation when out of view, like the LAGR map. The
-learner's features are range rays cast in that perceived map (:func:`cast_rays`, vectorised
-numpy: every sample point of every ray at once).
+learner's features are range rays cast in that perceived map (:func:`cast_rays`).
+
+A ray is sampled every half cell and walked until its first occupied sample (compiled: a
+sensor frame and the learner's rays ran on every physics tick's pose, and computing every
+sample of every ray in numpy was a third of a LAGR run's time). The samples' coordinates are
+the same floating-point operations as the numpy reference in the tests, so the maps and
+ranges are the same bits.
 """
 
 from __future__ import annotations
@@ -15,8 +20,10 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+from numba import njit
 from pydantic import Field
 
+from common import jit_cache  # noqa: F401  (before any cached function: see jit_cache)
 from common.params import Params
 
 from .world import Grid
@@ -52,28 +59,48 @@ class RayParams(Params):
         return (np.arange(self.n_rays) + 0.5) * step - np.radians(self.spread_deg) / 2
 
 
-def _samples(grid: Grid, x: float, y: float, directions: np.ndarray, max_range: float
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sample distances along rays, flat cell index of each sample, and which are in the grid."""
+def _sample_ranges(grid: Grid, max_range: float) -> np.ndarray:
+    """Sample distances along a ray (m): every half cell, the last capped at *max_range*."""
     step = grid.cell / 2
     r = np.arange(1, int(np.ceil(max_range / step)) + 1) * step
     r[-1] = min(r[-1], max_range)
-    # In cell units; truncation equals floor wherever the sample is inside the grid (>= 0).
-    fx = (x - grid.x0) / grid.cell + np.cos(directions)[:, None] * (r / grid.cell)
-    fy = (y - grid.y0) / grid.cell + np.sin(directions)[:, None] * (r / grid.cell)
-    nx, ny = grid.shape
-    valid = (fx >= 0) & (fx < nx) & (fy >= 0) & (fy < ny)
-    flat = fx.astype(np.intp) * ny + fy.astype(np.intp)
-    return r, np.where(valid, flat, 0), valid
+    return r
+
+
+@njit(cache=True)  # the cache is keyed by the compiled sources (common.jit_cache)
+def _walk(occ: np.ndarray, nx: int, ny: int, bx: float, by: float, cos: np.ndarray,
+          sin: np.ndarray, rc: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, int]:
+    """Each ray's first occupied sample (len(rc) if none), and into *cells* the flat index of
+    every sample inside the grid up to and including it, ray by ray (returns their count).
+    Sample j of ray i is at cell coordinates (bx + cos[i] rc[j], by + sin[i] rc[j]); outside
+    the grid counts as free; truncation is the floor inside it (coordinates >= 0)."""
+    n_rays, n = cos.shape[0], rc.shape[0]
+    first = np.full(n_rays, n, dtype=np.int64)
+    k = 0
+    for i in range(n_rays):
+        for j in range(n):
+            fx = bx + cos[i] * rc[j]
+            fy = by + sin[i] * rc[j]
+            if fx >= 0 and fx < nx and fy >= 0 and fy < ny:
+                flat = int(fx) * ny + int(fy)
+                cells[k] = flat
+                k += 1
+                if occ[flat]:
+                    first[i] = j
+                    break
+    return first, k
 
 
 def first_hits(occ: np.ndarray, grid: Grid, x: float, y: float, directions: np.ndarray,
-               max_range: float) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
-    """Index of the first occupied sample per ray (n_samples if none), and the sample arrays."""
-    r, flat, valid = _samples(grid, x, y, directions, max_range)
-    hit = occ.ravel()[flat] & valid
-    first = np.where(hit.any(axis=1), hit.argmax(axis=1), len(r))
-    return first, (r, flat, valid)
+               max_range: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Index of the first occupied sample per ray (n_samples if none), the sample distances,
+    and the flat indices of the grid cells the rays pass through up to their first hit."""
+    r = _sample_ranges(grid, max_range)
+    nx, ny = grid.shape
+    cells = np.empty(len(directions) * len(r), dtype=np.int64)
+    first, k = _walk(occ.ravel(), nx, ny, (x - grid.x0) / grid.cell, (y - grid.y0) / grid.cell,
+                     np.cos(directions), np.sin(directions), r / grid.cell, cells)
+    return first, r, cells[:k]
 
 
 def cast_rays(occ: np.ndarray, grid: Grid, pose: tuple[float, float, float],
@@ -85,7 +112,7 @@ def cast_rays(occ: np.ndarray, grid: Grid, pose: tuple[float, float, float],
     Outside the grid counts as free.
     """
     x, y, th = pose
-    first, (r, *_rest) = first_hits(occ, grid, x, y, th + np.asarray(angles), max_range)
+    first, r, _ = first_hits(occ, grid, x, y, th + np.asarray(angles), max_range)
     return np.where(first < len(r), r[np.minimum(first, len(r) - 1)], max_range)
 
 
@@ -124,10 +151,7 @@ class ObstacleMap:
     def _frame(self, pose: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
         """Cells seen in one frame and what the sensor reports for them."""
         x, y, th = pose
-        first, (r, flat, valid) = first_hits(self.truth, self.grid, x, y, th + self._rel,
-                                             self.p.range_m)
-        seen = (np.arange(len(r))[None, :] <= first[:, None]) & valid
-        flat = flat[seen]
+        _, _, flat = first_hits(self.truth, self.grid, x, y, th + self._rel, self.p.range_m)
         value = self.truth.ravel()[flat]
         p = self.p
         if p.false_gap_p > 0 or p.false_obstacle_p > 0:

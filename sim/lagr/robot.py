@@ -9,6 +9,8 @@ thin sensor strip on the nose; it is pressed when it overlaps a static obstacle.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pymunk
 from pydantic import Field
@@ -43,6 +45,17 @@ def _approach(current: float, target: float, max_step: float) -> float:
     return current + min(max(target - current, -max_step), max_step)
 
 
+NEAR_M = 1.0  # cell of the coarse grid of obstacle boxes (robot.py: _obstacle_hits)
+
+
+def _cells(bb: pymunk.BB) -> list[tuple[int, int]]:
+    """The NEAR_M cells (floor of x / NEAR_M, of y / NEAR_M) the closed box *bb* meets: two
+    boxes that meet share a point, and so one of these cells (floor is monotone)."""
+    i0, i1 = math.floor(bb.left / NEAR_M), math.floor(bb.right / NEAR_M)
+    j0, j1 = math.floor(bb.bottom / NEAR_M), math.floor(bb.top / NEAR_M)
+    return [(i, j) for i in range(i0, i1 + 1) for j in range(j0, j1 + 1)]
+
+
 class Robot:
     """One robot in a world of static obstacles.
 
@@ -55,11 +68,13 @@ class Robot:
         self.p = p = params or RobotParams()
         self.dt = 1.0 / p.physics_hz
         self.space = pymunk.Space()
+        self._near: set[tuple[int, int]] = set()  # NEAR_M cells an obstacle's box meets
         for ob in obstacles:
             shape = pymunk.Poly(self.space.static_body, [tuple(v) for v in ob.vertices])
             shape.collision_type = OBSTACLE
             shape.friction = 0.5
             self.space.add(shape)
+            self._near.update(_cells(shape.cache_bb()))
         hl, hw = p.length_m / 2, p.width_m / 2
         box = [(-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw)]
         self.body = pymunk.Body(p.mass_kg, pymunk.moment_for_poly(p.mass_kg, box))
@@ -133,6 +148,13 @@ class Robot:
 
     def _obstacle_hits(self, shape: pymunk.Shape) -> list[pymunk.ShapeQueryInfo]:
         """What *shape* (the body or the bumper) overlaps among the obstacles."""
+        # Chipmunk's query visits only shapes whose box meets *shape*'s box at its body's
+        # current pose (what cache_bb computes, as the query itself does), and it reports the
+        # robot's other shape on every call: building those reports from Python was most of
+        # the cost of a physics tick. No cell of an obstacle's box met: nothing to report.
+        near = self._near
+        if not any(c in near for c in _cells(shape.cache_bb())):
+            return []
         return [info for info in self.space.shape_query(shape)
                 if info.shape is not None and info.shape.collision_type == OBSTACLE]
 

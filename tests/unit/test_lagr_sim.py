@@ -283,3 +283,58 @@ def test_edge_distance_and_out_of_bounds() -> None:
         s.reset((x, y, 0.0))
         assert s.edge_m() == pytest.approx(want)
         assert s.out_of_bounds() == (want < 0)
+
+
+def _numpy_first_hits(occ, grid, x, y, directions, max_range):
+    """The brute-force reference: every sample of every ray at once (the compiled walk's
+    first hits and the cells up to them)."""
+    step = grid.cell / 2
+    r = np.arange(1, int(np.ceil(max_range / step)) + 1) * step
+    r[-1] = min(r[-1], max_range)
+    fx = (x - grid.x0) / grid.cell + np.cos(directions)[:, None] * (r / grid.cell)
+    fy = (y - grid.y0) / grid.cell + np.sin(directions)[:, None] * (r / grid.cell)
+    nx, ny = grid.shape
+    valid = (fx >= 0) & (fx < nx) & (fy >= 0) & (fy < ny)
+    flat = np.where(valid, fx.astype(np.intp) * ny + fy.astype(np.intp), 0)
+    hit = occ.ravel()[flat] & valid
+    first = np.where(hit.any(axis=1), hit.argmax(axis=1), len(r))
+    seen = (np.arange(len(r))[None, :] <= first[:, None]) & valid
+    return first, r, flat[seen]
+
+
+def test_the_compiled_ray_walk_equals_the_numpy_reference() -> None:
+    from sim.lagr.perception import first_hits
+
+    course = make_course("obstacles", Worlds(), np.random.default_rng(5))
+    grid = Grid.over(course.bounds, CELL)
+    truth = rasterise(course.obstacles, grid)
+    rng = np.random.default_rng(1)
+    xmin, ymin, xmax, ymax = course.bounds
+    for k in range(40):
+        # poses inside and outside the grid (rays that enter and leave it)
+        pose = (rng.uniform(xmin - 3, xmax + 3), rng.uniform(ymin - 3, ymax + 3),
+                rng.uniform(-np.pi, np.pi))
+        directions = pose[2] + np.radians(np.linspace(-60, 60, 161 if k % 2 else 7))
+        got = first_hits(truth, grid, pose[0], pose[1], directions, 7.0)
+        want = _numpy_first_hits(truth, grid, pose[0], pose[1], directions, 7.0)
+        for g, w in zip(got, want, strict=True):
+            assert np.array_equal(g, w)
+    assert truth.any()
+
+
+def test_the_box_check_skips_only_queries_with_nothing_to_report() -> None:
+    from sim.lagr.robot import OBSTACLE
+
+    course = make_course("obstacles", Worlds(), np.random.default_rng(2))
+    robot = Robot(course.obstacles, RobotParams())
+    rng = np.random.default_rng(0)
+    xmin, ymin, xmax, ymax = course.bounds
+    touched = 0
+    for _ in range(300):
+        robot.reset((rng.uniform(xmin, xmax), rng.uniform(ymin, ymax), rng.uniform(-3, 3)))
+        for shape in (robot.shape, robot.bumper):
+            want = {i.shape for i in robot.space.shape_query(shape)
+                    if i.shape is not None and i.shape.collision_type == OBSTACLE}
+            assert {i.shape for i in robot._obstacle_hits(shape)} == want
+            touched += bool(want)
+    assert touched > 10  # some poses overlap obstacles
