@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numba
 
+from common import jit_typeof
 from common.jit_lock import install_compile_lock
 from common.source_key import files_hash, import_closure, py_files, stat_stamp
 
@@ -86,3 +87,4 @@ def is_cold() -> bool:
 if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = keyed_dir(os.environ)
 install_compile_lock()
+jit_typeof.install()
