@@ -27,6 +27,9 @@ scales:
           tracking: {n_trials: 1, n_test: 3, n_train: [0, 10]},
           variant: {dagger: {rounds: 1, games: 1, max_game_s: 10.0}},
           rules: {max_game_s: 120.0}}  # a tour checks the pipeline: a lost learner's games are cut short
-  # quick: 1, 3 and 5 observed games, as quick practice (the agent is slow; see README)
-  quick: {n_observed: [1, 3, 5], n_trials: 2, n_test_games: 2, fig5: {n_trials: 3}, tracking: {n_trials: 3}}
+  # quick: 1, 3 and 5 observed games and the best variant only (servo_dagger, chosen on the
+  # labyrinth), as quick practice: the other three cost more than half of quick observe's CPU
+  # time (DAgger's learner plays long games); paper scale runs all four
+  quick: {n_observed: [1, 3, 5], n_trials: 2, n_test_games: 2, fig5: {n_trials: 3}, tracking: {n_trials: 3},
+          variants: [servo_dagger]}
   paper: {n_trials: 30, n_test_games: 5, fig5: {n_trials: 10}, tracking: {n_trials: 10}}
