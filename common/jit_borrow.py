@@ -34,3 +34,33 @@ def borrowed(typingctx, arr):
         return out._getvalue()
 
     return arr(arr), codegen
+
+
+def _borrow(context, builder, ty, value):
+    """*value* of numba type *ty* with every array in it a borrowed view (see ``borrowed``):
+    through tuples and named tuples; anything else (typed Lists, scalars) is shared, with a
+    reference of its own for the result."""
+    if isinstance(ty, types.Array):
+        src = context.make_array(ty)(context, builder, value=value)
+        out = context.make_array(ty)(context, builder)
+        cgutils.copy_struct(out, src)
+        out.meminfo = cgutils.get_null_value(out.meminfo.type)
+        out.parent = cgutils.get_null_value(out.parent.type)
+        return out._getvalue()
+    if isinstance(ty, types.BaseTuple):
+        return context.make_tuple(builder, ty, [
+            _borrow(context, builder, t, builder.extract_value(value, i))
+            for i, t in enumerate(ty)])
+    context.nrt.incref(builder, ty, value)
+    return value
+
+
+@intrinsic
+def borrowed_all(typingctx, obj):
+    """*obj* (a named tuple of kernel state, nested or not) with every array in it a
+    borrowed view: valid while *obj*'s arrays are alive. Every field is covered, whatever the
+    tuple holds; arrays inside typed Lists are not (the Lists themselves are shared)."""
+    def codegen(context, builder, sig, args):
+        return _borrow(context, builder, sig.args[0], args[0])
+
+    return obj(obj), codegen

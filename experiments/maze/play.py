@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
+from common.jit_borrow import borrowed_all
 from learn.maze.agent import (
     AgentArrays,
     GameEvents,
@@ -75,7 +76,6 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
     subgoal's position (TRACE_STATE, TRACE_GOAL)."""
     n_games = offsets.shape[0]
     L = la.kind.shape[0]
-    dt = ag.contact.dt
     state, rec = np.zeros((L, 6)), new_record(L)
     cs = new_contacts(L, ga.physics.walls.shape[0])
     lane_game = np.full(L, -1, dtype=np.int64)
@@ -88,10 +88,38 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
     finished = np.zeros(n_games, dtype=np.bool_)
     cap = 1
     if path_every > 0:
-        rules = ga.rules.consts
+        rules, dt = ga.rules.consts, ag.contact.dt
         cap = n_games * (int(rules.max_game_s / dt) // path_every
                          + int(rules.max_game_s / rules.penalty_s) + 4)
     path = np.zeros((cap, 5))
+    # The arrays live here while _games steps on views of them.
+    t, n_path = _games(ga, ag, lr, t, la, offsets, path_every, trace,
+                       (state, rec, cs, lane_game, live, act, activation, rates, ev),
+                       (times, falls, finished, path))
+    return t, times, falls, finished, path[:n_path]
+
+
+@njit(cache=True)
+def _games(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
+           offsets: np.ndarray, path_every: int, trace: np.ndarray, work: tuple,
+           out: tuple) -> tuple[QTable, int]:
+    """``_run``'s loop, on borrowed views of every array it is given (``common.jit_borrow``;
+    the arguments live for the whole call): numba's atomic reference counts of the kernel
+    state's arrays were a third of the step. *work*: the run's state and scratch, *out*: its
+    per-game results and path rows. The table grows rarely: a phase then returns new, owned
+    slots and values, kept in ``owner`` while the loop steps on their views; every table
+    keeps the first one's row count (``grown``). Returns the table and the path rows
+    written."""
+    ga, ag, lr, la, offsets, trace, work, out = borrowed_all(
+        (ga, ag, lr, la, offsets, trace, work, out))
+    state, rec, cs, lane_game, live, act, activation, rates, ev = work
+    times, falls, finished, path = out
+    n_rows, owner = t.n_rows, t
+    t = borrowed_all(owner)
+    capacity = t.slots.shape[0]
+    n_games = offsets.shape[0]
+    L = la.kind.shape[0]
+    dt = ag.contact.dt
     n_path, started, step = 0, 0, 0
 
     for i in range(min(L, n_games)):
@@ -107,6 +135,9 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
             break
         # np.bool_: a literal True would compile a second begin_step beside the stepped path's.
         t = begin_step(ag, lr, t, la, state, live, np.bool_(True))
+        if t.slots.shape[0] != capacity:  # grown: keep the new table, step on views
+            owner, capacity = t, t.slots.shape[0]
+            t = borrowed_all(owner)
         lwpr_actions(ag, la, state, live, act, activation)
         finish_step(ag, la, state, live, act, activation, rates)
         if step < trace.shape[0]:
@@ -133,6 +164,9 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
                     path[n_path, 4] = ev.fell[i]
                     n_path += 1
         t = after_step(ag, lr, t, la, state, live, ev)
+        if t.slots.shape[0] != capacity:
+            owner, capacity = t, t.slots.shape[0]
+            t = borrowed_all(owner)
         for i in range(L):
             if not live[i] or not ev.done[i]:
                 continue
@@ -149,7 +183,7 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
                 started += 1
             else:
                 lane_game[i] = -1
-    return t, times, falls, finished, path[:n_path]
+    return QTable(slots=owner.slots, values=owner.values, n_rows=n_rows), n_path
 
 
 def _python_actions(ag: AgentArrays, policies: dict, la: Lanes, state: np.ndarray,
