@@ -86,17 +86,17 @@ HELDOUT_VARIANTS ?= servo_dagger
 HELDOUT_COMMON := --set 'n_observed=[3]' --set 'variants=[$(HELDOUT_VARIANTS)]' \
   $(if $(filter smoke,$(SCALE)),,--set n_test_games=5)
 HELDOUT_PRACTICE := --set curves.n_trials=0 $(if $(filter quick,$(SCALE)),--set n_trials=3)
-heldout: $(STAMP) ## LfO and practice (3 observed games) on the held-out boards -> results/maze-{demos,observe,practice}-heldout-*/
-	for b in $(HELDOUT); do \
-	  $(BIN)/maze demos --scale $(SCALE) $(RUN) --set board=configs/mazes/heldout-$$b.yaml \
-	    --out $(OUT)/maze-demos-heldout-$$b && \
-	  $(BIN)/maze observe --scale $(SCALE) $(RUN) --set board=configs/mazes/heldout-$$b.yaml \
-	    --set demos_dir=$(OUT)/maze-demos-heldout-$$b $(HELDOUT_COMMON) \
-	    --out $(OUT)/maze-observe-heldout-$$b && \
-	  $(BIN)/maze practice --scale $(SCALE) $(RUN) --set board=configs/mazes/heldout-$$b.yaml \
-	    --set demos_dir=$(OUT)/maze-demos-heldout-$$b $(HELDOUT_COMMON) $(HELDOUT_PRACTICE) \
-	    --out $(OUT)/maze-practice-heldout-$$b || exit 1; \
-	done
+heldout: $(addprefix heldout-,$(HELDOUT)) ## LfO and practice (3 observed games) on the held-out boards -> results/maze-{demos,observe,practice}-heldout-*/
+
+heldout-%: $(STAMP)
+	$(BIN)/maze demos --scale $(SCALE) $(RUN) --set board=configs/mazes/heldout-$*.yaml \
+	  --out $(OUT)/maze-demos-heldout-$*
+	$(BIN)/maze observe --scale $(SCALE) $(RUN) --set board=configs/mazes/heldout-$*.yaml \
+	  --set demos_dir=$(OUT)/maze-demos-heldout-$* $(HELDOUT_COMMON) \
+	  --out $(OUT)/maze-observe-heldout-$*
+	$(BIN)/maze practice --scale $(SCALE) $(RUN) --set board=configs/mazes/heldout-$*.yaml \
+	  --set demos_dir=$(OUT)/maze-demos-heldout-$* $(HELDOUT_COMMON) $(HELDOUT_PRACTICE) \
+	  --out $(OUT)/maze-practice-heldout-$*
 
 lagr-train: $(STAMP) ## LAGR: train all five behaviours, models + Table I, Fig 11 -> results/lagr-train/
 	$(BIN)/lagr train --behaviour all --scale $(SCALE) $(RUN) --out $(OUT)/lagr-train
@@ -118,19 +118,20 @@ figures: $(STAMP) ## regenerate every figure and table at quick scale into resul
 	$(MAKE) fig10 SCALE=$(SCALE) NODEMOS=1
 	$(MAKE) report SCALE=$(SCALE)
 
-# The two chains `figures` runs (at once but at paper scale), about equally long. Fig 10 may run
-# before Fig 7 has written the curves it draws, so `figures` runs it again at the end (its units
-# are done by then: it only redraws). In the side chain LAGR and DIRECT come first, so that the
-# held-out boards and the sweep find the learner's kernels compiled by the maze chain's observe
-# rather than compiling them a second time.
+# The two chains `figures` runs (at once but at paper scale), about equally long (the held-out
+# boards split between them). Fig 10 may run before Fig 7 has written the curves it draws, so
+# `figures` runs it again at the end (its units are done by then: it only redraws). In the side
+# chain LAGR and DIRECT come first, so that the held-out board and the sweep find the learner's
+# kernels compiled by the maze chain's observe rather than compiling them a second time.
 figures-maze:
 	$(MAKE) observe SCALE=$(SCALE)
 	$(MAKE) fig7 SCALE=$(SCALE)
+	$(MAKE) heldout-open SCALE=$(SCALE)
 
 figures-side:
 	$(MAKE) lagr-eval SCALE=$(SCALE)
 	$(MAKE) fig10 SCALE=$(SCALE)
-	$(MAKE) heldout SCALE=$(SCALE)
+	$(MAKE) heldout-zigzag SCALE=$(SCALE)
 	$(MAKE) fig9 SCALE=$(SCALE)
 
 report: $(STAMP) ## gather every report.md of the scale's folders into their REPORT.md

@@ -69,7 +69,8 @@ scales:
     scorecards: {courses: 1, run_cap_s: 25.0, behaviours: [slalom, path]}
   quick:
     runs_per_start: 1
-    more_seeds: [1]   # one other draw at quick scale (each costs about a quarter of the run)
+    # no other draws at quick scale: each cost about a quarter of the run (its drivers retrain
+    # the learner), which quick's time budget has not got; paper scale draws four
   paper:
     scorecards: {courses: 10}   # 10 slalom / stealth / path runs, 30 general
     more_seeds: [1, 2, 3, 4]
