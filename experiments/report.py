@@ -12,6 +12,7 @@ rewrites the status blocks alone.
 
 from __future__ import annotations
 
+import argparse
 import datetime as dt
 import json
 import os
@@ -183,18 +184,33 @@ def fill_status(reference: Path, root: Path) -> list[Path]:
 
 
 def main(argv: list[str]) -> None:
-    results = Path(argv[0] if argv else "results")
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.report",
+        description="Gather a results folder's reports into its REPORT.md (or into a reference "
+                    "folder, with the docs' status blocks).")
+    parser.add_argument("results", nargs="?", default="results", type=Path,
+                        help="the results folder (one subfolder per experiment)")
+    parser.add_argument("--reference", type=Path, metavar="DIR",
+                        help="copy REPORT.md, figures and claims into DIR, stamped")
+    parser.add_argument("--no-status", action="store_true",
+                        help="with --reference: leave the docs' status blocks as they are")
+    parser.add_argument("--status", action="store_true",
+                        help="only rewrite the status blocks, from RESULTS as a reference folder")
+    args = parser.parse_args(argv)
+    results = args.results
+    if not results.is_dir():  # bad input: one line, exit 2, nothing written
+        parser.exit(2, f"error: {results}: no such results folder\n")
     root = Path(__file__).resolve().parent.parent
-    if "--status" in argv:  # the status blocks only, from a reference folder made elsewhere
+    if args.status:  # the status blocks only, from a reference folder made elsewhere
         pages = [str(p.relative_to(root)) for p in fill_status(results, root)]
         print(f"status blocks in {', '.join(pages) or 'no page'}")
         return
-    if "--reference" in argv:
-        reference = Path(argv[argv.index("--reference") + 1])
+    if args.reference is not None:
+        reference = args.reference
         write_reference(results, reference, root)
         # --no-status: a reference of another scale beside the committed one (the docs' status
         # blocks stay the committed quick-scale report's)
-        changed = [] if "--no-status" in argv else fill_status(reference, root)
+        changed = [] if args.no_status else fill_status(reference, root)
         print(f"wrote {reference / REPORT_MD}; status blocks in "
               f"{', '.join(str(p.relative_to(root)) for p in changed) or 'no page'}")
         return

@@ -80,3 +80,17 @@ def test_status_block_keeps_the_papers_claims_and_counts_the_rest(tmp_path: Path
     assert "2 more claims" in block
     full = gather(tmp_path)  # the report itself keeps every claim
     assert "DAgger" in full and "| `maze-practice-heldout-open` | human level |" in full
+
+
+def test_bad_arguments_write_nothing(tmp_path, monkeypatch, capsys):
+    import pytest
+
+    from experiments.report import main
+
+    monkeypatch.chdir(tmp_path)
+    for argv, code in ((["--help"], 0), (["missing"], 2), (["--bogus"], 2)):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == code
+    assert "missing: no such results folder" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())  # no folder named after an option, no REPORT.md
