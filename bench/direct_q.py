@@ -18,10 +18,10 @@ import time
 import numpy as np
 from numba import njit
 
-from common.jit_borrow import borrowed
+from common.jit_borrow import borrowed_all
 from experiments.maze.config import DirectQConfig
 from experiments.maze.direct_q import play_trials
-from experiments.maze.direct_q_compiled import borrowed_step_arrays, marble_step, play_trial
+from experiments.maze.direct_q_compiled import marble_step, play_trial
 from experiments.paths import resolve_path
 from learn.maze.direct_q import Learner, learner, uniform
 from sim.maze.board import Board
@@ -75,8 +75,7 @@ def _physics_only(lr: Learner, ga: GameArrays, cs: Contacts, rec: GameRecord, st
                   n_steps: int, stream: np.uint64) -> int:
     """n_steps of the compiled loop's marble step with uniform random actions, on borrowed
     views as DIRECT's loop steps; games played."""
-    lr, ga, cs, rec = borrowed_step_arrays(lr, ga, cs, rec)
-    state = borrowed(state)
+    lr, ga, cs, rec, state = borrowed_all((lr, ga, cs, rec, state))
     rates = lr.rates
     new_game(state, rec, 0, ga.rules)
     n_games = 0

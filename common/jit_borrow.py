@@ -26,12 +26,7 @@ def borrowed(typingctx, arr):
         return None
 
     def codegen(context, builder, sig, args):
-        src = context.make_array(arr)(context, builder, value=args[0])
-        out = context.make_array(arr)(context, builder)
-        cgutils.copy_struct(out, src)
-        out.meminfo = cgutils.get_null_value(out.meminfo.type)
-        out.parent = cgutils.get_null_value(out.parent.type)
-        return out._getvalue()
+        return _borrow(context, builder, arr, args[0])
 
     return arr(arr), codegen
 

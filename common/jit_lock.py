@@ -20,17 +20,16 @@ import os
 import time
 from pathlib import Path
 
+import numba
 from numba.core import dispatcher, sigutils
 from numba.core.caching import NullCache
 from numba.core.compiler_lock import global_compiler_lock
 
 WAIT_S = 600.0  # longer than any compile of ours (the agent's kernels: about a minute)
-_held: dict[str, int] = {}  # lock file -> depth, this process (a function compiled again inside)
+_held: set[str] = set()  # lock files this process holds (a function compiled again inside)
 
 
 def _lock_path(disp) -> Path:
-    import numba
-
     func = disp.py_func
     return Path(numba.config.CACHE_DIR) / "locks" / f"{func.__module__}.{func.__qualname__}"
 
@@ -71,14 +70,14 @@ def install_compile_lock() -> None:
             return original(self, sig)
         with global_compiler_lock:
             key = str(_lock_path(self))
-            if _held.get(key):
+            if key in _held:
                 return original(self, sig)
             fd = _acquire(Path(key))
-            _held[key] = 1
+            _held.add(key)
             try:
                 return original(self, sig)
             finally:
-                _held[key] = 0
+                _held.discard(key)
                 if fd is not None:
                     os.close(fd)  # closing releases the lock
 

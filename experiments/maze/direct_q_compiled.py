@@ -18,14 +18,13 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
-from common.jit_borrow import borrowed
+from common.jit_borrow import borrowed_all
 from experiments.maze.direct_q_demos import start_table
 from learn.maze.direct_q import DirectQParams, Learner, act, learn_step, learner, state_row
 from learn.maze.q_values import QTable
 from sim.maze.compiled import (
     Contacts,
     GameArrays,
-    PhysicsArrays,
     game_arrays,
     lane_hole,
     lane_step,
@@ -34,7 +33,7 @@ from sim.maze.compiled import (
     new_record,
 )
 from sim.maze.game import MazeGames
-from sim.maze.kernels import GameRecord, RuleArrays, rules_step
+from sim.maze.kernels import GameRecord, rules_step
 
 # The marble's step inlined into the loop (the same source as sim.maze.compiled.game_step:
 # lane_step, the hole test, the rules): called, passing the board's and the contacts' arrays
@@ -51,51 +50,19 @@ def marble_step(state: np.ndarray, rate_x: float, rate_y: float, rec: GameRecord
     return rules_step(state, lane_hole(x0, y0, state, ga.physics), rec, 0, ga.rules)
 
 
-@njit(cache=True, inline="always")
-def borrowed_table(t: QTable) -> QTable:
-    """The table's arrays as borrowed views (``common.jit_borrow``): valid while *t* lives."""
-    return QTable(slots=borrowed(t.slots), values=borrowed(t.values), n_rows=borrowed(t.n_rows))
-
-
-@njit(cache=True)
-def borrowed_step_arrays(lr: Learner, ga: GameArrays, cs: Contacts, rec: GameRecord
-                         ) -> tuple[Learner, GameArrays, Contacts, GameRecord]:
-    """The named tuples a control step reads, their arrays as borrowed views (valid while the
-    originals live): numba's reference counts of them were ~40% of DIRECT's step. Built by
-    keyword: a field added to one of them fails to compile here until it is passed on."""
-    p, r = ga.physics, ga.rules
-    ph = PhysicsArrays(consts=p.consts, walls=borrowed(p.walls), holes=borrowed(p.holes),
-                       hole_r=p.hole_r, hole_near=borrowed(p.hole_near),
-                       hole_inv_cell=p.hole_inv_cell)
-    ra = RuleArrays(field=borrowed(r.field), inv_cell=r.inv_cell, path=borrowed(r.path),
-                    path_d=borrowed(r.path_d), safe=borrowed(r.safe),
-                    past_hole_d=borrowed(r.past_hole_d), goal=borrowed(r.goal),
-                    consts=r.consts, start=borrowed(r.start))
-    lv = Learner(lo=borrowed(lr.lo), inv_cell=borrowed(lr.inv_cell), top=borrowed(lr.top),
-                 stride=borrowed(lr.stride), rates=borrowed(lr.rates), q_init=lr.q_init,
-                 temperature=lr.temperature, step_size=lr.step_size, discount=lr.discount)
-    csv = Contacts(vbias=borrowed(cs.vbias), jacc=borrowed(cs.jacc), age=borrowed(cs.age),
-                   work=borrowed(cs.work), iwork=borrowed(cs.iwork))
-    rv = GameRecord(t_s=borrowed(rec.t_s), penalty_s=borrowed(rec.penalty_s),
-                    falls=borrowed(rec.falls), stalls=borrowed(rec.stalls),
-                    best_d=borrowed(rec.best_d), last_progress_t=borrowed(rec.last_progress_t),
-                    d=borrowed(rec.d))
-    return lv, GameArrays(physics=ph, rules=ra), csv, rv
-
-
 @njit(cache=True)
 def _games(t: QTable, lr: Learner, ga: GameArrays, cs: Contacts, rec: GameRecord,
            state: np.ndarray, cum: np.ndarray, stream: np.uint64, stall_terminal: bool,
            fall_terminal: bool, trace: np.ndarray, times: np.ndarray, falls: np.ndarray
            ) -> tuple[QTable, int]:
     """``_play``'s loop over len(times) games, on borrowed views of every array it is given
-    (``borrowed_step_arrays``; the arguments live for the whole call). The table grows
+    (``common.jit_borrow.borrowed_all``; the arguments live for the whole call). The table grows
     rarely: ``learn_step`` then returns new, owned slots and values, kept in ``owner`` while
     the loop steps on their views; every table keeps the first one's row count (``grown``)."""
-    lr, ga, cs, rec = borrowed_step_arrays(lr, ga, cs, rec)
-    state, cum = borrowed(state), borrowed(cum)
+    # numba's reference counts of these arrays were ~40% of DIRECT's step: step on views
+    lr, ga, cs, rec, state, cum = borrowed_all((lr, ga, cs, rec, state, cum))
     n_rows, owner = t.n_rows, t
-    t = borrowed_table(owner)
+    t = borrowed_all(owner)
     capacity = t.slots.shape[0]
     draws = 0
     new_game(state, rec, 0, ga.rules)
@@ -104,7 +71,7 @@ def _games(t: QTable, lr: Learner, ga: GameArrays, cs: Contacts, rec: GameRecord
         while True:
             if t.slots.shape[0] != capacity:  # grown: keep the new table, step on views
                 owner, capacity = t, t.slots.shape[0]
-                t = borrowed_table(owner)
+                t = borrowed_all(owner)
             a = act(t, row, stream, draws, lr, cum)
             if draws < trace.shape[0]:
                 trace[draws] = a
