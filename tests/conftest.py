@@ -57,6 +57,7 @@ GROUPS = {
     "test_maze_practice": "maze",  # smoke_demos, the compiled practice loop
     "test_observe": "maze",  # smoke_demos, the compiled practice loop
     "test_fall_blame": "maze",  # smoke_demos, the compiled practice loop
+    "test_time_budget": "maze",  # smoke_demos, the compiled practice loop
     "test_lagr_cli": "lagr",  # lagr_models
     "test_lagr_eval": "lagr",  # lagr_models
 }
