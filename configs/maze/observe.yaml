@@ -20,7 +20,7 @@ rules: {max_game_s: 600.0}
 # games, test starts and seeds; docs/maze.md); dagger and dart need the database's teacher.
 variants: [dagger, dart, servo, servo_dagger]
 variant: {dagger: {rounds: 3, games: 3, max_game_s: 120.0}, dart: {scale: 1.0},
-          servo: {lag_s: 0.05}}
+          servo: {lag_s: 0.05, relative_velocity: true}}
 scales:
   smoke: {n_observed: [1, 2], n_trials: 1, n_test_games: 2, policy: {regressor: knn}, fit_rows: 300,
           fig5: {n_trials: 1, n_test: 3, n_train: [0, 2]},

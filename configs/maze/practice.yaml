@@ -21,7 +21,7 @@ rules: {max_game_s: 600.0}
 # games, test starts and seeds; docs/maze.md); dagger and dart need the database's teacher.
 variants: [dagger, dart, servo, servo_dagger]
 variant: {dagger: {rounds: 3, games: 3, max_game_s: 120.0}, dart: {scale: 1.0},
-          servo: {lag_s: 0.05}}
+          servo: {lag_s: 0.05, relative_velocity: true}}
 variant_methods: [observe, practice_table]  # the variants' practice: tables, as the paper's hardware
 # compiled: test games and practice (Q tables or LWPR-encoded Q) run in one numba loop per
 # trial (LWPR policies only); pymunk: the same agent, stepped from Python, on pymunk physics.

@@ -51,6 +51,8 @@ from sim.maze.game import MazeGames
 
 # Columns of a (K, L, 11) trace beyond rates and primitive: the state, the subgoal's position.
 TRACE_STATE, TRACE_GOAL = slice(3, 9), slice(9, 11)
+# (K, L, 13): also the subgoal's velocity
+TRACE_GOAL_V = slice(11, 13)
 
 
 def python_policies(policies: dict | None) -> dict | None:
@@ -148,6 +150,8 @@ def _games(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
                     for j in range(6):
                         trace[step, i, 3 + j] = state[i, j]
                     trace[step, i, 9], trace[step, i, 10] = la.goal[i, 0], la.goal[i, 1]
+                    if trace.shape[2] > 11:
+                        trace[step, i, 11], trace[step, i, 12] = la.goal[i, 2], la.goal[i, 3]
         step += 1
         for i in range(L):
             if not live[i]:
@@ -285,6 +289,8 @@ def run_stepped(games: MazeGames, agent: SteppedAgent, offsets: np.ndarray, path
             if trace.shape[2] > 3:
                 trace[step, :, TRACE_STATE] = state
                 trace[step, :, TRACE_GOAL] = agent.la.goal[:, 0:2]
+                if trace.shape[2] > 11:
+                    trace[step, :, TRACE_GOAL_V] = agent.la.goal[:, 2:4]
         step += 1
         res = games.step(rates)
         if path_every:

@@ -39,6 +39,10 @@ class ServoSettings(StrictModel):
 
     # tuning database (seed 100): 0.05 s fell least of 0.017-0.15 s (docs/journal)
     lag_s: float = Field(0.05, gt=0, le=2.0)
+    # The Guide sees its velocity relative to the subgoal's (the paper's Guide is "relative to
+    # the end of the primitive"): on the tuning database its commands are better predicted and
+    # it plays faster (docs/journal/2026-12-25-what-limits-practised-time.md)
+    relative_velocity: bool = True
 
 
 class VariantSettings(StrictModel):

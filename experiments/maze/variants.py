@@ -128,8 +128,10 @@ class ServoPolicy:
     servo that turns it into the rate (tilt wanted - tilt) / lag. ``regressor`` is the tilt's
     (so an LWPR one runs in the compiled kernel, ``learn.maze.agent.AgentArrays.servo``)."""
 
-    def __init__(self, tilt: RegressorPolicy, lag_s: float):
+    def __init__(self, tilt: RegressorPolicy, lag_s: float, relative_velocity: bool = False):
         self.tilt, self.servo_lag_s = tilt, float(lag_s)
+        # the input's velocity is relative to the subgoal's (the kernel's policy_input makes it)
+        self.relative_velocity = bool(relative_velocity)
         self.regressor = getattr(tilt, "regressor", None)
 
     def predict_with_activation(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -140,13 +142,16 @@ class ServoPolicy:
         return (tilt - X[:, 4:6]) / self.servo_lag_s, activation
 
 
-def servo_pairs(instances: list, states: dict[int, np.ndarray], ahead: int
-                ) -> tuple[np.ndarray, np.ndarray]:
+def servo_pairs(instances: list, states: dict[int, np.ndarray], ahead: int,
+                relative_velocity: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """The servo Guide's rows: the relative state without the tilt, and the tilt the teacher
     held *ahead* steps later in the same game (its last row's at the game's end)."""
     X, _ = training_pairs(instances)
     X = X.copy()
     X[:, 4:6] = 0.0
+    if relative_velocity and instances:
+        X[:, 2:4] -= np.concatenate([np.broadcast_to(i.subgoal[2:4], (len(i.states), 2))
+                                     for i in instances])
     later = [states[i.game][np.minimum(np.arange(i.start, i.start + len(i.states)) + ahead,
                                        len(states[i.game]) - 1), 4:6] for i in instances]
     return X, (np.concatenate(later) if later else np.zeros((0, 2)))
@@ -157,7 +162,7 @@ def servo_rows(cfg, instances: list) -> tuple[np.ndarray, np.ndarray]:
     states = game_states(str(resolve_path(cfg.demos_dir) / "games.csv"),
                          str(resolve_path(cfg.board)))
     ahead = max(1, round(cfg.variant.servo.lag_s * cfg.physics.control_hz))
-    return servo_pairs(guides(instances), states, ahead)
+    return servo_pairs(guides(instances), states, ahead, cfg.variant.servo.relative_velocity)
 
 
 def fit_servo(cfg, X: np.ndarray, y: np.ndarray, rng: np.random.Generator
@@ -168,7 +173,7 @@ def fit_servo(cfg, X: np.ndarray, y: np.ndarray, rng: np.random.Generator
     policy_cfg = cfg.policy.model_copy(update={"lwpr": cfg.policy.lwpr.model_copy(
         update={"norm_out": lag})})
     tilt = fit_guide(cfg, X, y, rng, policy_cfg)
-    return ServoPolicy(tilt, lag) if tilt else None
+    return ServoPolicy(tilt, lag, cfg.variant.servo.relative_velocity) if tilt else None
 
 
 def servo_guide(cfg, instances: list, rng: np.random.Generator
@@ -187,7 +192,13 @@ def labelled_games(cfg, skills: LearnedSkills, board: Board, teacher_params, n_g
     through its states in order and labels every state of a Guide: (relative states (k, 6),
     the rates it would command there (k, 2; with *tilts* the tilts it wants there), the
     games' falls and time)."""
-    from experiments.maze.play import TRACE_GOAL, TRACE_STATE, python_policies, run_games
+    from experiments.maze.play import (
+        TRACE_GOAL,
+        TRACE_GOAL_V,
+        TRACE_STATE,
+        python_policies,
+        run_games,
+    )
     from learn.maze.agent import agent_arrays
     from learn.maze.practice import PracticeParams
     from sim.maze.teacher import Teacher
@@ -197,7 +208,7 @@ def labelled_games(cfg, skills: LearnedSkills, board: Board, teacher_params, n_g
     games = MazeGames(board, n_games, cfg.physics.model_copy(update={"engine": engine}), rules)
     offsets = start_offsets(rng, n_games, cfg.start_noise_cm)
     ag = agent_arrays(skills, board, cfg.execution, PracticeParams(), games.dt)
-    trace = np.zeros((int(rules.max_game_s / games.dt) + 2, n_games, 11))
+    trace = np.zeros((int(rules.max_game_s / games.dt) + 2, n_games, 13))
     times, falls, _, _, _ = run_games(games, ag, offsets, n_lanes=n_games,
                                       policies=skills.policies, trace=trace)
     X, y = [], []
@@ -210,6 +221,8 @@ def labelled_games(cfg, skills: LearnedSkills, board: Board, teacher_params, n_g
             state = trace[step, k, TRACE_STATE]
             rel = state.copy()
             rel[0:2] -= trace[step, k, TRACE_GOAL]
+            if getattr(skills.policies.get("guide"), "relative_velocity", False):
+                rel[2:4] -= trace[step, k, TRACE_GOAL_V]
             X.append(rel)
             y.append(teacher.wanted(state) if tilts else teacher.intended(state))
     info = {"falls_per_game": float(falls.mean()), "time_s": float(times.mean())}

@@ -75,6 +75,8 @@ class AgentArrays(NamedTuple):
     # the tilt to hold, from its input without the board's tilt, and a servo of this time
     # constant (s) reaches it
     servo: np.ndarray = np.zeros(5)
+    # (5,) bool, outside the wall frame: the policy sees the velocity relative to the subgoal's
+    rel_vel: np.ndarray = np.zeros(5, dtype=np.bool_)
 
 
 class Lanes(NamedTuple):
@@ -183,7 +185,9 @@ def agent_arrays(skills: FittedSkills, walls: WallGeometry, execution: Execution
         corner=corner_arrival(q),
         # a policy that gives the tilt to hold says so by its servo_lag_s
         servo=np.array([getattr(skills.policies.get(k), "servo_lag_s", 0.0)
-                        for k in PRIMITIVES]))
+                        for k in PRIMITIVES]),
+        rel_vel=np.array([bool(getattr(skills.policies.get(k), "relative_velocity", False))
+                          for k in PRIMITIVES]))
 
 
 # --- the control step -------------------------------------------------------------------------
@@ -303,6 +307,8 @@ def policy_input(ag: AgentArrays, la: Lanes, i: int, state: np.ndarray, x: np.nd
     x[0], x[1] = state[0] - la.goal[i, 0], state[1] - la.goal[i, 1]
     for j in range(2, 6):
         x[j] = state[j]
+    if ag.rel_vel[k]:
+        x[2], x[3] = state[2] - la.goal[i, 2], state[3] - la.goal[i, 3]
     return 0.0, 0.0
 
 

@@ -10,7 +10,14 @@ import pytest
 
 from experiments.maze.config import LfoConfig
 from experiments.maze.lfo import learn_from_observation
-from experiments.maze.play import TRACE_GOAL, TRACE_STATE, SteppedAgent, run_games, run_stepped
+from experiments.maze.play import (
+    TRACE_GOAL,
+    TRACE_GOAL_V,
+    TRACE_STATE,
+    SteppedAgent,
+    run_games,
+    run_stepped,
+)
 from experiments.maze.variants import ServoPolicy, servo_guide, servo_pairs, with_guide
 from experiments.paths import resolve_path
 from learn.maze.agent import agent_arrays
@@ -57,6 +64,13 @@ def test_servo_rows_are_the_tilt_held_later_in_the_same_game() -> None:
     np.testing.assert_array_equal(y[:, 0], [5.0, 6.0, 7.0, 8.0])
     X, y = servo_pairs([inst], states, ahead=6)  # past the game's end: its last row
     np.testing.assert_array_equal(y[:, 0], [8.0, 9.0, 9.0, 9.0])
+    # the velocity relative to the subgoal's: the subgoal's velocity subtracted
+    states[7][:, 2:4] = [[1.0, 2.0]]
+    inst.subgoal = np.array([0, 0, 0.5, -1.0, 0, 0])
+    X, _ = servo_pairs([inst], states, ahead=3)
+    np.testing.assert_array_equal(X[:, 2:4], [[1.0, 2.0]] * 4)
+    X, _ = servo_pairs([inst], states, ahead=3, relative_velocity=True)
+    np.testing.assert_array_equal(X[:, 2:4], [[0.5, 3.0]] * 4)
 
 
 def test_the_teachers_label_is_its_servo_toward_the_tilt_it_wants() -> None:
@@ -111,30 +125,33 @@ def skills():
 
 
 def _stepped_trace(agent: SteppedAgent, offsets: np.ndarray, steps: int) -> np.ndarray:
-    trace = np.zeros((steps, 2, 11))
+    trace = np.zeros((steps, 2, 13))
     run_stepped(MazeGames(BOARD, 2, COMPILED, RuleParams(max_game_s=steps / 60)), agent,
                 offsets, 0, trace)
     return trace
 
 
+@pytest.mark.parametrize("relative_velocity", [False, True])
 def test_the_servo_guide_and_the_trace_are_the_same_in_the_kernel_and_from_python(
-        skills, monkeypatch) -> None:
+        skills, monkeypatch, relative_velocity: bool) -> None:
     """A servo Guide fitted with LWPR runs in the compiled kernel (AgentArrays.servo) as its
-    Python ServoPolicy does; the (K, L, 11) trace DAgger reads holds the state acted on and the
-    subgoal on both loops."""
+    Python ServoPolicy does, with its velocity relative to the subgoal's or not; the (K, L, 13)
+    trace DAgger reads holds the state acted on and the subgoal on both loops."""
     sk, instances, states = skills
     import experiments.maze.variants as variants
 
     monkeypatch.setattr(variants, "game_states", lambda *_: states)
-    cfg = SimpleNamespace(variant=SimpleNamespace(servo=SimpleNamespace(lag_s=0.15)),
+    servo = SimpleNamespace(lag_s=0.15, relative_velocity=relative_velocity)
+    cfg = SimpleNamespace(variant=SimpleNamespace(servo=servo),
                           demos_dir="", board="", physics=COMPILED, policy=LfoConfig().policy)
     policy, info = servo_guide(cfg, instances, np.random.default_rng(1))
     assert isinstance(policy, ServoPolicy) and info["rows"] > 100
     sk = with_guide(sk, policy)
     ag = agent_arrays(sk, BOARD, LfoConfig().execution, PracticeParams(), 1 / 60)
     assert ag.servo[GUIDE] == 0.15 and ag.first[GUIDE] >= 0 and ag.servo.sum() == 0.15
+    assert ag.rel_vel[GUIDE] == relative_velocity and ag.rel_vel.sum() == relative_velocity
     offsets, steps = np.array([[0.1, -0.2], [-0.3, 0.1]]), 900
-    kernel = np.zeros((steps, 2, 11))
+    kernel = np.zeros((steps, 2, 13))
     run_games(MazeGames(BOARD, 2, COMPILED, RuleParams(max_game_s=steps / 60)), ag, offsets,
               n_lanes=2, trace=kernel)
     python = SteppedAgent(ag, 2)
@@ -150,6 +167,7 @@ def test_the_servo_guide_and_the_trace_are_the_same_in_the_kernel_and_from_pytho
     assert np.median(moved) < 0.2 and moved.max() > 0  # cm per 60 Hz step; it rolls
     live = kernel[:agree[i], i, 2] >= 0
     assert np.abs(kernel[:agree[i], i, TRACE_GOAL][live]).max() > 1  # subgoals on the board
+    assert np.abs(kernel[:agree[i], i, TRACE_GOAL_V][live]).max() > 0.1  # and their velocity
 
 
 def test_summary_intervals_are_over_trials_and_the_hardware_claim_reads_them() -> None:
