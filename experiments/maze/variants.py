@@ -18,7 +18,8 @@ test starts are the paper's learner's of the same trial.
   the rates its hand gave (the intended rates). The noise's covariance is ``scale`` x that of
   the paper's Guide's errors on its training rows (DART's choice).
 - ``servo``: the Guide gives the tilt the teacher went on to hold (its tilt ``lag_s`` later),
-  from the relative position and velocity only, and a servo of time constant ``lag_s`` turns
+  from the position relative to the subgoal and the velocity (relative to the subgoal's with
+  ``relative_velocity``) only, and a servo of time constant ``lag_s`` turns
   it into the rate (``learn.maze.agent.AgentArrays.servo``): the tilt leaves the regression's
   input and the feedback on it is built in.
 - ``servo_dagger``: the servo Guide, then DAgger's rounds with the tilts the teacher wants at

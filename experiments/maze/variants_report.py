@@ -88,8 +88,9 @@ METHOD_TEXT = (
     "rows and every label so far; `dart` (Laskey et al. 2017): the teacher plays the trial's "
     "observed games again with white noise on its executed rates ({dart_scale:g} x the "
     "covariance of the paper's Guide's held-out errors), and the Guide learns the rates its "
-    "hand gave; `servo`: the Guide gives the tilt the teacher held {lag:g} s later, from the "
-    "relative position and velocity only, and a servo of time constant {lag:g} s turns it into "
+    "hand gave; `servo`: the Guide gives the tilt the teacher held {lag:g} s later, from its "
+    "position relative to the subgoal and {velocity} only, and a servo of time constant {lag:g} "
+    "s turns it into "
     "the rate; `servo_dagger`: that Guide, then DAgger's rounds labelled with the tilt the "
     "teacher wants at the learner's states. Intervals: 90% percentile bootstrap over the "
     "trials.")
@@ -98,7 +99,9 @@ METHOD_TEXT = (
 def method_text(cfg) -> str:
     v = cfg.variant
     return METHOD_TEXT.format(dagger_games=v.dagger.games, dagger_rounds=v.dagger.rounds,
-                              dart_scale=v.dart.scale, lag=v.servo.lag_s)
+                              dart_scale=v.dart.scale, lag=v.servo.lag_s,
+                              velocity="its velocity relative to the subgoal's"
+                              if v.servo.relative_velocity else "its velocity")
 
 
 def best_at(s: pd.DataFrame, n: int, method: str | None = None) -> pd.Series | None:
