@@ -30,17 +30,14 @@ from experiments.engine.seeds import seed_sequence
 from experiments.maze.config import PracticeConfig
 from experiments.maze.data import load_board
 from experiments.maze.demos import load_or_play
-from experiments.maze.lfo import segmented_database, start_offsets
-from experiments.maze.play import TRACE_STATE, run_games
-from experiments.maze.practice import fig7_key, observed_trial, practice_trial
+from experiments.maze.lfo import segmented_database
+from experiments.maze.play import TRACE_STATE, TRACE_WIDTH
+from experiments.maze.practice import fig7_key, method_trial, observed_trial, variant_key
 from experiments.maze.variant_config import VARIANT_NAMES
 from experiments.maze.variants import PAPER, variant_skills
 from experiments.paths import resolve_path
-from learn.maze.agent import agent_arrays
 from learn.maze.execution import PRIMITIVES
-from learn.maze.practice import PracticeParams
 from sim.maze.board import Board
-from sim.maze.game import MazeGames
 
 SLOW_CM_S = 1.5  # "slow": below this marble speed
 JUMP_CM = 1.0  # a step moving the marble further was a penalty's move, not rolling
@@ -81,34 +78,28 @@ def teacher_budget(cfg: PracticeConfig) -> pd.DataFrame:
 def learner_budget(cfg: PracticeConfig, n: int, trial: int, variant: str, method: str,
                    board: Board) -> pd.DataFrame:
     """Trial *trial*'s test games after LfO on *n* games (the Guide of *variant*) and
-    *method*, with ``maze practice``'s seeds for that unit; split per game."""
+    *method*, as ``maze practice``'s units play them (their seeds); split per game."""
     skills, picks, instances = observed_trial(cfg, n, trial, board)
     if variant != PAPER:
         skills, _ = variant_skills(variant, cfg, skills, instances, picks, board,
                                    np.random.default_rng(seed_sequence(
-                                       cfg.seed, ("variant", n, variant, trial))))
-    rng = np.random.default_rng(seed_sequence(cfg.seed, fig7_key(n, method, trial)))
-    learned = None
-    if method != "observe":
-        _, learned = practice_trial(cfg, skills, board, method.removeprefix("practice_"),
-                                    cfg.practice.reward, cfg.practice.n_games, rng)
+                                       cfg.seed, variant_key(n, variant, trial))))
+    dt = 1.0 / cfg.physics.control_hz
     G = cfg.n_test_games
-    games = MazeGames(board, G, cfg.physics, cfg.rules)
-    offsets = start_offsets(rng, G, cfg.start_noise_cm)  # as play_test_games draws them
-    ag = agent_arrays(skills, board, cfg.execution,
-                      learned.q if learned is not None else PracticeParams(), games.dt)
-    trace = np.zeros((int(cfg.rules.max_game_s / games.dt) + 2, G, 11))
+    trace = np.zeros((int(cfg.rules.max_game_s / dt) + 2, G, TRACE_WIDTH))
     trace[:, :, 2] = NO_KIND
-    times, falls, _, _, _ = run_games(games, ag, offsets, learned=learned, n_lanes=G,
-                                      policies=skills.policies, trace=trace)
+    rng = np.random.default_rng(seed_sequence(cfg.seed, fig7_key(n, method, trial)))
+    games = method_trial(cfg, skills, board, n, variant, method, trial, rng, paths=False,
+                         trace=trace)["fig7"]
     rows = []
     for g in range(G):
         kinds = trace[:, g, 2]
         running = np.flatnonzero(kinds >= 0)
         end = running[-1] + 1 if len(running) else 0
-        row = game_budget(kinds[:end].astype(int), trace[:end, g, TRACE_STATE], games.dt)
+        row = game_budget(kinds[:end].astype(int), trace[:end, g, TRACE_STATE], dt)
         rows.append({"source": f"{variant}/{method}", "n_games": n, "trial": trial, "game": g,
-                     "time_s": float(times[g]), "falls": int(falls[g])} | row)
+                     "time_s": float(games.time_s.iloc[g]), "falls": int(games.falls.iloc[g])}
+                    | row)
     return pd.DataFrame(rows)
 
 

@@ -117,16 +117,16 @@ def start_offsets(rng: np.random.Generator, n: int, radius_cm: float) -> np.ndar
 
 
 def play_test_games(cfg: LfoConfig, skills: LearnedSkills, board: Board,
-                    rng: np.random.Generator, paths: bool, learned=None
+                    rng: np.random.Generator, paths: bool, learned=None, trace=None
                     ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """cfg.n_test_games test games in lanes (no learning), starts jittered by start_noise_cm,
     using what practice *learned* (``learn.maze.practice.QState``) if given; with *paths*, the
-    marble paths sampled at 10 Hz (for the Fig 6 picture)."""
+    marble paths sampled at 10 Hz (for the Fig 6 picture); *trace*: ``play.run_games``'."""
     from experiments.maze.play import play
 
     games = MazeGames(board, cfg.n_test_games, cfg.physics, cfg.rules)
     offsets = start_offsets(rng, cfg.n_test_games, cfg.start_noise_cm)
-    return play(games, skills, cfg, offsets, 6 if paths else 0, learned)
+    return play(games, skills, cfg, offsets, 6 if paths else 0, learned, trace)
 
 
 def wall_normals(board: Board, pos: np.ndarray) -> np.ndarray:

@@ -49,10 +49,10 @@ from sim.maze.compiled import (
 )
 from sim.maze.game import MazeGames
 
-# Columns of a (K, L, 11) trace beyond rates and primitive: the state, the subgoal's position.
-TRACE_STATE, TRACE_GOAL = slice(3, 9), slice(9, 11)
-# (K, L, 13): also the subgoal's velocity
-TRACE_GOAL_V = slice(11, 13)
+# Columns of a (K, L, TRACE_WIDTH) trace beyond rates and primitive: the state acted on, the
+# subgoal's position (TRACE_GOAL) and velocity (TRACE_GOAL_V); TRACE_SUBGOAL is both.
+TRACE_STATE, TRACE_GOAL, TRACE_GOAL_V = slice(3, 9), slice(9, 11), slice(11, 13)
+TRACE_SUBGOAL, TRACE_WIDTH = slice(9, 13), 13
 
 
 def python_policies(policies: dict | None) -> dict | None:
@@ -74,8 +74,8 @@ def _run(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
     """The compiled engine: play len(offsets) games in la's lanes. Returns the table, per game
     time s (with penalties), falls and finished, and, with path_every > 0, the sampled path
     rows (game, t_s, x, y, fell). ``trace`` (K, L, 3) receives each lane's rates and primitive
-    over the first K steps (for tests; K may be 0); (K, L, 11) also the state acted on and the
-    subgoal's position (TRACE_STATE, TRACE_GOAL)."""
+    over the first K steps (for tests; K may be 0); (K, L, TRACE_WIDTH) also the state acted on
+    and the subgoal's position and velocity (TRACE_STATE, TRACE_SUBGOAL)."""
     n_games = offsets.shape[0]
     L = la.kind.shape[0]
     state, rec = np.zeros((L, 6)), new_record(L)
@@ -146,12 +146,11 @@ def _games(ga: GameArrays, ag: AgentArrays, lr: Learner, t: QTable, la: Lanes,
             for i in range(L):
                 trace[step, i, 0], trace[step, i, 1] = rates[i, 0], rates[i, 1]
                 trace[step, i, 2] = la.kind[i]
-                if trace.shape[2] > 3:  # also the state acted on and the subgoal's position
+                if trace.shape[2] > 3:  # also the state acted on and the subgoal
                     for j in range(6):
                         trace[step, i, 3 + j] = state[i, j]
-                    trace[step, i, 9], trace[step, i, 10] = la.goal[i, 0], la.goal[i, 1]
-                    if trace.shape[2] > 11:
-                        trace[step, i, 11], trace[step, i, 12] = la.goal[i, 2], la.goal[i, 3]
+                    for j in range(4):
+                        trace[step, i, 9 + j] = la.goal[i, j]
         step += 1
         for i in range(L):
             if not live[i]:
@@ -288,9 +287,7 @@ def run_stepped(games: MazeGames, agent: SteppedAgent, offsets: np.ndarray, path
             trace[step, :, 0:2], trace[step, :, 2] = rates, agent.kind
             if trace.shape[2] > 3:
                 trace[step, :, TRACE_STATE] = state
-                trace[step, :, TRACE_GOAL] = agent.la.goal[:, 0:2]
-                if trace.shape[2] > 11:
-                    trace[step, :, TRACE_GOAL_V] = agent.la.goal[:, 2:4]
+                trace[step, :, TRACE_SUBGOAL] = agent.la.goal[:, 0:4]
         step += 1
         res = games.step(rates)
         if path_every:
@@ -325,9 +322,11 @@ def run_games(games: MazeGames, ag: AgentArrays, offsets: np.ndarray, *,
     *reward*. With ``learn=False`` and *learned*, the games use what it learned (test games
     after practice); without it, observation alone. *policies* (name -> Policy) are needed
     only when some are not LWPR (then only pymunk games can use them). Returns (times s,
-    falls, finished, updates, path rows); ``trace`` (K, n_lanes, 3 or 11), if given,
+    falls, finished, updates, path rows); ``trace`` (K, n_lanes, 3 or TRACE_WIDTH), if given,
     receives the first K steps' rates and primitives (and states and subgoals, see _run).
     """
+    if trace is not None and trace.shape[2] not in (3, TRACE_WIDTH):  # the kernel writes blind
+        raise ValueError(f"a trace has 3 or {TRACE_WIDTH} columns, not {trace.shape[2]}")
     state = learned if learned is not None else \
         QState.new("table", len(ag.mem.X), PracticeParams())
     lr = learner_arrays(state, reward or PrimitiveReward(), learn=learn,
@@ -365,14 +364,15 @@ def practise(games: MazeGames, skills, cfg, representation: str, reward: Primiti
 
 
 def play(games: MazeGames, skills, cfg, offsets: np.ndarray, path_every: int,
-         learned: QState | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+         learned: QState | None = None, trace: np.ndarray | None = None
+         ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Test games: one per lane (learning off), with what practice *learned* if given.
-    Returns the games and the sampled path."""
+    Returns the games and the sampled path; *trace* as :func:`run_games`'."""
     q = learned.q if learned is not None else PracticeParams()
     ag = agent_arrays(skills, games.board, cfg.execution, q, games.dt)
     times, falls, finished, _, path = run_games(games, ag, offsets, learned=learned,
                                                 n_lanes=len(offsets), path_every=path_every,
-                                                policies=skills.policies)
+                                                policies=skills.policies, trace=trace)
     return (pd.DataFrame({"test_game": np.arange(len(offsets)), "time_s": times,
                           "falls": falls.astype(int), "finished": finished.astype(int)}),
             pd.DataFrame({"test_game": path[:, 0].astype(int), "t_s": path[:, 1],

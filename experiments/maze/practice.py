@@ -120,9 +120,10 @@ def run_fig7(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.Data
 
 def method_trial(cfg: PracticeConfig, skills: LearnedSkills, board: Board, n: int,
                  variant: str, method: str, trial: int, rng: np.random.Generator,
-                 paths: bool) -> dict[str, pd.DataFrame]:
+                 paths: bool, trace: np.ndarray | None = None) -> dict[str, pd.DataFrame]:
     """Practice with the method (none for ``observe``) from *skills*, then the test games;
-    *rng* the method unit's (the practice games' and the test games' starts)."""
+    *rng* the method unit's (the practice games' and the test games' starts); *trace*
+    receives the test games' steps (``play.run_games``)."""
     out, learned = {}, None
     keys = (("trial", trial), ("method", method), ("variant", variant), ("n_games", n))
     if method != "observe":
@@ -131,7 +132,8 @@ def method_trial(cfg: PracticeConfig, skills: LearnedSkills, board: Board, n: in
         for col, val in keys:
             log.insert(0, col, val)
         out["practice"] = log[LOG_COLUMNS]
-    df, path = play_test_games(cfg, skills, board, rng, paths=paths, learned=learned)
+    df, path = play_test_games(cfg, skills, board, rng, paths=paths, learned=learned,
+                               trace=trace)
     for col, val in keys:
         df.insert(0, col, val)
         path.insert(0, col, val)
@@ -164,6 +166,11 @@ def fig7_key(n: int, method: str, trial: int) -> tuple:
     return ("fig7", n, method, trial)
 
 
+def variant_key(n: int, variant: str, trial: int) -> tuple:
+    """The unit key of a variant's unit (its seed learns the variant's Guide)."""
+    return ("variant", n, variant, trial)
+
+
 def run_curve(params: dict, seedseq: np.random.SeedSequence) -> dict[str, pd.DataFrame]:
     """Unit: one Fig 10 curve trial: LfO on 5 games, then the practice games' times."""
     cfg = PracticeConfig.model_validate(params["config"])
@@ -194,7 +201,7 @@ def practice_units(cfg: PracticeConfig, resolved: dict, curves: bool = True,
     units = [Unit(fig7_key(n, m, t), {"config": resolved, "n_games": n, "method": m, "trial": t})
              for n in cfg.n_observed for t in range(cfg.n_trials) for m in cfg.methods]
     if variants:
-        units += [Unit(("variant", n, v, t),
+        units += [Unit(variant_key(n, v, t),
                        {"config": resolved, "n_games": n, "variant": v, "trial": t})
                   for v in cfg.variants for n in cfg.n_observed for t in range(cfg.n_trials)]
     if curves:

@@ -43,7 +43,7 @@ from pydantic import ValidationError
 from experiments.config import ConfigError
 from experiments.maze.lfo import LearnedSkills, make_regressor, segmented_database, start_offsets
 from experiments.paths import resolve_path
-from learn.maze.execution import PRIMITIVES
+from learn.maze.execution import PRIMITIVES, relative_state
 from learn.maze.policies import RegressorPolicy, training_pairs
 from learn.maze.segmentation import STATE_COLS
 from sim.maze.board import Board
@@ -147,12 +147,10 @@ def servo_pairs(instances: list, states: dict[int, np.ndarray], ahead: int,
                 relative_velocity: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """The servo Guide's rows: the relative state without the tilt, and the tilt the teacher
     held *ahead* steps later in the same game (its last row's at the game's end)."""
-    X, _ = training_pairs(instances)
-    X = X.copy()
+    X = np.concatenate([relative_state(i.states, np.broadcast_to(i.subgoal, i.states.shape),
+                                       relative_velocity) for i in instances]) \
+        if instances else np.zeros((0, 6))
     X[:, 4:6] = 0.0
-    if relative_velocity and instances:
-        X[:, 2:4] -= np.concatenate([np.broadcast_to(i.subgoal[2:4], (len(i.states), 2))
-                                     for i in instances])
     later = [states[i.game][np.minimum(np.arange(i.start, i.start + len(i.states)) + ahead,
                                        len(states[i.game]) - 1), 4:6] for i in instances]
     return X, (np.concatenate(later) if later else np.zeros((0, 2)))
@@ -194,9 +192,9 @@ def labelled_games(cfg, skills: LearnedSkills, board: Board, teacher_params, n_g
     the rates it would command there (k, 2; with *tilts* the tilts it wants there), the
     games' falls and time)."""
     from experiments.maze.play import (
-        TRACE_GOAL,
-        TRACE_GOAL_V,
         TRACE_STATE,
+        TRACE_SUBGOAL,
+        TRACE_WIDTH,
         python_policies,
         run_games,
     )
@@ -209,9 +207,10 @@ def labelled_games(cfg, skills: LearnedSkills, board: Board, teacher_params, n_g
     games = MazeGames(board, n_games, cfg.physics.model_copy(update={"engine": engine}), rules)
     offsets = start_offsets(rng, n_games, cfg.start_noise_cm)
     ag = agent_arrays(skills, board, cfg.execution, PracticeParams(), games.dt)
-    trace = np.zeros((int(rules.max_game_s / games.dt) + 2, n_games, 13))
+    trace = np.zeros((int(rules.max_game_s / games.dt) + 2, n_games, TRACE_WIDTH))
     times, falls, _, _, _ = run_games(games, ag, offsets, n_lanes=n_games,
                                       policies=skills.policies, trace=trace)
+    relative_velocity = getattr(skills.policies.get("guide"), "relative_velocity", False)
     X, y = [], []
     for k in range(n_games):
         teacher = Teacher(games, teacher_params, np.random.default_rng(rng.integers(2**63)),
@@ -220,11 +219,8 @@ def labelled_games(cfg, skills: LearnedSkills, board: Board, teacher_params, n_g
         # a Guide's steps, in order: the teacher follows its route as the marble goes
         for step in np.flatnonzero(kind == GUIDE):
             state = trace[step, k, TRACE_STATE]
-            rel = state.copy()
-            rel[0:2] -= trace[step, k, TRACE_GOAL]
-            if getattr(skills.policies.get("guide"), "relative_velocity", False):
-                rel[2:4] -= trace[step, k, TRACE_GOAL_V]
-            X.append(rel)
+            X.append(relative_state(state[None], trace[step, k, TRACE_SUBGOAL][None],
+                                    relative_velocity)[0])
             y.append(teacher.wanted(state) if tilts else teacher.intended(state))
     info = {"falls_per_game": float(falls.mean()), "time_s": float(times.mean())}
     return np.asarray(X).reshape(-1, 6), np.asarray(y).reshape(-1, 2), info

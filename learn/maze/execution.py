@@ -79,8 +79,13 @@ class Policy:
         raise NotImplementedError
 
 
-def relative_state(states: np.ndarray, subgoals: np.ndarray) -> np.ndarray:
-    """The paper's policy input: the subgoal position subtracted from the state's position."""
+def relative_state(states: np.ndarray, subgoals: np.ndarray, velocity: bool = False
+                   ) -> np.ndarray:
+    """The paper's policy input: the subgoal position subtracted from the state's position
+    (with *velocity*, the subgoal's velocity from the state's velocity too, as
+    ``learn.maze.agent.policy_input`` does for a policy with ``rel_vel``)."""
     rel = np.array(states, dtype=float, copy=True)
     rel[:, 0:2] -= subgoals[:, 0:2]
+    if velocity:
+        rel[:, 2:4] -= subgoals[:, 2:4]
     return rel
