@@ -152,9 +152,11 @@ def plot_variants(df, teacher_mean_s: float, out_png, title: str) -> None:
     for row, method in enumerate(methods):
         sel = s if method is None else s[s.method == method]
         for ax, (m, label, k) in zip(axes[row], panels, strict=True):
-            for j, v in enumerate(order(sel.variant)):
+            variants = order(sel.variant)
+            for j, v in enumerate(variants):
                 g = sel[sel.variant == v].sort_values("n_games")
-                x = g.n_games.to_numpy() + (j - 1.5) * 0.06
+                # side by side around each n, centred whatever the number of variants
+                x = g.n_games.to_numpy() + (j - (len(variants) - 1) / 2) * 0.06
                 y = g[m].to_numpy() * k
                 err = np.abs(np.vstack([y - g[f"{m}_lo"].to_numpy() * k,
                                         g[f"{m}_hi"].to_numpy() * k - y]))
@@ -166,7 +168,9 @@ def plot_variants(df, teacher_mean_s: float, out_png, title: str) -> None:
                            label=f"teacher {teacher_mean_s:.1f} s")
             ax.set_xlabel("observed games")
             ax.set_ylabel(label)
-            ax.set_xticks(sorted(sel.n_games.unique()))
+            ns = sorted(sel.n_games.unique())
+            ax.set_xticks(ns)
+            ax.set_xlim(ns[0] - 0.5, ns[-1] + 0.5)  # one n alone is not squeezed to an edge
             if method is not None:
                 ax.set_title(method, fontsize=9)
         axes[row, 2].legend(fontsize=7)
