@@ -41,7 +41,14 @@ from common import jit_cache  # noqa: F401  (before any cached function: see jit
 from common.jit_copy import copy_row
 from learn.lwpr_jit import Packed, pack, predict
 
-from .contact import ContactParams, WallGeometry, contact_params, online_contact, wall_normal
+from .contact import (
+    ContactParams,
+    WallGeometry,
+    contact_params,
+    online_contact,
+    wall_normal,
+    wall_surface,
+)
 from .execution import PRIMITIVES, WALL_KINDS, Execution, ExecutionParams
 from .memory import Memory, subgoal
 from .practice import (
@@ -370,13 +377,41 @@ def wall_frame_rows(caps: np.ndarray, states: np.ndarray, goals: np.ndarray,
         T[i, 0], T[i, 1] = wall_frame(caps, states[i], goals[i], starts[i], X[i])
 
 
+# A wall whose normal is further than this (cosine) from across the primitive's direction is
+# ahead or behind (an end cap, the far side of a corner), not one to roll along (the teacher's).
+ALONG_COS = 0.6
+
+
+@njit(cache=True, inline="always")
+def held_wall(caps: np.ndarray, x: float, y: float, dx: float, dy: float, reach: float
+              ) -> tuple[bool, float, float]:
+    """The wall a wall primitive holds the marble at (x, y) to: of the walls whose surface is
+    within *reach* of its centre, the one most parallel to the primitive's direction (dx, dy),
+    from where it started toward its subgoal (in a corner both walls are in reach). Returns
+    (found, unit vector toward it)."""
+    inv = 1.0 / max(np.sqrt(dx * dx + dy * dy), 1e-12)
+    ux, uy = dx * inv, dy * inv
+    found, best, bx, by = False, ALONG_COS, 0.0, 0.0
+    for w in range(caps.shape[0]):
+        d, fx, fy = wall_surface(caps, w, x, y)
+        if d >= reach:
+            continue
+        vx, vy = fx - x, fy - y
+        vinv = 1.0 / max(np.sqrt(vx * vx + vy * vy), 1e-12)
+        vx, vy = vx * vinv, vy * vinv
+        c = abs(vx * ux + vy * uy)
+        if c < best:
+            found, best, bx, by = True, c, vx, vy
+    return found, bx, by
+
+
 @njit(cache=True)
 def finish_step(ag: AgentArrays, la: Lanes, state: np.ndarray, live: np.ndarray,
                 act: np.ndarray, activation: np.ndarray, rates: np.ndarray) -> None:
     """The tilt rates (L, 2) of the live lanes from their policies' act and activation: zero
     when the invocation fails (too far from the subgoal for the type), the paper's default
     policy where the policy has no data nearby or the marble is stuck, and on wall primitives
-    in contact the press tilt held against the wall."""
+    near their wall (:func:`held_wall`) the press tilt held against it."""
     ex, dt = ag.ex, ag.contact.dt
     for i in range(la.kind.shape[0]):
         rates[i, 0], rates[i, 1] = 0.0, 0.0
@@ -398,8 +433,13 @@ def finish_step(ag: AgentArrays, la: Lanes, state: np.ndarray, live: np.ndarray,
                 inv = 1.0 / max(np.sqrt(tx * tx + ty * ty), 1e-9)
                 rate = ex.default_rate_rad_s
                 rates[i, 0], rates[i, 1] = rate * tx * inv, rate * ty * inv
-        if k >= 0 and ex.wall_hold and ag.wall_kind[k] and la.contact[i] and not failed:
-            nx, ny = wall_normal(ag.caps, state[i, 0], state[i, 1])
+        held, nx, ny = False, 0.0, 0.0
+        if k >= 0 and ex.wall_hold and ag.wall_kind[k] and not failed:
+            held, nx, ny = held_wall(ag.caps, state[i, 0], state[i, 1],
+                                     la.goal[i, 0] - la.start_pos[i, 0],
+                                     la.goal[i, 1] - la.start_pos[i, 1],
+                                     ag.contact.marble_radius_cm + ex.hold_reach_cm)
+        if held:
             # Keep the learned rate along the wall; restore the press tilt into it.
             normal_rate = rates[i, 0] * nx + rates[i, 1] * ny
             into = (ag.press[k] - (state[i, 4] * nx + state[i, 5] * ny)) / ex.hold_lag_s

@@ -43,6 +43,10 @@ class ExecutionParams(Params):
     min_activation: float = Field(0.1, ge=0)
     wall_hold: bool = True  # paper: wall rolling holds a constant tilt toward the wall
     hold_lag_s: float = Field(0.1, gt=0)  # ours: how fast the held tilt is restored
+    # Ours: the wall held is one whose surface is within this distance of the marble's (half
+    # a marble radius), contact inferred or not: inferred contact ends as soon as the marble
+    # moves off the wall, and a hold that needs it never brings the marble back.
+    hold_reach_cm: float = Field(0.3, ge=0)
 
     def kernel(self) -> Execution:
         """These constants as the agent's kernels read them."""
@@ -53,7 +57,7 @@ class ExecutionParams(Params):
             default_speed_cm_s=self.default_speed_cm_s,
             default_rate_rad_s=self.default_rate_rad_s, stuck_s=self.stuck_s,
             min_activation=self.min_activation, wall_hold=self.wall_hold,
-            hold_lag_s=self.hold_lag_s)
+            hold_lag_s=self.hold_lag_s, hold_reach_cm=self.hold_reach_cm)
 
 
 class Execution(NamedTuple):
@@ -69,6 +73,7 @@ class Execution(NamedTuple):
     min_activation: float
     wall_hold: bool
     hold_lag_s: float
+    hold_reach_cm: float
 
 
 class Policy:

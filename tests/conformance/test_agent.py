@@ -21,8 +21,8 @@ from learn.lwpr_jit import (
     write_local,
 )
 from learn.maze import contact, q_values
-from learn.maze.agent import agent_arrays
-from learn.maze.execution import PRIMITIVES
+from learn.maze.agent import agent_arrays, held_wall
+from learn.maze.execution import PRIMITIVES, ExecutionParams
 from learn.maze.memory import subgoal
 from learn.maze.practice import (
     PracticeParams,
@@ -33,7 +33,14 @@ from learn.maze.practice import (
     q_params,
 )
 from learn.maze.segmentation import segment_game
-from oracles.execution_numpy import OnlineContact, make_agent, make_learner, play_agent, practise
+from oracles.execution_numpy import (
+    OnlineContact,
+    held_walls,
+    make_agent,
+    make_learner,
+    play_agent,
+    practise,
+)
 from oracles.lwpr_numpy import NumpyLWPR
 from oracles.memory_numpy import NumpyMemory
 from oracles.practice_numpy import QLwpr, QTables, corner_contact, reward_of
@@ -131,6 +138,30 @@ def test_corners_and_wall_normals_match_numpy(teacher_games, skills) -> None:
     assert (corner_contact(BOARD, states, PracticeParams(), 0.6) == -1).sum() > 0.5 * len(states)
     n = np.array([contact.wall_normal(BOARD.capsules, x, y) for x, y in states[::7, 0:2]])
     np.testing.assert_allclose(n, wall_normals(BOARD, states[::7, 0:2]), atol=1e-12)
+
+
+def test_held_wall_matches_numpy(teacher_games) -> None:
+    """The wall a wall primitive holds the marble to, kernel against the brute-force oracle,
+    on teacher states with directions of every kind; and by hand in a corner."""
+    pos = np.concatenate([g[:, 1:3] for g in teacher_games])[::5]
+    rng = np.random.default_rng(0)
+    dirs = rng.normal(size=(len(pos), 2))
+    reach = BOARD.spec.marble_radius_cm + ExecutionParams().hold_reach_cm
+    want_found, want_n = held_walls(BOARD, pos, dirs, reach)
+    got = [held_wall(BOARD.capsules, p[0], p[1], d[0], d[1], reach)
+           for p, d in zip(pos, dirs, strict=True)]
+    assert [g[0] for g in got] == want_found.tolist()
+    assert 0.05 < want_found.mean() < 0.95  # walls both held and not
+    np.testing.assert_allclose(np.array([g[1:] for g in got])[want_found], want_n[want_found],
+                               atol=1e-12)
+    # a corner: a top wall (y = 10) and a wall on the right (x = 10), the marble touching both
+    caps = np.array([[0.0, 10.25, 10.0, 10.25, 0.25], [10.25, 0.0, 10.25, 10.0, 0.25]])
+    x = y = 10.0 - 0.6
+    down, right = held_wall(caps, x, y, 0.0, -1.0, 0.9), held_wall(caps, x, y, 1.0, 0.05, 0.9)
+    assert down[0] and np.allclose(down[1:], (1.0, 0.0))  # rolling down: the wall on the right
+    assert right[0] and np.allclose(right[1:], (0.0, 1.0))  # rolling right: the top one
+    assert not held_wall(caps, x, y, 1.0, 1.0, 0.9)[0]  # into the corner: neither is along
+    assert not held_wall(caps, x - 1.0, y, 0.0, -1.0, 0.9)[0]  # out of reach of the right one
 
 
 def test_q_tables_match_numpy() -> None:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from experiments.maze.lfo import wall_normals
+from learn.maze.agent import ALONG_COS
 from learn.maze.contact import DEFAULT_THRESHOLDS, ROLL_ACC_CM_S2, ContactThresholds, WallGeometry
 from learn.maze.execution import PRIMITIVES, WALL_KINDS, ExecutionParams, Policy, relative_state
 from learn.maze.memory import Neighbours, PrimitiveMemory
@@ -31,6 +31,23 @@ class SelectionObserver:
         """New primitives were chosen for *lanes* at *states* from *neighbours*; ``timed_out``
         says whether each lane's previous primitive was ended by the 4 s rule."""
         raise NotImplementedError
+
+
+def held_walls(walls: WallGeometry, pos: np.ndarray, dirs: np.ndarray, reach: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Per marble position (k, 2) and primitive direction (k, 2): whether a wall to roll
+    along is within *reach* of the centre (of those, the one most parallel to the direction)
+    and the unit vector toward it (k, 2)."""
+    d, pts = walls.wall_surfaces(pos)
+    d = d[:, :len(walls.capsules)]  # the kernel's walls: the capsules
+    vec = pts[:, :len(walls.capsules)] - pos[:, None, :]
+    n = vec / np.maximum(np.linalg.norm(vec, axis=-1, keepdims=True), 1e-12)
+    u = dirs / np.maximum(np.linalg.norm(dirs, axis=1, keepdims=True), 1e-12)
+    c = np.abs(np.einsum("kwj,kj->kw", n, u))
+    c = np.where((d < reach) & (c < ALONG_COS), c, np.inf)
+    best = np.argmin(c, axis=1)
+    found = np.isfinite(c[np.arange(len(pos)), best])
+    return found, n[np.arange(len(pos)), best]
 
 
 @dataclass
@@ -62,14 +79,14 @@ class PrimitiveAgent:
                  start_range: dict[str, float], n_lanes: int, dt: float,
                  contact_fn: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
                  params: ExecutionParams | None = None,
-                 wall_normal: Callable[[np.ndarray], np.ndarray] | None = None,
+                 walls: WallGeometry | None = None,
                  press_tilt: dict[str, float] | None = None,
                  observer: SelectionObserver | None = None):
         # the numpy query (a memory that is already one keeps its scale hook)
         self.memory = memory if isinstance(memory, NumpyMemory) else NumpyMemory.of(memory)
         self.policies, self.dt = policies, dt
         self.observer = observer
-        self.wall_normal = wall_normal  # positions (k, 2) -> unit vectors toward nearest wall
+        self.walls = walls  # the walls the wall primitives hold the marble to
         self.press = np.array([(press_tilt or {}).get(k, 0.0) for k in PRIMITIVES])
         self.p = params or ExecutionParams()
         self.range = np.array([start_range.get(k, 0.0) for k in PRIMITIVES])
@@ -136,21 +153,24 @@ class PrimitiveAgent:
             rates[lanes[use]] = act[use]
             off = lanes[~use]
             rates[off] = self._default(states[off], L.subgoal[off], slow[off])
-        if self.p.wall_hold and self.wall_normal is not None:
-            self._hold_wall(states, rates, contact & ~failed)
+        if self.p.wall_hold and self.walls is not None:
+            self._hold_wall(states, rates, ~failed)
         L.kind[failed] = -1  # choose again next step
         L.elapsed_s += self.dt
         self.prev = states.copy()
         return rates
 
-    def _hold_wall(self, states: np.ndarray, rates: np.ndarray, contact: np.ndarray) -> None:
-        """On wall primitives in contact: keep the learned along-wall rate, replace the rate
-        into the wall by one that restores the press tilt observed in the training data."""
-        wall = np.isin(self.lanes.kind, [_INDEX[k] for k in WALL_KINDS]) & contact
-        lanes = np.flatnonzero(wall)
+    def _hold_wall(self, states: np.ndarray, rates: np.ndarray, ok: np.ndarray) -> None:
+        """On wall primitives near their wall (:func:`held_walls`): keep the learned along-wall
+        rate, replace the rate into the wall by one that restores the press tilt observed in the
+        training data."""
+        wall = np.flatnonzero(np.isin(self.lanes.kind, [_INDEX[k] for k in WALL_KINDS]) & ok)
+        found, n = held_walls(self.walls, states[wall, 0:2],
+                              self.lanes.subgoal[wall, 0:2] - self.lanes.start_pos[wall],
+                              self.walls.spec.marble_radius_cm + self.p.hold_reach_cm)
+        lanes, n = wall[found], n[found]
         if not len(lanes):
             return
-        n = self.wall_normal(states[lanes, 0:2])
         tilt = states[lanes, 4:6]
         along = rates[lanes] - (rates[lanes] * n).sum(1, keepdims=True) * n
         press = self.press[self.lanes.kind[lanes]]
@@ -248,7 +268,7 @@ def make_agent(cfg, skills, board, n_lanes: int, dt: float, observer=None,
     *memory*: the skills' memory as the learner reshapes it (``make_learner``)."""
     return PrimitiveAgent(memory or skills.memory, skills.policies, skills.start_range, n_lanes, dt,
                           OnlineContact(board, n_lanes, dt), cfg.execution,
-                          wall_normal=lambda pos: wall_normals(board, pos),
+                          walls=board,
                           press_tilt=skills.press_tilt, observer=observer)
 
 
