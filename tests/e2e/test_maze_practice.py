@@ -127,15 +127,15 @@ def test_sweep_bad_input_exits_2(tmp_path: Path, args: list[str], key: str) -> N
 
 
 def test_practice_is_byte_identical_across_worker_counts(tmp_path: Path, demos: Path) -> None:
-    # The numpy agent on pymunk: the run engine's seeding is what is tested, and spawned
-    # workers on the compiled engine would each spend ~25 s compiling.
+    # The compiled practice loop: the agent's conformance tests compile it first, and the
+    # spawned workers load it from numba's disk cache (on pymunk, the Python-stepped kernels
+    # would be compiled here a second time, beside the conformance tests' copy).
     outs = []
     for workers in ("1", "2"):
         out = tmp_path / f"w{workers}"
         res = CliRunner().invoke(main, [
             "practice", "--scale", "smoke", "--out", str(out), "--workers", workers,
             "--set", f"demos_dir={demos}", "--set", "rules.max_game_s=10",
-            "--set", "physics.engine=pymunk", "--set", "policy.regressor=knn",
             "--set", "methods=[observe,practice_table]", "--set", "curves.n_trials=0",
             "--set", "variants=[servo_dagger]"],  # its own seeds, the teacher's labels
             catch_exceptions=False)
