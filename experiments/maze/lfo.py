@@ -87,15 +87,26 @@ def policy_pairs(kind: str, instances: list, board: Board, framed: tuple[str, ..
     """A primitive's policy training data: the relative states and actions, or for a framed
     wall primitive its states in the wall frame (``learn.maze.agent.wall_frame``, the agent's own
     kernel) and the tilt rate along the wall (the second output 0: the hold does the rest)."""
-    from learn.maze.agent import wall_frame_rows
     from learn.maze.policies import training_pairs
 
     if kind not in framed:
         return training_pairs(instances)
+    X, T = wall_frame_pairs(instances, board)
+    actions = np.concatenate([np.asarray(i.actions, dtype=float) for i in instances]) \
+        if instances else np.zeros((0, 2))
+    y = np.zeros((len(X), 2))
+    y[:, 0] = (actions * T).sum(1)
+    return X, y
+
+
+def wall_frame_pairs(instances: list, board: Board) -> tuple[np.ndarray, np.ndarray]:
+    """The instances' states in the wall frame (``learn.maze.agent.wall_frame``, the agent's
+    own kernel), each with its subgoal and start: inputs (n, 6) and the wall's tangents (n, 2)."""
+    from learn.maze.agent import wall_frame_rows
+
     if not instances:
         return np.zeros((0, 6)), np.zeros((0, 2))
     states = np.concatenate([np.asarray(i.states, dtype=float) for i in instances])
-    actions = np.concatenate([np.asarray(i.actions, dtype=float) for i in instances])
     goals = np.concatenate([np.broadcast_to(np.asarray(i.subgoal, dtype=float),
                                             (len(i.states), 6)) for i in instances])
     starts = np.concatenate([np.broadcast_to(np.asarray(i.start_state, dtype=float),
@@ -103,9 +114,7 @@ def policy_pairs(kind: str, instances: list, board: Board, framed: tuple[str, ..
     X, T = np.zeros((len(states), 6)), np.zeros((len(states), 2))
     wall_frame_rows(np.ascontiguousarray(board.capsules, dtype=float), states,
                     np.ascontiguousarray(goals), np.ascontiguousarray(starts), X, T)
-    y = np.zeros((len(states), 2))
-    y[:, 0] = (actions * T).sum(1)
-    return X, y
+    return X, T
 
 
 def start_offsets(rng: np.random.Generator, n: int, radius_cm: float) -> np.ndarray:

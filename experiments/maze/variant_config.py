@@ -43,6 +43,10 @@ class ServoSettings(StrictModel):
     # the end of the primitive"): on the tuning database its commands are better predicted and
     # it plays faster (docs/journal/2026-12-25-what-limits-practised-time.md)
     relative_velocity: bool = True
+    # The wall primitives' policies (in the wall frame) give the tilt along the wall to hold
+    # too, through the same servo: their rate clone leaves a wall faster than the teacher, for
+    # the Guide's closed-loop reason (docs/journal/2026-12-25-the-wall-servo.md)
+    walls: bool = True
 
 
 class VariantSettings(StrictModel):

@@ -6,7 +6,8 @@ teacher's closed loop keeps it on what it wants), so the fit cannot see what to 
 tilt is wrong and the clone does not level a board it has tilted (docs/maze.md). Each variant
 supplies that in a way the imitation-learning literature does, and changes only the Guide's
 policy: the observed games, memory, subgoals, the other policies, the execution rules and the
-test starts are the paper's learner's of the same trial.
+test starts are the paper's learner's of the same trial (the servo variants' wall primitives
+excepted, below).
 
 - ``dagger`` (Ross, Gordon and Bagnell 2011): the learner plays; the simulated teacher that
   recorded the database labels every state of its Guides with the rate it would command there
@@ -21,7 +22,9 @@ test starts are the paper's learner's of the same trial.
   from the position relative to the subgoal and the velocity (relative to the subgoal's with
   ``relative_velocity``) only, and a servo of time constant ``lag_s`` turns
   it into the rate (``learn.maze.agent.AgentArrays.servo``): the tilt leaves the regression's
-  input and the feedback on it is built in.
+  input and the feedback on it is built in. With ``walls`` the wall primitives' policies are
+  servo ones too (the tilt along the wall, in their wall frame), as their rate clones leave a
+  wall faster than the teacher for the same reason.
 - ``servo_dagger``: the servo Guide, then DAgger's rounds with the tilts the teacher wants at
   the learner's Guide states as labels (:meth:`sim.maze.teacher.Teacher.wanted`).
 
@@ -164,15 +167,53 @@ def servo_rows(cfg, instances: list) -> tuple[np.ndarray, np.ndarray]:
     return servo_pairs(guides(instances), states, ahead, cfg.variant.servo.relative_velocity)
 
 
-def fit_servo(cfg, X: np.ndarray, y: np.ndarray, rng: np.random.Generator
-              ) -> ServoPolicy | None:
-    """A servo Guide fitted on (X without the tilt, the tilts to hold)."""
+def fit_servo(cfg, X: np.ndarray, y: np.ndarray, rng: np.random.Generator,
+              relative_velocity: bool | None = None) -> ServoPolicy | None:
+    """A servo policy fitted on (X without the tilt, the tilts to hold); its velocity relative
+    to the subgoal's as configured for the Guide (or *relative_velocity*)."""
     lag = cfg.variant.servo.lag_s
     # LWPR sees the tilt divided by the lag: the scale of the rates the paper's Guide learns
     policy_cfg = cfg.policy.model_copy(update={"lwpr": cfg.policy.lwpr.model_copy(
         update={"norm_out": lag})})
     tilt = fit_guide(cfg, X, y, rng, policy_cfg)
-    return ServoPolicy(tilt, lag, cfg.variant.servo.relative_velocity) if tilt else None
+    if relative_velocity is None:
+        relative_velocity = cfg.variant.servo.relative_velocity
+    return ServoPolicy(tilt, lag, relative_velocity) if tilt else None
+
+
+def servo_wall_pairs(instances: list, states: dict[int, np.ndarray], ahead: int,
+                     board: Board) -> tuple[np.ndarray, np.ndarray]:
+    """A framed wall primitive's servo rows: its input in the wall frame without the tilt,
+    and the tilt along that wall the teacher held *ahead* steps later (the second output 0:
+    the hold presses into the wall)."""
+    from experiments.maze.lfo import wall_frame_pairs
+
+    X, T = wall_frame_pairs(instances, board)
+    X[:, 4:6] = 0.0
+    later = [states[i.game][np.minimum(np.arange(i.start, i.start + len(i.states)) + ahead,
+                                       len(states[i.game]) - 1), 4:6] for i in instances]
+    y = np.zeros((len(X), 2))
+    if later:
+        y[:, 0] = (np.concatenate(later) * T).sum(1)
+    return X, y
+
+
+def with_wall_servos(cfg, skills: LearnedSkills, instances: list, board: Board,
+                     rng: np.random.Generator) -> LearnedSkills:
+    """The skills with every framed wall primitive's policy a servo one (its rows
+    :func:`servo_wall_pairs` of the observed instances; none with too few rows)."""
+    states = game_states(str(resolve_path(cfg.demos_dir) / "games.csv"),
+                         str(resolve_path(cfg.board)))
+    ahead = max(1, round(cfg.variant.servo.lag_s * cfg.physics.control_hz))
+    policies = dict(skills.policies)
+    for kind in skills.wall_frame:
+        X, y = servo_wall_pairs([i for i in instances if i.kind == kind], states, ahead, board)
+        policy = fit_servo(cfg, X, y, rng, relative_velocity=False)
+        if policy is None:
+            policies.pop(kind, None)
+        else:
+            policies[kind] = policy
+    return replace(skills, policies=policies)
 
 
 def servo_guide(cfg, instances: list, rng: np.random.Generator
@@ -328,6 +369,8 @@ def variant_skills(name: str, cfg, skills: LearnedSkills, instances: list, picks
                    board: Board, rng: np.random.Generator) -> tuple[LearnedSkills, dict]:
     """The paper's learner's *skills* of a trial (observed *instances*, from games *picks*)
     with the Guide learned by variant *name*; and what the variant measured on the way."""
+    if name in ("servo", "servo_dagger") and cfg.variant.servo.walls:
+        skills = with_wall_servos(cfg, skills, instances, board, rng)
     if name == "servo":
         policy, info = servo_guide(cfg, instances, rng)
     elif name in ("dagger", "servo_dagger"):

@@ -91,7 +91,7 @@ METHOD_TEXT = (
     "hand gave; `servo`: the Guide gives the tilt the teacher held {lag:g} s later, from its "
     "position relative to the subgoal and {velocity} only, and a servo of time constant {lag:g} "
     "s turns it into "
-    "the rate; `servo_dagger`: that Guide, then DAgger's rounds labelled with the tilt the "
+    "the rate{walls}; `servo_dagger`: that Guide, then DAgger's rounds labelled with the tilt the "
     "teacher wants at the learner's states. Intervals: 90% percentile bootstrap over the "
     "trials.")
 
@@ -101,7 +101,10 @@ def method_text(cfg) -> str:
     return METHOD_TEXT.format(dagger_games=v.dagger.games, dagger_rounds=v.dagger.rounds,
                               dart_scale=v.dart.scale, lag=v.servo.lag_s,
                               velocity="its velocity relative to the subgoal's"
-                              if v.servo.relative_velocity else "its velocity")
+                              if v.servo.relative_velocity else "its velocity",
+                              walls=" (the wall primitives' policies too, the tilt along the "
+                              "wall from their wall frame; `variant.servo.walls`)"
+                              if v.servo.walls else "")
 
 
 def best_at(s: pd.DataFrame, n: int, method: str | None = None) -> pd.Series | None:

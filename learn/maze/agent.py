@@ -341,12 +341,13 @@ def lwpr_actions(ag: AgentArrays, la: Lanes, state: np.ndarray, live: np.ndarray
         m = ag.first[k]
         tx, ty = policy_input(ag, la, i, state[i], x)
         lag = ag.servo[k]
+        b0, b1 = x[4], x[5]  # the board's tilt in the input's frame (a wall's: along it)
         if lag > 0.0:  # the tilt to hold, from position and velocity alone
             x[4] = x[5] = 0.0
         a0, wa = predict(ag.pol, m, x, z)
         a1, wb = predict(ag.pol, m + 1, x, z)
         if lag > 0.0:
-            a0, a1 = (a0 - state[i, 4]) / lag, (a1 - state[i, 5]) / lag
+            a0, a1 = (a0 - b0) / lag, (a1 - b1) / lag
         act[i, 0], act[i, 1] = policy_action(tx, ty, a0, a1)
         activation[i] = max(wa, wb)
 
