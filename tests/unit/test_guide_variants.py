@@ -18,7 +18,14 @@ from experiments.maze.play import (
     run_games,
     run_stepped,
 )
-from experiments.maze.variants import ServoPolicy, servo_guide, servo_pairs, with_guide
+from experiments.maze.variants import (
+    ServoPolicy,
+    servo_guide,
+    servo_pairs,
+    servo_wall_pairs,
+    with_guide,
+    with_wall_servos,
+)
 from experiments.paths import resolve_path
 from learn.maze.agent import agent_arrays
 from learn.maze.execution import PRIMITIVES
@@ -112,6 +119,27 @@ def test_darts_noise_is_unknown_to_the_teacher_and_of_the_given_covariance() -> 
     assert abs(np.corrcoef(noise.T)[0, 1]) < 0.1
 
 
+@pytest.mark.parametrize("direction", [1.0, -1.0])
+def test_wall_servo_rows_are_the_tilt_held_later_along_the_wall_toward_the_subgoal(
+        direction: float) -> None:
+    """Along the labyrinth's top wall (surface y = 23.5), rolling toward +x or -x: the row's
+    input is the wall frame's without the tilt, its label the tilt held later along the tangent
+    that points to the subgoal, the second output 0."""
+    n = 8
+    x = 17.0 + direction * np.arange(n)
+    game = np.column_stack([x, np.full(n, 22.9), np.full(n, direction), np.zeros(n),
+                            0.01 * np.arange(n), 0.02 * np.ones(n)])
+    inst = SimpleNamespace(kind="roll_off_wall", game=3, start=1, states=game[1:5],
+                           actions=np.zeros((4, 2)), subgoal=game[7].copy(),
+                           start_state=game[1].copy())
+    X, y = servo_wall_pairs([inst], {3: game}, ahead=2, board=BOARD)
+    assert X.shape == (4, 6) and (X[:, 4:6] == 0).all() and (X[:, [1, 3]] == 0).all()
+    np.testing.assert_allclose(X[:, 0], -6 + np.arange(4))  # along the wall, to the subgoal
+    np.testing.assert_allclose(X[:, 2], 1.0)  # the speed toward it
+    np.testing.assert_allclose(y[:, 0], direction * 0.01 * np.arange(3, 7))
+    assert (y[:, 1] == 0).all()
+
+
 @pytest.fixture(scope="module")
 def skills():
     """LfO on two teacher games played on the compiled engine (LWPR policies)."""
@@ -168,6 +196,37 @@ def test_the_servo_guide_and_the_trace_are_the_same_in_the_kernel_and_from_pytho
     live = kernel[:agree[i], i, 2] >= 0
     assert np.abs(kernel[:agree[i], i, TRACE_GOAL][live]).max() > 1  # subgoals on the board
     assert np.abs(kernel[:agree[i], i, TRACE_GOAL_V][live]).max() > 0.1  # and their velocity
+
+
+def test_the_wall_servos_are_the_same_in_the_kernel_and_from_python(skills, monkeypatch
+                                                                    ) -> None:
+    """The servo variants' wall primitives (``variant.servo.walls``): their policies give the
+    tilt along the wall in their wall frame, and the compiled kernel turns it into the rate
+    as their Python ServoPolicy does."""
+    sk, instances, states = skills
+    import experiments.maze.variants as variants
+
+    monkeypatch.setattr(variants, "game_states", lambda *_: states)
+    servo = SimpleNamespace(lag_s=0.1, relative_velocity=True, walls=True)
+    cfg = SimpleNamespace(variant=SimpleNamespace(servo=servo), demos_dir="", board="",
+                          physics=COMPILED, policy=LfoConfig().policy)
+    walled = with_wall_servos(cfg, sk, instances, BOARD, np.random.default_rng(2))
+    framed = [PRIMITIVES.index(k) for k in sk.wall_frame]
+    ag = agent_arrays(walled, BOARD, LfoConfig().execution, PracticeParams(), 1 / 60)
+    assert framed and all(ag.servo[k] == 0.1 and ag.frame[k] and ag.first[k] >= 0
+                          for k in framed)
+    assert not ag.rel_vel[framed].any() and ag.servo[GUIDE] == 0
+    offsets, steps = np.array([[0.1, -0.2], [-0.3, 0.1]]), 900
+    kernel = np.zeros((steps, 2, 13))
+    run_games(MazeGames(BOARD, 2, COMPILED, RuleParams(max_game_s=steps / 60)), ag, offsets,
+              n_lanes=2, trace=kernel)
+    python = SteppedAgent(ag, 2)
+    python.policies = walled.policies
+    stepped = _stepped_trace(python, offsets, steps)
+    same = np.isclose(kernel, stepped, rtol=0, atol=1e-9).all(axis=2)
+    agree = np.where(same.all(0), steps, (~same).argmax(0))
+    wall_steps = [np.isin(kernel[: agree[i], i, 2], framed).sum() for i in range(2)]
+    assert min(agree) >= 200 and min(wall_steps) >= 30, (agree, wall_steps)
 
 
 def test_summary_intervals_are_over_trials_and_the_hardware_claim_reads_them() -> None:
