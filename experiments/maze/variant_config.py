@@ -43,10 +43,12 @@ class ServoSettings(StrictModel):
     # the end of the primitive"): on the tuning database its commands are better predicted and
     # it plays faster (docs/journal/2026-12-25-what-limits-practised-time.md)
     relative_velocity: bool = True
-    # The wall primitives' policies (in the wall frame) give the tilt along the wall to hold
-    # too, through the same servo: their rate clone leaves a wall faster than the teacher, for
-    # the Guide's closed-loop reason (docs/journal/2026-12-25-the-wall-servo.md)
-    walls: bool = True
+    # The other primitives whose policies give the tilt to hold too, through the same servo
+    # (a wall primitive's: the tilt along the wall, in its wall frame): their rate clones fail
+    # for the Guide's closed-loop reason (docs/journal/2026-12-25-the-servo-primitives.md)
+    primitives: list[Literal["roll_to_corner", "corner", "roll_off_wall",
+                             "roll_from_wall"]] = ["roll_to_corner", "corner", "roll_off_wall",
+                                                   "roll_from_wall"]
 
 
 class VariantSettings(StrictModel):

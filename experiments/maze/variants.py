@@ -6,8 +6,8 @@ teacher's closed loop keeps it on what it wants), so the fit cannot see what to 
 tilt is wrong and the clone does not level a board it has tilted (docs/maze.md). Each variant
 supplies that in a way the imitation-learning literature does, and changes only the Guide's
 policy: the observed games, memory, subgoals, the other policies, the execution rules and the
-test starts are the paper's learner's of the same trial (the servo variants' wall primitives
-excepted, below).
+test starts are the paper's learner's of the same trial (the servo variants' other servo
+primitives excepted, below).
 
 - ``dagger`` (Ross, Gordon and Bagnell 2011): the learner plays; the simulated teacher that
   recorded the database labels every state of its Guides with the rate it would command there
@@ -22,9 +22,9 @@ excepted, below).
   from the position relative to the subgoal and the velocity (relative to the subgoal's with
   ``relative_velocity``) only, and a servo of time constant ``lag_s`` turns
   it into the rate (``learn.maze.agent.AgentArrays.servo``): the tilt leaves the regression's
-  input and the feedback on it is built in. With ``walls`` the wall primitives' policies are
-  servo ones too (the tilt along the wall, in their wall frame), as their rate clones leave a
-  wall faster than the teacher for the same reason.
+  input and the feedback on it is built in. The policies of ``primitives`` are servo ones
+  too (a wall primitive's: the tilt along the wall, in its wall frame), as their rate clones
+  fail for the same reason.
 - ``servo_dagger``: the servo Guide, then DAgger's rounds with the tilts the teacher wants at
   the learner's Guide states as labels (:meth:`sim.maze.teacher.Teacher.wanted`).
 
@@ -198,17 +198,23 @@ def servo_wall_pairs(instances: list, states: dict[int, np.ndarray], ahead: int,
     return X, y
 
 
-def with_wall_servos(cfg, skills: LearnedSkills, instances: list, board: Board,
-                     rng: np.random.Generator) -> LearnedSkills:
-    """The skills with every framed wall primitive's policy a servo one (its rows
-    :func:`servo_wall_pairs` of the observed instances; none with too few rows)."""
+def with_servo_primitives(cfg, skills: LearnedSkills, instances: list, board: Board,
+                          rng: np.random.Generator) -> LearnedSkills:
+    """The skills with the policies of ``variant.servo.primitives`` servo ones, fitted on the
+    observed instances: a framed wall primitive's rows :func:`servo_wall_pairs`, another's
+    :func:`servo_pairs` (none with too few rows, as the paper's learner)."""
     states = game_states(str(resolve_path(cfg.demos_dir) / "games.csv"),
                          str(resolve_path(cfg.board)))
-    ahead = max(1, round(cfg.variant.servo.lag_s * cfg.physics.control_hz))
+    servo = cfg.variant.servo
+    ahead = max(1, round(servo.lag_s * cfg.physics.control_hz))
     policies = dict(skills.policies)
-    for kind in skills.wall_frame:
-        X, y = servo_wall_pairs([i for i in instances if i.kind == kind], states, ahead, board)
-        policy = fit_servo(cfg, X, y, rng, relative_velocity=False)
+    for kind in (k for k in PRIMITIVES if k in servo.primitives):
+        of_kind = [i for i in instances if i.kind == kind]
+        framed = kind in skills.wall_frame
+        X, y = servo_wall_pairs(of_kind, states, ahead, board) if framed else \
+            servo_pairs(of_kind, states, ahead, servo.relative_velocity)
+        policy = fit_servo(cfg, X, y, rng, relative_velocity=servo.relative_velocity
+                           and not framed)
         if policy is None:
             policies.pop(kind, None)
         else:
@@ -369,8 +375,8 @@ def variant_skills(name: str, cfg, skills: LearnedSkills, instances: list, picks
                    board: Board, rng: np.random.Generator) -> tuple[LearnedSkills, dict]:
     """The paper's learner's *skills* of a trial (observed *instances*, from games *picks*)
     with the Guide learned by variant *name*; and what the variant measured on the way."""
-    if name in ("servo", "servo_dagger") and cfg.variant.servo.walls:
-        skills = with_wall_servos(cfg, skills, instances, board, rng)
+    if name in ("servo", "servo_dagger"):
+        skills = with_servo_primitives(cfg, skills, instances, board, rng)
     if name == "servo":
         policy, info = servo_guide(cfg, instances, rng)
     elif name in ("dagger", "servo_dagger"):

@@ -91,7 +91,7 @@ METHOD_TEXT = (
     "hand gave; `servo`: the Guide gives the tilt the teacher held {lag:g} s later, from its "
     "position relative to the subgoal and {velocity} only, and a servo of time constant {lag:g} "
     "s turns it into "
-    "the rate{walls}; `servo_dagger`: that Guide, then DAgger's rounds labelled with the tilt the "
+    "the rate{others}; `servo_dagger`: that Guide, then DAgger's rounds labelled with the tilt the "
     "teacher wants at the learner's states. Intervals: 90% percentile bootstrap over the "
     "trials.")
 
@@ -102,9 +102,10 @@ def method_text(cfg) -> str:
                               dart_scale=v.dart.scale, lag=v.servo.lag_s,
                               velocity="its velocity relative to the subgoal's"
                               if v.servo.relative_velocity else "its velocity",
-                              walls=" (the wall primitives' policies too, the tilt along the "
-                              "wall from their wall frame; `variant.servo.walls`)"
-                              if v.servo.walls else "")
+                              others=" (and so do the policies of "
+                              f"{', '.join(v.servo.primitives)}: `variant.servo.primitives`; "
+                              "a wall primitive's gives the tilt along its wall)"
+                              if v.servo.primitives else "")
 
 
 def best_at(s: pd.DataFrame, n: int, method: str | None = None) -> pd.Series | None:

@@ -24,7 +24,7 @@ from experiments.maze.variants import (
     servo_pairs,
     servo_wall_pairs,
     with_guide,
-    with_wall_servos,
+    with_servo_primitives,
 )
 from experiments.paths import resolve_path
 from learn.maze.agent import agent_arrays
@@ -198,24 +198,28 @@ def test_the_servo_guide_and_the_trace_are_the_same_in_the_kernel_and_from_pytho
     assert np.abs(kernel[:agree[i], i, TRACE_GOAL_V][live]).max() > 0.1  # and their velocity
 
 
-def test_the_wall_servos_are_the_same_in_the_kernel_and_from_python(skills, monkeypatch
-                                                                    ) -> None:
-    """The servo variants' wall primitives (``variant.servo.walls``): their policies give the
-    tilt along the wall in their wall frame, and the compiled kernel turns it into the rate
-    as their Python ServoPolicy does."""
+def test_the_servo_primitives_are_the_same_in_the_kernel_and_from_python(skills, monkeypatch
+                                                                         ) -> None:
+    """The servo variants' other primitives (``variant.servo.primitives``): their policies give
+    the tilt to hold (a wall primitive's along the wall, in its wall frame), and the compiled
+    kernel turns it into the rate as their Python ServoPolicy does."""
     sk, instances, states = skills
     import experiments.maze.variants as variants
 
     monkeypatch.setattr(variants, "game_states", lambda *_: states)
-    servo = SimpleNamespace(lag_s=0.1, relative_velocity=True, walls=True)
+    servo = SimpleNamespace(lag_s=0.1, relative_velocity=True,
+                            primitives=["roll_to_corner", "corner", "roll_off_wall"])
     cfg = SimpleNamespace(variant=SimpleNamespace(servo=servo), demos_dir="", board="",
                           physics=COMPILED, policy=LfoConfig().policy)
-    walled = with_wall_servos(cfg, sk, instances, BOARD, np.random.default_rng(2))
+    walled = with_servo_primitives(cfg, sk, instances, BOARD, np.random.default_rng(2))
     framed = [PRIMITIVES.index(k) for k in sk.wall_frame]
+    corner = PRIMITIVES.index("corner")
     ag = agent_arrays(walled, BOARD, LfoConfig().execution, PracticeParams(), 1 / 60)
     assert framed and all(ag.servo[k] == 0.1 and ag.frame[k] and ag.first[k] >= 0
                           for k in framed)
     assert not ag.rel_vel[framed].any() and ag.servo[GUIDE] == 0
+    assert ag.servo[corner] == 0.1 and ag.rel_vel[corner] and not ag.frame[corner]
+    assert ag.servo[PRIMITIVES.index("roll_from_wall")] == 0  # not asked for
     offsets, steps = np.array([[0.1, -0.2], [-0.3, 0.1]]), 900
     kernel = np.zeros((steps, 2, 13))
     run_games(MazeGames(BOARD, 2, COMPILED, RuleParams(max_game_s=steps / 60)), ag, offsets,
@@ -225,7 +229,7 @@ def test_the_wall_servos_are_the_same_in_the_kernel_and_from_python(skills, monk
     stepped = _stepped_trace(python, offsets, steps)
     same = np.isclose(kernel, stepped, rtol=0, atol=1e-9).all(axis=2)
     agree = np.where(same.all(0), steps, (~same).argmax(0))
-    wall_steps = [np.isin(kernel[: agree[i], i, 2], framed).sum() for i in range(2)]
+    wall_steps = [np.isin(kernel[: agree[i], i, 2], framed + [corner]).sum() for i in range(2)]
     assert min(agree) >= 200 and min(wall_steps) >= 30, (agree, wall_steps)
 
 
