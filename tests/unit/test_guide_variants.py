@@ -159,25 +159,36 @@ def _stepped_trace(agent: SteppedAgent, offsets: np.ndarray, steps: int) -> np.n
     return trace
 
 
-@pytest.mark.parametrize("relative_velocity", [False, True])
-def test_the_servo_guide_and_the_trace_are_the_same_in_the_kernel_and_from_python(
-        skills, monkeypatch, relative_velocity: bool) -> None:
+SERVO_OTHERS = ["roll_to_corner", "corner", "roll_off_wall"]
+
+
+@pytest.mark.parametrize(("relative_velocity", "others"), [(False, []), (True, SERVO_OTHERS)])
+def test_the_servo_policies_and_the_trace_are_the_same_in_the_kernel_and_from_python(
+        skills, monkeypatch, relative_velocity: bool, others: list) -> None:
     """A servo Guide fitted with LWPR runs in the compiled kernel (AgentArrays.servo) as its
-    Python ServoPolicy does, with its velocity relative to the subgoal's or not; the (K, L, 13)
-    trace DAgger reads holds the state acted on and the subgoal on both loops."""
+    Python ServoPolicy does, with its velocity relative to the subgoal's or not; so do the
+    servo variants' other primitives (``variant.servo.primitives``: a wall primitive's gives
+    the tilt along its wall, in its wall frame); the (K, L, 13) trace DAgger reads holds the
+    state acted on and the subgoal on both loops."""
     sk, instances, states = skills
     import experiments.maze.variants as variants
 
     monkeypatch.setattr(variants, "game_states", lambda *_: states)
-    servo = SimpleNamespace(lag_s=0.15, relative_velocity=relative_velocity)
+    servo = SimpleNamespace(lag_s=0.15, relative_velocity=relative_velocity, primitives=others)
     cfg = SimpleNamespace(variant=SimpleNamespace(servo=servo),
                           demos_dir="", board="", physics=COMPILED, policy=LfoConfig().policy)
     policy, info = servo_guide(cfg, instances, np.random.default_rng(1))
     assert isinstance(policy, ServoPolicy) and info["rows"] > 100
-    sk = with_guide(sk, policy)
+    sk = with_guide(with_servo_primitives(cfg, sk, instances, BOARD, np.random.default_rng(2)),
+                    policy)
     ag = agent_arrays(sk, BOARD, LfoConfig().execution, PracticeParams(), 1 / 60)
-    assert ag.servo[GUIDE] == 0.15 and ag.first[GUIDE] >= 0 and ag.servo.sum() == 0.15
-    assert ag.rel_vel[GUIDE] == relative_velocity and ag.rel_vel.sum() == relative_velocity
+    servos = [GUIDE] + [PRIMITIVES.index(k) for k in others]
+    assert ag.first[GUIDE] >= 0 and (ag.servo[servos] == 0.15).all()
+    assert ag.servo.sum() == pytest.approx(0.15 * len(servos))
+    framed = [PRIMITIVES.index(k) for k in sk.wall_frame]
+    # the wall frame's velocity is along the wall: never relative to the subgoal's
+    assert list(np.flatnonzero(ag.rel_vel)) == (sorted(k for k in servos if k not in framed)
+                                                if relative_velocity else [])
     offsets, steps = np.array([[0.1, -0.2], [-0.3, 0.1]]), 900
     kernel = np.zeros((steps, 2, 13))
     run_games(MazeGames(BOARD, 2, COMPILED, RuleParams(max_game_s=steps / 60)), ag, offsets,
@@ -187,8 +198,10 @@ def test_the_servo_guide_and_the_trace_are_the_same_in_the_kernel_and_from_pytho
     stepped = _stepped_trace(python, offsets, steps)
     same = np.isclose(kernel, stepped, rtol=0, atol=1e-9).all(axis=2)
     agree = np.where(same.all(0), steps, (~same).argmax(0))
+    servo_steps = [np.isin(kernel[: agree[i], i, 2], servos).sum() for i in range(2)]
     guide_steps = [(kernel[: agree[i], i, 2] == GUIDE).sum() for i in range(2)]
     assert min(agree) >= 200 and min(guide_steps) >= 50, (agree, guide_steps)
+    assert min(servo_steps) - min(guide_steps) >= (30 if others else 0), servo_steps
     # the trace's state is the one acted on: the next step's follows it by the physics
     i = 0
     moved = np.linalg.norm(np.diff(kernel[:agree[i], i, TRACE_STATE][:, 0:2], axis=0), axis=1)
@@ -196,41 +209,6 @@ def test_the_servo_guide_and_the_trace_are_the_same_in_the_kernel_and_from_pytho
     live = kernel[:agree[i], i, 2] >= 0
     assert np.abs(kernel[:agree[i], i, TRACE_GOAL][live]).max() > 1  # subgoals on the board
     assert np.abs(kernel[:agree[i], i, TRACE_GOAL_V][live]).max() > 0.1  # and their velocity
-
-
-def test_the_servo_primitives_are_the_same_in_the_kernel_and_from_python(skills, monkeypatch
-                                                                         ) -> None:
-    """The servo variants' other primitives (``variant.servo.primitives``): their policies give
-    the tilt to hold (a wall primitive's along the wall, in its wall frame), and the compiled
-    kernel turns it into the rate as their Python ServoPolicy does."""
-    sk, instances, states = skills
-    import experiments.maze.variants as variants
-
-    monkeypatch.setattr(variants, "game_states", lambda *_: states)
-    servo = SimpleNamespace(lag_s=0.1, relative_velocity=True,
-                            primitives=["roll_to_corner", "corner", "roll_off_wall"])
-    cfg = SimpleNamespace(variant=SimpleNamespace(servo=servo), demos_dir="", board="",
-                          physics=COMPILED, policy=LfoConfig().policy)
-    walled = with_servo_primitives(cfg, sk, instances, BOARD, np.random.default_rng(2))
-    framed = [PRIMITIVES.index(k) for k in sk.wall_frame]
-    corner = PRIMITIVES.index("corner")
-    ag = agent_arrays(walled, BOARD, LfoConfig().execution, PracticeParams(), 1 / 60)
-    assert framed and all(ag.servo[k] == 0.1 and ag.frame[k] and ag.first[k] >= 0
-                          for k in framed)
-    assert not ag.rel_vel[framed].any() and ag.servo[GUIDE] == 0
-    assert ag.servo[corner] == 0.1 and ag.rel_vel[corner] and not ag.frame[corner]
-    assert ag.servo[PRIMITIVES.index("roll_from_wall")] == 0  # not asked for
-    offsets, steps = np.array([[0.1, -0.2], [-0.3, 0.1]]), 900
-    kernel = np.zeros((steps, 2, 13))
-    run_games(MazeGames(BOARD, 2, COMPILED, RuleParams(max_game_s=steps / 60)), ag, offsets,
-              n_lanes=2, trace=kernel)
-    python = SteppedAgent(ag, 2)
-    python.policies = walled.policies
-    stepped = _stepped_trace(python, offsets, steps)
-    same = np.isclose(kernel, stepped, rtol=0, atol=1e-9).all(axis=2)
-    agree = np.where(same.all(0), steps, (~same).argmax(0))
-    wall_steps = [np.isin(kernel[: agree[i], i, 2], framed + [corner]).sum() for i in range(2)]
-    assert min(agree) >= 200 and min(wall_steps) >= 30, (agree, wall_steps)
 
 
 def test_summary_intervals_are_over_trials_and_the_hardware_claim_reads_them() -> None:
