@@ -173,8 +173,10 @@ def plot_variants(df, teacher_mean_s: float, out_png, title: str) -> None:
             ax.set_xlim(ns[0] - 0.5, ns[-1] + 0.5)  # one n alone is not squeezed to an edge
             if method is not None:
                 ax.set_title(method, fontsize=9)
-        axes[row, 2].legend(fontsize=7)
+    # one legend below the panels: inside one it covers the points at the smallest n
+    handles, labels = axes[0, 2].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), fontsize=8)
     fig.suptitle(f"{title} (90% bootstrap intervals over trials)", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.45 / fig.get_figheight(), 1, 1))
     save_figure(fig, out_png)
     plt.close(fig)

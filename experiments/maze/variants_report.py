@@ -80,7 +80,8 @@ def info_table(info: pd.DataFrame) -> list[str]:
 
 
 METHOD_TEXT = (
-    "Beyond the paper. Each variant changes only how the Guide's policy is learned, on the same "
+    "Beyond the paper. Each variant changes only how the Guide's policy is learned (and the "
+    "servo variants the other primitives' policies), on the same "
     "observed games, test starts and seeds as the paper's learner (whose rows these are too): "
     "`dagger` (Ross, Gordon and Bagnell 2011): the learner plays {dagger_games} games per round "
     "for {dagger_rounds} rounds, the simulated teacher that played the database labels every "
