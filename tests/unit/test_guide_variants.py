@@ -27,7 +27,13 @@ from experiments.maze.variants import (
     with_servo_primitives,
 )
 from experiments.paths import resolve_path
-from learn.maze.agent import agent_arrays
+from learn.maze.agent import (
+    agent_arrays,
+    lwpr_actions,
+    new_lanes,
+    policy_actions,
+    policy_inputs,
+)
 from learn.maze.execution import PRIMITIVES
 from learn.maze.practice import PracticeParams
 from learn.maze.segmentation import segment_game
@@ -209,6 +215,43 @@ def test_the_servo_policies_and_the_trace_are_the_same_in_the_kernel_and_from_py
     live = kernel[:agree[i], i, 2] >= 0
     assert np.abs(kernel[:agree[i], i, TRACE_GOAL][live]).max() > 1  # subgoals on the board
     assert np.abs(kernel[:agree[i], i, TRACE_GOAL_V][live]).max() > 0.1  # and their velocity
+
+
+def test_a_wall_servo_takes_the_tilt_along_its_wall_in_the_kernel(skills, monkeypatch) -> None:
+    """The kernel's servo of a framed wall primitive drives the tilt along the wall (not the
+    board's x tilt) toward its policy's: on the teacher's Roll Off Wall and Roll To Corner
+    states, walls across and along the board alike, the compiled actions are the Python
+    ServoPolicy's on the same wall-frame inputs."""
+    sk, instances, states = skills
+    import experiments.maze.variants as variants
+
+    monkeypatch.setattr(variants, "game_states", lambda *_: states)
+    servo = SimpleNamespace(lag_s=0.1, relative_velocity=True, primitives=list(sk.wall_frame))
+    cfg = SimpleNamespace(variant=SimpleNamespace(servo=servo), demos_dir="", board="",
+                          physics=COMPILED, policy=LfoConfig().policy)
+    walled = with_servo_primitives(cfg, sk, instances, BOARD, np.random.default_rng(2))
+    ag = agent_arrays(walled, BOARD, LfoConfig().execution, PracticeParams(), 1 / 60)
+    rows = [(PRIMITIVES.index(i.kind), st, i.subgoal, i.start_state[:2]) for i in instances
+            if i.kind in sk.wall_frame for st in i.states]
+    L = len(rows)
+    la = new_lanes(L, ag)
+    state = np.zeros((L, 6))
+    for j, (kind, st, goal, start) in enumerate(rows):
+        la.kind[j], la.goal[j], la.start_pos[j], state[j] = kind, goal, start, st
+    live = np.ones(L, dtype=np.bool_)
+    act, activation = np.zeros((L, 2)), np.zeros(L)
+    lwpr_actions(ag, la, state, live, act, activation)
+    X, T = np.zeros((L, 6)), np.zeros((L, 2))
+    policy_inputs(ag, la, state, live, X, T)
+    expected = np.zeros((L, 2))
+    for kind in set(r[0] for r in rows):
+        mine = la.kind == kind
+        out = walled.policies[PRIMITIVES[kind]].predict_with_activation(X[mine])[0]
+        rates = np.zeros((int(mine.sum()), 2))
+        policy_actions(np.ascontiguousarray(T[mine]), out, rates)
+        expected[mine] = rates
+    assert L > 100 and (np.abs(T[:, 1]) > 0.9).sum() > 20 and (np.abs(T[:, 0]) > 0.9).sum() > 20
+    np.testing.assert_allclose(act, expected, rtol=0, atol=1e-9)
 
 
 def test_summary_intervals_are_over_trials_and_the_hardware_claim_reads_them() -> None:
