@@ -78,7 +78,7 @@ fig10: $(DEMOS_DEP) ## Fig 10: DIRECT Q-learning baseline (+ curves from fig7 wh
 observe: $(DEMOS_DEP) ## Figs 3, 5, 7 (LfO): segmentation, wall-rolling error, LfO -> results/maze-observe/
 	$(BIN)/maze observe --scale $(SCALE) $(RUN) $(DEMOS) --out $(OUT)/maze-observe
 
-HELDOUT := zigzag open
+HELDOUT := zigzag open walls
 # The held-out runs: the labyrinth's settings, 3 observed games, the paper's learner and the
 # best variant only (chosen on the labyrinth), no Fig 10 curves (those are the labyrinth's);
 # 5 test games (the scale's own at smoke), 3 practice trials per method at quick scale.
