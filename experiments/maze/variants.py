@@ -146,24 +146,35 @@ class ServoPolicy:
         return (tilt - X[:, 4:6]) / self.servo_lag_s, activation
 
 
+def held_later(instances: list, states: dict[int, np.ndarray], ahead: int) -> np.ndarray:
+    """The tilt the teacher held *ahead* steps after each of the instances' rows, in the same
+    game (its last row's at the game's end): (n, 2), the servo policies' label."""
+    later = [states[i.game][np.minimum(np.arange(i.start, i.start + len(i.states)) + ahead,
+                                       len(states[i.game]) - 1), 4:6] for i in instances]
+    return np.concatenate(later) if later else np.zeros((0, 2))
+
+
 def servo_pairs(instances: list, states: dict[int, np.ndarray], ahead: int,
                 relative_velocity: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """The servo Guide's rows: the relative state without the tilt, and the tilt the teacher
-    held *ahead* steps later in the same game (its last row's at the game's end)."""
+    held *ahead* steps later (:func:`held_later`)."""
     X = np.concatenate([relative_state(i.states, np.broadcast_to(i.subgoal, i.states.shape),
                                        relative_velocity) for i in instances]) \
         if instances else np.zeros((0, 6))
     X[:, 4:6] = 0.0
-    later = [states[i.game][np.minimum(np.arange(i.start, i.start + len(i.states)) + ahead,
-                                       len(states[i.game]) - 1), 4:6] for i in instances]
-    return X, (np.concatenate(later) if later else np.zeros((0, 2)))
+    return X, held_later(instances, states, ahead)
+
+
+def servo_source(cfg) -> tuple[dict[int, np.ndarray], int]:
+    """The observed database's states per game, and the servo's horizon in steps (its lag)."""
+    states = game_states(str(resolve_path(cfg.demos_dir) / "games.csv"),
+                         str(resolve_path(cfg.board)))
+    return states, max(1, round(cfg.variant.servo.lag_s * cfg.physics.control_hz))
 
 
 def servo_rows(cfg, instances: list) -> tuple[np.ndarray, np.ndarray]:
     """The servo Guide's rows of the observed games (:func:`servo_pairs`)."""
-    states = game_states(str(resolve_path(cfg.demos_dir) / "games.csv"),
-                         str(resolve_path(cfg.board)))
-    ahead = max(1, round(cfg.variant.servo.lag_s * cfg.physics.control_hz))
+    states, ahead = servo_source(cfg)
     return servo_pairs(guides(instances), states, ahead, cfg.variant.servo.relative_velocity)
 
 
@@ -190,11 +201,8 @@ def servo_wall_pairs(instances: list, states: dict[int, np.ndarray], ahead: int,
 
     X, T = wall_frame_pairs(instances, board)
     X[:, 4:6] = 0.0
-    later = [states[i.game][np.minimum(np.arange(i.start, i.start + len(i.states)) + ahead,
-                                       len(states[i.game]) - 1), 4:6] for i in instances]
     y = np.zeros((len(X), 2))
-    if later:
-        y[:, 0] = (np.concatenate(later) * T).sum(1)
+    y[:, 0] = (held_later(instances, states, ahead) * T).sum(1)
     return X, y
 
 
@@ -203,10 +211,8 @@ def with_servo_primitives(cfg, skills: LearnedSkills, instances: list, board: Bo
     """The skills with the policies of ``variant.servo.primitives`` servo ones, fitted on the
     observed instances: a framed wall primitive's rows :func:`servo_wall_pairs`, another's
     :func:`servo_pairs` (none with too few rows, as the paper's learner)."""
-    states = game_states(str(resolve_path(cfg.demos_dir) / "games.csv"),
-                         str(resolve_path(cfg.board)))
+    states, ahead = servo_source(cfg)
     servo = cfg.variant.servo
-    ahead = max(1, round(servo.lag_s * cfg.physics.control_hz))
     policies = dict(skills.policies)
     for kind in (k for k in PRIMITIVES if k in servo.primitives):
         of_kind = [i for i in instances if i.kind == kind]
