@@ -10,7 +10,7 @@ protocol: {collision: contact, back_s: 1.0, back_m_s: 0.4, shift_m: 1.0, max_col
 learner: {n_components: 6, n_bins: 8, n_neighbors: 1, use_speed: false, hysteresis: 0.0,
           control_hz: 8.0}
 behaviours:
-  # The paper's corrective training (obstacle fields; since issue 16 every behaviour,
+  # The paper's corrective training (obstacle fields, and every behaviour,
   # docs/lagr.md): trainer sessions on `initial_courses`, then `courses` fresh
   # courses on which the learner drives and, "every time the robot collided with an obstacle",
   # is backed away while the trainer demonstrates for `demo_s`; on after `successes` clean runs

@@ -1,4 +1,4 @@
-# Held-out board (issue 15): never used to choose a setting; reported only. One open field with
+# Held-out board: never used to choose a setting; reported only. One open field with
 # a single divider and 12 holes scattered between start and goal, so most of the way is Guide.
 # No teacher route: the teacher follows waypoints taken from the path line.
 name: heldout-open

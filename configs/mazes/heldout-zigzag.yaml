@@ -1,4 +1,4 @@
-# Held-out board (issue 15): never used to choose a setting; reported only. Three lanes joined
+# Held-out board: never used to choose a setting; reported only. Three lanes joined
 # alternately left and right, two wall stubs, 10 holes off the racing line. No teacher route:
 # the teacher follows waypoints taken from the path line.
 name: heldout-zigzag

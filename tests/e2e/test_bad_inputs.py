@@ -1,4 +1,4 @@
-"""A corpus of bad inputs, one per line, across every command (issue 17).
+"""A corpus of bad inputs, one per line, across every command.
 
 Each must be rejected before any unit runs: exit status 2, exactly one line on stderr starting
 with ``error:`` (naming the file, key or option), no traceback, and ``--out`` not created (or,

@@ -79,7 +79,7 @@ def test_voting_heads_to_goal_and_avoids_a_wall() -> None:
 
 
 def test_voting_sees_only_the_robots_flawed_perception() -> None:
-    """The baseline faces the learner's perception (issue 16): a sensor that drops every
+    """The baseline faces the learner's perception: a sensor that drops every
     obstacle cell (false gaps) leaves it blind, so it drives into a wall it avoids otherwise."""
     wall = _course([rect(4.0, 0.0, 0.6, 5.0)])
     blind = SimParams().model_copy(update={"perception": SimParams().perception.model_copy(

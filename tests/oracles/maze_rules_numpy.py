@@ -1,4 +1,4 @@
-"""Reference: the maze game rules as numpy code vectorised over lanes, before issue 18 wrote them
+"""Reference: the maze game rules as numpy code vectorised over lanes, before they were written
 once as numba kernels (``sim/maze/kernels.py``). Tests only: ``MazeGames`` must keep giving
 what this gives (to float tolerances: scipy's interpolation and numba's round differently in
 the last bits).

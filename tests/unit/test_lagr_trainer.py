@@ -36,7 +36,7 @@ def test_trainer_finishes_the_course(behaviour: str) -> None:
 
 
 def test_slalom_trainer_zigzags_and_passes_the_first_barrel_on_the_same_side() -> None:
-    """The paper's operator zigzags; a fixed first side (issue 16) leaves a memoryless learner
+    """The paper's operator zigzags; a fixed first side leaves a memoryless learner
     no left/right ambiguity at barrel 1."""
     bc = CFG.behaviours.slalom
     sides = set()
